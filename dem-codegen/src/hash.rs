@@ -1,0 +1,168 @@
+//! Cell hash functions of the infinite grid method, with their host implementations.
+//!
+//! Cell coordinates are 64-bit signed integers, so the grid is unbounded in every direction. Each
+//! function maps a cell to a bucket in `0 .. table_size`; the device versions are rendered from
+//! `templates/hash.cl` and must agree bit for bit with [`HashFunction::bucket`] (tested on the
+//! device over millions of random and extreme cells).
+
+use crate::error::SpecError;
+
+/// Multiplier of the Carter–Wegman hash, `1 <= A < P`.
+pub const CARTER_WEGMAN_A: u64 = 0x0E37_79B9_7F4A_7C15;
+/// Offset of the Carter–Wegman hash, `0 <= B < P`.
+pub const CARTER_WEGMAN_B: u64 = 0x0C13_FA9A_902A_6328;
+/// The Mersenne prime 2^61 − 1, modulus of the Carter–Wegman hash.
+pub const CARTER_WEGMAN_P: u64 = (1 << 61) - 1;
+/// Teschner et al. (2003) primes for x, y, z.
+pub const TESCHNER_PRIMES: [u64; 3] = [73_856_093, 19_349_663, 83_492_791];
+/// Bits of each axis kept by Morton interleaving and by the packed cell key.
+pub const AXIS_BITS: u32 = 21;
+/// Largest cells-per-axis of the uniform hash's wrapping grid.
+pub const MAX_UNIFORM_WRAP: u32 = 1 << AXIS_BITS;
+
+/// A cell hash function.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum HashFunction {
+    /// Linear index `(z * ny + y) * nx + x` of the cell coordinates wrapped into a virtual grid of
+    /// `wrap = [nx, ny, nz]` cells, then modulo the table size.
+    Uniform {
+        /// Cells per axis of the wrapping grid (each 1 ..= 2^21).
+        wrap: [u32; 3],
+    },
+    /// Z-order: the low 21 bits of x, y, z interleaved into a 63-bit code, then modulo the table size.
+    Morton,
+    /// Carter–Wegman universal hashing of the packed 63-bit cell key:
+    /// `((A * key + B) mod (2^61 − 1)) mod table_size`.
+    UniversalCarterWegman,
+    /// Teschner et al. (2003): `((x * 73856093) ^ (y * 19349663) ^ (z * 83492791)) mod table_size`,
+    /// in wrapping 64-bit arithmetic.
+    UniversalTeschner,
+}
+
+impl HashFunction {
+    /// Short lower-case name used in variant names and on the command line.
+    pub fn name(&self) -> &'static str {
+        match self {
+            HashFunction::Uniform { .. } => "uniform",
+            HashFunction::Morton => "morton",
+            HashFunction::UniversalCarterWegman => "universal_cw",
+            HashFunction::UniversalTeschner => "universal_teschner",
+        }
+    }
+
+    /// Checks parameters.
+    ///
+    /// # Errors
+    /// [`SpecError::OutOfRange`] for a wrap dimension outside 1 ..= 2^21.
+    pub fn validate(&self) -> Result<(), SpecError> {
+        if let HashFunction::Uniform { wrap } = self {
+            for (field, &n) in ["uniform.wrap.x", "uniform.wrap.y", "uniform.wrap.z"]
+                .iter()
+                .zip(wrap)
+            {
+                if n == 0 || n > MAX_UNIFORM_WRAP {
+                    return Err(SpecError::OutOfRange {
+                        field,
+                        value: u64::from(n),
+                        min: 1,
+                        max: u64::from(MAX_UNIFORM_WRAP),
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The bucket of `cell` in a table of `table_size` buckets: the host twin of the device code.
+    pub fn bucket(&self, cell: [i64; 3], table_size: u32) -> u32 {
+        let code = self.code(cell);
+        (code % u64::from(table_size.max(1))) as u32
+    }
+
+    /// The 64-bit hash code before reduction modulo the table size.
+    pub fn code(&self, [x, y, z]: [i64; 3]) -> u64 {
+        match *self {
+            HashFunction::Uniform { wrap: [nx, ny, nz] } => {
+                let wx = x.rem_euclid(i64::from(nx)) as u64;
+                let wy = y.rem_euclid(i64::from(ny)) as u64;
+                let wz = z.rem_euclid(i64::from(nz)) as u64;
+                (wz * u64::from(ny) + wy) * u64::from(nx) + wx
+            }
+            HashFunction::Morton => {
+                morton_spread(x as u64) | (morton_spread(y as u64) << 1) | (morton_spread(z as u64) << 2)
+            }
+            HashFunction::UniversalCarterWegman => {
+                let key = packed_key([x, y, z]);
+                let p = u128::from(CARTER_WEGMAN_P);
+                ((u128::from(CARTER_WEGMAN_A) * u128::from(key) + u128::from(CARTER_WEGMAN_B)) % p)
+                    as u64
+            }
+            HashFunction::UniversalTeschner => {
+                (x as u64).wrapping_mul(TESCHNER_PRIMES[0])
+                    ^ (y as u64).wrapping_mul(TESCHNER_PRIMES[1])
+                    ^ (z as u64).wrapping_mul(TESCHNER_PRIMES[2])
+            }
+        }
+    }
+}
+
+/// Spreads the low 21 bits of `v` so that bit `k` lands on bit `3k`.
+pub fn morton_spread(v: u64) -> u64 {
+    let mut v = v & 0x1F_FFFF;
+    v = (v | (v << 32)) & 0x001F_0000_0000_FFFF;
+    v = (v | (v << 16)) & 0x001F_0000_FF00_00FF;
+    v = (v | (v << 8)) & 0x100F_00F0_0F00_F00F;
+    v = (v | (v << 4)) & 0x10C3_0C30_C30C_30C3;
+    v = (v | (v << 2)) & 0x1249_2492_4924_9249;
+    v
+}
+
+/// The low 21 bits of x, y, z packed into one 63-bit key (x lowest).
+pub fn packed_key([x, y, z]: [i64; 3]) -> u64 {
+    let m = (1u64 << AXIS_BITS) - 1;
+    ((x as u64) & m) | (((y as u64) & m) << AXIS_BITS) | (((z as u64) & m) << (2 * AXIS_BITS))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn morton_interleaves_bits() {
+        assert_eq!(morton_spread(0b1), 0b1);
+        assert_eq!(morton_spread(0b11), 0b1001);
+        assert_eq!(morton_spread(0x1F_FFFF), 0x1249_2492_4924_9249);
+        // Only the low 21 bits count: -1 wraps to the all-ones pattern.
+        assert_eq!(morton_spread(u64::MAX), 0x1249_2492_4924_9249);
+        assert_eq!(HashFunction::Morton.code([1, 0, 0]), 1);
+        assert_eq!(HashFunction::Morton.code([0, 1, 0]), 2);
+        assert_eq!(HashFunction::Morton.code([0, 0, 1]), 4);
+        assert_eq!(HashFunction::Morton.code([3, 3, 3]), 0b111_111);
+    }
+
+    #[test]
+    fn uniform_wraps_negative_cells() {
+        let h = HashFunction::Uniform { wrap: [4, 5, 6] };
+        assert_eq!(h.code([-1, 0, 0]), 3);
+        assert_eq!(h.code([0, -1, 0]), 4 * 4);
+        assert_eq!(h.code([4, 5, 6]), 0);
+        assert_eq!(h.code([3, 4, 5]), 4 * 5 * 6 - 1);
+    }
+
+    #[test]
+    fn carter_wegman_matches_its_definition() {
+        let h = HashFunction::UniversalCarterWegman;
+        assert_eq!(h.code([0, 0, 0]), CARTER_WEGMAN_B);
+        assert_eq!(h.code([1, 0, 0]), (CARTER_WEGMAN_A + CARTER_WEGMAN_B) % CARTER_WEGMAN_P);
+        // x = 2^21 wraps to the same packed key as x = 0.
+        assert_eq!(h.code([1 << 21, 0, 0]), h.code([0, 0, 0]));
+        assert!(h.code([-1, -1, -1]) < CARTER_WEGMAN_P);
+    }
+
+    #[test]
+    fn teschner_is_xor_of_prime_products() {
+        let h = HashFunction::UniversalTeschner;
+        assert_eq!(h.code([1, 1, 1]), 73_856_093 ^ 19_349_663 ^ 83_492_791);
+        assert_eq!(h.bucket([2, 0, 0], 1000), (2 * 73_856_093 % 1000) as u32);
+    }
+}

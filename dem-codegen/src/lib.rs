@@ -1,0 +1,35 @@
+//! Code generation for dem: the [`Spec`] of a program and its rendering to OpenCL C.
+//!
+//! This crate has no OpenCL dependency. It renders the askama templates in the workspace's
+//! `templates/` folder; every compile-time choice (hash function, table size, precision,
+//! work-group size, capacities) becomes a literal or a typedef in the source, so the device code
+//! has no run-time branch on any of them.
+//!
+//! ```
+//! use dem_codegen::{HashFunction, Precision, SearchMethod, Spec, Features, render_contact_search};
+//! let spec = Spec {
+//!     method: SearchMethod::Igm { hash: HashFunction::Morton, table_size: 4096 },
+//!     precision: Precision::F64,
+//!     features: Features::default(),
+//!     work_group_size: 64,
+//!     contact_capacity: 16,
+//! };
+//! let source = render_contact_search(&spec).unwrap();
+//! assert!(source.contains("& 4095UL")); // power-of-two table: a mask, not a modulo
+//! ```
+
+mod error;
+mod hash;
+mod render;
+mod spec;
+
+pub use error::SpecError;
+pub use hash::{
+    AXIS_BITS, CARTER_WEGMAN_A, CARTER_WEGMAN_B, CARTER_WEGMAN_P, HashFunction, MAX_UNIFORM_WRAP,
+    TESCHNER_PRIMES, morton_spread, packed_key,
+};
+pub use render::{RADIX_ITEMS, render_contact_search, render_hash_probe};
+pub use spec::{
+    Features, MAX_BUCKET_CAPACITY, MAX_CONTACT_CAPACITY, MAX_TABLE_SIZE, MAX_WORK_GROUP_SIZE,
+    MIN_WORK_GROUP_SIZE, Precision, RADIX_BITS, SearchMethod, Spec, TableSize, radix_passes,
+};

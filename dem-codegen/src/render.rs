@@ -1,0 +1,140 @@
+//! Rendering a [`Spec`] to OpenCL C through the askama templates in `templates/`.
+
+use askama::Template;
+
+use crate::error::SpecError;
+use crate::hash::{CARTER_WEGMAN_A, CARTER_WEGMAN_B, HashFunction};
+use crate::spec::{SearchMethod, Spec};
+
+/// Elements each work item sorts per radix pass; a block is `work_group_size × RADIX_ITEMS`.
+pub const RADIX_ITEMS: u32 = 4;
+
+/// What the hash template needs of a [`HashFunction`].
+struct HashView {
+    kind: &'static str,
+    name: &'static str,
+    wrap: [u32; 3],
+    cw_a: String,
+    cw_b: String,
+}
+
+impl HashView {
+    fn new(hash: HashFunction) -> Self {
+        let wrap = match hash {
+            HashFunction::Uniform { wrap } => wrap,
+            _ => [0; 3],
+        };
+        HashView {
+            kind: hash.name(),
+            name: hash.name(),
+            wrap,
+            cw_a: format!("0x{CARTER_WEGMAN_A:016X}"),
+            cw_b: format!("0x{CARTER_WEGMAN_B:016X}"),
+        }
+    }
+}
+
+#[derive(Template)]
+#[template(path = "contact_search.cl", escape = "none")]
+struct ContactSearchSource {
+    summary: String,
+    real: &'static str,
+    fp64: bool,
+    wg: u32,
+    contact_capacity: u32,
+    igm_hash: Option<HashView>,
+    table_size: u32,
+    table_size_is_power_of_two: bool,
+    table_size_minus_one: u32,
+    radix_passes: u32,
+    radix_items: u32,
+    ugm_dims: [u32; 3],
+    ugm_cells: u64,
+    bucket_capacity: u32,
+}
+
+#[derive(Template)]
+#[template(path = "hash_probe.cl", escape = "none")]
+struct HashProbeSource {
+    summary: String,
+    real: &'static str,
+    fp64: bool,
+    wg: u32,
+    contact_capacity: u32,
+    igm_hash: Option<HashView>,
+    table_size: u32,
+    table_size_is_power_of_two: bool,
+    table_size_minus_one: u32,
+}
+
+fn summary(spec: &Spec) -> String {
+    format!("{spec:?}")
+}
+
+/// Renders the complete contact-search program of `spec`: prelude, hash function, radix sort and
+/// the IGM kernels, or the UGM kernels. The output depends on nothing but the spec.
+///
+/// # Errors
+/// The spec's validation error, or [`SpecError::Render`] on a template failure.
+pub fn render_contact_search(spec: &Spec) -> Result<String, SpecError> {
+    spec.validate()?;
+    let (igm_hash, table_size, ugm_dims, bucket_capacity) = match spec.method {
+        SearchMethod::Igm { hash, table_size } => (Some(HashView::new(hash)), table_size, [0; 3], 0),
+        SearchMethod::Ugm {
+            dims,
+            bucket_capacity,
+        } => (None, 0, dims, bucket_capacity),
+    };
+    let source = ContactSearchSource {
+        summary: summary(spec),
+        real: spec.precision.scalar(),
+        fp64: spec.precision == crate::Precision::F64,
+        wg: spec.work_group_size,
+        contact_capacity: spec.contact_capacity,
+        igm_hash,
+        table_size,
+        table_size_is_power_of_two: table_size.is_power_of_two(),
+        table_size_minus_one: table_size.saturating_sub(1),
+        radix_passes: spec.radix_passes(),
+        radix_items: RADIX_ITEMS,
+        ugm_dims,
+        ugm_cells: ugm_dims.iter().map(|&d| u64::from(d)).product(),
+        bucket_capacity,
+    };
+    source.render().map_err(|e| SpecError::Render {
+        template: "contact_search.cl",
+        message: e.to_string(),
+    })
+}
+
+/// Renders a test program with one kernel, `dem_hash_probe(cells, n, buckets)`, that applies the
+/// IGM hash of `spec` to `n` cells given as `3n` longs. `spec` must be an IGM spec.
+///
+/// # Errors
+/// The spec's validation error, [`SpecError::OutOfRange`] for a UGM spec, or a render failure.
+pub fn render_hash_probe(spec: &Spec) -> Result<String, SpecError> {
+    spec.validate()?;
+    let SearchMethod::Igm { hash, table_size } = spec.method else {
+        return Err(SpecError::OutOfRange {
+            field: "method (the hash probe needs an IGM spec)",
+            value: 0,
+            min: 1,
+            max: 1,
+        });
+    };
+    let source = HashProbeSource {
+        summary: summary(spec),
+        real: spec.precision.scalar(),
+        fp64: spec.precision == crate::Precision::F64,
+        wg: spec.work_group_size,
+        contact_capacity: spec.contact_capacity,
+        igm_hash: Some(HashView::new(hash)),
+        table_size,
+        table_size_is_power_of_two: table_size.is_power_of_two(),
+        table_size_minus_one: table_size.saturating_sub(1),
+    };
+    source.render().map_err(|e| SpecError::Render {
+        template: "hash_probe.cl",
+        message: e.to_string(),
+    })
+}

@@ -1,0 +1,265 @@
+//! The [`Spec`]: every compile-time decision of a generated OpenCL program.
+//!
+//! A spec is `Hash + Eq` and is the key of the runtime's program cache. Everything in it is
+//! rendered into the OpenCL source as a literal or a typedef; run-time values (cell size,
+//! particle count, grid origin) are kernel arguments instead.
+
+use crate::error::SpecError;
+use crate::hash::HashFunction;
+
+/// Floating-point precision of the particle state and of all device arithmetic on it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Precision {
+    /// `float` on the device.
+    F32,
+    /// `double` on the device; needs `cl_khr_fp64`.
+    F64,
+}
+
+impl Precision {
+    /// The OpenCL scalar type name (`float` or `double`).
+    pub fn scalar(self) -> &'static str {
+        match self {
+            Precision::F32 => "float",
+            Precision::F64 => "double",
+        }
+    }
+
+    /// Bytes of one scalar.
+    pub fn bytes(self) -> u64 {
+        match self {
+            Precision::F32 => 4,
+            Precision::F64 => 8,
+        }
+    }
+
+    /// Short lower-case name (`f32`, `f64`), used in snapshot names and reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Precision::F32 => "f32",
+            Precision::F64 => "f64",
+        }
+    }
+}
+
+/// Size of the IGM hash table: a multiple of the particle count (the paper's S1, S2, S5) or explicit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum TableSize {
+    /// `factor` × particle count buckets (S1 = 1, S2 = 2, S5 = 5).
+    PerParticle(u32),
+    /// Exactly this many buckets.
+    Explicit(u32),
+}
+
+impl TableSize {
+    /// The paper's S1: as many buckets as particles.
+    pub const S1: TableSize = TableSize::PerParticle(1);
+    /// The paper's S2: twice as many buckets as particles.
+    pub const S2: TableSize = TableSize::PerParticle(2);
+    /// The paper's S5: five times as many buckets as particles.
+    pub const S5: TableSize = TableSize::PerParticle(5);
+
+    /// Number of buckets for `particles` particles.
+    ///
+    /// # Errors
+    /// [`SpecError::TableSize`] when the result is 0 or does not fit the 31-bit bucket index
+    /// (bucket start/end are `int` on the device, with −1 marking an empty bucket).
+    pub fn resolve(self, particles: u32) -> Result<u32, SpecError> {
+        let buckets = match self {
+            TableSize::PerParticle(factor) => u64::from(factor) * u64::from(particles.max(1)),
+            TableSize::Explicit(size) => u64::from(size),
+        };
+        if buckets == 0 || buckets > MAX_TABLE_SIZE {
+            return Err(SpecError::TableSize {
+                requested: buckets,
+                max: MAX_TABLE_SIZE,
+            });
+        }
+        Ok(buckets as u32)
+    }
+}
+
+/// Largest hash table: bucket indices are non-negative `int`s on the device.
+pub const MAX_TABLE_SIZE: u64 = i32::MAX as u64;
+
+/// The contact-search method of a program.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum SearchMethod {
+    /// Infinite grid method: cells hashed into a fixed-size table, sorted by hash (paper Section 3).
+    Igm {
+        /// The cell hash function, rendered inline.
+        hash: HashFunction,
+        /// Number of buckets, rendered as a literal (a mask when it is a power of two).
+        table_size: u32,
+    },
+    /// Uniform grid method: a dense grid over the domain with fixed-capacity buckets (the baseline).
+    Ugm {
+        /// Cells per axis of the dense grid.
+        dims: [u32; 3],
+        /// Particles one cell can hold; more is a detected overflow.
+        bucket_capacity: u32,
+    },
+}
+
+/// Physics present in a scene; absent physics is not generated.
+///
+/// The contact-search program is the same for every feature set; the solver's templates use
+/// these to leave out tangential history, rotation and wall code.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub struct Features {
+    /// Coulomb friction with incremental tangential history.
+    pub friction: bool,
+    /// Angular velocity and torque integration.
+    pub rotation: bool,
+    /// Particle–wall contacts.
+    pub walls: bool,
+}
+
+/// Every compile-time decision of one generated program.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct Spec {
+    /// IGM (with its hash function and table size) or UGM (with its grid).
+    pub method: SearchMethod,
+    /// Precision of positions and arithmetic.
+    pub precision: Precision,
+    /// Physics present in the scene.
+    pub features: Features,
+    /// Work-group size of every kernel (a power of two, 16 ..= 512: the radix sort keeps 16 × size counters in local memory).
+    pub work_group_size: u32,
+    /// Contacts stored per particle; more is a detected overflow.
+    pub contact_capacity: u32,
+}
+
+/// Smallest work-group size the radix sort supports (one work item per digit).
+pub const MIN_WORK_GROUP_SIZE: u32 = 16;
+/// Largest work-group size accepted.
+pub const MAX_WORK_GROUP_SIZE: u32 = 512;
+/// Largest per-particle contact capacity accepted.
+pub const MAX_CONTACT_CAPACITY: u32 = 1024;
+/// Largest UGM bucket capacity accepted.
+pub const MAX_BUCKET_CAPACITY: u32 = 1024;
+
+impl Spec {
+    /// Checks the spec's limits.
+    ///
+    /// # Errors
+    /// A [`SpecError`] naming the field and its limit.
+    pub fn validate(&self) -> Result<(), SpecError> {
+        let wg = self.work_group_size;
+        if !wg.is_power_of_two() || !(MIN_WORK_GROUP_SIZE..=MAX_WORK_GROUP_SIZE).contains(&wg) {
+            return Err(SpecError::WorkGroupSize { value: wg });
+        }
+        if self.contact_capacity == 0 || self.contact_capacity > MAX_CONTACT_CAPACITY {
+            return Err(SpecError::OutOfRange {
+                field: "contact_capacity",
+                value: u64::from(self.contact_capacity),
+                min: 1,
+                max: u64::from(MAX_CONTACT_CAPACITY),
+            });
+        }
+        match self.method {
+            SearchMethod::Igm { hash, table_size } => {
+                if table_size == 0 || u64::from(table_size) > MAX_TABLE_SIZE {
+                    return Err(SpecError::TableSize {
+                        requested: u64::from(table_size),
+                        max: MAX_TABLE_SIZE,
+                    });
+                }
+                hash.validate()?;
+            }
+            SearchMethod::Ugm {
+                dims,
+                bucket_capacity,
+            } => {
+                if bucket_capacity == 0 || bucket_capacity > MAX_BUCKET_CAPACITY {
+                    return Err(SpecError::OutOfRange {
+                        field: "bucket_capacity",
+                        value: u64::from(bucket_capacity),
+                        min: 1,
+                        max: u64::from(MAX_BUCKET_CAPACITY),
+                    });
+                }
+                for (axis, &d) in ["dims.x", "dims.y", "dims.z"].iter().zip(&dims) {
+                    if d == 0 {
+                        return Err(SpecError::OutOfRange {
+                            field: axis,
+                            value: 0,
+                            min: 1,
+                            max: u64::from(u32::MAX),
+                        });
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// A short, stable, file-name-safe name of the variant, e.g. `igm_morton_t2000_f64`.
+    pub fn variant_name(&self) -> String {
+        match self.method {
+            SearchMethod::Igm { hash, table_size } => {
+                format!(
+                    "igm_{}_t{}_{}",
+                    hash.name(),
+                    table_size,
+                    self.precision.name()
+                )
+            }
+            SearchMethod::Ugm {
+                dims,
+                bucket_capacity,
+            } => format!(
+                "ugm_{}x{}x{}_c{}_{}",
+                dims[0],
+                dims[1],
+                dims[2],
+                bucket_capacity,
+                self.precision.name()
+            ),
+        }
+    }
+
+    /// Number of radix-sort passes of 4 bits that cover every hash value of the table.
+    pub fn radix_passes(&self) -> u32 {
+        match self.method {
+            SearchMethod::Igm { table_size, .. } => radix_passes(table_size),
+            SearchMethod::Ugm { .. } => 0,
+        }
+    }
+}
+
+/// Bits per radix-sort pass.
+pub const RADIX_BITS: u32 = 4;
+
+/// Passes of [`RADIX_BITS`] needed to sort keys in `0 .. table_size`.
+pub fn radix_passes(table_size: u32) -> u32 {
+    let max_key = table_size.saturating_sub(1);
+    let key_bits = u32::BITS - max_key.leading_zeros();
+    key_bits.div_ceil(RADIX_BITS).max(1)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn radix_passes_cover_exactly_the_key_bits() {
+        assert_eq!(radix_passes(1), 1);
+        assert_eq!(radix_passes(16), 1); // keys 0..=15: 4 bits
+        assert_eq!(radix_passes(17), 2); // key 16 needs a fifth bit
+        assert_eq!(radix_passes(1 << 20), 5);
+        assert_eq!(radix_passes((1 << 20) + 1), 6);
+        assert_eq!(radix_passes(18_619_375), 7); // S5 of 3.72M particles: 25 bits
+    }
+
+    #[test]
+    fn table_sizes_resolve_and_reject_bad_sizes() {
+        assert_eq!(TableSize::S5.resolve(1000), Ok(5000));
+        assert_eq!(TableSize::Explicit(77).resolve(1000), Ok(77));
+        assert!(matches!(
+            TableSize::Explicit(0).resolve(10),
+            Err(SpecError::TableSize { requested: 0, .. })
+        ));
+        assert!(TableSize::PerParticle(5).resolve(u32::MAX).is_err());
+    }
+}

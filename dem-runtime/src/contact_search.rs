@@ -1,0 +1,799 @@
+//! The contact-search pipeline on the device: IGM (paper Section 3, kernels 1–4) or the UGM
+//! baseline, producing `CONTACT_N` and `CONTACT_IDS`.
+//!
+//! [`ContactSearch::run`] only enqueues kernels: nothing is read back until the caller asks for
+//! diagnostics ([`ContactSearch::check`], [`ContactSearch::contacts`], [`ContactSearch::stats`]).
+
+use std::collections::BTreeMap;
+
+use dem_codegen::{
+    Features, HashFunction, Precision, RADIX_BITS, RADIX_ITEMS, SearchMethod, Spec, TableSize,
+    render_contact_search,
+};
+use opencl3::event::Event;
+use opencl3::kernel::Kernel;
+
+use crate::device::{Device, ProgramKind};
+use crate::error::{ClContext, DemError, Result};
+use crate::launch::{Arg, DeviceBuffer, enqueue};
+use crate::memory::{Category, MemoryPlan, MemoryReport};
+use crate::positions::{Positions, real_arg};
+
+/// Default contacts stored per particle (a dense monodisperse packing has at most 12).
+pub const DEFAULT_CONTACT_CAPACITY: u32 = 32;
+/// Default work-group size.
+pub const DEFAULT_WORK_GROUP_SIZE: u32 = 128;
+/// Default particles per UGM cell.
+pub const DEFAULT_BUCKET_CAPACITY: u32 = 8;
+
+/// The user's choice of contact-search method.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Method {
+    /// Infinite grid method with a hash function and a table size.
+    Igm {
+        /// Cell hash function.
+        hash: HashFunction,
+        /// Buckets of the hash table.
+        table: TableSize,
+    },
+    /// Uniform grid over an axis-aligned domain.
+    Ugm {
+        /// Lowest corner of the domain.
+        domain_min: [f64; 3],
+        /// Highest corner of the domain.
+        domain_max: [f64; 3],
+        /// Particles per cell.
+        bucket_capacity: u32,
+    },
+}
+
+/// Everything a contact search is built from, besides the particles.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SearchOptions {
+    /// IGM or UGM.
+    pub method: Method,
+    /// Precision of positions and arithmetic.
+    pub precision: Precision,
+    /// Contacts stored per particle.
+    pub contact_capacity: u32,
+    /// Work-group size of every kernel.
+    pub work_group_size: u32,
+    /// Physics present (no effect on the contact search itself).
+    pub features: Features,
+    /// Cell edge; `None` takes the largest particle diameter. A larger edge than that is allowed.
+    pub cell_size: Option<f64>,
+}
+
+impl SearchOptions {
+    /// IGM with `hash` and `table`, f64, default capacities.
+    pub fn igm(hash: HashFunction, table: TableSize) -> Self {
+        SearchOptions {
+            method: Method::Igm { hash, table },
+            precision: Precision::F64,
+            contact_capacity: DEFAULT_CONTACT_CAPACITY,
+            work_group_size: DEFAULT_WORK_GROUP_SIZE,
+            features: Features::default(),
+            cell_size: None,
+        }
+    }
+
+    /// UGM over the box `domain_min ..= domain_max`, f64, default capacities.
+    pub fn ugm(domain_min: [f64; 3], domain_max: [f64; 3]) -> Self {
+        SearchOptions {
+            method: Method::Ugm {
+                domain_min,
+                domain_max,
+                bucket_capacity: DEFAULT_BUCKET_CAPACITY,
+            },
+            ..SearchOptions::igm(HashFunction::Morton, TableSize::S1)
+        }
+    }
+
+    /// The same options in another precision.
+    pub fn with_precision(mut self, precision: Precision) -> Self {
+        self.precision = precision;
+        self
+    }
+}
+
+/// Wrap dimensions for [`HashFunction::Uniform`] that cover the box `min ..= max` in cells of
+/// edge `cell_size` (each axis clamped to 1 ..= 2^21): inside that box the uniform hash is the
+/// dense grid's cell index, reduced modulo the table size.
+pub fn uniform_wrap_for_box(min: [f64; 3], max: [f64; 3], cell_size: f64) -> [u32; 3] {
+    std::array::from_fn(|a| {
+        let cells = ((max[a] / cell_size).floor() - (min[a] / cell_size).floor() + 1.0).max(1.0);
+        cells.min(f64::from(dem_codegen::MAX_UNIFORM_WRAP)) as u32
+    })
+}
+
+/// A UGM grid placed in the infinite cell lattice.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct UgmGrid {
+    origin: [i64; 3],
+    dims: [u32; 3],
+    domain_min: [f64; 3],
+    domain_max: [f64; 3],
+}
+
+/// Exact `floor(x / c)` of the values as the device stores them in `precision`.
+fn cell_of(x: f64, c: f64, precision: Precision) -> f64 {
+    match precision {
+        Precision::F32 => (f64::from(x as f32) / f64::from(c as f32)).floor(),
+        Precision::F64 => (x / c).floor(),
+    }
+}
+
+/// A spec and the buffers it would allocate, computed without a device.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SearchPlan {
+    /// The program's spec.
+    pub spec: Spec,
+    /// Cell edge.
+    pub cell_size: f64,
+    /// Buffers the search allocates (positions included).
+    pub memory: MemoryPlan,
+    ugm: Option<UgmGrid>,
+}
+
+impl SearchPlan {
+    /// Plans a search of `particles` particles whose largest radius is `max_radius`.
+    ///
+    /// # Errors
+    /// Invalid options (capacity, work-group size, table size, cell size, domain) or a UGM grid
+    /// whose size cannot even be addressed ([`DemError::GridTooLarge`]).
+    pub fn new(options: &SearchOptions, particles: usize, max_radius: f64) -> Result<SearchPlan> {
+        let n = particles as u64;
+        let cell_size = options.cell_size.unwrap_or(2.0 * max_radius);
+        if !(cell_size.is_finite() && cell_size > 0.0 && cell_size >= 2.0 * max_radius) {
+            return Err(DemError::InvalidInput {
+                field: "cell_size".into(),
+                value: cell_size.to_string(),
+                limit: format!(
+                    "must be finite and at least the largest particle diameter {}",
+                    2.0 * max_radius
+                ),
+            });
+        }
+        let (method, ugm) = match options.method {
+            Method::Igm { hash, table } => {
+                let table_size = table.resolve(u32::try_from(n).unwrap_or(u32::MAX))?;
+                (SearchMethod::Igm { hash, table_size }, None)
+            }
+            Method::Ugm {
+                domain_min,
+                domain_max,
+                bucket_capacity,
+            } => {
+                let grid = plan_ugm_grid(domain_min, domain_max, cell_size, options.precision)?;
+                (
+                    SearchMethod::Ugm {
+                        dims: grid.dims,
+                        bucket_capacity,
+                    },
+                    Some(grid),
+                )
+            }
+        };
+        let spec = Spec {
+            method,
+            precision: options.precision,
+            features: options.features,
+            work_group_size: options.work_group_size,
+            contact_capacity: options.contact_capacity,
+        };
+        spec.validate()?;
+
+        let mut memory = MemoryPlan::default();
+        memory.add(
+            "pos_radius",
+            Category::ParticleState,
+            n,
+            4 * options.precision.bytes(),
+        );
+        match spec.method {
+            SearchMethod::Igm { table_size, .. } => {
+                let groups = radix_groups(n, spec.work_group_size);
+                memory.add("cell_hash", Category::ContactSearch, n, 4);
+                memory.add("particle_id", Category::ContactSearch, n, 4);
+                memory.add("cell_hash_scratch", Category::ContactSearch, n, 4);
+                memory.add("particle_id_scratch", Category::ContactSearch, n, 4);
+                memory.add("radix_histogram", Category::ContactSearch, 16 * groups, 4);
+                memory.add("bucket_start", Category::ContactSearch, table_size.into(), 4);
+                memory.add("bucket_end", Category::ContactSearch, table_size.into(), 4);
+            }
+            SearchMethod::Ugm {
+                dims,
+                bucket_capacity,
+            } => {
+                let cells: u64 = dims.iter().map(|&d| u64::from(d)).product();
+                memory.add("ugm_cell_count", Category::ContactSearch, cells, 4);
+                memory.add(
+                    "ugm_cell_particles",
+                    Category::ContactSearch,
+                    cells.saturating_mul(bucket_capacity.into()),
+                    4,
+                );
+            }
+        }
+        memory.add("contact_n", Category::Contacts, n, 4);
+        memory.add(
+            "contact_ids",
+            Category::Contacts,
+            n * u64::from(spec.contact_capacity),
+            4,
+        );
+        memory.add("potential_n", Category::Other, n, 4);
+        memory.add("guards", Category::Other, 8, 4);
+        Ok(SearchPlan {
+            spec,
+            cell_size,
+            memory,
+            ugm,
+        })
+    }
+}
+
+fn radix_groups(n: u64, work_group_size: u32) -> u64 {
+    n.max(1).div_ceil(u64::from(work_group_size * RADIX_ITEMS))
+}
+
+fn plan_ugm_grid(
+    min: [f64; 3],
+    max: [f64; 3],
+    cell_size: f64,
+    precision: Precision,
+) -> Result<UgmGrid> {
+    for a in 0..3 {
+        if !(min[a].is_finite() && max[a].is_finite() && min[a] <= max[a]) {
+            return Err(DemError::InvalidInput {
+                field: format!("ugm.domain[{a}]"),
+                value: format!("{} ..= {}", min[a], max[a]),
+                limit: "bounds must be finite with min <= max".into(),
+            });
+        }
+    }
+    let first: [f64; 3] = std::array::from_fn(|a| cell_of(min[a], cell_size, precision));
+    let last: [f64; 3] = std::array::from_fn(|a| cell_of(max[a], cell_size, precision));
+    let dims_f: [f64; 3] = std::array::from_fn(|a| last[a] - first[a] + 1.0);
+    let dims_u: [u64; 3] = dims_f.map(|d| d.min(u64::MAX as f64) as u64);
+    let cells: u128 = dims_u.iter().map(|&d| u128::from(d)).product();
+    if dims_f.iter().any(|&d| d > f64::from(u32::MAX)) || cells > u128::from(u64::MAX / 64) {
+        return Err(DemError::GridTooLarge {
+            dims: dims_u,
+            cells,
+            bytes: cells.saturating_mul(4 * (1 + u128::from(DEFAULT_BUCKET_CAPACITY))),
+        });
+    }
+    Ok(UgmGrid {
+        origin: first.map(|f| f as i64),
+        dims: dims_u.map(|d| d as u32),
+        domain_min: min,
+        domain_max: max,
+    })
+}
+
+/// Contact lists read back from the device.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ContactLists {
+    /// Contacts of each particle (`CONTACT_N`).
+    pub counts: Vec<u32>,
+    /// `capacity` slots per particle (`CONTACT_IDS`); the first `counts[i]` are valid, sorted.
+    pub ids: Vec<u32>,
+    /// Slots per particle.
+    pub capacity: u32,
+}
+
+impl ContactLists {
+    /// Partners of particle `i`, in increasing id order.
+    pub fn of(&self, i: usize) -> &[u32] {
+        let start = i * self.capacity as usize;
+        &self.ids[start..start + self.counts[i] as usize]
+    }
+
+    /// Number of particles.
+    pub fn len(&self) -> usize {
+        self.counts.len()
+    }
+
+    /// Whether there are no particles.
+    pub fn is_empty(&self) -> bool {
+        self.counts.is_empty()
+    }
+
+    /// Every contact once, as `(i, j)` with `i < j`, sorted.
+    pub fn pairs(&self) -> Vec<(u32, u32)> {
+        let mut pairs: Vec<(u32, u32)> = (0..self.len())
+            .flat_map(|i| {
+                self.of(i)
+                    .iter()
+                    .filter(move |&&j| (i as u32) < j)
+                    .map(move |&j| (i as u32, j))
+            })
+            .collect();
+        pairs.sort_unstable();
+        pairs
+    }
+}
+
+/// Totals of one search, read back on request.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SearchStats {
+    /// Sum of `CONTACT_N` (each contact counted from both sides).
+    pub contact_entries: u64,
+    /// Candidates tested by distance (hash collisions and neighbours that do not touch included).
+    pub potential_contacts: u64,
+    /// Largest `CONTACT_N`.
+    pub max_contacts_per_particle: u32,
+}
+
+/// Device time per kernel name, in nanoseconds, from OpenCL profiling events.
+pub type KernelTimes = BTreeMap<&'static str, KernelTime>;
+
+/// Accumulated device time of one kernel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct KernelTime {
+    /// Launches.
+    pub launches: u64,
+    /// Sum of `END − START` in nanoseconds.
+    pub nanoseconds: u64,
+}
+
+struct IgmParts {
+    table_size: u32,
+    passes: u32,
+    groups: u32,
+    hash_particles: Kernel,
+    clear_buckets: Kernel,
+    histogram: Kernel,
+    scan: Kernel,
+    scatter: Kernel,
+    bucket_bounds: Kernel,
+    narrow: Kernel,
+    cell_hash: DeviceBuffer<u32>,
+    particle_id: DeviceBuffer<u32>,
+    hash_scratch: DeviceBuffer<u32>,
+    id_scratch: DeviceBuffer<u32>,
+    histogram_buf: DeviceBuffer<u32>,
+    bucket_start: DeviceBuffer<i32>,
+    bucket_end: DeviceBuffer<i32>,
+}
+
+struct UgmParts {
+    grid: UgmGrid,
+    cells: u64,
+    clear: Kernel,
+    insert: Kernel,
+    narrow: Kernel,
+    cell_count: DeviceBuffer<u32>,
+    cell_particles: DeviceBuffer<u32>,
+}
+
+enum Parts {
+    Igm(Box<IgmParts>),
+    Ugm(Box<UgmParts>),
+}
+
+/// Guard word indices (see `templates/prelude.cl`).
+mod guard {
+    pub const CONTACT_OVERFLOW_PARTICLE: usize = 0;
+    pub const CONTACT_OVERFLOW_COUNT: usize = 1;
+    pub const BUCKET_OVERFLOW_PARTICLE: usize = 2;
+    pub const BUCKET_OVERFLOW_COUNT: usize = 3;
+    pub const OUT_OF_GRID_PARTICLE: usize = 4;
+    pub const WORDS: usize = 8;
+}
+
+/// Enqueues kernels and keeps their profiling events when asked to.
+struct Launcher {
+    device: Device,
+    local: usize,
+    profiling: bool,
+    events: Vec<(&'static str, Event)>,
+}
+
+impl Launcher {
+    fn launch(&mut self, name: &'static str, kernel: &Kernel, args: &[Arg], global: u64) -> Result<()> {
+        let event = enqueue(self.device.queue(), kernel, args, global as usize, self.local)?;
+        if self.profiling {
+            self.events.push((name, event));
+        }
+        Ok(())
+    }
+}
+
+/// Output buffers shared by both methods.
+struct Outputs {
+    contact_n: DeviceBuffer<u32>,
+    contact_ids: DeviceBuffer<u32>,
+    potential_n: DeviceBuffer<u32>,
+    guards: DeviceBuffer<i32>,
+}
+
+/// A built contact search for a fixed number of particles.
+pub struct ContactSearch {
+    plan: SearchPlan,
+    n: u32,
+    parts: Parts,
+    reset_guards: Kernel,
+    out: Outputs,
+    launcher: Launcher,
+    times: KernelTimes,
+}
+
+impl std::fmt::Debug for ContactSearch {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ContactSearch")
+            .field("device", &self.launcher.device.info().name)
+            .field("spec", &self.plan.spec)
+            .field("particles", &self.n)
+            .field("cell_size", &self.plan.cell_size)
+            .finish()
+    }
+}
+
+impl ContactSearch {
+    /// Builds the search for the particles in `positions`: renders and builds (or takes from the
+    /// cache) the program of the spec, checks the plan against the device, then allocates.
+    ///
+    /// # Errors
+    /// Invalid options, f64 on a device without fp64, a build failure, a plan that does not fit
+    /// the device (with the bytes needed), or an allocation failure.
+    pub fn new(device: &Device, options: &SearchOptions, positions: &Positions) -> Result<Self> {
+        if positions.precision() != options.precision {
+            return Err(DemError::InvalidInput {
+                field: "positions precision".into(),
+                value: positions.precision().name().into(),
+                limit: format!("must equal the search's {}", options.precision.name()),
+            });
+        }
+        let plan = SearchPlan::new(options, positions.len(), positions.max_radius())?;
+        device.check_spec(&plan.spec)?;
+        // The positions are already allocated; check the rest of the plan.
+        let mut rest = plan.memory.clone();
+        rest.buffers.retain(|b| b.name != "pos_radius");
+        device.check_plan(&rest, "contact search")?;
+
+        let program = device.program(ProgramKind::ContactSearch, &plan.spec, |s| {
+            Ok(render_contact_search(s)?)
+        })?;
+        let n = positions.len() as u32;
+        let nz = n as usize;
+        let capacity = plan.spec.contact_capacity as usize;
+        let parts = match plan.spec.method {
+            SearchMethod::Igm { table_size, .. } => {
+                let groups = radix_groups(n.into(), plan.spec.work_group_size) as u32;
+                let cs = Category::ContactSearch;
+                Parts::Igm(Box::new(IgmParts {
+                    table_size,
+                    passes: plan.spec.radix_passes(),
+                    groups,
+                    hash_particles: Device::kernel(&program, "igm_hash_particles")?,
+                    clear_buckets: Device::kernel(&program, "igm_clear_buckets")?,
+                    histogram: Device::kernel(&program, "radix_histogram")?,
+                    scan: Device::kernel(&program, "radix_scan")?,
+                    scatter: Device::kernel(&program, "radix_scatter")?,
+                    bucket_bounds: Device::kernel(&program, "igm_find_bucket_bounds")?,
+                    narrow: Device::kernel(&program, "igm_narrow_phase")?,
+                    cell_hash: device.alloc("cell_hash", cs, nz)?,
+                    particle_id: device.alloc("particle_id", cs, nz)?,
+                    hash_scratch: device.alloc("cell_hash_scratch", cs, nz)?,
+                    id_scratch: device.alloc("particle_id_scratch", cs, nz)?,
+                    histogram_buf: device.alloc("radix_histogram", cs, 16 * groups as usize)?,
+                    bucket_start: device.alloc("bucket_start", cs, table_size as usize)?,
+                    bucket_end: device.alloc("bucket_end", cs, table_size as usize)?,
+                }))
+            }
+            SearchMethod::Ugm {
+                dims,
+                bucket_capacity,
+            } => {
+                let grid = plan.ugm.ok_or(DemError::InvalidInput {
+                    field: "method".into(),
+                    value: "ugm".into(),
+                    limit: "a UGM plan carries its grid".into(),
+                })?;
+                let cells: u64 = dims.iter().map(|&d| u64::from(d)).product();
+                let cs = Category::ContactSearch;
+                Parts::Ugm(Box::new(UgmParts {
+                    grid,
+                    cells,
+                    clear: Device::kernel(&program, "ugm_clear_cells")?,
+                    insert: Device::kernel(&program, "ugm_insert")?,
+                    narrow: Device::kernel(&program, "ugm_narrow_phase")?,
+                    cell_count: device.alloc("ugm_cell_count", cs, cells as usize)?,
+                    cell_particles: device.alloc(
+                        "ugm_cell_particles",
+                        cs,
+                        (cells * u64::from(bucket_capacity)) as usize,
+                    )?,
+                }))
+            }
+        };
+        let out = Outputs {
+            contact_n: device.alloc("contact_n", Category::Contacts, nz)?,
+            contact_ids: device.alloc("contact_ids", Category::Contacts, nz * capacity)?,
+            potential_n: device.alloc("potential_n", Category::Other, nz)?,
+            guards: device.alloc("guards", Category::Other, guard::WORDS)?,
+        };
+        Ok(ContactSearch {
+            reset_guards: Device::kernel(&program, "dem_reset_guards")?,
+            launcher: Launcher {
+                device: device.clone(),
+                local: plan.spec.work_group_size as usize,
+                profiling: false,
+                events: Vec::new(),
+            },
+            plan,
+            n,
+            parts,
+            out,
+            times: KernelTimes::new(),
+        })
+    }
+
+    /// The program's spec.
+    pub fn spec(&self) -> &Spec {
+        &self.plan.spec
+    }
+
+    /// Cell edge in use.
+    pub fn cell_size(&self) -> f64 {
+        self.plan.cell_size
+    }
+
+    /// The buffers of this search (the positions included), as a report.
+    pub fn memory_report(&self) -> MemoryReport {
+        self.plan.memory.report()
+    }
+
+    /// Records device time per kernel from now on (see [`ContactSearch::kernel_times`]).
+    pub fn set_profiling(&mut self, on: bool) {
+        self.launcher.profiling = on;
+    }
+
+    /// Enqueues one complete contact search over `positions` (kernels only, no host transfer).
+    ///
+    /// # Errors
+    /// Positions of another count or precision, radii grown past the cell size, or an enqueue
+    /// failure. Overflows are found later by [`ContactSearch::check`].
+    pub fn run(&mut self, positions: &Positions) -> Result<()> {
+        let spec = self.plan.spec;
+        if positions.len() != self.n as usize || positions.precision() != spec.precision {
+            return Err(DemError::InvalidInput {
+                field: "positions".into(),
+                value: format!("{} particles, {}", positions.len(), positions.precision().name()),
+                limit: format!(
+                    "must be the {} particles in {} the search was built for",
+                    self.n,
+                    spec.precision.name()
+                ),
+            });
+        }
+        if 2.0 * positions.max_radius() > self.plan.cell_size {
+            return Err(DemError::InvalidInput {
+                field: "largest particle diameter".into(),
+                value: (2.0 * positions.max_radius()).to_string(),
+                limit: format!("must not exceed the cell size {}", self.plan.cell_size),
+            });
+        }
+        let n = self.n;
+        let cell = real_arg(spec.precision, self.plan.cell_size);
+        let pos = positions.arg();
+        let out = &self.out;
+        let l = &mut self.launcher;
+        l.launch("dem_reset_guards", &self.reset_guards, &[Arg::buf(&out.guards)], guard::WORDS as u64)?;
+        match &self.parts {
+            Parts::Igm(p) => {
+                l.launch(
+                    "igm_hash_particles",
+                    &p.hash_particles,
+                    &[pos, Arg::U32(n), cell, Arg::buf(&p.cell_hash), Arg::buf(&p.particle_id)],
+                    n.into(),
+                )?;
+                // Kernel 2: radix sort, ping-ponging between the buffers and their scratch twins.
+                let (mut keys, mut vals) = (&p.cell_hash, &p.particle_id);
+                let (mut keys_alt, mut vals_alt) = (&p.hash_scratch, &p.id_scratch);
+                let groups = u64::from(p.groups);
+                let wg = u64::from(spec.work_group_size);
+                for pass in 0..p.passes {
+                    let shift = Arg::U32(pass * RADIX_BITS);
+                    l.launch(
+                        "radix_histogram",
+                        &p.histogram,
+                        &[Arg::buf(keys), Arg::U32(n), shift, Arg::U32(p.groups), Arg::buf(&p.histogram_buf)],
+                        groups * wg,
+                    )?;
+                    l.launch(
+                        "radix_scan",
+                        &p.scan,
+                        &[Arg::buf(&p.histogram_buf), Arg::U32(16 * p.groups)],
+                        wg,
+                    )?;
+                    l.launch(
+                        "radix_scatter",
+                        &p.scatter,
+                        &[
+                            Arg::buf(keys),
+                            Arg::buf(vals),
+                            Arg::buf(keys_alt),
+                            Arg::buf(vals_alt),
+                            Arg::U32(n),
+                            shift,
+                            Arg::U32(p.groups),
+                            Arg::buf(&p.histogram_buf),
+                        ],
+                        groups * wg,
+                    )?;
+                    std::mem::swap(&mut keys, &mut keys_alt);
+                    std::mem::swap(&mut vals, &mut vals_alt);
+                }
+                l.launch(
+                    "igm_clear_buckets",
+                    &p.clear_buckets,
+                    &[Arg::buf(&p.bucket_start), Arg::buf(&p.bucket_end)],
+                    p.table_size.into(),
+                )?;
+                l.launch(
+                    "igm_find_bucket_bounds",
+                    &p.bucket_bounds,
+                    &[Arg::buf(keys), Arg::U32(n), Arg::buf(&p.bucket_start), Arg::buf(&p.bucket_end)],
+                    n.into(),
+                )?;
+                l.launch(
+                    "igm_narrow_phase",
+                    &p.narrow,
+                    &[
+                        pos,
+                        Arg::U32(n),
+                        cell,
+                        Arg::buf(vals),
+                        Arg::buf(&p.bucket_start),
+                        Arg::buf(&p.bucket_end),
+                        Arg::buf(&out.contact_n),
+                        Arg::buf(&out.contact_ids),
+                        Arg::buf(&out.potential_n),
+                        Arg::buf(&out.guards),
+                    ],
+                    n.into(),
+                )?;
+            }
+            Parts::Ugm(p) => {
+                let [ox, oy, oz] = p.grid.origin.map(Arg::I64);
+                l.launch("ugm_clear_cells", &p.clear, &[Arg::buf(&p.cell_count)], p.cells)?;
+                l.launch(
+                    "ugm_insert",
+                    &p.insert,
+                    &[
+                        pos,
+                        Arg::U32(n),
+                        cell,
+                        ox,
+                        oy,
+                        oz,
+                        Arg::buf(&p.cell_count),
+                        Arg::buf(&p.cell_particles),
+                        Arg::buf(&out.guards),
+                    ],
+                    n.into(),
+                )?;
+                l.launch(
+                    "ugm_narrow_phase",
+                    &p.narrow,
+                    &[
+                        pos,
+                        Arg::U32(n),
+                        cell,
+                        ox,
+                        oy,
+                        oz,
+                        Arg::buf(&p.cell_count),
+                        Arg::buf(&p.cell_particles),
+                        Arg::buf(&out.contact_n),
+                        Arg::buf(&out.contact_ids),
+                        Arg::buf(&out.potential_n),
+                        Arg::buf(&out.guards),
+                    ],
+                    n.into(),
+                )?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Reads the guard words (waiting for the queued search) and turns a raised guard into its
+    /// typed error: a particle outside the UGM grid, a full UGM cell, or a contact-list overflow.
+    /// The device state is untouched, so nothing computed is lost.
+    ///
+    /// # Errors
+    /// [`DemError::OutsideGrid`], [`DemError::BucketOverflow`], [`DemError::ContactOverflow`].
+    pub fn check(&self) -> Result<()> {
+        let g = self.launcher.device.read(&self.out.guards)?;
+        if g[guard::OUT_OF_GRID_PARTICLE] != i32::MAX {
+            let grid = match &self.parts {
+                Parts::Ugm(p) => p.grid,
+                Parts::Igm(_) => unreachable_grid(),
+            };
+            return Err(DemError::OutsideGrid {
+                particle: g[guard::OUT_OF_GRID_PARTICLE] as u32,
+                min: grid.domain_min,
+                max: grid.domain_max,
+            });
+        }
+        if g[guard::BUCKET_OVERFLOW_PARTICLE] != i32::MAX {
+            let capacity = match self.plan.spec.method {
+                SearchMethod::Ugm { bucket_capacity, .. } => bucket_capacity,
+                SearchMethod::Igm { .. } => 0,
+            };
+            return Err(DemError::BucketOverflow {
+                particle: g[guard::BUCKET_OVERFLOW_PARTICLE] as u32,
+                occupancy: g[guard::BUCKET_OVERFLOW_COUNT] as u32,
+                capacity,
+            });
+        }
+        if g[guard::CONTACT_OVERFLOW_PARTICLE] != i32::MAX {
+            return Err(DemError::ContactOverflow {
+                particle: g[guard::CONTACT_OVERFLOW_PARTICLE] as u32,
+                count: g[guard::CONTACT_OVERFLOW_COUNT] as u32,
+                capacity: self.plan.spec.contact_capacity,
+            });
+        }
+        Ok(())
+    }
+
+    /// Checks the guards, then reads `CONTACT_N` and `CONTACT_IDS` back.
+    ///
+    /// # Errors
+    /// A raised guard ([`ContactSearch::check`]) or a transfer failure.
+    pub fn contacts(&self) -> Result<ContactLists> {
+        self.check()?;
+        let device = &self.launcher.device;
+        Ok(ContactLists {
+            counts: device.read(&self.out.contact_n)?,
+            ids: device.read(&self.out.contact_ids)?,
+            capacity: self.plan.spec.contact_capacity,
+        })
+    }
+
+    /// Checks the guards, then sums the per-particle counters of the last search.
+    ///
+    /// # Errors
+    /// A raised guard or a transfer failure.
+    pub fn stats(&self) -> Result<SearchStats> {
+        self.check()?;
+        let device = &self.launcher.device;
+        let counts = device.read(&self.out.contact_n)?;
+        let potential = device.read(&self.out.potential_n)?;
+        Ok(SearchStats {
+            contact_entries: counts.iter().map(|&c| u64::from(c)).sum(),
+            potential_contacts: potential.iter().map(|&c| u64::from(c)).sum(),
+            max_contacts_per_particle: counts.iter().copied().max().unwrap_or(0),
+        })
+    }
+
+    /// Device time per kernel of every launch since profiling was switched on (waits for the
+    /// queue). Accumulates across calls.
+    ///
+    /// # Errors
+    /// A queue or profiling-query failure.
+    pub fn kernel_times(&mut self) -> Result<&KernelTimes> {
+        self.launcher.device.finish()?;
+        for (name, event) in self.launcher.events.drain(..) {
+            let start = event.profiling_command_start().call("clGetEventProfilingInfo")?;
+            let end = event.profiling_command_end().call("clGetEventProfilingInfo")?;
+            let t = self.times.entry(name).or_default();
+            t.launches += 1;
+            t.nanoseconds += end.saturating_sub(start);
+        }
+        Ok(&self.times)
+    }
+}
+
+/// The out-of-grid guard is only ever raised by UGM kernels.
+fn unreachable_grid() -> UgmGrid {
+    UgmGrid {
+        origin: [0; 3],
+        dims: [0; 3],
+        domain_min: [f64::NAN; 3],
+        domain_max: [f64::NAN; 3],
+    }
+}

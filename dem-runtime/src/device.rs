@@ -1,0 +1,374 @@
+//! Device choice, the command queue, the program cache and tracked allocation.
+
+use std::collections::HashMap;
+use std::fmt;
+use std::sync::{Arc, Mutex, PoisonError};
+
+use dem_codegen::{Precision, Spec};
+use opencl3::command_queue::{CL_QUEUE_PROFILING_ENABLE, CommandQueue};
+use opencl3::context::Context;
+use opencl3::device::{CL_DEVICE_TYPE_ALL, CL_DEVICE_TYPE_GPU};
+use opencl3::kernel::Kernel;
+use opencl3::platform::get_platforms;
+use opencl3::program::Program;
+
+use crate::error::{ClContext, DemError, Result};
+use crate::launch::DeviceBuffer;
+use crate::memory::{BufferRecord, Category, MemoryPlan, MemoryReport, MemoryTracker};
+
+/// The environment variable that overrides device choice: `P:D` (platform and device index, as
+/// listed by [`list_devices`]), or a case-insensitive substring of `platform name / device name`.
+pub const DEVICE_ENV: &str = "DEM_DEVICE";
+
+/// What the runtime knows of a device.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct DeviceInfo {
+    /// Index of the platform in the platform list.
+    pub platform_index: usize,
+    /// Index of the device within its platform.
+    pub device_index: usize,
+    /// Platform name, e.g. `Portable Computing Language`.
+    pub platform_name: String,
+    /// Device name.
+    pub name: String,
+    /// Driver version string.
+    pub driver_version: String,
+    /// Whether the device is a GPU.
+    pub is_gpu: bool,
+    /// `CL_DEVICE_GLOBAL_MEM_SIZE`.
+    pub global_mem_bytes: u64,
+    /// `CL_DEVICE_MAX_MEM_ALLOC_SIZE`.
+    pub max_alloc_bytes: u64,
+    /// `CL_DEVICE_LOCAL_MEM_SIZE`.
+    pub local_mem_bytes: u64,
+    /// `CL_DEVICE_MAX_COMPUTE_UNITS`.
+    pub compute_units: u32,
+    /// `cl_khr_fp64` is supported.
+    pub fp64: bool,
+    /// `cl_khr_int64_base_atomics` is supported.
+    pub int64_atomics: bool,
+}
+
+impl fmt::Display for DeviceInfo {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "{}:{}  {} / {} ({}, {} compute units, {:.1} GiB, driver {}{})",
+            self.platform_index,
+            self.device_index,
+            self.platform_name,
+            self.name,
+            if self.is_gpu { "GPU" } else { "CPU/other" },
+            self.compute_units,
+            self.global_mem_bytes as f64 / f64::from(1u32 << 30),
+            self.driver_version,
+            if self.fp64 { ", fp64" } else { "" }
+        )
+    }
+}
+
+/// Every OpenCL device of every platform, in platform and device order.
+///
+/// # Errors
+/// [`DemError::NoOpenClLoader`] or [`DemError::NoPlatform`] with what to install.
+pub fn list_devices() -> Result<Vec<(DeviceInfo, opencl3::device::Device)>> {
+    let platforms = get_platforms().call("clGetPlatformIDs")?;
+    if platforms.is_empty() {
+        return Err(DemError::NoPlatform);
+    }
+    let mut out = Vec::new();
+    for (pi, platform) in platforms.iter().enumerate() {
+        let platform_name = platform.name().call("clGetPlatformInfo")?;
+        // A platform without devices answers CL_DEVICE_NOT_FOUND: it simply has none.
+        let ids = platform.get_devices(CL_DEVICE_TYPE_ALL).unwrap_or_default();
+        for (di, id) in ids.into_iter().enumerate() {
+            let device = opencl3::device::Device::new(id);
+            let extensions = device.extensions().call("clGetDeviceInfo")?;
+            let info = DeviceInfo {
+                platform_index: pi,
+                device_index: di,
+                platform_name: platform_name.trim().to_string(),
+                name: device.name().call("clGetDeviceInfo")?.trim().to_string(),
+                driver_version: device.driver_version().call("clGetDeviceInfo")?,
+                is_gpu: device.dev_type().call("clGetDeviceInfo")? & CL_DEVICE_TYPE_GPU != 0,
+                global_mem_bytes: device.global_mem_size().call("clGetDeviceInfo")?,
+                max_alloc_bytes: device.max_mem_alloc_size().call("clGetDeviceInfo")?,
+                local_mem_bytes: device.local_mem_size().call("clGetDeviceInfo")?,
+                compute_units: device.max_compute_units().call("clGetDeviceInfo")?,
+                fp64: extensions.split_whitespace().any(|e| e == "cl_khr_fp64"),
+                int64_atomics: extensions
+                    .split_whitespace()
+                    .any(|e| e == "cl_khr_int64_base_atomics"),
+            };
+            out.push((info, device));
+        }
+    }
+    Ok(out)
+}
+
+/// Picks a device: the `selector` if given, else the first GPU, else the first device.
+fn select(
+    devices: Vec<(DeviceInfo, opencl3::device::Device)>,
+    selector: Option<&str>,
+) -> Result<(DeviceInfo, opencl3::device::Device)> {
+    let available = || {
+        devices
+            .iter()
+            .map(|(info, _)| format!("  {info}"))
+            .collect::<Vec<_>>()
+            .join("\n")
+    };
+    let chosen = match selector.map(str::trim).filter(|s| !s.is_empty()) {
+        None => devices
+            .iter()
+            .position(|(info, _)| info.is_gpu)
+            .or(if devices.is_empty() { None } else { Some(0) }),
+        Some(sel) => {
+            let by_index = sel.split_once(':').and_then(|(p, d)| {
+                let (p, d) = (p.trim().parse::<usize>().ok()?, d.trim().parse::<usize>().ok()?);
+                devices
+                    .iter()
+                    .position(|(i, _)| i.platform_index == p && i.device_index == d)
+            });
+            let needle = sel.to_lowercase();
+            by_index.or_else(|| {
+                devices.iter().position(|(i, _)| {
+                    format!("{} / {}", i.platform_name, i.name)
+                        .to_lowercase()
+                        .contains(&needle)
+                })
+            })
+        }
+    };
+    match chosen {
+        Some(index) => {
+            let mut devices = devices;
+            Ok(devices.swap_remove(index))
+        }
+        None => Err(DemError::NoDevice {
+            selector: selector.unwrap_or("<default: first GPU, else first device>").to_string(),
+            available: available(),
+        }),
+    }
+}
+
+/// Which program of a spec.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub(crate) enum ProgramKind {
+    ContactSearch,
+    HashProbe,
+}
+
+struct Inner {
+    info: DeviceInfo,
+    context: Context,
+    queue: CommandQueue,
+    programs: Mutex<HashMap<(ProgramKind, Spec), Arc<Program>>>,
+    tracker: MemoryTracker,
+}
+
+/// An OpenCL device with its context, an in-order profiling queue, a program cache and the
+/// memory tracker. Cloning shares all of it.
+#[derive(Clone)]
+pub struct Device {
+    inner: Arc<Inner>,
+}
+
+impl fmt::Debug for Device {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("Device").field("info", &self.inner.info).finish()
+    }
+}
+
+impl Device {
+    /// The device named by `DEM_DEVICE`, else the first GPU, else the first device (PoCL's CPU).
+    ///
+    /// # Errors
+    /// No loader, no platform, or no device matching `DEM_DEVICE`.
+    pub fn from_env() -> Result<Device> {
+        let selector = std::env::var(DEVICE_ENV).ok();
+        Device::select(selector.as_deref())
+    }
+
+    /// The device matching `selector` (`P:D` or a name substring), or the default when `None`.
+    ///
+    /// # Errors
+    /// No loader, no platform, or no device matching `selector` (the error lists the devices).
+    pub fn select(selector: Option<&str>) -> Result<Device> {
+        let (info, device) = select(list_devices()?, selector)?;
+        let context = Context::from_device(&device).call("clCreateContext")?;
+        #[allow(deprecated)] // clCreateCommandQueue: the OpenCL 1.2 entry point, present everywhere.
+        let queue = CommandQueue::create_default(&context, CL_QUEUE_PROFILING_ENABLE)
+            .call("clCreateCommandQueue")?;
+        Ok(Device {
+            inner: Arc::new(Inner {
+                info,
+                context,
+                queue,
+                programs: Mutex::new(HashMap::new()),
+                tracker: MemoryTracker::default(),
+            }),
+        })
+    }
+
+    /// What is known of the device.
+    pub fn info(&self) -> &DeviceInfo {
+        &self.inner.info
+    }
+
+    /// The device's memory tracker.
+    pub fn memory(&self) -> &MemoryTracker {
+        &self.inner.tracker
+    }
+
+    /// Report of every buffer alive on this device now.
+    pub fn memory_report(&self) -> MemoryReport {
+        self.inner.tracker.report()
+    }
+
+    /// Waits for every queued command.
+    ///
+    /// # Errors
+    /// An OpenCL failure of a queued command.
+    pub fn finish(&self) -> Result<()> {
+        self.inner.queue.finish().call("clFinish")
+    }
+
+    pub(crate) fn queue(&self) -> &CommandQueue {
+        &self.inner.queue
+    }
+
+    /// Refuses specs the device cannot run (f64 without `cl_khr_fp64`).
+    ///
+    /// # Errors
+    /// [`DemError::Fp64Unsupported`].
+    pub fn check_spec(&self, spec: &Spec) -> Result<()> {
+        if spec.precision == Precision::F64 && !self.inner.info.fp64 {
+            return Err(DemError::Fp64Unsupported {
+                device: self.inner.info.name.clone(),
+            });
+        }
+        Ok(())
+    }
+
+    /// The built program of `kind` for `spec`, from the cache or rendered and built now.
+    pub(crate) fn program(
+        &self,
+        kind: ProgramKind,
+        spec: &Spec,
+        render: impl FnOnce(&Spec) -> Result<String>,
+    ) -> Result<Arc<Program>> {
+        self.check_spec(spec)?;
+        let key = (kind, *spec);
+        if let Some(p) = self.lock_programs().get(&key) {
+            return Ok(p.clone());
+        }
+        let source = render(spec)?;
+        let program = Program::create_and_build_from_source(&self.inner.context, &source, "")
+            .map_err(|log| DemError::Build {
+                spec: format!("{spec:?}"),
+                log,
+            })?;
+        let program = Arc::new(program);
+        self.lock_programs().insert(key, program.clone());
+        Ok(program)
+    }
+
+    /// Number of programs built so far (each spec and kind once).
+    pub fn cached_programs(&self) -> usize {
+        self.lock_programs().len()
+    }
+
+    fn lock_programs(&self) -> std::sync::MutexGuard<'_, HashMap<(ProgramKind, Spec), Arc<Program>>> {
+        self.inner
+            .programs
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+    }
+
+    pub(crate) fn kernel(program: &Program, name: &str) -> Result<Kernel> {
+        Kernel::create(program, name).call("clCreateKernel")
+    }
+
+    /// Checks a plan against the device: every buffer within `CL_DEVICE_MAX_MEM_ALLOC_SIZE` and
+    /// the plan plus what is alive now within `CL_DEVICE_GLOBAL_MEM_SIZE`.
+    ///
+    /// # Errors
+    /// [`DemError::DeviceMemory`] naming the first buffer that does not fit and the bytes needed.
+    pub fn check_plan(&self, plan: &MemoryPlan, what: &'static str) -> Result<()> {
+        let info = &self.inner.info;
+        let total = plan.total_bytes();
+        if let Some(b) = plan.buffers.iter().find(|b| b.bytes > info.max_alloc_bytes) {
+            return Err(DemError::DeviceMemory {
+                name: b.name.clone(),
+                bytes: b.bytes,
+                total_bytes: total,
+                what,
+                limit: info.max_alloc_bytes,
+                limit_kind: "CL_DEVICE_MAX_MEM_ALLOC_SIZE",
+            });
+        }
+        let live = self.inner.tracker.live_bytes();
+        if live.saturating_add(total) > info.global_mem_bytes {
+            let largest = plan.buffers.iter().max_by_key(|b| b.bytes);
+            return Err(DemError::DeviceMemory {
+                name: largest.map(|b| b.name.clone()).unwrap_or_default(),
+                bytes: largest.map_or(0, |b| b.bytes),
+                total_bytes: total,
+                what,
+                limit: info.global_mem_bytes.saturating_sub(live),
+                limit_kind: "CL_DEVICE_GLOBAL_MEM_SIZE less the buffers alive",
+            });
+        }
+        Ok(())
+    }
+
+    /// Allocates a tracked buffer of `len` elements.
+    ///
+    /// # Errors
+    /// The driver's allocation failure (`CL_MEM_OBJECT_ALLOCATION_FAILURE`, ...).
+    pub fn alloc<T: bytemuck::Pod>(
+        &self,
+        name: &str,
+        category: Category,
+        len: usize,
+    ) -> Result<DeviceBuffer<T>> {
+        let registration = self.inner.tracker.register(BufferRecord {
+            name: name.to_string(),
+            bytes: (len.max(1) * std::mem::size_of::<T>()) as u64,
+            category,
+        });
+        DeviceBuffer::allocate(&self.inner.context, len, registration)
+    }
+
+    /// Allocates a tracked buffer and fills it with `data`.
+    ///
+    /// # Errors
+    /// Allocation or transfer failure.
+    pub fn upload<T: bytemuck::Pod>(
+        &self,
+        name: &str,
+        category: Category,
+        data: &[T],
+    ) -> Result<DeviceBuffer<T>> {
+        let mut buffer = self.alloc(name, category, data.len())?;
+        buffer.write(&self.inner.queue, data)?;
+        Ok(buffer)
+    }
+
+    /// Copies `data` into the start of `buffer`, blocking.
+    ///
+    /// # Errors
+    /// Transfer failure.
+    pub fn write<T: bytemuck::Pod>(&self, buffer: &mut DeviceBuffer<T>, data: &[T]) -> Result<()> {
+        buffer.write(&self.inner.queue, data)
+    }
+
+    /// Reads a whole buffer back, after every queued command.
+    ///
+    /// # Errors
+    /// Transfer failure.
+    pub fn read<T: bytemuck::Pod>(&self, buffer: &DeviceBuffer<T>) -> Result<Vec<T>> {
+        buffer.read(&self.inner.queue)
+    }
+}

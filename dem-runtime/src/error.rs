@@ -1,0 +1,158 @@
+//! The runtime's typed errors.
+
+use dem_codegen::SpecError;
+
+/// Everything that can go wrong in the runtime, with the context a user needs to act on it.
+#[derive(Debug, thiserror::Error)]
+pub enum DemError {
+    /// The OpenCL loader library itself could not be opened.
+    #[error(
+        "no OpenCL loader (libOpenCL.so) could be opened; on Debian/Ubuntu install it with a CPU \
+         driver: `apt-get install ocl-icd-libopencl1 pocl-opencl-icd` (or run `cargo xtask setup`)"
+    )]
+    NoOpenClLoader,
+    /// A loader but no driver (`CL_PLATFORM_NOT_FOUND_KHR`), or no platform at all.
+    #[error(
+        "no OpenCL platform found (CL_PLATFORM_NOT_FOUND_KHR): install a driver, e.g. \
+         `apt-get install pocl-opencl-icd` for the CPU (or run `cargo xtask setup`)"
+    )]
+    NoPlatform,
+    /// No device matched the selection.
+    #[error("no OpenCL device matches {selector:?}; available devices:\n{available}")]
+    NoDevice {
+        /// The selector (from `DEM_DEVICE` or the API).
+        selector: String,
+        /// One line per device: `platform:device  platform name / device name (type)`.
+        available: String,
+    },
+    /// A double-precision spec on a device without `cl_khr_fp64`.
+    #[error("f64 precision needs cl_khr_fp64, which device {device:?} does not support; use f32")]
+    Fp64Unsupported {
+        /// The device's name.
+        device: String,
+    },
+    /// The driver refused to build a generated program.
+    #[error("building the OpenCL program for {spec} failed; build log:\n{log}")]
+    Build {
+        /// The spec (its `Debug` form).
+        spec: String,
+        /// The driver's build log.
+        log: String,
+    },
+    /// An OpenCL call failed.
+    #[error("OpenCL call {call} failed with {code} ({name})")]
+    OpenCl {
+        /// What was being done.
+        call: &'static str,
+        /// The OpenCL status code.
+        code: i32,
+        /// Its symbolic name.
+        name: String,
+    },
+    /// A buffer larger than the device allows, refused before allocation.
+    #[error(
+        "buffer {name:?} needs {bytes} bytes, more than the device allows ({limit} bytes: {limit_kind}); \
+         the whole {what} needs {total_bytes} bytes"
+    )]
+    DeviceMemory {
+        /// The buffer that does not fit.
+        name: String,
+        /// Its size.
+        bytes: u64,
+        /// The total of the structure it belongs to.
+        total_bytes: u64,
+        /// What the structure is.
+        what: &'static str,
+        /// The device limit that was exceeded.
+        limit: u64,
+        /// Which limit (`CL_DEVICE_MAX_MEM_ALLOC_SIZE` or `CL_DEVICE_GLOBAL_MEM_SIZE`).
+        limit_kind: &'static str,
+    },
+    /// The UGM grid has more cells than can be addressed at all.
+    #[error("the UGM grid of {dims:?} cells has {cells} cells, needing {bytes} bytes: more than any device can hold")]
+    GridTooLarge {
+        /// Cells per axis.
+        dims: [u64; 3],
+        /// Total cells (saturated).
+        cells: u128,
+        /// Bytes needed (saturated).
+        bytes: u128,
+    },
+    /// A particle has more contacts than the per-particle capacity.
+    #[error(
+        "particle {particle} has {count} contacts, more than contact_capacity = {capacity}; \
+         raise the capacity (the contact lists were not used)"
+    )]
+    ContactOverflow {
+        /// The lowest-numbered overflowing particle.
+        particle: u32,
+        /// The largest contact count among overflowing particles.
+        count: u32,
+        /// The capacity.
+        capacity: u32,
+    },
+    /// A UGM cell received more particles than its bucket capacity.
+    #[error(
+        "UGM cell of particle {particle} holds {occupancy} particles, more than bucket_capacity = {capacity}"
+    )]
+    BucketOverflow {
+        /// The lowest-numbered particle that found its cell full.
+        particle: u32,
+        /// The largest occupancy seen.
+        occupancy: u32,
+        /// The capacity.
+        capacity: u32,
+    },
+    /// A particle left the UGM grid's domain.
+    #[error("particle {particle} is outside the UGM grid's domain {min:?} .. {max:?}")]
+    OutsideGrid {
+        /// The lowest-numbered particle outside.
+        particle: u32,
+        /// Domain minimum corner.
+        min: [f64; 3],
+        /// Domain maximum corner.
+        max: [f64; 3],
+    },
+    /// An input value outside its limits.
+    #[error("{field} = {value}: {limit}")]
+    InvalidInput {
+        /// The offending field (with the particle index where it applies).
+        field: String,
+        /// Its value, as text.
+        value: String,
+        /// The limit it breaks.
+        limit: String,
+    },
+    /// An invalid spec.
+    #[error(transparent)]
+    Spec(#[from] SpecError),
+}
+
+impl DemError {
+    /// Wraps an OpenCL status code.
+    pub(crate) fn cl(call: &'static str, code: i32) -> Self {
+        match code {
+            -2000 => DemError::NoOpenClLoader,
+            -1001 => DemError::NoPlatform,
+            _ => DemError::OpenCl {
+                call,
+                code,
+                name: opencl3::error_codes::error_text(code).to_string(),
+            },
+        }
+    }
+}
+
+/// Result with [`DemError`].
+pub type Result<T, E = DemError> = std::result::Result<T, E>;
+
+/// Attaches the call's name to an OpenCL error.
+pub(crate) trait ClContext<T> {
+    fn call(self, call: &'static str) -> Result<T>;
+}
+
+impl<T> ClContext<T> for std::result::Result<T, opencl3::error_codes::ClError> {
+    fn call(self, call: &'static str) -> Result<T> {
+        self.map_err(|e| DemError::cl(call, e.0))
+    }
+}

@@ -1,0 +1,42 @@
+//! Runs a hash function on the device over given cells, to compare with its host twin.
+
+use dem_codegen::{Features, HashFunction, Precision, SearchMethod, Spec, render_hash_probe};
+
+use crate::device::{Device, ProgramKind};
+use crate::error::Result;
+use crate::launch::{Arg, enqueue};
+use crate::memory::Category;
+
+/// The bucket of each cell under `hash` in a table of `table_size` buckets, computed by the
+/// device code the contact search uses.
+///
+/// # Errors
+/// An invalid hash or table size, a build failure or a device failure.
+pub fn device_buckets(
+    device: &Device,
+    hash: HashFunction,
+    table_size: u32,
+    cells: &[[i64; 3]],
+) -> Result<Vec<u32>> {
+    let spec = Spec {
+        method: SearchMethod::Igm { hash, table_size },
+        precision: Precision::F32,
+        features: Features::default(),
+        work_group_size: 64,
+        contact_capacity: 1,
+    };
+    let program = device.program(ProgramKind::HashProbe, &spec, |s| Ok(render_hash_probe(s)?))?;
+    let kernel = Device::kernel(&program, "dem_hash_probe")?;
+    let flat: Vec<i64> = cells.iter().flatten().copied().collect();
+    let cells_buf = device.upload("hash_probe_cells", Category::Other, &flat)?;
+    let out = device.alloc::<u32>("hash_probe_buckets", Category::Other, cells.len())?;
+    let n = u32::try_from(cells.len()).unwrap_or(u32::MAX);
+    enqueue(
+        device.queue(),
+        &kernel,
+        &[Arg::buf(&cells_buf), Arg::U32(n), Arg::buf(&out)],
+        cells.len(),
+        64,
+    )?;
+    device.read(&out)
+}

@@ -1,0 +1,31 @@
+//! The OpenCL runtime of dem.
+//!
+//! * [`Device`]: device choice (first GPU, else the CPU through PoCL; `DEM_DEVICE` overrides),
+//!   an in-order profiling queue, the program cache (one build per spec) and the
+//!   [`MemoryTracker`] through which every buffer is allocated.
+//! * [`Positions`]: particle centres and radii on the device.
+//! * [`ContactSearch`]: the IGM pipeline (hash, radix sort, bucket bounds, narrow phase) or the
+//!   UGM baseline, producing per-particle contact lists with overflow detection.
+//!
+//! All `unsafe` OpenCL calls live in one private module, the launch layer.
+
+mod contact_search;
+mod device;
+mod error;
+mod hash_probe;
+mod launch;
+mod memory;
+mod positions;
+
+pub use contact_search::{
+    ContactLists, ContactSearch, DEFAULT_BUCKET_CAPACITY, DEFAULT_CONTACT_CAPACITY,
+    DEFAULT_WORK_GROUP_SIZE, KernelTime, KernelTimes, Method, SearchOptions, SearchPlan,
+    SearchStats, uniform_wrap_for_box,
+};
+pub use dem_codegen::{Features, HashFunction, Precision, Spec, TableSize};
+pub use device::{DEVICE_ENV, Device, DeviceInfo, list_devices};
+pub use error::{DemError, Result};
+pub use hash_probe::device_buckets;
+pub use launch::DeviceBuffer;
+pub use memory::{BufferRecord, Category, MemoryPlan, MemoryReport, MemoryTracker};
+pub use positions::{MAX_PARTICLES, Positions, validate_particles};

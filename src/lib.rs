@@ -1,0 +1,12 @@
+//! dem: a GPU discrete element method with memory-saving contact search by the infinite grid
+//! method (IGM), in OpenCL.
+//!
+//! This facade re-exports the workspace crates:
+//! * [`codegen`] (`dem-codegen`): the [`Spec`](codegen::Spec) of a program and its rendering to OpenCL C;
+//! * [`runtime`] (`dem-runtime`): device choice, tracked buffers, the program cache and the
+//!   contact-search pipeline;
+//! * [`macros`] (`dem-macros`): procedural macros of the kernel DSL.
+
+pub use dem_codegen as codegen;
+pub use dem_macros as macros;
+pub use dem_runtime as runtime;

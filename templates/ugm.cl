@@ -1,0 +1,81 @@
+// Uniform grid method (baseline): a dense {{ ugm_dims[0] }} x {{ ugm_dims[1] }} x {{ ugm_dims[2] }} grid with
+// {{ bucket_capacity }} slots per cell, filled with atomic insertion.
+#define UGM_NX {{ ugm_dims[0] }}L
+#define UGM_NY {{ ugm_dims[1] }}L
+#define UGM_NZ {{ ugm_dims[2] }}L
+#define UGM_CELLS {{ ugm_cells }}UL
+#define UGM_CAPACITY {{ bucket_capacity }}u
+
+// Cell index in the dense grid, or -1 outside it.
+inline long ugm_cell_index(const long x, const long y, const long z) {
+    if (x < 0 || y < 0 || z < 0 || x >= UGM_NX || y >= UGM_NY || z >= UGM_NZ) return -1;
+    return (z * UGM_NY + y) * UGM_NX + x;
+}
+
+__kernel __attribute__((reqd_work_group_size(DEM_WG, 1, 1)))
+void ugm_clear_cells(__global uint* cell_count) {
+    const ulong c = get_global_id(0);
+    if (c >= UGM_CELLS) return;
+    cell_count[c] = 0;
+}
+
+// Registers every particle in its cell; a full cell or a particle outside the grid raises a guard.
+__kernel __attribute__((reqd_work_group_size(DEM_WG, 1, 1)))
+void ugm_insert(__global const real4* pos_radius, const uint n, const real cell_size,
+                const long origin_x, const long origin_y, const long origin_z,
+                __global uint* cell_count, __global uint* cell_particles, __global int* guards) {
+    const uint i = get_global_id(0);
+    if (i >= n) return;
+    const real4 p = pos_radius[i];
+    const long c = ugm_cell_index(dem_cell_coord(p.x, cell_size) - origin_x,
+                                  dem_cell_coord(p.y, cell_size) - origin_y,
+                                  dem_cell_coord(p.z, cell_size) - origin_z);
+    if (c < 0) {
+        atomic_min(&guards[GUARD_OUT_OF_GRID_PARTICLE], (int)i);
+        return;
+    }
+    const uint slot = atomic_inc(&cell_count[c]);
+    if (slot < UGM_CAPACITY) {
+        cell_particles[(ulong)c * UGM_CAPACITY + slot] = i;
+    } else {
+        atomic_min(&guards[GUARD_BUCKET_OVERFLOW_PARTICLE], (int)i);
+        atomic_max(&guards[GUARD_BUCKET_OVERFLOW_COUNT], (int)(slot + 1u));
+    }
+}
+
+// Narrow phase over the 27 neighbour cells inside the grid.
+__kernel __attribute__((reqd_work_group_size(DEM_WG, 1, 1)))
+void ugm_narrow_phase(__global const real4* pos_radius, const uint n, const real cell_size,
+                      const long origin_x, const long origin_y, const long origin_z,
+                      __global const uint* cell_count, __global const uint* cell_particles,
+                      __global uint* contact_n, __global uint* contact_ids,
+                      __global uint* potential_n, __global int* guards) {
+    const uint i = get_global_id(0);
+    if (i >= n) return;
+    const real4 p = pos_radius[i];
+    const long cx = dem_cell_coord(p.x, cell_size) - origin_x;
+    const long cy = dem_cell_coord(p.y, cell_size) - origin_y;
+    const long cz = dem_cell_coord(p.z, cell_size) - origin_z;
+    __global uint* list = contact_ids + (ulong)i * DEM_CONTACT_CAPACITY;
+    uint found = 0;
+    uint tested = 0;
+    for (int dz = -1; dz <= 1; ++dz) {
+        for (int dy = -1; dy <= 1; ++dy) {
+            for (int dx = -1; dx <= 1; ++dx) {
+                const long c = ugm_cell_index(cx + dx, cy + dy, cz + dz);
+                if (c < 0) continue;
+                const uint occupied = min(cell_count[c], UGM_CAPACITY);
+                for (uint s = 0; s < occupied; ++s) {
+                    const uint j = cell_particles[(ulong)c * UGM_CAPACITY + s];
+                    if (j == i) continue;
+                    ++tested;
+                    if (dem_touching(p, pos_radius[j])) {
+                        if (found < DEM_CONTACT_CAPACITY) list[found] = j;
+                        ++found;
+                    }
+                }
+            }
+        }
+    }
+    dem_finish_contact_list(i, found, tested, list, contact_n, potential_n, guards);
+}

@@ -1,0 +1,126 @@
+//! Shared helpers of the integration tests: deterministic particle sets and the O(N²) reference.
+#![allow(dead_code)]
+
+use dem::runtime::{ContactLists, Precision};
+
+/// A small deterministic generator (SplitMix64), so every run tests the same particles.
+pub struct Rng(u64);
+
+impl Rng {
+    pub fn new(seed: u64) -> Self {
+        Rng(seed)
+    }
+
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in [0, 1).
+    pub fn unit(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.unit()
+    }
+}
+
+/// A particle set: centres and radii.
+#[derive(Debug, Clone)]
+pub struct Cloud {
+    pub centres: Vec<[f64; 3]>,
+    pub radii: Vec<f64>,
+}
+
+impl Cloud {
+    pub fn len(&self) -> usize {
+        self.centres.len()
+    }
+
+    /// Bounding box of the centres, widened by the largest radius.
+    pub fn bounds(&self) -> ([f64; 3], [f64; 3]) {
+        let r = self.radii.iter().copied().fold(0.0, f64::max);
+        let mut lo = [f64::INFINITY; 3];
+        let mut hi = [f64::NEG_INFINITY; 3];
+        for c in &self.centres {
+            for a in 0..3 {
+                lo[a] = lo[a].min(c[a] - r);
+                hi[a] = hi[a].max(c[a] + r);
+            }
+        }
+        (lo, hi)
+    }
+}
+
+/// `n` spheres of radius `r` at random in the box `origin + [0, edge)^3`.
+pub fn random_box(rng: &mut Rng, n: usize, r: f64, origin: [f64; 3], edge: f64) -> Cloud {
+    let centres = (0..n)
+        .map(|_| std::array::from_fn(|a| origin[a] + rng.range(0.0, edge)))
+        .collect();
+    Cloud {
+        centres,
+        radii: vec![r; n],
+    }
+}
+
+/// Appends `other` to `cloud`.
+pub fn join(mut cloud: Cloud, other: Cloud) -> Cloud {
+    cloud.centres.extend(other.centres);
+    cloud.radii.extend(other.radii);
+    cloud
+}
+
+/// The contact test of the device (`dem_touching`), evaluated in `precision` in the same order.
+pub fn touching(a: [f64; 4], b: [f64; 4], precision: Precision) -> bool {
+    match precision {
+        Precision::F32 => {
+            let a = a.map(|v| v as f32);
+            let b = b.map(|v| v as f32);
+            let (dx, dy, dz) = (b[0] - a[0], b[1] - a[1], b[2] - a[2]);
+            let reach = a[3] + b[3];
+            dx * dx + dy * dy + dz * dz < reach * reach
+        }
+        Precision::F64 => {
+            let (dx, dy, dz) = (b[0] - a[0], b[1] - a[1], b[2] - a[2]);
+            let reach = a[3] + b[3];
+            dx * dx + dy * dy + dz * dz < reach * reach
+        }
+    }
+}
+
+/// All contacts by testing every pair: `(i, j)` with `i < j`, sorted.
+pub fn brute_force_pairs(cloud: &Cloud, precision: Precision) -> Vec<(u32, u32)> {
+    let p: Vec<[f64; 4]> = cloud
+        .centres
+        .iter()
+        .zip(&cloud.radii)
+        .map(|(c, &r)| [c[0], c[1], c[2], r])
+        .collect();
+    let mut pairs = Vec::new();
+    for i in 0..p.len() {
+        for j in i + 1..p.len() {
+            if touching(p[i], p[j], precision) {
+                pairs.push((i as u32, j as u32));
+            }
+        }
+    }
+    pairs
+}
+
+/// Checks that every list is symmetric (j in i's list iff i in j's list) and sorted.
+pub fn assert_lists_consistent(lists: &ContactLists) {
+    for i in 0..lists.len() {
+        let own = lists.of(i);
+        assert!(own.windows(2).all(|w| w[0] < w[1]), "list of {i} not sorted: {own:?}");
+        for &j in own {
+            assert!(
+                lists.of(j as usize).contains(&(i as u32)),
+                "{j} in the list of {i} but not the reverse"
+            );
+        }
+    }
+}
