@@ -89,7 +89,9 @@ impl HashFunction {
                 (wz * u64::from(ny) + wy) * u64::from(nx) + wx
             }
             HashFunction::Morton => {
-                morton_spread(x as u64) | (morton_spread(y as u64) << 1) | (morton_spread(z as u64) << 2)
+                morton_spread(x as u64)
+                    | (morton_spread(y as u64) << 1)
+                    | (morton_spread(z as u64) << 2)
             }
             HashFunction::UniversalCarterWegman => {
                 let key = packed_key([x, y, z]);
@@ -153,7 +155,10 @@ mod tests {
     fn carter_wegman_matches_its_definition() {
         let h = HashFunction::UniversalCarterWegman;
         assert_eq!(h.code([0, 0, 0]), CARTER_WEGMAN_B);
-        assert_eq!(h.code([1, 0, 0]), (CARTER_WEGMAN_A + CARTER_WEGMAN_B) % CARTER_WEGMAN_P);
+        assert_eq!(
+            h.code([1, 0, 0]),
+            (CARTER_WEGMAN_A + CARTER_WEGMAN_B) % CARTER_WEGMAN_P
+        );
         // x = 2^21 wraps to the same packed key as x = 0.
         assert_eq!(h.code([1 << 21, 0, 0]), h.code([0, 0, 0]));
         assert!(h.code([-1, -1, -1]) < CARTER_WEGMAN_P);
@@ -164,5 +169,49 @@ mod tests {
         let h = HashFunction::UniversalTeschner;
         assert_eq!(h.code([1, 1, 1]), 73_856_093 ^ 19_349_663 ^ 83_492_791);
         assert_eq!(h.bucket([2, 0, 0], 1000), (2 * 73_856_093 % 1000) as u32);
+    }
+}
+
+/// Host twin of the device's `dem_cell_coord` in f64: exactly `floor(x / c)` of the stored
+/// values, the quotient's estimate corrected with fused multiply-adds.
+pub fn cell_coord(x: f64, c: f64) -> i64 {
+    let mut q = (x / c).floor();
+    if (-q).mul_add(c, x) < 0.0 {
+        q -= 1.0;
+    } else if (-(q + 1.0)).mul_add(c, x) >= 0.0 {
+        q += 1.0;
+    }
+    q as i64
+}
+
+/// Host twin of the device's `dem_cell_coord` in f32.
+pub fn cell_coord_f32(x: f32, c: f32) -> i64 {
+    let mut q = (x / c).floor();
+    if (-q).mul_add(c, x) < 0.0 {
+        q -= 1.0;
+    } else if (-(q + 1.0)).mul_add(c, x) >= 0.0 {
+        q += 1.0;
+    }
+    q as i64
+}
+
+#[cfg(test)]
+mod cell_tests {
+    use super::*;
+
+    #[test]
+    fn cells_are_exact_floors_on_faces_and_below_zero() {
+        assert_eq!(cell_coord(0.0, 0.1), 0);
+        assert_eq!(cell_coord(-1e-300, 0.1), -1);
+        assert_eq!(cell_coord(3.0, 1.0), 3);
+        assert_eq!(cell_coord(-3.0, 1.0), -3);
+        assert_eq!(cell_coord(-2.5, 0.5), -5);
+        // The stored 0.3 is slightly below 3 × (the stored 0.1), so the exact floor is 2.
+        assert_eq!(cell_coord(0.3, 0.1), 2);
+        assert_eq!(
+            cell_coord_f32(1e5, 0.1),
+            (1e5f32 as f64 / 0.1f32 as f64).floor() as i64
+        );
+        assert_eq!(cell_coord_f32(-0.75, 0.25), -3);
     }
 }

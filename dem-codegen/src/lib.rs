@@ -26,7 +26,7 @@ mod spec;
 pub use error::SpecError;
 pub use hash::{
     AXIS_BITS, CARTER_WEGMAN_A, CARTER_WEGMAN_B, CARTER_WEGMAN_P, HashFunction, MAX_UNIFORM_WRAP,
-    TESCHNER_PRIMES, morton_spread, packed_key,
+    TESCHNER_PRIMES, cell_coord, cell_coord_f32, morton_spread, packed_key,
 };
 pub use render::{RADIX_ITEMS, render_contact_search, render_hash_probe};
 pub use spec::{

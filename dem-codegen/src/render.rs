@@ -79,7 +79,9 @@ fn summary(spec: &Spec) -> String {
 pub fn render_contact_search(spec: &Spec) -> Result<String, SpecError> {
     spec.validate()?;
     let (igm_hash, table_size, ugm_dims, bucket_capacity) = match spec.method {
-        SearchMethod::Igm { hash, table_size } => (Some(HashView::new(hash)), table_size, [0; 3], 0),
+        SearchMethod::Igm { hash, table_size } => {
+            (Some(HashView::new(hash)), table_size, [0; 3], 0)
+        }
         SearchMethod::Ugm {
             dims,
             bucket_capacity,

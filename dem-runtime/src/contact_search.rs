@@ -198,7 +198,12 @@ impl SearchPlan {
                 memory.add("cell_hash_scratch", Category::ContactSearch, n, 4);
                 memory.add("particle_id_scratch", Category::ContactSearch, n, 4);
                 memory.add("radix_histogram", Category::ContactSearch, 16 * groups, 4);
-                memory.add("bucket_start", Category::ContactSearch, table_size.into(), 4);
+                memory.add(
+                    "bucket_start",
+                    Category::ContactSearch,
+                    table_size.into(),
+                    4,
+                );
                 memory.add("bucket_end", Category::ContactSearch, table_size.into(), 4);
             }
             SearchMethod::Ugm {
@@ -358,6 +363,30 @@ struct IgmParts {
     bucket_end: DeviceBuffer<i32>,
 }
 
+impl IgmParts {
+    /// The buffers that hold the sorted (hash, id) pairs after an odd or even number of passes.
+    fn sorted(&self) -> (&DeviceBuffer<u32>, &DeviceBuffer<u32>) {
+        if self.passes % 2 == 0 {
+            (&self.cell_hash, &self.particle_id)
+        } else {
+            (&self.hash_scratch, &self.id_scratch)
+        }
+    }
+}
+
+/// The IGM tables of the last search, read back for inspection.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct IgmTables {
+    /// Bucket of each particle, sorted (`CELL_HASH` after kernel 2).
+    pub sorted_hash: Vec<u32>,
+    /// Particle ids in the sorted order (`PARTICLE_ID`).
+    pub sorted_id: Vec<u32>,
+    /// First sorted index of each bucket, −1 when empty (`BUCKET_START`).
+    pub bucket_start: Vec<i32>,
+    /// One past the last sorted index of each bucket, −1 when empty (`BUCKET_END`).
+    pub bucket_end: Vec<i32>,
+}
+
 struct UgmParts {
     grid: UgmGrid,
     cells: u64,
@@ -392,8 +421,20 @@ struct Launcher {
 }
 
 impl Launcher {
-    fn launch(&mut self, name: &'static str, kernel: &Kernel, args: &[Arg], global: u64) -> Result<()> {
-        let event = enqueue(self.device.queue(), kernel, args, global as usize, self.local)?;
+    fn launch(
+        &mut self,
+        name: &'static str,
+        kernel: &Kernel,
+        args: &[Arg],
+        global: u64,
+    ) -> Result<()> {
+        let event = enqueue(
+            self.device.queue(),
+            kernel,
+            args,
+            global as usize,
+            self.local,
+        )?;
         if self.profiling {
             self.events.push((name, event));
         }
@@ -561,7 +602,11 @@ impl ContactSearch {
         if positions.len() != self.n as usize || positions.precision() != spec.precision {
             return Err(DemError::InvalidInput {
                 field: "positions".into(),
-                value: format!("{} particles, {}", positions.len(), positions.precision().name()),
+                value: format!(
+                    "{} particles, {}",
+                    positions.len(),
+                    positions.precision().name()
+                ),
                 limit: format!(
                     "must be the {} particles in {} the search was built for",
                     self.n,
@@ -581,13 +626,24 @@ impl ContactSearch {
         let pos = positions.arg();
         let out = &self.out;
         let l = &mut self.launcher;
-        l.launch("dem_reset_guards", &self.reset_guards, &[Arg::buf(&out.guards)], guard::WORDS as u64)?;
+        l.launch(
+            "dem_reset_guards",
+            &self.reset_guards,
+            &[Arg::buf(&out.guards)],
+            guard::WORDS as u64,
+        )?;
         match &self.parts {
             Parts::Igm(p) => {
                 l.launch(
                     "igm_hash_particles",
                     &p.hash_particles,
-                    &[pos, Arg::U32(n), cell, Arg::buf(&p.cell_hash), Arg::buf(&p.particle_id)],
+                    &[
+                        pos,
+                        Arg::U32(n),
+                        cell,
+                        Arg::buf(&p.cell_hash),
+                        Arg::buf(&p.particle_id),
+                    ],
                     n.into(),
                 )?;
                 // Kernel 2: radix sort, ping-ponging between the buffers and their scratch twins.
@@ -600,7 +656,13 @@ impl ContactSearch {
                     l.launch(
                         "radix_histogram",
                         &p.histogram,
-                        &[Arg::buf(keys), Arg::U32(n), shift, Arg::U32(p.groups), Arg::buf(&p.histogram_buf)],
+                        &[
+                            Arg::buf(keys),
+                            Arg::U32(n),
+                            shift,
+                            Arg::U32(p.groups),
+                            Arg::buf(&p.histogram_buf),
+                        ],
                         groups * wg,
                     )?;
                     l.launch(
@@ -636,7 +698,12 @@ impl ContactSearch {
                 l.launch(
                     "igm_find_bucket_bounds",
                     &p.bucket_bounds,
-                    &[Arg::buf(keys), Arg::U32(n), Arg::buf(&p.bucket_start), Arg::buf(&p.bucket_end)],
+                    &[
+                        Arg::buf(keys),
+                        Arg::U32(n),
+                        Arg::buf(&p.bucket_start),
+                        Arg::buf(&p.bucket_end),
+                    ],
                     n.into(),
                 )?;
                 l.launch(
@@ -659,7 +726,12 @@ impl ContactSearch {
             }
             Parts::Ugm(p) => {
                 let [ox, oy, oz] = p.grid.origin.map(Arg::I64);
-                l.launch("ugm_clear_cells", &p.clear, &[Arg::buf(&p.cell_count)], p.cells)?;
+                l.launch(
+                    "ugm_clear_cells",
+                    &p.clear,
+                    &[Arg::buf(&p.cell_count)],
+                    p.cells,
+                )?;
                 l.launch(
                     "ugm_insert",
                     &p.insert,
@@ -721,7 +793,9 @@ impl ContactSearch {
         }
         if g[guard::BUCKET_OVERFLOW_PARTICLE] != i32::MAX {
             let capacity = match self.plan.spec.method {
-                SearchMethod::Ugm { bucket_capacity, .. } => bucket_capacity,
+                SearchMethod::Ugm {
+                    bucket_capacity, ..
+                } => bucket_capacity,
                 SearchMethod::Igm { .. } => 0,
             };
             return Err(DemError::BucketOverflow {
@@ -738,6 +812,24 @@ impl ContactSearch {
             });
         }
         Ok(())
+    }
+
+    /// IGM only: the sorted hashes and ids and the bucket bounds of the last search.
+    ///
+    /// # Errors
+    /// A transfer failure.
+    pub fn igm_tables(&self) -> Result<Option<IgmTables>> {
+        let Parts::Igm(p) = &self.parts else {
+            return Ok(None);
+        };
+        let device = &self.launcher.device;
+        let (keys, ids) = p.sorted();
+        Ok(Some(IgmTables {
+            sorted_hash: device.read(keys)?,
+            sorted_id: device.read(ids)?,
+            bucket_start: device.read(&p.bucket_start)?,
+            bucket_end: device.read(&p.bucket_end)?,
+        }))
     }
 
     /// Checks the guards, then reads `CONTACT_N` and `CONTACT_IDS` back.
@@ -778,8 +870,12 @@ impl ContactSearch {
     pub fn kernel_times(&mut self) -> Result<&KernelTimes> {
         self.launcher.device.finish()?;
         for (name, event) in self.launcher.events.drain(..) {
-            let start = event.profiling_command_start().call("clGetEventProfilingInfo")?;
-            let end = event.profiling_command_end().call("clGetEventProfilingInfo")?;
+            let start = event
+                .profiling_command_start()
+                .call("clGetEventProfilingInfo")?;
+            let end = event
+                .profiling_command_end()
+                .call("clGetEventProfilingInfo")?;
             let t = self.times.entry(name).or_default();
             t.launches += 1;
             t.nanoseconds += end.saturating_sub(start);

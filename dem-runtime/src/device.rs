@@ -72,6 +72,10 @@ impl fmt::Display for DeviceInfo {
 /// # Errors
 /// [`DemError::NoOpenClLoader`] or [`DemError::NoPlatform`] with what to install.
 pub fn list_devices() -> Result<Vec<(DeviceInfo, opencl3::device::Device)>> {
+    // Serialised: PoCL 3.1 can report no devices to threads that query it concurrently while
+    // it initialises.
+    static DISCOVERY: Mutex<()> = Mutex::new(());
+    let _guard = DISCOVERY.lock().unwrap_or_else(PoisonError::into_inner);
     let platforms = get_platforms().call("clGetPlatformIDs")?;
     if platforms.is_empty() {
         return Err(DemError::NoPlatform);
@@ -80,7 +84,11 @@ pub fn list_devices() -> Result<Vec<(DeviceInfo, opencl3::device::Device)>> {
     for (pi, platform) in platforms.iter().enumerate() {
         let platform_name = platform.name().call("clGetPlatformInfo")?;
         // A platform without devices answers CL_DEVICE_NOT_FOUND: it simply has none.
-        let ids = platform.get_devices(CL_DEVICE_TYPE_ALL).unwrap_or_default();
+        let ids = match platform.get_devices(CL_DEVICE_TYPE_ALL) {
+            Ok(ids) => ids,
+            Err(e) if e.0 == opencl3::error_codes::CL_DEVICE_NOT_FOUND => Vec::new(),
+            Err(e) => return Err(DemError::cl("clGetDeviceIDs", e.0)),
+        };
         for (di, id) in ids.into_iter().enumerate() {
             let device = opencl3::device::Device::new(id);
             let extensions = device.extensions().call("clGetDeviceInfo")?;
@@ -125,7 +133,10 @@ fn select(
             .or(if devices.is_empty() { None } else { Some(0) }),
         Some(sel) => {
             let by_index = sel.split_once(':').and_then(|(p, d)| {
-                let (p, d) = (p.trim().parse::<usize>().ok()?, d.trim().parse::<usize>().ok()?);
+                let (p, d) = (
+                    p.trim().parse::<usize>().ok()?,
+                    d.trim().parse::<usize>().ok()?,
+                );
                 devices
                     .iter()
                     .position(|(i, _)| i.platform_index == p && i.device_index == d)
@@ -146,7 +157,9 @@ fn select(
             Ok(devices.swap_remove(index))
         }
         None => Err(DemError::NoDevice {
-            selector: selector.unwrap_or("<default: first GPU, else first device>").to_string(),
+            selector: selector
+                .unwrap_or("<default: first GPU, else first device>")
+                .to_string(),
             available: available(),
         }),
     }
@@ -176,7 +189,9 @@ pub struct Device {
 
 impl fmt::Debug for Device {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.debug_struct("Device").field("info", &self.inner.info).finish()
+        f.debug_struct("Device")
+            .field("info", &self.inner.info)
+            .finish()
     }
 }
 
@@ -197,7 +212,8 @@ impl Device {
     pub fn select(selector: Option<&str>) -> Result<Device> {
         let (info, device) = select(list_devices()?, selector)?;
         let context = Context::from_device(&device).call("clCreateContext")?;
-        #[allow(deprecated)] // clCreateCommandQueue: the OpenCL 1.2 entry point, present everywhere.
+        #[allow(deprecated)]
+        // clCreateCommandQueue: the OpenCL 1.2 entry point, present everywhere.
         let queue = CommandQueue::create_default(&context, CL_QUEUE_PROFILING_ENABLE)
             .call("clCreateCommandQueue")?;
         Ok(Device {
@@ -279,7 +295,9 @@ impl Device {
         self.lock_programs().len()
     }
 
-    fn lock_programs(&self) -> std::sync::MutexGuard<'_, HashMap<(ProgramKind, Spec), Arc<Program>>> {
+    fn lock_programs(
+        &self,
+    ) -> std::sync::MutexGuard<'_, HashMap<(ProgramKind, Spec), Arc<Program>>> {
         self.inner
             .programs
             .lock()

@@ -69,7 +69,9 @@ pub enum DemError {
         limit_kind: &'static str,
     },
     /// The UGM grid has more cells than can be addressed at all.
-    #[error("the UGM grid of {dims:?} cells has {cells} cells, needing {bytes} bytes: more than any device can hold")]
+    #[error(
+        "the UGM grid of {dims:?} cells has {cells} cells, needing {bytes} bytes: more than any device can hold"
+    )]
     GridTooLarge {
         /// Cells per axis.
         dims: [u64; 3],

@@ -33,7 +33,12 @@ impl<T: bytemuck::Pod> DeviceBuffer<T> {
         // SAFETY: no host pointer is passed (null, no CL_MEM_USE/COPY_HOST_PTR flags), so the
         // driver owns the allocation; `len.max(1)` elements of a Pod type are a valid size.
         let buffer = unsafe {
-            Buffer::<T>::create(context, CL_MEM_READ_WRITE, len.max(1), ptr::null_mut::<c_void>())
+            Buffer::<T>::create(
+                context,
+                CL_MEM_READ_WRITE,
+                len.max(1),
+                ptr::null_mut::<c_void>(),
+            )
         }
         .call("clCreateBuffer")?;
         Ok(DeviceBuffer {
@@ -61,10 +66,8 @@ impl<T: bytemuck::Pod> DeviceBuffer<T> {
         }
         // SAFETY: blocking write of `data.len()` elements, within the buffer's `len` (asserted);
         // `data` outlives the call because the write is blocking.
-        unsafe {
-            queue.enqueue_write_buffer(&mut self.buffer, CL_BLOCKING, 0, data, &[])
-        }
-        .call("clEnqueueWriteBuffer")?;
+        unsafe { queue.enqueue_write_buffer(&mut self.buffer, CL_BLOCKING, 0, data, &[]) }
+            .call("clEnqueueWriteBuffer")?;
         Ok(())
     }
 

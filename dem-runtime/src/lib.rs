@@ -19,7 +19,7 @@ mod positions;
 
 pub use contact_search::{
     ContactLists, ContactSearch, DEFAULT_BUCKET_CAPACITY, DEFAULT_CONTACT_CAPACITY,
-    DEFAULT_WORK_GROUP_SIZE, KernelTime, KernelTimes, Method, SearchOptions, SearchPlan,
+    DEFAULT_WORK_GROUP_SIZE, IgmTables, KernelTime, KernelTimes, Method, SearchOptions, SearchPlan,
     SearchStats, uniform_wrap_for_box,
 };
 pub use dem_codegen::{Features, HashFunction, Precision, Spec, TableSize};

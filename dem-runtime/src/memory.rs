@@ -128,7 +128,11 @@ impl MemoryReport {
 
 impl fmt::Display for MemoryReport {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        writeln!(f, "{:<28} {:>16} {:>8}", "category / buffer", "bytes", "share")?;
+        writeln!(
+            f,
+            "{:<28} {:>16} {:>8}",
+            "category / buffer", "bytes", "share"
+        )?;
         let total = self.total_bytes();
         for category in Category::ALL {
             let bytes = self.category_bytes(category);

@@ -109,10 +109,16 @@ impl Positions {
             return Err(DemError::InvalidInput {
                 field: "positions.len()".into(),
                 value: centres.len().to_string(),
-                limit: format!("must stay {} (the count the buffers were made for)", self.len),
+                limit: format!(
+                    "must stay {} (the count the buffers were made for)",
+                    self.len
+                ),
             });
         }
-        let packed = centres.iter().zip(radii).map(|(c, &r)| [c[0], c[1], c[2], r]);
+        let packed = centres
+            .iter()
+            .zip(radii)
+            .map(|(c, &r)| [c[0], c[1], c[2], r]);
         match &mut self.buffer {
             PositionBuffer::F32(b) => {
                 let data: Vec<[f32; 4]> = packed.map(|v| v.map(|x| x as f32)).collect();

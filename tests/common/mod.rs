@@ -115,7 +115,10 @@ pub fn brute_force_pairs(cloud: &Cloud, precision: Precision) -> Vec<(u32, u32)>
 pub fn assert_lists_consistent(lists: &ContactLists) {
     for i in 0..lists.len() {
         let own = lists.of(i);
-        assert!(own.windows(2).all(|w| w[0] < w[1]), "list of {i} not sorted: {own:?}");
+        assert!(
+            own.windows(2).all(|w| w[0] < w[1]),
+            "list of {i} not sorted: {own:?}"
+        );
         for &j in own {
             assert!(
                 lists.of(j as usize).contains(&(i as u32)),

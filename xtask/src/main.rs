@@ -41,7 +41,8 @@ fn main() -> ExitCode {
 
 fn demo(args: &[String]) -> Result<(), String> {
     let mut cmd = cargo();
-    cmd.args(["run", "--release", "--example", "demo", "--"]).args(args);
+    cmd.args(["run", "--release", "--example", "demo", "--"])
+        .args(args);
     run(&mut cmd)
 }
 
@@ -75,7 +76,9 @@ fn cargo() -> Command {
 
 fn run(cmd: &mut Command) -> Result<(), String> {
     eprintln!("xtask: running {cmd:?}");
-    let status = cmd.status().map_err(|e| format!("could not start {cmd:?}: {e}"))?;
+    let status = cmd
+        .status()
+        .map_err(|e| format!("could not start {cmd:?}: {e}"))?;
     if status.success() {
         Ok(())
     } else {

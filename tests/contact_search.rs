@@ -1,0 +1,406 @@
+//! Contact sets of every method, hash function, table size and precision against the O(N²)
+//! brute-force reference, on scenes chosen to break grid codes: dense random boxes, sparse
+//! clusters 10⁶ cell widths apart, negative coordinates, particles exactly on cell faces,
+//! polydisperse radii, and a domain that would need more than 10⁹ uniform-grid cells.
+
+mod common;
+
+use common::*;
+use dem::codegen::SearchMethod;
+use dem::runtime::{
+    ContactSearch, DemError, Device, HashFunction, Method, Positions, Precision, SearchOptions,
+    TableSize,
+};
+
+/// Every scene has this many particles, so one program per spec serves all scenes.
+const N: usize = 1728;
+/// Radius of the monodisperse scenes: cell edge 0.1.
+const R: f64 = 0.05;
+
+fn dense_box() -> Cloud {
+    random_box(&mut Rng::new(11), N, R, [0.0, 0.0, 0.0], 1.2)
+}
+
+/// Four dense clusters 10⁶ cell widths (10⁵ m) apart along every axis.
+fn sparse_clusters() -> Cloud {
+    let mut rng = Rng::new(12);
+    let offsets = [
+        [0.0, 0.0, 0.0],
+        [1e5, 0.0, 0.0],
+        [0.0, -1e5, 1e5],
+        [-1e5, 1e5, -1e5],
+    ];
+    offsets
+        .iter()
+        .map(|o| random_box(&mut rng, N / 4, R, *o, 0.7))
+        .reduce(join)
+        .unwrap()
+}
+
+/// Half straddling the origin, half in the negative octant.
+fn negative_coordinates() -> Cloud {
+    let mut rng = Rng::new(13);
+    join(
+        random_box(&mut rng, N / 2, R, [-0.5, -0.5, -0.5], 1.0),
+        random_box(&mut rng, N / 2, R, [-3.3, -2.7, -1.95], 1.0),
+    )
+}
+
+/// A 12³ lattice of spacing 0.5 and radius 0.5 (cell edge 1.0): every other particle sits exactly
+/// on a cell face, edge or corner, negative ones included. All values are exact in f32, so pairs
+/// at exactly the contact distance (1.0) are not contacts in either precision.
+fn cell_faces() -> Cloud {
+    let mut centres = Vec::new();
+    for i in -6..6 {
+        for j in -6..6 {
+            for k in -6..6 {
+                centres.push([0.5 * f64::from(i), 0.5 * f64::from(j), 0.5 * f64::from(k)]);
+            }
+        }
+    }
+    Cloud {
+        radii: vec![0.5; centres.len()],
+        centres,
+    }
+}
+
+/// Radii from 0.01 to 0.08: the cell edge is the largest diameter.
+fn polydisperse() -> Cloud {
+    let mut rng = Rng::new(14);
+    let mut cloud = random_box(&mut rng, N, 0.0, [-0.2, 0.3, 0.1], 1.4);
+    cloud.radii = (0..N).map(|_| rng.range(0.01, 0.08)).collect();
+    cloud
+}
+
+/// Two clusters 2000 × 1000 × 1000 cells apart: a uniform grid would need 2·10⁹ cells.
+fn huge_domain() -> Cloud {
+    let mut rng = Rng::new(15);
+    join(
+        random_box(&mut rng, N / 2, R, [0.0, 0.0, 0.0], 1.0),
+        random_box(&mut rng, N / 2, R, [199.0, 99.0, 99.0], 1.0),
+    )
+}
+
+fn scenes() -> Vec<(&'static str, Cloud)> {
+    vec![
+        ("dense_box", dense_box()),
+        ("sparse_clusters", sparse_clusters()),
+        ("negative_coordinates", negative_coordinates()),
+        ("cell_faces", cell_faces()),
+        ("polydisperse", polydisperse()),
+        ("huge_domain", huge_domain()),
+    ]
+}
+
+/// Runs one search and compares it with the brute-force reference.
+fn assert_matches_brute_force(device: &Device, options: &SearchOptions, name: &str, cloud: &Cloud) {
+    assert_eq!(cloud.len(), N);
+    let positions =
+        Positions::upload(device, options.precision, &cloud.centres, &cloud.radii).unwrap();
+    let mut search = ContactSearch::new(device, options, &positions).unwrap();
+    search.run(&positions).unwrap();
+    let lists = search.contacts().unwrap();
+    let stats = search.stats().unwrap();
+    let expected = brute_force_pairs(cloud, options.precision);
+    assert!(!expected.is_empty(), "{name}: the scene must have contacts");
+    let found = lists.pairs();
+    if found != expected {
+        let missing: Vec<_> = expected
+            .iter()
+            .filter(|p| !found.contains(p))
+            .take(5)
+            .collect();
+        let extra: Vec<_> = found
+            .iter()
+            .filter(|p| !expected.contains(p))
+            .take(5)
+            .collect();
+        panic!(
+            "{name} with {:?}: {} contacts, brute force {}; missing {missing:?}, extra {extra:?}",
+            search.spec(),
+            found.len(),
+            expected.len()
+        );
+    }
+    assert_lists_consistent(&lists);
+    assert_eq!(stats.contact_entries, 2 * expected.len() as u64, "{name}");
+    assert!(
+        stats.potential_contacts >= stats.contact_entries,
+        "{name}: every contact is a tested candidate"
+    );
+}
+
+fn igm_suite(hash: HashFunction, precision: Precision) {
+    let device = Device::from_env().unwrap();
+    for (name, cloud) in scenes() {
+        for table in [TableSize::S1, TableSize::S2, TableSize::S5] {
+            let options = SearchOptions::igm(hash, table).with_precision(precision);
+            assert_matches_brute_force(&device, &options, name, &cloud);
+        }
+    }
+    // Table size is a literal of the program: three programs, each built once for all scenes.
+    assert_eq!(device.cached_programs(), 3);
+}
+
+const UNIFORM: HashFunction = HashFunction::Uniform { wrap: [13, 17, 11] };
+
+#[test]
+fn igm_uniform_f32() {
+    igm_suite(UNIFORM, Precision::F32);
+}
+
+#[test]
+fn igm_uniform_f64() {
+    igm_suite(UNIFORM, Precision::F64);
+}
+
+#[test]
+fn igm_morton_f32() {
+    igm_suite(HashFunction::Morton, Precision::F32);
+}
+
+#[test]
+fn igm_morton_f64() {
+    igm_suite(HashFunction::Morton, Precision::F64);
+}
+
+#[test]
+fn igm_universal_carter_wegman_f32() {
+    igm_suite(HashFunction::UniversalCarterWegman, Precision::F32);
+}
+
+#[test]
+fn igm_universal_carter_wegman_f64() {
+    igm_suite(HashFunction::UniversalCarterWegman, Precision::F64);
+}
+
+#[test]
+fn igm_universal_teschner_f32() {
+    igm_suite(HashFunction::UniversalTeschner, Precision::F32);
+}
+
+#[test]
+fn igm_universal_teschner_f64() {
+    igm_suite(HashFunction::UniversalTeschner, Precision::F64);
+}
+
+fn ugm_suite(precision: Precision) {
+    let device = Device::from_env().unwrap();
+    for (name, cloud) in scenes() {
+        let (min, max) = cloud.bounds();
+        let options = SearchOptions::ugm(min, max).with_precision(precision);
+        match name {
+            "sparse_clusters" => {
+                // 2·10⁶ cells per axis: more cells than can be addressed at all.
+                let positions =
+                    Positions::upload(&device, precision, &cloud.centres, &cloud.radii).unwrap();
+                let err = ContactSearch::new(&device, &options, &positions).unwrap_err();
+                assert!(
+                    matches!(err, DemError::GridTooLarge { .. }),
+                    "{name}: {err}"
+                );
+                assert!(err.to_string().contains("bytes"), "{err}");
+            }
+            "huge_domain" => {
+                // 2·10⁹ cells × 9 words: refused with the bytes needed, before any allocation.
+                let positions =
+                    Positions::upload(&device, precision, &cloud.centres, &cloud.radii).unwrap();
+                let before = device.memory().live_bytes();
+                let err = ContactSearch::new(&device, &options, &positions).unwrap_err();
+                let DemError::DeviceMemory { total_bytes, .. } = err else {
+                    panic!("{name}: expected a device-memory refusal, got {err}");
+                };
+                let cells = 2001u64 * 1001 * 1001;
+                assert!(
+                    total_bytes >= cells * 4 * 9,
+                    "{total_bytes} bytes for {cells} cells"
+                );
+                assert_eq!(
+                    device.memory().live_bytes(),
+                    before,
+                    "nothing was allocated"
+                );
+                // The same scene through the IGM works (tested in the IGM suites) with memory
+                // that depends only on the particle count.
+            }
+            _ => assert_matches_brute_force(&device, &options, name, &cloud),
+        }
+    }
+}
+
+#[test]
+fn ugm_f32() {
+    ugm_suite(Precision::F32);
+}
+
+#[test]
+fn ugm_f64() {
+    ugm_suite(Precision::F64);
+}
+
+/// The radix sort is stable and complete, and the bucket bounds describe it exactly: compared
+/// with a host stable sort of the host twins' buckets, over enough particles for many
+/// work groups and for odd and even numbers of passes.
+#[test]
+fn sorted_tables_equal_host_stable_sort() {
+    let device = Device::from_env().unwrap();
+    let mut rng = Rng::new(21);
+    let cloud = random_box(&mut rng, 40_000, 0.01, [-3.0, -1.0, 2.0], 4.0);
+    // 40 000 buckets: 16 key bits, 4 passes; 1000 buckets: 10 bits, 3 passes; 7: 1 pass.
+    for table in [
+        TableSize::S1,
+        TableSize::Explicit(1000),
+        TableSize::Explicit(7),
+    ] {
+        for hash in [
+            UNIFORM,
+            HashFunction::Morton,
+            HashFunction::UniversalCarterWegman,
+        ] {
+            let options = SearchOptions::igm(hash, table);
+            let positions =
+                Positions::upload(&device, options.precision, &cloud.centres, &cloud.radii)
+                    .unwrap();
+            let mut search = ContactSearch::new(&device, &options, &positions).unwrap();
+            search.run(&positions).unwrap();
+            let tables = search.igm_tables().unwrap().unwrap();
+            let SearchMethod::Igm { table_size, .. } = search.spec().method else {
+                unreachable!()
+            };
+            let c = search.cell_size();
+            let mut expected: Vec<(u32, u32)> = cloud
+                .centres
+                .iter()
+                .enumerate()
+                .map(|(i, p)| {
+                    let cell = p.map(|x| dem::codegen::cell_coord(x, c));
+                    (hash.bucket(cell, table_size), i as u32)
+                })
+                .collect();
+            expected.sort_by_key(|&(h, _)| h); // stable: ids stay increasing within a bucket
+            let (hashes, ids): (Vec<u32>, Vec<u32>) = expected.into_iter().unzip();
+            assert_eq!(tables.sorted_hash, hashes, "{hash:?} {table:?}");
+            assert_eq!(tables.sorted_id, ids, "{hash:?} {table:?}: sort not stable");
+            for b in 0..table_size as usize {
+                let first = hashes.partition_point(|&h| (h as usize) < b);
+                let last = hashes.partition_point(|&h| (h as usize) <= b);
+                let (s, e) = if first == last {
+                    (-1, -1)
+                } else {
+                    (first as i32, last as i32)
+                };
+                assert_eq!(
+                    (tables.bucket_start[b], tables.bucket_end[b]),
+                    (s, e),
+                    "bucket {b}"
+                );
+            }
+        }
+    }
+}
+
+/// Same input, same device: bit-identical lists and counters, for both methods.
+#[test]
+fn repeated_searches_are_identical() {
+    let device = Device::from_env().unwrap();
+    let cloud = dense_box();
+    let (min, max) = cloud.bounds();
+    for options in [
+        SearchOptions::igm(HashFunction::Morton, TableSize::S2),
+        SearchOptions::ugm(min, max),
+    ] {
+        let positions =
+            Positions::upload(&device, options.precision, &cloud.centres, &cloud.radii).unwrap();
+        let mut search = ContactSearch::new(&device, &options, &positions).unwrap();
+        search.run(&positions).unwrap();
+        let first = (search.contacts().unwrap(), search.stats().unwrap());
+        search.run(&positions).unwrap();
+        let second = (search.contacts().unwrap(), search.stats().unwrap());
+        assert_eq!(first, second);
+    }
+}
+
+/// More contacts than the per-particle capacity: a typed error naming the lowest such particle
+/// and the largest count, never a silently truncated list.
+#[test]
+fn contact_overflow_names_the_particle() {
+    let device = Device::from_env().unwrap();
+    let cloud = cell_faces(); // 26 contacts for interior particles
+    let expected = brute_force_pairs(&cloud, Precision::F64);
+    let mut counts = vec![0u32; cloud.len()];
+    for &(i, j) in &expected {
+        counts[i as usize] += 1;
+        counts[j as usize] += 1;
+    }
+    let capacity = 20;
+    let first = counts.iter().position(|&c| c > capacity).unwrap() as u32;
+    let most = *counts.iter().max().unwrap();
+    let (min, max) = cloud.bounds();
+    for mut options in [
+        SearchOptions::igm(HashFunction::UniversalTeschner, TableSize::S1),
+        SearchOptions::ugm(min, max),
+    ] {
+        options.contact_capacity = capacity;
+        let positions =
+            Positions::upload(&device, options.precision, &cloud.centres, &cloud.radii).unwrap();
+        let mut search = ContactSearch::new(&device, &options, &positions).unwrap();
+        search.run(&positions).unwrap();
+        match search.contacts() {
+            Err(DemError::ContactOverflow {
+                particle,
+                count,
+                capacity: cap,
+            }) => {
+                assert_eq!((particle, count, cap), (first, most, capacity));
+            }
+            other => panic!("expected a contact overflow, got {other:?}"),
+        }
+        // Nothing computed is lost: the positions are still on the device, unchanged.
+        let back = positions.read(&device).unwrap();
+        assert_eq!(back[5][..3], cloud.centres[5]);
+    }
+}
+
+/// A UGM cell with more particles than its capacity, and a particle outside the UGM domain.
+#[test]
+fn ugm_bucket_overflow_and_outside_particles_are_reported() {
+    let device = Device::from_env().unwrap();
+    let cloud = cell_faces(); // 8 particles per cell of edge 1.0
+    let (min, max) = cloud.bounds();
+    let mut options = SearchOptions::ugm(min, max);
+    options.method = Method::Ugm {
+        domain_min: min,
+        domain_max: max,
+        bucket_capacity: 5,
+    };
+    let positions =
+        Positions::upload(&device, options.precision, &cloud.centres, &cloud.radii).unwrap();
+    let mut search = ContactSearch::new(&device, &options, &positions).unwrap();
+    search.run(&positions).unwrap();
+    match search.check() {
+        Err(DemError::BucketOverflow {
+            particle,
+            occupancy,
+            capacity,
+        }) => {
+            assert_eq!((occupancy, capacity), (8, 5));
+            assert!((particle as usize) < cloud.len());
+        }
+        other => panic!("expected a bucket overflow, got {other:?}"),
+    }
+
+    let mut moved = cloud.clone();
+    moved.centres[100] = [max[0] + 10.0, 0.0, 0.0];
+    let options = SearchOptions::ugm(min, max);
+    let mut positions =
+        Positions::upload(&device, options.precision, &cloud.centres, &cloud.radii).unwrap();
+    let mut search = ContactSearch::new(&device, &options, &positions).unwrap();
+    positions
+        .update(&device, &moved.centres, &moved.radii)
+        .unwrap();
+    search.run(&positions).unwrap();
+    match search.check() {
+        Err(DemError::OutsideGrid { particle, .. }) => assert_eq!(particle, 100),
+        other => panic!("expected an outside-grid error, got {other:?}"),
+    }
+}
