@@ -366,7 +366,7 @@ struct IgmParts {
 impl IgmParts {
     /// The buffers that hold the sorted (hash, id) pairs after an odd or even number of passes.
     fn sorted(&self) -> (&DeviceBuffer<u32>, &DeviceBuffer<u32>) {
-        if self.passes % 2 == 0 {
+        if self.passes.is_multiple_of(2) {
             (&self.cell_hash, &self.particle_id)
         } else {
             (&self.hash_scratch, &self.id_scratch)

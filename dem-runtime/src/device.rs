@@ -165,6 +165,17 @@ fn select(
     }
 }
 
+/// Refuses specs a device cannot run: f64 without `cl_khr_fp64`.
+fn check_spec_for(info: &DeviceInfo, spec: &Spec) -> Result<()> {
+    spec.validate()?;
+    if spec.precision == Precision::F64 && !info.fp64 {
+        return Err(DemError::Fp64Unsupported {
+            device: info.name.clone(),
+        });
+    }
+    Ok(())
+}
+
 /// Which program of a spec.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub(crate) enum ProgramKind {
@@ -259,12 +270,7 @@ impl Device {
     /// # Errors
     /// [`DemError::Fp64Unsupported`].
     pub fn check_spec(&self, spec: &Spec) -> Result<()> {
-        if spec.precision == Precision::F64 && !self.inner.info.fp64 {
-            return Err(DemError::Fp64Unsupported {
-                device: self.inner.info.name.clone(),
-            });
-        }
-        Ok(())
+        check_spec_for(&self.inner.info, spec)
     }
 
     /// The built program of `kind` for `spec`, from the cache or rendered and built now.
@@ -388,5 +394,81 @@ impl Device {
     /// Transfer failure.
     pub fn read<T: bytemuck::Pod>(&self, buffer: &DeviceBuffer<T>) -> Result<Vec<T>> {
         buffer.read(&self.inner.queue)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use dem_codegen::{Features, HashFunction, SearchMethod};
+
+    fn spec(precision: Precision) -> Spec {
+        Spec {
+            method: SearchMethod::Igm {
+                hash: HashFunction::Morton,
+                table_size: 100,
+            },
+            precision,
+            features: Features::default(),
+            work_group_size: 64,
+            contact_capacity: 8,
+        }
+    }
+
+    #[test]
+    fn f64_needs_fp64() {
+        let info = DeviceInfo {
+            platform_index: 0,
+            device_index: 0,
+            platform_name: "test".into(),
+            name: "no-fp64 device".into(),
+            driver_version: "0".into(),
+            is_gpu: true,
+            global_mem_bytes: 1 << 30,
+            max_alloc_bytes: 1 << 28,
+            local_mem_bytes: 1 << 15,
+            compute_units: 1,
+            fp64: false,
+            int64_atomics: false,
+        };
+        let err = check_spec_for(&info, &spec(Precision::F64)).unwrap_err();
+        assert!(
+            matches!(err, DemError::Fp64Unsupported { ref device } if device == "no-fp64 device")
+        );
+        assert!(err.to_string().contains("cl_khr_fp64"));
+        assert!(check_spec_for(&info, &spec(Precision::F32)).is_ok());
+    }
+
+    #[test]
+    fn opencl_codes_map_to_install_hints() {
+        assert!(matches!(DemError::cl("x", -1001), DemError::NoPlatform));
+        assert!(matches!(DemError::cl("x", -2000), DemError::NoOpenClLoader));
+        assert!(
+            DemError::cl("x", -2000)
+                .to_string()
+                .contains("ocl-icd-libopencl1")
+        );
+        let other = DemError::cl("clFinish", -5).to_string();
+        assert!(
+            other.contains("clFinish") && other.contains("CL_OUT_OF_RESOURCES"),
+            "{other}"
+        );
+    }
+
+    #[test]
+    fn a_build_failure_carries_the_log_and_the_spec_and_is_not_cached() {
+        let device = Device::from_env().expect("an OpenCL device (PoCL in CI)");
+        let s = spec(Precision::F32);
+        let err = device
+            .program(ProgramKind::ContactSearch, &s, |_| {
+                Ok("__kernel void broken(__global int* x) { x[0] = undeclared_name; }".into())
+            })
+            .unwrap_err();
+        let DemError::Build { spec, log } = &err else {
+            panic!("{err:?}");
+        };
+        assert!(spec.contains("Morton"), "{spec}");
+        assert!(log.contains("undeclared_name"), "{log}");
+        assert_eq!(device.cached_programs(), 0);
     }
 }

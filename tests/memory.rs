@@ -1,0 +1,110 @@
+//! Memory accounting: reports come from the real allocations, IGM contact-search memory depends
+//! only on the particle count, UGM memory grows with the cells of the domain.
+
+mod common;
+
+use common::*;
+use dem::runtime::{
+    Category, ContactSearch, Device, HashFunction, MemoryReport, Positions, SearchOptions,
+    SearchPlan, TableSize,
+};
+
+const N: usize = 3000;
+const R: f64 = 0.05;
+
+/// The same particle count spread over a box of edge `edge`.
+fn cloud(edge: f64) -> Cloud {
+    random_box(&mut Rng::new(31), N, R, [-0.5 * edge, 0.0, 1.0], edge)
+}
+
+fn sorted_records(report: &MemoryReport) -> Vec<(String, u64, Category)> {
+    let mut v: Vec<_> = report
+        .buffers
+        .iter()
+        .map(|b| (b.name.clone(), b.bytes, b.category))
+        .collect();
+    v.sort();
+    v
+}
+
+/// Builds a search on a fresh device and returns the tracker's live report with the plan's.
+fn live_and_planned(options: &SearchOptions, cloud: &Cloud) -> (MemoryReport, MemoryReport) {
+    let device = Device::from_env().unwrap();
+    let positions =
+        Positions::upload(&device, options.precision, &cloud.centres, &cloud.radii).unwrap();
+    let mut search = ContactSearch::new(&device, options, &positions).unwrap();
+    search.run(&positions).unwrap();
+    search.check().unwrap();
+    (device.memory_report(), search.memory_report())
+}
+
+#[test]
+fn igm_memory_does_not_depend_on_the_domain() {
+    let small = cloud(1.5);
+    let large = cloud(15.0); // 1000 × the volume
+    for table in [TableSize::S1, TableSize::S2, TableSize::S5] {
+        let options = SearchOptions::igm(HashFunction::Morton, table);
+        let (live_small, plan_small) = live_and_planned(&options, &small);
+        let (live_large, _) = live_and_planned(&options, &large);
+        // The report is the tracker's record of what was really allocated, and the plan agrees.
+        assert_eq!(sorted_records(&live_small), sorted_records(&plan_small));
+        let cs_small = live_small.category_bytes(Category::ContactSearch);
+        let cs_large = live_large.category_bytes(Category::ContactSearch);
+        assert_eq!(cs_small, cs_large, "{table:?}");
+        // Keys, ids, their sort scratch and the histogram, plus 2 bounds per bucket.
+        let factor = match table {
+            TableSize::PerParticle(f) => u64::from(f),
+            TableSize::Explicit(_) => unreachable!(),
+        };
+        let histogram = 16 * (N as u64).div_ceil(128 * 4) * 4;
+        assert_eq!(cs_small, 16 * N as u64 + 8 * factor * N as u64 + histogram);
+    }
+}
+
+#[test]
+fn ugm_memory_grows_with_the_domain() {
+    let small = cloud(1.5);
+    let large = cloud(15.0);
+    let ugm = |c: &Cloud| {
+        let (min, max) = c.bounds();
+        SearchOptions::ugm(min, max)
+    };
+    let (live_small, plan_small) = live_and_planned(&ugm(&small), &small);
+    let (live_large, plan_large) = live_and_planned(&ugm(&large), &large);
+    assert_eq!(sorted_records(&live_small), sorted_records(&plan_small));
+    assert_eq!(sorted_records(&live_large), sorted_records(&plan_large));
+    let cs_small = live_small.category_bytes(Category::ContactSearch);
+    let cs_large = live_large.category_bytes(Category::ContactSearch);
+    // Cells × (1 count + 8 slots) words.
+    let cells = |c: &Cloud| {
+        let (min, max) = c.bounds();
+        (0..3)
+            .map(|a| ((max[a] / 0.1).floor() - (min[a] / 0.1).floor() + 1.0) as u64)
+            .product::<u64>()
+    };
+    assert_eq!(cs_small, cells(&small) * 9 * 4);
+    assert_eq!(cs_large, cells(&large) * 9 * 4);
+    assert!(cs_large > 500 * cs_small, "{cs_large} vs {cs_small}");
+}
+
+/// A plan needs no device: the memory of a UGM too large for any device is still reported.
+#[test]
+fn plans_report_memory_without_a_device() {
+    let options = SearchOptions::ugm([0.0; 3], [8.0, 8.0, 1.5]);
+    let plan = SearchPlan::new(&options, 3_723_875, 0.0032).unwrap();
+    let cells = 1251u64 * 1251 * 235; // 8 m / 6.4 mm + 1 per axis, 1.5 m / 6.4 mm + 1
+    let report = plan.memory.report();
+    assert_eq!(
+        report.category_bytes(Category::ContactSearch),
+        cells * 9 * 4
+    );
+    let igm = SearchPlan::new(
+        &SearchOptions::igm(HashFunction::Morton, TableSize::S1),
+        3_723_875,
+        0.0032,
+    )
+    .unwrap();
+    let ratio = report.category_bytes(Category::ContactSearch) as f64
+        / igm.memory.report().category_bytes(Category::ContactSearch) as f64;
+    assert!(ratio > 100.0, "UGM ÷ IGM contact-search memory = {ratio}");
+}
