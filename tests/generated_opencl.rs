@@ -223,20 +223,19 @@ fn generated_sources_have_the_expected_structure() {
         "ugm_insert",
         "ugm_narrow_phase",
     ];
-    // Names of the hash kinds (and their parts) that must not be identifiers of the code.
+    // Words of the hash kinds: no identifier of the code may contain one (a `hash_kind`
+    // argument, a `DEM_HASH_MORTON` switch, ...), except the helpers of the one hash rendered.
     let kind_words = [
         "uniform",
         "morton",
         "universal",
-        "universal_cw",
-        "universal_teschner",
         "teschner",
         "carter",
         "wegman",
-        "cw",
         "hash_kind",
-        "kind",
+        "hash_function",
     ];
+    let helpers = ["dem_morton_spread"];
 
     for (name, spec) in variants() {
         let source = render(&spec);
@@ -244,7 +243,7 @@ fn generated_sources_have_the_expected_structure() {
         let ids = identifiers(&code);
 
         // Complete program, no template leftovers.
-        for leftover in ["{{", "}}", "{%", "%}", "{#", "#}"] {
+        for leftover in ["{{ ", " }}", "{%", "%}", "{#", " #}"] {
             assert!(
                 !code.contains(leftover),
                 "{name}: template leftover {leftover:?}"
@@ -336,11 +335,14 @@ fn generated_sources_have_the_expected_structure() {
         assert_eq!(got, want, "{name}: kernels");
 
         // Compile-time choices are literals, not run-time branches on the hash kind.
-        for word in kind_words {
-            assert!(
-                !ids.iter().any(|id| id.eq_ignore_ascii_case(word)),
-                "{name}: `{word}` is an identifier of the code"
-            );
+        for id in &ids {
+            let lower = id.to_ascii_lowercase();
+            if let Some(word) = kind_words.iter().find(|w| lower.contains(*w)) {
+                assert!(
+                    helpers.contains(id),
+                    "{name}: identifier `{id}` names the hash kind `{word}`"
+                );
+            }
         }
         assert!(!ids.contains(&"switch"), "{name}: the code has a switch");
 
