@@ -50,8 +50,13 @@ void igm_narrow_phase(__global const real4* pos_radius, const uint n, const real
     const long cz = dem_cell_coord(p.z, cell_size);
     uint buckets[27];
     uint unique = 0;
+    // Not unrolled: NVIDIA's OpenCL compiler (driver 580) produces a kernel that faults when this
+    // 27-cell loop is unrolled together with the dedupe and the list sort (seen on an H100).
+    #pragma unroll 1
     for (int dz = -1; dz <= 1; ++dz) {
+        #pragma unroll 1
         for (int dy = -1; dy <= 1; ++dy) {
+            #pragma unroll 1
             for (int dx = -1; dx <= 1; ++dx) {
                 const uint b = dem_bucket(cx + dx, cy + dy, cz + dz);
                 bool seen = false;

@@ -19,6 +19,18 @@ use crate::launch::{Arg, DeviceBuffer, enqueue};
 use crate::memory::{Category, MemoryPlan, MemoryReport};
 use crate::positions::{Positions, real_arg};
 
+/// Set this environment variable to wait after every kernel launch, so that a failing kernel is
+/// named in the error (slow; for debugging).
+pub const SYNC_LAUNCH_ENV: &str = "DEM_SYNC_LAUNCH";
+
+/// The OpenCL status code inside an error (0 when it carries none).
+fn cl_code(e: &DemError) -> i32 {
+    match e {
+        DemError::OpenCl { code, .. } => *code,
+        _ => 0,
+    }
+}
+
 /// Default contacts stored per particle (a dense monodisperse packing has at most 12).
 pub const DEFAULT_CONTACT_CAPACITY: u32 = 32;
 /// Default work-group size.
@@ -417,6 +429,8 @@ struct Launcher {
     device: Device,
     local: usize,
     profiling: bool,
+    /// `DEM_SYNC_LAUNCH` set: wait after every kernel, so a failure names its kernel.
+    synchronous: bool,
     events: Vec<(&'static str, Event)>,
 }
 
@@ -435,6 +449,11 @@ impl Launcher {
             global as usize,
             self.local,
         )?;
+        if self.synchronous {
+            self.device
+                .finish()
+                .map_err(|e| DemError::cl(name, cl_code(&e)))?;
+        }
         if self.profiling {
             self.events.push((name, event));
         }
@@ -562,6 +581,7 @@ impl ContactSearch {
                 device: device.clone(),
                 local: plan.spec.work_group_size as usize,
                 profiling: false,
+                synchronous: std::env::var_os(SYNC_LAUNCH_ENV).is_some(),
                 events: Vec::new(),
             },
             plan,
