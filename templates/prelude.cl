@@ -5,6 +5,7 @@
 #pragma OPENCL FP_CONTRACT OFF
 
 typedef {{ real }} real;
+typedef {{ real }}3 real3;
 typedef {{ real }}4 real4;
 
 #define DEM_WG {{ wg }}
@@ -16,13 +17,16 @@ typedef {{ real }}4 real4;
 #define GUARD_BUCKET_OVERFLOW_PARTICLE 2
 #define GUARD_BUCKET_OVERFLOW_COUNT 3
 #define GUARD_OUT_OF_GRID_PARTICLE 4
+#define GUARD_WALL_OVERFLOW_PARTICLE 5
+#define GUARD_WALL_OVERFLOW_COUNT 6
 #define GUARD_WORDS 8
 
 __kernel void dem_reset_guards(__global int* guards) {
     const uint g = get_global_id(0);
     if (g >= GUARD_WORDS) return;
     const bool holds_particle = g == GUARD_CONTACT_OVERFLOW_PARTICLE
-        || g == GUARD_BUCKET_OVERFLOW_PARTICLE || g == GUARD_OUT_OF_GRID_PARTICLE;
+        || g == GUARD_BUCKET_OVERFLOW_PARTICLE || g == GUARD_OUT_OF_GRID_PARTICLE
+        || g == GUARD_WALL_OVERFLOW_PARTICLE;
     guards[g] = holds_particle ? INT_MAX : 0;
 }
 

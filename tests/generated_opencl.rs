@@ -44,6 +44,7 @@ fn spec(method: SearchMethod, precision: Precision) -> Spec {
         features: Features::default(),
         work_group_size: WG,
         contact_capacity: CONTACT_CAPACITY,
+        wall_contact_capacity: 8,
     }
 }
 
@@ -445,6 +446,7 @@ fn options_for(spec: &Spec) -> SearchOptions {
         method,
         precision: spec.precision,
         contact_capacity: spec.contact_capacity,
+        wall_contact_capacity: spec.wall_contact_capacity,
         work_group_size: spec.work_group_size,
         features: spec.features,
         cell_size: None,

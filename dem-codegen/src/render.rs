@@ -71,6 +71,48 @@ fn summary(spec: &Spec) -> String {
     format!("{spec:?}")
 }
 
+#[derive(Template)]
+#[template(path = "solver_program.cl", escape = "none")]
+struct SolverSource {
+    summary: String,
+    real: &'static str,
+    fp64: bool,
+    wg: u32,
+    contact_capacity: u32,
+    friction: bool,
+    rotation: bool,
+    rolling: bool,
+    walls: bool,
+    wall_capacity: u32,
+}
+
+/// Renders the solver program of `spec`: contact forces, wall contacts and integration, with only
+/// the physics in `spec.features` (no tangential history without friction, no angular update
+/// without rotation, no wall kernels without walls). The contact-search method does not change it.
+///
+/// # Errors
+/// The spec's validation error, or [`SpecError::Render`] on a template failure.
+pub fn render_solver(spec: &Spec) -> Result<String, SpecError> {
+    spec.validate()?;
+    let f = spec.features;
+    let source = SolverSource {
+        summary: summary(spec),
+        real: spec.precision.scalar(),
+        fp64: spec.precision == crate::Precision::F64,
+        wg: spec.work_group_size,
+        contact_capacity: spec.contact_capacity,
+        friction: f.friction,
+        rotation: f.rotation,
+        rolling: f.rolling_resistance,
+        walls: f.walls,
+        wall_capacity: spec.wall_contact_capacity,
+    };
+    source.render().map_err(|e| SpecError::Render {
+        template: "solver_program.cl",
+        message: e.to_string(),
+    })
+}
+
 /// Renders the complete contact-search program of `spec`: prelude, hash function, radix sort and
 /// the IGM kernels, or the UGM kernels. The output depends on nothing but the spec.
 ///

@@ -113,6 +113,8 @@ pub struct Features {
     pub rotation: bool,
     /// Particle–wall contacts.
     pub walls: bool,
+    /// Rolling resistance torque (needs `rotation`).
+    pub rolling_resistance: bool,
 }
 
 /// Every compile-time decision of one generated program.
@@ -128,6 +130,8 @@ pub struct Spec {
     pub work_group_size: u32,
     /// Contacts stored per particle; more is a detected overflow.
     pub contact_capacity: u32,
+    /// Wall contacts stored per particle (solver programs with walls); more is a detected overflow.
+    pub wall_contact_capacity: u32,
 }
 
 /// Smallest work-group size the radix sort supports (one work item per digit).
@@ -155,6 +159,22 @@ impl Spec {
                 value: u64::from(self.contact_capacity),
                 min: 1,
                 max: u64::from(MAX_CONTACT_CAPACITY),
+            });
+        }
+        if self.wall_contact_capacity == 0 || self.wall_contact_capacity > MAX_CONTACT_CAPACITY {
+            return Err(SpecError::OutOfRange {
+                field: "wall_contact_capacity",
+                value: u64::from(self.wall_contact_capacity),
+                min: 1,
+                max: u64::from(MAX_CONTACT_CAPACITY),
+            });
+        }
+        if self.features.rolling_resistance && !self.features.rotation {
+            return Err(SpecError::OutOfRange {
+                field: "features.rolling_resistance (needs features.rotation)",
+                value: 1,
+                min: 0,
+                max: 0,
             });
         }
         match self.method {

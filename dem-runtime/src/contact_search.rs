@@ -17,7 +17,8 @@ use crate::device::{Device, ProgramKind};
 use crate::error::{ClContext, DemError, Result};
 use crate::launch::{Arg, DeviceBuffer, enqueue};
 use crate::memory::{Category, MemoryPlan, MemoryReport};
-use crate::positions::{Positions, real_arg};
+use crate::positions::Positions;
+use crate::real::real_arg;
 
 /// Set this environment variable to wait after every kernel launch, so that a failing kernel is
 /// named in the error (slow; for debugging).
@@ -33,6 +34,8 @@ fn cl_code(e: &DemError) -> i32 {
 
 /// Default contacts stored per particle (a dense monodisperse packing has at most 12).
 pub const DEFAULT_CONTACT_CAPACITY: u32 = 32;
+/// Default wall contacts stored per particle (a particle in a corner of a box touches 3).
+pub const DEFAULT_WALL_CONTACT_CAPACITY: u32 = 8;
 /// Default work-group size.
 pub const DEFAULT_WORK_GROUP_SIZE: u32 = 128;
 /// Default particles per UGM cell.
@@ -68,6 +71,8 @@ pub struct SearchOptions {
     pub precision: Precision,
     /// Contacts stored per particle.
     pub contact_capacity: u32,
+    /// Wall contacts stored per particle (used by the solver).
+    pub wall_contact_capacity: u32,
     /// Work-group size of every kernel.
     pub work_group_size: u32,
     /// Physics present (no effect on the contact search itself).
@@ -83,6 +88,7 @@ impl SearchOptions {
             method: Method::Igm { hash, table },
             precision: Precision::F64,
             contact_capacity: DEFAULT_CONTACT_CAPACITY,
+            wall_contact_capacity: DEFAULT_WALL_CONTACT_CAPACITY,
             work_group_size: DEFAULT_WORK_GROUP_SIZE,
             features: Features::default(),
             cell_size: None,
@@ -192,6 +198,7 @@ impl SearchPlan {
             features: options.features,
             work_group_size: options.work_group_size,
             contact_capacity: options.contact_capacity,
+            wall_contact_capacity: options.wall_contact_capacity,
         };
         spec.validate()?;
 
@@ -421,6 +428,8 @@ mod guard {
     pub const BUCKET_OVERFLOW_PARTICLE: usize = 2;
     pub const BUCKET_OVERFLOW_COUNT: usize = 3;
     pub const OUT_OF_GRID_PARTICLE: usize = 4;
+    pub const WALL_OVERFLOW_PARTICLE: usize = 5;
+    pub const WALL_OVERFLOW_COUNT: usize = 6;
     pub const WORDS: usize = 8;
 }
 
@@ -462,9 +471,26 @@ impl Launcher {
 }
 
 /// Output buffers shared by both methods.
+/// Per-particle contact lists on the device: `CONTACT_N` and `CONTACT_IDS` (capacity slots per
+/// particle, partner ids sorted).
+#[derive(Debug)]
+pub struct ContactListBuffers {
+    pub(crate) counts: DeviceBuffer<u32>,
+    pub(crate) ids: DeviceBuffer<u32>,
+}
+
+impl ContactListBuffers {
+    /// Allocates lists for `n` particles of `capacity` slots, named `<prefix>_n` and `<prefix>_ids`.
+    pub(crate) fn new(device: &Device, prefix: &str, n: usize, capacity: usize) -> Result<Self> {
+        Ok(ContactListBuffers {
+            counts: device.alloc(&format!("{prefix}_n"), Category::Contacts, n)?,
+            ids: device.alloc(&format!("{prefix}_ids"), Category::Contacts, n * capacity)?,
+        })
+    }
+}
+
 struct Outputs {
-    contact_n: DeviceBuffer<u32>,
-    contact_ids: DeviceBuffer<u32>,
+    lists: ContactListBuffers,
     potential_n: DeviceBuffer<u32>,
     guards: DeviceBuffer<i32>,
 }
@@ -570,8 +596,7 @@ impl ContactSearch {
             }
         };
         let out = Outputs {
-            contact_n: device.alloc("contact_n", Category::Contacts, nz)?,
-            contact_ids: device.alloc("contact_ids", Category::Contacts, nz * capacity)?,
+            lists: ContactListBuffers::new(device, "contact", nz, capacity)?,
             potential_n: device.alloc("potential_n", Category::Other, nz)?,
             guards: device.alloc("guards", Category::Other, guard::WORDS)?,
         };
@@ -736,8 +761,8 @@ impl ContactSearch {
                         Arg::buf(vals),
                         Arg::buf(&p.bucket_start),
                         Arg::buf(&p.bucket_end),
-                        Arg::buf(&out.contact_n),
-                        Arg::buf(&out.contact_ids),
+                        Arg::buf(&out.lists.counts),
+                        Arg::buf(&out.lists.ids),
                         Arg::buf(&out.potential_n),
                         Arg::buf(&out.guards),
                     ],
@@ -780,8 +805,8 @@ impl ContactSearch {
                         oz,
                         Arg::buf(&p.cell_count),
                         Arg::buf(&p.cell_particles),
-                        Arg::buf(&out.contact_n),
-                        Arg::buf(&out.contact_ids),
+                        Arg::buf(&out.lists.counts),
+                        Arg::buf(&out.lists.ids),
                         Arg::buf(&out.potential_n),
                         Arg::buf(&out.guards),
                     ],
@@ -824,6 +849,13 @@ impl ContactSearch {
                 capacity,
             });
         }
+        if g[guard::WALL_OVERFLOW_PARTICLE] != i32::MAX {
+            return Err(DemError::WallContactOverflow {
+                particle: g[guard::WALL_OVERFLOW_PARTICLE] as u32,
+                count: g[guard::WALL_OVERFLOW_COUNT] as u32,
+                capacity: self.plan.spec.wall_contact_capacity,
+            });
+        }
         if g[guard::CONTACT_OVERFLOW_PARTICLE] != i32::MAX {
             return Err(DemError::ContactOverflow {
                 particle: g[guard::CONTACT_OVERFLOW_PARTICLE] as u32,
@@ -832,6 +864,22 @@ impl ContactSearch {
             });
         }
         Ok(())
+    }
+
+    /// The contact lists the last search wrote.
+    pub(crate) fn lists(&self) -> &ContactListBuffers {
+        &self.out.lists
+    }
+
+    /// Exchanges the search's lists with `other`: the next search writes into what was `other`,
+    /// and `other` keeps the lists of the last search (no copy).
+    pub(crate) fn swap_lists(&mut self, other: &mut ContactListBuffers) {
+        std::mem::swap(&mut self.out.lists, other);
+    }
+
+    /// The guard words (see `templates/prelude.cl`), reset by every search.
+    pub(crate) fn guards(&self) -> &DeviceBuffer<i32> {
+        &self.out.guards
     }
 
     /// IGM only: the sorted hashes and ids and the bucket bounds of the last search.
@@ -860,8 +908,8 @@ impl ContactSearch {
         self.check()?;
         let device = &self.launcher.device;
         Ok(ContactLists {
-            counts: device.read(&self.out.contact_n)?,
-            ids: device.read(&self.out.contact_ids)?,
+            counts: device.read(&self.out.lists.counts)?,
+            ids: device.read(&self.out.lists.ids)?,
             capacity: self.plan.spec.contact_capacity,
         })
     }
@@ -873,7 +921,7 @@ impl ContactSearch {
     pub fn stats(&self) -> Result<SearchStats> {
         self.check()?;
         let device = &self.launcher.device;
-        let counts = device.read(&self.out.contact_n)?;
+        let counts = device.read(&self.out.lists.counts)?;
         let potential = device.read(&self.out.potential_n)?;
         Ok(SearchStats {
             contact_entries: counts.iter().map(|&c| u64::from(c)).sum(),

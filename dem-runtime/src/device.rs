@@ -181,6 +181,7 @@ fn check_spec_for(info: &DeviceInfo, spec: &Spec) -> Result<()> {
 pub(crate) enum ProgramKind {
     ContactSearch,
     HashProbe,
+    Solver,
 }
 
 struct Inner {
@@ -412,6 +413,7 @@ mod tests {
             features: Features::default(),
             work_group_size: 64,
             contact_capacity: 8,
+            wall_contact_capacity: 8,
         }
     }
 

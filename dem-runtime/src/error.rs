@@ -93,6 +93,26 @@ pub enum DemError {
         /// The capacity.
         capacity: u32,
     },
+    /// A particle touches more wall elements than the per-particle wall capacity.
+    #[error(
+        "particle {particle} touches {count} wall elements, more than wall_contact_capacity = {capacity}"
+    )]
+    WallContactOverflow {
+        /// The lowest-numbered overflowing particle.
+        particle: u32,
+        /// The largest count among overflowing particles.
+        count: u32,
+        /// The capacity.
+        capacity: u32,
+    },
+    /// The time step is too large for the scene (with the numbers).
+    #[error("time step refused: {problem}")]
+    TimeStep {
+        /// The rule that is broken, with the numbers.
+        problem: String,
+        /// The time step against the scene's characteristic times.
+        report: crate::scene::TimeStepReport,
+    },
     /// A UGM cell received more particles than its bucket capacity.
     #[error(
         "UGM cell of particle {particle} holds {occupancy} particles, more than bucket_capacity = {capacity}"

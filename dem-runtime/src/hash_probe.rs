@@ -24,6 +24,7 @@ pub fn device_buckets(
         features: Features::default(),
         work_group_size: 64,
         contact_capacity: 1,
+        wall_contact_capacity: 1,
     };
     let program = device.program(ProgramKind::HashProbe, &spec, |s| Ok(render_hash_probe(s)?))?;
     let kernel = Device::kernel(&program, "dem_hash_probe")?;

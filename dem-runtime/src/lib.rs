@@ -14,8 +14,13 @@ mod device;
 mod error;
 mod hash_probe;
 mod launch;
+mod materials;
 mod memory;
 mod positions;
+mod real;
+mod scene;
+mod solver;
+mod walls;
 
 pub use contact_search::{
     ContactLists, ContactSearch, DEFAULT_BUCKET_CAPACITY, DEFAULT_CONTACT_CAPACITY,
@@ -27,5 +32,12 @@ pub use device::{DEVICE_ENV, Device, DeviceInfo, list_devices};
 pub use error::{DemError, Result};
 pub use hash_probe::device_buckets;
 pub use launch::DeviceBuffer;
+pub use materials::{
+    HertzImpact, Material, PairConstants, damping_for_restitution, hertz_contact_time,
+    rayleigh_time,
+};
 pub use memory::{BufferRecord, Category, MemoryPlan, MemoryReport, MemoryTracker};
 pub use positions::{MAX_PARTICLES, Positions, validate_particles};
+pub use scene::{Particle, Scene, TimeStepPolicy, TimeStepReport};
+pub use solver::{ParticleStates, Simulation, SimulationOptions};
+pub use walls::{MAX_POLYGON_VERTICES, Wall, WallShape};

@@ -5,8 +5,9 @@ use dem_codegen::Precision;
 
 use crate::device::Device;
 use crate::error::{DemError, Result};
-use crate::launch::{Arg, DeviceBuffer};
+use crate::launch::Arg;
 use crate::memory::Category;
+use crate::real::Real4Buffer;
 
 /// Largest particle count: particle ids are non-negative `int`s in the device's guard words.
 pub const MAX_PARTICLES: usize = i32::MAX as usize;
@@ -14,15 +15,8 @@ pub const MAX_PARTICLES: usize = i32::MAX as usize;
 /// Positions and radii of all particles, on the device.
 #[derive(Debug)]
 pub struct Positions {
-    buffer: PositionBuffer,
-    len: usize,
+    buffer: Real4Buffer,
     max_radius: f64,
-}
-
-#[derive(Debug)]
-enum PositionBuffer {
-    F32(DeviceBuffer<[f32; 4]>),
-    F64(DeviceBuffer<[f64; 4]>),
 }
 
 /// Checks positions and radii: equal lengths, 1 ..= [`MAX_PARTICLES`] particles, finite
@@ -66,6 +60,14 @@ pub fn validate_particles(centres: &[[f64; 3]], radii: &[f64]) -> Result<f64> {
     Ok(max_radius)
 }
 
+fn packed(centres: &[[f64; 3]], radii: &[f64]) -> Vec<[f64; 4]> {
+    centres
+        .iter()
+        .zip(radii)
+        .map(|(c, &r)| [c[0], c[1], c[2], r])
+        .collect()
+}
+
 impl Positions {
     /// Uploads centres and radii, converted to `precision`.
     ///
@@ -77,26 +79,15 @@ impl Positions {
         centres: &[[f64; 3]],
         radii: &[f64],
     ) -> Result<Positions> {
-        validate_particles(centres, radii)?;
-        let buffer = match precision {
-            Precision::F32 => PositionBuffer::F32(device.alloc(
-                "pos_radius",
-                Category::ParticleState,
-                centres.len(),
-            )?),
-            Precision::F64 => PositionBuffer::F64(device.alloc(
-                "pos_radius",
-                Category::ParticleState,
-                centres.len(),
-            )?),
-        };
-        let mut positions = Positions {
-            buffer,
-            len: centres.len(),
-            max_radius: 0.0,
-        };
-        positions.update(device, centres, radii)?;
-        Ok(positions)
+        let max_radius = validate_particles(centres, radii)?;
+        let buffer = Real4Buffer::upload(
+            device,
+            precision,
+            "pos_radius",
+            Category::ParticleState,
+            &packed(centres, radii),
+        )?;
+        Ok(Positions { buffer, max_radius })
     }
 
     /// Replaces all centres and radii (same particle count).
@@ -105,27 +96,17 @@ impl Positions {
     /// Invalid input, a different particle count, or a device failure.
     pub fn update(&mut self, device: &Device, centres: &[[f64; 3]], radii: &[f64]) -> Result<()> {
         let max_radius = validate_particles(centres, radii)?;
-        if centres.len() != self.len {
+        if centres.len() != self.len() {
             return Err(DemError::InvalidInput {
                 field: "positions.len()".into(),
                 value: centres.len().to_string(),
                 limit: format!(
                     "must stay {} (the count the buffers were made for)",
-                    self.len
+                    self.len()
                 ),
             });
         }
-        let packed = centres
-            .iter()
-            .zip(radii)
-            .map(|(c, &r)| [c[0], c[1], c[2], r]);
-        match &mut self.buffer {
-            PositionBuffer::F32(b) => {
-                let data: Vec<[f32; 4]> = packed.map(|v| v.map(|x| x as f32)).collect();
-                device.write(b, &data)?;
-            }
-            PositionBuffer::F64(b) => device.write(b, &packed.collect::<Vec<_>>())?,
-        }
+        self.buffer.write(device, &packed(centres, radii))?;
         self.max_radius = max_radius;
         Ok(())
     }
@@ -135,24 +116,17 @@ impl Positions {
     /// # Errors
     /// A device failure.
     pub fn read(&self, device: &Device) -> Result<Vec<[f64; 4]>> {
-        Ok(match &self.buffer {
-            PositionBuffer::F32(b) => device
-                .read(b)?
-                .into_iter()
-                .map(|v| v.map(f64::from))
-                .collect(),
-            PositionBuffer::F64(b) => device.read(b)?,
-        })
+        self.buffer.read(device)
     }
 
     /// Number of particles.
     pub fn len(&self) -> usize {
-        self.len
+        self.buffer.len()
     }
 
     /// Whether there are no particles (never true: at least one is required).
     pub fn is_empty(&self) -> bool {
-        self.len == 0
+        self.len() == 0
     }
 
     /// Largest radius of the last upload.
@@ -162,24 +136,10 @@ impl Positions {
 
     /// Precision of the stored values.
     pub fn precision(&self) -> Precision {
-        match self.buffer {
-            PositionBuffer::F32(_) => Precision::F32,
-            PositionBuffer::F64(_) => Precision::F64,
-        }
+        self.buffer.precision()
     }
 
     pub(crate) fn arg(&self) -> Arg {
-        match &self.buffer {
-            PositionBuffer::F32(b) => Arg::buf(b),
-            PositionBuffer::F64(b) => Arg::buf(b),
-        }
-    }
-}
-
-/// A real-valued kernel argument in the given precision.
-pub(crate) fn real_arg(precision: Precision, value: f64) -> Arg {
-    match precision {
-        Precision::F32 => Arg::F32(value as f32),
-        Precision::F64 => Arg::F64(value),
+        self.buffer.arg()
     }
 }

@@ -1,0 +1,117 @@
+//! Device buffers of reals in the spec's precision, filled from and read back as f64.
+
+use dem_codegen::Precision;
+
+use crate::device::Device;
+use crate::error::Result;
+use crate::launch::{Arg, DeviceBuffer};
+use crate::memory::Category;
+
+/// A buffer of `[real; N]` elements (`N` = 1 for scalars, 4 for `real4`).
+#[derive(Debug)]
+pub(crate) enum RealBuffer<const N: usize> {
+    F32(DeviceBuffer<[f32; N]>),
+    F64(DeviceBuffer<[f64; N]>),
+}
+
+/// A buffer of `real4`.
+pub(crate) type Real4Buffer = RealBuffer<4>;
+
+impl<const N: usize> RealBuffer<N>
+where
+    [f32; N]: bytemuck::Pod,
+    [f64; N]: bytemuck::Pod,
+{
+    /// Allocates `len` uninitialised elements.
+    pub fn alloc(
+        device: &Device,
+        precision: Precision,
+        name: &str,
+        category: Category,
+        len: usize,
+    ) -> Result<Self> {
+        Ok(match precision {
+            Precision::F32 => RealBuffer::F32(device.alloc(name, category, len)?),
+            Precision::F64 => RealBuffer::F64(device.alloc(name, category, len)?),
+        })
+    }
+
+    /// Allocates and fills from f64 values (rounded to f32 where the precision is f32).
+    pub fn upload(
+        device: &Device,
+        precision: Precision,
+        name: &str,
+        category: Category,
+        data: &[[f64; N]],
+    ) -> Result<Self> {
+        let mut buffer = Self::alloc(device, precision, name, category, data.len())?;
+        buffer.write(device, data)?;
+        Ok(buffer)
+    }
+
+    /// Allocates `len` zeroed elements.
+    pub fn zeros(
+        device: &Device,
+        precision: Precision,
+        name: &str,
+        category: Category,
+        len: usize,
+    ) -> Result<Self> {
+        Self::upload(device, precision, name, category, &vec![[0.0; N]; len])
+    }
+
+    /// Overwrites the start of the buffer with `data`.
+    pub fn write(&mut self, device: &Device, data: &[[f64; N]]) -> Result<()> {
+        match self {
+            RealBuffer::F32(b) => {
+                let narrow: Vec<[f32; N]> = data.iter().map(|v| v.map(|x| x as f32)).collect();
+                device.write(b, &narrow)
+            }
+            RealBuffer::F64(b) => device.write(b, data),
+        }
+    }
+
+    /// Reads the whole buffer as f64 (exact for both precisions).
+    pub fn read(&self, device: &Device) -> Result<Vec<[f64; N]>> {
+        Ok(match self {
+            RealBuffer::F32(b) => device
+                .read(b)?
+                .into_iter()
+                .map(|v| v.map(f64::from))
+                .collect(),
+            RealBuffer::F64(b) => device.read(b)?,
+        })
+    }
+
+    /// The precision of the stored values.
+    pub fn precision(&self) -> Precision {
+        match self {
+            RealBuffer::F32(_) => Precision::F32,
+            RealBuffer::F64(_) => Precision::F64,
+        }
+    }
+
+    /// Number of elements.
+    pub fn len(&self) -> usize {
+        match self {
+            RealBuffer::F32(b) => b.len(),
+            RealBuffer::F64(b) => b.len(),
+        }
+    }
+
+    /// The buffer as a kernel argument.
+    pub fn arg(&self) -> Arg {
+        match self {
+            RealBuffer::F32(b) => Arg::buf(b),
+            RealBuffer::F64(b) => Arg::buf(b),
+        }
+    }
+}
+
+/// A real-valued kernel argument in the given precision.
+pub(crate) fn real_arg(precision: Precision, value: f64) -> Arg {
+    match precision {
+        Precision::F32 => Arg::F32(value as f32),
+        Precision::F64 => Arg::F64(value),
+    }
+}

@@ -1,0 +1,277 @@
+//! A scene: materials, particles, walls and gravity, validated, with the physics it needs.
+
+use dem_codegen::Features;
+
+use crate::error::{DemError, Result};
+use crate::materials::{Material, PairConstants, hertz_contact_time, rayleigh_time};
+use crate::positions::validate_particles;
+use crate::walls::{Wall, wall_elements};
+
+/// One spherical particle at time 0.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Particle {
+    /// Centre in m.
+    pub position: [f64; 3],
+    /// Velocity in m/s.
+    pub velocity: [f64; 3],
+    /// Angular velocity in rad/s.
+    pub angular_velocity: [f64; 3],
+    /// Radius in m (> 0).
+    pub radius: f64,
+    /// Index into [`Scene::materials`].
+    pub material: usize,
+}
+
+impl Particle {
+    /// A particle at rest.
+    pub fn at(position: [f64; 3], radius: f64, material: usize) -> Particle {
+        Particle {
+            position,
+            velocity: [0.0; 3],
+            angular_velocity: [0.0; 3],
+            radius,
+            material,
+        }
+    }
+
+    /// The same particle with a velocity.
+    pub fn with_velocity(mut self, velocity: [f64; 3]) -> Particle {
+        self.velocity = velocity;
+        self
+    }
+
+    /// Mass for the given material density.
+    pub fn mass(&self, density: f64) -> f64 {
+        density * 4.0 / 3.0 * std::f64::consts::PI * self.radius.powi(3)
+    }
+}
+
+/// Everything that is simulated.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Scene {
+    /// Particle materials.
+    pub materials: Vec<Material>,
+    /// Wall materials (density unused).
+    pub wall_materials: Vec<Material>,
+    /// Particles.
+    pub particles: Vec<Particle>,
+    /// Walls.
+    pub walls: Vec<Wall>,
+    /// Gravity in m/s².
+    pub gravity: [f64; 3],
+}
+
+impl Scene {
+    /// Checks materials, particles and walls.
+    ///
+    /// # Errors
+    /// [`DemError::InvalidInput`] naming the field and the limit.
+    pub fn validate(&self) -> Result<()> {
+        if self.materials.is_empty() {
+            return Err(DemError::InvalidInput {
+                field: "materials".into(),
+                value: "[]".into(),
+                limit: "a scene needs at least one particle material".into(),
+            });
+        }
+        for (k, m) in self.materials.iter().enumerate() {
+            m.validate(&format!("materials[{k}]"))?;
+            if !m.youngs_modulus.is_finite() {
+                return Err(DemError::InvalidInput {
+                    field: format!("materials[{k}].youngs_modulus"),
+                    value: m.youngs_modulus.to_string(),
+                    limit: "particles must have a finite modulus (only walls may be rigid)".into(),
+                });
+            }
+        }
+        for (k, m) in self.wall_materials.iter().enumerate() {
+            m.validate(&format!("wall_materials[{k}]"))?;
+        }
+        if self.gravity.iter().any(|g| !g.is_finite()) {
+            return Err(DemError::InvalidInput {
+                field: "gravity".into(),
+                value: format!("{:?}", self.gravity),
+                limit: "must be finite".into(),
+            });
+        }
+        let centres: Vec<[f64; 3]> = self.particles.iter().map(|p| p.position).collect();
+        let radii: Vec<f64> = self.particles.iter().map(|p| p.radius).collect();
+        validate_particles(&centres, &radii)?;
+        for (i, p) in self.particles.iter().enumerate() {
+            if p.material >= self.materials.len() {
+                return Err(DemError::InvalidInput {
+                    field: format!("particles[{i}].material"),
+                    value: p.material.to_string(),
+                    limit: format!("must index the {} materials", self.materials.len()),
+                });
+            }
+            for (field, v) in [
+                ("velocity", p.velocity),
+                ("angular_velocity", p.angular_velocity),
+            ] {
+                if v.iter().any(|x| !x.is_finite()) {
+                    return Err(DemError::InvalidInput {
+                        field: format!("particles[{i}].{field}"),
+                        value: format!("{v:?}"),
+                        limit: "must be finite".into(),
+                    });
+                }
+            }
+        }
+        wall_elements(&self.walls, self.wall_materials.len())?;
+        Ok(())
+    }
+
+    /// The physics the scene needs: friction when any particle or particle–wall pair has μ > 0,
+    /// rotation with friction, rolling friction or initial spin, walls when there are any.
+    pub fn features(&self) -> Features {
+        let walls = !self.walls.is_empty();
+        let pairs = || {
+            let particle_pairs = self
+                .materials
+                .iter()
+                .flat_map(|a| self.materials.iter().map(move |b| PairConstants::new(a, b)));
+            let wall_pairs = self
+                .materials
+                .iter()
+                .flat_map(|a| {
+                    self.wall_materials
+                        .iter()
+                        .map(move |b| PairConstants::new(a, b))
+                })
+                .filter(move |_| walls);
+            particle_pairs.chain(wall_pairs)
+        };
+        let friction = pairs().any(|p| p.friction > 0.0);
+        let rolling_resistance = pairs().any(|p| p.rolling_friction > 0.0);
+        let spin = self
+            .particles
+            .iter()
+            .any(|p| p.angular_velocity.iter().any(|&w| w != 0.0));
+        Features {
+            friction,
+            rotation: friction || rolling_resistance || spin,
+            walls,
+            rolling_resistance,
+        }
+    }
+
+    /// Largest particle radius (0 without particles).
+    pub fn max_radius(&self) -> f64 {
+        self.particles.iter().map(|p| p.radius).fold(0.0, f64::max)
+    }
+}
+
+/// What to do when the time step is too large for the scene's materials.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TimeStepPolicy {
+    /// Refuse to build the simulation ([`DemError::TimeStep`]).
+    Refuse,
+    /// Print a warning with the numbers to standard error and go on.
+    Warn,
+}
+
+/// The time step against the scene's characteristic times.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TimeStepReport {
+    /// The time step.
+    pub dt: f64,
+    /// Smallest Rayleigh time of any particle.
+    pub rayleigh_time: f64,
+    /// Shortest Hertz contact duration at the characteristic impact speed.
+    pub contact_time: f64,
+    /// The impact speed used for the contact time.
+    pub impact_speed: f64,
+}
+
+impl TimeStepReport {
+    /// `dt` as a fraction of the Rayleigh time.
+    pub fn rayleigh_fraction(&self) -> f64 {
+        self.dt / self.rayleigh_time
+    }
+
+    /// Time steps per contact duration.
+    pub fn steps_per_contact(&self) -> f64 {
+        self.contact_time / self.dt
+    }
+
+    /// Checks `dt ≤ max_rayleigh_fraction × t_R` and at least `min_steps_per_contact` steps per
+    /// contact; returns a description of the first violated rule.
+    pub fn violation(
+        &self,
+        max_rayleigh_fraction: f64,
+        min_steps_per_contact: f64,
+    ) -> Option<String> {
+        if self.rayleigh_fraction() > max_rayleigh_fraction {
+            return Some(format!(
+                "dt = {:.4e} s is {:.1} % of the Rayleigh time {:.4e} s (limit {:.1} %)",
+                self.dt,
+                100.0 * self.rayleigh_fraction(),
+                self.rayleigh_time,
+                100.0 * max_rayleigh_fraction
+            ));
+        }
+        if self.steps_per_contact() < min_steps_per_contact {
+            return Some(format!(
+                "dt = {:.4e} s gives {:.1} steps per Hertz contact of {:.4e} s at {:.3} m/s (limit {min_steps_per_contact})",
+                self.dt,
+                self.steps_per_contact(),
+                self.contact_time,
+                self.impact_speed
+            ));
+        }
+        None
+    }
+
+    /// The report for `scene` at time step `dt`; the impact speed is `impact_speed` when given,
+    /// else twice the largest particle speed plus the largest wall speed, at least 1 m/s.
+    pub fn new(scene: &Scene, dt: f64, impact_speed: Option<f64>) -> TimeStepReport {
+        let speed = |v: [f64; 3]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+        let fastest = scene
+            .particles
+            .iter()
+            .map(|p| speed(p.velocity))
+            .fold(0.0, f64::max);
+        let wall = scene
+            .walls
+            .iter()
+            .map(|w| speed(w.velocity))
+            .fold(0.0, f64::max);
+        let impact_speed = impact_speed.unwrap_or((2.0 * fastest + wall).max(1.0));
+        let mut rayleigh = f64::INFINITY;
+        let mut contact = f64::INFINITY;
+        // The smallest particle of each material gives its shortest times.
+        for (k, m) in scene.materials.iter().enumerate() {
+            let Some(r) = scene
+                .particles
+                .iter()
+                .filter(|p| p.material == k)
+                .map(|p| p.radius)
+                .reduce(f64::min)
+            else {
+                continue;
+            };
+            let mass = m.density * 4.0 / 3.0 * std::f64::consts::PI * r.powi(3);
+            rayleigh = rayleigh.min(rayleigh_time(m, r));
+            let own = PairConstants::new(m, m);
+            contact = contact.min(hertz_contact_time(
+                own.e_star,
+                r / 2.0,
+                mass / 2.0,
+                impact_speed,
+            ));
+            if !scene.walls.is_empty() {
+                for w in &scene.wall_materials {
+                    let pair = PairConstants::new(m, w);
+                    contact = contact.min(hertz_contact_time(pair.e_star, r, mass, impact_speed));
+                }
+            }
+        }
+        TimeStepReport {
+            dt,
+            rayleigh_time: rayleigh,
+            contact_time: contact,
+            impact_speed,
+        }
+    }
+}

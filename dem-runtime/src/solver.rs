@@ -1,0 +1,702 @@
+//! The DEM time step on the device.
+//!
+//! Velocity Verlet (the form LIGGGHTS calls `nve/sphere`): with the forces `F(t)` of the last step,
+//! `v += dt/2 F/m; x += dt v` (and `ω += dt/2 T/I`), then contact search and forces at the new
+//! positions with the half-step velocities, then `v += dt/2 F/m`. It is second order for the
+//! conservative (Hertz) part. Nothing is read back inside a step.
+
+use dem_codegen::{Features, Precision, Spec, render_solver};
+use opencl3::kernel::Kernel;
+
+use crate::contact_search::{ContactListBuffers, ContactSearch, SearchOptions};
+use crate::device::{Device, ProgramKind};
+use crate::error::{DemError, Result};
+use crate::launch::{Arg, DeviceBuffer, enqueue};
+use crate::materials;
+use crate::memory::Category;
+use crate::positions::Positions;
+use crate::real::{Real4Buffer, RealBuffer, real_arg};
+use crate::scene::{Scene, TimeStepPolicy, TimeStepReport};
+use crate::walls::wall_elements;
+
+/// How a simulation is built, besides its scene.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimulationOptions {
+    /// Contact search, precision, capacities and work-group size.
+    pub search: SearchOptions,
+    /// Time step in s.
+    pub dt: f64,
+    /// Refuse or warn when `dt` breaks the limits below.
+    pub time_step_policy: TimeStepPolicy,
+    /// Largest `dt` as a fraction of the Rayleigh time (practice: 0.1 – 0.4).
+    pub max_rayleigh_fraction: f64,
+    /// Fewest steps per Hertz contact duration.
+    pub min_steps_per_contact: f64,
+    /// Characteristic impact speed for the contact duration (default: from the scene).
+    pub impact_speed: Option<f64>,
+}
+
+impl SimulationOptions {
+    /// Options with time step `dt`, refusing more than 40 % of the Rayleigh time or fewer than
+    /// 10 steps per contact.
+    pub fn new(search: SearchOptions, dt: f64) -> Self {
+        SimulationOptions {
+            search,
+            dt,
+            time_step_policy: TimeStepPolicy::Refuse,
+            max_rayleigh_fraction: 0.4,
+            min_steps_per_contact: 10.0,
+            impact_speed: None,
+        }
+    }
+}
+
+/// Particle state read back from the device.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ParticleStates {
+    /// Centres.
+    pub positions: Vec<[f64; 3]>,
+    /// Radii.
+    pub radii: Vec<f64>,
+    /// Velocities.
+    pub velocities: Vec<[f64; 3]>,
+    /// Angular velocities (zero when the scene has no rotation).
+    pub angular_velocities: Vec<[f64; 3]>,
+}
+
+struct Kernels {
+    forces: Kernel,
+    kick_drift: Kernel,
+    kick: Kernel,
+    remap: Option<Kernel>,
+    find_walls: Option<Kernel>,
+    move_walls: Option<Kernel>,
+}
+
+/// Tangential history of one contact list, current and previous.
+struct History {
+    current: Real4Buffer,
+    previous: Real4Buffer,
+}
+
+struct WallState {
+    elements: usize,
+    bodies: usize,
+    geometry: Real4Buffer,
+    info: DeviceBuffer<[u32; 4]>,
+    offsets: Real4Buffer,
+    velocities: Real4Buffer,
+    host_velocities: Vec<[f64; 4]>,
+    pair_table: RealBuffer<1>,
+    materials: usize,
+    lists: ContactListBuffers,
+    previous_lists: ContactListBuffers,
+    history: Option<History>,
+}
+
+/// A scene on the device, advanced step by step.
+pub struct Simulation {
+    device: Device,
+    spec: Spec,
+    n: u32,
+    dt: f64,
+    time: f64,
+    steps: u64,
+    gravity: [f64; 3],
+    materials: usize,
+    masses: Vec<f64>,
+    inertias: Vec<f64>,
+    positions: Positions,
+    velocities: Real4Buffer,
+    omegas: Option<Real4Buffer>,
+    forces: Real4Buffer,
+    torques: Option<Real4Buffer>,
+    material: DeviceBuffer<u32>,
+    pair_table: RealBuffer<1>,
+    search: ContactSearch,
+    previous_lists: ContactListBuffers,
+    history: Option<History>,
+    walls: Option<WallState>,
+    kernels: Kernels,
+    time_step: TimeStepReport,
+}
+
+impl std::fmt::Debug for Simulation {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Simulation")
+            .field("spec", &self.spec)
+            .field("particles", &self.n)
+            .field("time", &self.time)
+            .field("steps", &self.steps)
+            .finish()
+    }
+}
+
+impl Simulation {
+    /// Validates the scene, checks the time step, renders and builds the programs for the
+    /// scene's physics, uploads the state and computes the forces at time 0.
+    ///
+    /// # Errors
+    /// Invalid scene or options, a time step refused by the policy ([`DemError::TimeStep`]),
+    /// device, build or allocation failures, or an overflow in the first contact search.
+    pub fn new(device: &Device, scene: &Scene, options: &SimulationOptions) -> Result<Simulation> {
+        scene.validate()?;
+        if !(options.dt > 0.0 && options.dt.is_finite()) {
+            return Err(DemError::InvalidInput {
+                field: "dt".into(),
+                value: options.dt.to_string(),
+                limit: "must be finite and > 0".into(),
+            });
+        }
+        let time_step = TimeStepReport::new(scene, options.dt, options.impact_speed);
+        if let Some(problem) =
+            time_step.violation(options.max_rayleigh_fraction, options.min_steps_per_contact)
+        {
+            match options.time_step_policy {
+                TimeStepPolicy::Refuse => {
+                    return Err(DemError::TimeStep {
+                        problem,
+                        report: time_step,
+                    });
+                }
+                TimeStepPolicy::Warn => eprintln!("dem: warning: {problem}"),
+            }
+        }
+        let features = scene.features();
+        let mut search_options = options.search;
+        search_options.features = features;
+        let precision = search_options.precision;
+        let n = scene.particles.len();
+
+        let centres: Vec<[f64; 3]> = scene.particles.iter().map(|p| p.position).collect();
+        let radii: Vec<f64> = scene.particles.iter().map(|p| p.radius).collect();
+        let positions = Positions::upload(device, precision, &centres, &radii)?;
+        let search = ContactSearch::new(device, &search_options, &positions)?;
+        let spec = *search.spec();
+        let program = device.program(ProgramKind::Solver, &spec, |s| Ok(render_solver(s)?))?;
+
+        let masses: Vec<f64> = scene
+            .particles
+            .iter()
+            .map(|p| p.mass(scene.materials[p.material].density))
+            .collect();
+        let inertias: Vec<f64> = scene
+            .particles
+            .iter()
+            .zip(&masses)
+            .map(|(p, m)| 0.4 * m * p.radius * p.radius)
+            .collect();
+        let ps = Category::ParticleState;
+        let velocities = Real4Buffer::upload(
+            device,
+            precision,
+            "vel_inv_mass",
+            ps,
+            &scene
+                .particles
+                .iter()
+                .zip(&masses)
+                .map(|(p, m)| [p.velocity[0], p.velocity[1], p.velocity[2], 1.0 / m])
+                .collect::<Vec<_>>(),
+        )?;
+        let omegas = if features.rotation {
+            Some(Real4Buffer::upload(
+                device,
+                precision,
+                "omega_inv_inertia",
+                ps,
+                &scene
+                    .particles
+                    .iter()
+                    .zip(&inertias)
+                    .map(|(p, i)| {
+                        let w = p.angular_velocity;
+                        [w[0], w[1], w[2], 1.0 / i]
+                    })
+                    .collect::<Vec<_>>(),
+            )?)
+        } else {
+            None
+        };
+        let forces = Real4Buffer::zeros(device, precision, "force", ps, n)?;
+        let torques = if features.rotation {
+            Some(Real4Buffer::zeros(device, precision, "torque", ps, n)?)
+        } else {
+            None
+        };
+        let material = device.upload(
+            "material",
+            ps,
+            &scene
+                .particles
+                .iter()
+                .map(|p| p.material as u32)
+                .collect::<Vec<_>>(),
+        )?;
+        let pairs = materials::pair_table(&scene.materials, &scene.materials);
+        let pair_table = RealBuffer::upload(
+            device,
+            precision,
+            "pair_table",
+            Category::Other,
+            &pairs.iter().map(|&v| [v]).collect::<Vec<_>>(),
+        )?;
+        let capacity = spec.contact_capacity as usize;
+        let mut previous_lists = ContactListBuffers::new(device, "contact_prev", n, capacity)?;
+        device.write(&mut previous_lists.counts, &vec![0u32; n])?;
+        let history = if features.friction {
+            let c = Category::Contacts;
+            Some(History {
+                current: Real4Buffer::zeros(device, precision, "history", c, n * capacity)?,
+                previous: Real4Buffer::zeros(device, precision, "history_prev", c, n * capacity)?,
+            })
+        } else {
+            None
+        };
+        let walls = if features.walls {
+            let e = wall_elements(&scene.walls, scene.wall_materials.len())?;
+            let wc = Category::Walls;
+            let wcap = spec.wall_contact_capacity as usize;
+            let wall_pairs = materials::pair_table(&scene.materials, &scene.wall_materials);
+            let mut previous_lists = ContactListBuffers::new(device, "wall_contact_prev", n, wcap)?;
+            device.write(&mut previous_lists.counts, &vec![0u32; n])?;
+            Some(WallState {
+                elements: e.len(),
+                bodies: e.velocities.len(),
+                geometry: Real4Buffer::upload(device, precision, "wall_geometry", wc, &e.geometry)?,
+                info: device.upload("wall_info", wc, &e.info)?,
+                offsets: Real4Buffer::zeros(
+                    device,
+                    precision,
+                    "wall_offsets",
+                    wc,
+                    e.velocities.len(),
+                )?,
+                velocities: Real4Buffer::upload(
+                    device,
+                    precision,
+                    "wall_velocities",
+                    wc,
+                    &e.velocities,
+                )?,
+                host_velocities: e.velocities,
+                pair_table: RealBuffer::upload(
+                    device,
+                    precision,
+                    "wall_pair_table",
+                    wc,
+                    &wall_pairs.iter().map(|&v| [v]).collect::<Vec<_>>(),
+                )?,
+                materials: scene.wall_materials.len(),
+                lists: ContactListBuffers::new(device, "wall_contact", n, wcap)?,
+                previous_lists,
+                history: if features.friction {
+                    Some(History {
+                        current: Real4Buffer::zeros(
+                            device,
+                            precision,
+                            "wall_history",
+                            wc,
+                            n * wcap,
+                        )?,
+                        previous: Real4Buffer::zeros(
+                            device,
+                            precision,
+                            "wall_history_prev",
+                            wc,
+                            n * wcap,
+                        )?,
+                    })
+                } else {
+                    None
+                },
+            })
+        } else {
+            None
+        };
+        let kernel = |name: &str| Device::kernel(&program, name);
+        let kernels = Kernels {
+            forces: kernel("dem_forces")?,
+            kick_drift: kernel("dem_kick_drift")?,
+            kick: kernel("dem_kick")?,
+            remap: features
+                .friction
+                .then(|| kernel("dem_remap_history"))
+                .transpose()?,
+            find_walls: features
+                .walls
+                .then(|| kernel("dem_find_wall_contacts"))
+                .transpose()?,
+            move_walls: features
+                .walls
+                .then(|| kernel("dem_move_walls"))
+                .transpose()?,
+        };
+        let mut sim = Simulation {
+            device: device.clone(),
+            spec,
+            n: n as u32,
+            dt: options.dt,
+            time: 0.0,
+            steps: 0,
+            gravity: scene.gravity,
+            materials: scene.materials.len(),
+            masses,
+            inertias,
+            positions,
+            velocities,
+            omegas,
+            forces,
+            torques,
+            material,
+            pair_table,
+            search,
+            previous_lists,
+            history,
+            walls,
+            kernels,
+            time_step,
+        };
+        // Forces at time 0, so that the first half-kick has them.
+        sim.contacts_and_forces()?;
+        sim.search.check()?;
+        Ok(sim)
+    }
+
+    /// The programs' spec (method, precision, features, capacities).
+    pub fn spec(&self) -> &Spec {
+        &self.spec
+    }
+
+    /// The physics present.
+    pub fn features(&self) -> Features {
+        self.spec.features
+    }
+
+    /// Simulated time in s.
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// Steps taken.
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    /// The time step and the scene's characteristic times.
+    pub fn time_step(&self) -> &TimeStepReport {
+        &self.time_step
+    }
+
+    /// The device.
+    pub fn device(&self) -> &Device {
+        &self.device
+    }
+
+    fn launch(&self, kernel: &Kernel, args: &[Arg], global: usize) -> Result<()> {
+        enqueue(
+            self.device.queue(),
+            kernel,
+            args,
+            global,
+            self.spec.work_group_size as usize,
+        )?;
+        Ok(())
+    }
+
+    fn precision(&self) -> Precision {
+        self.spec.precision
+    }
+
+    /// Contact search, wall contacts, history carried over, and forces at the current positions.
+    fn contacts_and_forces(&mut self) -> Result<()> {
+        let n = self.n as usize;
+        let p = self.precision();
+        self.search.swap_lists(&mut self.previous_lists);
+        self.search.run(&self.positions)?;
+        if let Some(h) = &mut self.history {
+            std::mem::swap(&mut h.current, &mut h.previous);
+        }
+        if let Some(w) = &mut self.walls {
+            std::mem::swap(&mut w.lists, &mut w.previous_lists);
+            if let Some(h) = &mut w.history {
+                std::mem::swap(&mut h.current, &mut h.previous);
+            }
+        }
+        if let (Some(w), Some(k)) = (&self.walls, &self.kernels.find_walls) {
+            self.launch(
+                k,
+                &[
+                    self.positions.arg(),
+                    Arg::U32(self.n),
+                    w.geometry.arg(),
+                    Arg::buf(&w.info),
+                    Arg::U32(w.elements as u32),
+                    w.offsets.arg(),
+                    Arg::buf(&w.lists.counts),
+                    Arg::buf(&w.lists.ids),
+                    Arg::buf(self.search.guards()),
+                ],
+                n,
+            )?;
+        }
+        if let Some(remap) = &self.kernels.remap {
+            if let Some(h) = &self.history {
+                let lists = self.search.lists();
+                self.launch(
+                    remap,
+                    &[
+                        Arg::U32(self.n),
+                        Arg::U32(self.spec.contact_capacity),
+                        Arg::buf(&self.previous_lists.counts),
+                        Arg::buf(&self.previous_lists.ids),
+                        h.previous.arg(),
+                        Arg::buf(&lists.counts),
+                        Arg::buf(&lists.ids),
+                        h.current.arg(),
+                    ],
+                    n,
+                )?;
+            }
+            if let Some(w) = &self.walls
+                && let Some(h) = &w.history
+            {
+                self.launch(
+                    remap,
+                    &[
+                        Arg::U32(self.n),
+                        Arg::U32(self.spec.wall_contact_capacity),
+                        Arg::buf(&w.previous_lists.counts),
+                        Arg::buf(&w.previous_lists.ids),
+                        h.previous.arg(),
+                        Arg::buf(&w.lists.counts),
+                        Arg::buf(&w.lists.ids),
+                        h.current.arg(),
+                    ],
+                    n,
+                )?;
+            }
+        }
+        let lists = self.search.lists();
+        let [gx, gy, gz] = self.gravity.map(|g| real_arg(p, g));
+        let mut args = vec![self.positions.arg(), self.velocities.arg()];
+        if let (Some(o), Some(t)) = (&self.omegas, &self.torques) {
+            args.extend([o.arg(), t.arg()]);
+        }
+        args.extend([
+            self.forces.arg(),
+            Arg::buf(&self.material),
+            Arg::U32(self.n),
+            Arg::U32(self.materials as u32),
+            self.pair_table.arg(),
+            gx,
+            gy,
+            gz,
+            real_arg(p, self.dt),
+            Arg::buf(&lists.counts),
+            Arg::buf(&lists.ids),
+        ]);
+        if let Some(h) = &self.history {
+            args.push(h.current.arg());
+        }
+        if let Some(w) = &self.walls {
+            args.extend([
+                w.geometry.arg(),
+                Arg::buf(&w.info),
+                w.offsets.arg(),
+                w.velocities.arg(),
+                Arg::U32(w.materials as u32),
+                w.pair_table.arg(),
+                Arg::buf(&w.lists.counts),
+                Arg::buf(&w.lists.ids),
+            ]);
+            if let Some(h) = &w.history {
+                args.push(h.current.arg());
+            }
+        }
+        self.launch(&self.kernels.forces, &args, n)
+    }
+
+    fn rotation_args(&self) -> Vec<Arg> {
+        match (&self.omegas, &self.torques) {
+            (Some(o), Some(t)) => vec![o.arg(), t.arg()],
+            _ => Vec::new(),
+        }
+    }
+
+    /// Advances one time step (kernels only; no transfer).
+    ///
+    /// # Errors
+    /// An enqueue failure. Overflows are found by [`Simulation::check`].
+    pub fn step(&mut self) -> Result<()> {
+        let n = self.n as usize;
+        let dt = real_arg(self.precision(), self.dt);
+        let mut args = vec![
+            self.positions.arg(),
+            self.velocities.arg(),
+            self.forces.arg(),
+        ];
+        args.extend(self.rotation_args());
+        args.extend([Arg::U32(self.n), dt]);
+        self.launch(&self.kernels.kick_drift, &args, n)?;
+        if let (Some(w), Some(k)) = (&self.walls, &self.kernels.move_walls) {
+            self.launch(
+                k,
+                &[
+                    w.offsets.arg(),
+                    w.velocities.arg(),
+                    Arg::U32(w.bodies as u32),
+                    dt,
+                ],
+                w.bodies,
+            )?;
+        }
+        self.contacts_and_forces()?;
+        let mut args = vec![self.velocities.arg(), self.forces.arg()];
+        args.extend(self.rotation_args());
+        args.extend([Arg::U32(self.n), dt]);
+        self.launch(&self.kernels.kick, &args, n)?;
+        self.steps += 1;
+        self.time = self.steps as f64 * self.dt;
+        Ok(())
+    }
+
+    /// Advances `count` steps, then checks the guards.
+    ///
+    /// # Errors
+    /// As [`Simulation::step`] and [`Simulation::check`].
+    pub fn run(&mut self, count: u64) -> Result<()> {
+        for _ in 0..count {
+            self.step()?;
+        }
+        self.check()
+    }
+
+    /// Reads the guards of the last step: contact, wall-contact and bucket overflows.
+    ///
+    /// # Errors
+    /// The overflow's typed error.
+    pub fn check(&self) -> Result<()> {
+        self.search.check()
+    }
+
+    /// Sets the translation velocity of wall `wall` (takes effect from the next step).
+    ///
+    /// # Errors
+    /// An unknown wall, a non-finite velocity or a transfer failure.
+    pub fn set_wall_velocity(&mut self, wall: usize, velocity: [f64; 3]) -> Result<()> {
+        let Some(w) = &mut self.walls else {
+            return Err(DemError::InvalidInput {
+                field: "wall".into(),
+                value: wall.to_string(),
+                limit: "the scene has no walls".into(),
+            });
+        };
+        if wall >= w.bodies || velocity.iter().any(|v| !v.is_finite()) {
+            return Err(DemError::InvalidInput {
+                field: format!("walls[{wall}].velocity"),
+                value: format!("{velocity:?}"),
+                limit: format!(
+                    "the wall must be one of {} and the velocity finite",
+                    w.bodies
+                ),
+            });
+        }
+        w.host_velocities[wall] = [velocity[0], velocity[1], velocity[2], 0.0];
+        w.velocities.write(&self.device, &w.host_velocities)
+    }
+
+    /// Displacement of each wall since time 0.
+    ///
+    /// # Errors
+    /// A transfer failure.
+    pub fn wall_offsets(&self) -> Result<Vec<[f64; 3]>> {
+        match &self.walls {
+            Some(w) => Ok(w
+                .offsets
+                .read(&self.device)?
+                .into_iter()
+                .map(|o| [o[0], o[1], o[2]])
+                .collect()),
+            None => Ok(Vec::new()),
+        }
+    }
+
+    /// Reads positions, radii, velocities and angular velocities back.
+    ///
+    /// # Errors
+    /// A transfer failure.
+    pub fn state(&self) -> Result<ParticleStates> {
+        let pr = self.positions.read(&self.device)?;
+        let v = self.velocities.read(&self.device)?;
+        let w = match &self.omegas {
+            Some(o) => o.read(&self.device)?,
+            None => vec![[0.0; 4]; pr.len()],
+        };
+        let xyz = |a: &[f64; 4]| [a[0], a[1], a[2]];
+        Ok(ParticleStates {
+            positions: pr.iter().map(xyz).collect(),
+            radii: pr.iter().map(|a| a[3]).collect(),
+            velocities: v.iter().map(xyz).collect(),
+            angular_velocities: w.iter().map(xyz).collect(),
+        })
+    }
+
+    /// The total force on each particle (gravity included) of the last step.
+    ///
+    /// # Errors
+    /// A transfer failure.
+    pub fn forces(&self) -> Result<Vec<[f64; 3]>> {
+        Ok(self
+            .forces
+            .read(&self.device)?
+            .into_iter()
+            .map(|f| [f[0], f[1], f[2]])
+            .collect())
+    }
+
+    /// Translational plus rotational kinetic energy in J.
+    ///
+    /// # Errors
+    /// A transfer failure.
+    pub fn kinetic_energy(&self) -> Result<f64> {
+        let s = self.state()?;
+        let sq = |v: &[f64; 3]| v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+        Ok(s.velocities
+            .iter()
+            .zip(&self.masses)
+            .map(|(v, m)| 0.5 * m * sq(v))
+            .chain(
+                s.angular_velocities
+                    .iter()
+                    .zip(&self.inertias)
+                    .map(|(w, i)| 0.5 * i * sq(w)),
+            )
+            .sum())
+    }
+
+    /// Total linear momentum in kg·m/s.
+    ///
+    /// # Errors
+    /// A transfer failure.
+    pub fn momentum(&self) -> Result<[f64; 3]> {
+        let s = self.state()?;
+        let mut p = [0.0; 3];
+        for (v, m) in s.velocities.iter().zip(&self.masses) {
+            for a in 0..3 {
+                p[a] += m * v[a];
+            }
+        }
+        Ok(p)
+    }
+
+    /// Particle masses (host copy).
+    pub fn masses(&self) -> &[f64] {
+        &self.masses
+    }
+
+    /// Memory of every buffer alive on the device.
+    pub fn memory_report(&self) -> crate::memory::MemoryReport {
+        self.device.memory_report()
+    }
+}

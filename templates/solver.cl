@@ -1,0 +1,288 @@
+// DEM solver: Hertz normal contact with restitution-exact viscous damping,{% if friction %} Mindlin
+// tangential spring with incremental history and Coulomb cap,{% endif %}{% if rotation %} rotation,{% endif %}{% if rolling %}
+// rolling resistance,{% endif %}{% if walls %} walls,{% endif %} gravity, velocity Verlet.
+// Absent physics is not generated: this program has {% if !friction %}no tangential history, {% endif %}{% if !rotation %}no angular update, {% endif %}{% if !walls %}no wall code, {% endif %}as the scene needs.
+
+// Pair table: PAIR_STRIDE reals per (material, material) pair, see dem-runtime/src/materials.rs.
+#define PAIR_STRIDE 8
+#define PAIR_E_STAR 0
+#define PAIR_G_STAR 1
+#define PAIR_ALPHA_N 2
+#define PAIR_GAMMA_T 3
+#define PAIR_MU 4
+#define PAIR_MU_ROLL 5
+{% if walls %}#define DEM_WALL_CAPACITY {{ wall_capacity }}u
+{% endif %}
+typedef struct {
+    real3 force;
+    real3 torque;
+} dem_wrench;
+
+// Hertz normal force magnitude (positive = repulsive) with damping alpha * sqrt(m* k) * delta^1/4 * vn,
+// k = 4/3 E* sqrt(R*). The total is not clipped at zero: a brief pull at the end of a contact is what
+// makes the realised restitution equal the input (see the README).
+inline real dem_normal_force(const real delta, const real vn, const real r_star, const real m_star,
+                             __global const real* pair) {
+    const real k = (real)(4.0 / 3.0) * pair[PAIR_E_STAR] * sqrt(r_star);
+    const real sqrt_delta = sqrt(delta);
+    return k * delta * sqrt_delta + pair[PAIR_ALPHA_N] * sqrt(m_star * k) * sqrt(sqrt_delta) * vn;
+}
+
+// Force and torque on particle 1 from a contact at normal n (unit, from 1 towards the partner) with
+// overlap delta. v_rel is the velocity of 1's contact point relative to the partner's.
+// arm is the distance from 1's centre to the contact point.{% if friction %} xi is the stored tangential
+// displacement, updated in place.{% endif %}
+inline dem_wrench dem_contact(const real3 n, const real delta, const real3 v_rel, const real arm,
+                              const real r_star, const real m_star, __global const real* pair,
+                              const real dt{% if friction %}, __global real4* xi_slot{% endif %}{% if rolling %},
+                              const real3 omega_rel{% endif %}) {
+    const real vn = dot(v_rel, n);
+    const real fn = dem_normal_force(delta, vn, r_star, m_star, pair);
+    dem_wrench w;
+    w.force = -fn * n;
+    w.torque = (real3)(0, 0, 0);
+{% if friction %}    const real3 vt = v_rel - vn * n;
+    real3 xi = (*xi_slot).xyz;
+    // Rotate the stored displacement into the current tangent plane, keeping its length.
+    const real xi_len = length(xi);
+    xi -= dot(xi, n) * n;
+    const real xi_proj = length(xi);
+    if (xi_proj > (real)0) xi *= xi_len / xi_proj;
+    xi += vt * dt;
+    const real kt = (real)8 * pair[PAIR_G_STAR] * sqrt(r_star * delta);
+    const real gamma_t = pair[PAIR_GAMMA_T] * sqrt(kt * m_star);
+    real3 ft = -kt * xi - gamma_t * vt;
+    const real ft_len = length(ft);
+    const real cap = pair[PAIR_MU] * fmax(fn, (real)0);
+    if (ft_len > cap) {
+        // Gross sliding: cap at mu |Fn| and scale the spring back to carry exactly the capped force.
+        ft = ft_len > (real)0 ? ft * (cap / ft_len) : ft;
+        xi = -ft / kt;
+    }
+    *xi_slot = (real4)(xi, (real)0);
+    w.force += ft;
+{% if rotation %}    w.torque = cross(arm * n, ft);
+{% endif %}{% endif %}{% if rolling %}    const real omega_len = length(omega_rel);
+    if (omega_len > (real)0) {
+        w.torque -= pair[PAIR_MU_ROLL] * r_star * fmax(fn, (real)0) * (omega_rel / omega_len);
+    }
+{% endif %}    return w;
+}
+{% if friction %}
+// Carries each contact's tangential history from the previous list to the current one by matching
+// partner ids (both lists sorted); new contacts start from zero, ended contacts are dropped.
+__kernel __attribute__((reqd_work_group_size(DEM_WG, 1, 1)))
+void dem_remap_history(const uint n, const uint capacity, __global const uint* prev_n,
+                       __global const uint* prev_ids, __global const real4* prev_hist,
+                       __global const uint* cur_n, __global const uint* cur_ids,
+                       __global real4* cur_hist) {
+    const uint i = get_global_id(0);
+    if (i >= n) return;
+    const ulong base = (ulong)i * capacity;
+    const uint np = prev_n[i];
+    const uint nc = cur_n[i];
+    uint p = 0;
+    for (uint c = 0; c < nc; ++c) {
+        const uint id = cur_ids[base + c];
+        while (p < np && prev_ids[base + p] < id) ++p;
+        cur_hist[base + c] = (p < np && prev_ids[base + p] == id) ? prev_hist[base + p] : (real4)(0);
+    }
+}
+{% endif %}{% if walls %}
+// Wall elements: 6 real4 each. [0] = unit normal (xyz) and offset d (w) of the element's plane;
+// [1..4] = vertices (xyz); [5] unused. wall_info = (kind, vertex count, body, material);
+// kind 0 = half-space n.x >= d, kind 1 = bounded convex polygon (two-sided).
+#define WALL_PLANE 0u
+#define WALL_POLYGON 1u
+
+// Closest point of the element to p (body displacement already removed from p).
+inline real3 dem_wall_closest(const real3 p, __global const real4* geom, const uint4 info) {
+    const real3 nrm = geom[0].xyz;
+    const real dist = dot(nrm, p) - geom[0].w;
+    const real3 on_plane = p - dist * nrm;
+    if (info.x == WALL_PLANE) return on_plane;
+    // Inside every edge: the face itself.
+    const uint nv = info.y;
+    bool inside = true;
+    for (uint e = 0; e < nv; ++e) {
+        const real3 a = geom[1 + e].xyz;
+        const real3 b = geom[1 + (e + 1) % nv].xyz;
+        if (dot(cross(b - a, on_plane - a), nrm) < (real)0) inside = false;
+    }
+    if (inside) return on_plane;
+    // Otherwise the closest point of the boundary: an edge or a vertex.
+    real3 best = geom[1].xyz;
+    real best_d2 = INFINITY;
+    for (uint e = 0; e < nv; ++e) {
+        const real3 a = geom[1 + e].xyz;
+        const real3 b = geom[1 + (e + 1) % nv].xyz;
+        const real3 ab = b - a;
+        const real t = clamp(dot(p - a, ab) / dot(ab, ab), (real)0, (real)1);
+        const real3 q = a + t * ab;
+        const real3 d = p - q;
+        const real d2 = dot(d, d);
+        if (d2 < best_d2) {
+            best_d2 = d2;
+            best = q;
+        }
+    }
+    return best;
+}
+
+// Overlap of a sphere (centre p, radius r) with an element, and the unit normal from the sphere's
+// centre towards the contact; returns false when they do not touch.
+inline bool dem_wall_overlap(const real3 p, const real r, __global const real4* geom,
+                             const uint4 info, real* delta, real3* normal) {
+    if (info.x == WALL_PLANE) {
+        const real dist = dot(geom[0].xyz, p) - geom[0].w;
+        *delta = r - dist;
+        *normal = -geom[0].xyz;
+        return *delta > (real)0;
+    }
+    const real3 d = dem_wall_closest(p, geom, info) - p;
+    const real dist2 = dot(d, d);
+    if (!(dist2 < r * r) || !(dist2 > (real)0)) return false;
+    const real dist = sqrt(dist2);
+    *delta = r - dist;
+    *normal = d / dist;
+    return true;
+}
+
+// Wall contacts of every particle (all elements tested), in element order.
+__kernel __attribute__((reqd_work_group_size(DEM_WG, 1, 1)))
+void dem_find_wall_contacts(__global const real4* pos_radius, const uint n,
+                            __global const real4* wall_geom, __global const uint4* wall_info,
+                            const uint n_elements, __global const real4* body_offset,
+                            __global uint* wall_n, __global uint* wall_ids, __global int* guards) {
+    const uint i = get_global_id(0);
+    if (i >= n) return;
+    const real4 pr = pos_radius[i];
+    uint found = 0;
+    for (uint e = 0; e < n_elements; ++e) {
+        const uint4 info = wall_info[e];
+        const real3 p = pr.xyz - body_offset[info.z].xyz;
+        real delta;
+        real3 normal;
+        if (dem_wall_overlap(p, pr.w, wall_geom + 6 * e, info, &delta, &normal)) {
+            if (found < DEM_WALL_CAPACITY) wall_ids[(ulong)i * DEM_WALL_CAPACITY + found] = e;
+            ++found;
+        }
+    }
+    wall_n[i] = min(found, DEM_WALL_CAPACITY);
+    if (found > DEM_WALL_CAPACITY) {
+        atomic_min(&guards[GUARD_WALL_OVERFLOW_PARTICLE], (int)i);
+        atomic_max(&guards[GUARD_WALL_OVERFLOW_COUNT], (int)found);
+    }
+}
+
+// Moves every wall body by its prescribed velocity.
+__kernel void dem_move_walls(__global real4* body_offset, __global const real4* body_velocity,
+                             const uint n_bodies, const real dt) {
+    const uint b = get_global_id(0);
+    if (b >= n_bodies) return;
+    body_offset[b].xyz += dt * body_velocity[b].xyz;
+}
+{% endif %}
+// Force{% if rotation %} and torque{% endif %} on every particle: gravity plus its contacts (each particle sums its own
+// list: no atomics, deterministic).
+__kernel __attribute__((reqd_work_group_size(DEM_WG, 1, 1)))
+void dem_forces(__global const real4* pos_radius, __global const real4* vel_inv_mass,
+{% if rotation %}                __global const real4* omega_inv_inertia, __global real4* torque,
+{% endif %}                __global real4* force, __global const uint* material, const uint n,
+                const uint n_materials, __global const real* pair_table, const real gx,
+                const real gy, const real gz, const real dt, __global const uint* contact_n,
+                __global const uint* contact_ids{% if friction %}, __global real4* history{% endif %}{% if walls %},
+                __global const real4* wall_geom, __global const uint4* wall_info,
+                __global const real4* body_offset, __global const real4* body_velocity,
+                const uint n_wall_materials, __global const real* wall_pair_table,
+                __global const uint* wall_n, __global const uint* wall_ids{% if friction %},
+                __global real4* wall_history{% endif %}{% endif %}) {
+    const uint i = get_global_id(0);
+    if (i >= n) return;
+    const real4 pr = pos_radius[i];
+    const real4 vm = vel_inv_mass[i];
+    const real3 x = pr.xyz;
+    const real r = pr.w;
+    const real3 v = vm.xyz;
+    const real m = vm.w > (real)0 ? (real)1 / vm.w : (real)0;
+{% if rotation %}    const real3 w = omega_inv_inertia[i].xyz;
+{% else %}    const real3 w = (real3)(0, 0, 0);
+{% endif %}    const uint mat = material[i];
+    real3 f = m * (real3)(gx, gy, gz);
+    real3 t = (real3)(0, 0, 0);
+    const ulong base = (ulong)i * DEM_CONTACT_CAPACITY;
+    const uint nc = contact_n[i];
+    for (uint k = 0; k < nc; ++k) {
+        const uint j = contact_ids[base + k];
+        const real4 prj = pos_radius[j];
+        const real4 vmj = vel_inv_mass[j];
+        const real3 d = prj.xyz - x;
+        const real dist = length(d);
+        const real delta = r + prj.w - dist;
+        if (!(delta > (real)0) || !(dist > (real)0)) continue;
+        const real3 nrm = d / dist;
+{% if rotation %}        const real3 wj = omega_inv_inertia[j].xyz;
+{% else %}        const real3 wj = (real3)(0, 0, 0);
+{% endif %}        // Contact-point velocities: i's at +r n, j's at -r_j n.
+        const real3 v_rel = (v + cross(w, r * nrm)) - (vmj.xyz - cross(wj, prj.w * nrm));
+        const real mj = vmj.w > (real)0 ? (real)1 / vmj.w : (real)0;
+        const real m_star = (m > (real)0 && mj > (real)0) ? m * mj / (m + mj) : fmax(m, mj);
+        const real r_star = r * prj.w / (r + prj.w);
+        const dem_wrench c = dem_contact(nrm, delta, v_rel, r, r_star, m_star,
+                                         pair_table + PAIR_STRIDE * (mat * n_materials + material[j]), dt{% if friction %},
+                                         history + base + k{% endif %}{% if rolling %}, w - wj{% endif %});
+        f += c.force;
+        t += c.torque;
+    }
+{% if walls %}    const ulong wbase = (ulong)i * DEM_WALL_CAPACITY;
+    const uint nw = wall_n[i];
+    for (uint k = 0; k < nw; ++k) {
+        const uint e = wall_ids[wbase + k];
+        const uint4 info = wall_info[e];
+        const real3 p = x - body_offset[info.z].xyz;
+        real delta;
+        real3 nrm;
+        if (!dem_wall_overlap(p, r, wall_geom + 6 * e, info, &delta, &nrm)) continue;
+        const real3 v_rel = (v + cross(w, r * nrm)) - body_velocity[info.z].xyz;
+        const dem_wrench c = dem_contact(nrm, delta, v_rel, r, r, m,
+                                         wall_pair_table + PAIR_STRIDE * (mat * n_wall_materials + info.w), dt{% if friction %},
+                                         wall_history + wbase + k{% endif %}{% if rolling %}, w{% endif %});
+        f += c.force;
+        t += c.torque;
+    }
+{% endif %}    force[i] = (real4)(f, (real)0);
+{% if rotation %}    torque[i] = (real4)(t, (real)0);
+{% endif %}}
+
+// Velocity Verlet, first half: v += dt/2 a; x += dt v{% if rotation %}; w += dt/2 T/I{% endif %}.
+__kernel __attribute__((reqd_work_group_size(DEM_WG, 1, 1)))
+void dem_kick_drift(__global real4* pos_radius, __global real4* vel_inv_mass,
+                    __global const real4* force,{% if rotation %} __global real4* omega_inv_inertia,
+                    __global const real4* torque,{% endif %} const uint n, const real dt) {
+    const uint i = get_global_id(0);
+    if (i >= n) return;
+    real4 vm = vel_inv_mass[i];
+    vm.xyz += ((real)0.5 * dt * vm.w) * force[i].xyz;
+    vel_inv_mass[i] = vm;
+    real4 pr = pos_radius[i];
+    pr.xyz += dt * vm.xyz;
+    pos_radius[i] = pr;
+{% if rotation %}    real4 wi = omega_inv_inertia[i];
+    wi.xyz += ((real)0.5 * dt * wi.w) * torque[i].xyz;
+    omega_inv_inertia[i] = wi;
+{% endif %}}
+
+// Velocity Verlet, second half: v += dt/2 a with the forces at the new positions.
+__kernel __attribute__((reqd_work_group_size(DEM_WG, 1, 1)))
+void dem_kick(__global real4* vel_inv_mass, __global const real4* force,{% if rotation %}
+              __global real4* omega_inv_inertia, __global const real4* torque,{% endif %} const uint n,
+              const real dt) {
+    const uint i = get_global_id(0);
+    if (i >= n) return;
+    real4 vm = vel_inv_mass[i];
+    vm.xyz += ((real)0.5 * dt * vm.w) * force[i].xyz;
+    vel_inv_mass[i] = vm;
+{% if rotation %}    real4 wi = omega_inv_inertia[i];
+    wi.xyz += ((real)0.5 * dt * wi.w) * torque[i].xyz;
+    omega_inv_inertia[i] = wi;
+{% endif %}}

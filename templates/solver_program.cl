@@ -1,0 +1,3 @@
+{% include "prelude.cl" %}
+
+{% include "solver.cl" %}

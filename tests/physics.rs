@@ -1,0 +1,480 @@
+//! The contact model against closed forms: Chung & Ooi (2011) tests 1–4 (`../shared/reference/
+//! verification.md`), energy and momentum of an elastic collision, and a pile coming to rest.
+//! f64 with tight tolerances; f32 with the looser ones stated at each test.
+
+use dem::runtime::{
+    Device, HashFunction, HertzImpact, Material, PairConstants, Particle, Precision, Scene,
+    SearchOptions, Simulation, SimulationOptions, TableSize, Wall,
+};
+
+const PI: f64 = std::f64::consts::PI;
+
+fn options(dt: f64, precision: Precision) -> SimulationOptions {
+    SimulationOptions::new(
+        SearchOptions::igm(HashFunction::Morton, TableSize::S2).with_precision(precision),
+        dt,
+    )
+}
+
+/// What one impact looks like from the first particle.
+#[derive(Debug, Default)]
+struct Impact {
+    max_overlap: f64,
+    max_force: f64,
+    /// From the interpolated first touch to the interpolated separation.
+    duration: f64,
+    /// Velocity and angular velocity of particle 0 after separation.
+    velocity: [f64; 3],
+    angular_velocity: [f64; 3],
+}
+
+/// Runs until the contact has begun and ended, recording overlap (from `overlap_of`) and the
+/// magnitude of the force on particle 0 every step.
+fn record_impact(sim: &mut Simulation, overlap_of: impl Fn(&[[f64; 3]], &[f64]) -> f64) -> Impact {
+    let mut impact = Impact::default();
+    let state = sim.state().unwrap();
+    let mut previous = (sim.time(), overlap_of(&state.positions, &state.radii));
+    assert!(previous.1 < 0.0, "start apart");
+    let mut start = None;
+    for _ in 0..200_000 {
+        sim.step().unwrap();
+        let s = sim.state().unwrap();
+        let overlap = overlap_of(&s.positions, &s.radii);
+        let f = sim.forces().unwrap()[0];
+        let t = sim.time();
+        if overlap > 0.0 {
+            impact.max_overlap = impact.max_overlap.max(overlap);
+            impact.max_force = impact
+                .max_force
+                .max((f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt());
+            if start.is_none() {
+                // Linear interpolation of the zero crossing of the overlap.
+                start =
+                    Some(previous.0 + (t - previous.0) * (-previous.1) / (overlap - previous.1));
+            }
+        } else if let Some(t0) = start {
+            let t1 = previous.0 + (t - previous.0) * previous.1 / (previous.1 - overlap);
+            impact.duration = t1 - t0;
+            impact.velocity = s.velocities[0];
+            impact.angular_velocity = s.angular_velocities[0];
+            sim.check().unwrap();
+            return impact;
+        }
+        previous = (t, overlap);
+    }
+    panic!("the contact did not end");
+}
+
+fn relative(a: f64, b: f64) -> f64 {
+    (a / b - 1.0).abs()
+}
+
+fn two_sphere_scene(material: Material, radius: f64, speed: f64) -> Scene {
+    let gap = radius * 1e-3;
+    Scene {
+        materials: vec![material],
+        particles: vec![
+            Particle::at([-(radius + gap), 0.0, 0.0], radius, 0).with_velocity([speed, 0.0, 0.0]),
+            Particle::at([radius + gap, 0.0, 0.0], radius, 0).with_velocity([-speed, 0.0, 0.0]),
+        ],
+        ..Scene::default()
+    }
+}
+
+fn pair_overlap(p: &[[f64; 3]], r: &[f64]) -> f64 {
+    let d: f64 = (0..3)
+        .map(|a| (p[1][a] - p[0][a]).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    r[0] + r[1] - d
+}
+
+/// Test 1: two identical spheres head-on at 10 m/s each (e = 1): δ_max, F_max and t_c within
+/// 0.2 % of the closed form in f64 (1 % in f32), at dt = t_c / 500.
+#[test]
+fn chung_ooi_1_sphere_sphere() {
+    let device = Device::from_env().unwrap();
+    let glass = Material::elastic(48e9, 0.20, 2800.0);
+    let limestone = Material::elastic(20e9, 0.25, 2500.0);
+    let published = [
+        (glass, 274.1e-6, 10.697e3, 40.34e-6),
+        (limestone, 368.3e-6, 7.108e3, 54.20e-6),
+    ];
+    for precision in [Precision::F64, Precision::F32] {
+        let tolerance = if precision == Precision::F64 {
+            2e-3
+        } else {
+            1e-2
+        };
+        for &(material, overlap, force, duration) in &published {
+            let r: f64 = 0.01;
+            let m = material.density * 4.0 / 3.0 * PI * r.powi(3);
+            let pair = PairConstants::new(&material, &material);
+            let closed = HertzImpact::new(pair.e_star, r / 2.0, m / 2.0, 20.0);
+            // The closed form itself reproduces the published numbers.
+            assert!(relative(closed.max_overlap, overlap) < 2e-3);
+            assert!(relative(closed.max_force, force) < 2e-3);
+            assert!(relative(closed.duration, duration) < 2e-3);
+            let scene = two_sphere_scene(material, r, 10.0);
+            let mut sim = Simulation::new(
+                &device,
+                &scene,
+                &options(closed.duration / 500.0, precision),
+            )
+            .unwrap();
+            assert!(!sim.features().friction && !sim.features().rotation && !sim.features().walls);
+            let got = record_impact(&mut sim, pair_overlap);
+            assert!(
+                relative(got.max_overlap, closed.max_overlap) < tolerance,
+                "{precision:?} {got:?} vs {closed:?}"
+            );
+            assert!(
+                relative(got.max_force, closed.max_force) < tolerance,
+                "{precision:?} {got:?} vs {closed:?}"
+            );
+            assert!(
+                relative(got.duration, closed.duration) < tolerance,
+                "{precision:?} {got:?} vs {closed:?}"
+            );
+        }
+    }
+}
+
+fn wall_scene(
+    sphere: Material,
+    wall: Material,
+    radius: f64,
+    velocity: [f64; 3],
+    polygon: bool,
+) -> Scene {
+    let gap = radius * 1e-3;
+    let shape = if polygon {
+        let s = 10.0 * radius;
+        Wall::polygon(
+            vec![[-s, -s, 0.0], [s, -s, 0.0], [s, s, 0.0], [-s, s, 0.0]],
+            0,
+        )
+    } else {
+        Wall::plane([0.0, 0.0, 0.0], [0.0, 0.0, 1.0], 0)
+    };
+    Scene {
+        materials: vec![sphere],
+        wall_materials: vec![wall],
+        particles: vec![Particle::at([0.0, 0.0, radius + gap], radius, 0).with_velocity(velocity)],
+        walls: vec![shape],
+        ..Scene::default()
+    }
+}
+
+fn wall_overlap(p: &[[f64; 3]], r: &[f64]) -> f64 {
+    r[0] - p[0][2]
+}
+
+/// Test 2: a sphere on a rigid plane (and on a rigid quad, face contact) at 0.2 m/s: within 0.2 %
+/// in f64 (1 % in f32).
+#[test]
+fn chung_ooi_2_sphere_wall() {
+    let device = Device::from_env().unwrap();
+    let rigid = Material::elastic(f64::INFINITY, 0.3, 1.0);
+    let aluminium = Material::elastic(70e9, 0.30, 2699.0);
+    let magnesium = Material::elastic(40e9, 0.35, 1800.0);
+    let published = [
+        (aluminium, 49.72e-6, 11.370e3, 731.7e-6),
+        (magnesium, 52.12e-6, 7.233e3, 767.1e-6),
+    ];
+    for precision in [Precision::F64, Precision::F32] {
+        let tolerance = if precision == Precision::F64 {
+            2e-3
+        } else {
+            1e-2
+        };
+        for polygon in [false, true] {
+            for &(material, overlap, force, duration) in &published {
+                let r: f64 = 0.1;
+                let m = material.density * 4.0 / 3.0 * PI * r.powi(3);
+                let closed =
+                    HertzImpact::new(PairConstants::new(&material, &rigid).e_star, r, m, 0.2);
+                assert!(relative(closed.max_overlap, overlap) < 2e-3);
+                assert!(relative(closed.max_force, force) < 2e-3);
+                assert!(relative(closed.duration, duration) < 2e-3);
+                let scene = wall_scene(material, rigid, r, [0.0, 0.0, -0.2], polygon);
+                let mut sim = Simulation::new(
+                    &device,
+                    &scene,
+                    &options(closed.duration / 500.0, precision),
+                )
+                .unwrap();
+                let got = record_impact(&mut sim, wall_overlap);
+                let what = format!("{precision:?} polygon={polygon} {got:?} vs {closed:?}");
+                assert!(
+                    relative(got.max_overlap, closed.max_overlap) < tolerance,
+                    "{what}"
+                );
+                assert!(
+                    relative(got.max_force, closed.max_force) < tolerance,
+                    "{what}"
+                );
+                assert!(
+                    relative(got.duration, closed.duration) < tolerance,
+                    "{what}"
+                );
+                assert!(
+                    relative(got.velocity[2], 0.2) < tolerance,
+                    "elastic rebound: {what}"
+                );
+            }
+        }
+    }
+}
+
+/// Test 3: realised restitution on a wall and between two spheres within 0.5 % of the input,
+/// e = 0.2 … 1.0, for aluminium oxide and cast iron (f64; 1 % in f32). The total normal force is
+/// not clipped at zero.
+#[test]
+fn chung_ooi_3_restitution() {
+    let device = Device::from_env().unwrap();
+    let alumina = Material::elastic(380e9, 0.23, 4000.0);
+    let cast_iron = Material::elastic(100e9, 0.25, 7000.0);
+    for precision in [Precision::F64, Precision::F32] {
+        let tolerance = if precision == Precision::F64 {
+            5e-3
+        } else {
+            1e-2
+        };
+        for base in [alumina, cast_iron] {
+            for e in [0.2, 0.4, 0.6, 0.8, 1.0] {
+                let material = Material {
+                    restitution: e,
+                    ..base
+                };
+                let r: f64 = 2.5e-3;
+                let m = material.density * 4.0 / 3.0 * PI * r.powi(3);
+                let wall = Material {
+                    restitution: e,
+                    ..Material::elastic(f64::INFINITY, 0.3, 1.0)
+                };
+                let closed =
+                    HertzImpact::new(PairConstants::new(&material, &wall).e_star, r, m, 3.9);
+                let scene = wall_scene(material, wall, r, [0.0, 0.0, -3.9], false);
+                let mut sim = Simulation::new(
+                    &device,
+                    &scene,
+                    &options(closed.duration / 500.0, precision),
+                )
+                .unwrap();
+                let got = record_impact(&mut sim, wall_overlap);
+                let realised = got.velocity[2] / 3.9;
+                assert!(
+                    (realised - e).abs() < tolerance * e,
+                    "{precision:?} wall e = {e}: realised {realised}"
+                );
+
+                let scene = two_sphere_scene(material, r, 3.9 / 2.0);
+                let closed = HertzImpact::new(
+                    PairConstants::new(&material, &material).e_star,
+                    r / 2.0,
+                    m / 2.0,
+                    3.9,
+                );
+                let mut sim = Simulation::new(
+                    &device,
+                    &scene,
+                    &options(closed.duration / 500.0, precision),
+                )
+                .unwrap();
+                let got = record_impact(&mut sim, pair_overlap);
+                let realised = -got.velocity[0] / (3.9 / 2.0);
+                assert!(
+                    (realised - e).abs() < tolerance * e,
+                    "{precision:?} pair e = {e}: realised {realised}"
+                );
+            }
+        }
+    }
+}
+
+/// Rebound of an oblique impact on the wall: (spin about the y axis, tangential restitution).
+fn oblique_rebound(device: &Device, angle_deg: f64, precision: Precision) -> (f64, f64) {
+    let alumina = Material {
+        friction: 0.092,
+        restitution: 0.98,
+        ..Material::elastic(380e9, 0.23, 4000.0)
+    };
+    let aluminium = Material {
+        friction: 0.092,
+        restitution: 0.98,
+        ..Material::elastic(70e9, 0.33, 2700.0)
+    };
+    let r: f64 = 2.5e-3;
+    let theta = angle_deg.to_radians();
+    let (vt, vn) = (3.9 * theta.sin(), 3.9 * theta.cos());
+    let m = alumina.density * 4.0 / 3.0 * PI * r.powi(3);
+    let closed = HertzImpact::new(PairConstants::new(&alumina, &aluminium).e_star, r, m, vn);
+    let scene = wall_scene(alumina, aluminium, r, [vt, 0.0, -vn], false);
+    let mut sim = Simulation::new(
+        &device.clone(),
+        &scene,
+        &options(closed.duration / 500.0, precision),
+    )
+    .unwrap();
+    assert!(sim.features().friction && sim.features().rotation);
+    let got = record_impact(&mut sim, wall_overlap);
+    (got.angular_velocity[1], got.velocity[0] / vt)
+}
+
+/// Test 4: oblique impacts; in gross sliding (tan θ ≥ 3.5 μ (1+e)) the rebound spin is
+/// 2.5 μ (1+e) v_n / R and the tangential restitution 1 − μ (1+e) / tan θ, within 1 % (f64 and f32).
+#[test]
+fn chung_ooi_4_oblique_gross_sliding() {
+    let device = Device::from_env().unwrap();
+    let (mu, e, r) = (0.092, 0.98, 2.5e-3);
+    for precision in [Precision::F64, Precision::F32] {
+        for angle in [40.0, 50.0, 60.0, 70.0, 80.0f64] {
+            let theta = angle.to_radians();
+            assert!(theta.tan() >= 3.5 * mu * (1.0 + e));
+            let vn = 3.9 * theta.cos();
+            let spin = 2.5 * mu * (1.0 + e) * vn / r;
+            let et = 1.0 - mu * (1.0 + e) / theta.tan();
+            let (got_spin, got_et) = oblique_rebound(&device, angle, precision);
+            // The sphere moves in +x over a wall below it: friction spins it about +y.
+            assert!(
+                relative(got_spin, spin) < 1e-2,
+                "{precision:?} {angle}°: spin {got_spin} vs {spin}"
+            );
+            assert!(
+                relative(got_et, et) < 1e-2,
+                "{precision:?} {angle}°: e_t {got_et} vs {et}"
+            );
+        }
+    }
+    // The published example at 50°: 456.7 rad/s and 0.847.
+    let theta = 50f64.to_radians();
+    assert!(relative(2.5 * mu * (1.0 + e) * 3.9 * theta.cos() / r, 456.7) < 1e-3);
+    assert!(relative(1.0 - mu * (1.0 + e) / theta.tan(), 0.847) < 1e-3);
+}
+
+/// e = 1, μ = 0: kinetic energy after a collision within 1e-4, momentum conserved to round-off
+/// (spheres of different sizes and speeds, off-centre).
+#[test]
+fn elastic_collision_conserves_energy_and_momentum() {
+    let device = Device::from_env().unwrap();
+    let steel = Material::elastic(200e9, 0.3, 7800.0);
+    let scene = Scene {
+        materials: vec![steel],
+        particles: vec![
+            Particle::at([0.0, 0.0, 0.0], 0.01, 0).with_velocity([3.0, 0.5, 0.0]),
+            Particle::at([0.0301, 0.004, 0.001], 0.02, 0).with_velocity([-1.0, 0.0, 0.2]),
+        ],
+        ..Scene::default()
+    };
+    let m = 7800.0 * 4.0 / 3.0 * PI * 0.01f64.powi(3);
+    let closed = HertzImpact::new(
+        PairConstants::new(&steel, &steel).e_star,
+        0.02 / 3.0,
+        m * 8.0 / 9.0,
+        4.0,
+    );
+    let mut sim = Simulation::new(
+        &device,
+        &scene,
+        &options(closed.duration / 200.0, Precision::F64),
+    )
+    .unwrap();
+    let e0 = sim.kinetic_energy().unwrap();
+    let p0 = sim.momentum().unwrap();
+    let got = record_impact(&mut sim, pair_overlap);
+    assert!(got.max_overlap > 0.0);
+    let e1 = sim.kinetic_energy().unwrap();
+    let p1 = sim.momentum().unwrap();
+    assert!(relative(e1, e0) < 1e-4, "energy {e0} -> {e1}");
+    let scale = p0.iter().map(|v| v.abs()).fold(0.0, f64::max);
+    for a in 0..3 {
+        assert!(
+            (p1[a] - p0[a]).abs() < 1e-12 * scale,
+            "momentum {p0:?} -> {p1:?}"
+        );
+    }
+}
+
+/// 125 frictional spheres poured into a box of five planes come to rest, all inside.
+#[test]
+fn pile_in_a_box_comes_to_rest() {
+    let device = Device::from_env().unwrap();
+    let grain = Material {
+        friction: 0.5,
+        restitution: 0.3,
+        ..Material::elastic(5e6, 0.3, 2500.0)
+    };
+    let wall = Material {
+        friction: 0.5,
+        restitution: 0.3,
+        ..Material::elastic(5e7, 0.3, 1.0)
+    };
+    let r = 0.005;
+    let half = 0.04;
+    let mut particles = Vec::new();
+    for i in 0..5 {
+        for j in 0..5 {
+            for k in 0..5 {
+                let jitter = 1e-4 * ((i * 7 + j * 3 + k) % 5) as f64;
+                particles.push(Particle::at(
+                    [
+                        -0.024 + 0.012 * i as f64 + jitter,
+                        -0.024 + 0.012 * j as f64,
+                        0.01 + 0.012 * k as f64,
+                    ],
+                    r,
+                    0,
+                ));
+            }
+        }
+    }
+    let walls = vec![
+        Wall::plane([0.0, 0.0, 0.0], [0.0, 0.0, 1.0], 0),
+        Wall::plane([-half, 0.0, 0.0], [1.0, 0.0, 0.0], 0),
+        Wall::plane([half, 0.0, 0.0], [-1.0, 0.0, 0.0], 0),
+        Wall::plane([0.0, -half, 0.0], [0.0, 1.0, 0.0], 0),
+        Wall::plane([0.0, half, 0.0], [0.0, -1.0, 0.0], 0),
+    ];
+    let scene = Scene {
+        materials: vec![grain],
+        wall_materials: vec![wall],
+        particles,
+        walls,
+        gravity: [0.0, 0.0, -9.81],
+    };
+    let m = scene.particles[0].mass(2500.0);
+    let potential: f64 = scene
+        .particles
+        .iter()
+        .map(|p| m * 9.81 * (p.position[2] - r))
+        .sum();
+    let mut options = options(1e-4, Precision::F64);
+    options.impact_speed = Some(1.0);
+    let mut sim = Simulation::new(&device, &scene, &options).unwrap();
+    assert!(sim.time_step().rayleigh_fraction() < 0.4);
+    let mut peak: f64 = 0.0;
+    for _ in 0..20 {
+        sim.run(500).unwrap();
+        peak = peak.max(sim.kinetic_energy().unwrap());
+    }
+    let ke = sim.kinetic_energy().unwrap();
+    assert!(
+        peak > 0.1 * potential,
+        "the pile fell: peak kinetic energy {peak} J of {potential} J"
+    );
+    assert!(
+        ke < 1e-6 * potential,
+        "at rest after {} s: kinetic energy {ke} J",
+        sim.time()
+    );
+    let s = sim.state().unwrap();
+    for (i, p) in s.positions.iter().enumerate() {
+        assert!(
+            p[2] > 0.0 && p[0].abs() < half && p[1].abs() < half,
+            "particle {i} outside: {p:?}"
+        );
+        // Overlap with the floor stays a small fraction of the radius.
+        assert!(p[2] > 0.95 * r, "particle {i} sank into the floor: {p:?}");
+    }
+}
