@@ -14,8 +14,8 @@
 {% if walls %}#define DEM_WALL_CAPACITY {{ wall_capacity }}u
 {% endif %}
 typedef struct {
-    real3 force;
-    real3 torque;
+    real3 force;{% if rotation %}
+    real3 torque;{% endif %}
 } dem_wrench;
 
 // Hertz normal force magnitude (positive = repulsive) with damping alpha * sqrt(m* k) * delta^1/4 * vn,
@@ -28,7 +28,7 @@ inline real dem_normal_force(const real delta, const real vn, const real r_star,
     return k * delta * sqrt_delta + pair[PAIR_ALPHA_N] * sqrt(m_star * k) * sqrt(sqrt_delta) * vn;
 }
 
-// Force and torque on particle 1 from a contact at normal n (unit, from 1 towards the partner) with
+// Force{% if rotation %} and torque{% endif %} on particle 1 from a contact at normal n (unit, from 1 towards the partner) with
 // overlap delta. v_rel is the velocity of 1's contact point relative to the partner's.
 // arm is the distance from 1's centre to the contact point.{% if friction %} xi is the stored tangential
 // displacement, updated in place.{% endif %}
@@ -40,8 +40,8 @@ inline dem_wrench dem_contact(const real3 n, const real delta, const real3 v_rel
     const real fn = dem_normal_force(delta, vn, r_star, m_star, pair);
     dem_wrench w;
     w.force = -fn * n;
-    w.torque = (real3)(0, 0, 0);
-{% if friction %}    const real3 vt = v_rel - vn * n;
+{% if rotation %}    w.torque = (real3)(0, 0, 0);
+{% endif %}{% if friction %}    const real3 vt = v_rel - vn * n;
     real3 xi = (*xi_slot).xyz;
     // Rotate the stored displacement into the current tangent plane, keeping its length.
     const real xi_len = length(xi);
@@ -206,11 +206,10 @@ void dem_forces(__global const real4* pos_radius, __global const real4* vel_inv_
     const real3 v = vm.xyz;
     const real m = vm.w > (real)0 ? (real)1 / vm.w : (real)0;
 {% if rotation %}    const real3 w = omega_inv_inertia[i].xyz;
-{% else %}    const real3 w = (real3)(0, 0, 0);
 {% endif %}    const uint mat = material[i];
     real3 f = m * (real3)(gx, gy, gz);
-    real3 t = (real3)(0, 0, 0);
-    const ulong base = (ulong)i * DEM_CONTACT_CAPACITY;
+{% if rotation %}    real3 t = (real3)(0, 0, 0);
+{% endif %}    const ulong base = (ulong)i * DEM_CONTACT_CAPACITY;
     const uint nc = contact_n[i];
     for (uint k = 0; k < nc; ++k) {
         const uint j = contact_ids[base + k];
@@ -222,9 +221,11 @@ void dem_forces(__global const real4* pos_radius, __global const real4* vel_inv_
         if (!(delta > (real)0) || !(dist > (real)0)) continue;
         const real3 nrm = d / dist;
 {% if rotation %}        const real3 wj = omega_inv_inertia[j].xyz;
-{% else %}        const real3 wj = (real3)(0, 0, 0);
-{% endif %}        // Contact-point velocities: i's at +r n, j's at -r_j n.
+        // Contact-point velocities: i's at +r n, j's at -r_j n. Written so that j's thread computes
+        // exactly the negated value: the pair's forces cancel to the last bit.
         const real3 v_rel = (v + cross(w, r * nrm)) - (vmj.xyz - cross(wj, prj.w * nrm));
+{% else %}        const real3 v_rel = v - vmj.xyz;
+{% endif %}
         const real mj = vmj.w > (real)0 ? (real)1 / vmj.w : (real)0;
         const real m_star = (m > (real)0 && mj > (real)0) ? m * mj / (m + mj) : fmax(m, mj);
         const real r_star = r * prj.w / (r + prj.w);
@@ -232,8 +233,8 @@ void dem_forces(__global const real4* pos_radius, __global const real4* vel_inv_
                                          pair_table + PAIR_STRIDE * (mat * n_materials + material[j]), dt{% if friction %},
                                          history + base + k{% endif %}{% if rolling %}, w - wj{% endif %});
         f += c.force;
-        t += c.torque;
-    }
+{% if rotation %}        t += c.torque;
+{% endif %}    }
 {% if walls %}    const ulong wbase = (ulong)i * DEM_WALL_CAPACITY;
     const uint nw = wall_n[i];
     for (uint k = 0; k < nw; ++k) {
@@ -243,13 +244,15 @@ void dem_forces(__global const real4* pos_radius, __global const real4* vel_inv_
         real delta;
         real3 nrm;
         if (!dem_wall_overlap(p, r, wall_geom + 6 * e, info, &delta, &nrm)) continue;
-        const real3 v_rel = (v + cross(w, r * nrm)) - body_velocity[info.z].xyz;
+{% if rotation %}        const real3 v_rel = (v + cross(w, r * nrm)) - body_velocity[info.z].xyz;
+{% else %}        const real3 v_rel = v - body_velocity[info.z].xyz;
+{% endif %}
         const dem_wrench c = dem_contact(nrm, delta, v_rel, r, r, m,
                                          wall_pair_table + PAIR_STRIDE * (mat * n_wall_materials + info.w), dt{% if friction %},
                                          wall_history + wbase + k{% endif %}{% if rolling %}, w{% endif %});
         f += c.force;
-        t += c.torque;
-    }
+{% if rotation %}        t += c.torque;
+{% endif %}    }
 {% endif %}    force[i] = (real4)(f, (real)0);
 {% if rotation %}    torque[i] = (real4)(t, (real)0);
 {% endif %}}
