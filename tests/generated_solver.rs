@@ -25,7 +25,10 @@ fn scene(friction: f64, rolling: f64, walls: bool) -> Scene {
         walls: if walls {
             vec![
                 Wall::plane([0.0, 0.0, 0.0], [0.0, 0.0, 1.0], 0),
-                Wall::polygon(vec![[0.05, -1.0, 0.0], [0.05, 1.0, 0.0], [0.05, 0.0, 1.0]], 0),
+                Wall::polygon(
+                    vec![[0.05, -1.0, 0.0], [0.05, 1.0, 0.0], [0.05, 0.0, 1.0]],
+                    0,
+                ),
             ]
         } else {
             Vec::new()
@@ -42,10 +45,26 @@ fn cases() -> Vec<(&'static str, Scene, Features)> {
         rolling_resistance,
     };
     vec![
-        ("frictionless", scene(0.0, 0.0, false), f(false, false, false, false)),
-        ("friction", scene(0.5, 0.0, false), f(true, true, false, false)),
-        ("frictionless_walls", scene(0.0, 0.0, true), f(false, false, true, false)),
-        ("everything", scene(0.5, 0.1, true), f(true, true, true, true)),
+        (
+            "frictionless",
+            scene(0.0, 0.0, false),
+            f(false, false, false, false),
+        ),
+        (
+            "friction",
+            scene(0.5, 0.0, false),
+            f(true, true, false, false),
+        ),
+        (
+            "frictionless_walls",
+            scene(0.0, 0.0, true),
+            f(false, false, true, false),
+        ),
+        (
+            "everything",
+            scene(0.5, 0.1, true),
+            f(true, true, true, true),
+        ),
     ]
 }
 
@@ -80,18 +99,37 @@ fn solver_programs_have_only_the_physics_the_scene_needs() {
                 settings.bind(|| insta::assert_snapshot!("solver", source));
             }
             let body = code(&source);
-            assert_eq!(body.contains("dem_remap_history"), features.friction, "{name}");
+            assert_eq!(
+                body.contains("dem_remap_history"),
+                features.friction,
+                "{name}"
+            );
             assert_eq!(body.contains("history"), features.friction, "{name}");
             assert_eq!(body.contains("omega"), features.rotation, "{name}");
             assert_eq!(body.contains("torque"), features.rotation, "{name}");
             assert_eq!(body.contains("wall"), features.walls, "{name}");
-            assert_eq!(body.contains("PAIR_MU_ROLL]"), features.rolling_resistance, "{name}");
-            assert!(!body.contains("if (friction") && !body.contains("if (walls"), "{name}");
+            assert_eq!(
+                body.contains("PAIR_MU_ROLL]"),
+                features.rolling_resistance,
+                "{name}"
+            );
+            assert!(
+                !body.contains("if (friction") && !body.contains("if (walls"),
+                "{name}"
+            );
             // The buffers follow the code.
             let report = sim.memory_report();
             assert_eq!(report.contains("history"), features.friction, "{name}");
-            assert_eq!(report.contains("wall_history"), features.friction && features.walls, "{name}");
-            assert_eq!(report.contains("omega_inv_inertia"), features.rotation, "{name}");
+            assert_eq!(
+                report.contains("wall_history"),
+                features.friction && features.walls,
+                "{name}"
+            );
+            assert_eq!(
+                report.contains("omega_inv_inertia"),
+                features.rotation,
+                "{name}"
+            );
             assert_eq!(report.contains("wall_geometry"), features.walls, "{name}");
             // The program built and runs.
             sim.run(20).unwrap();

@@ -871,6 +871,11 @@ impl ContactSearch {
         &self.out.lists
     }
 
+    /// The contact lists, for restoring them from a checkpoint.
+    pub(crate) fn lists_mut(&mut self) -> &mut ContactListBuffers {
+        &mut self.out.lists
+    }
+
     /// Exchanges the search's lists with `other`: the next search writes into what was `other`,
     /// and `other` keeps the lists of the last search (no copy).
     pub(crate) fn swap_lists(&mut self, other: &mut ContactListBuffers) {

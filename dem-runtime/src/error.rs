@@ -145,6 +145,34 @@ pub enum DemError {
         /// The limit it breaks.
         limit: String,
     },
+    /// A file could not be read or written.
+    #[error("{path}: {message}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The operating system's message.
+        message: String,
+    },
+    /// A checkpoint file is not valid (bad magic, version, truncation, checksum).
+    #[error("checkpoint {path}: {problem}")]
+    Checkpoint {
+        /// The file.
+        path: String,
+        /// What is wrong.
+        problem: String,
+    },
+    /// A checkpoint that does not fit the options it is restored with.
+    #[error(
+        "cannot restore the checkpoint: {field} is {found} in the checkpoint but {expected} in the options or scene"
+    )]
+    CheckpointMismatch {
+        /// The differing setting.
+        field: &'static str,
+        /// In the checkpoint.
+        found: String,
+        /// In the options or scene.
+        expected: String,
+    },
     /// An invalid spec.
     #[error(transparent)]
     Spec(#[from] SpecError),

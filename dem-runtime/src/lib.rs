@@ -9,10 +9,12 @@
 //!
 //! All `unsafe` OpenCL calls live in one private module, the launch layer.
 
+mod checkpoint;
 mod contact_search;
 mod device;
 mod error;
 mod hash_probe;
+mod io;
 mod launch;
 mod materials;
 mod memory;
@@ -22,6 +24,7 @@ mod scene;
 mod solver;
 mod walls;
 
+pub use checkpoint::{CHECKPOINT_MAGIC, CHECKPOINT_VERSION, Checkpoint};
 pub use contact_search::{
     ContactLists, ContactSearch, DEFAULT_BUCKET_CAPACITY, DEFAULT_CONTACT_CAPACITY,
     DEFAULT_WORK_GROUP_SIZE, IgmTables, KernelTime, KernelTimes, Method, SearchOptions, SearchPlan,
@@ -31,6 +34,7 @@ pub use dem_codegen::{Features, HashFunction, Precision, Spec, TableSize};
 pub use device::{DEVICE_ENV, Device, DeviceInfo, list_devices};
 pub use error::{DemError, Result};
 pub use hash_probe::device_buckets;
+pub use io::write_atomically;
 pub use launch::DeviceBuffer;
 pub use materials::{
     HertzImpact, Material, PairConstants, damping_for_restitution, hertz_contact_time,

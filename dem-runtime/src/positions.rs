@@ -139,6 +139,16 @@ impl Positions {
         self.buffer.precision()
     }
 
+    pub(crate) fn read_bytes(&self, device: &Device) -> Result<Vec<u8>> {
+        self.buffer.read_bytes(device)
+    }
+
+    /// Overwrites positions and radii with raw bytes of the precision (radii must not grow).
+    pub(crate) fn write_bytes(&mut self, device: &Device, bytes: &[u8]) -> Result<()> {
+        self.buffer
+            .write_bytes(device, "checkpoint positions", bytes)
+    }
+
     pub(crate) fn arg(&self) -> Arg {
         self.buffer.arg()
     }

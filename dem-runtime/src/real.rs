@@ -83,6 +83,34 @@ where
         })
     }
 
+    /// The raw bytes of the buffer, in its precision.
+    pub fn read_bytes(&self, device: &Device) -> Result<Vec<u8>> {
+        Ok(match self {
+            RealBuffer::F32(b) => bytemuck::cast_slice(&device.read(b)?).to_vec(),
+            RealBuffer::F64(b) => bytemuck::cast_slice(&device.read(b)?).to_vec(),
+        })
+    }
+
+    /// Overwrites the buffer with raw bytes of its precision (exactly `len` elements).
+    pub fn write_bytes(&mut self, device: &Device, name: &str, bytes: &[u8]) -> Result<()> {
+        let expected = self.len() * N * self.precision().bytes() as usize;
+        if bytes.len() != expected {
+            return Err(crate::error::DemError::InvalidInput {
+                field: name.to_string(),
+                value: format!("{} bytes", bytes.len()),
+                limit: format!("must be {expected} bytes"),
+            });
+        }
+        match self {
+            RealBuffer::F32(b) => {
+                device.write(b, &bytemuck::pod_collect_to_vec::<u8, [f32; N]>(bytes))
+            }
+            RealBuffer::F64(b) => {
+                device.write(b, &bytemuck::pod_collect_to_vec::<u8, [f64; N]>(bytes))
+            }
+        }
+    }
+
     /// The precision of the stored values.
     pub fn precision(&self) -> Precision {
         match self {

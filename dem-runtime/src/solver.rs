@@ -8,6 +8,7 @@
 use dem_codegen::{Features, Precision, Spec, render_solver};
 use opencl3::kernel::Kernel;
 
+use crate::checkpoint::{Checkpoint, RawState};
 use crate::contact_search::{ContactListBuffers, ContactSearch, SearchOptions};
 use crate::device::{Device, ProgramKind};
 use crate::error::{DemError, Result};
@@ -16,7 +17,7 @@ use crate::materials;
 use crate::memory::Category;
 use crate::positions::Positions;
 use crate::real::{Real4Buffer, RealBuffer, real_arg};
-use crate::scene::{Scene, TimeStepPolicy, TimeStepReport};
+use crate::scene::{Particle, Scene, TimeStepPolicy, TimeStepReport};
 use crate::walls::wall_elements;
 
 /// How a simulation is built, besides its scene.
@@ -96,6 +97,10 @@ struct WallState {
 
 /// A scene on the device, advanced step by step.
 pub struct Simulation {
+    /// The scene without its particles: materials, walls, gravity (for checkpoints).
+    frame: Scene,
+    /// Time and step count the run (re)started from.
+    time_origin: (f64, u64),
     device: Device,
     spec: Spec,
     n: u32,
@@ -132,6 +137,36 @@ impl std::fmt::Debug for Simulation {
     }
 }
 
+/// Zeroes the slots past each particle's count (stale data of earlier steps), so that equal
+/// states give equal checkpoints.
+fn clear_unused_slots(
+    counts: &mut [u32],
+    ids: &mut [u32],
+    history: &mut [u8],
+    capacity: usize,
+    slot_bytes: usize,
+) {
+    for (i, &count) in counts.iter().enumerate() {
+        let used = (count as usize).min(capacity);
+        ids[i * capacity + used..(i + 1) * capacity].fill(0);
+        if !history.is_empty() {
+            history[(i * capacity + used) * slot_bytes..(i + 1) * capacity * slot_bytes].fill(0);
+        }
+    }
+}
+
+fn check_len(field: &str, found: usize, expected: usize) -> Result<()> {
+    if found == expected {
+        Ok(())
+    } else {
+        Err(DemError::CheckpointMismatch {
+            field: "buffer length",
+            found: format!("{field}: {found}"),
+            expected: expected.to_string(),
+        })
+    }
+}
+
 impl Simulation {
     /// Validates the scene, checks the time step, renders and builds the programs for the
     /// scene's physics, uploads the state and computes the forces at time 0.
@@ -140,6 +175,15 @@ impl Simulation {
     /// Invalid scene or options, a time step refused by the policy ([`DemError::TimeStep`]),
     /// device, build or allocation failures, or an overflow in the first contact search.
     pub fn new(device: &Device, scene: &Scene, options: &SimulationOptions) -> Result<Simulation> {
+        let mut sim = Simulation::build(device, scene, options)?;
+        // Forces at time 0, so that the first half-kick has them.
+        sim.contacts_and_forces()?;
+        sim.search.check()?;
+        Ok(sim)
+    }
+
+    /// Everything of [`Simulation::new`] but the forces at time 0.
+    fn build(device: &Device, scene: &Scene, options: &SimulationOptions) -> Result<Simulation> {
         scene.validate()?;
         if !(options.dt > 0.0 && options.dt.is_finite()) {
             return Err(DemError::InvalidInput {
@@ -332,13 +376,18 @@ impl Simulation {
                 .then(|| kernel("dem_move_walls"))
                 .transpose()?,
         };
-        let mut sim = Simulation {
+        Ok(Simulation {
+            frame: Scene {
+                particles: Vec::new(),
+                ..scene.clone()
+            },
             device: device.clone(),
             spec,
             n: n as u32,
             dt: options.dt,
             time: 0.0,
             steps: 0,
+            time_origin: (0.0, 0),
             gravity: scene.gravity,
             materials: scene.materials.len(),
             masses,
@@ -356,10 +405,202 @@ impl Simulation {
             walls,
             kernels,
             time_step,
+        })
+    }
+
+    /// The complete state now, for [`Checkpoint::write`] and [`Simulation::from_checkpoint`].
+    ///
+    /// # Errors
+    /// A transfer failure.
+    pub fn checkpoint(&self) -> Result<Checkpoint> {
+        let d = &self.device;
+        let lists = self.search.lists();
+        let bytes =
+            |b: &Option<Real4Buffer>| b.as_ref().map_or(Ok(Vec::new()), |b| b.read_bytes(d));
+        let history = self
+            .history
+            .as_ref()
+            .map(|h| h.current.read_bytes(d))
+            .transpose()?;
+        let (wall_counts, wall_ids, wall_history, wall_offsets) = match &self.walls {
+            Some(w) => (
+                d.read(&w.lists.counts)?,
+                d.read(&w.lists.ids)?,
+                w.history
+                    .as_ref()
+                    .map(|h| h.current.read_bytes(d))
+                    .transpose()?
+                    .unwrap_or_default(),
+                w.offsets.read_bytes(d)?,
+            ),
+            None => Default::default(),
         };
-        // Forces at time 0, so that the first half-kick has them.
-        sim.contacts_and_forces()?;
-        sim.search.check()?;
+        let real4 = 4 * self.spec.precision.bytes() as usize;
+        let mut contact_counts = d.read(&lists.counts)?;
+        let mut contact_ids = d.read(&lists.ids)?;
+        let mut history = history.unwrap_or_default();
+        clear_unused_slots(
+            &mut contact_counts,
+            &mut contact_ids,
+            &mut history,
+            self.spec.contact_capacity as usize,
+            real4,
+        );
+        let (mut wall_counts, mut wall_ids, mut wall_history) =
+            (wall_counts, wall_ids, wall_history);
+        clear_unused_slots(
+            &mut wall_counts,
+            &mut wall_ids,
+            &mut wall_history,
+            self.spec.wall_contact_capacity as usize,
+            real4,
+        );
+        let state = self.state()?;
+        let materials = d.read(&self.material)?;
+        let mut scene = self.frame.clone();
+        if let Some(w) = &self.walls {
+            for (wall, v) in scene.walls.iter_mut().zip(&w.host_velocities) {
+                wall.velocity = [v[0], v[1], v[2]];
+            }
+        }
+        scene.particles = (0..self.n as usize)
+            .map(|i| Particle {
+                position: state.positions[i],
+                velocity: state.velocities[i],
+                angular_velocity: state.angular_velocities[i],
+                radius: state.radii[i],
+                material: materials[i] as usize,
+            })
+            .collect();
+        Ok(Checkpoint {
+            saved_walls: scene.walls.clone(),
+            wall_offsets: self.wall_offsets()?,
+            scene,
+            precision: self.spec.precision,
+            features: self.spec.features,
+            contact_capacity: self.spec.contact_capacity,
+            wall_contact_capacity: self.spec.wall_contact_capacity,
+            dt: self.dt,
+            steps: self.steps,
+            raw: RawState {
+                pos_radius: self.positions.read_bytes(d)?,
+                velocities: self.velocities.read_bytes(d)?,
+                omegas: bytes(&self.omegas)?,
+                forces: self.forces.read_bytes(d)?,
+                torques: bytes(&self.torques)?,
+                contact_counts,
+                contact_ids,
+                history,
+                wall_counts,
+                wall_ids,
+                wall_history,
+                wall_offsets,
+            },
+        })
+    }
+
+    /// Continues a run from a checkpoint. With the checkpoint's scene unchanged and the same
+    /// options, the run continues bit for bit as if it had never stopped. The scene's walls may
+    /// be changed (e.g. a gate removed): wall contacts are then found afresh and the forces
+    /// recomputed from the restored particles, contacts and tangential histories.
+    ///
+    /// # Errors
+    /// [`DemError::CheckpointMismatch`] when precision, physics or capacities differ from the
+    /// options and scene; any error of [`Simulation::new`].
+    pub fn from_checkpoint(
+        device: &Device,
+        checkpoint: &Checkpoint,
+        options: &SimulationOptions,
+    ) -> Result<Simulation> {
+        let mismatch = |field, found: String, expected: String| DemError::CheckpointMismatch {
+            field,
+            found,
+            expected,
+        };
+        let o = &options.search;
+        if o.precision != checkpoint.precision {
+            return Err(mismatch(
+                "precision",
+                format!("{:?}", checkpoint.precision),
+                format!("{:?}", o.precision),
+            ));
+        }
+        if o.contact_capacity != checkpoint.contact_capacity {
+            return Err(mismatch(
+                "contact_capacity",
+                checkpoint.contact_capacity.to_string(),
+                o.contact_capacity.to_string(),
+            ));
+        }
+        let features = checkpoint.scene.features();
+        if features != checkpoint.features {
+            return Err(mismatch(
+                "features",
+                format!("{:?}", checkpoint.features),
+                format!("{features:?}"),
+            ));
+        }
+        let mut sim = Simulation::build(device, &checkpoint.scene, options)?;
+        let raw = &checkpoint.raw;
+        let d = device.clone();
+        sim.positions.write_bytes(&d, &raw.pos_radius)?;
+        sim.velocities
+            .write_bytes(&d, "checkpoint velocities", &raw.velocities)?;
+        if let Some(o) = &mut sim.omegas {
+            o.write_bytes(&d, "checkpoint angular velocities", &raw.omegas)?;
+        }
+        let lists = sim.search.lists_mut();
+        check_len(
+            "checkpoint contact counts",
+            raw.contact_counts.len(),
+            lists.counts.len(),
+        )?;
+        check_len(
+            "checkpoint contact ids",
+            raw.contact_ids.len(),
+            lists.ids.len(),
+        )?;
+        d.write(&mut lists.counts, &raw.contact_counts)?;
+        d.write(&mut lists.ids, &raw.contact_ids)?;
+        if let Some(h) = &mut sim.history {
+            h.current
+                .write_bytes(&d, "checkpoint history", &raw.history)?;
+        }
+        let same_walls = checkpoint.scene.walls == checkpoint.saved_walls
+            && o.wall_contact_capacity == checkpoint.wall_contact_capacity;
+        if same_walls {
+            sim.forces
+                .write_bytes(&d, "checkpoint forces", &raw.forces)?;
+            if let Some(t) = &mut sim.torques {
+                t.write_bytes(&d, "checkpoint torques", &raw.torques)?;
+            }
+            if let Some(w) = &mut sim.walls {
+                check_len(
+                    "checkpoint wall contact counts",
+                    raw.wall_counts.len(),
+                    w.lists.counts.len(),
+                )?;
+                check_len(
+                    "checkpoint wall contact ids",
+                    raw.wall_ids.len(),
+                    w.lists.ids.len(),
+                )?;
+                d.write(&mut w.lists.counts, &raw.wall_counts)?;
+                d.write(&mut w.lists.ids, &raw.wall_ids)?;
+                if let Some(h) = &mut w.history {
+                    h.current
+                        .write_bytes(&d, "checkpoint wall history", &raw.wall_history)?;
+                }
+                w.offsets
+                    .write_bytes(&d, "checkpoint wall offsets", &raw.wall_offsets)?;
+            }
+        } else {
+            sim.contacts_and_forces()?;
+            sim.search.check()?;
+        }
+        sim.steps = checkpoint.steps;
+        sim.time = checkpoint.steps as f64 * checkpoint.dt;
+        sim.time_origin = (sim.time, sim.steps);
         Ok(sim)
     }
 
@@ -557,7 +798,8 @@ impl Simulation {
         args.extend([Arg::U32(self.n), dt]);
         self.launch(&self.kernels.kick, &args, n)?;
         self.steps += 1;
-        self.time = self.steps as f64 * self.dt;
+        let (t0, s0) = self.time_origin;
+        self.time = t0 + (self.steps - s0) as f64 * self.dt;
         Ok(())
     }
 

@@ -1,0 +1,461 @@
+//! Checkpoints: the full state of a simulation in a versioned binary file with a CRC-32.
+//!
+//! Layout (little-endian): the magic `DEMCKPT\0`, the format version (`u32`), the body length
+//! (`u64`), the body, and the CRC-32 of the body (`u32`). The body holds the spec's precision,
+//! features and capacities, time step, step count, gravity, materials, walls (with their current
+//! velocities and displacements), particle materials, and the raw device bytes of positions,
+//! velocities, angular velocities, forces, torques, contact lists, tangential histories and wall
+//! contacts, so a restored run continues bit for bit. Files are written to a temporary name and
+//! renamed, so a crash never leaves a half-written checkpoint under the final name.
+
+use std::path::Path;
+
+use dem_codegen::{Features, Precision};
+
+use crate::error::{DemError, Result};
+use crate::materials::Material;
+use crate::scene::{Particle, Scene};
+use crate::walls::{Wall, WallShape};
+
+/// The file's first bytes.
+pub const CHECKPOINT_MAGIC: &[u8; 8] = b"DEMCKPT\0";
+/// The format version this build writes and reads.
+pub const CHECKPOINT_VERSION: u32 = 1;
+
+/// Raw device bytes of every state buffer (in the spec's precision).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct RawState {
+    pub(crate) pos_radius: Vec<u8>,
+    pub(crate) velocities: Vec<u8>,
+    pub(crate) omegas: Vec<u8>,
+    pub(crate) forces: Vec<u8>,
+    pub(crate) torques: Vec<u8>,
+    pub(crate) contact_counts: Vec<u32>,
+    pub(crate) contact_ids: Vec<u32>,
+    pub(crate) history: Vec<u8>,
+    pub(crate) wall_counts: Vec<u32>,
+    pub(crate) wall_ids: Vec<u32>,
+    pub(crate) wall_history: Vec<u8>,
+    pub(crate) wall_offsets: Vec<u8>,
+}
+
+/// A checkpoint in memory: the scene as it is at the checkpoint's time (particles at their
+/// positions and velocities, walls with their current velocities) and the exact device state.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Checkpoint {
+    /// The scene now; its particles carry the state rounded to f64.
+    pub scene: Scene,
+    /// Precision of the run.
+    pub precision: Precision,
+    /// Physics of the run.
+    pub features: Features,
+    /// Contacts per particle of the run.
+    pub contact_capacity: u32,
+    /// Wall contacts per particle of the run.
+    pub wall_contact_capacity: u32,
+    /// Time step.
+    pub dt: f64,
+    /// Steps taken.
+    pub steps: u64,
+    /// Wall displacements since time 0.
+    pub wall_offsets: Vec<[f64; 3]>,
+    /// The walls as saved: wall contact state is restored only while `scene.walls` equals them.
+    pub(crate) saved_walls: Vec<Wall>,
+    pub(crate) raw: RawState,
+}
+
+fn corrupt(path: &Path, problem: impl Into<String>) -> DemError {
+    DemError::Checkpoint {
+        path: path.display().to_string(),
+        problem: problem.into(),
+    }
+}
+
+struct Writer(Vec<u8>);
+
+impl Writer {
+    fn u8(&mut self, v: u8) {
+        self.0.push(v);
+    }
+    fn u32(&mut self, v: u32) {
+        self.0.extend_from_slice(&v.to_le_bytes());
+    }
+    fn u64(&mut self, v: u64) {
+        self.0.extend_from_slice(&v.to_le_bytes());
+    }
+    fn f64(&mut self, v: f64) {
+        self.0.extend_from_slice(&v.to_le_bytes());
+    }
+    fn f64s(&mut self, v: &[f64]) {
+        v.iter().for_each(|&x| self.f64(x));
+    }
+    fn bytes(&mut self, v: &[u8]) {
+        self.u64(v.len() as u64);
+        self.0.extend_from_slice(v);
+    }
+    fn u32s(&mut self, v: &[u32]) {
+        self.u64(v.len() as u64);
+        v.iter().for_each(|&x| self.u32(x));
+    }
+    fn material(&mut self, m: &Material) {
+        self.f64s(&[
+            m.youngs_modulus,
+            m.poisson_ratio,
+            m.density,
+            m.friction,
+            m.restitution,
+            m.rolling_friction,
+        ]);
+    }
+}
+
+struct Reader<'a> {
+    data: &'a [u8],
+    at: usize,
+    path: &'a Path,
+}
+
+impl Reader<'_> {
+    fn take(&mut self, n: usize) -> Result<&[u8]> {
+        let end = self.at.checked_add(n).filter(|&e| e <= self.data.len());
+        let Some(end) = end else {
+            return Err(corrupt(
+                self.path,
+                format!("truncated: needs {n} more bytes at byte {}", self.at),
+            ));
+        };
+        let s = &self.data[self.at..end];
+        self.at = end;
+        Ok(s)
+    }
+    fn u8(&mut self) -> Result<u8> {
+        Ok(self.take(1)?[0])
+    }
+    fn u32(&mut self) -> Result<u32> {
+        let b = self.take(4)?;
+        Ok(u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+    }
+    fn u64(&mut self) -> Result<u64> {
+        let mut a = [0u8; 8];
+        a.copy_from_slice(self.take(8)?);
+        Ok(u64::from_le_bytes(a))
+    }
+    fn f64(&mut self) -> Result<f64> {
+        Ok(f64::from_bits(self.u64()?))
+    }
+    fn f64x3(&mut self) -> Result<[f64; 3]> {
+        Ok([self.f64()?, self.f64()?, self.f64()?])
+    }
+    fn len(&mut self, element: usize, what: &str) -> Result<usize> {
+        let n = self.u64()?;
+        let remaining = (self.data.len() - self.at) as u64;
+        if n.saturating_mul(element as u64) > remaining {
+            return Err(corrupt(
+                self.path,
+                format!("{what}: {n} elements do not fit the file"),
+            ));
+        }
+        Ok(n as usize)
+    }
+    fn bytes(&mut self, what: &str) -> Result<Vec<u8>> {
+        let n = self.len(1, what)?;
+        Ok(self.take(n)?.to_vec())
+    }
+    fn u32s(&mut self, what: &str) -> Result<Vec<u32>> {
+        let n = self.len(4, what)?;
+        (0..n).map(|_| self.u32()).collect()
+    }
+    fn material(&mut self) -> Result<Material> {
+        Ok(Material {
+            youngs_modulus: self.f64()?,
+            poisson_ratio: self.f64()?,
+            density: self.f64()?,
+            friction: self.f64()?,
+            restitution: self.f64()?,
+            rolling_friction: self.f64()?,
+        })
+    }
+    fn count(&mut self, limit: u64, what: &str) -> Result<usize> {
+        let n = u64::from(self.u32()?);
+        if n > limit {
+            return Err(corrupt(
+                self.path,
+                format!("{what}: {n} is more than the file can hold"),
+            ));
+        }
+        Ok(n as usize)
+    }
+}
+
+impl Checkpoint {
+    fn encode(&self) -> Vec<u8> {
+        let mut w = Writer(Vec::new());
+        w.u8(match self.precision {
+            Precision::F32 => 32,
+            Precision::F64 => 64,
+        });
+        let f = self.features;
+        for b in [f.friction, f.rotation, f.walls, f.rolling_resistance] {
+            w.u8(u8::from(b));
+        }
+        w.u32(self.contact_capacity);
+        w.u32(self.wall_contact_capacity);
+        w.f64(self.dt);
+        w.u64(self.steps);
+        w.f64s(&self.scene.gravity);
+        for list in [&self.scene.materials, &self.scene.wall_materials] {
+            w.u32(list.len() as u32);
+            list.iter().for_each(|m| w.material(m));
+        }
+        w.u32(self.scene.walls.len() as u32);
+        for (wall, offset) in self.scene.walls.iter().zip(&self.wall_offsets) {
+            w.u32(wall.material as u32);
+            w.f64s(&wall.velocity);
+            w.f64s(offset);
+            match &wall.shape {
+                WallShape::Plane { point, normal } => {
+                    w.u8(0);
+                    w.f64s(point);
+                    w.f64s(normal);
+                }
+                WallShape::Polygon { vertices } => {
+                    w.u8(1);
+                    w.u32(vertices.len() as u32);
+                    vertices.iter().for_each(|v| w.f64s(v));
+                }
+            }
+        }
+        w.u32s(
+            &self
+                .scene
+                .particles
+                .iter()
+                .map(|p| p.material as u32)
+                .collect::<Vec<_>>(),
+        );
+        let r = &self.raw;
+        for b in [
+            &r.pos_radius,
+            &r.velocities,
+            &r.omegas,
+            &r.forces,
+            &r.torques,
+        ] {
+            w.bytes(b);
+        }
+        w.u32s(&r.contact_counts);
+        w.u32s(&r.contact_ids);
+        w.bytes(&r.history);
+        w.u32s(&r.wall_counts);
+        w.u32s(&r.wall_ids);
+        w.bytes(&r.wall_history);
+        w.bytes(&r.wall_offsets);
+        w.0
+    }
+
+    /// Writes the checkpoint atomically (temporary file, then rename).
+    ///
+    /// # Errors
+    /// [`DemError::Io`] naming the path.
+    pub fn write(&self, path: &Path) -> Result<()> {
+        let body = self.encode();
+        let mut file = Vec::with_capacity(body.len() + 24);
+        file.extend_from_slice(CHECKPOINT_MAGIC);
+        file.extend_from_slice(&CHECKPOINT_VERSION.to_le_bytes());
+        file.extend_from_slice(&(body.len() as u64).to_le_bytes());
+        file.extend_from_slice(&body);
+        file.extend_from_slice(&crc32fast::hash(&body).to_le_bytes());
+        crate::io::write_atomically(path, &file)
+    }
+
+    /// Reads and verifies a checkpoint.
+    ///
+    /// # Errors
+    /// [`DemError::Io`] when the file cannot be read; [`DemError::Checkpoint`] when it is not a
+    /// checkpoint, has another version, is truncated, or fails its checksum.
+    pub fn read(path: &Path) -> Result<Checkpoint> {
+        let data = std::fs::read(path).map_err(|e| DemError::Io {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        })?;
+        Checkpoint::decode(&data, path)
+    }
+
+    /// Decodes checkpoint bytes (`path` only names the source in errors).
+    ///
+    /// # Errors
+    /// [`DemError::Checkpoint`] as for [`Checkpoint::read`].
+    pub fn decode(data: &[u8], path: &Path) -> Result<Checkpoint> {
+        if data.len() < 24 || &data[..8] != CHECKPOINT_MAGIC {
+            return Err(corrupt(path, "not a dem checkpoint (bad magic)"));
+        }
+        let version = u32::from_le_bytes([data[8], data[9], data[10], data[11]]);
+        if version != CHECKPOINT_VERSION {
+            return Err(corrupt(
+                path,
+                format!("format version {version}; this build reads version {CHECKPOINT_VERSION}"),
+            ));
+        }
+        let mut len = [0u8; 8];
+        len.copy_from_slice(&data[12..20]);
+        let body_len = u64::from_le_bytes(len);
+        if body_len != (data.len() - 24) as u64 {
+            return Err(corrupt(
+                path,
+                format!(
+                    "truncated or padded: body of {body_len} bytes, file holds {}",
+                    data.len() - 24
+                ),
+            ));
+        }
+        let body = &data[20..data.len() - 4];
+        let stored = u32::from_le_bytes(data[data.len() - 4..].try_into().unwrap_or([0; 4]));
+        let computed = crc32fast::hash(body);
+        if stored != computed {
+            return Err(corrupt(
+                path,
+                format!("checksum mismatch: stored {stored:08x}, computed {computed:08x}"),
+            ));
+        }
+        let mut r = Reader {
+            data: body,
+            at: 0,
+            path,
+        };
+        let precision = match r.u8()? {
+            32 => Precision::F32,
+            64 => Precision::F64,
+            other => return Err(corrupt(path, format!("unknown precision tag {other}"))),
+        };
+        let mut flags = [false; 4];
+        for f in &mut flags {
+            *f = r.u8()? != 0;
+        }
+        let features = Features {
+            friction: flags[0],
+            rotation: flags[1],
+            walls: flags[2],
+            rolling_resistance: flags[3],
+        };
+        let contact_capacity = r.u32()?;
+        let wall_contact_capacity = r.u32()?;
+        let dt = r.f64()?;
+        let steps = r.u64()?;
+        let gravity = r.f64x3()?;
+        let limit = body.len() as u64;
+        let mut lists = Vec::new();
+        for what in ["materials", "wall materials"] {
+            let n = r.count(limit / 48, what)?;
+            lists.push((0..n).map(|_| r.material()).collect::<Result<Vec<_>>>()?);
+        }
+        let wall_materials = lists.pop().unwrap_or_default();
+        let materials = lists.pop().unwrap_or_default();
+        let n_walls = r.count(limit / 49, "walls")?;
+        let mut walls = Vec::with_capacity(n_walls);
+        let mut wall_offsets = Vec::with_capacity(n_walls);
+        for k in 0..n_walls {
+            let material = r.u32()? as usize;
+            let velocity = r.f64x3()?;
+            wall_offsets.push(r.f64x3()?);
+            let shape = match r.u8()? {
+                0 => WallShape::Plane {
+                    point: r.f64x3()?,
+                    normal: r.f64x3()?,
+                },
+                1 => {
+                    let nv = r.count(limit / 24, "polygon vertices")?;
+                    WallShape::Polygon {
+                        vertices: (0..nv).map(|_| r.f64x3()).collect::<Result<_>>()?,
+                    }
+                }
+                other => {
+                    return Err(corrupt(
+                        path,
+                        format!("walls[{k}]: unknown shape tag {other}"),
+                    ));
+                }
+            };
+            walls.push(Wall {
+                shape,
+                material,
+                velocity,
+            });
+        }
+        let particle_materials = r.u32s("particle materials")?;
+        let raw = RawState {
+            pos_radius: r.bytes("positions")?,
+            velocities: r.bytes("velocities")?,
+            omegas: r.bytes("angular velocities")?,
+            forces: r.bytes("forces")?,
+            torques: r.bytes("torques")?,
+            contact_counts: r.u32s("contact counts")?,
+            contact_ids: r.u32s("contact ids")?,
+            history: r.bytes("history")?,
+            wall_counts: r.u32s("wall contact counts")?,
+            wall_ids: r.u32s("wall contact ids")?,
+            wall_history: r.bytes("wall history")?,
+            wall_offsets: r.bytes("wall offsets")?,
+        };
+        if r.at != body.len() {
+            return Err(corrupt(
+                path,
+                format!("{} unread bytes at the end of the body", body.len() - r.at),
+            ));
+        }
+        let n = particle_materials.len();
+        let real = precision.bytes() as usize;
+        if raw.pos_radius.len() != n * 4 * real || raw.velocities.len() != n * 4 * real {
+            return Err(corrupt(
+                path,
+                "particle buffers do not match the particle count",
+            ));
+        }
+        let reals = |bytes: &[u8]| -> Vec<f64> {
+            match precision {
+                Precision::F32 => bytes
+                    .chunks_exact(4)
+                    .map(|c| f64::from(f32::from_le_bytes([c[0], c[1], c[2], c[3]])))
+                    .collect(),
+                Precision::F64 => bytes
+                    .chunks_exact(8)
+                    .map(|c| f64::from_le_bytes(c.try_into().unwrap_or([0; 8])))
+                    .collect(),
+            }
+        };
+        let pr = reals(&raw.pos_radius);
+        let vel = reals(&raw.velocities);
+        let om = reals(&raw.omegas);
+        let walls_copy = walls.clone();
+        let particles = (0..n)
+            .map(|i| Particle {
+                position: [pr[4 * i], pr[4 * i + 1], pr[4 * i + 2]],
+                radius: pr[4 * i + 3],
+                velocity: [vel[4 * i], vel[4 * i + 1], vel[4 * i + 2]],
+                angular_velocity: if om.len() == 4 * n {
+                    [om[4 * i], om[4 * i + 1], om[4 * i + 2]]
+                } else {
+                    [0.0; 3]
+                },
+                material: particle_materials[i] as usize,
+            })
+            .collect();
+        Ok(Checkpoint {
+            scene: Scene {
+                materials,
+                wall_materials,
+                particles,
+                walls,
+                gravity,
+            },
+            precision,
+            features,
+            contact_capacity,
+            wall_contact_capacity,
+            dt,
+            steps,
+            wall_offsets,
+            saved_walls: walls_copy,
+            raw,
+        })
+    }
+}

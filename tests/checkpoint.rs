@@ -1,0 +1,193 @@
+//! Checkpoint and restart: 2N steps equal N steps + checkpoint file + restart + N steps, bit for
+//! bit; damaged files are typed errors, never panics.
+
+use std::path::PathBuf;
+
+use dem::runtime::{
+    Checkpoint, DemError, Device, HashFunction, Material, Particle, Precision, Scene,
+    SearchOptions, Simulation, SimulationOptions, TableSize, Wall,
+};
+
+/// 64 frictional spheres falling into a box with a moving polygon gate: every feature is on.
+fn scene() -> Scene {
+    let grain = Material {
+        friction: 0.4,
+        restitution: 0.5,
+        rolling_friction: 0.02,
+        ..Material::elastic(1e7, 0.3, 2000.0)
+    };
+    let wall = Material {
+        friction: 0.3,
+        restitution: 0.6,
+        ..Material::elastic(1e8, 0.3, 1.0)
+    };
+    let mut particles = Vec::new();
+    for i in 0..4 {
+        for j in 0..4 {
+            for k in 0..4 {
+                let p = [
+                    -0.03 + 0.02 * f64::from(i) + 1e-3 * f64::from(k),
+                    -0.03 + 0.02 * f64::from(j),
+                    0.012 + 0.021 * f64::from(k),
+                ];
+                particles.push(
+                    Particle::at(p, 0.008 + 0.001 * f64::from((i + j + k) % 3), 0).with_velocity([
+                        0.1 * f64::from(j) - 0.15,
+                        0.0,
+                        -0.2,
+                    ]),
+                );
+            }
+        }
+    }
+    Scene {
+        materials: vec![grain],
+        wall_materials: vec![wall],
+        particles,
+        walls: vec![
+            Wall::plane([0.0, 0.0, 0.0], [0.0, 0.0, 1.0], 0),
+            Wall::plane([-0.05, 0.0, 0.0], [1.0, 0.0, 0.0], 0),
+            Wall::plane([0.05, 0.0, 0.0], [-1.0, 0.0, 0.0], 0),
+            Wall::plane([0.0, -0.05, 0.0], [0.0, 1.0, 0.0], 0),
+            Wall::polygon(
+                vec![
+                    [-0.05, 0.05, 0.0],
+                    [0.05, 0.05, 0.0],
+                    [0.05, 0.05, 0.2],
+                    [-0.05, 0.05, 0.2],
+                ],
+                0,
+            )
+            .moving([0.0, -0.01, 0.0]),
+        ],
+        gravity: [0.0, 0.0, -9.81],
+    }
+}
+
+fn options(precision: Precision) -> SimulationOptions {
+    let mut o = SimulationOptions::new(
+        SearchOptions::igm(HashFunction::Morton, TableSize::S2).with_precision(precision),
+        5e-5,
+    );
+    o.impact_speed = Some(1.0);
+    o
+}
+
+fn temp(name: &str) -> PathBuf {
+    std::env::temp_dir().join(format!("dem-test-{}-{name}", std::process::id()))
+}
+
+#[test]
+fn restart_continues_bit_for_bit() {
+    let device = Device::from_env().unwrap();
+    let n = 300;
+    for precision in [Precision::F64, Precision::F32] {
+        let mut straight = Simulation::new(&device, &scene(), &options(precision)).unwrap();
+        assert_eq!(
+            (
+                straight.features().friction,
+                straight.features().walls,
+                straight.features().rolling_resistance
+            ),
+            (true, true, true)
+        );
+        straight.run(2 * n).unwrap();
+        let expected = straight.checkpoint().unwrap();
+
+        let mut first = Simulation::new(&device, &scene(), &options(precision)).unwrap();
+        first.run(n).unwrap();
+        let path = temp(&format!("restart-{precision:?}.ckpt"));
+        first.checkpoint().unwrap().write(&path).unwrap();
+        drop(first);
+        let restored = Checkpoint::read(&path).unwrap();
+        std::fs::remove_file(&path).unwrap();
+        let mut second =
+            Simulation::from_checkpoint(&device, &restored, &options(precision)).unwrap();
+        assert_eq!(second.steps(), n);
+        second.run(n).unwrap();
+        let got = second.checkpoint().unwrap();
+        assert_eq!(got.steps, 2 * n);
+        // Every buffer: positions, velocities, spins, forces, torques, contact lists, tangential
+        // histories, wall contacts and wall displacements.
+        assert!(got == expected, "{precision:?}: the restarted run differs");
+        // It is a real test: the state changed and there are contacts with history.
+        let moved = got.scene.particles[0].position != scene().particles[0].position;
+        assert!(moved);
+        let s = second.state().unwrap();
+        assert!(
+            s.angular_velocities
+                .iter()
+                .any(|w| w.iter().any(|&x| x != 0.0))
+        );
+        assert!(second.wall_offsets().unwrap()[4][1] < -0.01 * 2.0 * n as f64 * 5e-5 * 0.99);
+    }
+}
+
+#[test]
+fn damaged_checkpoints_are_typed_errors() {
+    let device = Device::from_env().unwrap();
+    let mut sim = Simulation::new(&device, &scene(), &options(Precision::F64)).unwrap();
+    sim.run(10).unwrap();
+    let path = temp("damaged.ckpt");
+    sim.checkpoint().unwrap().write(&path).unwrap();
+    let good = std::fs::read(&path).unwrap();
+    std::fs::remove_file(&path).unwrap();
+    assert!(Checkpoint::decode(&good, &path).is_ok());
+
+    let expect = |bytes: &[u8], needle: &str| match Checkpoint::decode(bytes, &path) {
+        Err(DemError::Checkpoint { problem, .. }) => {
+            assert!(
+                problem.contains(needle),
+                "{problem:?} should mention {needle:?}"
+            )
+        }
+        other => panic!("expected a checkpoint error mentioning {needle:?}, got {other:?}"),
+    };
+    let mut flipped = good.clone();
+    flipped[good.len() / 2] ^= 0x40;
+    expect(&flipped, "checksum");
+    expect(&good[..good.len() - 100], "truncated");
+    expect(&good[..10], "magic");
+    let mut version = good.clone();
+    version[8] = 99;
+    expect(&version, "version");
+    let mut magic = good.clone();
+    magic[0] = b'X';
+    expect(&magic, "magic");
+    // Every truncation is an error, none a panic.
+    for cut in (0..good.len()).step_by(997) {
+        assert!(Checkpoint::decode(&good[..cut], &path).is_err());
+    }
+    match Checkpoint::read(&temp("does-not-exist.ckpt")) {
+        Err(DemError::Io { .. }) => {}
+        other => panic!("{other:?}"),
+    }
+}
+
+#[test]
+fn restoring_with_other_settings_is_refused_and_changed_walls_are_allowed() {
+    let device = Device::from_env().unwrap();
+    let mut sim = Simulation::new(&device, &scene(), &options(Precision::F64)).unwrap();
+    sim.run(20).unwrap();
+    let checkpoint = sim.checkpoint().unwrap();
+    match Simulation::from_checkpoint(&device, &checkpoint, &options(Precision::F32)) {
+        Err(DemError::CheckpointMismatch { field, .. }) => assert_eq!(field, "precision"),
+        other => panic!("{other:?}"),
+    }
+    // Open the gate: remove the moving wall and continue; wall contacts are found afresh.
+    let mut opened = checkpoint.clone();
+    opened.scene.walls.pop();
+    let mut continued =
+        Simulation::from_checkpoint(&device, &opened, &options(Precision::F64)).unwrap();
+    continued.run(20).unwrap();
+    assert_eq!(continued.steps(), 40);
+    assert!(
+        continued
+            .state()
+            .unwrap()
+            .positions
+            .iter()
+            .flatten()
+            .all(|x| x.is_finite())
+    );
+}
