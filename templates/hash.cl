@@ -1,6 +1,6 @@
 // Cell hash: {{ hash.name }}, table of {{ table_size }} buckets.
 #define DEM_TABLE_SIZE {{ table_size }}u
-{% if hash.kind == "uniform" %}
+{% if hash.name == "uniform" %}
 // Uniform: linear index of the cell wrapped into a {{ hash.wrap[0] }} x {{ hash.wrap[1] }} x {{ hash.wrap[2] }} grid.
 inline ulong dem_hash_code(const long x, const long y, const long z) {
     long wx = x % {{ hash.wrap[0] }}L;
@@ -11,7 +11,7 @@ inline ulong dem_hash_code(const long x, const long y, const long z) {
     if (wz < 0) wz += {{ hash.wrap[2] }}L;
     return ((ulong)wz * {{ hash.wrap[1] }}UL + (ulong)wy) * {{ hash.wrap[0] }}UL + (ulong)wx;
 }
-{% else if hash.kind == "morton" %}
+{% else if hash.name == "morton" %}
 // Morton (Z-order): bit k of the low 21 bits of each axis goes to bit 3k (+1 for y, +2 for z).
 inline ulong dem_morton_spread(ulong v) {
     v &= 0x1FFFFFUL;
@@ -27,7 +27,7 @@ inline ulong dem_hash_code(const long x, const long y, const long z) {
     return dem_morton_spread((ulong)x) | (dem_morton_spread((ulong)y) << 1)
         | (dem_morton_spread((ulong)z) << 2);
 }
-{% else if hash.kind == "universal_cw" %}
+{% else if hash.name == "universal_cw" %}
 // Carter-Wegman universal hash of the packed 63-bit cell key, modulo the prime 2^61 - 1.
 #define DEM_CW_P 0x1FFFFFFFFFFFFFFFUL
 
@@ -45,7 +45,7 @@ inline ulong dem_hash_code(const long x, const long y, const long z) {
     ulong r = dem_mod_mersenne61(mul_hi(a, key), a * key) + {{ hash.cw_b }}UL;
     return r >= DEM_CW_P ? r - DEM_CW_P : r;
 }
-{% else if hash.kind == "universal_teschner" %}
+{% else if hash.name == "universal_teschner" %}
 // Teschner et al. (2003): XOR of the coordinates times three primes, wrapping 64-bit arithmetic.
 inline ulong dem_hash_code(const long x, const long y, const long z) {
     return ((ulong)x * 73856093UL) ^ ((ulong)y * 19349663UL) ^ ((ulong)z * 83492791UL);

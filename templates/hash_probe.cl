@@ -6,5 +6,6 @@
 __kernel void dem_hash_probe(__global const long* cells, const uint n, __global uint* buckets) {
     const uint i = get_global_id(0);
     if (i >= n) return;
-    buckets[i] = dem_bucket(cells[3 * i], cells[3 * i + 1], cells[3 * i + 2]);
+    const ulong c = 3 * (ulong)i;
+    buckets[i] = dem_bucket(cells[c], cells[c + 1], cells[c + 2]);
 }

@@ -124,10 +124,66 @@ fn assert_matches_brute_force(device: &Device, options: &SearchOptions, name: &s
     }
     assert_lists_consistent(&lists);
     assert_eq!(stats.contact_entries, 2 * expected.len() as u64, "{name}");
-    assert!(
-        stats.potential_contacts >= stats.contact_entries,
-        "{name}: every contact is a tested candidate"
+    assert_eq!(
+        stats.potential_contacts,
+        expected_potential_contacts(&search, options, cloud),
+        "{name} with {:?}: candidates tested",
+        search.spec()
     );
+}
+
+/// Candidates the narrow phase must test, from the host twins: for IGM, every particle of the
+/// distinct buckets of the 27 neighbour cells; for UGM, every particle of the 27 neighbour cells
+/// inside the grid; the particle itself excluded.
+fn expected_potential_contacts(
+    search: &ContactSearch,
+    options: &SearchOptions,
+    cloud: &Cloud,
+) -> u64 {
+    let c = search.cell_size();
+    let cell = |p: &[f64; 3]| -> [i64; 3] {
+        match options.precision {
+            Precision::F64 => p.map(|x| dem::codegen::cell_coord(x, c)),
+            Precision::F32 => p.map(|x| dem::codegen::cell_coord_f32(x as f32, c as f32)),
+        }
+    };
+    let cells: Vec<[i64; 3]> = cloud.centres.iter().map(cell).collect();
+    let neighbours = |k: [i64; 3]| {
+        (0..27).map(move |m| [k[0] + m % 3 - 1, k[1] + (m / 3) % 3 - 1, k[2] + m / 9 - 1])
+    };
+    let mut total = 0u64;
+    match search.spec().method {
+        SearchMethod::Igm { hash, table_size } => {
+            let mut occupancy = std::collections::HashMap::new();
+            for k in &cells {
+                *occupancy.entry(hash.bucket(*k, table_size)).or_insert(0u64) += 1;
+            }
+            for k in &cells {
+                let mut buckets: Vec<u32> =
+                    neighbours(*k).map(|n| hash.bucket(n, table_size)).collect();
+                buckets.sort_unstable();
+                buckets.dedup();
+                total += buckets
+                    .iter()
+                    .map(|b| occupancy.get(b).copied().unwrap_or(0))
+                    .sum::<u64>()
+                    - 1;
+            }
+        }
+        SearchMethod::Ugm { .. } => {
+            let mut occupancy = std::collections::HashMap::new();
+            for k in &cells {
+                *occupancy.entry(*k).or_insert(0u64) += 1;
+            }
+            for k in &cells {
+                total += neighbours(*k)
+                    .map(|n| occupancy.get(&n).copied().unwrap_or(0))
+                    .sum::<u64>()
+                    - 1;
+            }
+        }
+    }
+    total
 }
 
 fn igm_suite(hash: HashFunction, precision: Precision) {
@@ -191,15 +247,22 @@ fn ugm_suite(precision: Precision) {
         let options = SearchOptions::ugm(min, max).with_precision(precision);
         match name {
             "sparse_clusters" => {
-                // 2·10⁶ cells per axis: more cells than can be addressed at all.
+                // 2·10⁶ cells per axis: more cells than can be addressed at all; the error states
+                // the bytes for the capacity asked for.
                 let positions =
                     Positions::upload(&device, precision, &cloud.centres, &cloud.radii).unwrap();
+                let mut options = options;
+                options.method = Method::Ugm {
+                    domain_min: min,
+                    domain_max: max,
+                    bucket_capacity: 100,
+                };
                 let err = ContactSearch::new(&device, &options, &positions).unwrap_err();
-                assert!(
-                    matches!(err, DemError::GridTooLarge { .. }),
-                    "{name}: {err}"
-                );
-                assert!(err.to_string().contains("bytes"), "{err}");
+                let DemError::GridTooLarge { cells, bytes, .. } = err else {
+                    panic!("{name}: {err}");
+                };
+                assert!(cells > 8 * 10u128.pow(18), "{cells}");
+                assert_eq!(bytes, cells * 101 * 4);
             }
             "huge_domain" => {
                 // 2·10⁹ cells × 9 words: refused with the bytes needed, before any allocation.
@@ -247,17 +310,25 @@ fn sorted_tables_equal_host_stable_sort() {
     let mut rng = Rng::new(21);
     let cloud = random_box(&mut rng, 40_000, 0.01, [-3.0, -1.0, 2.0], 4.0);
     // 40 000 buckets: 16 key bits, 4 passes; 1000 buckets: 10 bits, 3 passes; 7: 1 pass.
-    for table in [
-        TableSize::S1,
-        TableSize::Explicit(1000),
-        TableSize::Explicit(7),
-    ] {
-        for hash in [
-            UNIFORM,
-            HashFunction::Morton,
+    let cases = [
+        (TableSize::S1, UNIFORM, 128),
+        (TableSize::S1, HashFunction::Morton, 16),
+        (TableSize::S1, HashFunction::UniversalCarterWegman, 512),
+        (TableSize::Explicit(1000), UNIFORM, 32),
+        (TableSize::Explicit(1000), HashFunction::Morton, 256),
+        (
+            TableSize::Explicit(1000),
             HashFunction::UniversalCarterWegman,
-        ] {
-            let options = SearchOptions::igm(hash, table);
+            128,
+        ),
+        (TableSize::Explicit(7), UNIFORM, 64),
+        (TableSize::Explicit(7), HashFunction::Morton, 128),
+        (TableSize::Explicit(7), HashFunction::UniversalTeschner, 16),
+    ];
+    for (table, hash, work_group_size) in cases {
+        {
+            let mut options = SearchOptions::igm(hash, table);
+            options.work_group_size = work_group_size;
             let positions =
                 Positions::upload(&device, options.precision, &cloud.centres, &cloud.radii)
                     .unwrap();
@@ -358,6 +429,43 @@ fn contact_overflow_names_the_particle() {
         // Nothing computed is lost: the positions are still on the device, unchanged.
         let back = positions.read(&device).unwrap();
         assert_eq!(back[5][..3], cloud.centres[5]);
+    }
+}
+
+/// A UGM domain exactly as large as the particles' centres: particles on the domain's faces
+/// (including the lower ones, whose cells must be the device's exact floors) are inside.
+#[test]
+fn ugm_domain_faces_are_inside() {
+    let device = Device::from_env().unwrap();
+    for precision in [Precision::F64, Precision::F32] {
+        // Centres 0.5 + 0.08 k, radius 0.05 (cell edge 0.1): 0.5 / 0.1 rounds up to 5 but its
+        // exact floor is 4, so a host floor of the rounded quotient would put 0.5 outside.
+        let mut centres = Vec::new();
+        for i in 0..6 {
+            for j in 0..6 {
+                for k in 0..6 {
+                    centres.push([i, j, k].map(|n: i32| 0.5 + 0.08 * f64::from(n)));
+                }
+            }
+        }
+        let max = centres.iter().fold([f64::MIN; 3], |m, c| {
+            std::array::from_fn(|a| m[a].max(c[a]))
+        });
+        let cloud = Cloud {
+            radii: vec![0.05; centres.len()],
+            centres,
+        };
+        let options = SearchOptions::ugm([0.5; 3], max).with_precision(precision);
+        let positions =
+            Positions::upload(&device, precision, &cloud.centres, &cloud.radii).unwrap();
+        let mut search = ContactSearch::new(&device, &options, &positions).unwrap();
+        search.run(&positions).unwrap();
+        let lists = search.contacts().unwrap();
+        assert_eq!(
+            lists.pairs(),
+            brute_force_pairs(&cloud, precision),
+            "{precision:?}"
+        );
     }
 }
 

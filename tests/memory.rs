@@ -79,7 +79,10 @@ fn ugm_memory_grows_with_the_domain() {
     let cells = |c: &Cloud| {
         let (min, max) = c.bounds();
         (0..3)
-            .map(|a| ((max[a] / 0.1).floor() - (min[a] / 0.1).floor() + 1.0) as u64)
+            .map(|a| {
+                (dem::codegen::cell_coord(max[a], 0.1) - dem::codegen::cell_coord(min[a], 0.1) + 1)
+                    as u64
+            })
             .product::<u64>()
     };
     assert_eq!(cs_small, cells(&small) * 9 * 4);
@@ -92,7 +95,11 @@ fn ugm_memory_grows_with_the_domain() {
 fn plans_report_memory_without_a_device() {
     let options = SearchOptions::ugm([0.0; 3], [8.0, 8.0, 1.5]);
     let plan = SearchPlan::new(&options, 3_723_875, 0.0032).unwrap();
-    let cells = 1251u64 * 1251 * 235; // 8 m / 6.4 mm + 1 per axis, 1.5 m / 6.4 mm + 1
+    // Cells from the exact floor of each corner: the stored 6.4 mm is slightly more than 6.4 mm, so
+    // 8 m spans 1250 cells (0 ..= 1249), not 1251; 1.5 m spans 235.
+    let c = 2.0 * 0.0032;
+    assert_eq!(dem::codegen::cell_coord(8.0, c), 1249);
+    let cells = 1250u64 * 1250 * 235;
     let report = plan.memory.report();
     assert_eq!(
         report.category_bytes(Category::ContactSearch),

@@ -33,6 +33,9 @@ pub enum SpecError {
         /// The size asked for.
         value: u32,
     },
+    /// A program that only exists for the IGM (the hash probe) was asked for with a UGM spec.
+    #[error("the hash probe renders an IGM hash function: the spec's method must be Igm")]
+    NotIgm,
     /// askama failed (a template bug, never a user error).
     #[error("rendering template {template} failed: {message}")]
     Render {

@@ -74,6 +74,8 @@ impl HashFunction {
     }
 
     /// The bucket of `cell` in a table of `table_size` buckets: the host twin of the device code.
+    /// (A table size or wrap dimension of 0, which [`HashFunction::validate`] and
+    /// [`crate::Spec::validate`] refuse, is taken as 1 here rather than dividing by zero.)
     pub fn bucket(&self, cell: [i64; 3], table_size: u32) -> u32 {
         let code = self.code(cell);
         (code % u64::from(table_size.max(1))) as u32
@@ -83,6 +85,7 @@ impl HashFunction {
     pub fn code(&self, [x, y, z]: [i64; 3]) -> u64 {
         match *self {
             HashFunction::Uniform { wrap: [nx, ny, nz] } => {
+                let [nx, ny, nz] = [nx, ny, nz].map(|n| n.max(1));
                 let wx = x.rem_euclid(i64::from(nx)) as u64;
                 let wy = y.rem_euclid(i64::from(ny)) as u64;
                 let wz = z.rem_euclid(i64::from(nz)) as u64;

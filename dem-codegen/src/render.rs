@@ -11,7 +11,6 @@ pub const RADIX_ITEMS: u32 = 4;
 
 /// What the hash template needs of a [`HashFunction`].
 struct HashView {
-    kind: &'static str,
     name: &'static str,
     wrap: [u32; 3],
     cw_a: String,
@@ -25,7 +24,6 @@ impl HashView {
             _ => [0; 3],
         };
         HashView {
-            kind: hash.name(),
             name: hash.name(),
             wrap,
             cw_a: format!("0x{CARTER_WEGMAN_A:016X}"),
@@ -159,12 +157,7 @@ pub fn render_contact_search(spec: &Spec) -> Result<String, SpecError> {
 pub fn render_hash_probe(spec: &Spec) -> Result<String, SpecError> {
     spec.validate()?;
     let SearchMethod::Igm { hash, table_size } = spec.method else {
-        return Err(SpecError::OutOfRange {
-            field: "method (the hash probe needs an IGM spec)",
-            value: 0,
-            min: 1,
-            max: 1,
-        });
+        return Err(SpecError::NotIgm);
     };
     let source = HashProbeSource {
         summary: summary(spec),

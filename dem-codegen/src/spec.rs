@@ -140,6 +140,8 @@ pub const MIN_WORK_GROUP_SIZE: u32 = 16;
 pub const MAX_WORK_GROUP_SIZE: u32 = 512;
 /// Largest per-particle contact capacity accepted.
 pub const MAX_CONTACT_CAPACITY: u32 = 1024;
+/// Largest UGM grid, in 32-bit words (cells × (1 + capacity)): indices stay far from 2^63.
+pub const MAX_UGM_WORDS: u64 = 1 << 62;
 /// Largest UGM bucket capacity accepted.
 pub const MAX_BUCKET_CAPACITY: u32 = 1024;
 
@@ -208,6 +210,17 @@ impl Spec {
                             max: u64::from(u32::MAX),
                         });
                     }
+                }
+                // Slot indices are 64-bit signed on the device.
+                let words = dims.iter().map(|&d| u128::from(d)).product::<u128>()
+                    * (1 + u128::from(bucket_capacity));
+                if words > u128::from(MAX_UGM_WORDS) {
+                    return Err(SpecError::OutOfRange {
+                        field: "ugm cells × (1 + bucket_capacity)",
+                        value: u64::try_from(words).unwrap_or(u64::MAX),
+                        min: 1,
+                        max: MAX_UGM_WORDS,
+                    });
                 }
             }
         }

@@ -133,11 +133,15 @@ struct UgmGrid {
     domain_max: [f64; 3],
 }
 
-/// Exact `floor(x / c)` of the values as the device stores them in `precision`.
+/// Digits of one radix-sort pass.
+const RADIX_DIGITS: u64 = 1 << RADIX_BITS;
+
+/// Exact `floor(x / c)` of the values as the device stores them in `precision` (the host twins of
+/// the device's `dem_cell_coord`), so the grid's origin is the device's cell of the domain corner.
 fn cell_of(x: f64, c: f64, precision: Precision) -> f64 {
     match precision {
-        Precision::F32 => (f64::from(x as f32) / f64::from(c as f32)).floor(),
-        Precision::F64 => (x / c).floor(),
+        Precision::F32 => dem_codegen::cell_coord_f32(x as f32, c as f32) as f64,
+        Precision::F64 => dem_codegen::cell_coord(x, c) as f64,
     }
 }
 
@@ -182,7 +186,13 @@ impl SearchPlan {
                 domain_max,
                 bucket_capacity,
             } => {
-                let grid = plan_ugm_grid(domain_min, domain_max, cell_size, options.precision)?;
+                let grid = plan_ugm_grid(
+                    domain_min,
+                    domain_max,
+                    cell_size,
+                    options.precision,
+                    bucket_capacity,
+                )?;
                 (
                     SearchMethod::Ugm {
                         dims: grid.dims,
@@ -216,7 +226,12 @@ impl SearchPlan {
                 memory.add("particle_id", Category::ContactSearch, n, 4);
                 memory.add("cell_hash_scratch", Category::ContactSearch, n, 4);
                 memory.add("particle_id_scratch", Category::ContactSearch, n, 4);
-                memory.add("radix_histogram", Category::ContactSearch, 16 * groups, 4);
+                memory.add(
+                    "radix_histogram",
+                    Category::ContactSearch,
+                    RADIX_DIGITS * groups,
+                    4,
+                );
                 memory.add(
                     "bucket_start",
                     Category::ContactSearch,
@@ -266,6 +281,7 @@ fn plan_ugm_grid(
     max: [f64; 3],
     cell_size: f64,
     precision: Precision,
+    bucket_capacity: u32,
 ) -> Result<UgmGrid> {
     for a in 0..3 {
         if !(min[a].is_finite() && max[a].is_finite() && min[a] <= max[a]) {
@@ -285,7 +301,7 @@ fn plan_ugm_grid(
         return Err(DemError::GridTooLarge {
             dims: dims_u,
             cells,
-            bytes: cells.saturating_mul(4 * (1 + u128::from(DEFAULT_BUCKET_CAPACITY))),
+            bytes: cells.saturating_mul(4 * (1 + u128::from(bucket_capacity))),
         });
     }
     Ok(UgmGrid {
@@ -539,7 +555,14 @@ impl ContactSearch {
         rest.buffers.retain(|b| b.name != "pos_radius");
         device.check_plan(&rest, "contact search")?;
 
-        let program = device.program(ProgramKind::ContactSearch, &plan.spec, |s| {
+        // Physics features and the wall capacity do not change the contact-search source: one
+        // program serves every scene with the same search.
+        let search_spec = Spec {
+            features: Features::default(),
+            wall_contact_capacity: DEFAULT_WALL_CONTACT_CAPACITY,
+            ..plan.spec
+        };
+        let program = device.program(ProgramKind::ContactSearch, &search_spec, |s| {
             Ok(render_contact_search(s)?)
         })?;
         let n = positions.len() as u32;
@@ -564,7 +587,11 @@ impl ContactSearch {
                     particle_id: device.alloc("particle_id", cs, nz)?,
                     hash_scratch: device.alloc("cell_hash_scratch", cs, nz)?,
                     id_scratch: device.alloc("particle_id_scratch", cs, nz)?,
-                    histogram_buf: device.alloc("radix_histogram", cs, 16 * groups as usize)?,
+                    histogram_buf: device.alloc(
+                        "radix_histogram",
+                        cs,
+                        (RADIX_DIGITS * u64::from(groups)) as usize,
+                    )?,
                     bucket_start: device.alloc("bucket_start", cs, table_size as usize)?,
                     bucket_end: device.alloc("bucket_end", cs, table_size as usize)?,
                 }))
@@ -713,7 +740,10 @@ impl ContactSearch {
                     l.launch(
                         "radix_scan",
                         &p.scan,
-                        &[Arg::buf(&p.histogram_buf), Arg::U32(16 * p.groups)],
+                        &[
+                            Arg::buf(&p.histogram_buf),
+                            Arg::U32(RADIX_DIGITS as u32 * p.groups),
+                        ],
                         wg,
                     )?;
                     l.launch(
@@ -826,14 +856,15 @@ impl ContactSearch {
     pub fn check(&self) -> Result<()> {
         let g = self.launcher.device.read(&self.out.guards)?;
         if g[guard::OUT_OF_GRID_PARTICLE] != i32::MAX {
-            let grid = match &self.parts {
-                Parts::Ugm(p) => p.grid,
-                Parts::Igm(_) => unreachable_grid(),
+            // Only the UGM kernels raise this guard.
+            let (min, max) = match &self.parts {
+                Parts::Ugm(p) => (p.grid.domain_min, p.grid.domain_max),
+                Parts::Igm(_) => ([f64::NEG_INFINITY; 3], [f64::INFINITY; 3]),
             };
             return Err(DemError::OutsideGrid {
                 particle: g[guard::OUT_OF_GRID_PARTICLE] as u32,
-                min: grid.domain_min,
-                max: grid.domain_max,
+                min,
+                max,
             });
         }
         if g[guard::BUCKET_OVERFLOW_PARTICLE] != i32::MAX {
@@ -954,15 +985,5 @@ impl ContactSearch {
             t.nanoseconds += end.saturating_sub(start);
         }
         Ok(&self.times)
-    }
-}
-
-/// The out-of-grid guard is only ever raised by UGM kernels.
-fn unreachable_grid() -> UgmGrid {
-    UgmGrid {
-        origin: [0; 3],
-        dims: [0; 3],
-        domain_min: [f64::NAN; 3],
-        domain_max: [f64::NAN; 3],
     }
 }

@@ -41,6 +41,8 @@ pub struct DeviceInfo {
     pub max_alloc_bytes: u64,
     /// `CL_DEVICE_LOCAL_MEM_SIZE`.
     pub local_mem_bytes: u64,
+    /// `CL_DEVICE_MAX_WORK_GROUP_SIZE`.
+    pub max_work_group_size: usize,
     /// `CL_DEVICE_MAX_COMPUTE_UNITS`.
     pub compute_units: u32,
     /// `cl_khr_fp64` is supported.
@@ -103,6 +105,7 @@ pub fn list_devices() -> Result<Vec<(DeviceInfo, opencl3::device::Device)>> {
                 max_alloc_bytes: device.max_mem_alloc_size().call("clGetDeviceInfo")?,
                 local_mem_bytes: device.local_mem_size().call("clGetDeviceInfo")?,
                 compute_units: device.max_compute_units().call("clGetDeviceInfo")?,
+                max_work_group_size: device.max_work_group_size().call("clGetDeviceInfo")?,
                 fp64: extensions.split_whitespace().any(|e| e == "cl_khr_fp64"),
                 int64_atomics: extensions
                     .split_whitespace()
@@ -171,6 +174,19 @@ fn check_spec_for(info: &DeviceInfo, spec: &Spec) -> Result<()> {
     if spec.precision == Precision::F64 && !info.fp64 {
         return Err(DemError::Fp64Unsupported {
             device: info.name.clone(),
+        });
+    }
+    let wg = spec.work_group_size as usize;
+    // The radix sort keeps one counter per digit and work item in local memory.
+    let local = (1usize << dem_codegen::RADIX_BITS) * wg * 4;
+    if wg > info.max_work_group_size || local as u64 > info.local_mem_bytes {
+        return Err(DemError::InvalidInput {
+            field: "work_group_size".into(),
+            value: wg.to_string(),
+            limit: format!(
+                "device {:?} allows at most {} work items and {} bytes of local memory (the sort needs {local})",
+                info.name, info.max_work_group_size, info.local_mem_bytes
+            ),
         });
     }
     Ok(())
@@ -335,14 +351,11 @@ impl Device {
         }
         let live = self.inner.tracker.live_bytes();
         if live.saturating_add(total) > info.global_mem_bytes {
-            let largest = plan.buffers.iter().max_by_key(|b| b.bytes);
-            return Err(DemError::DeviceMemory {
-                name: largest.map(|b| b.name.clone()).unwrap_or_default(),
-                bytes: largest.map_or(0, |b| b.bytes),
+            return Err(DemError::DeviceMemoryTotal {
                 total_bytes: total,
                 what,
-                limit: info.global_mem_bytes.saturating_sub(live),
-                limit_kind: "CL_DEVICE_GLOBAL_MEM_SIZE less the buffers alive",
+                available: info.global_mem_bytes.saturating_sub(live),
+                global_mem_bytes: info.global_mem_bytes,
             });
         }
         Ok(())
@@ -358,9 +371,17 @@ impl Device {
         category: Category,
         len: usize,
     ) -> Result<DeviceBuffer<T>> {
+        let bytes = len
+            .max(1)
+            .checked_mul(std::mem::size_of::<T>())
+            .ok_or_else(|| DemError::InvalidInput {
+                field: format!("buffer {name:?} length"),
+                value: len.to_string(),
+                limit: "its size in bytes must fit the address space".into(),
+            })?;
         let registration = self.inner.tracker.register(BufferRecord {
             name: name.to_string(),
-            bytes: (len.max(1) * std::mem::size_of::<T>()) as u64,
+            bytes: bytes as u64,
             category,
         });
         DeviceBuffer::allocate(&self.inner.context, len, registration)
@@ -430,9 +451,17 @@ mod tests {
             max_alloc_bytes: 1 << 28,
             local_mem_bytes: 1 << 15,
             compute_units: 1,
+            max_work_group_size: 256,
             fp64: false,
             int64_atomics: false,
         };
+        let mut wide = spec(Precision::F32);
+        wide.work_group_size = 512;
+        let err = check_spec_for(&info, &wide).unwrap_err().to_string();
+        assert!(
+            err.contains("work_group_size") && err.contains("at most 256"),
+            "{err}"
+        );
         let err = check_spec_for(&info, &spec(Precision::F64)).unwrap_err();
         assert!(
             matches!(err, DemError::Fp64Unsupported { ref device } if device == "no-fp64 device")

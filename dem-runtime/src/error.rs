@@ -68,6 +68,21 @@ pub enum DemError {
         /// Which limit (`CL_DEVICE_MAX_MEM_ALLOC_SIZE` or `CL_DEVICE_GLOBAL_MEM_SIZE`).
         limit_kind: &'static str,
     },
+    /// The buffers of a structure together exceed the device's free global memory.
+    #[error(
+        "the {what} needs {total_bytes} bytes in all, more than the {available} bytes left of the \
+         device's {global_mem_bytes} (CL_DEVICE_GLOBAL_MEM_SIZE less the buffers alive)"
+    )]
+    DeviceMemoryTotal {
+        /// Bytes the structure needs.
+        total_bytes: u64,
+        /// What the structure is.
+        what: &'static str,
+        /// Bytes left on the device.
+        available: u64,
+        /// The device's global memory.
+        global_mem_bytes: u64,
+    },
     /// The UGM grid has more cells than can be addressed at all.
     #[error(
         "the UGM grid of {dims:?} cells has {cells} cells, needing {bytes} bytes: more than any device can hold"

@@ -31,7 +31,11 @@ pub fn device_buckets(
     let flat: Vec<i64> = cells.iter().flatten().copied().collect();
     let cells_buf = device.upload("hash_probe_cells", Category::Other, &flat)?;
     let out = device.alloc::<u32>("hash_probe_buckets", Category::Other, cells.len())?;
-    let n = u32::try_from(cells.len()).unwrap_or(u32::MAX);
+    let n = u32::try_from(cells.len()).map_err(|_| crate::error::DemError::InvalidInput {
+        field: "cells.len()".into(),
+        value: cells.len().to_string(),
+        limit: format!("at most {} cells per call", u32::MAX),
+    })?;
     enqueue(
         device.queue(),
         &kernel,

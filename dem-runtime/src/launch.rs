@@ -60,11 +60,17 @@ impl<T: bytemuck::Pod> DeviceBuffer<T> {
 
     /// Copies `data` (at most `len` elements) to the start of the buffer, blocking.
     pub(crate) fn write(&mut self, queue: &CommandQueue, data: &[T]) -> Result<()> {
-        assert!(data.len() <= self.len, "write beyond the buffer's end");
+        if data.len() > self.len {
+            return Err(crate::error::DemError::InvalidInput {
+                field: "data.len()".into(),
+                value: data.len().to_string(),
+                limit: format!("must not exceed the buffer's {} elements", self.len),
+            });
+        }
         if data.is_empty() {
             return Ok(());
         }
-        // SAFETY: blocking write of `data.len()` elements, within the buffer's `len` (asserted);
+        // SAFETY: blocking write of `data.len()` elements, within the buffer's `len` (checked);
         // `data` outlives the call because the write is blocking.
         unsafe { queue.enqueue_write_buffer(&mut self.buffer, CL_BLOCKING, 0, data, &[]) }
             .call("clEnqueueWriteBuffer")?;
@@ -121,8 +127,10 @@ pub(crate) fn enqueue(
 ) -> Result<Event> {
     let mut exec = ExecuteKernel::new(kernel);
     for arg in args {
-        // SAFETY: each argument matches the kernel's parameter of the same position: the
-        // kernels' signatures are rendered from the templates the callers are written against;
+        // SAFETY: the callers (contact search, solver, hash probe) pass, for each kernel, the
+        // arguments of its rendered signature in order and with its types, and buffers at least
+        // as long as the kernel indexes for the particle count, table size and capacities it is
+        // given (the same numbers the buffers were allocated from);
         // a buffer released while a command still uses it stays alive until the command ends
         // (OpenCL retains memory objects of enqueued commands).
         unsafe {

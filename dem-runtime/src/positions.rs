@@ -60,6 +60,47 @@ pub fn validate_particles(centres: &[[f64; 3]], radii: &[f64]) -> Result<f64> {
     Ok(max_radius)
 }
 
+/// Largest |coordinate| as a multiple of the cell edge: cell indices are 64-bit on the device.
+const MAX_CELL_INDEX: f64 = (1u64 << 61) as f64;
+
+/// Checks that the values survive conversion to `precision` (finite, radii positive) and that
+/// every cell index fits the device's 64-bit cell coordinates.
+fn check_representable(
+    centres: &[[f64; 3]],
+    radii: &[f64],
+    precision: Precision,
+    max_radius: f64,
+) -> Result<()> {
+    let limit = MAX_CELL_INDEX * 2.0 * max_radius;
+    for (i, (c, &r)) in centres.iter().zip(radii).enumerate() {
+        for (axis, &x) in c.iter().enumerate() {
+            let stored = if precision == Precision::F32 {
+                f64::from(x as f32)
+            } else {
+                x
+            };
+            if !stored.is_finite() || stored.abs() >= limit {
+                return Err(DemError::InvalidInput {
+                    field: format!("positions[{i}][{axis}]"),
+                    value: x.to_string(),
+                    limit: format!(
+                        "must be finite in {} and below {limit:e} in magnitude (2^61 cell edges)",
+                        precision.name()
+                    ),
+                });
+            }
+        }
+        if precision == Precision::F32 && !((r as f32) > 0.0 && (r as f32).is_finite()) {
+            return Err(DemError::InvalidInput {
+                field: format!("radii[{i}]"),
+                value: r.to_string(),
+                limit: "must be a positive finite f32".into(),
+            });
+        }
+    }
+    Ok(())
+}
+
 fn packed(centres: &[[f64; 3]], radii: &[f64]) -> Vec<[f64; 4]> {
     centres
         .iter()
@@ -80,6 +121,7 @@ impl Positions {
         radii: &[f64],
     ) -> Result<Positions> {
         let max_radius = validate_particles(centres, radii)?;
+        check_representable(centres, radii, precision, max_radius)?;
         let buffer = Real4Buffer::upload(
             device,
             precision,
@@ -106,6 +148,7 @@ impl Positions {
                 ),
             });
         }
+        check_representable(centres, radii, self.precision(), max_radius)?;
         self.buffer.write(device, &packed(centres, radii))?;
         self.max_radius = max_radius;
         Ok(())
