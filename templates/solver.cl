@@ -91,15 +91,19 @@ void dem_remap_history(const uint n, const uint capacity, __global const uint* p
 {% endif %}{% if walls %}
 // Wall elements: 6 real4 each. [0] = unit normal (xyz) and offset d (w) of the element's plane;
 // [1..4] = vertices (xyz); [5] unused. wall_info = (kind, vertex count, body, material);
-// kind 0 = half-space n.x >= d, kind 1 = bounded convex polygon (two-sided).
+// kind 0 = half-space n.x >= d, 1 = bounded convex polygon (two-sided), 2 = triangle of a mesh.
 #define WALL_PLANE 0u
 #define WALL_POLYGON 1u
+#define WALL_MESH 2u
 
-// Closest point of the element to p (body displacement already removed from p).
-inline real3 dem_wall_closest(const real3 p, __global const real4* geom, const uint4 info) {
+// Closest point of the element to p (body displacement already removed from p); on_face tells
+// whether it lies inside the face rather than on an edge or a vertex.
+inline real3 dem_wall_closest(const real3 p, __global const real4* geom, const uint4 info,
+                              bool* on_face) {
     const real3 nrm = geom[0].xyz;
     const real dist = dot(nrm, p) - geom[0].w;
     const real3 on_plane = p - dist * nrm;
+    *on_face = true;
     if (info.x == WALL_PLANE) return on_plane;
     // Inside every edge: the face itself.
     const uint nv = info.y;
@@ -111,6 +115,7 @@ inline real3 dem_wall_closest(const real3 p, __global const real4* geom, const u
     }
     if (inside) return on_plane;
     // Otherwise the closest point of the boundary: an edge or a vertex.
+    *on_face = false;
     real3 best = geom[1].xyz;
     real best_d2 = INFINITY;
     for (uint e = 0; e < nv; ++e) {
@@ -129,17 +134,21 @@ inline real3 dem_wall_closest(const real3 p, __global const real4* geom, const u
     return best;
 }
 
-// Overlap of a sphere (centre p, radius r) with an element, and the unit normal from the sphere's
-// centre towards the contact; returns false when they do not touch.
+// Overlap of a sphere (centre p, radius r) with an element, the unit normal from the sphere's
+// centre towards the contact, and the contact point; false when they do not touch.
 inline bool dem_wall_overlap(const real3 p, const real r, __global const real4* geom,
-                             const uint4 info, real* delta, real3* normal) {
+                             const uint4 info, real* delta, real3* normal, real3* point,
+                             bool* on_face) {
     if (info.x == WALL_PLANE) {
         const real dist = dot(geom[0].xyz, p) - geom[0].w;
         *delta = r - dist;
         *normal = -geom[0].xyz;
+        *point = p - dist * geom[0].xyz;
+        *on_face = true;
         return *delta > (real)0;
     }
-    const real3 d = dem_wall_closest(p, geom, info) - p;
+    *point = dem_wall_closest(p, geom, info, on_face);
+    const real3 d = *point - p;
     const real dist2 = dot(d, d);
     if (!(dist2 < r * r) || !(dist2 > (real)0)) return false;
     const real dist = sqrt(dist2);
@@ -148,27 +157,54 @@ inline bool dem_wall_overlap(const real3 p, const real r, __global const real4* 
     return true;
 }
 
-// Wall contacts of every particle (all elements tested), in element order.
+// Appends element e to particle i's wall list when they touch.
+inline void dem_wall_candidate(const uint e, const real3 p, const real r,
+                               __global const real4* wall_geom, __global const uint4* wall_info,
+                               __global uint* list, uint* found) {
+    real delta;
+    real3 normal, point;
+    bool on_face;
+    if (dem_wall_overlap(p, r, wall_geom + 6 * e, wall_info[e], &delta, &normal, &point, &on_face)) {
+        if (*found < DEM_WALL_CAPACITY) list[*found] = e;
+        ++*found;
+    }
+}
+
+// Wall contacts of every particle, in element order: the loose elements (planes, polygons) are
+// all tested;{% if meshes %} mesh triangles only from the particle's cell of the mesh's grid,
+// where every triangle is registered in the cells its box, widened by the largest radius, overlaps.{% else %} this scene has no meshes.{% endif %}
 __kernel __attribute__((reqd_work_group_size(DEM_WG, 1, 1)))
 void dem_find_wall_contacts(__global const real4* pos_radius, const uint n,
                             __global const real4* wall_geom, __global const uint4* wall_info,
-                            const uint n_elements, __global const real4* body_offset,
+                            const uint n_loose, __global const real4* body_offset,{% if meshes %}
+                            __global const real4* mesh_origin_cell, __global const uint4* mesh_dims,
+                            __global const uint* mesh_body, const uint n_meshes,
+                            __global const uint* mesh_cell_start,
+                            __global const uint* mesh_cell_items,{% endif %}
                             __global uint* wall_n, __global uint* wall_ids, __global int* guards) {
     const uint i = get_global_id(0);
     if (i >= n) return;
     const real4 pr = pos_radius[i];
+    __global uint* list = wall_ids + (ulong)i * DEM_WALL_CAPACITY;
     uint found = 0;
-    for (uint e = 0; e < n_elements; ++e) {
-        const uint4 info = wall_info[e];
-        const real3 p = pr.xyz - body_offset[info.z].xyz;
-        real delta;
-        real3 normal;
-        if (dem_wall_overlap(p, pr.w, wall_geom + 6 * e, info, &delta, &normal)) {
-            if (found < DEM_WALL_CAPACITY) wall_ids[(ulong)i * DEM_WALL_CAPACITY + found] = e;
-            ++found;
+    for (uint e = 0; e < n_loose; ++e) {
+        dem_wall_candidate(e, pr.xyz - body_offset[wall_info[e].z].xyz, pr.w, wall_geom, wall_info,
+                           list, &found);
+    }
+{% if meshes %}    for (uint m = 0; m < n_meshes; ++m) {
+        const real3 p = pr.xyz - body_offset[mesh_body[m]].xyz;
+        const real4 oc = mesh_origin_cell[m];
+        const uint4 dims = mesh_dims[m];
+        const real3 c = floor((p - oc.xyz) / oc.w);
+        if (c.x < (real)0 || c.y < (real)0 || c.z < (real)0 || c.x >= (real)dims.x
+            || c.y >= (real)dims.y || c.z >= (real)dims.z) continue;
+        const ulong cell = dims.w + ((ulong)c.z * dims.y + (ulong)c.y) * dims.x + (ulong)c.x;
+        const uint end = mesh_cell_start[cell + 1];
+        for (uint s = mesh_cell_start[cell]; s < end; ++s) {
+            dem_wall_candidate(mesh_cell_items[s], p, pr.w, wall_geom, wall_info, list, &found);
         }
     }
-    wall_n[i] = min(found, DEM_WALL_CAPACITY);
+{% endif %}    wall_n[i] = min(found, DEM_WALL_CAPACITY);
     if (found > DEM_WALL_CAPACITY) {
         atomic_min(&guards[GUARD_WALL_OVERFLOW_PARTICLE], (int)i);
         atomic_max(&guards[GUARD_WALL_OVERFLOW_COUNT], (int)found);
@@ -237,17 +273,50 @@ void dem_forces(__global const real4* pos_radius, __global const real4* vel_inv_
 {% endif %}    }
 {% if walls %}    const ulong wbase = (ulong)i * DEM_WALL_CAPACITY;
     const uint nw = wall_n[i];
+{% if meshes %}    // A sphere on a mesh touches several triangles where they meet: an edge or vertex contact is
+    // dropped when the same mesh also touches the sphere with a face, and contacts of one mesh at
+    // the same point (an edge or vertex shared by triangles) count once.
+    uint face_bodies[DEM_WALL_CAPACITY];
+    uint n_face_bodies = 0;
     for (uint k = 0; k < nw; ++k) {
+        const uint e = wall_ids[wbase + k];
+        const uint4 info = wall_info[e];
+        if (info.x != WALL_MESH) continue;
+        real delta;
+        real3 nrm, point;
+        bool on_face;
+        if (dem_wall_overlap(x - body_offset[info.z].xyz, r, wall_geom + 6 * e, info, &delta, &nrm,
+                             &point, &on_face) && on_face) {
+            face_bodies[n_face_bodies++] = info.z;
+        }
+    }
+    real3 mesh_points[DEM_WALL_CAPACITY];
+    uint mesh_bodies[DEM_WALL_CAPACITY];
+    uint n_mesh_points = 0;
+{% endif %}    for (uint k = 0; k < nw; ++k) {
         const uint e = wall_ids[wbase + k];
         const uint4 info = wall_info[e];
         const real3 p = x - body_offset[info.z].xyz;
         real delta;
-        real3 nrm;
-        if (!dem_wall_overlap(p, r, wall_geom + 6 * e, info, &delta, &nrm)) continue;
-{% if rotation %}        const real3 v_rel = (v + cross(w, r * nrm)) - body_velocity[info.z].xyz;
+        real3 nrm, point;
+        bool on_face;
+        if (!dem_wall_overlap(p, r, wall_geom + 6 * e, info, &delta, &nrm, &point, &on_face)) continue;
+{% if meshes %}        if (info.x == WALL_MESH) {
+            bool skip = false;
+            if (!on_face) {
+                for (uint b = 0; b < n_face_bodies; ++b) skip = skip || face_bodies[b] == info.z;
+            }
+            for (uint b = 0; b < n_mesh_points; ++b) {
+                const real3 dq = mesh_points[b] - point;
+                skip = skip || (mesh_bodies[b] == info.z && dot(dq, dq) < (real)1e-12 * r * r);
+            }
+            if (skip) continue;
+            mesh_points[n_mesh_points] = point;
+            mesh_bodies[n_mesh_points++] = info.z;
+        }
+{% endif %}{% if rotation %}        const real3 v_rel = (v + cross(w, r * nrm)) - body_velocity[info.z].xyz;
 {% else %}        const real3 v_rel = v - body_velocity[info.z].xyz;
-{% endif %}
-        const dem_wrench c = dem_contact(nrm, delta, v_rel, r, r, m,
+{% endif %}        const dem_wrench c = dem_contact(nrm, delta, v_rel, r, r, m,
                                          wall_pair_table + PAIR_STRIDE * (mat * n_wall_materials + info.w), dt{% if friction %},
                                          wall_history + wbase + k{% endif %}{% if rolling %}, w{% endif %});
         f += c.force;

@@ -45,7 +45,7 @@ fn scene() -> Scene {
         wall_materials: vec![wall],
         particles,
         walls: vec![
-            Wall::plane([0.0, 0.0, 0.0], [0.0, 0.0, 1.0], 0),
+            Wall::mesh(floor_mesh(), 0),
             Wall::plane([-0.05, 0.0, 0.0], [1.0, 0.0, 0.0], 0),
             Wall::plane([0.05, 0.0, 0.0], [-1.0, 0.0, 0.0], 0),
             Wall::plane([0.0, -0.05, 0.0], [0.0, 1.0, 0.0], 0),
@@ -62,6 +62,21 @@ fn scene() -> Scene {
         ],
         gravity: [0.0, 0.0, -9.81],
     }
+}
+
+/// The floor as a mesh of 8 × 8 squares (128 triangles) over 0.12 m.
+fn floor_mesh() -> Vec<[[f64; 3]; 3]> {
+    let h = 0.12 / 8.0;
+    let p = |a: usize, b: usize| [a as f64 * h - 0.06, b as f64 * h - 0.06, 0.0];
+    (0..8)
+        .flat_map(|i| (0..8).map(move |j| (i, j)))
+        .flat_map(|(i, j)| {
+            [
+                [p(i, j), p(i + 1, j), p(i + 1, j + 1)],
+                [p(i, j), p(i + 1, j + 1), p(i, j + 1)],
+            ]
+        })
+        .collect()
 }
 
 fn options(precision: Precision) -> SimulationOptions {
@@ -86,7 +101,7 @@ fn restart_continues_bit_for_bit() {
         assert_eq!(
             (
                 straight.features().friction,
-                straight.features().walls,
+                straight.features().meshes,
                 straight.features().rolling_resistance
             ),
             (true, true, true)

@@ -43,7 +43,16 @@ fn cases() -> Vec<(&'static str, Scene, Features)> {
         rotation,
         walls,
         rolling_resistance,
+        meshes: false,
     };
+    let mut meshes = scene(0.5, 0.0, true);
+    meshes.walls.push(Wall::mesh(
+        vec![
+            [[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [1.0, 1.0, 0.0]],
+            [[-1.0, -1.0, 0.0], [1.0, 1.0, 0.0], [-1.0, 1.0, 0.0]],
+        ],
+        0,
+    ));
     vec![
         (
             "frictionless",
@@ -64,6 +73,14 @@ fn cases() -> Vec<(&'static str, Scene, Features)> {
             "everything",
             scene(0.5, 0.1, true),
             f(true, true, true, true),
+        ),
+        (
+            "meshes",
+            meshes,
+            Features {
+                meshes: true,
+                ..f(true, true, true, false)
+            },
         ),
     ]
 }
@@ -108,6 +125,7 @@ fn solver_programs_have_only_the_physics_the_scene_needs() {
             assert_eq!(body.contains("omega"), features.rotation, "{name}");
             assert_eq!(body.contains("torque"), features.rotation, "{name}");
             assert_eq!(body.contains("wall"), features.walls, "{name}");
+            assert_eq!(body.contains("mesh"), features.meshes, "{name}");
             assert_eq!(
                 body.contains("PAIR_MU_ROLL]"),
                 features.rolling_resistance,
@@ -131,6 +149,11 @@ fn solver_programs_have_only_the_physics_the_scene_needs() {
                 "{name}"
             );
             assert_eq!(report.contains("wall_geometry"), features.walls, "{name}");
+            assert_eq!(
+                report.contains("mesh_cell_items"),
+                features.meshes,
+                "{name}"
+            );
             // The program built and runs.
             sim.run(20).unwrap();
             let s = sim.state().unwrap();

@@ -478,3 +478,60 @@ fn pile_in_a_box_comes_to_rest() {
         assert!(p[2] > 0.95 * r, "particle {i} sank into the floor: {p:?}");
     }
 }
+
+/// A flat square mesh of `n × n` squares (two triangles each) of side `side`, at z = 0.
+fn flat_mesh(n: usize, side: f64) -> Vec<[[f64; 3]; 3]> {
+    let h = side / n as f64;
+    let p = |a: usize, b: usize| [a as f64 * h - side / 2.0, b as f64 * h - side / 2.0, 0.0];
+    let mut t = Vec::new();
+    for i in 0..n {
+        for j in 0..n {
+            t.push([p(i, j), p(i + 1, j), p(i + 1, j + 1)]);
+            t.push([p(i, j), p(i + 1, j + 1), p(i, j + 1)]);
+        }
+    }
+    t
+}
+
+/// Test 2 on a rigid triangle mesh of 800 triangles: landing inside a triangle, on an edge shared
+/// by two triangles and on a vertex shared by six gives the plane's closed form (one contact, not
+/// one per triangle), within 0.2 % in f64.
+#[test]
+fn sphere_on_a_mesh_counts_shared_edges_and_vertices_once() {
+    let device = Device::from_env().unwrap();
+    let rigid = Material::elastic(f64::INFINITY, 0.3, 1.0);
+    let aluminium = Material::elastic(70e9, 0.30, 2699.0);
+    let r: f64 = 0.1;
+    let m = aluminium.density * 4.0 / 3.0 * PI * r.powi(3);
+    let closed = HertzImpact::new(PairConstants::new(&aluminium, &rigid).e_star, r, m, 0.2);
+    let mesh = flat_mesh(20, 2.0); // squares of 0.1 m; vertices at multiples of 0.1
+    for (what, x, y) in [
+        ("face", 0.07, 0.02),
+        ("edge", 0.05, 0.05),
+        ("vertex", 0.0, 0.0),
+    ] {
+        let scene = Scene {
+            materials: vec![aluminium],
+            wall_materials: vec![rigid],
+            particles: vec![Particle::at([x, y, r * 1.001], r, 0).with_velocity([0.0, 0.0, -0.2])],
+            walls: vec![Wall::mesh(mesh.clone(), 0)],
+            ..Scene::default()
+        };
+        let mut sim = Simulation::new(
+            &device,
+            &scene,
+            &options(closed.duration / 500.0, Precision::F64),
+        )
+        .unwrap();
+        assert!(sim.features().meshes);
+        let got = record_impact(&mut sim, wall_overlap);
+        let how = format!("{what}: {got:?} vs {closed:?}");
+        assert!(
+            relative(got.max_overlap, closed.max_overlap) < 2e-3,
+            "{how}"
+        );
+        assert!(relative(got.max_force, closed.max_force) < 2e-3, "{how}");
+        assert!(relative(got.duration, closed.duration) < 2e-3, "{how}");
+        assert!(relative(got.velocity[2], 0.2) < 2e-3, "{how}");
+    }
+}

@@ -81,6 +81,7 @@ struct SolverSource {
     rotation: bool,
     rolling: bool,
     walls: bool,
+    meshes: bool,
     wall_capacity: u32,
 }
 
@@ -103,6 +104,7 @@ pub fn render_solver(spec: &Spec) -> Result<String, SpecError> {
         rotation: f.rotation,
         rolling: f.rolling_resistance,
         walls: f.walls,
+        meshes: f.meshes,
         wall_capacity: spec.wall_contact_capacity,
     };
     source.render().map_err(|e| SpecError::Render {

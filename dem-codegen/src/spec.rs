@@ -115,6 +115,8 @@ pub struct Features {
     pub walls: bool,
     /// Rolling resistance torque (needs `rotation`).
     pub rolling_resistance: bool,
+    /// Triangle-mesh walls: their spatial grid and the shared-edge rule (needs `walls`).
+    pub meshes: bool,
 }
 
 /// Every compile-time decision of one generated program.
@@ -169,6 +171,14 @@ impl Spec {
                 value: u64::from(self.wall_contact_capacity),
                 min: 1,
                 max: u64::from(MAX_CONTACT_CAPACITY),
+            });
+        }
+        if self.features.meshes && !self.features.walls {
+            return Err(SpecError::OutOfRange {
+                field: "features.meshes (needs features.walls)",
+                value: 1,
+                min: 0,
+                max: 0,
             });
         }
         if self.features.rolling_resistance && !self.features.rotation {

@@ -195,7 +195,13 @@ impl Checkpoint {
             Precision::F64 => 64,
         });
         let f = self.features;
-        for b in [f.friction, f.rotation, f.walls, f.rolling_resistance] {
+        for b in [
+            f.friction,
+            f.rotation,
+            f.walls,
+            f.rolling_resistance,
+            f.meshes,
+        ] {
             w.u8(u8::from(b));
         }
         w.u32(self.contact_capacity);
@@ -222,6 +228,11 @@ impl Checkpoint {
                     w.u8(1);
                     w.u32(vertices.len() as u32);
                     vertices.iter().for_each(|v| w.f64s(v));
+                }
+                WallShape::Mesh { triangles } => {
+                    w.u8(2);
+                    w.u32(triangles.len() as u32);
+                    triangles.iter().flatten().for_each(|v| w.f64s(v));
                 }
             }
         }
@@ -327,7 +338,7 @@ impl Checkpoint {
             64 => Precision::F64,
             other => return Err(corrupt(path, format!("unknown precision tag {other}"))),
         };
-        let mut flags = [false; 4];
+        let mut flags = [false; 5];
         for f in &mut flags {
             *f = r.u8()? != 0;
         }
@@ -336,6 +347,7 @@ impl Checkpoint {
             rotation: flags[1],
             walls: flags[2],
             rolling_resistance: flags[3],
+            meshes: flags[4],
         };
         let contact_capacity = r.u32()?;
         let wall_contact_capacity = r.u32()?;
@@ -366,6 +378,14 @@ impl Checkpoint {
                     let nv = r.count(limit / 24, "polygon vertices")?;
                     WallShape::Polygon {
                         vertices: (0..nv).map(|_| r.f64x3()).collect::<Result<_>>()?,
+                    }
+                }
+                2 => {
+                    let nt = r.count(limit / 72, "mesh triangles")?;
+                    WallShape::Mesh {
+                        triangles: (0..nt)
+                            .map(|_| Ok([r.f64x3()?, r.f64x3()?, r.f64x3()?]))
+                            .collect::<Result<_>>()?,
                     }
                 }
                 other => {

@@ -168,6 +168,14 @@ pub enum DemError {
         /// The operating system's message.
         message: String,
     },
+    /// An STL file is malformed.
+    #[error("STL {file}: {problem}")]
+    Stl {
+        /// The file (or other source).
+        file: String,
+        /// What is wrong.
+        problem: String,
+    },
     /// A checkpoint file is not valid (bad magic, version, truncation, checksum).
     #[error("checkpoint {path}: {problem}")]
     Checkpoint {

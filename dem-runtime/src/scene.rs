@@ -118,7 +118,7 @@ impl Scene {
                 }
             }
         }
-        wall_elements(&self.walls, self.wall_materials.len())?;
+        wall_elements(&self.walls, self.wall_materials.len(), self.max_radius())?;
         Ok(())
     }
 
@@ -153,6 +153,10 @@ impl Scene {
             rotation: friction || rolling_resistance || spin,
             walls,
             rolling_resistance,
+            meshes: self
+                .walls
+                .iter()
+                .any(|w| matches!(w.shape, crate::walls::WallShape::Mesh { .. })),
         }
     }
 

@@ -80,8 +80,20 @@ struct History {
     previous: Real4Buffer,
 }
 
+/// The spatial grids of the mesh walls.
+struct MeshBuffers {
+    count: usize,
+    origin_cell: Real4Buffer,
+    dims: DeviceBuffer<[u32; 4]>,
+    body: DeviceBuffer<u32>,
+    cell_start: DeviceBuffer<u32>,
+    cell_items: DeviceBuffer<u32>,
+}
+
 struct WallState {
-    elements: usize,
+    /// Planes and polygons: tested by every particle.
+    loose: usize,
+    meshes: Option<MeshBuffers>,
     bodies: usize,
     geometry: Real4Buffer,
     info: DeviceBuffer<[u32; 4]>,
@@ -298,14 +310,47 @@ impl Simulation {
             None
         };
         let walls = if features.walls {
-            let e = wall_elements(&scene.walls, scene.wall_materials.len())?;
+            let e = wall_elements(&scene.walls, scene.wall_materials.len(), scene.max_radius())?;
             let wc = Category::Walls;
             let wcap = spec.wall_contact_capacity as usize;
             let wall_pairs = materials::pair_table(&scene.materials, &scene.wall_materials);
             let mut previous_lists = ContactListBuffers::new(device, "wall_contact_prev", n, wcap)?;
             device.write(&mut previous_lists.counts, &vec![0u32; n])?;
+            let meshes = if features.meshes {
+                Some(MeshBuffers {
+                    count: e.grids.len(),
+                    origin_cell: Real4Buffer::upload(
+                        device,
+                        precision,
+                        "mesh_grid_origin",
+                        wc,
+                        &e.grids
+                            .iter()
+                            .map(|g| [g.origin[0], g.origin[1], g.origin[2], g.cell])
+                            .collect::<Vec<_>>(),
+                    )?,
+                    dims: device.upload(
+                        "mesh_grid_dims",
+                        wc,
+                        &e.grids
+                            .iter()
+                            .map(|g| [g.dims[0], g.dims[1], g.dims[2], g.cell_offset])
+                            .collect::<Vec<_>>(),
+                    )?,
+                    body: device.upload(
+                        "mesh_body",
+                        wc,
+                        &e.grids.iter().map(|g| g.body).collect::<Vec<_>>(),
+                    )?,
+                    cell_start: device.upload("mesh_cell_start", wc, &e.cell_start)?,
+                    cell_items: device.upload("mesh_cell_items", wc, &e.cell_items)?,
+                })
+            } else {
+                None
+            };
             Some(WallState {
-                elements: e.len(),
+                loose: e.loose,
+                meshes,
                 bodies: e.velocities.len(),
                 geometry: Real4Buffer::upload(device, precision, "wall_geometry", wc, &e.geometry)?,
                 info: device.upload("wall_info", wc, &e.info)?,
@@ -665,21 +710,30 @@ impl Simulation {
             }
         }
         if let (Some(w), Some(k)) = (&self.walls, &self.kernels.find_walls) {
-            self.launch(
-                k,
-                &[
-                    self.positions.arg(),
-                    Arg::U32(self.n),
-                    w.geometry.arg(),
-                    Arg::buf(&w.info),
-                    Arg::U32(w.elements as u32),
-                    w.offsets.arg(),
-                    Arg::buf(&w.lists.counts),
-                    Arg::buf(&w.lists.ids),
-                    Arg::buf(self.search.guards()),
-                ],
-                n,
-            )?;
+            let mut args = vec![
+                self.positions.arg(),
+                Arg::U32(self.n),
+                w.geometry.arg(),
+                Arg::buf(&w.info),
+                Arg::U32(w.loose as u32),
+                w.offsets.arg(),
+            ];
+            if let Some(m) = &w.meshes {
+                args.extend([
+                    m.origin_cell.arg(),
+                    Arg::buf(&m.dims),
+                    Arg::buf(&m.body),
+                    Arg::U32(m.count as u32),
+                    Arg::buf(&m.cell_start),
+                    Arg::buf(&m.cell_items),
+                ]);
+            }
+            args.extend([
+                Arg::buf(&w.lists.counts),
+                Arg::buf(&w.lists.ids),
+                Arg::buf(self.search.guards()),
+            ]);
+            self.launch(k, &args, n)?;
         }
         if let Some(remap) = &self.kernels.remap {
             if let Some(h) = &self.history {
