@@ -29,26 +29,31 @@ inline real dem_normal_force(const real delta, const real vn, const real r_star,
 }
 
 // Force{% if rotation %} and torque{% endif %} on particle 1 from a contact at normal n (unit, from 1 towards the partner) with
-// overlap delta. v_rel is the velocity of 1's contact point relative to the partner's.
+// overlap delta. v_half is the velocity of 1's contact point relative to the partner's at the half
+// step (it moves the tangential spring: dt v_half is exactly the step's displacement); v_full is
+// its estimate at the full step, v_half + dt/2 a of the last forces, which the dampers use, so
+// that damping is second order in dt.
 // arm is the distance from 1's centre to the contact point.{% if friction %} xi is the stored tangential
 // displacement, updated in place.{% endif %}
-inline dem_wrench dem_contact(const real3 n, const real delta, const real3 v_rel, const real arm,
+inline dem_wrench dem_contact(const real3 n, const real delta, const real3 v_half,
+                              const real3 v_full, const real arm,
                               const real r_star, const real m_star, __global const real* pair,
                               const real dt{% if friction %}, __global real4* xi_slot{% endif %}{% if rolling %},
                               const real3 omega_rel{% endif %}) {
-    const real vn = dot(v_rel, n);
+    const real vn = dot(v_full, n);
     const real fn = dem_normal_force(delta, vn, r_star, m_star, pair);
     dem_wrench w;
     w.force = -fn * n;
 {% if rotation %}    w.torque = (real3)(0, 0, 0);
-{% endif %}{% if friction %}    const real3 vt = v_rel - vn * n;
+{% endif %}{% if friction %}    const real3 vt = v_full - vn * n;
+    const real3 vt_half = v_half - dot(v_half, n) * n;
     real3 xi = (*xi_slot).xyz;
     // Rotate the stored displacement into the current tangent plane, keeping its length.
     const real xi_len = length(xi);
     xi -= dot(xi, n) * n;
     const real xi_proj = length(xi);
     if (xi_proj > (real)0) xi *= xi_len / xi_proj;
-    xi += vt * dt;
+    xi += vt_half * dt;
     const real kt = (real)8 * pair[PAIR_G_STAR] * sqrt(r_star * delta);
     const real gamma_t = pair[PAIR_GAMMA_T] * sqrt(kt * m_star);
     real3 ft = -kt * xi - gamma_t * vt;
@@ -223,8 +228,10 @@ __kernel void dem_move_walls(__global real4* body_offset, __global const real4* 
 // list: no atomics, deterministic).
 __kernel __attribute__((reqd_work_group_size(DEM_WG, 1, 1)))
 void dem_forces(__global const real4* pos_radius, __global const real4* vel_inv_mass,
-{% if rotation %}                __global const real4* omega_inv_inertia, __global real4* torque,
-{% endif %}                __global real4* force, __global const uint* material, const uint n,
+{% if rotation %}                __global const real4* omega_inv_inertia, __global const real4* torque_prev,
+                __global real4* torque,
+{% endif %}                __global const real4* force_prev, __global real4* force,
+                __global const uint* material, const uint n,
                 const uint n_materials, __global const real* pair_table, const real gx,
                 const real gy, const real gz, const real dt, __global const uint* contact_n,
                 __global const uint* contact_ids{% if friction %}, __global real4* history{% endif %}{% if walls %},
@@ -241,7 +248,11 @@ void dem_forces(__global const real4* pos_radius, __global const real4* vel_inv_
     const real r = pr.w;
     const real3 v = vm.xyz;
     const real m = vm.w > (real)0 ? (real)1 / vm.w : (real)0;
-{% if rotation %}    const real3 w = omega_inv_inertia[i].xyz;
+    const real half_dt = (real)0.5 * dt;
+    const real3 v_full = v + (half_dt * vm.w) * force_prev[i].xyz;
+{% if rotation %}    const real4 wi = omega_inv_inertia[i];
+    const real3 w = wi.xyz;
+    const real3 w_full = w + (half_dt * wi.w) * torque_prev[i].xyz;
 {% endif %}    const uint mat = material[i];
     real3 f = m * (real3)(gx, gy, gz);
 {% if rotation %}    real3 t = (real3)(0, 0, 0);
@@ -256,18 +267,24 @@ void dem_forces(__global const real4* pos_radius, __global const real4* vel_inv_
         const real delta = r + prj.w - dist;
         if (!(delta > (real)0) || !(dist > (real)0)) continue;
         const real3 nrm = d / dist;
-{% if rotation %}        const real3 wj = omega_inv_inertia[j].xyz;
+        const real3 vj_full = vmj.xyz + (half_dt * vmj.w) * force_prev[j].xyz;
+{% if rotation %}        const real4 wmj = omega_inv_inertia[j];
+        const real3 wj = wmj.xyz;
+        const real3 wj_full = wj + (half_dt * wmj.w) * torque_prev[j].xyz;
         // Contact-point velocities: i's at +r n, j's at -r_j n. Written so that j's thread computes
         // exactly the negated value: the pair's forces cancel to the last bit.
-        const real3 v_rel = (v + cross(w, r * nrm)) - (vmj.xyz - cross(wj, prj.w * nrm));
-{% else %}        const real3 v_rel = v - vmj.xyz;
+        const real3 v_half = (v + cross(w, r * nrm)) - (vmj.xyz - cross(wj, prj.w * nrm));
+        const real3 v_rel_full =
+            (v_full + cross(w_full, r * nrm)) - (vj_full - cross(wj_full, prj.w * nrm));
+{% else %}        const real3 v_half = v - vmj.xyz;
+        const real3 v_rel_full = v_full - vj_full;
 {% endif %}
         const real mj = vmj.w > (real)0 ? (real)1 / vmj.w : (real)0;
         const real m_star = (m > (real)0 && mj > (real)0) ? m * mj / (m + mj) : fmax(m, mj);
         const real r_star = r * prj.w / (r + prj.w);
-        const dem_wrench c = dem_contact(nrm, delta, v_rel, r, r_star, m_star,
+        const dem_wrench c = dem_contact(nrm, delta, v_half, v_rel_full, r, r_star, m_star,
                                          pair_table + PAIR_STRIDE * (mat * n_materials + material[j]), dt{% if friction %},
-                                         history + base + k{% endif %}{% if rolling %}, w - wj{% endif %});
+                                         history + base + k{% endif %}{% if rolling %}, w_full - wj_full{% endif %});
         f += c.force;
 {% if rotation %}        t += c.torque;
 {% endif %}    }
@@ -314,11 +331,14 @@ void dem_forces(__global const real4* pos_radius, __global const real4* vel_inv_
             mesh_points[n_mesh_points] = point;
             mesh_bodies[n_mesh_points++] = info.z;
         }
-{% endif %}{% if rotation %}        const real3 v_rel = (v + cross(w, r * nrm)) - body_velocity[info.z].xyz;
-{% else %}        const real3 v_rel = v - body_velocity[info.z].xyz;
-{% endif %}        const dem_wrench c = dem_contact(nrm, delta, v_rel, r, r, m,
+{% endif %}        const real3 v_wall = body_velocity[info.z].xyz;
+{% if rotation %}        const real3 v_half = (v + cross(w, r * nrm)) - v_wall;
+        const real3 v_rel_full = (v_full + cross(w_full, r * nrm)) - v_wall;
+{% else %}        const real3 v_half = v - v_wall;
+        const real3 v_rel_full = v_full - v_wall;
+{% endif %}        const dem_wrench c = dem_contact(nrm, delta, v_half, v_rel_full, r, r, m,
                                          wall_pair_table + PAIR_STRIDE * (mat * n_wall_materials + info.w), dt{% if friction %},
-                                         wall_history + wbase + k{% endif %}{% if rolling %}, w{% endif %});
+                                         wall_history + wbase + k{% endif %}{% if rolling %}, w_full{% endif %});
         f += c.force;
 {% if rotation %}        t += c.torque;
 {% endif %}    }

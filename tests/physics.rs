@@ -3,11 +3,15 @@
 //! f64 with tight tolerances; f32 with the looser ones stated at each test.
 
 use dem::runtime::{
-    Device, HashFunction, HertzImpact, Material, PairConstants, Particle, Precision, Scene,
-    SearchOptions, Simulation, SimulationOptions, TableSize, Wall,
+    Device, HashFunction, HertzImpact, ImpactRecord, Material, PairConstants, Particle, Precision,
+    Scene, SearchOptions, Simulation, SimulationOptions, TableSize, Wall,
 };
 
 const PI: f64 = std::f64::consts::PI;
+
+/// Time steps per Hertz contact duration, as the README recommends: the elastic closed forms
+/// within 0.2 % and the restitution within 0.5 % down to e = 0.2.
+const STEPS_PER_CONTACT: f64 = 100.0;
 
 fn options(dt: f64, precision: Precision) -> SimulationOptions {
     SimulationOptions::new(
@@ -16,53 +20,13 @@ fn options(dt: f64, precision: Precision) -> SimulationOptions {
     )
 }
 
-/// What one impact looks like from the first particle.
-#[derive(Debug, Default)]
-struct Impact {
-    max_overlap: f64,
-    max_force: f64,
-    /// From the interpolated first touch to the interpolated separation.
-    duration: f64,
-    /// Velocity and angular velocity of particle 0 after separation.
-    velocity: [f64; 3],
-    angular_velocity: [f64; 3],
-}
-
-/// Runs until the contact has begun and ended, recording overlap (from `overlap_of`) and the
-/// magnitude of the force on particle 0 every step.
-fn record_impact(sim: &mut Simulation, overlap_of: impl Fn(&[[f64; 3]], &[f64]) -> f64) -> Impact {
-    let mut impact = Impact::default();
-    let state = sim.state().unwrap();
-    let mut previous = (sim.time(), overlap_of(&state.positions, &state.radii));
-    assert!(previous.1 < 0.0, "start apart");
-    let mut start = None;
-    for _ in 0..200_000 {
-        sim.step().unwrap();
-        let s = sim.state().unwrap();
-        let overlap = overlap_of(&s.positions, &s.radii);
-        let f = sim.forces().unwrap()[0];
-        let t = sim.time();
-        if overlap > 0.0 {
-            impact.max_overlap = impact.max_overlap.max(overlap);
-            impact.max_force = impact
-                .max_force
-                .max((f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt());
-            if start.is_none() {
-                // Linear interpolation of the zero crossing of the overlap.
-                start =
-                    Some(previous.0 + (t - previous.0) * (-previous.1) / (overlap - previous.1));
-            }
-        } else if let Some(t0) = start {
-            let t1 = previous.0 + (t - previous.0) * previous.1 / (previous.1 - overlap);
-            impact.duration = t1 - t0;
-            impact.velocity = s.velocities[0];
-            impact.angular_velocity = s.angular_velocities[0];
-            sim.check().unwrap();
-            return impact;
-        }
-        previous = (t, overlap);
-    }
-    panic!("the contact did not end");
+/// Runs one impact, measuring the overlap with `overlap_of(positions, radii)`.
+fn record_impact(
+    sim: &mut Simulation,
+    overlap_of: impl Fn(&[[f64; 3]], &[f64]) -> f64,
+) -> ImpactRecord {
+    sim.record_impact(|s| overlap_of(&s.positions, &s.radii), 200_000)
+        .unwrap()
 }
 
 fn relative(a: f64, b: f64) -> f64 {
@@ -90,7 +54,7 @@ fn pair_overlap(p: &[[f64; 3]], r: &[f64]) -> f64 {
 }
 
 /// Test 1: two identical spheres head-on at 10 m/s each (e = 1): δ_max, F_max and t_c within
-/// 0.2 % of the closed form in f64 (1 % in f32), at dt = t_c / 500.
+/// 0.2 % of the closed form in f64 (1 % in f32), at dt = t_c / 100.
 #[test]
 fn chung_ooi_1_sphere_sphere() {
     let device = Device::from_env().unwrap();
@@ -119,7 +83,7 @@ fn chung_ooi_1_sphere_sphere() {
             let mut sim = Simulation::new(
                 &device,
                 &scene,
-                &options(closed.duration / 500.0, precision),
+                &options(closed.duration / STEPS_PER_CONTACT, precision),
             )
             .unwrap();
             assert!(!sim.features().friction && !sim.features().rotation && !sim.features().walls);
@@ -201,7 +165,7 @@ fn chung_ooi_2_sphere_wall() {
                 let mut sim = Simulation::new(
                     &device,
                     &scene,
-                    &options(closed.duration / 500.0, precision),
+                    &options(closed.duration / STEPS_PER_CONTACT, precision),
                 )
                 .unwrap();
                 let got = record_impact(&mut sim, wall_overlap);
@@ -259,7 +223,7 @@ fn chung_ooi_3_restitution() {
                 let mut sim = Simulation::new(
                     &device,
                     &scene,
-                    &options(closed.duration / 500.0, precision),
+                    &options(closed.duration / STEPS_PER_CONTACT, precision),
                 )
                 .unwrap();
                 let got = record_impact(&mut sim, wall_overlap);
@@ -279,7 +243,7 @@ fn chung_ooi_3_restitution() {
                 let mut sim = Simulation::new(
                     &device,
                     &scene,
-                    &options(closed.duration / 500.0, precision),
+                    &options(closed.duration / STEPS_PER_CONTACT, precision),
                 )
                 .unwrap();
                 let got = record_impact(&mut sim, pair_overlap);
@@ -314,7 +278,7 @@ fn oblique_rebound(device: &Device, angle_deg: f64, precision: Precision) -> (f6
     let mut sim = Simulation::new(
         &device.clone(),
         &scene,
-        &options(closed.duration / 500.0, precision),
+        &options(closed.duration / STEPS_PER_CONTACT, precision),
     )
     .unwrap();
     assert!(sim.features().friction && sim.features().rotation);
@@ -520,7 +484,7 @@ fn sphere_on_a_mesh_counts_shared_edges_and_vertices_once() {
         let mut sim = Simulation::new(
             &device,
             &scene,
-            &options(closed.duration / 500.0, Precision::F64),
+            &options(closed.duration / STEPS_PER_CONTACT, Precision::F64),
         )
         .unwrap();
         assert!(sim.features().meshes);
@@ -534,4 +498,173 @@ fn sphere_on_a_mesh_counts_shared_edges_and_vertices_once() {
         assert!(relative(got.duration, closed.duration) < 2e-3, "{how}");
         assert!(relative(got.velocity[2], 0.2) < 2e-3, "{how}");
     }
+}
+
+/// Edge and vertex contact of a bounded polygon: a sphere moving in the polygon's plane onto its
+/// corner, and onto one of its edges, rebounds as from a plane (Hertz with R* = R), within 0.2 %.
+#[test]
+fn polygon_edges_and_vertices_are_contacts() {
+    let device = Device::from_env().unwrap();
+    let rigid = Material::elastic(f64::INFINITY, 0.3, 1.0);
+    let aluminium = Material::elastic(70e9, 0.30, 2699.0);
+    let r: f64 = 0.1;
+    let m = aluminium.density * 4.0 / 3.0 * PI * r.powi(3);
+    let closed = HertzImpact::new(PairConstants::new(&aluminium, &rigid).e_star, r, m, 0.2);
+    let s = 0.2 / 2f64.sqrt(); // 0.2 m/s along the diagonal
+    let cases = [
+        ("vertex", [-r * 1.001 / 2f64.sqrt(); 2], [s, s]),
+        ("edge", [0.5, -r * 1.001], [0.0, 0.2]),
+    ];
+    for (what, [x, y], [vx, vy]) in cases {
+        let scene = Scene {
+            materials: vec![aluminium],
+            wall_materials: vec![rigid],
+            particles: vec![Particle::at([x, y, 0.0], r, 0).with_velocity([vx, vy, 0.0])],
+            walls: vec![Wall::polygon(
+                vec![
+                    [0.0, 0.0, 0.0],
+                    [1.0, 0.0, 0.0],
+                    [1.0, 1.0, 0.0],
+                    [0.0, 1.0, 0.0],
+                ],
+                0,
+            )],
+            ..Scene::default()
+        };
+        let corner_overlap = move |p: &[[f64; 3]], radius: &[f64]| {
+            let q = if what == "vertex" {
+                [0.0, 0.0]
+            } else {
+                [p[0][0], 0.0]
+            };
+            radius[0]
+                - ((p[0][0] - q[0]).powi(2) + (p[0][1] - q[1]).powi(2) + p[0][2].powi(2)).sqrt()
+        };
+        let mut sim = Simulation::new(
+            &device,
+            &scene,
+            &options(closed.duration / STEPS_PER_CONTACT, Precision::F64),
+        )
+        .unwrap();
+        let got = record_impact(&mut sim, corner_overlap);
+        let how = format!("{what}: {got:?} vs {closed:?}");
+        assert!(
+            relative(got.max_overlap, closed.max_overlap) < 2e-3,
+            "{how}"
+        );
+        assert!(relative(got.max_force, closed.max_force) < 2e-3, "{how}");
+        assert!(relative(got.duration, closed.duration) < 2e-3, "{how}");
+        // Elastic rebound straight back.
+        for (v, v_in) in [(got.velocity[0], vx), (got.velocity[1], vy)] {
+            assert!((v + v_in).abs() < 2e-3 * 0.2, "{how}");
+        }
+    }
+}
+
+/// A plane moving at 0.3 m/s hits a resting sphere (e = 1): the sphere leaves at twice the wall's
+/// speed, as from an infinitely heavy wall.
+#[test]
+fn a_moving_wall_pushes_with_its_velocity() {
+    let device = Device::from_env().unwrap();
+    let rigid = Material::elastic(f64::INFINITY, 0.3, 1.0);
+    let steel = Material::elastic(200e9, 0.3, 7800.0);
+    let r: f64 = 0.01;
+    let m = steel.density * 4.0 / 3.0 * PI * r.powi(3);
+    let closed = HertzImpact::new(PairConstants::new(&steel, &rigid).e_star, r, m, 0.3);
+    let scene = Scene {
+        materials: vec![steel],
+        wall_materials: vec![rigid],
+        particles: vec![Particle::at([0.0, 0.0, r * 1.01], r, 0)],
+        walls: vec![Wall::plane([0.0; 3], [0.0, 0.0, 1.0], 0).moving([0.0, 0.0, 0.3])],
+        ..Scene::default()
+    };
+    let mut sim = Simulation::new(
+        &device,
+        &scene,
+        &options(closed.duration / STEPS_PER_CONTACT, Precision::F64),
+    )
+    .unwrap();
+    // The gap closes after 1e-4 m / 0.3 m/s = 3.3e-4 s (about 2400 steps); the contact lasts 500.
+    sim.run(4000).unwrap();
+    let offset = sim.wall_offsets().unwrap()[0][2];
+    assert!((offset - 0.3 * sim.time()).abs() < 1e-12, "{offset}");
+    let s = sim.state().unwrap();
+    assert!(s.positions[0][2] - r > offset, "separated");
+    assert!(
+        relative(s.velocities[0][2], 0.6) < 2e-3,
+        "sphere speed {}",
+        s.velocities[0][2]
+    );
+}
+
+/// Too large a time step is refused with the numbers; with the warning policy the run is built.
+#[test]
+fn time_step_check_refuses_or_warns() {
+    let device = Device::from_env().unwrap();
+    let glass = Material::elastic(48e9, 0.20, 2800.0);
+    let scene = two_sphere_scene(glass, 0.01, 10.0);
+    let mut o = options(5e-6, Precision::F64); // ~39 % of the Rayleigh time, 8 steps per contact
+    match Simulation::new(&device, &scene, &o) {
+        Err(dem::runtime::DemError::TimeStep { problem, report }) => {
+            assert!(problem.contains("steps per Hertz contact"), "{problem}");
+            assert!(report.steps_per_contact() < 10.0 && report.rayleigh_fraction() < 0.4);
+        }
+        other => panic!("expected a refusal, got {other:?}"),
+    }
+    o.dt = 2e-5; // above the Rayleigh limit
+    match Simulation::new(&device, &scene, &o) {
+        Err(dem::runtime::DemError::TimeStep { problem, .. }) => {
+            assert!(problem.contains("% of the Rayleigh time"), "{problem}")
+        }
+        other => panic!("expected a refusal, got {other:?}"),
+    }
+    o.time_step_policy = dem::runtime::TimeStepPolicy::Warn;
+    assert!(Simulation::new(&device, &scene, &o).is_ok());
+}
+
+/// Rolling resistance: a sphere rolling on a plane slows at μ_r g / 1.4 (constant torque
+/// μ_r R F_n on a rolling sphere: a = μ_r R m g / (R (m + I/R²))), within 3 %.
+#[test]
+fn rolling_resistance_slows_a_rolling_sphere() {
+    let device = Device::from_env().unwrap();
+    let mu_r = 0.05;
+    let ball = Material {
+        friction: 0.8,
+        rolling_friction: mu_r,
+        restitution: 0.5,
+        ..Material::elastic(1e8, 0.3, 2000.0)
+    };
+    let r: f64 = 0.01;
+    let (g, v0) = (9.81, 0.5);
+    let m = ball.density * 4.0 / 3.0 * PI * r.powi(3);
+    // Resting overlap m g = 4/3 E* √R δ^{3/2}.
+    let e_star = PairConstants::new(&ball, &ball).e_star;
+    let delta = (m * g / (4.0 / 3.0 * e_star * r.sqrt())).powf(2.0 / 3.0);
+    let scene = Scene {
+        materials: vec![ball],
+        wall_materials: vec![ball],
+        particles: vec![Particle {
+            position: [0.0, 0.0, r - delta],
+            velocity: [v0, 0.0, 0.0],
+            angular_velocity: [0.0, v0 / r, 0.0],
+            radius: r,
+            material: 0,
+        }],
+        walls: vec![Wall::plane([0.0; 3], [0.0, 0.0, 1.0], 0)],
+        gravity: [0.0, 0.0, -g],
+    };
+    let mut o = options(1e-5, Precision::F64);
+    o.impact_speed = Some(0.05);
+    let mut sim = Simulation::new(&device, &scene, &o).unwrap();
+    assert!(sim.features().rolling_resistance);
+    sim.run(4000).unwrap(); // 0.04 s
+    let s = sim.state().unwrap();
+    let expected = v0 - mu_r * g / 1.4 * sim.time();
+    let v = s.velocities[0][0];
+    assert!(
+        relative(v0 - v, v0 - expected) < 3e-2,
+        "speed {v}, expected {expected}"
+    );
+    // Still rolling, not sliding.
+    assert!(relative(s.angular_velocities[0][1] * r, v) < 1e-2);
 }

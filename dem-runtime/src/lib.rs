@@ -14,6 +14,7 @@ mod contact_search;
 mod device;
 mod error;
 mod hash_probe;
+mod impact;
 mod io;
 mod launch;
 mod materials;
@@ -34,6 +35,7 @@ pub use dem_codegen::{Features, HashFunction, Precision, Spec, TableSize};
 pub use device::{DEVICE_ENV, Device, DeviceInfo, list_devices};
 pub use error::{DemError, Result};
 pub use hash_probe::device_buckets;
+pub use impact::ImpactRecord;
 pub use io::write_atomically;
 pub use launch::DeviceBuffer;
 pub use materials::{

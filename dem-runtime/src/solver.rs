@@ -126,8 +126,12 @@ pub struct Simulation {
     positions: Positions,
     velocities: Real4Buffer,
     omegas: Option<Real4Buffer>,
+    /// Forces (and torques) at the current positions; the `_next` buffers receive the next ones,
+    /// whose kernel reads these to estimate full-step velocities for the dampers.
     forces: Real4Buffer,
+    forces_next: Real4Buffer,
     torques: Option<Real4Buffer>,
+    torques_next: Option<Real4Buffer>,
     material: DeviceBuffer<u32>,
     pair_table: RealBuffer<1>,
     search: ContactSearch,
@@ -275,10 +279,14 @@ impl Simulation {
             None
         };
         let forces = Real4Buffer::zeros(device, precision, "force", ps, n)?;
-        let torques = if features.rotation {
-            Some(Real4Buffer::zeros(device, precision, "torque", ps, n)?)
+        let forces_next = Real4Buffer::zeros(device, precision, "force_next", ps, n)?;
+        let (torques, torques_next) = if features.rotation {
+            (
+                Some(Real4Buffer::zeros(device, precision, "torque", ps, n)?),
+                Some(Real4Buffer::zeros(device, precision, "torque_next", ps, n)?),
+            )
         } else {
-            None
+            (None, None)
         };
         let material = device.upload(
             "material",
@@ -441,7 +449,9 @@ impl Simulation {
             velocities,
             omegas,
             forces,
+            forces_next,
             torques,
+            torques_next,
             material,
             pair_table,
             search,
@@ -775,11 +785,12 @@ impl Simulation {
         let lists = self.search.lists();
         let [gx, gy, gz] = self.gravity.map(|g| real_arg(p, g));
         let mut args = vec![self.positions.arg(), self.velocities.arg()];
-        if let (Some(o), Some(t)) = (&self.omegas, &self.torques) {
-            args.extend([o.arg(), t.arg()]);
+        if let (Some(o), Some(t), Some(tn)) = (&self.omegas, &self.torques, &self.torques_next) {
+            args.extend([o.arg(), t.arg(), tn.arg()]);
         }
         args.extend([
             self.forces.arg(),
+            self.forces_next.arg(),
             Arg::buf(&self.material),
             Arg::U32(self.n),
             Arg::U32(self.materials as u32),
@@ -809,7 +820,10 @@ impl Simulation {
                 args.push(h.current.arg());
             }
         }
-        self.launch(&self.kernels.forces, &args, n)
+        self.launch(&self.kernels.forces, &args, n)?;
+        std::mem::swap(&mut self.forces, &mut self.forces_next);
+        std::mem::swap(&mut self.torques, &mut self.torques_next);
+        Ok(())
     }
 
     fn rotation_args(&self) -> Vec<Arg> {
