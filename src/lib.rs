@@ -5,7 +5,10 @@
 //! * [`codegen`] (`dem-codegen`): the [`Spec`](codegen::Spec) of a program and its rendering to OpenCL C;
 //! * [`runtime`] (`dem-runtime`): device choice, tracked buffers, the program cache and the
 //!   contact-search pipeline;
-//! * [`macros`] (`dem-macros`): procedural macros of the kernel DSL.
+//! * [`macros`] (`dem-macros`): procedural macros of the kernel DSL;
+//! * [`scenarios`]: the paper's hopper fill, hopper discharge and avalanche, and their run loop.
+
+pub mod scenarios;
 
 pub use dem_codegen as codegen;
 pub use dem_macros as macros;

@@ -152,6 +152,8 @@ inline bool dem_wall_overlap(const real3 p, const real r, __global const real4* 
         *on_face = true;
         return *delta > (real)0;
     }
+    // Farther from the element's plane than the radius: no contact (the cheap test first).
+    if (!(fabs(dot(geom[0].xyz, p) - geom[0].w) < r)) return false;
     *point = dem_wall_closest(p, geom, info, on_face);
     const real3 d = *point - p;
     const real dist2 = dot(d, d);

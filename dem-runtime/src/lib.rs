@@ -23,6 +23,7 @@ mod positions;
 mod real;
 mod scene;
 mod solver;
+mod vtk;
 mod walls;
 
 pub use checkpoint::{CHECKPOINT_MAGIC, CHECKPOINT_VERSION, Checkpoint};
@@ -46,4 +47,5 @@ pub use memory::{BufferRecord, Category, MemoryPlan, MemoryReport, MemoryTracker
 pub use positions::{MAX_PARTICLES, Positions, validate_particles};
 pub use scene::{Particle, Scene, TimeStepPolicy, TimeStepReport};
 pub use solver::{ParticleStates, Simulation, SimulationOptions};
+pub use vtk::{VtkSeries, write_particles_vtp, write_walls_vtp};
 pub use walls::{MAX_POLYGON_VERTICES, Wall, WallShape};

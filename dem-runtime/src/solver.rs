@@ -890,6 +890,24 @@ impl Simulation {
         self.search.check()
     }
 
+    /// Contact totals of the last step (read back: a diagnostic).
+    ///
+    /// # Errors
+    /// A raised guard or a transfer failure.
+    pub fn search_stats(&self) -> Result<crate::contact_search::SearchStats> {
+        self.search.stats()
+    }
+
+    /// Number of particles.
+    pub fn particle_count(&self) -> usize {
+        self.n as usize
+    }
+
+    /// Time step.
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
     /// Sets the translation velocity of wall `wall` (takes effect from the next step).
     ///
     /// # Errors

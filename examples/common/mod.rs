@@ -1,0 +1,144 @@
+//! Command-line options shared by the scenario examples.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use clap::{Args, ValueEnum};
+use dem::runtime::{
+    Device, HashFunction, Method, Precision, Scene, SearchOptions, TableSize, rayleigh_time,
+    uniform_wrap_for_box,
+};
+
+/// Contact-search method.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum MethodArg {
+    /// Infinite grid method: a hash table of cells (memory grows with the particles only).
+    Igm,
+    /// Uniform grid method: a dense grid over the whole domain (the baseline).
+    Ugm,
+}
+
+/// Cell hash function of the IGM.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum HashArg {
+    /// Linear index of the cell in a grid the size of the domain, wrapped.
+    Uniform,
+    /// Z-order interleaving of the cell's bits.
+    Morton,
+    /// Carter–Wegman universal hashing modulo 2^61 − 1.
+    UniversalCw,
+    /// Teschner et al.'s XOR of prime multiples.
+    UniversalTeschner,
+}
+
+/// Precision.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum PrecisionArg {
+    /// Single precision.
+    F32,
+    /// Double precision (needs cl_khr_fp64).
+    F64,
+}
+
+/// Options of every scenario run.
+#[derive(Debug, Clone, Args)]
+pub struct RunArgs {
+    /// Contact-search method.
+    #[arg(long, value_enum, default_value_t = MethodArg::Igm)]
+    pub method: MethodArg,
+    /// Cell hash function (IGM).
+    #[arg(long, value_enum, default_value_t = HashArg::Morton)]
+    pub hash: HashArg,
+    /// Hash table size: s1, s2, s5 (1, 2, 5 × particle count) or a number of buckets (IGM).
+    #[arg(long, default_value = "s5")]
+    pub table: String,
+    /// Precision of the state and of the device arithmetic.
+    #[arg(long, value_enum, default_value_t = PrecisionArg::F64)]
+    pub precision: PrecisionArg,
+    /// Time step as a fraction of the smallest particle's Rayleigh time.
+    #[arg(long, default_value_t = 0.2)]
+    pub dt_fraction: f64,
+    /// Simulated time between outputs (ParaView frame and CSV row), in s.
+    #[arg(long, default_value_t = 0.02)]
+    pub output_interval: f64,
+    /// Output folder (ParaView series, CSV time series, checkpoint).
+    #[arg(long, default_value = "out")]
+    pub out: PathBuf,
+    /// OpenCL device: `P:D` or a name substring (default: DEM_DEVICE, else the first GPU, else the CPU).
+    #[arg(long)]
+    pub device: Option<String>,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+    /// Do not write ParaView files (CSV and checkpoint only).
+    #[arg(long)]
+    pub no_vtk: bool,
+}
+
+impl RunArgs {
+    /// The chosen device.
+    pub fn device(&self) -> Result<Device> {
+        Ok(match &self.device {
+            Some(sel) => Device::select(Some(sel)),
+            None => Device::from_env(),
+        }?)
+    }
+
+    /// Search options for a scene whose uniform grid would cover `domain`.
+    pub fn search(&self, domain: ([f64; 3], [f64; 3]), cell: f64) -> Result<SearchOptions> {
+        let table = match self.table.to_ascii_lowercase().as_str() {
+            "s1" => TableSize::S1,
+            "s2" => TableSize::S2,
+            "s5" => TableSize::S5,
+            n => TableSize::Explicit(n.parse().with_context(|| {
+                format!(
+                    "--table {:?}: expected s1, s2, s5 or a bucket count",
+                    self.table
+                )
+            })?),
+        };
+        let mut options = match self.method {
+            MethodArg::Ugm => SearchOptions::ugm(domain.0, domain.1),
+            MethodArg::Igm => SearchOptions::igm(
+                match self.hash {
+                    HashArg::Uniform => HashFunction::Uniform {
+                        wrap: uniform_wrap_for_box(domain.0, domain.1, cell),
+                    },
+                    HashArg::Morton => HashFunction::Morton,
+                    HashArg::UniversalCw => HashFunction::UniversalCarterWegman,
+                    HashArg::UniversalTeschner => HashFunction::UniversalTeschner,
+                },
+                table,
+            ),
+        };
+        if let Method::Ugm { .. } = options.method {
+            // A particle that leaves the domain is an error: widen the grid by a cell.
+            if let Method::Ugm {
+                domain_min,
+                domain_max,
+                ..
+            } = &mut options.method
+            {
+                for a in 0..3 {
+                    domain_min[a] -= cell;
+                    domain_max[a] += cell;
+                }
+            }
+        }
+        options.precision = match self.precision {
+            PrecisionArg::F32 => Precision::F32,
+            PrecisionArg::F64 => Precision::F64,
+        };
+        Ok(options)
+    }
+
+    /// The time step: `dt_fraction` × the smallest Rayleigh time of the scene's particles.
+    pub fn dt(&self, scene: &Scene) -> f64 {
+        let rayleigh = scene
+            .particles
+            .iter()
+            .map(|p| rayleigh_time(&scene.materials[p.material], p.radius))
+            .fold(f64::INFINITY, f64::min);
+        self.dt_fraction * rayleigh
+    }
+}

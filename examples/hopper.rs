@@ -1,0 +1,196 @@
+//! Hopper fill and discharge (paper Section 4), the project's main job.
+//!
+//! ```text
+//! cargo run --release --example hopper -- fill --size 1 --out out/fill      # 117 649 particles
+//! cargo run --release --example hopper -- discharge --from out/fill/fill.ckpt --out out/discharge
+//! cargo run --release --example hopper -- fill --radius 0.0175 --end-time 0.25   # the demo
+//! ```
+//!
+//! Output: a ParaView series (`<name>.pvd` with particle and wall `.vtp` files), a CSV time series
+//! (`<name>.csv`: time, kinetic energy, contacts, potential contacts, discharged mass, mass flow
+//! rate, max speed) and a final checkpoint (`<name>.ckpt`).
+
+mod common;
+
+use anyhow::{Result, bail};
+use clap::{Parser, Subcommand};
+use common::RunArgs;
+use dem::runtime::{Checkpoint, Simulation, SimulationOptions};
+use dem::scenarios::{RunConfig, Sample, hopper, run};
+
+/// Hopper fill and discharge.
+#[derive(Debug, Parser)]
+#[command(about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Particles on a cubic lattice fall into the hopper with the orifice closed.
+    Fill {
+        /// Paper size level 1–5: 117 649, 970 299, 1 906 624, 2 863 288 or 3 723 875 particles.
+        #[arg(long, conflicts_with_all = ["radius", "count"])]
+        size: Option<usize>,
+        /// Custom radius in m (as many particles as fit the lattice).
+        #[arg(long, conflicts_with = "count")]
+        radius: Option<f64>,
+        /// Custom particle count (rounded to a cube; the radius follows).
+        #[arg(long)]
+        count: Option<usize>,
+        /// End time in s.
+        #[arg(long, default_value_t = hopper::FILL_TIME)]
+        end_time: f64,
+        #[command(flatten)]
+        run: RunArgs,
+    },
+    /// The fill's final state with the orifice open, into an 8 m × 8 m box.
+    Discharge {
+        /// The fill's checkpoint.
+        #[arg(long)]
+        from: std::path::PathBuf,
+        /// Simulated time to run, in s (from the fill's end).
+        #[arg(long, default_value_t = 1.0)]
+        duration: f64,
+        #[command(flatten)]
+        run: RunArgs,
+    },
+}
+
+fn main() -> Result<()> {
+    match Cli::parse().command {
+        Command::Fill {
+            size,
+            radius,
+            count,
+            end_time,
+            run: args,
+        } => {
+            let (radius, side) = match (size, radius, count) {
+                (Some(level), _, _) => {
+                    let Some(&(_, r)) = hopper::PAPER_SIZES.get(level.wrapping_sub(1)) else {
+                        bail!("--size {level}: the paper's levels are 1 to 5");
+                    };
+                    (r, hopper::lattice_side(r))
+                }
+                (None, Some(r), _) => {
+                    if !(r > 0.0 && r < 0.25) {
+                        bail!("--radius {r}: must be in (0, 0.25) m");
+                    }
+                    (r, hopper::lattice_side(r))
+                }
+                (None, None, Some(n)) => {
+                    let side = ((n as f64).cbrt().round() as usize).max(1);
+                    (0.995 / (2.0 * side as f64), side)
+                }
+                (None, None, None) => (
+                    hopper::PAPER_SIZES[0].1,
+                    hopper::lattice_side(hopper::PAPER_SIZES[0].1),
+                ),
+            };
+            let scene = hopper::fill_scene(radius, side);
+            let mut options = SimulationOptions::new(
+                args.search(hopper::domain(false), 2.0 * radius)?,
+                args.dt(&scene),
+            );
+            options.impact_speed =
+                Some((2.0 * 9.81 * (hopper::PYRAMID_HEIGHT + hopper::CUBIC_HEIGHT)).sqrt());
+            let device = args.device()?;
+            let mut sim = Simulation::new(&device, &scene, &options)?;
+            report(&sim, "fill", &device);
+            let config = config(&args, "fill", end_time, &sim);
+            let summary = run(&mut sim, &scene.walls, &config, |_, _| Sample::default())?;
+            finish(&sim, &args, "fill", &summary)
+        }
+        Command::Discharge {
+            from,
+            duration,
+            run: args,
+        } => {
+            let mut checkpoint = Checkpoint::read(&from)?;
+            checkpoint.scene.walls = hopper::discharge_walls();
+            let radius = checkpoint.scene.max_radius();
+            let mut options = SimulationOptions::new(
+                args.search(hopper::domain(true), 2.0 * radius)?,
+                checkpoint.dt,
+            );
+            options.impact_speed = Some(
+                (2.0 * 9.81 * (hopper::PYRAMID_HEIGHT + hopper::CUBIC_HEIGHT + hopper::BOX_HEIGHT))
+                    .sqrt(),
+            );
+            options.search.contact_capacity = checkpoint.contact_capacity;
+            let device = args.device()?;
+            let mut sim = Simulation::from_checkpoint(&device, &checkpoint, &options)?;
+            report(&sim, "discharge", &device);
+            let end = sim.time() + duration;
+            let walls = checkpoint.scene.walls.clone();
+            let config = config(&args, "discharge", end, &sim);
+            let summary = run(&mut sim, &walls, &config, |s, masses| Sample {
+                discharged_mass: Some(hopper::discharged_mass(&s.positions, masses)),
+                front_position: None,
+            })?;
+            finish(&sim, &args, "discharge", &summary)
+        }
+    }
+}
+
+fn config(args: &RunArgs, name: &str, end_time: f64, sim: &Simulation) -> RunConfig {
+    RunConfig {
+        end_time,
+        output_every: ((args.output_interval / sim.dt()).round() as u64).max(1),
+        out: args.out.clone(),
+        name: name.into(),
+        quiet: args.quiet,
+        plane_extent: 4.0,
+        vtk: !args.no_vtk,
+    }
+}
+
+fn report(sim: &Simulation, what: &str, device: &dem::runtime::Device) {
+    println!(
+        "hopper {what}: {} particles on {}",
+        sim.particle_count(),
+        device.info()
+    );
+    println!(
+        "spec: {:?}\ndt = {:.3e} s ({:.0} % of the Rayleigh time, {:.0} steps per contact)",
+        sim.spec(),
+        sim.dt(),
+        100.0 * sim.time_step().rayleigh_fraction(),
+        sim.time_step().steps_per_contact()
+    );
+}
+
+fn finish(
+    sim: &Simulation,
+    args: &RunArgs,
+    name: &str,
+    summary: &dem::scenarios::RunSummary,
+) -> Result<()> {
+    let checkpoint = args.out.join(format!("{name}.ckpt"));
+    sim.checkpoint()?.write(&checkpoint)?;
+    let rate = summary.steps as f64 / summary.seconds.max(1e-9);
+    println!(
+        "{} steps in {:.1} s: {:.0} steps/s, Cundall number {:.3e} particle-steps/s",
+        summary.steps,
+        summary.seconds,
+        rate,
+        rate * sim.particle_count() as f64
+    );
+    if let Some(last) = summary.rows.last() {
+        println!(
+            "t = {:.4} s: kinetic energy {:.4e} J, {} contacts, max speed {:.3} m/s",
+            last.0, last.1, last.2, last.5
+        );
+        if let Some(m) = last.4.discharged_mass {
+            println!("discharged mass {m:.3} kg");
+        }
+    }
+    println!("wrote {}", summary.csv.display());
+    if let Some(pvd) = &summary.pvd {
+        println!("wrote {} (open it in ParaView)", pvd.display());
+    }
+    println!("wrote {}", checkpoint.display());
+    Ok(())
+}

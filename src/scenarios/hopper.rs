@@ -1,0 +1,189 @@
+//! Hopper fill and discharge (paper Section 4).
+//!
+//! Geometry: a square hopper, 1.0 m wide and 1.0 m thick. Its cubic part is 1.0 m high (z = 0.4 …
+//! 1.4 m) and stands on a 0.4 m pyramid (z = 0 … 0.4 m) that narrows to a 0.5 m × 0.5 m orifice
+//! centred on the z axis at z = 0. The paper gives "height 1.0 m" with a 0.4 m pyramid, but its
+//! cubic lattices (49³ spheres of 10 mm … 155³ of 3.2 mm) measure 0.98–0.99 m on each side. They
+//! fit a cubic part only if the 1.0 m is the height of that part, so that is how we read it. For
+//! the discharge, the orifice's gate is removed and the material falls into a box 8 m × 8 m × 0.5 m
+//! inside, whose floor is at z = −0.5 m.
+
+use dem_runtime::{Material, Particle, Scene, Wall};
+
+/// The paper's particle counts and radii: cubic lattices of 49³, 99³, 124³, 142³ and 155³.
+pub const PAPER_SIZES: [(usize, f64); 5] = [
+    (117_649, 0.0100),
+    (970_299, 0.0050),
+    (1_906_624, 0.0040),
+    (2_863_288, 0.0035),
+    (3_723_875, 0.0032),
+];
+
+/// Hopper width and thickness (m).
+pub const WIDTH: f64 = 1.0;
+/// Height of the pyramidal part (m).
+pub const PYRAMID_HEIGHT: f64 = 0.4;
+/// Height of the cubic part (m).
+pub const CUBIC_HEIGHT: f64 = 1.0;
+/// Orifice width (m).
+pub const ORIFICE: f64 = 0.5;
+/// Inward size of the discharge box: side (m) and height (m).
+pub const BOX_SIDE: f64 = 8.0;
+/// Height of the discharge box (m).
+pub const BOX_HEIGHT: f64 = 0.5;
+/// Time at which the fill's state starts the discharge (s).
+pub const FILL_TIME: f64 = 0.5;
+
+/// Particle material: density 1290 kg/m³, ν 0.2, E 2.36·10⁸ Pa, μ 0.4, e 0.5.
+pub fn particle_material() -> Material {
+    Material {
+        friction: 0.4,
+        restitution: 0.5,
+        ..Material::elastic(2.36e8, 0.2, 1290.0)
+    }
+}
+
+/// Wall material: ν 0.35, E 2.63·10⁹ Pa, μ 0.4. The paper gives no restitution for the walls:
+/// we use the particles' 0.5.
+pub fn wall_material() -> Material {
+    Material {
+        friction: 0.4,
+        restitution: 0.5,
+        ..Material::elastic(2.63e9, 0.35, 1.0)
+    }
+}
+
+/// The hopper's walls: four vertical sides, four pyramid faces and, last, the orifice's gate.
+pub fn hopper_walls() -> Vec<Wall> {
+    let (h, o) = (WIDTH / 2.0, ORIFICE / 2.0);
+    let (z0, z1, z2) = (0.0, PYRAMID_HEIGHT, PYRAMID_HEIGHT + CUBIC_HEIGHT);
+    let quad = |v: [[f64; 3]; 4]| Wall::polygon(v.to_vec(), 0);
+    vec![
+        quad([[h, -h, z1], [h, h, z1], [h, h, z2], [h, -h, z2]]),
+        quad([[-h, -h, z1], [-h, -h, z2], [-h, h, z2], [-h, h, z1]]),
+        quad([[-h, h, z1], [-h, h, z2], [h, h, z2], [h, h, z1]]),
+        quad([[-h, -h, z1], [h, -h, z1], [h, -h, z2], [-h, -h, z2]]),
+        quad([[o, -o, z0], [h, -h, z1], [h, h, z1], [o, o, z0]]),
+        quad([[-o, -o, z0], [-o, o, z0], [-h, h, z1], [-h, -h, z1]]),
+        quad([[-o, o, z0], [o, o, z0], [h, h, z1], [-h, h, z1]]),
+        quad([[-o, -o, z0], [-h, -h, z1], [h, -h, z1], [o, -o, z0]]),
+        // The gate: removed for the discharge.
+        quad([[-o, -o, z0], [o, -o, z0], [o, o, z0], [-o, o, z0]]),
+    ]
+}
+
+/// The discharge box below the orifice: floor and four sides, 8 m × 8 m × 0.5 m inside.
+pub fn box_walls() -> Vec<Wall> {
+    let (s, z0, z1) = (BOX_SIDE / 2.0, -BOX_HEIGHT, 0.0);
+    let quad = |v: [[f64; 3]; 4]| Wall::polygon(v.to_vec(), 0);
+    vec![
+        quad([[-s, -s, z0], [s, -s, z0], [s, s, z0], [-s, s, z0]]),
+        quad([[s, -s, z0], [s, s, z0], [s, s, z1], [s, -s, z1]]),
+        quad([[-s, -s, z0], [-s, -s, z1], [-s, s, z1], [-s, s, z0]]),
+        quad([[-s, s, z0], [-s, s, z1], [s, s, z1], [s, s, z0]]),
+        quad([[-s, -s, z0], [s, -s, z0], [s, -s, z1], [-s, -s, z1]]),
+    ]
+}
+
+/// Spheres per lattice side for `radius`: as many as fit 0.995 m (the paper's lattices).
+pub fn lattice_side(radius: f64) -> usize {
+    ((0.995 / (2.0 * radius)).floor() as usize).max(1)
+}
+
+/// The fill: `side³` touching spheres of `radius` on a cubic lattice at the bottom of the cubic
+/// part, at rest, under gravity, with the gate closed.
+pub fn fill_scene(radius: f64, side: usize) -> Scene {
+    let spacing = 2.0 * radius;
+    let x0 = -(side as f64 - 1.0) * radius;
+    let z0 = PYRAMID_HEIGHT + radius * 1.01;
+    let mut particles = Vec::with_capacity(side * side * side);
+    for k in 0..side {
+        for j in 0..side {
+            for i in 0..side {
+                particles.push(Particle::at(
+                    [
+                        x0 + spacing * i as f64,
+                        x0 + spacing * j as f64,
+                        z0 + spacing * k as f64,
+                    ],
+                    radius,
+                    0,
+                ));
+            }
+        }
+    }
+    Scene {
+        materials: vec![particle_material()],
+        wall_materials: vec![wall_material()],
+        particles,
+        walls: hopper_walls(),
+        gravity: [0.0, 0.0, -9.81],
+    }
+}
+
+/// The discharge scene from the fill's scene: the gate removed, the box added.
+pub fn discharge_walls() -> Vec<Wall> {
+    let mut walls = hopper_walls();
+    walls.pop();
+    walls.extend(box_walls());
+    walls
+}
+
+/// Mass of the particles below the orifice (z < 0).
+pub fn discharged_mass(positions: &[[f64; 3]], masses: &[f64]) -> f64 {
+    positions
+        .iter()
+        .zip(masses)
+        .filter(|(p, _)| p[2] < 0.0)
+        .map(|(_, m)| m)
+        .sum()
+}
+
+/// The domain a uniform grid must cover: the hopper for the fill, the box and hopper for the
+/// discharge.
+pub fn domain(discharge: bool) -> ([f64; 3], [f64; 3]) {
+    let top = PYRAMID_HEIGHT + CUBIC_HEIGHT;
+    if discharge {
+        let s = BOX_SIDE / 2.0;
+        ([-s, -s, -BOX_HEIGHT], [s, s, top])
+    } else {
+        let h = WIDTH / 2.0;
+        ([-h, -h, 0.0], [h, h, top])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_sizes_are_the_lattices() {
+        for (count, radius) in PAPER_SIZES {
+            let side = lattice_side(radius);
+            assert_eq!(side * side * side, count, "radius {radius}");
+            let scene = fill_scene(radius, side);
+            assert_eq!(scene.particles.len(), count);
+            let top = scene
+                .particles
+                .iter()
+                .map(|p| p.position[2] + radius)
+                .fold(0.0, f64::max);
+            assert!(top < PYRAMID_HEIGHT + CUBIC_HEIGHT, "{top}");
+        }
+    }
+
+    #[test]
+    fn walls_are_valid_and_the_lattice_starts_clear_of_them() {
+        let scene = fill_scene(0.02, lattice_side(0.02));
+        scene.validate().unwrap();
+        let h = WIDTH / 2.0;
+        for p in &scene.particles {
+            assert!(p.position[0].abs() + p.radius < h && p.position[1].abs() + p.radius < h);
+            assert!(p.position[2] - p.radius > PYRAMID_HEIGHT);
+        }
+        let mut discharge = scene.clone();
+        discharge.walls = discharge_walls();
+        discharge.validate().unwrap();
+        assert_eq!(discharge.walls.len(), 8 + 5);
+    }
+}
