@@ -6,8 +6,10 @@
 //! * [`runtime`] (`dem-runtime`): device choice, tracked buffers, the program cache and the
 //!   contact-search pipeline;
 //! * [`macros`] (`dem-macros`): procedural macros of the kernel DSL;
-//! * [`scenarios`]: the paper's hopper fill, hopper discharge and avalanche, and their run loop.
+//! * [`scenarios`]: the paper's hopper fill, hopper discharge and avalanche, and their run loop;
+//! * [`render`]: a small headless renderer of particles and walls to PNG.
 
+pub mod render;
 pub mod scenarios;
 
 pub use dem_codegen as codegen;

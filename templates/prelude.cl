@@ -6,6 +6,7 @@
 
 typedef {{ real }} real;
 typedef {{ real }}3 real3;
+#define REAL_EPSILON {% if fp64 %}DBL_EPSILON{% else %}FLT_EPSILON{% endif %}
 typedef {{ real }}4 real4;
 
 #define DEM_WG {{ wg }}

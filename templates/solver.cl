@@ -34,11 +34,12 @@ inline real dem_normal_force(const real delta, const real vn, const real r_star,
 // its estimate at the full step, v_half + dt/2 a of the last forces, which the dampers use, so
 // that damping is second order in dt.
 // arm is the distance from 1's centre to the contact point.{% if friction %} xi is the stored tangential
-// displacement, updated in place.{% endif %}
+// displacement, updated in place by spring_dt v_half (spring_dt = 0 when forces are evaluated
+// without a step: at time 0 and after a restart with changed walls).{% endif %}
 inline dem_wrench dem_contact(const real3 n, const real delta, const real3 v_half,
                               const real3 v_full, const real arm,
                               const real r_star, const real m_star, __global const real* pair,
-                              const real dt{% if friction %}, __global real4* xi_slot{% endif %}{% if rolling %},
+                              const real spring_dt{% if friction %}, __global real4* xi_slot{% endif %}{% if rolling %},
                               const real3 omega_rel{% endif %}) {
     const real vn = dot(v_full, n);
     const real fn = dem_normal_force(delta, vn, r_star, m_star, pair);
@@ -53,7 +54,7 @@ inline dem_wrench dem_contact(const real3 n, const real delta, const real3 v_hal
     xi -= dot(xi, n) * n;
     const real xi_proj = length(xi);
     if (xi_proj > (real)0) xi *= xi_len / xi_proj;
-    xi += vt_half * dt;
+    xi += vt_half * spring_dt;
     const real kt = (real)8 * pair[PAIR_G_STAR] * sqrt(r_star * delta);
     const real gamma_t = pair[PAIR_GAMMA_T] * sqrt(kt * m_star);
     real3 ft = -kt * xi - gamma_t * vt;
@@ -235,7 +236,8 @@ void dem_forces(__global const real4* pos_radius, __global const real4* vel_inv_
 {% endif %}                __global const real4* force_prev, __global real4* force,
                 __global const uint* material, const uint n,
                 const uint n_materials, __global const real* pair_table, const real gx,
-                const real gy, const real gz, const real dt, __global const uint* contact_n,
+                const real gy, const real gz, const real dt, const real spring_dt,
+                __global const uint* contact_n,
                 __global const uint* contact_ids{% if friction %}, __global real4* history{% endif %}{% if walls %},
                 __global const real4* wall_geom, __global const uint4* wall_info,
                 __global const real4* body_offset, __global const real4* body_velocity,
@@ -249,7 +251,7 @@ void dem_forces(__global const real4* pos_radius, __global const real4* vel_inv_
     const real3 x = pr.xyz;
     const real r = pr.w;
     const real3 v = vm.xyz;
-    const real m = vm.w > (real)0 ? (real)1 / vm.w : (real)0;
+    const real m = (real)1 / vm.w;
     const real half_dt = (real)0.5 * dt;
     const real3 v_full = v + (half_dt * vm.w) * force_prev[i].xyz;
 {% if rotation %}    const real4 wi = omega_inv_inertia[i];
@@ -281,38 +283,41 @@ void dem_forces(__global const real4* pos_radius, __global const real4* vel_inv_
 {% else %}        const real3 v_half = v - vmj.xyz;
         const real3 v_rel_full = v_full - vj_full;
 {% endif %}
-        const real mj = vmj.w > (real)0 ? (real)1 / vmj.w : (real)0;
-        const real m_star = (m > (real)0 && mj > (real)0) ? m * mj / (m + mj) : fmax(m, mj);
+        const real mj = (real)1 / vmj.w;
+        const real m_star = m * mj / (m + mj);
         const real r_star = r * prj.w / (r + prj.w);
         const dem_wrench c = dem_contact(nrm, delta, v_half, v_rel_full, r, r_star, m_star,
-                                         pair_table + PAIR_STRIDE * (mat * n_materials + material[j]), dt{% if friction %},
+                                         pair_table + PAIR_STRIDE * (mat * n_materials + material[j]), spring_dt{% if friction %},
                                          history + base + k{% endif %}{% if rolling %}, w_full - wj_full{% endif %});
         f += c.force;
 {% if rotation %}        t += c.torque;
 {% endif %}    }
 {% if walls %}    const ulong wbase = (ulong)i * DEM_WALL_CAPACITY;
     const uint nw = wall_n[i];
-{% if meshes %}    // A sphere on a mesh touches several triangles where they meet: an edge or vertex contact is
-    // dropped when the same mesh also touches the sphere with a face, and contacts of one mesh at
-    // the same point (an edge or vertex shared by triangles) count once.
-    uint face_bodies[DEM_WALL_CAPACITY];
-    uint n_face_bodies = 0;
+    // Where walls meet (triangles of a mesh, polygons side by side), a sphere touches several
+    // elements at one place. An edge or vertex contact whose point lies on an element the sphere
+    // touches with its face is dropped (a seam of a flat or concave surface), and contacts at the
+    // same point (an edge or vertex shared by elements) count once; a convex edge elsewhere
+    // stays a contact. Points are compared in world coordinates within a tolerance of the radius
+    // and the precision.
+    uint faces[DEM_WALL_CAPACITY];
+    uint n_faces = 0;
     for (uint k = 0; k < nw; ++k) {
         const uint e = wall_ids[wbase + k];
         const uint4 info = wall_info[e];
-        if (info.x != WALL_MESH) continue;
         real delta;
         real3 nrm, point;
         bool on_face;
         if (dem_wall_overlap(x - body_offset[info.z].xyz, r, wall_geom + 6 * e, info, &delta, &nrm,
                              &point, &on_face) && on_face) {
-            face_bodies[n_face_bodies++] = info.z;
+            faces[n_faces++] = e;
         }
     }
-    real3 mesh_points[DEM_WALL_CAPACITY];
-    uint mesh_bodies[DEM_WALL_CAPACITY];
-    uint n_mesh_points = 0;
-{% endif %}    for (uint k = 0; k < nw; ++k) {
+    const real scale = fmax(fabs(x.x), fmax(fabs(x.y), fabs(x.z))) + r;
+    const real tol = (real)1e-6 * r + (real)16 * REAL_EPSILON * scale;
+    real3 points[DEM_WALL_CAPACITY];
+    uint n_points = 0;
+    for (uint k = 0; k < nw; ++k) {
         const uint e = wall_ids[wbase + k];
         const uint4 info = wall_info[e];
         const real3 p = x - body_offset[info.z].xyz;
@@ -320,26 +325,30 @@ void dem_forces(__global const real4* pos_radius, __global const real4* vel_inv_
         real3 nrm, point;
         bool on_face;
         if (!dem_wall_overlap(p, r, wall_geom + 6 * e, info, &delta, &nrm, &point, &on_face)) continue;
-{% if meshes %}        if (info.x == WALL_MESH) {
-            bool skip = false;
-            if (!on_face) {
-                for (uint b = 0; b < n_face_bodies; ++b) skip = skip || face_bodies[b] == info.z;
+        const real3 world = point + body_offset[info.z].xyz;
+        bool skip = false;
+        if (!on_face) {
+            for (uint b = 0; b < n_faces && !skip; ++b) {
+                const uint4 fi = wall_info[faces[b]];
+                const real3 q = world - body_offset[fi.z].xyz;
+                bool face_flag;
+                const real3 d = dem_wall_closest(q, wall_geom + 6 * faces[b], fi, &face_flag) - q;
+                skip = dot(d, d) < tol * tol;
             }
-            for (uint b = 0; b < n_mesh_points; ++b) {
-                const real3 dq = mesh_points[b] - point;
-                skip = skip || (mesh_bodies[b] == info.z && dot(dq, dq) < (real)1e-12 * r * r);
-            }
-            if (skip) continue;
-            mesh_points[n_mesh_points] = point;
-            mesh_bodies[n_mesh_points++] = info.z;
         }
-{% endif %}        const real3 v_wall = body_velocity[info.z].xyz;
+        for (uint b = 0; b < n_points && !skip; ++b) {
+            const real3 d = points[b] - world;
+            skip = dot(d, d) < tol * tol;
+        }
+        if (skip) continue;
+        points[n_points++] = world;
+        const real3 v_wall = body_velocity[info.z].xyz;
 {% if rotation %}        const real3 v_half = (v + cross(w, r * nrm)) - v_wall;
         const real3 v_rel_full = (v_full + cross(w_full, r * nrm)) - v_wall;
 {% else %}        const real3 v_half = v - v_wall;
         const real3 v_rel_full = v_full - v_wall;
 {% endif %}        const dem_wrench c = dem_contact(nrm, delta, v_half, v_rel_full, r, r, m,
-                                         wall_pair_table + PAIR_STRIDE * (mat * n_wall_materials + info.w), dt{% if friction %},
+                                         wall_pair_table + PAIR_STRIDE * (mat * n_wall_materials + info.w), spring_dt{% if friction %},
                                          wall_history + wbase + k{% endif %}{% if rolling %}, w_full{% endif %});
         f += c.force;
 {% if rotation %}        t += c.torque;

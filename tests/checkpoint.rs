@@ -189,6 +189,24 @@ fn restoring_with_other_settings_is_refused_and_changed_walls_are_allowed() {
         Err(DemError::CheckpointMismatch { field, .. }) => assert_eq!(field, "precision"),
         other => panic!("{other:?}"),
     }
+    // Add a wall: the others keep their displacements (the gate has moved 20 steps).
+    let mut added = checkpoint.clone();
+    added
+        .scene
+        .walls
+        .push(Wall::plane([0.0, 0.0, 1.0], [0.0, 0.0, -1.0], 0));
+    let resumed = Simulation::from_checkpoint(&device, &added, &options(Precision::F64)).unwrap();
+    let offsets = resumed.wall_offsets().unwrap();
+    assert_eq!(offsets[4], checkpoint.wall_offsets[4]);
+    assert!(offsets[4][1] < 0.0);
+    assert_eq!(offsets[5], [0.0; 3]);
+    // Changed densities would disagree with the masses on the device: refused.
+    let mut denser = checkpoint.clone();
+    denser.scene.materials[0].density *= 2.0;
+    match Simulation::from_checkpoint(&device, &denser, &options(Precision::F64)) {
+        Err(DemError::CheckpointMismatch { field, .. }) => assert_eq!(field, "materials"),
+        other => panic!("{other:?}"),
+    }
     // Open the gate: remove the moving wall and continue; wall contacts are found afresh.
     let mut opened = checkpoint.clone();
     opened.scene.walls.pop();

@@ -668,3 +668,218 @@ fn rolling_resistance_slows_a_rolling_sphere() {
     // Still rolling, not sliding.
     assert!(relative(s.angular_velocities[0][1] * r, v) < 1e-2);
 }
+
+/// Forces at time 0 of one resting sphere (no gravity, e = 1) against `walls`, in `precision`.
+fn static_force(
+    device: &Device,
+    walls: Vec<Wall>,
+    centre: [f64; 3],
+    r: f64,
+    precision: Precision,
+) -> [f64; 3] {
+    let ball = Material::elastic(1e8, 0.3, 2000.0);
+    let scene = Scene {
+        materials: vec![ball],
+        wall_materials: vec![Material::elastic(f64::INFINITY, 0.3, 1.0)],
+        particles: vec![Particle::at(centre, r, 0)],
+        walls,
+        ..Scene::default()
+    };
+    let mut o = options(1e-7, precision);
+    o.impact_speed = Some(0.01);
+    let sim = Simulation::new(device, &scene, &o).unwrap();
+    sim.forces().unwrap()[0]
+}
+
+/// Hertz force on a sphere of radius `r` pressed `delta` into a rigid wall.
+fn hertz(r: f64, delta: f64) -> f64 {
+    let e_star = 1e8 / (1.0 - 0.09);
+    4.0 / 3.0 * e_star * r.sqrt() * delta.powf(1.5)
+}
+
+/// A step of height h on a floor (x ≥ 0 raised): a sphere touching the floor and the step's
+/// convex edge feels both; a sphere over the seam of a flat floor feels one face. The same for a
+/// mesh and for separate polygons, in f64 and f32.
+#[test]
+fn shared_edges_count_once_and_convex_edges_count() {
+    let device = Device::from_env().unwrap();
+    let (r, h) = (0.01, 0.005);
+    let quad = |v: [[f64; 3]; 4]| v.to_vec();
+    let floor = quad([
+        [-0.05, -0.05, 0.0],
+        [0.0, -0.05, 0.0],
+        [0.0, 0.05, 0.0],
+        [-0.05, 0.05, 0.0],
+    ]);
+    let face = quad([
+        [0.0, -0.05, 0.0],
+        [0.0, -0.05, h],
+        [0.0, 0.05, h],
+        [0.0, 0.05, 0.0],
+    ]);
+    let top = quad([
+        [0.0, -0.05, h],
+        [0.05, -0.05, h],
+        [0.05, 0.05, h],
+        [0.0, 0.05, h],
+    ]);
+    let triangles = |q: &Vec<[f64; 3]>| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]];
+    let mesh: Vec<[[f64; 3]; 3]> = [&floor, &face, &top]
+        .iter()
+        .flat_map(|q| triangles(q))
+        .collect();
+    let polygons: Vec<Wall> = [&floor, &face, &top]
+        .iter()
+        .map(|q| Wall::polygon((*q).clone(), 0))
+        .collect();
+    // Touching the floor (0.1 mm) and the step's top edge at (0, 1 mm, h).
+    let centre = [-0.008, 0.001, r - 1e-4];
+    let edge = [0.0 - centre[0], 0.0, h - centre[2]];
+    let dist = (edge[0] * edge[0] + edge[2] * edge[2]).sqrt();
+    let f_edge = hertz(r, r - dist);
+    let expected = [
+        -f_edge * edge[0] / dist,
+        0.0,
+        hertz(r, 1e-4) - f_edge * edge[2] / dist,
+    ];
+    for precision in [Precision::F64, Precision::F32] {
+        let tolerance = if precision == Precision::F64 {
+            1e-6
+        } else {
+            2e-3
+        };
+        for (what, walls) in [
+            ("mesh", vec![Wall::mesh(mesh.clone(), 0)]),
+            ("polygons", polygons.clone()),
+        ] {
+            let f = static_force(&device, walls, centre, r, precision);
+            for a in [0, 2] {
+                assert!(
+                    (f[a] - expected[a]).abs() < tolerance * expected[2].abs(),
+                    "{what} {precision:?}: {f:?} vs {expected:?}"
+                );
+            }
+        }
+        // The seam between two coplanar quads, far from the origin in f32.
+        let o = [5.0, 3.0, 1.0];
+        let shifted =
+            |q: [[f64; 3]; 4]| q.map(|v| [v[0] + o[0], v[1] + o[1], v[2] + o[2]]).to_vec();
+        let left = shifted([
+            [-0.05, -0.05, 0.0],
+            [0.0, -0.05, 0.0],
+            [0.0, 0.05, 0.0],
+            [-0.05, 0.05, 0.0],
+        ]);
+        let right = shifted([
+            [0.0, -0.05, 0.0],
+            [0.05, -0.05, 0.0],
+            [0.05, 0.05, 0.0],
+            [0.0, 0.05, 0.0],
+        ]);
+        let seam_mesh: Vec<[[f64; 3]; 3]> =
+            [&left, &right].iter().flat_map(|q| triangles(q)).collect();
+        for (what, walls) in [
+            (
+                "seam polygons",
+                vec![
+                    Wall::polygon(left.clone(), 0),
+                    Wall::polygon(right.clone(), 0),
+                ],
+            ),
+            ("seam mesh", vec![Wall::mesh(seam_mesh, 0)]),
+        ] {
+            for x in [0.0, 1e-3, -2e-4] {
+                let f = static_force(
+                    &device,
+                    walls.clone(),
+                    [o[0] + x, o[1] + 0.002, o[2] + r - 1e-4],
+                    r,
+                    precision,
+                );
+                let tolerance = if precision == Precision::F64 {
+                    1e-6
+                } else {
+                    5e-2
+                };
+                assert!(
+                    (f[2] / hertz(r, 1e-4) - 1.0).abs() < tolerance,
+                    "{what} {precision:?} at {x}: {f:?}"
+                );
+            }
+        }
+    }
+}
+
+/// Forces at time 0 do not move the tangential springs: a sphere sliding on a frictional plane
+/// (e = 1) has no tangential force before its first step.
+#[test]
+fn no_spring_increment_at_time_zero() {
+    let device = Device::from_env().unwrap();
+    let ball = Material {
+        friction: 0.5,
+        ..Material::elastic(1e8, 0.3, 2000.0)
+    };
+    let scene = Scene {
+        materials: vec![ball],
+        wall_materials: vec![ball],
+        particles: vec![
+            Particle::at([0.0, 0.0, 0.01 - 1e-5], 0.01, 0).with_velocity([0.01, 0.0, 0.0]),
+        ],
+        walls: vec![Wall::plane([0.0; 3], [0.0, 0.0, 1.0], 0)],
+        ..Scene::default()
+    };
+    let mut o = options(1e-6, Precision::F64);
+    o.impact_speed = Some(0.01);
+    let mut sim = Simulation::new(&device, &scene, &o).unwrap();
+    assert!(sim.features().friction);
+    let f0 = sim.forces().unwrap()[0];
+    assert!(f0[2] > 0.0);
+    assert_eq!(f0[0], 0.0, "{f0:?}");
+    sim.step().unwrap();
+    assert!(
+        sim.forces().unwrap()[0][0] < 0.0,
+        "friction opposes the sliding after a step"
+    );
+}
+
+/// An overflow in the middle of a run is reported by the run, even when the last step has none.
+#[test]
+fn overflows_between_checks_are_reported() {
+    let device = Device::from_env().unwrap();
+    let soft = Material::elastic(1e6, 0.3, 1000.0);
+    let r = 0.01;
+    // A sphere shooting between two resting ones touches both at once for a moment.
+    let scene = Scene {
+        materials: vec![soft],
+        particles: vec![
+            Particle::at([-0.05, 0.0, 0.0], r, 0).with_velocity([1.0, 0.0, 0.0]),
+            Particle::at([0.0, 0.019, 0.0], r, 0),
+            Particle::at([0.0, -0.019, 0.0], r, 0),
+        ],
+        ..Scene::default()
+    };
+    let mut o = options(2e-6, Precision::F64);
+    o.search.contact_capacity = 1;
+    o.impact_speed = Some(1.0);
+    o.time_step_policy = dem::runtime::TimeStepPolicy::Warn;
+    let mut sim = Simulation::new(&device, &scene, &o).unwrap();
+    // 0.1 s: the shooter passes at t ≈ 0.05 s and is far away at the end.
+    match sim.run(50_000) {
+        Err(dem::runtime::DemError::ContactOverflow {
+            particle,
+            count,
+            capacity,
+        }) => {
+            assert_eq!((particle, count, capacity), (0, 2, 1));
+        }
+        other => panic!("expected an overflow, got {other:?}"),
+    }
+    let s = sim.state().unwrap();
+    assert!(
+        s.positions[0][0] > 0.03,
+        "the shooter went on: {:?}",
+        s.positions[0]
+    );
+    // The guards were read: the next steps start clean.
+    sim.run(10).unwrap();
+}

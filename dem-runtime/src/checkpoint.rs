@@ -36,7 +36,6 @@ pub struct RawState {
     pub(crate) wall_counts: Vec<u32>,
     pub(crate) wall_ids: Vec<u32>,
     pub(crate) wall_history: Vec<u8>,
-    pub(crate) wall_offsets: Vec<u8>,
 }
 
 /// A checkpoint in memory: the scene as it is at the checkpoint's time (particles at their
@@ -61,6 +60,8 @@ pub struct Checkpoint {
     pub wall_offsets: Vec<[f64; 3]>,
     /// The walls as saved: wall contact state is restored only while `scene.walls` equals them.
     pub(crate) saved_walls: Vec<Wall>,
+    /// The particle materials as saved: the device state holds masses from their densities.
+    pub(crate) saved_materials: Vec<Material>,
     pub(crate) raw: RawState,
 }
 
@@ -260,7 +261,6 @@ impl Checkpoint {
         w.u32s(&r.wall_counts);
         w.u32s(&r.wall_ids);
         w.bytes(&r.wall_history);
-        w.bytes(&r.wall_offsets);
         w.0
     }
 
@@ -414,7 +414,6 @@ impl Checkpoint {
             wall_counts: r.u32s("wall contact counts")?,
             wall_ids: r.u32s("wall contact ids")?,
             wall_history: r.bytes("wall history")?,
-            wall_offsets: r.bytes("wall offsets")?,
         };
         if r.at != body.len() {
             return Err(corrupt(
@@ -446,6 +445,7 @@ impl Checkpoint {
         let vel = reals(&raw.velocities);
         let om = reals(&raw.omegas);
         let walls_copy = walls.clone();
+        let saved_materials = materials.clone();
         let particles = (0..n)
             .map(|i| Particle {
                 position: [pr[4 * i], pr[4 * i + 1], pr[4 * i + 2]],
@@ -475,6 +475,7 @@ impl Checkpoint {
             steps,
             wall_offsets,
             saved_walls: walls_copy,
+            saved_materials,
             raw,
         })
     }

@@ -518,6 +518,8 @@ pub struct ContactSearch {
     parts: Parts,
     reset_guards: Kernel,
     out: Outputs,
+    /// The guards were read by `check`: the next run resets them first.
+    reset_pending: std::cell::Cell<bool>,
     launcher: Launcher,
     times: KernelTimes,
 }
@@ -640,6 +642,7 @@ impl ContactSearch {
             n,
             parts,
             out,
+            reset_pending: std::cell::Cell::new(true),
             times: KernelTimes::new(),
         })
     }
@@ -698,12 +701,15 @@ impl ContactSearch {
         let pos = positions.arg();
         let out = &self.out;
         let l = &mut self.launcher;
-        l.launch(
-            "dem_reset_guards",
-            &self.reset_guards,
-            &[Arg::buf(&out.guards)],
-            guard::WORDS as u64,
-        )?;
+        // Guards are sticky: they collect every run until `check` has read them.
+        if self.reset_pending.replace(false) {
+            l.launch(
+                "dem_reset_guards",
+                &self.reset_guards,
+                &[Arg::buf(&out.guards)],
+                guard::WORDS as u64,
+            )?;
+        }
         match &self.parts {
             Parts::Igm(p) => {
                 l.launch(
@@ -847,14 +853,16 @@ impl ContactSearch {
         Ok(())
     }
 
-    /// Reads the guard words (waiting for the queued search) and turns a raised guard into its
-    /// typed error: a particle outside the UGM grid, a full UGM cell, or a contact-list overflow.
+    /// Reads the guard words (waiting for the queued searches) and turns a raised guard into its
+    /// typed error. Guards collect every search since the last check, so an overflow in any of
+    /// them is reported; the next search starts with cleared guards: a particle outside the UGM grid, a full UGM cell, or a contact-list overflow.
     /// The device state is untouched, so nothing computed is lost.
     ///
     /// # Errors
     /// [`DemError::OutsideGrid`], [`DemError::BucketOverflow`], [`DemError::ContactOverflow`].
     pub fn check(&self) -> Result<()> {
         let g = self.launcher.device.read(&self.out.guards)?;
+        self.reset_pending.set(true);
         if g[guard::OUT_OF_GRID_PARTICLE] != i32::MAX {
             // Only the UGM kernels raise this guard.
             let (min, max) = match &self.parts {

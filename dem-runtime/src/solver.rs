@@ -171,16 +171,42 @@ fn clear_unused_slots(
     }
 }
 
-fn check_len(field: &str, found: usize, expected: usize) -> Result<()> {
-    if found == expected {
-        Ok(())
-    } else {
-        Err(DemError::CheckpointMismatch {
-            field: "buffer length",
-            found: format!("{field}: {found}"),
-            expected: expected.to_string(),
-        })
+/// Checks restored contact lists: `n` particles of `capacity` slots, counts within the
+/// capacity, ids below `id_limit` and ascending (the history remap relies on it).
+fn check_lists(
+    what: &str,
+    counts: &[u32],
+    ids: &[u32],
+    capacity: usize,
+    n: usize,
+    id_limit: usize,
+) -> Result<()> {
+    let bad = |problem: String| DemError::Checkpoint {
+        path: "<restored state>".into(),
+        problem: format!("{what} lists: {problem}"),
+    };
+    if counts.len() != n || ids.len() != n * capacity {
+        return Err(bad(format!(
+            "{} counts and {} ids for {n} particles of {capacity} slots",
+            counts.len(),
+            ids.len()
+        )));
     }
+    for (i, &c) in counts.iter().enumerate() {
+        let c = c as usize;
+        if c > capacity {
+            return Err(bad(format!(
+                "particle {i} has {c} entries, more than {capacity}"
+            )));
+        }
+        let list = &ids[i * capacity..i * capacity + c];
+        if list.iter().any(|&id| id as usize >= id_limit) || list.windows(2).any(|w| w[0] >= w[1]) {
+            return Err(bad(format!(
+                "particle {i}: ids {list:?} must be ascending and below {id_limit}"
+            )));
+        }
+    }
+    Ok(())
 }
 
 impl Simulation {
@@ -193,13 +219,24 @@ impl Simulation {
     pub fn new(device: &Device, scene: &Scene, options: &SimulationOptions) -> Result<Simulation> {
         let mut sim = Simulation::build(device, scene, options)?;
         // Forces at time 0, so that the first half-kick has them.
-        sim.contacts_and_forces()?;
+        sim.contacts_and_forces(false)?;
         sim.search.check()?;
         Ok(sim)
     }
 
     /// Everything of [`Simulation::new`] but the forces at time 0.
     fn build(device: &Device, scene: &Scene, options: &SimulationOptions) -> Result<Simulation> {
+        Simulation::build_checked(device, scene, options, true)
+    }
+
+    /// [`Simulation::build`], with the time-step check optional (a restart at the time step the
+    /// original run accepted is not checked again).
+    fn build_checked(
+        device: &Device,
+        scene: &Scene,
+        options: &SimulationOptions,
+        check_time_step: bool,
+    ) -> Result<Simulation> {
         scene.validate()?;
         if !(options.dt > 0.0 && options.dt.is_finite()) {
             return Err(DemError::InvalidInput {
@@ -209,8 +246,9 @@ impl Simulation {
             });
         }
         let time_step = TimeStepReport::new(scene, options.dt, options.impact_speed);
-        if let Some(problem) =
-            time_step.violation(options.max_rayleigh_fraction, options.min_steps_per_contact)
+        if let Some(problem) = time_step
+            .violation(options.max_rayleigh_fraction, options.min_steps_per_contact)
+            .filter(|_| check_time_step)
         {
             match options.time_step_policy {
                 TimeStepPolicy::Refuse => {
@@ -477,7 +515,7 @@ impl Simulation {
             .as_ref()
             .map(|h| h.current.read_bytes(d))
             .transpose()?;
-        let (wall_counts, wall_ids, wall_history, wall_offsets) = match &self.walls {
+        let (wall_counts, wall_ids, wall_history) = match &self.walls {
             Some(w) => (
                 d.read(&w.lists.counts)?,
                 d.read(&w.lists.ids)?,
@@ -486,7 +524,6 @@ impl Simulation {
                     .map(|h| h.current.read_bytes(d))
                     .transpose()?
                     .unwrap_or_default(),
-                w.offsets.read_bytes(d)?,
             ),
             None => Default::default(),
         };
@@ -529,6 +566,7 @@ impl Simulation {
             .collect();
         Ok(Checkpoint {
             saved_walls: scene.walls.clone(),
+            saved_materials: scene.materials.clone(),
             wall_offsets: self.wall_offsets()?,
             scene,
             precision: self.spec.precision,
@@ -549,7 +587,6 @@ impl Simulation {
                 wall_counts,
                 wall_ids,
                 wall_history,
-                wall_offsets,
             },
         })
     }
@@ -595,8 +632,30 @@ impl Simulation {
                 format!("{features:?}"),
             ));
         }
-        let mut sim = Simulation::build(device, &checkpoint.scene, options)?;
+        if checkpoint.scene.materials != checkpoint.saved_materials {
+            // The device holds 1/m of each particle from the saved densities.
+            return Err(mismatch(
+                "materials",
+                format!("{:?}", checkpoint.saved_materials),
+                format!("{:?}", checkpoint.scene.materials),
+            ));
+        }
+        let n = checkpoint.scene.particles.len();
         let raw = &checkpoint.raw;
+        check_lists(
+            "contact",
+            &raw.contact_counts,
+            &raw.contact_ids,
+            checkpoint.contact_capacity as usize,
+            n,
+            n,
+        )?;
+        let mut sim = Simulation::build_checked(
+            device,
+            &checkpoint.scene,
+            options,
+            options.dt != checkpoint.dt,
+        )?;
         let d = device.clone();
         sim.positions.write_bytes(&d, &raw.pos_radius)?;
         sim.velocities
@@ -604,17 +663,12 @@ impl Simulation {
         if let Some(o) = &mut sim.omegas {
             o.write_bytes(&d, "checkpoint angular velocities", &raw.omegas)?;
         }
+        sim.forces
+            .write_bytes(&d, "checkpoint forces", &raw.forces)?;
+        if let Some(t) = &mut sim.torques {
+            t.write_bytes(&d, "checkpoint torques", &raw.torques)?;
+        }
         let lists = sim.search.lists_mut();
-        check_len(
-            "checkpoint contact counts",
-            raw.contact_counts.len(),
-            lists.counts.len(),
-        )?;
-        check_len(
-            "checkpoint contact ids",
-            raw.contact_ids.len(),
-            lists.ids.len(),
-        )?;
         d.write(&mut lists.counts, &raw.contact_counts)?;
         d.write(&mut lists.ids, &raw.contact_ids)?;
         if let Some(h) = &mut sim.history {
@@ -623,22 +677,34 @@ impl Simulation {
         }
         let same_walls = checkpoint.scene.walls == checkpoint.saved_walls
             && o.wall_contact_capacity == checkpoint.wall_contact_capacity;
-        if same_walls {
-            sim.forces
-                .write_bytes(&d, "checkpoint forces", &raw.forces)?;
-            if let Some(t) = &mut sim.torques {
-                t.write_bytes(&d, "checkpoint torques", &raw.torques)?;
-            }
-            if let Some(w) = &mut sim.walls {
-                check_len(
-                    "checkpoint wall contact counts",
-                    raw.wall_counts.len(),
-                    w.lists.counts.len(),
-                )?;
-                check_len(
-                    "checkpoint wall contact ids",
-                    raw.wall_ids.len(),
-                    w.lists.ids.len(),
+        if let Some(w) = &mut sim.walls {
+            // A wall kept at its index keeps its displacement; a new wall starts from its shape.
+            let offsets: Vec<[f64; 4]> = checkpoint
+                .scene
+                .walls
+                .iter()
+                .enumerate()
+                .map(|(k, wall)| {
+                    match (
+                        checkpoint.saved_walls.get(k),
+                        checkpoint.wall_offsets.get(k),
+                    ) {
+                        (Some(saved), Some(o)) if saved.shape == wall.shape => {
+                            [o[0], o[1], o[2], 0.0]
+                        }
+                        _ => [0.0; 4],
+                    }
+                })
+                .collect();
+            w.offsets.write(&d, &offsets)?;
+            if same_walls {
+                check_lists(
+                    "wall contact",
+                    &raw.wall_counts,
+                    &raw.wall_ids,
+                    checkpoint.wall_contact_capacity as usize,
+                    n,
+                    w.info.len(),
                 )?;
                 d.write(&mut w.lists.counts, &raw.wall_counts)?;
                 d.write(&mut w.lists.ids, &raw.wall_ids)?;
@@ -646,11 +712,12 @@ impl Simulation {
                     h.current
                         .write_bytes(&d, "checkpoint wall history", &raw.wall_history)?;
                 }
-                w.offsets
-                    .write_bytes(&d, "checkpoint wall offsets", &raw.wall_offsets)?;
             }
-        } else {
-            sim.contacts_and_forces()?;
+        }
+        if !same_walls {
+            // Wall contacts afresh; the restored forces serve the dampers' velocity estimate and
+            // the springs do not move in this evaluation.
+            sim.contacts_and_forces(false)?;
             sim.search.check()?;
         }
         sim.steps = checkpoint.steps;
@@ -705,7 +772,9 @@ impl Simulation {
     }
 
     /// Contact search, wall contacts, history carried over, and forces at the current positions.
-    fn contacts_and_forces(&mut self) -> Result<()> {
+    /// `spring`: whether this evaluation belongs to a step (the tangential springs move by
+    /// dt × the half-step sliding velocity) or stands alone (time 0, restart: they do not move).
+    fn contacts_and_forces(&mut self, spring: bool) -> Result<()> {
         let n = self.n as usize;
         let p = self.precision();
         self.search.swap_lists(&mut self.previous_lists);
@@ -799,6 +868,7 @@ impl Simulation {
             gy,
             gz,
             real_arg(p, self.dt),
+            real_arg(p, if spring { self.dt } else { 0.0 }),
             Arg::buf(&lists.counts),
             Arg::buf(&lists.ids),
         ]);
@@ -860,7 +930,7 @@ impl Simulation {
                 w.bodies,
             )?;
         }
-        self.contacts_and_forces()?;
+        self.contacts_and_forces(true)?;
         let mut args = vec![self.velocities.arg(), self.forces.arg()];
         args.extend(self.rotation_args());
         args.extend([Arg::U32(self.n), dt]);
@@ -1026,5 +1096,32 @@ impl Simulation {
     /// Memory of every buffer alive on the device.
     pub fn memory_report(&self) -> crate::memory::MemoryReport {
         self.device.memory_report()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn restored_lists_are_checked() {
+        // Two particles, two slots each.
+        assert!(check_lists("c", &[1, 2], &[1, 0, 0, 1], 2, 2, 2).is_ok());
+        let err = check_lists("c", &[3, 0], &[0, 1, 0, 0], 2, 2, 2)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("more than 2"), "{err}");
+        assert!(
+            check_lists("c", &[2, 0], &[1, 0, 0, 0], 2, 2, 2).is_err(),
+            "descending"
+        );
+        assert!(
+            check_lists("c", &[1, 0], &[7, 0, 0, 0], 2, 2, 2).is_err(),
+            "id out of range"
+        );
+        assert!(
+            check_lists("c", &[1], &[0, 0], 2, 2, 2).is_err(),
+            "wrong length"
+        );
     }
 }
