@@ -92,7 +92,7 @@ fn main() -> Result<()> {
             let scene = hopper::fill_scene(radius, side);
             let mut options = SimulationOptions::new(
                 args.search(hopper::domain(false), 2.0 * radius)?,
-                args.dt(&scene),
+                args.dt(&scene, 0.2),
             );
             options.impact_speed =
                 Some((2.0 * 9.81 * (hopper::PYRAMID_HEIGHT + hopper::CUBIC_HEIGHT)).sqrt());

@@ -55,9 +55,10 @@ pub struct RunArgs {
     /// Precision of the state and of the device arithmetic.
     #[arg(long, value_enum, default_value_t = PrecisionArg::F64)]
     pub precision: PrecisionArg,
-    /// Time step as a fraction of the smallest particle's Rayleigh time.
-    #[arg(long, default_value_t = 0.2)]
-    pub dt_fraction: f64,
+    /// Time step as a fraction of the smallest particle's Rayleigh time (default: the
+    /// scenario's, 0.2 for the hopper, 0.1 for the avalanche whose impacts are faster).
+    #[arg(long)]
+    pub dt_fraction: Option<f64>,
     /// Simulated time between outputs (ParaView frame and CSV row), in s.
     #[arg(long, default_value_t = 0.02)]
     pub output_interval: f64,
@@ -132,13 +133,14 @@ impl RunArgs {
         Ok(options)
     }
 
-    /// The time step: `dt_fraction` × the smallest Rayleigh time of the scene's particles.
-    pub fn dt(&self, scene: &Scene) -> f64 {
+    /// The time step: `dt_fraction` (or `default_fraction`) × the smallest Rayleigh time of the
+    /// scene's particles.
+    pub fn dt(&self, scene: &Scene, default_fraction: f64) -> f64 {
         let rayleigh = scene
             .particles
             .iter()
             .map(|p| rayleigh_time(&scene.materials[p.material], p.radius))
             .fold(f64::INFINITY, f64::min);
-        self.dt_fraction * rayleigh
+        self.dt_fraction.unwrap_or(default_fraction) * rayleigh
     }
 }

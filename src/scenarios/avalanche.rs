@@ -1,1 +1,257 @@
-//! placeholder
+//! An artificial avalanche (paper Section 4; the paper's figure of the geometry is not available,
+//! so this geometry is our design, drawn in `docs/avalanche-geometry.png`).
+//!
+//! A block of particles (about 10 m wide, 1 m deep, and as long as the particle count needs: about
+//! 44 m³ at every paper size) is released at the top of a chute. The chute is 40 m long, inclined
+//! at 35°, 12 m wide, with 2 m side walls. At its foot a flat runout zone (40 m × 30 m) holds five
+//! braking mounds (square pyramids 4 m wide and 2 m high, staggered) and, 25 m from the foot, a dam
+//! 15 m high (above the splash of a 17 m/s flow) and 30 m wide across it; side walls and an end
+//! wall as high close the runout. The domain a uniform grid must cover is about 77 m × 30 m × 25 m:
+//! 5·10⁹ cells of 22 mm for the finest size, nearly all of them empty.
+//!
+//! Coordinates: x runs down the slope and along the runout (the chute's top edge is at x = 0, its
+//! foot at x = 40 cos 35°), y across, z up (the runout floor is z = 0).
+
+use dem_runtime::{Material, Particle, Scene, Wall};
+
+/// The paper's particle counts and radii.
+pub const PAPER_SIZES: [(usize, f64); 6] = [
+    (108_640, 0.037),
+    (963_600, 0.018),
+    (1_649_520, 0.015),
+    (2_053_430, 0.014),
+    (3_237_300, 0.012),
+    (4_241_517, 0.011),
+];
+
+/// Slope length along the incline (m).
+pub const SLOPE_LENGTH: f64 = 40.0;
+/// Slope angle (degrees).
+pub const SLOPE_DEGREES: f64 = 35.0;
+/// Chute width (m).
+pub const CHUTE_WIDTH: f64 = 12.0;
+/// Chute side wall height (m).
+pub const SIDE_WALL: f64 = 2.0;
+/// Runout length and width (m).
+pub const RUNOUT_LENGTH: f64 = 40.0;
+/// Runout width (m).
+pub const RUNOUT_WIDTH: f64 = 30.0;
+/// Distance of the dam from the slope's foot (m), and its height (m).
+pub const DAM_DISTANCE: f64 = 25.0;
+/// Dam height (m).
+pub const DAM_HEIGHT: f64 = 15.0;
+/// Released block: width across the chute and depth normal to the slope (m).
+pub const BLOCK_WIDTH: f64 = 10.0;
+/// Released block depth (m).
+pub const BLOCK_DEPTH: f64 = 1.0;
+
+/// Particle material: density 920 kg/m³, ν 0.3, E 9.33·10⁶ Pa, μ 0.05, e 0.5.
+pub fn particle_material() -> Material {
+    Material {
+        friction: 0.05,
+        restitution: 0.5,
+        ..Material::elastic(9.33e6, 0.3, 920.0)
+    }
+}
+
+/// Wall material: rigid, with the particles' friction and restitution (the paper gives none).
+pub fn wall_material() -> Material {
+    Material {
+        friction: 0.05,
+        restitution: 0.5,
+        ..Material::elastic(f64::INFINITY, 0.3, 1.0)
+    }
+}
+
+fn slope() -> (f64, f64, f64) {
+    let theta = SLOPE_DEGREES.to_radians();
+    (
+        theta,
+        SLOPE_LENGTH * theta.cos(),
+        SLOPE_LENGTH * theta.sin(),
+    )
+}
+
+/// x of the slope's foot (m).
+pub fn foot() -> f64 {
+    slope().1
+}
+
+/// The lattice of the released block: cells along the slope, across and deep, with
+/// `along × across × deep` within 1 % of `count` (searched around the block's nominal shape).
+pub fn block_lattice(count: usize, radius: f64) -> (usize, usize, usize) {
+    let d = 2.0 * radius;
+    let across0 = (BLOCK_WIDTH / d).round() as i64;
+    let deep0 = (BLOCK_DEPTH / d).round().max(1.0) as i64;
+    let mut best = (usize::MAX, (1, 1, 1));
+    for across in (across0 - 8).max(1)..=across0 + 8 {
+        for deep in (deep0 - 2).max(1)..=deep0 + 2 {
+            let along = ((count as f64) / (across * deep) as f64).round().max(1.0) as i64;
+            let n = (along * across * deep) as usize;
+            let error = n.abs_diff(count);
+            if error < best.0 {
+                best = (error, (along as usize, across as usize, deep as usize));
+            }
+        }
+    }
+    best.1
+}
+
+/// The chute, runout, mounds and dam as walls (convex polygons).
+pub fn walls() -> Vec<Wall> {
+    let (_, xf, h) = slope();
+    let (w, s) = (CHUTE_WIDTH / 2.0, SIDE_WALL);
+    let (rw, xe) = (RUNOUT_WIDTH / 2.0, xf + RUNOUT_LENGTH);
+    let p = |v: [[f64; 3]; 4]| Wall::polygon(v.to_vec(), 0);
+    let mut walls = vec![
+        // The chute floor, its side walls and a back wall at the top.
+        p([[0.0, -w, h], [0.0, w, h], [xf, w, 0.0], [xf, -w, 0.0]]),
+        p([[0.0, -w, h], [xf, -w, 0.0], [xf, -w, s], [0.0, -w, h + s]]),
+        p([[0.0, w, h], [0.0, w, h + s], [xf, w, s], [xf, w, 0.0]]),
+        p([[0.0, -w, h], [0.0, -w, h + s], [0.0, w, h + s], [0.0, w, h]]),
+        // The runout: the ground (an infinite plane), closed by side walls and an end wall as
+        // high as the dam, so that every particle stays inside the domain.
+        Wall::plane([xf, 0.0, 0.0], [0.0, 0.0, 1.0], 0),
+        p([
+            [xf, -rw, 0.0],
+            [xe, -rw, 0.0],
+            [xe, -rw, DAM_HEIGHT],
+            [xf, -rw, DAM_HEIGHT],
+        ]),
+        p([
+            [xf, rw, 0.0],
+            [xf, rw, DAM_HEIGHT],
+            [xe, rw, DAM_HEIGHT],
+            [xe, rw, 0.0],
+        ]),
+        p([
+            [xe, -rw, 0.0],
+            [xe, rw, 0.0],
+            [xe, rw, DAM_HEIGHT],
+            [xe, -rw, DAM_HEIGHT],
+        ]),
+        // The dam, across the runout.
+        p([
+            [xf + DAM_DISTANCE, -rw, 0.0],
+            [xf + DAM_DISTANCE, -rw, DAM_HEIGHT],
+            [xf + DAM_DISTANCE, rw, DAM_HEIGHT],
+            [xf + DAM_DISTANCE, rw, 0.0],
+        ]),
+    ];
+    // Five braking mounds: square pyramids, base 4 m, height 2 m, staggered.
+    for (dx, y) in [
+        (6.0, -4.0),
+        (6.0, 4.0),
+        (12.0, -8.0),
+        (12.0, 0.0),
+        (12.0, 8.0),
+    ] {
+        let (cx, half, top) = (xf + dx, 2.0, 2.0);
+        let apex = [cx, y, top];
+        let base = [
+            [cx - half, y - half, 0.0],
+            [cx + half, y - half, 0.0],
+            [cx + half, y + half, 0.0],
+            [cx - half, y + half, 0.0],
+        ];
+        for k in 0..4 {
+            walls.push(Wall::polygon(vec![base[k], base[(k + 1) % 4], apex], 0));
+        }
+    }
+    walls
+}
+
+/// The avalanche: `count` particles (within 1 %) of `radius` on a lattice aligned with the slope,
+/// resting on it just below the back wall, under gravity.
+pub fn scene(count: usize, radius: f64) -> Scene {
+    let (theta, _, h) = slope();
+    let (along, across, deep) = block_lattice(count, radius);
+    let d = 2.0 * radius;
+    // Unit vectors down the slope and normal to it.
+    let (ux, uz) = (theta.cos(), -theta.sin());
+    let (nx, nz) = (theta.sin(), theta.cos());
+    let mut particles = Vec::with_capacity(along * across * deep);
+    for k in 0..deep {
+        for j in 0..across {
+            for i in 0..along {
+                let s = radius * 1.01 + d * i as f64; // along the slope from the back wall
+                let n = radius * 1.01 + d * k as f64; // above the slope
+                let y = -(across as f64 - 1.0) * radius + d * j as f64;
+                particles.push(Particle::at(
+                    [s * ux + n * nx, y, h + s * uz + n * nz],
+                    radius,
+                    0,
+                ));
+            }
+        }
+    }
+    Scene {
+        materials: vec![particle_material()],
+        wall_materials: vec![wall_material()],
+        particles,
+        walls: walls(),
+        gravity: [0.0, 0.0, -9.81],
+    }
+}
+
+/// The domain a uniform grid must cover.
+pub fn domain() -> ([f64; 3], [f64; 3]) {
+    let (_, xf, h) = slope();
+    (
+        [-1.0, -RUNOUT_WIDTH / 2.0, -0.5],
+        [
+            xf + RUNOUT_LENGTH,
+            RUNOUT_WIDTH / 2.0,
+            h + SIDE_WALL + BLOCK_DEPTH + 2.0,
+        ],
+    )
+}
+
+/// The front: the 99th percentile of the particles' x (robust to the few that jump the dam).
+pub fn front_position(positions: &[[f64; 3]]) -> f64 {
+    let mut x: Vec<f64> = positions.iter().map(|p| p[0]).collect();
+    if x.is_empty() {
+        return 0.0;
+    }
+    let k = ((x.len() as f64) * 0.99).floor() as usize;
+    let k = k.min(x.len() - 1);
+    let (_, front, _) = x.select_nth_unstable_by(k, f64::total_cmp);
+    *front
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_counts_within_one_percent() {
+        for (count, radius) in PAPER_SIZES {
+            let (a, b, c) = block_lattice(count, radius);
+            let n = a * b * c;
+            assert!(
+                n.abs_diff(count) as f64 <= 0.01 * count as f64,
+                "{count} at {radius}: {n}"
+            );
+            // The block fits the chute.
+            assert!(b as f64 * 2.0 * radius < CHUTE_WIDTH);
+            assert!((a as f64) * 2.0 * radius < SLOPE_LENGTH / 2.0, "{a} along");
+        }
+    }
+
+    #[test]
+    fn the_scene_is_valid_and_starts_above_the_slope() {
+        let s = scene(2000, 0.1);
+        s.validate().unwrap();
+        let (theta, _, h) = slope();
+        for p in &s.particles {
+            // Height above the slope plane, measured along its normal.
+            let above = (p.position[2] - (h - p.position[0] * theta.tan())) * theta.cos();
+            assert!(above > p.radius, "{p:?}");
+            assert!(p.position[1].abs() + p.radius < CHUTE_WIDTH / 2.0);
+        }
+        let ((lo, hi), fine) = (domain(), 2.0 * PAPER_SIZES[5].1);
+        let cells: f64 = (0..3).map(|a| (hi[a] - lo[a]) / fine).product();
+        assert!(cells > 1e9, "{cells}");
+        assert_eq!(front_position(&[[1.0, 0.0, 0.0], [3.0, 0.0, 0.0]]), 3.0);
+    }
+}

@@ -1,0 +1,117 @@
+//! The artificial avalanche (paper Section 4; geometry in `dem::scenarios::avalanche` and
+//! `docs/avalanche-geometry.png`).
+//!
+//! ```text
+//! cargo run --release --example avalanche -- --size 1 --out out/avalanche   # 108 640 particles
+//! cargo run --release --example avalanche -- --count 5000 --radius 0.1 --end-time 8
+//! ```
+//!
+//! Output: a ParaView series, a CSV time series (with the front position) and a checkpoint.
+
+mod common;
+
+use anyhow::{Result, bail};
+use clap::Parser;
+use common::RunArgs;
+use dem::runtime::{Simulation, SimulationOptions};
+use dem::scenarios::{RunConfig, Sample, avalanche, run};
+
+/// An avalanche down a 35° chute onto a runout with braking mounds and a dam.
+#[derive(Debug, Parser)]
+#[command(about, long_about = None)]
+struct Cli {
+    /// Paper size level 1–6: 108 640, 963 600, 1 649 520, 2 053 430, 3 237 300 or 4 241 517 particles.
+    #[arg(long, conflicts_with_all = ["radius", "count"])]
+    size: Option<usize>,
+    /// Custom particle count (with --radius; default radius 0.1 m).
+    #[arg(long)]
+    count: Option<usize>,
+    /// Custom radius in m (with --count; default count 5000).
+    #[arg(long)]
+    radius: Option<f64>,
+    /// End time in s.
+    #[arg(long, default_value_t = 12.0)]
+    end_time: f64,
+    #[command(flatten)]
+    run: RunArgs,
+}
+
+fn main() -> Result<()> {
+    let cli = Cli::parse();
+    let (count, radius) = match cli.size {
+        Some(level) => {
+            let Some(&size) = avalanche::PAPER_SIZES.get(level.wrapping_sub(1)) else {
+                bail!("--size {level}: the paper's levels are 1 to 6");
+            };
+            size
+        }
+        None => (cli.count.unwrap_or(5000), cli.radius.unwrap_or(0.1)),
+    };
+    if !(radius > 0.0 && radius < 1.0) || count == 0 {
+        bail!("--radius {radius} must be in (0, 1) m and --count {count} positive");
+    }
+    let scene = avalanche::scene(count, radius);
+    let args = &cli.run;
+    let mut options = SimulationOptions::new(
+        args.search(avalanche::domain(), 2.0 * radius)?,
+        args.dt(&scene, 0.1),
+    );
+    let drop = avalanche::SLOPE_LENGTH * avalanche::SLOPE_DEGREES.to_radians().sin();
+    options.impact_speed = Some((2.0 * 9.81 * drop).sqrt());
+    let device = args.device()?;
+    let mut sim = Simulation::new(&device, &scene, &options)?;
+    println!(
+        "avalanche: {} particles (asked {count}) of radius {radius} m on {}",
+        sim.particle_count(),
+        device.info()
+    );
+    println!(
+        "dt = {:.3e} s ({:.0} % of the Rayleigh time, {:.0} steps per contact)",
+        sim.dt(),
+        100.0 * sim.time_step().rayleigh_fraction(),
+        sim.time_step().steps_per_contact()
+    );
+    let config = RunConfig {
+        end_time: cli.end_time,
+        output_every: ((args.output_interval / sim.dt()).round() as u64).max(1),
+        out: args.out.clone(),
+        name: "avalanche".into(),
+        quiet: args.quiet,
+        plane_extent: 10.0,
+        vtk: !args.no_vtk,
+    };
+    let summary = run(&mut sim, &scene.walls, &config, |s, _| Sample {
+        discharged_mass: None,
+        front_position: Some(avalanche::front_position(&s.positions)),
+    })?;
+    let checkpoint = args.out.join("avalanche.ckpt");
+    sim.checkpoint()?.write(&checkpoint)?;
+    let rate = summary.steps as f64 / summary.seconds.max(1e-9);
+    println!(
+        "{} steps in {:.1} s: {:.0} steps/s, Cundall number {:.3e}",
+        summary.steps,
+        summary.seconds,
+        rate,
+        rate * sim.particle_count() as f64
+    );
+    if let Some(last) = summary.rows.last() {
+        println!(
+            "t = {:.3} s: front at x = {:.2} m (foot of the slope at {:.2} m, dam at {:.2} m), max speed {:.2} m/s",
+            last.0,
+            last.4.front_position.unwrap_or(f64::NAN),
+            avalanche::foot(),
+            avalanche::foot() + avalanche::DAM_DISTANCE,
+            last.5
+        );
+    }
+    println!(
+        "wrote {}, {} and {}",
+        summary.csv.display(),
+        summary
+            .pvd
+            .map(|p| p.display().to_string())
+            .unwrap_or_default(),
+        checkpoint.display()
+    );
+    Ok(())
+}
