@@ -84,6 +84,17 @@ fn main() -> Result<()> {
         discharged_mass: None,
         front_position: Some(avalanche::front_position(&s.positions)),
     })?;
+    if args.png {
+        let path = common::write_png(
+            &sim,
+            &scene.walls,
+            &args.out,
+            "avalanche",
+            avalanche::domain(),
+            [0.6, -1.0, 0.8],
+        )?;
+        println!("wrote {}", path.display());
+    }
     let checkpoint = args.out.join("avalanche.ckpt");
     sim.checkpoint()?.write(&checkpoint)?;
     let rate = summary.steps as f64 / summary.seconds.max(1e-9);

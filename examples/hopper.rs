@@ -101,6 +101,17 @@ fn main() -> Result<()> {
             report(&sim, "fill", &device);
             let config = config(&args, "fill", end_time, &sim);
             let summary = run(&mut sim, &scene.walls, &config, |_, _| Sample::default())?;
+            if args.png {
+                let path = common::write_png(
+                    &sim,
+                    &scene.walls,
+                    &args.out,
+                    "fill",
+                    hopper::domain(false),
+                    [1.0, -1.3, 0.7],
+                )?;
+                println!("wrote {}", path.display());
+            }
             finish(&sim, &args, "fill", &summary)
         }
         Command::Discharge {
@@ -130,6 +141,17 @@ fn main() -> Result<()> {
                 discharged_mass: Some(hopper::discharged_mass(&s.positions, masses)),
                 front_position: None,
             })?;
+            if args.png {
+                let path = common::write_png(
+                    &sim,
+                    &walls,
+                    &args.out,
+                    "discharge",
+                    hopper::domain(true),
+                    [1.0, -1.3, 0.7],
+                )?;
+                println!("wrote {}", path.display());
+            }
             finish(&sim, &args, "discharge", &summary)
         }
     }

@@ -74,6 +74,26 @@ pub struct RunArgs {
     /// Do not write ParaView files (CSV and checkpoint only).
     #[arg(long)]
     pub no_vtk: bool,
+    /// Also render the final state to `<out>/<name>.png` (headless, no ParaView needed).
+    #[arg(long)]
+    pub png: bool,
+}
+
+/// Renders the final state of `sim` to `<out>/<name>.png`, framing the box `min ..= max` seen from
+/// `eye` (z up); returns the path.
+pub fn write_png(
+    sim: &dem::runtime::Simulation,
+    walls: &[dem::runtime::Wall],
+    out: &std::path::Path,
+    name: &str,
+    (min, max): ([f64; 3], [f64; 3]),
+    eye: [f64; 3],
+) -> Result<PathBuf> {
+    let view = dem::render::View::fit(min, max, eye, [0.0, 0.0, 1.0], 1200, 900);
+    let image = dem::render::render(&sim.state()?, walls, &sim.wall_offsets()?, &view, None, 0.0);
+    let path = out.join(format!("{name}.png"));
+    image.write_png(&path)?;
+    Ok(path)
 }
 
 impl RunArgs {

@@ -78,23 +78,32 @@ pub fn foot() -> f64 {
 }
 
 /// The lattice of the released block: cells along the slope, across and deep, with
-/// `along × across × deep` within 1 % of `count` (searched around the block's nominal shape).
+/// `along × across × deep` within 1 % of `count`, the block's cross-section as close as possible
+/// to the nominal 10 m × 1 m (searched around it), and the count as close as possible after that.
 pub fn block_lattice(count: usize, radius: f64) -> (usize, usize, usize) {
     let d = 2.0 * radius;
-    let across0 = (BLOCK_WIDTH / d).round() as i64;
+    let across0 = (BLOCK_WIDTH / d).round().max(1.0) as i64;
     let deep0 = (BLOCK_DEPTH / d).round().max(1.0) as i64;
-    let mut best = (usize::MAX, (1, 1, 1));
+    type Rank = (bool, i64, usize);
+    let mut best: Option<(Rank, (usize, usize, usize))> = None;
     for across in (across0 - 8).max(1)..=across0 + 8 {
         for deep in (deep0 - 2).max(1)..=deep0 + 2 {
             let along = ((count as f64) / (across * deep) as f64).round().max(1.0) as i64;
             let n = (along * across * deep) as usize;
             let error = n.abs_diff(count);
-            if error < best.0 {
-                best = (error, (along as usize, across as usize, deep as usize));
+            let within = error as f64 <= 0.01 * count as f64;
+            // Ranked: within 1 % first, then the shape closest to nominal, then the count.
+            let rank = (
+                !within,
+                (deep - deep0).abs() * 100 + (across - across0).abs(),
+                error,
+            );
+            if best.is_none_or(|(b, _)| rank < b) {
+                best = Some((rank, (along as usize, across as usize, deep as usize)));
             }
         }
     }
-    best.1
+    best.map_or((count.max(1), 1, 1), |(_, shape)| shape)
 }
 
 /// The chute, runout, mounds and dam as walls (convex polygons).
@@ -232,8 +241,12 @@ mod tests {
                 n.abs_diff(count) as f64 <= 0.01 * count as f64,
                 "{count} at {radius}: {n}"
             );
-            // The block fits the chute.
+            // The block fits the chute and keeps its nominal cross-section.
             assert!(b as f64 * 2.0 * radius < CHUTE_WIDTH);
+            assert!(
+                (c as f64 * 2.0 * radius - BLOCK_DEPTH).abs() < 4.0 * radius,
+                "{c} deep"
+            );
             assert!((a as f64) * 2.0 * radius < SLOPE_LENGTH / 2.0, "{a} along");
         }
     }

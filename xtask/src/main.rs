@@ -1,7 +1,8 @@
 //! `cargo xtask <task>`: the project's two entry points on a fresh Debian machine.
 //!
 //! * `cargo xtask demo [ARGS]` installs an OpenCL driver if none is present (PoCL through apt),
-//!   then runs the demo example in release mode, passing `ARGS` on.
+//!   then runs a small hopper fill (the `hopper` example) in release mode; `ARGS`, when given,
+//!   replace the demo's arguments.
 //! * `cargo xtask test` installs what is missing (PoCL, cargo-insta), then runs formatting,
 //!   clippy with `-D warnings` and the whole test suite with `cargo insta test --check`.
 //!
@@ -23,7 +24,7 @@ fn main() -> ExitCode {
         _ => {
             eprintln!(
                 "usage: cargo xtask <demo [ARGS] | test | setup>\n  \
-                 demo   run the small hopper demo (installs PoCL when no OpenCL driver is found)\n  \
+                 demo   run the small hopper fill demo (installs PoCL when no OpenCL driver is found)\n  \
                  test   fmt, clippy -D warnings, cargo insta test --check (installs what is missing)\n  \
                  setup  only install what is missing"
             );
@@ -39,10 +40,27 @@ fn main() -> ExitCode {
     }
 }
 
+/// The demo: a hopper fill of 21 952 particles to 0.25 s, with ParaView output and a picture in
+/// `out/demo`; arguments replace the defaults (`cargo xtask demo -- fill --size 1`).
 fn demo(args: &[String]) -> Result<(), String> {
     let mut cmd = cargo();
-    cmd.args(["run", "--release", "--example", "demo", "--"])
-        .args(args);
+    cmd.args(["run", "--release", "--example", "hopper", "--"]);
+    if args.is_empty() {
+        cmd.args([
+            "fill",
+            "--radius",
+            "0.0175",
+            "--end-time",
+            "0.25",
+            "--output-interval",
+            "0.025",
+            "--out",
+            "out/demo",
+            "--png",
+        ]);
+    } else {
+        cmd.args(args);
+    }
     run(&mut cmd)
 }
 

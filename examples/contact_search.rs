@@ -2,10 +2,10 @@
 //! counts and the device time of each kernel.
 //!
 //! ```text
-//! cargo run --release --example demo -- --particles 100000 --method igm --hash morton --table s5
+//! cargo run --release --example contact_search -- --particles 100000 --method igm --hash morton --table s5
 //! ```
 //!
-//! This is the project's demo until the hopper scenario exists.
+//! Contact search alone, for looking at its kernels and memory.
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, ValueEnum};
