@@ -20,14 +20,19 @@ typedef {{ real }}4 real4;
 #define GUARD_OUT_OF_GRID_PARTICLE 4
 #define GUARD_WALL_OVERFLOW_PARTICLE 5
 #define GUARD_WALL_OVERFLOW_COUNT 6
-#define GUARD_WORDS 8
+#define GUARD_UNSTABLE_PARTICLE 7
+#define GUARD_UNSTABLE_STEP 8
+#define GUARD_UNSTABLE_KIND 9
+#define GUARD_UNSTABLE_OVERLAP_PERMILLE 10
+#define GUARD_WORDS 16
 
 __kernel void dem_reset_guards(__global int* guards) {
     const uint g = get_global_id(0);
     if (g >= GUARD_WORDS) return;
     const bool holds_particle = g == GUARD_CONTACT_OVERFLOW_PARTICLE
         || g == GUARD_BUCKET_OVERFLOW_PARTICLE || g == GUARD_OUT_OF_GRID_PARTICLE
-        || g == GUARD_WALL_OVERFLOW_PARTICLE;
+        || g == GUARD_WALL_OVERFLOW_PARTICLE || g == GUARD_UNSTABLE_PARTICLE
+        || g == GUARD_UNSTABLE_STEP;
     guards[g] = holds_particle ? INT_MAX : 0;
 }
 

@@ -237,6 +237,7 @@ void dem_forces(__global const real4* pos_radius, __global const real4* vel_inv_
                 __global const uint* material, const uint n,
                 const uint n_materials, __global const real* pair_table, const real gx,
                 const real gy, const real gz, const real dt, const real spring_dt,
+                const uint step, const real max_overlap, __global int* guards,
                 __global const uint* contact_n,
                 __global const uint* contact_ids{% if friction %}, __global real4* history{% endif %}{% if walls %},
                 __global const real4* wall_geom, __global const uint4* wall_info,
@@ -259,6 +260,8 @@ void dem_forces(__global const real4* pos_radius, __global const real4* vel_inv_
     const real3 w_full = w + (half_dt * wi.w) * torque_prev[i].xyz;
 {% endif %}    const uint mat = material[i];
     real3 f = m * (real3)(gx, gy, gz);
+    // Largest overlap of this particle as a fraction of the smaller radius of each contact.
+    real worst_overlap = (real)0;
 {% if rotation %}    real3 t = (real3)(0, 0, 0);
 {% endif %}    const ulong base = (ulong)i * DEM_CONTACT_CAPACITY;
     const uint nc = contact_n[i];
@@ -271,6 +274,7 @@ void dem_forces(__global const real4* pos_radius, __global const real4* vel_inv_
         const real delta = r + prj.w - dist;
         if (!(delta > (real)0) || !(dist > (real)0)) continue;
         const real3 nrm = d / dist;
+        worst_overlap = fmax(worst_overlap, delta / fmin(r, prj.w));
         const real3 vj_full = vmj.xyz + (half_dt * vmj.w) * force_prev[j].xyz;
 {% if rotation %}        const real4 wmj = omega_inv_inertia[j];
         const real3 wj = wmj.xyz;
@@ -342,6 +346,7 @@ void dem_forces(__global const real4* pos_radius, __global const real4* vel_inv_
         }
         if (skip) continue;
         points[n_points++] = world;
+        worst_overlap = fmax(worst_overlap, delta / r);
         const real3 v_wall = body_velocity[info.z].xyz;
 {% if rotation %}        const real3 v_half = (v + cross(w, r * nrm)) - v_wall;
         const real3 v_rel_full = (v_full + cross(w_full, r * nrm)) - v_wall;
@@ -353,7 +358,18 @@ void dem_forces(__global const real4* pos_radius, __global const real4* vel_inv_
         f += c.force;
 {% if rotation %}        t += c.torque;
 {% endif %}    }
-{% endif %}    force[i] = (real4)(f, (real)0);
+{% endif %}    // Stability guards: a non-finite state or an overlap beyond max_overlap stops the run at the
+    // next check, naming the particle, the step and the quantity.
+    const bool finite = isfinite(x.x) && isfinite(x.y) && isfinite(x.z) && isfinite(v.x)
+        && isfinite(v.y) && isfinite(v.z) && isfinite(f.x) && isfinite(f.y) && isfinite(f.z);
+    if (!finite || worst_overlap > max_overlap) {
+        atomic_min(&guards[GUARD_UNSTABLE_PARTICLE], (int)i);
+        atomic_min(&guards[GUARD_UNSTABLE_STEP], (int)min(step, (uint)INT_MAX));
+        atomic_or(&guards[GUARD_UNSTABLE_KIND], finite ? 2 : 1);
+        atomic_max(&guards[GUARD_UNSTABLE_OVERLAP_PERMILLE],
+                   (int)fmin(worst_overlap * (real)1000, (real)INT_MAX));
+    }
+    force[i] = (real4)(f, (real)0);
 {% if rotation %}    torque[i] = (real4)(t, (real)0);
 {% endif %}}
 

@@ -883,3 +883,32 @@ fn overflows_between_checks_are_reported() {
     // The guards were read: the next steps start clean.
     sim.run(10).unwrap();
 }
+
+/// A time step far too large (accepted with the warning policy): the spheres pass into each
+/// other, and the run stops with a typed error naming the particle, the step and the overlap,
+/// instead of going on with nonsense.
+#[test]
+fn instability_is_detected_and_named() {
+    let device = Device::from_env().unwrap();
+    let glass = Material::elastic(48e9, 0.20, 2800.0);
+    let scene = two_sphere_scene(glass, 0.01, 10.0);
+    let mut o = options(1e-3, Precision::F64); // 80 × the Rayleigh time: a radius per step
+    o.time_step_policy = dem::runtime::TimeStepPolicy::Warn;
+    let mut sim = Simulation::new(&device, &scene, &o).unwrap();
+    match sim.run(20) {
+        Err(dem::runtime::DemError::Unstable {
+            particle,
+            step,
+            quantity,
+        }) => {
+            assert_eq!(particle, 0);
+            assert!((1..=20).contains(&step), "{step}");
+            assert!(quantity.contains("overlap"), "{quantity}");
+        }
+        other => panic!("expected an instability, got {other:?}"),
+    }
+    // A stable run of the same scene is not flagged.
+    let o = options(4e-8, Precision::F64);
+    let mut sim = Simulation::new(&device, &scene, &o).unwrap();
+    sim.run(2000).unwrap();
+}

@@ -262,7 +262,7 @@ impl SearchPlan {
             4,
         );
         memory.add("potential_n", Category::Other, n, 4);
-        memory.add("guards", Category::Other, 8, 4);
+        memory.add("guards", Category::Other, guard::WORDS as u64, 4);
         Ok(SearchPlan {
             spec,
             cell_size,
@@ -446,7 +446,11 @@ mod guard {
     pub const OUT_OF_GRID_PARTICLE: usize = 4;
     pub const WALL_OVERFLOW_PARTICLE: usize = 5;
     pub const WALL_OVERFLOW_COUNT: usize = 6;
-    pub const WORDS: usize = 8;
+    pub const UNSTABLE_PARTICLE: usize = 7;
+    pub const UNSTABLE_STEP: usize = 8;
+    pub const UNSTABLE_KIND: usize = 9;
+    pub const UNSTABLE_OVERLAP_PERMILLE: usize = 10;
+    pub const WORDS: usize = 16;
 }
 
 /// Enqueues kernels and keeps their profiling events when asked to.
@@ -886,6 +890,21 @@ impl ContactSearch {
                 particle: g[guard::BUCKET_OVERFLOW_PARTICLE] as u32,
                 occupancy: g[guard::BUCKET_OVERFLOW_COUNT] as u32,
                 capacity,
+            });
+        }
+        if g[guard::UNSTABLE_PARTICLE] != i32::MAX {
+            let non_finite = g[guard::UNSTABLE_KIND] & 1 != 0;
+            return Err(DemError::Unstable {
+                particle: g[guard::UNSTABLE_PARTICLE] as u32,
+                step: g[guard::UNSTABLE_STEP] as u64,
+                quantity: if non_finite {
+                    "a non-finite position, velocity or force".into()
+                } else {
+                    format!(
+                        "an overlap of {:.3} of the radius",
+                        f64::from(g[guard::UNSTABLE_OVERLAP_PERMILLE]) / 1000.0
+                    )
+                },
             });
         }
         if g[guard::WALL_OVERFLOW_PARTICLE] != i32::MAX {

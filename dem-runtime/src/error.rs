@@ -120,6 +120,19 @@ pub enum DemError {
         /// The capacity.
         capacity: u32,
     },
+    /// The run became unstable: a non-finite state or an overlap beyond the limit. The state on
+    /// the device is left as it was for inspection; nothing is written over the last good output.
+    #[error(
+        "unstable at step {step}: particle {particle} has {quantity} (reduce the time step, see the README)"
+    )]
+    Unstable {
+        /// The lowest-numbered particle concerned.
+        particle: u32,
+        /// The first step at which it was seen (within the steps since the last check).
+        step: u64,
+        /// What was seen, with its value.
+        quantity: String,
+    },
     /// The time step is too large for the scene (with the numbers).
     #[error("time step refused: {problem}")]
     TimeStep {

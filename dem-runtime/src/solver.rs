@@ -35,6 +35,11 @@ pub struct SimulationOptions {
     pub min_steps_per_contact: f64,
     /// Characteristic impact speed for the contact duration (default: from the scene).
     pub impact_speed: Option<f64>,
+    /// Largest overlap, as a fraction of the smaller radius of a contact, before the run is
+    /// stopped as unstable ([`DemError::Unstable`]). The default, 1.0, catches runs that have
+    /// blown up; physical overlaps of very soft materials can pass 0.5 (the paper's avalanche
+    /// material, E = 9.33 MPa, reaches about 0.52 where the flow hits the dam).
+    pub max_overlap: f64,
 }
 
 impl SimulationOptions {
@@ -48,6 +53,7 @@ impl SimulationOptions {
             max_rayleigh_fraction: 0.4,
             min_steps_per_contact: 10.0,
             impact_speed: None,
+            max_overlap: 1.0,
         }
     }
 }
@@ -117,6 +123,7 @@ pub struct Simulation {
     spec: Spec,
     n: u32,
     dt: f64,
+    max_overlap: f64,
     time: f64,
     steps: u64,
     gravity: [f64; 3],
@@ -238,6 +245,13 @@ impl Simulation {
         check_time_step: bool,
     ) -> Result<Simulation> {
         scene.validate()?;
+        if !(options.max_overlap > 0.0 && options.max_overlap.is_finite()) {
+            return Err(DemError::InvalidInput {
+                field: "max_overlap".into(),
+                value: options.max_overlap.to_string(),
+                limit: "must be finite and > 0 (a fraction of the radius)".into(),
+            });
+        }
         if !(options.dt > 0.0 && options.dt.is_finite()) {
             return Err(DemError::InvalidInput {
                 field: "dt".into(),
@@ -476,6 +490,7 @@ impl Simulation {
             spec,
             n: n as u32,
             dt: options.dt,
+            max_overlap: options.max_overlap,
             time: 0.0,
             steps: 0,
             time_origin: (0.0, 0),
@@ -869,6 +884,9 @@ impl Simulation {
             gz,
             real_arg(p, self.dt),
             real_arg(p, if spring { self.dt } else { 0.0 }),
+            Arg::U32(u32::try_from(self.steps + u64::from(spring)).unwrap_or(u32::MAX)),
+            real_arg(p, self.max_overlap),
+            Arg::buf(self.search.guards()),
             Arg::buf(&lists.counts),
             Arg::buf(&lists.ids),
         ]);
