@@ -50,6 +50,14 @@ fn main() -> Result<()> {
     if !(radius > 0.0 && radius < 1.0) || count == 0 {
         bail!("--radius {radius} must be in (0, 1) m and --count {count} positive");
     }
+    if !avalanche::block_fits(count, radius) {
+        bail!(
+            "--count {count} --radius {radius}: the released block must fit the chute (at most {} m wide and {} m long)",
+            avalanche::CHUTE_WIDTH,
+            avalanche::SLOPE_LENGTH / 2.0
+        );
+    }
+    cli.run.validate(0.0, cli.end_time)?;
     let scene = avalanche::scene(count, radius);
     let args = &cli.run;
     let mut options = SimulationOptions::new(

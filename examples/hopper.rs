@@ -81,7 +81,10 @@ fn main() -> Result<()> {
                     (r, hopper::lattice_side(r))
                 }
                 (None, None, Some(n)) => {
-                    let side = ((n as f64).cbrt().round() as usize).max(1);
+                    let side = (n as f64).cbrt().round() as usize;
+                    if side < 2 {
+                        bail!("--count {n}: at least 8 particles (a 2 × 2 × 2 lattice)");
+                    }
                     (0.995 / (2.0 * side as f64), side)
                 }
                 (None, None, None) => (
@@ -89,6 +92,7 @@ fn main() -> Result<()> {
                     hopper::lattice_side(hopper::PAPER_SIZES[0].1),
                 ),
             };
+            args.validate(0.0, end_time)?;
             let scene = hopper::fill_scene(radius, side);
             let mut options = SimulationOptions::new(
                 args.search(hopper::domain(false), 2.0 * radius)?,
@@ -120,12 +124,24 @@ fn main() -> Result<()> {
             run: args,
         } => {
             let mut checkpoint = Checkpoint::read(&from)?;
-            checkpoint.scene.walls = hopper::discharge_walls();
+            // A fill's state (the gate is removed) or a discharge's (it continues).
+            if checkpoint.scene.walls == hopper::hopper_walls() {
+                checkpoint.scene.walls = hopper::discharge_walls();
+            } else if checkpoint.scene.walls != hopper::discharge_walls() {
+                bail!(
+                    "{}: not a hopper fill or discharge checkpoint (its walls differ)",
+                    from.display()
+                );
+            }
+            let start = checkpoint.steps as f64 * checkpoint.dt;
+            args.validate(start, start + duration)?;
             let radius = checkpoint.scene.max_radius();
-            let mut options = SimulationOptions::new(
-                args.search(hopper::domain(true), 2.0 * radius)?,
-                checkpoint.dt,
-            );
+            let dt = match args.dt_fraction {
+                Some(_) => args.dt(&checkpoint.scene, 0.2),
+                None => checkpoint.dt,
+            };
+            let mut options =
+                SimulationOptions::new(args.search(hopper::domain(true), 2.0 * radius)?, dt);
             options.impact_speed = Some(
                 (2.0 * 9.81 * (hopper::PYRAMID_HEIGHT + hopper::CUBIC_HEIGHT + hopper::BOX_HEIGHT))
                     .sqrt(),

@@ -132,6 +132,11 @@ fn hopper_fill_settles_inside_then_discharges() {
             "{p:?}"
         );
     }
+    // A discharge's own checkpoint (walls unchanged) continues it.
+    let again = sim.checkpoint().unwrap();
+    let mut resumed = Simulation::from_checkpoint(&device, &again, &o).unwrap();
+    resumed.search_stats().unwrap();
+    resumed.run(50).unwrap();
     std::fs::remove_dir_all(out("fill")).unwrap();
     std::fs::remove_dir_all(out("discharge")).unwrap();
 }
@@ -140,12 +145,16 @@ fn hopper_fill_settles_inside_then_discharges() {
 fn avalanche_front_advances_and_stops() {
     let device = Device::from_env().unwrap();
     let scene = avalanche::scene(1000, 0.2);
-    let mut sim = Simulation::new(&device, &scene, &options(&scene, 0.1, 22.0)).unwrap();
+    // The uniform grid refuses any particle that leaves the domain: the runout is closed.
+    let mut o = options(&scene, 0.1, 22.0);
+    let (lo, hi) = avalanche::domain();
+    o.search = SearchOptions::ugm(lo, hi);
+    let mut sim = Simulation::new(&device, &scene, &o).unwrap();
     let every = (0.5 / sim.dt()).round() as u64;
     let summary = run(
         &mut sim,
         &scene.walls,
-        &config("avalanche", 9.0, every, false),
+        &config("avalanche", 14.0, every, false),
         |s, _| Sample {
             discharged_mass: None,
             front_position: Some(avalanche::front_position(&s.positions)),

@@ -451,6 +451,22 @@ mod guard {
     pub const UNSTABLE_KIND: usize = 9;
     pub const UNSTABLE_OVERLAP_PERMILLE: usize = 10;
     pub const WORDS: usize = 16;
+
+    /// The guard words as the reset kernel leaves them: particle words at `i32::MAX`, the rest 0.
+    pub fn cleared() -> [i32; WORDS] {
+        let mut g = [0; WORDS];
+        for k in [
+            CONTACT_OVERFLOW_PARTICLE,
+            BUCKET_OVERFLOW_PARTICLE,
+            OUT_OF_GRID_PARTICLE,
+            WALL_OVERFLOW_PARTICLE,
+            UNSTABLE_PARTICLE,
+            UNSTABLE_STEP,
+        ] {
+            g[k] = i32::MAX;
+        }
+        g
+    }
 }
 
 /// Enqueues kernels and keeps their profiling events when asked to.
@@ -631,7 +647,7 @@ impl ContactSearch {
         let out = Outputs {
             lists: ContactListBuffers::new(device, "contact", nz, capacity)?,
             potential_n: device.alloc("potential_n", Category::Other, nz)?,
-            guards: device.alloc("guards", Category::Other, guard::WORDS)?,
+            guards: device.upload("guards", Category::Other, &guard::cleared())?,
         };
         Ok(ContactSearch {
             reset_guards: Device::kernel(&program, "dem_reset_guards")?,

@@ -42,6 +42,7 @@ pub enum PrecisionArg {
 
 /// Options of every scenario run.
 #[derive(Debug, Clone, Args)]
+#[command(allow_negative_numbers = true)]
 pub struct RunArgs {
     /// Contact-search method.
     #[arg(long, value_enum, default_value_t = MethodArg::Igm)]
@@ -97,6 +98,25 @@ pub fn write_png(
 }
 
 impl RunArgs {
+    /// Checks the numbers (and that `end_time` lies after `now`).
+    pub fn validate(&self, now: f64, end_time: f64) -> Result<()> {
+        if let Some(f) = self.dt_fraction
+            && !(f > 0.0 && f <= 1.0)
+        {
+            anyhow::bail!("--dt-fraction {f}: must be in (0, 1] (a fraction of the Rayleigh time)");
+        }
+        if !(self.output_interval > 0.0 && self.output_interval.is_finite()) {
+            anyhow::bail!(
+                "--output-interval {}: must be a positive time in s",
+                self.output_interval
+            );
+        }
+        if !(end_time.is_finite() && end_time > now) {
+            anyhow::bail!("end time {end_time} s: must be finite and after the start ({now} s)");
+        }
+        Ok(())
+    }
+
     /// The chosen device.
     pub fn device(&self) -> Result<Device> {
         Ok(match &self.device {

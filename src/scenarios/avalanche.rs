@@ -5,9 +5,10 @@
 //! 44 m³ at every paper size) is released at the top of a chute. The chute is 40 m long, inclined
 //! at 35°, 12 m wide, with 2 m side walls. At its foot a flat runout zone (40 m × 30 m) holds five
 //! braking mounds (square pyramids 4 m wide and 2 m high, staggered) and, 25 m from the foot, a dam
-//! 15 m high (above the splash of a 17 m/s flow) and 30 m wide across it; side walls and an end
-//! wall as high close the runout. The domain a uniform grid must cover is about 77 m × 30 m × 25 m:
-//! 5·10⁹ cells of 22 mm for the finest size, nearly all of them empty.
+//! 15 m high (above the splash of a 17 m/s flow) and 30 m wide across it; side walls, an end wall
+//! and a back wall beside the chute's mouth, as high, close the runout. The domain a uniform grid must cover:
+//! 5·10⁹ cells of 22 mm for the finest size, nearly all of them empty (the domain is
+//! 73.8 m × 30 m × 27.9 m).
 //!
 //! Coordinates: x runs down the slope and along the runout (the chute's top edge is at x = 0, its
 //! foot at x = 40 cos 35°), y across, z up (the runout floor is z = 0).
@@ -139,6 +140,19 @@ pub fn walls() -> Vec<Wall> {
             [xe, rw, DAM_HEIGHT],
             [xe, -rw, DAM_HEIGHT],
         ]),
+        // The runout's back wall beside the chute's mouth.
+        p([
+            [xf, -rw, 0.0],
+            [xf, -rw, DAM_HEIGHT],
+            [xf, -w, DAM_HEIGHT],
+            [xf, -w, 0.0],
+        ]),
+        p([
+            [xf, w, 0.0],
+            [xf, w, DAM_HEIGHT],
+            [xf, rw, DAM_HEIGHT],
+            [xf, rw, 0.0],
+        ]),
         // The dam, across the runout.
         p([
             [xf + DAM_DISTANCE, -rw, 0.0],
@@ -170,8 +184,16 @@ pub fn walls() -> Vec<Wall> {
     walls
 }
 
+/// Whether a block of `count` particles of `radius` fits the chute: no wider than the chute and
+/// no longer than half the slope.
+pub fn block_fits(count: usize, radius: f64) -> bool {
+    let (along, across, _) = block_lattice(count, radius);
+    let d = 2.0 * radius;
+    (across as f64) * d < CHUTE_WIDTH && (along as f64) * d < SLOPE_LENGTH / 2.0
+}
+
 /// The avalanche: `count` particles (within 1 %) of `radius` on a lattice aligned with the slope,
-/// resting on it just below the back wall, under gravity.
+/// resting on it just below the back wall, under gravity (check [`block_fits`] first).
 pub fn scene(count: usize, radius: f64) -> Scene {
     let (theta, _, h) = slope();
     let (along, across, deep) = block_lattice(count, radius);

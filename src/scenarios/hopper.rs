@@ -136,7 +136,8 @@ pub fn discharged_mass(positions: &[[f64; 3]], masses: &[f64]) -> f64 {
         .zip(masses)
         .filter(|(p, _)| p[2] < 0.0)
         .map(|(_, m)| m)
-        .sum()
+        .sum::<f64>()
+        + 0.0 // an empty sum is -0.0
 }
 
 /// The domain a uniform grid must cover: the hopper for the fill, the box and hopper for the

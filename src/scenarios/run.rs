@@ -136,6 +136,8 @@ pub fn run(
             output(sim, &mut summary)?;
         }
         if step % 50 == 0 || step == total {
+            // Measure what the device has done, not what was enqueued.
+            sim.device().finish()?;
             let rate = step as f64 / start.elapsed().as_secs_f64().max(1e-9);
             bar.set_position(step);
             bar.set_message(format!(

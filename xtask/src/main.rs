@@ -45,6 +45,8 @@ fn main() -> ExitCode {
 fn demo(args: &[String]) -> Result<(), String> {
     let mut cmd = cargo();
     cmd.args(["run", "--release", "--example", "hopper", "--"]);
+    // `cargo xtask demo -- ARGS` passes the `--` through: it is not the example's.
+    let args = args.strip_prefix(&["--".to_string()]).unwrap_or(args);
     if args.is_empty() {
         cmd.args([
             "fill",
