@@ -105,14 +105,7 @@ fn main() -> Result<()> {
     }
     let checkpoint = args.out.join("avalanche.ckpt");
     sim.checkpoint()?.write(&checkpoint)?;
-    let rate = summary.steps as f64 / summary.seconds.max(1e-9);
-    println!(
-        "{} steps in {:.1} s: {:.0} steps/s, Cundall number {:.3e}",
-        summary.steps,
-        summary.seconds,
-        rate,
-        rate * sim.particle_count() as f64
-    );
+    println!("{}", summary.throughput(sim.particle_count()));
     if let Some(last) = summary.rows.last() {
         println!(
             "t = {:.3} s: front at x = {:.2} m (foot of the slope at {:.2} m, dam at {:.2} m), max speed {:.2} m/s",

@@ -208,14 +208,7 @@ fn finish(
 ) -> Result<()> {
     let checkpoint = args.out.join(format!("{name}.ckpt"));
     sim.checkpoint()?.write(&checkpoint)?;
-    let rate = summary.steps as f64 / summary.seconds.max(1e-9);
-    println!(
-        "{} steps in {:.1} s: {:.0} steps/s, Cundall number {:.3e} particle-steps/s",
-        summary.steps,
-        summary.seconds,
-        rate,
-        rate * sim.particle_count() as f64
-    );
+    println!("{}", summary.throughput(sim.particle_count()));
     if let Some(last) = summary.rows.last() {
         println!(
             "t = {:.4} s: kinetic energy {:.4e} J, {} contacts, max speed {:.3} m/s",

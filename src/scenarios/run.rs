@@ -51,6 +51,19 @@ pub struct RunSummary {
     pub pvd: Option<PathBuf>,
 }
 
+impl RunSummary {
+    /// "N steps in T s: R steps/s, Cundall number C particle-steps/s" for `particles` particles.
+    pub fn throughput(&self, particles: usize) -> String {
+        let rate = self.steps as f64 / self.seconds.max(1e-9);
+        format!(
+            "{} steps in {:.1} s: {rate:.0} steps/s, Cundall number {:.3e} particle-steps/s",
+            self.steps,
+            self.seconds,
+            rate * particles as f64
+        )
+    }
+}
+
 /// Runs `sim` to `config.end_time`, writing a CSV time series (and ParaView frames) every
 /// `output_every` steps and at the end, with a progress bar showing simulated time, steps per
 /// second, the Cundall number (particles × steps per second) and the time left.
