@@ -33,6 +33,21 @@ fn relative(a: f64, b: f64) -> f64 {
     (a / b - 1.0).abs()
 }
 
+/// δ_max, F_max and t_c of `got` within `tolerance` (relative) of the closed form.
+fn assert_matches_hertz(got: &ImpactRecord, closed: &HertzImpact, tolerance: f64, what: &str) {
+    let pairs = [
+        ("max overlap", got.max_overlap, closed.max_overlap),
+        ("max force", got.max_force, closed.max_force),
+        ("duration", got.duration, closed.duration),
+    ];
+    for (name, value, expected) in pairs {
+        assert!(
+            relative(value, expected) < tolerance,
+            "{what}: {name} {value} vs {expected} ({got:?})"
+        );
+    }
+}
+
 fn two_sphere_scene(material: Material, radius: f64, speed: f64) -> Scene {
     let gap = radius * 1e-3;
     Scene {
@@ -88,17 +103,11 @@ fn chung_ooi_1_sphere_sphere() {
             .unwrap();
             assert!(!sim.features().friction && !sim.features().rotation && !sim.features().walls);
             let got = record_impact(&mut sim, pair_overlap);
-            assert!(
-                relative(got.max_overlap, closed.max_overlap) < tolerance,
-                "{precision:?} {got:?} vs {closed:?}"
-            );
-            assert!(
-                relative(got.max_force, closed.max_force) < tolerance,
-                "{precision:?} {got:?} vs {closed:?}"
-            );
-            assert!(
-                relative(got.duration, closed.duration) < tolerance,
-                "{precision:?} {got:?} vs {closed:?}"
+            assert_matches_hertz(
+                &got,
+                &closed,
+                tolerance,
+                &format!("{precision:?} {got:?} vs {closed:?}"),
             );
         }
     }
@@ -170,18 +179,7 @@ fn chung_ooi_2_sphere_wall() {
                 .unwrap();
                 let got = record_impact(&mut sim, wall_overlap);
                 let what = format!("{precision:?} polygon={polygon} {got:?} vs {closed:?}");
-                assert!(
-                    relative(got.max_overlap, closed.max_overlap) < tolerance,
-                    "{what}"
-                );
-                assert!(
-                    relative(got.max_force, closed.max_force) < tolerance,
-                    "{what}"
-                );
-                assert!(
-                    relative(got.duration, closed.duration) < tolerance,
-                    "{what}"
-                );
+                assert_matches_hertz(&got, &closed, tolerance, &format!("{what}"));
                 assert!(
                     relative(got.velocity[2], 0.2) < tolerance,
                     "elastic rebound: {what}"
@@ -490,12 +488,7 @@ fn sphere_on_a_mesh_counts_shared_edges_and_vertices_once() {
         assert!(sim.features().meshes);
         let got = record_impact(&mut sim, wall_overlap);
         let how = format!("{what}: {got:?} vs {closed:?}");
-        assert!(
-            relative(got.max_overlap, closed.max_overlap) < 2e-3,
-            "{how}"
-        );
-        assert!(relative(got.max_force, closed.max_force) < 2e-3, "{how}");
-        assert!(relative(got.duration, closed.duration) < 2e-3, "{how}");
+        assert_matches_hertz(&got, &closed, 2e-3, &format!("{how}"));
         assert!(relative(got.velocity[2], 0.2) < 2e-3, "{how}");
     }
 }
@@ -548,12 +541,7 @@ fn polygon_edges_and_vertices_are_contacts() {
         .unwrap();
         let got = record_impact(&mut sim, corner_overlap);
         let how = format!("{what}: {got:?} vs {closed:?}");
-        assert!(
-            relative(got.max_overlap, closed.max_overlap) < 2e-3,
-            "{how}"
-        );
-        assert!(relative(got.max_force, closed.max_force) < 2e-3, "{how}");
-        assert!(relative(got.duration, closed.duration) < 2e-3, "{how}");
+        assert_matches_hertz(&got, &closed, 2e-3, &format!("{how}"));
         // Elastic rebound straight back.
         for (v, v_in) in [(got.velocity[0], vx), (got.velocity[1], vy)] {
             assert!((v + v_in).abs() < 2e-3 * 0.2, "{how}");
