@@ -179,7 +179,7 @@ fn chung_ooi_2_sphere_wall() {
                 .unwrap();
                 let got = record_impact(&mut sim, wall_overlap);
                 let what = format!("{precision:?} polygon={polygon} {got:?} vs {closed:?}");
-                assert_matches_hertz(&got, &closed, tolerance, &format!("{what}"));
+                assert_matches_hertz(&got, &closed, tolerance, &what);
                 assert!(
                     relative(got.velocity[2], 0.2) < tolerance,
                     "elastic rebound: {what}"
@@ -488,7 +488,7 @@ fn sphere_on_a_mesh_counts_shared_edges_and_vertices_once() {
         assert!(sim.features().meshes);
         let got = record_impact(&mut sim, wall_overlap);
         let how = format!("{what}: {got:?} vs {closed:?}");
-        assert_matches_hertz(&got, &closed, 2e-3, &format!("{how}"));
+        assert_matches_hertz(&got, &closed, 2e-3, &how);
         assert!(relative(got.velocity[2], 0.2) < 2e-3, "{how}");
     }
 }
@@ -541,7 +541,7 @@ fn polygon_edges_and_vertices_are_contacts() {
         .unwrap();
         let got = record_impact(&mut sim, corner_overlap);
         let how = format!("{what}: {got:?} vs {closed:?}");
-        assert_matches_hertz(&got, &closed, 2e-3, &format!("{how}"));
+        assert_matches_hertz(&got, &closed, 2e-3, &how);
         // Elastic rebound straight back.
         for (v, v_in) in [(got.velocity[0], vx), (got.velocity[1], vy)] {
             assert!((v + v_in).abs() < 2e-3 * 0.2, "{how}");
