@@ -18,7 +18,7 @@ use dem::scenarios::{RunConfig, Sample, avalanche, run};
 
 /// An avalanche down a 35° chute onto a runout with braking mounds and a dam.
 #[derive(Debug, Parser)]
-#[command(about, long_about = None)]
+#[command(version)]
 struct Cli {
     /// Paper size level 1–6: 108 640, 963 600, 1 649 520, 2 053 430, 3 237 300 or 4 241 517 particles.
     #[arg(long, conflicts_with_all = ["radius", "count"])]

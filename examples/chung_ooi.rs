@@ -21,7 +21,7 @@ use dem::runtime::{
 
 /// Chung & Ooi tests 1–4 against their closed forms.
 #[derive(Debug, Parser)]
-#[command(about)]
+#[command(version)]
 struct Args {
     /// Folder for the CSV files.
     #[arg(long, default_value = "out")]

@@ -20,7 +20,7 @@ use dem::scenarios::{RunConfig, Sample, hopper, run};
 
 /// Hopper fill and discharge.
 #[derive(Debug, Parser)]
-#[command(about, long_about = None)]
+#[command(version)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
