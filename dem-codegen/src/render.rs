@@ -35,11 +35,7 @@ impl HashView {
 #[derive(Template)]
 #[template(path = "contact_search.cl", escape = "none")]
 struct ContactSearchSource {
-    summary: String,
-    real: &'static str,
-    fp64: bool,
-    wg: u32,
-    contact_capacity: u32,
+    prelude: PreludeView,
     igm_hash: Option<HashView>,
     table_size: u32,
     table_size_is_power_of_two: bool,
@@ -54,29 +50,46 @@ struct ContactSearchSource {
 #[derive(Template)]
 #[template(path = "hash_probe.cl", escape = "none")]
 struct HashProbeSource {
-    summary: String,
-    real: &'static str,
-    fp64: bool,
-    wg: u32,
-    contact_capacity: u32,
+    prelude: PreludeView,
     igm_hash: Option<HashView>,
     table_size: u32,
     table_size_is_power_of_two: bool,
     table_size_minus_one: u32,
 }
 
-fn summary(spec: &Spec) -> String {
-    format!("{spec:?}")
-}
-
-#[derive(Template)]
-#[template(path = "solver_program.cl", escape = "none")]
-struct SolverSource {
+/// What `templates/prelude.cl` needs of a spec (every program starts with it).
+struct PreludeView {
     summary: String,
     real: &'static str,
     fp64: bool,
     wg: u32,
     contact_capacity: u32,
+}
+
+impl PreludeView {
+    fn new(spec: &Spec) -> Self {
+        PreludeView {
+            summary: format!("{spec:?}"),
+            real: spec.precision.scalar(),
+            fp64: spec.precision == crate::Precision::F64,
+            wg: spec.work_group_size,
+            contact_capacity: spec.contact_capacity,
+        }
+    }
+}
+
+/// Renders a template, naming it in the error.
+fn render_template(source: &impl Template, template: &'static str) -> Result<String, SpecError> {
+    source.render().map_err(|e| SpecError::Render {
+        template,
+        message: e.to_string(),
+    })
+}
+
+#[derive(Template)]
+#[template(path = "solver_program.cl", escape = "none")]
+struct SolverSource {
+    prelude: PreludeView,
     friction: bool,
     rotation: bool,
     rolling: bool,
@@ -95,11 +108,7 @@ pub fn render_solver(spec: &Spec) -> Result<String, SpecError> {
     spec.validate()?;
     let f = spec.features;
     let source = SolverSource {
-        summary: summary(spec),
-        real: spec.precision.scalar(),
-        fp64: spec.precision == crate::Precision::F64,
-        wg: spec.work_group_size,
-        contact_capacity: spec.contact_capacity,
+        prelude: PreludeView::new(spec),
         friction: f.friction,
         rotation: f.rotation,
         rolling: f.rolling_resistance,
@@ -107,10 +116,7 @@ pub fn render_solver(spec: &Spec) -> Result<String, SpecError> {
         meshes: f.meshes,
         wall_capacity: spec.wall_contact_capacity,
     };
-    source.render().map_err(|e| SpecError::Render {
-        template: "solver_program.cl",
-        message: e.to_string(),
-    })
+    render_template(&source, "solver_program.cl")
 }
 
 /// Renders the complete contact-search program of `spec`: prelude, hash function, radix sort and
@@ -130,11 +136,7 @@ pub fn render_contact_search(spec: &Spec) -> Result<String, SpecError> {
         } => (None, 0, dims, bucket_capacity),
     };
     let source = ContactSearchSource {
-        summary: summary(spec),
-        real: spec.precision.scalar(),
-        fp64: spec.precision == crate::Precision::F64,
-        wg: spec.work_group_size,
-        contact_capacity: spec.contact_capacity,
+        prelude: PreludeView::new(spec),
         igm_hash,
         table_size,
         table_size_is_power_of_two: table_size.is_power_of_two(),
@@ -145,10 +147,7 @@ pub fn render_contact_search(spec: &Spec) -> Result<String, SpecError> {
         ugm_cells: ugm_dims.iter().map(|&d| u64::from(d)).product(),
         bucket_capacity,
     };
-    source.render().map_err(|e| SpecError::Render {
-        template: "contact_search.cl",
-        message: e.to_string(),
-    })
+    render_template(&source, "contact_search.cl")
 }
 
 /// Renders a test program with one kernel, `dem_hash_probe(cells, n, buckets)`, that applies the
@@ -162,18 +161,11 @@ pub fn render_hash_probe(spec: &Spec) -> Result<String, SpecError> {
         return Err(SpecError::NotIgm);
     };
     let source = HashProbeSource {
-        summary: summary(spec),
-        real: spec.precision.scalar(),
-        fp64: spec.precision == crate::Precision::F64,
-        wg: spec.work_group_size,
-        contact_capacity: spec.contact_capacity,
+        prelude: PreludeView::new(spec),
         igm_hash: Some(HashView::new(hash)),
         table_size,
         table_size_is_power_of_two: table_size.is_power_of_two(),
         table_size_minus_one: table_size.saturating_sub(1),
     };
-    source.render().map_err(|e| SpecError::Render {
-        template: "hash_probe.cl",
-        message: e.to_string(),
-    })
+    render_template(&source, "hash_probe.cl")
 }
