@@ -33,6 +33,22 @@ fn relative(a: f64, b: f64) -> f64 {
     (a / b - 1.0).abs()
 }
 
+/// The closed form reproduces the published δ_max, F_max and t_c within 0.2 %.
+fn assert_published(closed: &HertzImpact, overlap: f64, force: f64, duration: f64) {
+    assert!(
+        relative(closed.max_overlap, overlap) < 2e-3,
+        "{closed:?} vs {overlap}"
+    );
+    assert!(
+        relative(closed.max_force, force) < 2e-3,
+        "{closed:?} vs {force}"
+    );
+    assert!(
+        relative(closed.duration, duration) < 2e-3,
+        "{closed:?} vs {duration}"
+    );
+}
+
 /// δ_max, F_max and t_c of `got` within `tolerance` (relative) of the closed form.
 fn assert_matches_hertz(got: &ImpactRecord, closed: &HertzImpact, tolerance: f64, what: &str) {
     let pairs = [
@@ -91,9 +107,7 @@ fn chung_ooi_1_sphere_sphere() {
             let pair = PairConstants::new(&material, &material);
             let closed = HertzImpact::new(pair.e_star, r / 2.0, m / 2.0, 20.0);
             // The closed form itself reproduces the published numbers.
-            assert!(relative(closed.max_overlap, overlap) < 2e-3);
-            assert!(relative(closed.max_force, force) < 2e-3);
-            assert!(relative(closed.duration, duration) < 2e-3);
+            assert_published(&closed, overlap, force, duration);
             let scene = two_sphere_scene(material, r, 10.0);
             let mut sim = Simulation::new(
                 &device,
@@ -167,9 +181,7 @@ fn chung_ooi_2_sphere_wall() {
                 let m = material.density * 4.0 / 3.0 * PI * r.powi(3);
                 let closed =
                     HertzImpact::new(PairConstants::new(&material, &rigid).e_star, r, m, 0.2);
-                assert!(relative(closed.max_overlap, overlap) < 2e-3);
-                assert!(relative(closed.max_force, force) < 2e-3);
-                assert!(relative(closed.duration, duration) < 2e-3);
+                assert_published(&closed, overlap, force, duration);
                 let scene = wall_scene(material, rigid, r, [0.0, 0.0, -0.2], polygon);
                 let mut sim = Simulation::new(
                     &device,
