@@ -115,3 +115,82 @@ fn plans_report_memory_without_a_device() {
         / igm.memory.report().category_bytes(Category::ContactSearch) as f64;
     assert!(ratio > 100.0, "UGM ÷ IGM contact-search memory = {ratio}");
 }
+
+/// Builds a simulation of `scene` on a fresh device; returns its live buffers and its plan.
+fn simulation_live_and_planned(
+    scene: &dem::runtime::Scene,
+    search: SearchOptions,
+) -> (MemoryReport, MemoryReport) {
+    use dem::runtime::{Simulation, SimulationOptions, SimulationPlan, TimeStepPolicy};
+    let mut options = SimulationOptions::new(search, 1e-6);
+    options.time_step_policy = TimeStepPolicy::Warn;
+    let plan = SimulationPlan::new(scene, &options).unwrap();
+    let device = Device::from_env().unwrap();
+    let sim = Simulation::new(&device, scene, &options).unwrap();
+    assert_eq!(sim.spec(), plan.spec());
+    (sim.memory_report(), plan.memory.report())
+}
+
+#[test]
+fn simulation_plan_lists_every_buffer_the_simulation_allocates() {
+    use dem::runtime::{Material, Particle, Precision, Scene, Wall};
+    use dem::scenarios::hopper;
+    // Hopper walls (polygons), friction and rotation.
+    let fill = hopper::fill_scene(0.05, 4);
+    let (min, max) = hopper::domain(false);
+    // No walls, no friction, no rotation.
+    let mut bare = Scene {
+        materials: vec![Material::elastic(1e7, 0.3, 2500.0)],
+        wall_materials: Vec::new(),
+        particles: (0..27)
+            .map(|i| {
+                let p = [(i % 3) as f64, ((i / 3) % 3) as f64, (i / 9) as f64];
+                Particle::at(p.map(|c| 0.3 * c), 0.1, 0)
+            })
+            .collect(),
+        walls: Vec::new(),
+        gravity: [0.0, 0.0, -9.81],
+    };
+    // A moving triangle mesh beside a plane.
+    let mut meshed = fill.clone();
+    meshed.walls = vec![
+        Wall::plane([0.0, 0.0, 0.0], [0.0, 0.0, 1.0], 0),
+        Wall::mesh(
+            vec![
+                [[-1.0, -1.0, 0.1], [1.0, -1.0, 0.1], [1.0, 1.0, 0.1]],
+                [[-1.0, -1.0, 0.1], [1.0, 1.0, 0.1], [-1.0, 1.0, 0.1]],
+            ],
+            0,
+        )
+        .moving([0.0, 0.0, 0.01]),
+    ];
+    bare.materials[0].restitution = 0.8;
+    let cases = [
+        (
+            "hopper igm s2 f64",
+            &fill,
+            SearchOptions::igm(HashFunction::Morton, TableSize::S2),
+        ),
+        (
+            "hopper ugm f32",
+            &fill,
+            SearchOptions::ugm(min, max).with_precision(Precision::F32),
+        ),
+        (
+            "bare igm s5 f32",
+            &bare,
+            SearchOptions::igm(HashFunction::UniversalTeschner, TableSize::S5)
+                .with_precision(Precision::F32),
+        ),
+        (
+            "mesh igm s1 f64",
+            &meshed,
+            SearchOptions::igm(HashFunction::Morton, TableSize::S1),
+        ),
+    ];
+    for (name, scene, search) in cases {
+        let (live, planned) = simulation_live_and_planned(scene, search);
+        assert_eq!(sorted_records(&live), sorted_records(&planned), "{name}");
+        assert!(live.total_bytes() > 0, "{name}");
+    }
+}

@@ -10,27 +10,14 @@ use dem_codegen::{
     Features, HashFunction, Precision, RADIX_BITS, RADIX_ITEMS, SearchMethod, Spec, TableSize,
     render_contact_search,
 };
-use opencl3::event::Event;
 use opencl3::kernel::Kernel;
 
 use crate::device::{Device, ProgramKind};
-use crate::error::{ClContext, DemError, Result};
-use crate::launch::{Arg, DeviceBuffer, enqueue};
+use crate::error::{DemError, Result};
+use crate::launch::{Arg, DeviceBuffer, Launcher};
 use crate::memory::{Category, MemoryPlan, MemoryReport};
 use crate::positions::Positions;
 use crate::real::real_arg;
-
-/// Set this environment variable to wait after every kernel launch, so that a failing kernel is
-/// named in the error (slow; for debugging).
-pub const SYNC_LAUNCH_ENV: &str = "DEM_SYNC_LAUNCH";
-
-/// The OpenCL status code inside an error (0 when it carries none).
-fn cl_code(e: &DemError) -> i32 {
-    match e {
-        DemError::OpenCl { code, .. } => *code,
-        _ => 0,
-    }
-}
 
 /// Default contacts stored per particle (a dense monodisperse packing has at most 12).
 pub const DEFAULT_CONTACT_CAPACITY: u32 = 32;
@@ -469,43 +456,6 @@ mod guard {
     }
 }
 
-/// Enqueues kernels and keeps their profiling events when asked to.
-struct Launcher {
-    device: Device,
-    local: usize,
-    profiling: bool,
-    /// `DEM_SYNC_LAUNCH` set: wait after every kernel, so a failure names its kernel.
-    synchronous: bool,
-    events: Vec<(&'static str, Event)>,
-}
-
-impl Launcher {
-    fn launch(
-        &mut self,
-        name: &'static str,
-        kernel: &Kernel,
-        args: &[Arg],
-        global: u64,
-    ) -> Result<()> {
-        let event = enqueue(
-            self.device.queue(),
-            kernel,
-            args,
-            global as usize,
-            self.local,
-        )?;
-        if self.synchronous {
-            self.device
-                .finish()
-                .map_err(|e| DemError::cl(name, cl_code(&e)))?;
-        }
-        if self.profiling {
-            self.events.push((name, event));
-        }
-        Ok(())
-    }
-}
-
 /// Output buffers shared by both methods.
 /// Per-particle contact lists on the device: `CONTACT_N` and `CONTACT_IDS` (capacity slots per
 /// particle, partner ids sorted).
@@ -547,7 +497,7 @@ pub struct ContactSearch {
 impl std::fmt::Debug for ContactSearch {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("ContactSearch")
-            .field("device", &self.launcher.device.info().name)
+            .field("device", &self.launcher.device().info().name)
             .field("spec", &self.plan.spec)
             .field("particles", &self.n)
             .field("cell_size", &self.plan.cell_size)
@@ -651,13 +601,7 @@ impl ContactSearch {
         };
         Ok(ContactSearch {
             reset_guards: Device::kernel(&program, "dem_reset_guards")?,
-            launcher: Launcher {
-                device: device.clone(),
-                local: plan.spec.work_group_size as usize,
-                profiling: false,
-                synchronous: std::env::var_os(SYNC_LAUNCH_ENV).is_some(),
-                events: Vec::new(),
-            },
+            launcher: Launcher::new(device, plan.spec.work_group_size),
             plan,
             n,
             parts,
@@ -684,7 +628,7 @@ impl ContactSearch {
 
     /// Records device time per kernel from now on (see [`ContactSearch::kernel_times`]).
     pub fn set_profiling(&mut self, on: bool) {
-        self.launcher.profiling = on;
+        self.launcher.set_profiling(on);
     }
 
     /// Enqueues one complete contact search over `positions` (kernels only, no host transfer).
@@ -720,7 +664,7 @@ impl ContactSearch {
         let cell = real_arg(spec.precision, self.plan.cell_size);
         let pos = positions.arg();
         let out = &self.out;
-        let l = &mut self.launcher;
+        let l = &self.launcher;
         // Guards are sticky: they collect every run until `check` has read them.
         if self.reset_pending.replace(false) {
             l.launch(
@@ -881,7 +825,7 @@ impl ContactSearch {
     /// # Errors
     /// [`DemError::OutsideGrid`], [`DemError::BucketOverflow`], [`DemError::ContactOverflow`].
     pub fn check(&self) -> Result<()> {
-        let g = self.launcher.device.read(&self.out.guards)?;
+        let g = self.launcher.device().read(&self.out.guards)?;
         self.reset_pending.set(true);
         if g[guard::OUT_OF_GRID_PARTICLE] != i32::MAX {
             // Only the UGM kernels raise this guard.
@@ -969,7 +913,7 @@ impl ContactSearch {
         let Parts::Igm(p) = &self.parts else {
             return Ok(None);
         };
-        let device = &self.launcher.device;
+        let device = &self.launcher.device();
         let (keys, ids) = p.sorted();
         Ok(Some(IgmTables {
             sorted_hash: device.read(keys)?,
@@ -985,7 +929,7 @@ impl ContactSearch {
     /// A raised guard ([`ContactSearch::check`]) or a transfer failure.
     pub fn contacts(&self) -> Result<ContactLists> {
         self.check()?;
-        let device = &self.launcher.device;
+        let device = &self.launcher.device();
         Ok(ContactLists {
             counts: device.read(&self.out.lists.counts)?,
             ids: device.read(&self.out.lists.ids)?,
@@ -999,7 +943,7 @@ impl ContactSearch {
     /// A raised guard or a transfer failure.
     pub fn stats(&self) -> Result<SearchStats> {
         self.check()?;
-        let device = &self.launcher.device;
+        let device = &self.launcher.device();
         let counts = device.read(&self.out.lists.counts)?;
         let potential = device.read(&self.out.potential_n)?;
         Ok(SearchStats {
@@ -1015,18 +959,7 @@ impl ContactSearch {
     /// # Errors
     /// A queue or profiling-query failure.
     pub fn kernel_times(&mut self) -> Result<&KernelTimes> {
-        self.launcher.device.finish()?;
-        for (name, event) in self.launcher.events.drain(..) {
-            let start = event
-                .profiling_command_start()
-                .call("clGetEventProfilingInfo")?;
-            let end = event
-                .profiling_command_end()
-                .call("clGetEventProfilingInfo")?;
-            let t = self.times.entry(name).or_default();
-            t.launches += 1;
-            t.nanoseconds += end.saturating_sub(start);
-        }
+        self.launcher.collect(&mut self.times)?;
         Ok(&self.times)
     }
 }

@@ -11,7 +11,11 @@ use opencl3::kernel::{ExecuteKernel, Kernel};
 use opencl3::memory::{Buffer, CL_MEM_READ_WRITE, ClMem};
 use opencl3::types::{CL_BLOCKING, cl_mem};
 
-use crate::error::{ClContext, Result};
+use std::cell::{Cell, RefCell};
+
+use crate::contact_search::{KernelTime, KernelTimes};
+use crate::device::Device;
+use crate::error::{ClContext, DemError, Result};
 use crate::memory::Registration;
 
 /// A device buffer of `len` elements of `T`, registered in the device's memory tracker for as
@@ -148,4 +152,89 @@ pub(crate) fn enqueue(
     // SAFETY: all arguments are set above; sizes are positive and a multiple of `local`, which
     // equals the kernels' `reqd_work_group_size`.
     unsafe { exec.enqueue_nd_range(queue) }.call("clEnqueueNDRangeKernel")
+}
+
+/// Set this environment variable to wait after every kernel launch, so that a failing kernel is
+/// named in the error (slow; for debugging).
+pub const SYNC_LAUNCH_ENV: &str = "DEM_SYNC_LAUNCH";
+
+/// Enqueues the kernels of one pipeline on the device's queue, and keeps their profiling events
+/// while profiling is on.
+pub(crate) struct Launcher {
+    device: Device,
+    local: usize,
+    profiling: Cell<bool>,
+    /// `DEM_SYNC_LAUNCH` set: wait after every kernel, so a failure names its kernel.
+    synchronous: bool,
+    events: RefCell<Vec<(&'static str, Event)>>,
+}
+
+impl Launcher {
+    /// A launcher of work groups of `work_group_size` items.
+    pub(crate) fn new(device: &Device, work_group_size: u32) -> Launcher {
+        Launcher {
+            device: device.clone(),
+            local: work_group_size as usize,
+            profiling: Cell::new(false),
+            synchronous: std::env::var_os(SYNC_LAUNCH_ENV).is_some(),
+            events: RefCell::new(Vec::new()),
+        }
+    }
+
+    /// The device the kernels run on.
+    pub(crate) fn device(&self) -> &Device {
+        &self.device
+    }
+
+    /// Keeps (or stops keeping) the profiling event of every launch.
+    pub(crate) fn set_profiling(&self, on: bool) {
+        self.profiling.set(on);
+    }
+
+    /// Enqueues `kernel`, named `name` in profiles and errors, over `global` items.
+    pub(crate) fn launch(
+        &self,
+        name: &'static str,
+        kernel: &Kernel,
+        args: &[Arg],
+        global: u64,
+    ) -> Result<()> {
+        let event = enqueue(
+            self.device.queue(),
+            kernel,
+            args,
+            global as usize,
+            self.local,
+        )?;
+        if self.synchronous {
+            self.device.finish().map_err(|e| {
+                let code = match e {
+                    DemError::OpenCl { code, .. } => code,
+                    _ => 0,
+                };
+                DemError::cl(name, code)
+            })?;
+        }
+        if self.profiling.get() {
+            self.events.borrow_mut().push((name, event));
+        }
+        Ok(())
+    }
+
+    /// Waits for the queue and adds the device time of every kept event to `times`.
+    pub(crate) fn collect(&self, times: &mut KernelTimes) -> Result<()> {
+        self.device.finish()?;
+        for (name, event) in self.events.borrow_mut().drain(..) {
+            let start = event
+                .profiling_command_start()
+                .call("clGetEventProfilingInfo")?;
+            let end = event
+                .profiling_command_end()
+                .call("clGetEventProfilingInfo")?;
+            let t: &mut KernelTime = times.entry(name).or_default();
+            t.launches += 1;
+            t.nanoseconds += end.saturating_sub(start);
+        }
+        Ok(())
+    }
 }

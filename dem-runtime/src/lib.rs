@@ -19,6 +19,7 @@ mod io;
 mod launch;
 mod materials;
 mod memory;
+mod plan;
 mod positions;
 mod real;
 mod scene;
@@ -38,12 +39,13 @@ pub use error::{DemError, Result};
 pub use hash_probe::device_buckets;
 pub use impact::ImpactRecord;
 pub use io::write_atomically;
-pub use launch::DeviceBuffer;
+pub use launch::{DeviceBuffer, SYNC_LAUNCH_ENV};
 pub use materials::{
     HertzImpact, Material, PairConstants, damping_for_restitution, hertz_contact_time,
     rayleigh_time,
 };
 pub use memory::{BufferRecord, Category, MemoryPlan, MemoryReport, MemoryTracker};
+pub use plan::SimulationPlan;
 pub use positions::{MAX_PARTICLES, Positions, validate_particles};
 pub use scene::{Particle, Scene, TimeStepPolicy, TimeStepReport};
 pub use solver::{ParticleStates, Simulation, SimulationOptions};

@@ -9,12 +9,13 @@ use dem_codegen::{Features, Precision, Spec, render_solver};
 use opencl3::kernel::Kernel;
 
 use crate::checkpoint::{Checkpoint, RawState};
-use crate::contact_search::{ContactListBuffers, ContactSearch, SearchOptions};
+use crate::contact_search::{ContactListBuffers, ContactSearch, KernelTimes, SearchOptions};
 use crate::device::{Device, ProgramKind};
 use crate::error::{DemError, Result};
-use crate::launch::{Arg, DeviceBuffer, enqueue};
+use crate::launch::{Arg, DeviceBuffer, Launcher};
 use crate::materials;
 use crate::memory::Category;
+use crate::plan::SimulationPlan;
 use crate::positions::Positions;
 use crate::real::{Real4Buffer, RealBuffer, real_arg};
 use crate::scene::{Particle, Scene, TimeStepPolicy, TimeStepReport};
@@ -147,6 +148,8 @@ pub struct Simulation {
     walls: Option<WallState>,
     kernels: Kernels,
     time_step: TimeStepReport,
+    launcher: Launcher,
+    kernel_times: KernelTimes,
 }
 
 impl std::fmt::Debug for Simulation {
@@ -274,6 +277,9 @@ impl Simulation {
                 TimeStepPolicy::Warn => eprintln!("dem: warning: {problem}"),
             }
         }
+        let plan = SimulationPlan::new(scene, options)?;
+        device.check_spec(plan.spec())?;
+        device.check_plan(&plan.memory, "simulation")?;
         let features = scene.features();
         let mut search_options = options.search;
         search_options.features = features;
@@ -513,6 +519,8 @@ impl Simulation {
             walls,
             kernels,
             time_step,
+            launcher: Launcher::new(device, spec.work_group_size),
+            kernel_times: KernelTimes::new(),
         })
     }
 
@@ -771,15 +779,38 @@ impl Simulation {
         &self.device
     }
 
-    fn launch(&self, kernel: &Kernel, args: &[Arg], global: usize) -> Result<()> {
-        enqueue(
-            self.device.queue(),
-            kernel,
-            args,
-            global,
-            self.spec.work_group_size as usize,
-        )?;
-        Ok(())
+    fn launch(
+        &self,
+        name: &'static str,
+        kernel: &Kernel,
+        args: &[Arg],
+        global: usize,
+    ) -> Result<()> {
+        self.launcher.launch(name, kernel, args, global as u64)
+    }
+
+    /// Records the device time of every kernel of a step from now on: the contact search's and
+    /// the solver's (see [`Simulation::kernel_times`]).
+    pub fn set_profiling(&mut self, on: bool) {
+        self.launcher.set_profiling(on);
+        self.search.set_profiling(on);
+    }
+
+    /// Device time per kernel of every launch since profiling was switched on, the contact
+    /// search's kernels included (waits for the queue). Accumulates across calls.
+    ///
+    /// # Errors
+    /// A queue or profiling-query failure.
+    pub fn kernel_times(&mut self) -> Result<KernelTimes> {
+        self.launcher.collect(&mut self.kernel_times)?;
+        let mut all = self.kernel_times.clone();
+        all.extend(self.search.kernel_times()?.iter().map(|(k, v)| (*k, *v)));
+        Ok(all)
+    }
+
+    /// Positions and radii on the device (for running other contact searches on the same state).
+    pub fn positions(&self) -> &Positions {
+        &self.positions
     }
 
     fn precision(&self) -> Precision {
@@ -827,12 +858,13 @@ impl Simulation {
                 Arg::buf(&w.lists.ids),
                 Arg::buf(self.search.guards()),
             ]);
-            self.launch(k, &args, n)?;
+            self.launch("dem_find_wall_contacts", k, &args, n)?;
         }
         if let Some(remap) = &self.kernels.remap {
             if let Some(h) = &self.history {
                 let lists = self.search.lists();
                 self.launch(
+                    "dem_remap_history",
                     remap,
                     &[
                         Arg::U32(self.n),
@@ -851,6 +883,7 @@ impl Simulation {
                 && let Some(h) = &w.history
             {
                 self.launch(
+                    "dem_remap_history",
                     remap,
                     &[
                         Arg::U32(self.n),
@@ -908,7 +941,7 @@ impl Simulation {
                 args.push(h.current.arg());
             }
         }
-        self.launch(&self.kernels.forces, &args, n)?;
+        self.launch("dem_forces", &self.kernels.forces, &args, n)?;
         std::mem::swap(&mut self.forces, &mut self.forces_next);
         std::mem::swap(&mut self.torques, &mut self.torques_next);
         Ok(())
@@ -935,9 +968,10 @@ impl Simulation {
         ];
         args.extend(self.rotation_args());
         args.extend([Arg::U32(self.n), dt]);
-        self.launch(&self.kernels.kick_drift, &args, n)?;
+        self.launch("dem_kick_drift", &self.kernels.kick_drift, &args, n)?;
         if let (Some(w), Some(k)) = (&self.walls, &self.kernels.move_walls) {
             self.launch(
+                "dem_move_walls",
                 k,
                 &[
                     w.offsets.arg(),
@@ -952,7 +986,7 @@ impl Simulation {
         let mut args = vec![self.velocities.arg(), self.forces.arg()];
         args.extend(self.rotation_args());
         args.extend([Arg::U32(self.n), dt]);
-        self.launch(&self.kernels.kick, &args, n)?;
+        self.launch("dem_kick", &self.kernels.kick, &args, n)?;
         self.steps += 1;
         let (t0, s0) = self.time_origin;
         self.time = t0 + (self.steps - s0) as f64 * self.dt;
