@@ -1,0 +1,274 @@
+//! Run time against error: which time step and precision is cheapest for a given error.
+//!
+//! 1. Chung & Ooi's normal impact of an alumina sphere on a wall (their Tests 1 and 3): the
+//!    peak force of the elastic impact against Hertz's closed form, and the realised coefficient
+//!    of restitution of a damped one (e = 0.5) against the set value.
+//! 2. A small hopper discharge: the mass flow rate through the orifice against a fine-step f64
+//!    reference (dt = 2.5 % of the Rayleigh time), with the wall time of each run as its cost.
+
+use std::f64::consts::PI;
+use std::time::Instant;
+
+use anyhow::{Result, bail};
+use dem::runtime::{
+    HashFunction, HertzImpact, Material, PairConstants, Particle, ParticleStates, Precision, Scene,
+    SearchOptions, Simulation, SimulationOptions, TableSize, TimeStepPolicy, Wall, rayleigh_time,
+};
+use dem::scenarios::hopper;
+
+use crate::Bench;
+use crate::plot::{Plot, Series};
+use crate::table::Table;
+
+/// Options of the accuracy benchmark.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Time steps, as fractions of the Rayleigh time.
+    #[arg(long, value_delimiter = ',', default_values_t = [0.05, 0.1, 0.2, 0.4])]
+    fractions: Vec<f64>,
+    /// Reference time step of the discharge, as a fraction of the Rayleigh time.
+    #[arg(long, default_value_t = 0.025)]
+    reference: f64,
+}
+
+fn options(dt: f64, precision: Precision) -> SimulationOptions {
+    let mut o = SimulationOptions::new(
+        SearchOptions::igm(HashFunction::Morton, TableSize::S2).with_precision(precision),
+        dt,
+    );
+    o.time_step_policy = TimeStepPolicy::Warn;
+    o.min_steps_per_contact = 1.0;
+    o.max_rayleigh_fraction = 1.0;
+    o
+}
+
+fn wall_overlap(s: &ParticleStates) -> f64 {
+    s.radii[0] - s.positions[0][2]
+}
+
+/// One impact of an alumina sphere (r = 2.5 mm) at `speed` on an alumina wall.
+fn impact(
+    ctx: &Bench,
+    restitution: f64,
+    speed: f64,
+    fraction: f64,
+    precision: Precision,
+) -> Result<(dem::runtime::ImpactRecord, HertzImpact, f64, f64)> {
+    let r = 2.5e-3;
+    let alumina = Material {
+        restitution,
+        friction: 0.0,
+        ..Material::elastic(380e9, 0.23, 4000.0)
+    };
+    let scene = Scene {
+        materials: vec![alumina],
+        wall_materials: vec![alumina],
+        particles: vec![
+            Particle::at([0.0, 0.0, r * 1.001], r, 0).with_velocity([0.0, 0.0, -speed]),
+        ],
+        walls: vec![Wall::plane([0.0; 3], [0.0, 0.0, 1.0], 0)],
+        ..Scene::default()
+    };
+    let tr = rayleigh_time(&alumina, r);
+    let mut sim = Simulation::new(&ctx.device, &scene, &options(fraction * tr, precision))?;
+    let t0 = Instant::now();
+    let got = sim.record_impact(wall_overlap, 10_000_000)?;
+    let seconds = t0.elapsed().as_secs_f64();
+    let mass = alumina.density * 4.0 / 3.0 * PI * r.powi(3);
+    let closed = HertzImpact::new(
+        PairConstants::new(&alumina, &alumina).e_star,
+        r,
+        mass,
+        speed,
+    );
+    Ok((got, closed, tr, seconds))
+}
+
+/// Runs the accuracy benchmark.
+pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
+    let meta = ctx.meta();
+    let mut impacts = Table::new(&[
+        "dt_rayleigh_pct",
+        "precision",
+        "steps_per_contact",
+        "peak_force_error_pct",
+        "restitution_error_pct",
+    ]);
+    let mut impact_curves = Vec::new();
+    for precision in [Precision::F32, Precision::F64] {
+        let mut points = Vec::new();
+        for &f in &args.fractions {
+            let (elastic, closed, tr, _) = impact(ctx, 1.0, 0.2, f, precision)?;
+            let (damped, _, _, _) = impact(ctx, 0.5, 0.2, f, precision)?;
+            let force_error = 100.0 * (elastic.max_force / closed.max_force - 1.0);
+            let e = damped.velocity[2] / 0.2;
+            let e_error = 100.0 * (e / 0.5 - 1.0);
+            if !(force_error.is_finite() && e_error.is_finite()) {
+                bail!(
+                    "impact at {f} of the Rayleigh time ({}): non-finite",
+                    precision.name()
+                );
+            }
+            let spc = closed.duration / (f * tr);
+            impacts.push(vec![
+                (100.0 * f).into(),
+                precision.name().into(),
+                spc.into(),
+                force_error.into(),
+                e_error.into(),
+            ]);
+            points.push((spc, force_error.abs().max(e_error.abs()).max(1e-9)));
+        }
+        impact_curves.push(Series {
+            label: format!("impact, {}", precision.name()),
+            points,
+        });
+    }
+    impacts.write(&ctx.out, "accuracy_impacts", &meta)?;
+
+    // The discharge: a fill settled once in f64 at the reference step, then discharged at every
+    // step and precision from the same positions and velocities.
+    let radius = match ctx.scale {
+        crate::Scale::Paper => 0.02,
+        crate::Scale::Small => 0.04,
+    };
+    let (fill_time, window) = match ctx.scale {
+        crate::Scale::Paper => (0.5, (0.1, 0.4)),
+        crate::Scale::Small => (0.3, (0.1, 0.3)),
+    };
+    let side = hopper::lattice_side(radius);
+    let fill = hopper::fill_scene(radius, side);
+    let tr = rayleigh_time(&hopper::particle_material(), radius);
+    let fill_dt = 0.1 * tr;
+    let mut fill_sim = Simulation::new(&ctx.device, &fill, &options(fill_dt, Precision::F64))?;
+    fill_sim.run((fill_time / fill_dt).round() as u64)?;
+    let settled = fill_sim.state()?;
+    drop(fill_sim);
+    let mut discharge = fill.clone();
+    discharge.walls = hopper::discharge_walls();
+    for (p, i) in discharge.particles.iter_mut().zip(0..) {
+        p.position = settled.positions[i];
+        p.velocity = settled.velocities[i];
+        p.angular_velocity = settled.angular_velocities[i];
+    }
+    let masses: Vec<f64> = discharge
+        .particles
+        .iter()
+        .map(|p| p.mass(hopper::particle_material().density))
+        .collect();
+    let flow = |fraction: f64, precision: Precision| -> Result<(f64, f64, u64)> {
+        let dt = fraction * tr;
+        let mut sim = Simulation::new(&ctx.device, &discharge, &options(dt, precision))?;
+        let steps_to = |t: f64| (t / dt).round() as u64;
+        let t0 = Instant::now();
+        // Discharged mass at 11 times over the window; the flow rate is their least-squares slope.
+        let mut samples = Vec::new();
+        for k in 0..=10 {
+            let t = window.0 + (window.1 - window.0) * f64::from(k) / 10.0;
+            sim.run(steps_to(t) - sim.steps())?;
+            samples.push((
+                sim.time(),
+                hopper::discharged_mass(&sim.state()?.positions, &masses),
+            ));
+        }
+        let (m0, m1) = (samples[0].1, samples[10].1);
+        let seconds = t0.elapsed().as_secs_f64();
+        let energy = sim.kinetic_energy()?;
+        if !energy.is_finite() || m1 <= m0 {
+            bail!(
+                "discharge at {fraction} ({}): mass {m0} → {m1}, energy {energy}: not a valid run",
+                precision.name()
+            );
+        }
+        Ok((slope(&samples), seconds, sim.steps()))
+    };
+    let (reference, ref_seconds, ref_steps) = flow(args.reference, Precision::F64)?;
+    let mut discharges = Table::new(&[
+        "dt_rayleigh_pct",
+        "precision",
+        "mass_flow_kg_s",
+        "flow_error_pct",
+        "wall_s",
+        "steps",
+    ]);
+    discharges.push(vec![
+        (100.0 * args.reference).into(),
+        "f64 (reference)".into(),
+        reference.into(),
+        0.0.into(),
+        ref_seconds.into(),
+        ref_steps.into(),
+    ]);
+    let mut flow_curves = Vec::new();
+    for precision in [Precision::F32, Precision::F64] {
+        let mut points = Vec::new();
+        for &f in &args.fractions {
+            let (w, seconds, steps) = flow(f, precision)?;
+            let error = 100.0 * (w / reference - 1.0);
+            discharges.push(vec![
+                (100.0 * f).into(),
+                precision.name().into(),
+                w.into(),
+                error.into(),
+                seconds.into(),
+                steps.into(),
+            ]);
+            points.push((seconds, error.abs().max(1e-6)));
+        }
+        flow_curves.push(Series {
+            label: format!("discharge, {}", precision.name()),
+            points,
+        });
+    }
+    discharges.write(&ctx.out, "accuracy_discharge", &meta)?;
+    Plot {
+        title: "Run time against error: hopper discharge mass flow rate".into(),
+        x_label: "wall time of the run (s)".into(),
+        y_label: "|error| of the mass flow rate (%)".into(),
+        log_x: true,
+        log_y: true,
+        series: flow_curves,
+    }
+    .write(&ctx.out, "accuracy_discharge")?;
+    Plot {
+        title: "Error against steps per contact: Chung & Ooi normal impact".into(),
+        x_label: "steps per contact".into(),
+        y_label: "largest |error| of peak force and restitution (%)".into(),
+        log_x: true,
+        log_y: true,
+        series: impact_curves,
+    }
+    .write(&ctx.out, "accuracy_impacts")?;
+    let mut md = ctx.section_header("Run time against error");
+    md.push_str(
+        "Normal impact of an alumina sphere (r = 2.5 mm, 0.2 m/s) on an alumina wall: peak \
+         force of the elastic impact against Hertz's closed form, realised restitution of a \
+         damped one (e = 0.5) against the set value.\n\n![impacts](accuracy_impacts.png)\n\n",
+    );
+    md.push_str(&impacts.markdown());
+    md.push_str(&format!(
+        "\nHopper discharge of {} particles (r = {radius} m): filled once to {fill_time} s in \
+         f64, then discharged from those positions and velocities (contact history not carried \
+         over) at every step and precision; mass flow rate (least-squares slope of the discharged mass at 11 times) over {:.2}–{:.2} s after opening \
+         against the f64 run at {} % of the Rayleigh time. A discharge is chaotic: runs that \
+         differ in rounding part ways, so the error floor is the flow's own variability, not \
+         zero.\n\n![discharge](accuracy_discharge.png)\n\n",
+        side.pow(3),
+        window.0,
+        window.1,
+        100.0 * args.reference
+    ));
+    md.push_str(&discharges.markdown());
+    ctx.write_section("accuracy", &md)?;
+    Ok(())
+}
+
+/// Least-squares slope of `y` over `x`.
+fn slope(points: &[(f64, f64)]) -> f64 {
+    let n = points.len() as f64;
+    let mx = points.iter().map(|p| p.0).sum::<f64>() / n;
+    let my = points.iter().map(|p| p.1).sum::<f64>() / n;
+    let sxy: f64 = points.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+    let sxx: f64 = points.iter().map(|p| (p.0 - mx).powi(2)).sum();
+    sxy / sxx
+}

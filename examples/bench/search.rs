@@ -1,0 +1,645 @@
+//! Contact-search time per step (paper Figs. 4–5), time per step and Cundall number over the
+//! sizes (Fig. 6), and the Warp peer's particle sets.
+
+use std::collections::BTreeMap;
+use std::io::Write as _;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use clap::ValueEnum;
+use dem::runtime::{ContactSearch, KernelTimes, Positions, Precision, Simulation, SimulationPlan};
+
+use crate::Bench;
+use crate::plot::{Plot, Series};
+use crate::problems::{Hash, Problem, Variant, simulation_options};
+use crate::table::Table;
+use dem::runtime::write_atomically;
+
+/// Precision on the command line.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum PrecisionArg {
+    /// Single.
+    F32,
+    /// Double.
+    F64,
+}
+
+impl From<PrecisionArg> for Precision {
+    fn from(p: PrecisionArg) -> Precision {
+        match p {
+            PrecisionArg::F32 => Precision::F32,
+            PrecisionArg::F64 => Precision::F64,
+        }
+    }
+}
+
+/// Options of the contact-search benchmark.
+#[derive(Debug, clap::Args)]
+pub struct SearchArgs {
+    /// Problems.
+    #[arg(long, value_enum, value_delimiter = ',', default_values_t = Problem::ALL)]
+    problems: Vec<Problem>,
+    /// Sizes, by index into the problem's list (0: ~100k, 1: ~1M at paper scale).
+    #[arg(long, value_delimiter = ',', default_values_t = [0, 1])]
+    sizes: Vec<usize>,
+    /// Precision.
+    #[arg(long, value_enum, default_value_t = PrecisionArg::F64)]
+    precision: PrecisionArg,
+    /// Steps of dynamics before the window.
+    #[arg(long, default_value_t = 200)]
+    warmup: u64,
+    /// States sampled in the window.
+    #[arg(long, default_value_t = 5)]
+    samples: u32,
+    /// Steps between samples.
+    #[arg(long, default_value_t = 50)]
+    every: u64,
+    /// Searches per variant per sample.
+    #[arg(long, default_value_t = 3)]
+    repeat: u32,
+}
+
+/// Groups the kernels of a search into the paper's stages.
+fn stage(kernel: &str) -> &'static str {
+    match kernel {
+        "igm_hash_particles" => "hash",
+        "radix_histogram" | "radix_scan" | "radix_scatter" => "sort",
+        "igm_clear_buckets" | "igm_find_bucket_bounds" => "buckets",
+        "ugm_clear_cells" | "ugm_insert" => "grid",
+        "igm_narrow_phase" | "ugm_narrow_phase" => "narrow",
+        "dem_reset_guards" => "guards",
+        k if k.starts_with("dem_forces") => "forces",
+        "dem_find_wall_contacts" => "walls",
+        "dem_remap_history" => "history",
+        _ => "integration",
+    }
+}
+
+fn stage_ms(times: &KernelTimes, per: f64) -> BTreeMap<&'static str, f64> {
+    let mut out = BTreeMap::new();
+    for (k, t) in times {
+        *out.entry(stage(k)).or_insert(0.0) += t.nanoseconds as f64 * 1e-6 / per;
+    }
+    out
+}
+
+const SEARCH_STAGES: [&str; 5] = ["hash", "sort", "buckets", "grid", "narrow"];
+
+/// Runs the contact-search benchmark.
+pub fn run_search(ctx: &Bench, args: &SearchArgs) -> Result<()> {
+    let precision: Precision = args.precision.into();
+    let mut columns = vec![
+        "problem",
+        "particles",
+        "method",
+        "precision",
+        "search_ms",
+        "contacts_per_particle",
+        "candidates_per_particle",
+    ];
+    columns.extend(SEARCH_STAGES.iter().copied());
+    let mut table = Table::new(&columns);
+    let mut bars: Vec<Series> = Vec::new();
+    for &problem in &args.problems {
+        let sizes = problem.sizes(ctx.scale);
+        for &index in &args.sizes {
+            let Some(&(count, radius)) = sizes.get(index) else {
+                continue;
+            };
+            if count > ctx.max_particles {
+                continue;
+            }
+            let scene = problem.scene(count, radius)?;
+            let driver_variant = Variant::Igm(Hash::Morton, 5);
+            let options = simulation_options(
+                problem,
+                driver_variant,
+                precision,
+                radius,
+                problem.rayleigh_fraction(),
+            );
+            let mut sim = Simulation::new(&ctx.device, &scene, &options)?;
+            sim.run(args.warmup)?;
+            let mut searches = Vec::new();
+            for variant in Variant::all() {
+                let o = variant.options(precision, problem.domain(), radius);
+                let plan = SimulationPlan::new(
+                    &scene,
+                    &simulation_options(problem, variant, precision, radius, 0.2),
+                )?;
+                if plan.total_bytes() > ctx.device.info().global_mem_bytes / 2 {
+                    eprintln!(
+                        "{} {count} {}: skipped, too large",
+                        problem.label(),
+                        variant.label()
+                    );
+                    continue;
+                }
+                let mut s = ContactSearch::new(&ctx.device, &o, sim.positions())?;
+                s.set_profiling(true);
+                searches.push((variant, s, 0u64, 0u64));
+            }
+            for sample in 0..args.samples {
+                if sample > 0 {
+                    sim.run(args.every)?;
+                }
+                let reference = sim.search_stats()?;
+                if reference.contact_entries == 0 {
+                    bail!(
+                        "{} {count}: no contacts at sample {sample}",
+                        problem.label()
+                    );
+                }
+                for (variant, s, contacts, candidates) in &mut searches {
+                    for _ in 0..args.repeat {
+                        s.run(sim.positions())?;
+                    }
+                    let stats = s.stats()?;
+                    if stats.contact_entries != reference.contact_entries {
+                        bail!(
+                            "{} {count} {}: {} contact entries, the simulation's search found {}",
+                            problem.label(),
+                            variant.label(),
+                            stats.contact_entries,
+                            reference.contact_entries
+                        );
+                    }
+                    *contacts += stats.contact_entries;
+                    *candidates += stats.potential_contacts;
+                }
+            }
+            let mut series = Series {
+                label: format!("{} {count}", problem.label()),
+                points: Vec::new(),
+            };
+            for (k, (variant, s, contacts, candidates)) in searches.iter_mut().enumerate() {
+                let runs = f64::from(args.samples * args.repeat);
+                let times = s.kernel_times()?.clone();
+                let stages = stage_ms(&times, runs);
+                let total: f64 = stages.values().sum();
+                let per = (f64::from(args.samples) * count as f64).max(1.0);
+                eprintln!(
+                    "{} {count:>8} {:<26} {total:>9.3} ms/search",
+                    problem.label(),
+                    variant.label()
+                );
+                let mut row = vec![
+                    problem.label().into(),
+                    count.into(),
+                    variant.label().into(),
+                    precision.name().into(),
+                    total.into(),
+                    (*contacts as f64 / per).into(),
+                    (*candidates as f64 / per).into(),
+                ];
+                row.extend(
+                    SEARCH_STAGES
+                        .iter()
+                        .map(|st| stages.get(st).copied().unwrap_or(0.0).into()),
+                );
+                table.push(row);
+                series.points.push((k as f64, total));
+            }
+            bars.push(series);
+            sim.check()?;
+        }
+    }
+    let meta = ctx.meta();
+    table.write(&ctx.out, "search", &meta)?;
+    let labels: Vec<String> = Variant::all()
+        .iter()
+        .enumerate()
+        .map(|(k, v)| format!("{k}: {}", v.label()))
+        .collect();
+    Plot {
+        title: format!("Contact search per step ({})", precision.name()),
+        x_label: "variant (see the table)".into(),
+        y_label: "device time per search (ms)".into(),
+        log_x: false,
+        log_y: true,
+        series: bars,
+    }
+    .write(&ctx.out, "search")?;
+    let mut md = ctx.section_header("Contact-search time per step (paper Figs. 4–5)");
+    md.push_str(&format!(
+        "Each problem runs under gravity with IGM Morton S5 for {} steps; then, at {} states {} \
+         steps apart, every variant searches the same positions {} times. Device time from \
+         OpenCL profiling events, per search, by stage. Every variant must find the simulation's \
+         own contacts exactly, or the run fails. Variants in the plot: {}.\n\n![search](search.png)\n\n",
+        args.warmup,
+        args.samples,
+        args.every,
+        args.repeat,
+        labels.join(", ")
+    ));
+    md.push_str(&table.markdown());
+    ctx.write_section("search", &md)?;
+    Ok(())
+}
+
+/// Options of the scaling benchmark.
+#[derive(Debug, clap::Args)]
+pub struct ScalingArgs {
+    /// Problems.
+    #[arg(long, value_enum, value_delimiter = ',', default_values_t = Problem::ALL)]
+    problems: Vec<Problem>,
+    /// Methods: `ugm`, or `<hash>-s<factor>` (e.g. `morton-s5`).
+    #[arg(long, value_delimiter = ',', default_values_t = ["ugm".to_string(), "morton-s1".into(), "morton-s5".into()])]
+    methods: Vec<String>,
+    /// Precision.
+    #[arg(long, value_enum, default_value_t = PrecisionArg::F64)]
+    precision: PrecisionArg,
+    /// Steps before timing.
+    #[arg(long, default_value_t = 50)]
+    warmup: u64,
+    /// Steps timed (wall clock).
+    #[arg(long, default_value_t = 200)]
+    steps: u64,
+    /// Steps profiled per kernel after the timed ones.
+    #[arg(long, default_value_t = 20)]
+    profiled: u64,
+}
+
+fn parse_method(s: &str) -> Result<Variant> {
+    if s == "ugm" {
+        return Ok(Variant::Ugm);
+    }
+    let (hash, factor) = s
+        .rsplit_once("-s")
+        .with_context(|| format!("method {s:?}: expected ugm or <hash>-s<factor>"))?;
+    let hash = Hash::from_str(hash, true)
+        .map_err(|e| anyhow::anyhow!("method {s:?}: hash {hash:?}: {e}"))?;
+    Ok(Variant::Igm(hash, factor.parse().context("table factor")?))
+}
+
+/// Runs the scaling benchmark.
+pub fn run_scaling(ctx: &Bench, args: &ScalingArgs) -> Result<()> {
+    let precision: Precision = args.precision.into();
+    let variants = args
+        .methods
+        .iter()
+        .map(|m| parse_method(m))
+        .collect::<Result<Vec<_>>>()?;
+    let mut table = Table::new(&[
+        "problem",
+        "particles",
+        "method",
+        "precision",
+        "ms_per_step",
+        "cundall_particle_steps_per_s",
+        "search_ms",
+        "forces_ms",
+        "walls_ms",
+        "other_ms",
+        "contacts_per_particle",
+        "status",
+    ]);
+    let mut curves = Vec::new();
+    let global = ctx.device.info().global_mem_bytes;
+    for &problem in &args.problems {
+        for &variant in &variants {
+            let mut points = Vec::new();
+            for (count, radius) in problem.sizes(ctx.scale) {
+                if count > ctx.max_particles {
+                    continue;
+                }
+                let scene = problem.scene(count, radius)?;
+                let options = simulation_options(
+                    problem,
+                    variant,
+                    precision,
+                    radius,
+                    problem.rayleigh_fraction(),
+                );
+                let skip = |status: String, table: &mut Table| {
+                    eprintln!("{} {count} {}: {status}", problem.label(), variant.label());
+                    table.push(vec![
+                        problem.label().into(),
+                        count.into(),
+                        variant.label().into(),
+                        precision.name().into(),
+                        f64::NAN.into(),
+                        f64::NAN.into(),
+                        f64::NAN.into(),
+                        f64::NAN.into(),
+                        f64::NAN.into(),
+                        f64::NAN.into(),
+                        f64::NAN.into(),
+                        status.into(),
+                    ]);
+                };
+                match SimulationPlan::new(&scene, &options) {
+                    Ok(plan) if plan.total_bytes() > global / 10 * 9 => {
+                        skip(
+                            format!(
+                                "not run: needs {:.1} GiB of {:.1}",
+                                plan.total_bytes() as f64 / (1u64 << 30) as f64,
+                                global as f64 / (1u64 << 30) as f64
+                            ),
+                            &mut table,
+                        );
+                        continue;
+                    }
+                    Err(e) => {
+                        skip(format!("not run: {e}"), &mut table);
+                        continue;
+                    }
+                    Ok(_) => {}
+                }
+                let mut sim = Simulation::new(&ctx.device, &scene, &options)?;
+                sim.run(args.warmup)?;
+                ctx.device.finish()?;
+                let t0 = Instant::now();
+                sim.run(args.steps)?; // ends with a guard check: a read, so the queue is done
+                let seconds = t0.elapsed().as_secs_f64();
+                sim.set_profiling(true);
+                sim.run(args.profiled)?;
+                let times = sim.kernel_times()?;
+                let stages = stage_ms(&times, args.profiled as f64);
+                let stats = sim.search_stats()?;
+                let energy = sim.kinetic_energy()?;
+                if stats.contact_entries == 0 || !energy.is_finite() {
+                    bail!(
+                        "{} {count} {}: {} contacts, kinetic energy {energy}: not a valid run",
+                        problem.label(),
+                        variant.label(),
+                        stats.contact_entries
+                    );
+                }
+                let ms = 1e3 * seconds / args.steps as f64;
+                let search: f64 = SEARCH_STAGES
+                    .iter()
+                    .map(|s| stages.get(s).copied().unwrap_or(0.0))
+                    .sum::<f64>()
+                    + stages.get("guards").copied().unwrap_or(0.0);
+                let forces = stages.get("forces").copied().unwrap_or(0.0);
+                let walls = stages.get("walls").copied().unwrap_or(0.0);
+                let all: f64 = stages.values().sum();
+                let cundall = count as f64 / (seconds / args.steps as f64);
+                eprintln!(
+                    "{} {count:>8} {:<22} {ms:>8.3} ms/step, Cundall {cundall:.3e}",
+                    problem.label(),
+                    variant.label()
+                );
+                table.push(vec![
+                    problem.label().into(),
+                    count.into(),
+                    variant.label().into(),
+                    precision.name().into(),
+                    ms.into(),
+                    cundall.into(),
+                    search.into(),
+                    forces.into(),
+                    walls.into(),
+                    (all - search - forces - walls).into(),
+                    (stats.contact_entries as f64 / count as f64).into(),
+                    "ok".into(),
+                ]);
+                points.push((count as f64, ms));
+            }
+            curves.push(Series {
+                label: format!("{} {}", problem.label(), variant.label()),
+                points,
+            });
+        }
+    }
+    let meta = ctx.meta();
+    table.write(&ctx.out, "scaling", &meta)?;
+    Plot {
+        title: format!("Time per step ({})", precision.name()),
+        x_label: "particles".into(),
+        y_label: "wall time per step (ms)".into(),
+        log_x: true,
+        log_y: true,
+        series: curves,
+    }
+    .write(&ctx.out, "scaling")?;
+    let mut md = ctx.section_header("Time per step and Cundall number (paper Fig. 6)");
+    md.push_str(&format!(
+        "Wall time per step over {} steps after {} steps of warm-up, from the problem's initial \
+         lattice (a window at the start of the run, not the paper's whole-run average); the \
+         per-stage columns are device time per step from profiling events over {} more steps. \
+         Cundall number = particles × steps per second. Paper, P100, f64, Morton S5: 6.11e7 \
+         (FIL), 3.05e7 (DIS), 4.61e7 (AVA).\n\n![scaling](scaling.png)\n\n",
+        args.steps, args.warmup, args.profiled
+    ));
+    md.push_str(&table.markdown());
+    ctx.write_section("scaling", &md)?;
+    Ok(())
+}
+
+/// Options of the peer particle sets.
+#[derive(Debug, clap::Args)]
+pub struct PeerArgs {
+    /// Write the particle sets here as .npy (float32, N × 3) for the Warp script.
+    #[arg(long)]
+    points: Option<PathBuf>,
+    /// Searches timed per case.
+    #[arg(long, default_value_t = 10)]
+    repeat: u32,
+}
+
+/// A small deterministic generator (SplitMix64).
+struct Rng(u64);
+
+impl Rng {
+    fn unit(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    }
+    fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.unit()
+    }
+}
+
+/// The peer's `lattice(n, r, gap, jitter)`: an n³ cubic packing of pitch 2r(1 + gap), jittered.
+fn lattice(n: usize, r: f64, gap: f64, jitter: f64, rng: &mut Rng) -> Vec<[f64; 3]> {
+    let s = 2.0 * r * (1.0 + gap);
+    let mut p = Vec::with_capacity(n * n * n);
+    for i in 0..n {
+        for j in 0..n {
+            for k in 0..n {
+                let c = [i, j, k].map(|a| a as f64 * s);
+                p.push(c.map(|x| x + rng.range(-jitter * r, jitter * r)));
+            }
+        }
+    }
+    p
+}
+
+/// The peer's `spread(N, r, extent)`: clumps of 64 over a floor `extent` wide, 2 % as high.
+fn spread(count: usize, r: f64, extent: f64, rng: &mut Rng) -> Vec<[f64; 3]> {
+    let clumps = (count / 64).max(1);
+    let clump = lattice(4, r, 0.02, 0.05, rng);
+    let mut p = Vec::with_capacity(count);
+    'outer: for _ in 0..clumps + 1 {
+        let c = [
+            rng.range(0.0, extent),
+            rng.range(0.0, extent),
+            0.02 * rng.range(0.0, extent),
+        ];
+        for q in &clump {
+            if p.len() == count {
+                break 'outer;
+            }
+            p.push([c[0] + q[0], c[1] + q[1], c[2] + q[2]]);
+        }
+    }
+    p
+}
+
+fn write_npy(path: &std::path::Path, points: &[[f64; 3]]) -> Result<()> {
+    let mut header = format!(
+        "{{'descr': '<f4', 'fortran_order': False, 'shape': ({}, 3), }}",
+        points.len()
+    );
+    while (10 + header.len() + 1) % 64 != 0 {
+        header.push(' ');
+    }
+    header.push('\n');
+    let mut f = std::io::BufWriter::new(std::fs::File::create(path)?);
+    f.write_all(b"\x93NUMPY\x01\x00")?;
+    f.write_all(&(header.len() as u16).to_le_bytes())?;
+    f.write_all(header.as_bytes())?;
+    for p in points {
+        for &x in p {
+            f.write_all(&(x as f32).to_le_bytes())?;
+        }
+    }
+    f.flush()?;
+    Ok(())
+}
+
+/// Times our f32 contact search on the Warp peer's particle sets.
+pub fn run_peer(ctx: &Bench, args: &PeerArgs) -> Result<()> {
+    let mut rng = Rng(1);
+    // (name, radius, centres, table factors)
+    type Case = (String, f64, Vec<[f64; 3]>, Vec<u32>);
+    let mut cases: Vec<Case> = Vec::new();
+    let lattices: &[(usize, f64)] = match ctx.scale {
+        crate::Scale::Paper => &[(49, 0.0100), (99, 0.0050), (155, 0.0032)],
+        crate::Scale::Small => &[(12, 0.0100), (20, 0.0050)],
+    };
+    for &(n, r) in lattices {
+        if n * n * n > ctx.max_particles {
+            continue;
+        }
+        cases.push((
+            format!("fill {n}^3 r={r}"),
+            r,
+            lattice(n, r, -0.01, 0.02, &mut rng),
+            vec![1, 2, 5],
+        ));
+    }
+    let spreads: &[(usize, f64)] = match ctx.scale {
+        crate::Scale::Paper => &[(970_299, 0.0050), (3_723_875, 0.0032)],
+        crate::Scale::Small => &[(8000, 0.0050)],
+    };
+    for &(count, r) in spreads {
+        if count > ctx.max_particles {
+            continue;
+        }
+        cases.push((
+            format!("spread 8m {count}"),
+            r,
+            spread(count, r, 8.0, &mut rng),
+            vec![1, 5],
+        ));
+    }
+    let mut table = Table::new(&[
+        "case",
+        "particles",
+        "method",
+        "search_ms_device",
+        "search_ms_wall",
+        "contacts",
+        "sort_ms",
+        "narrow_ms",
+    ]);
+    let mut index = String::from("case,file,radius,factors\n");
+    for (name, r, points, factors) in &cases {
+        if let Some(dir) = &args.points {
+            std::fs::create_dir_all(dir)?;
+            let file = format!("{}.npy", name.replace([' ', '^', '='], "_"));
+            write_npy(&dir.join(&file), points)?;
+            let f: Vec<String> = factors.iter().map(|f| f.to_string()).collect();
+            index.push_str(&format!("{name},{file},{r},{}\n", f.join(" ")));
+            write_atomically(&dir.join("cases.csv"), index.as_bytes())?;
+        }
+        let n = points.len();
+        let radii = vec![*r; n];
+        let positions = Positions::upload(&ctx.device, Precision::F32, points, &radii)?;
+        let (min, max) = bounds(points);
+        for &f in factors {
+            for hash in [Hash::Uniform, Hash::Morton] {
+                let variant = Variant::Igm(hash, f);
+                let mut o = variant.options(Precision::F32, (min, max), *r);
+                if hash == Hash::Uniform {
+                    // The peer's grid: d³ cells with d = round((f N)^(1/3)).
+                    let d = ((f as f64 * n as f64).cbrt().round() as u32).max(1);
+                    o = Variant::Igm(hash, f).options(Precision::F32, (min, max), *r);
+                    if let dem::runtime::Method::Igm { table, .. } = o.method {
+                        o.method = dem::runtime::Method::Igm {
+                            hash: dem::runtime::HashFunction::Uniform { wrap: [d, d, d] },
+                            table,
+                        };
+                    }
+                }
+                let mut s = ContactSearch::new(&ctx.device, &o, &positions)?;
+                s.run(&positions)?;
+                s.run(&positions)?;
+                let stats = s.stats()?;
+                if stats.contact_entries == 0 {
+                    bail!("{name}: no contacts found");
+                }
+                s.set_profiling(true);
+                ctx.device.finish()?;
+                let t0 = Instant::now();
+                for _ in 0..args.repeat {
+                    s.run(&positions)?;
+                }
+                ctx.device.finish()?;
+                let wall = 1e3 * t0.elapsed().as_secs_f64() / f64::from(args.repeat);
+                s.check()?;
+                let stages = stage_ms(s.kernel_times()?, f64::from(args.repeat));
+                let device: f64 = stages.values().sum();
+                eprintln!(
+                    "{name:<24} {:<22} {device:>8.3} ms device, {wall:>8.3} ms wall, {} contacts",
+                    variant.label(),
+                    stats.contact_entries / 2
+                );
+                table.push(vec![
+                    name.clone().into(),
+                    n.into(),
+                    variant.label().into(),
+                    device.into(),
+                    wall.into(),
+                    (stats.contact_entries / 2).into(),
+                    stages.get("sort").copied().unwrap_or(0.0).into(),
+                    stages.get("narrow").copied().unwrap_or(0.0).into(),
+                ]);
+            }
+        }
+    }
+    table.write(&ctx.out, "peer_ours", &ctx.meta())?;
+    let mut md = ctx.section_header("Contact search on the Warp peer's particle sets (f32)");
+    md.push_str(&table.markdown());
+    ctx.write_section("peer_ours", &md)?;
+    Ok(())
+}
+
+fn bounds(points: &[[f64; 3]]) -> ([f64; 3], [f64; 3]) {
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for p in points {
+        for a in 0..3 {
+            lo[a] = lo[a].min(p[a]);
+            hi[a] = hi[a].max(p[a]);
+        }
+    }
+    (lo, hi)
+}
