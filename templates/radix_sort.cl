@@ -4,6 +4,11 @@
 #define RADIX 16u
 #define RADIX_ITEMS {{ radix_items }}u
 #define RADIX_BLOCK (DEM_WG * RADIX_ITEMS)
+// The exclusive scan of the histogram runs in three kernels: sums of blocks of RADIX_SCAN_BLOCK
+// entries (radix_block_sums), their scan by one work group (radix_scan), and the scan of each
+// block from its offset (radix_scan_blocks), so that every work group of the device takes part.
+#define RADIX_SCAN_ITEMS {{ radix_scan_items }}u
+#define RADIX_SCAN_BLOCK (DEM_WG * RADIX_SCAN_ITEMS)
 
 // Per-block digit counts, digit-major: hist[digit * num_groups + group].
 __kernel __attribute__((reqd_work_group_size(DEM_WG, 1, 1)))
@@ -23,7 +28,58 @@ void radix_histogram(__global const uint* keys, const uint n, const uint shift,
     if (lid < RADIX) hist[lid * num_groups + group] = counts[lid];
 }
 
-// Exclusive prefix sum of hist[0 .. total) in place, by a single work group.
+// Sum of each block of RADIX_SCAN_BLOCK consecutive entries of hist[0 .. total).
+__kernel __attribute__((reqd_work_group_size(DEM_WG, 1, 1)))
+void radix_block_sums(__global const uint* hist, const uint total, __global uint* block_sums) {
+    __local uint sums[DEM_WG];
+    const uint lid = get_local_id(0);
+    const uint base = get_group_id(0) * RADIX_SCAN_BLOCK;
+    uint own = 0;
+    for (uint k = 0; k < RADIX_SCAN_ITEMS; ++k) {
+        const uint idx = base + k * DEM_WG + lid;
+        if (idx < total) own += hist[idx];
+    }
+    sums[lid] = own;
+    barrier(CLK_LOCAL_MEM_FENCE);
+    for (uint width = DEM_WG / 2u; width > 0u; width >>= 1) {
+        if (lid < width) sums[lid] += sums[lid + width];
+        barrier(CLK_LOCAL_MEM_FENCE);
+    }
+    if (lid == 0u) block_sums[get_group_id(0)] = sums[0];
+}
+
+// Exclusive prefix sum of each block of hist[0 .. total) in place, starting from the block's
+// offset (the exclusive scan of the block sums).
+__kernel __attribute__((reqd_work_group_size(DEM_WG, 1, 1)))
+void radix_scan_blocks(__global uint* hist, const uint total, __global const uint* block_offsets) {
+    __local uint sums[DEM_WG];
+    const uint lid = get_local_id(0);
+    const uint group = get_group_id(0);
+    const uint first = group * RADIX_SCAN_BLOCK + lid * RADIX_SCAN_ITEMS;
+    uint own = 0;
+    for (uint k = 0; k < RADIX_SCAN_ITEMS; ++k) {
+        if (first + k < total) own += hist[first + k];
+    }
+    sums[lid] = own;
+    barrier(CLK_LOCAL_MEM_FENCE);
+    for (uint offset = 1; offset < DEM_WG; offset <<= 1) {
+        const uint left = lid >= offset ? sums[lid - offset] : 0u;
+        barrier(CLK_LOCAL_MEM_FENCE);
+        sums[lid] += left;
+        barrier(CLK_LOCAL_MEM_FENCE);
+    }
+    uint running = block_offsets[group] + sums[lid] - own;
+    for (uint k = 0; k < RADIX_SCAN_ITEMS; ++k) {
+        if (first + k < total) {
+            const uint count = hist[first + k];
+            hist[first + k] = running;
+            running += count;
+        }
+    }
+}
+
+// Exclusive prefix sum of hist[0 .. total) in place, by a single work group (here: of the
+// block sums, a few hundred entries at most for millions of particles).
 __kernel __attribute__((reqd_work_group_size(DEM_WG, 1, 1)))
 void radix_scan(__global uint* hist, const uint total) {
     __local uint sums[DEM_WG];

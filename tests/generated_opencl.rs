@@ -211,7 +211,9 @@ fn generated_sources_have_the_expected_structure() {
     let igm_kernels = [
         "dem_reset_guards",
         "radix_histogram",
+        "radix_block_sums",
         "radix_scan",
+        "radix_scan_blocks",
         "radix_scatter",
         "igm_hash_particles",
         "igm_clear_buckets",

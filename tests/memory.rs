@@ -56,8 +56,12 @@ fn igm_memory_does_not_depend_on_the_domain() {
             TableSize::PerParticle(f) => u64::from(f),
             TableSize::Explicit(_) => unreachable!(),
         };
-        let histogram = 16 * (N as u64).div_ceil(128 * 4) * 4;
-        assert_eq!(cs_small, 16 * N as u64 + 8 * factor * N as u64 + histogram);
+        let histogram_entries = 16 * (N as u64).div_ceil(128 * 4);
+        let block_sums = histogram_entries.div_ceil(128 * 8);
+        assert_eq!(
+            cs_small,
+            16 * N as u64 + 8 * factor * N as u64 + 4 * (histogram_entries + block_sums)
+        );
     }
 }
 

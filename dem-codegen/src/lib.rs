@@ -29,7 +29,9 @@ pub use hash::{
     AXIS_BITS, CARTER_WEGMAN_A, CARTER_WEGMAN_B, CARTER_WEGMAN_P, HashFunction, MAX_UNIFORM_WRAP,
     TESCHNER_PRIMES, cell_coord, cell_coord_f32, morton_spread, packed_key,
 };
-pub use render::{RADIX_ITEMS, render_contact_search, render_hash_probe, render_solver};
+pub use render::{
+    RADIX_ITEMS, RADIX_SCAN_ITEMS, render_contact_search, render_hash_probe, render_solver,
+};
 pub use spec::{
     Features, MAX_BUCKET_CAPACITY, MAX_CONTACT_CAPACITY, MAX_TABLE_SIZE, MAX_WORK_GROUP_SIZE,
     MIN_WORK_GROUP_SIZE, Precision, RADIX_BITS, SearchMethod, Spec, TableSize, radix_passes,

@@ -8,6 +8,9 @@ use crate::spec::{SearchMethod, Spec};
 
 /// Elements each work item sorts per radix pass; a block is `work_group_size × RADIX_ITEMS`.
 pub const RADIX_ITEMS: u32 = 4;
+/// Histogram entries each work item scans in `radix_scan_blocks`; a scan block is
+/// `work_group_size × RADIX_SCAN_ITEMS` entries.
+pub const RADIX_SCAN_ITEMS: u32 = 8;
 
 /// What the hash template needs of a [`HashFunction`].
 struct HashView {
@@ -42,6 +45,7 @@ struct ContactSearchSource {
     table_size_minus_one: u32,
     radix_passes: u32,
     radix_items: u32,
+    radix_scan_items: u32,
     ugm_dims: [u32; 3],
     ugm_cells: u64,
     bucket_capacity: u32,
@@ -143,6 +147,7 @@ pub fn render_contact_search(spec: &Spec) -> Result<String, SpecError> {
         table_size_minus_one: table_size.saturating_sub(1),
         radix_passes: spec.radix_passes(),
         radix_items: RADIX_ITEMS,
+        radix_scan_items: RADIX_SCAN_ITEMS,
         ugm_dims,
         ugm_cells: ugm_dims.iter().map(|&d| u64::from(d)).product(),
         bucket_capacity,

@@ -7,8 +7,8 @@
 use std::collections::BTreeMap;
 
 use dem_codegen::{
-    Features, HashFunction, Precision, RADIX_BITS, RADIX_ITEMS, SearchMethod, Spec, TableSize,
-    render_contact_search,
+    Features, HashFunction, Precision, RADIX_BITS, RADIX_ITEMS, RADIX_SCAN_ITEMS, SearchMethod,
+    Spec, TableSize, render_contact_search,
 };
 use opencl3::kernel::Kernel;
 
@@ -220,6 +220,12 @@ impl SearchPlan {
                     4,
                 );
                 memory.add(
+                    "radix_block_sums",
+                    Category::ContactSearch,
+                    scan_blocks(RADIX_DIGITS * groups, spec.work_group_size),
+                    4,
+                );
+                memory.add(
                     "bucket_start",
                     Category::ContactSearch,
                     table_size.into(),
@@ -257,6 +263,13 @@ impl SearchPlan {
             ugm,
         })
     }
+}
+
+/// Blocks of the histogram scan for `entries` histogram entries.
+fn scan_blocks(entries: u64, work_group_size: u32) -> u64 {
+    entries
+        .max(1)
+        .div_ceil(u64::from(work_group_size * RADIX_SCAN_ITEMS))
 }
 
 fn radix_groups(n: u64, work_group_size: u32) -> u64 {
@@ -373,6 +386,8 @@ struct IgmParts {
     clear_buckets: Kernel,
     histogram: Kernel,
     scan: Kernel,
+    block_sums: Kernel,
+    scan_blocks: Kernel,
     scatter: Kernel,
     bucket_bounds: Kernel,
     narrow: Kernel,
@@ -381,6 +396,7 @@ struct IgmParts {
     hash_scratch: DeviceBuffer<u32>,
     id_scratch: DeviceBuffer<u32>,
     histogram_buf: DeviceBuffer<u32>,
+    block_sums_buf: DeviceBuffer<u32>,
     bucket_start: DeviceBuffer<i32>,
     bucket_end: DeviceBuffer<i32>,
 }
@@ -552,6 +568,8 @@ impl ContactSearch {
                     clear_buckets: Device::kernel(&program, "igm_clear_buckets")?,
                     histogram: Device::kernel(&program, "radix_histogram")?,
                     scan: Device::kernel(&program, "radix_scan")?,
+                    block_sums: Device::kernel(&program, "radix_block_sums")?,
+                    scan_blocks: Device::kernel(&program, "radix_scan_blocks")?,
                     scatter: Device::kernel(&program, "radix_scatter")?,
                     bucket_bounds: Device::kernel(&program, "igm_find_bucket_bounds")?,
                     narrow: Device::kernel(&program, "igm_narrow_phase")?,
@@ -563,6 +581,12 @@ impl ContactSearch {
                         "radix_histogram",
                         cs,
                         (RADIX_DIGITS * u64::from(groups)) as usize,
+                    )?,
+                    block_sums_buf: device.alloc(
+                        "radix_block_sums",
+                        cs,
+                        scan_blocks(RADIX_DIGITS * u64::from(groups), plan.spec.work_group_size)
+                            as usize,
                     )?,
                     bucket_start: device.alloc("bucket_start", cs, table_size as usize)?,
                     bucket_end: device.alloc("bucket_end", cs, table_size as usize)?,
@@ -707,14 +731,33 @@ impl ContactSearch {
                         ],
                         groups * wg,
                     )?;
+                    let entries = RADIX_DIGITS * groups;
+                    let blocks = scan_blocks(entries, spec.work_group_size);
+                    l.launch(
+                        "radix_block_sums",
+                        &p.block_sums,
+                        &[
+                            Arg::buf(&p.histogram_buf),
+                            Arg::U32(entries as u32),
+                            Arg::buf(&p.block_sums_buf),
+                        ],
+                        blocks * wg,
+                    )?;
                     l.launch(
                         "radix_scan",
                         &p.scan,
+                        &[Arg::buf(&p.block_sums_buf), Arg::U32(blocks as u32)],
+                        wg,
+                    )?;
+                    l.launch(
+                        "radix_scan_blocks",
+                        &p.scan_blocks,
                         &[
                             Arg::buf(&p.histogram_buf),
-                            Arg::U32(RADIX_DIGITS as u32 * p.groups),
+                            Arg::U32(entries as u32),
+                            Arg::buf(&p.block_sums_buf),
                         ],
-                        wg,
+                        blocks * wg,
                     )?;
                     l.launch(
                         "radix_scatter",

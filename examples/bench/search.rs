@@ -64,7 +64,8 @@ pub struct SearchArgs {
 fn stage(kernel: &str) -> &'static str {
     match kernel {
         "igm_hash_particles" => "hash",
-        "radix_histogram" | "radix_scan" | "radix_scatter" => "sort",
+        "radix_histogram" | "radix_block_sums" | "radix_scan" | "radix_scan_blocks"
+        | "radix_scatter" => "sort",
         "igm_clear_buckets" | "igm_find_bucket_bounds" => "buckets",
         "ugm_clear_cells" | "ugm_insert" => "grid",
         "igm_narrow_phase" | "ugm_narrow_phase" => "narrow",
