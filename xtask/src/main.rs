@@ -4,7 +4,8 @@
 //!   then runs a small hopper fill (the `hopper` example) in release mode; `ARGS`, when given,
 //!   replace the demo's arguments.
 //! * `cargo xtask test` installs what is missing (PoCL, cargo-insta), then runs formatting,
-//!   clippy with `-D warnings` and the whole test suite with `cargo insta test --check`.
+//!   clippy with `-D warnings`, the whole test suite with `cargo insta test --check`, and every
+//!   benchmark subcommand at its smallest (`examples/bench`).
 //!
 //! Set `DEM_NO_INSTALL=1` to forbid installing anything (the task then fails with a message).
 
@@ -86,8 +87,62 @@ fn test(args: &[String]) -> Result<(), String> {
     ]);
     if !args.is_empty() {
         cmd.arg("--").args(args);
+        return run(&mut cmd);
     }
-    run(&mut cmd)
+    run(&mut cmd)?;
+    bench_smoke()
+}
+
+/// Every benchmark subcommand at its smallest, on whatever device there is (PoCL in CI), so the
+/// suite cannot rot: each run checks its own results and fails on a wrong one.
+fn bench_smoke() -> Result<(), String> {
+    let runs: [&[&str]; 5] = [
+        &["memory", "--allocate-up-to", "2000"],
+        &[
+            "search",
+            "--problems",
+            "fill",
+            "--sizes",
+            "0",
+            "--warmup",
+            "5",
+            "--samples",
+            "1",
+            "--repeat",
+            "1",
+        ],
+        &[
+            "scaling",
+            "--problems",
+            "fill,avalanche",
+            "--methods",
+            "ugm,morton-s5",
+            "--max-particles",
+            "1000",
+            "--warmup",
+            "2",
+            "--steps",
+            "5",
+            "--profiled",
+            "2",
+        ],
+        &["peer", "--max-particles", "2000", "--repeat", "1"],
+        &["accuracy", "--fractions", "0.4", "--reference", "0.2"],
+    ];
+    for args in runs {
+        run(cargo()
+            .args([
+                "run",
+                "--quiet",
+                "--example",
+                "bench",
+                "--",
+                "--out",
+                "target/bench-smoke",
+            ])
+            .args(args))?;
+    }
+    Ok(())
 }
 
 fn cargo() -> Command {
