@@ -204,6 +204,7 @@ pub fn run_search(ctx: &Bench, args: &SearchArgs) -> Result<()> {
             }
             bars.push(series);
             sim.check()?;
+            table.write(&ctx.out, "search", &ctx.meta())?; // kept if a later size is cut off
         }
     }
     let meta = ctx.meta();
@@ -397,6 +398,7 @@ pub fn run_scaling(ctx: &Bench, args: &ScalingArgs) -> Result<()> {
                     (stats.contact_entries as f64 / count as f64).into(),
                     "ok".into(),
                 ]);
+                table.write(&ctx.out, "scaling", &ctx.meta())?; // kept if a later size is cut off
                 points.push((count as f64, ms));
             }
             curves.push(Series {
