@@ -16,30 +16,30 @@ void igm_hash_particles(__global const real4* pos_radius, const uint n, const re
 
 // Marks every bucket empty before kernel 3 fills in the occupied ones.
 __kernel __attribute__((reqd_work_group_size(DEM_WG, 1, 1)))
-void igm_clear_buckets(__global int* bucket_start, __global int* bucket_end) {
+void igm_clear_buckets(__global int2* bucket_range) {
     const uint b = get_global_id(0);
     if (b >= DEM_TABLE_SIZE) return;
-    bucket_start[b] = -1;
-    bucket_end[b] = -1;
+    bucket_range[b] = (int2)(-1, -1);
 }
 
-// Kernel 3: first and one-past-last sorted index of every occupied bucket.
+// Kernel 3: first and one-past-last sorted index of every occupied bucket, side by side (the
+// paper's BUCKET_START and BUCKET_END as .x and .y), so that the narrow phase reads both at once.
 __kernel __attribute__((reqd_work_group_size(DEM_WG, 1, 1)))
 void igm_find_bucket_bounds(__global const uint* sorted_hash, const uint n,
-                            __global int* bucket_start, __global int* bucket_end) {
+                            __global int2* bucket_range) {
     const uint i = get_global_id(0);
     if (i >= n) return;
     const uint h = sorted_hash[i];
-    if (i == 0 || sorted_hash[i - 1] != h) bucket_start[h] = (int)i;
-    if (i == n - 1 || sorted_hash[i + 1] != h) bucket_end[h] = (int)(i + 1);
+    if (i == 0 || sorted_hash[i - 1] != h) bucket_range[h].x = (int)i;
+    if (i == n - 1 || sorted_hash[i + 1] != h) bucket_range[h].y = (int)(i + 1);
 }
 
 // Kernel 4 (narrow phase): the buckets of the 27 neighbour cells, each visited once even when
 // several cells share it; every candidate is tested by distance, which filters hash collisions.
 __kernel __attribute__((reqd_work_group_size(DEM_WG, 1, 1)))
 void igm_narrow_phase(__global const real4* pos_radius, const uint n, const real cell_size,
-                      __global const uint* sorted_id, __global const int* bucket_start,
-                      __global const int* bucket_end, __global uint* contact_n,
+                      __global const uint* sorted_id, __global const int2* bucket_range,
+                      __global uint* contact_n,
                       __global uint* contact_ids, __global uint* potential_n,
                       __global int* guards) {
     const uint i = get_global_id(0);
@@ -69,10 +69,8 @@ void igm_narrow_phase(__global const real4* pos_radius, const uint n, const real
     uint found = 0;
     uint tested = 0;
     for (uint k = 0; k < unique; ++k) {
-        const int begin = bucket_start[buckets[k]];
-        if (begin < 0) continue;
-        const int end = bucket_end[buckets[k]];
-        for (int s = begin; s < end; ++s) {
+        const int2 range = bucket_range[buckets[k]];
+        for (int s = range.x; s < range.y; ++s) {
             const uint j = sorted_id[s];
             if (j == i) continue;
             ++tested;

@@ -226,12 +226,11 @@ impl SearchPlan {
                     4,
                 );
                 memory.add(
-                    "bucket_start",
+                    "bucket_range",
                     Category::ContactSearch,
                     table_size.into(),
-                    4,
+                    8,
                 );
-                memory.add("bucket_end", Category::ContactSearch, table_size.into(), 4);
             }
             SearchMethod::Ugm {
                 dims,
@@ -397,8 +396,8 @@ struct IgmParts {
     id_scratch: DeviceBuffer<u32>,
     histogram_buf: DeviceBuffer<u32>,
     block_sums_buf: DeviceBuffer<u32>,
-    bucket_start: DeviceBuffer<i32>,
-    bucket_end: DeviceBuffer<i32>,
+    /// (BUCKET_START, BUCKET_END) of each bucket.
+    bucket_range: DeviceBuffer<[i32; 2]>,
 }
 
 impl IgmParts {
@@ -588,8 +587,7 @@ impl ContactSearch {
                         scan_blocks(RADIX_DIGITS * u64::from(groups), plan.spec.work_group_size)
                             as usize,
                     )?,
-                    bucket_start: device.alloc("bucket_start", cs, table_size as usize)?,
-                    bucket_end: device.alloc("bucket_end", cs, table_size as usize)?,
+                    bucket_range: device.alloc("bucket_range", cs, table_size as usize)?,
                 }))
             }
             SearchMethod::Ugm {
@@ -780,18 +778,13 @@ impl ContactSearch {
                 l.launch(
                     "igm_clear_buckets",
                     &p.clear_buckets,
-                    &[Arg::buf(&p.bucket_start), Arg::buf(&p.bucket_end)],
+                    &[Arg::buf(&p.bucket_range)],
                     p.table_size.into(),
                 )?;
                 l.launch(
                     "igm_find_bucket_bounds",
                     &p.bucket_bounds,
-                    &[
-                        Arg::buf(keys),
-                        Arg::U32(n),
-                        Arg::buf(&p.bucket_start),
-                        Arg::buf(&p.bucket_end),
-                    ],
+                    &[Arg::buf(keys), Arg::U32(n), Arg::buf(&p.bucket_range)],
                     n.into(),
                 )?;
                 l.launch(
@@ -802,8 +795,7 @@ impl ContactSearch {
                         Arg::U32(n),
                         cell,
                         Arg::buf(vals),
-                        Arg::buf(&p.bucket_start),
-                        Arg::buf(&p.bucket_end),
+                        Arg::buf(&p.bucket_range),
                         Arg::buf(&out.lists.counts),
                         Arg::buf(&out.lists.ids),
                         Arg::buf(&out.potential_n),
@@ -958,11 +950,12 @@ impl ContactSearch {
         };
         let device = &self.launcher.device();
         let (keys, ids) = p.sorted();
+        let ranges = device.read(&p.bucket_range)?;
         Ok(Some(IgmTables {
             sorted_hash: device.read(keys)?,
             sorted_id: device.read(ids)?,
-            bucket_start: device.read(&p.bucket_start)?,
-            bucket_end: device.read(&p.bucket_end)?,
+            bucket_start: ranges.iter().map(|r| r[0]).collect(),
+            bucket_end: ranges.iter().map(|r| r[1]).collect(),
         }))
     }
 
