@@ -36,6 +36,14 @@ pub enum SpecError {
     /// A program that only exists for the IGM (the hash probe) was asked for with a UGM spec.
     #[error("the hash probe renders an IGM hash function: the spec's method must be Igm")]
     NotIgm,
+    /// A kernel-DSL function that does not fit where it is used.
+    #[error("DSL function {function}: {problem}")]
+    Dsl {
+        /// The Rust name of the function.
+        function: &'static str,
+        /// What is wrong.
+        problem: String,
+    },
     /// askama failed (a template bug, never a user error).
     #[error("rendering template {template} failed: {message}")]
     Render {

@@ -1,5 +1,243 @@
-//! Procedural macros of dem's kernel DSL.
+//! The kernel DSL of dem: Rust functions, annotated, compiled to OpenCL C 1.2.
 //!
-//! The DSL (`#[dem::hash]`, `#[dem::body_force]`, `#[dem::wall_motion]`, `#[dem::kernel]`) is
-//! not built yet: it is the subject of its own issue. This crate holds the place in the crate
-//! graph so that the facade's layout is final; it exports nothing today.
+//! This is the DSL reference. The macros are re-exported by the facade, so scenarios write
+//! `#[dem::hash]`, `#[dem::body_force]`, `#[dem::wall_motion]` and `#[dem::kernel]`, and import
+//! the types with `use dem::codegen::dsl::{Real, Real3};`.
+//!
+//! # What a macro makes
+//!
+//! An annotated function `foo` stays an ordinary Rust function: its *host twin*, callable on the
+//! host and the reference of the device code in tests. Beside it the macro emits
+//! `FOO_DEVICE: &'static dem::codegen::dsl::DeviceFunction` (same visibility), which holds the
+//! OpenCL C source of `foo` (named `dsl_foo` on the device), its kind, its signature and the DSL
+//! functions it calls. The code generator renders the source of the function and of its callees
+//! (callees first) into the program, and the pipeline calls it directly: which function runs is
+//! decided when the program is rendered, never by a branch on the device. The descriptor is
+//! `Copy + Eq + Hash` (by name and source) and lives in the [`Spec`], the program-cache key.
+//!
+//! [`Spec`]: https://docs.rs/dem-codegen
+//!
+//! # Kinds
+//!
+//! | attribute | signature | where it runs |
+//! |---|---|---|
+//! | `#[dem::hash]` | `fn(x: i64, y: i64, z: i64) -> u64` | the IGM cell hash; the table-size reduction (`& mask` or `% size`) is the template's. Use it with `HashFunction::Custom(FOO_DEVICE)` |
+//! | `#[dem::body_force]` | `fn(position: Real3, velocity: Real3, mass: Real, radius: Real, time: Real) -> Real3` | added to every particle's force (gravity and contacts) in `dem_forces`; set `SimulationOptions::body_force` |
+//! | `#[dem::wall_motion]` | `fn(body: u32, time: Real) -> Real3` | the velocity of wall body `body` (a wall's index in the scene); set `SimulationOptions::wall_motion` |
+//! | `#[dem::kernel]` | any DSL types, any (or no) return type | a helper the others call |
+//!
+//! Parameter names are free; the types are fixed per kind and a wrong signature is a compile
+//! error. A hash function may have leading compile-time parameters, `#[spec] nx: i64`: on the
+//! host they are ordinary arguments; on the device they are literals (`#define`s around the
+//! function, values from the spec). The built-in uniform and Carter–Wegman hashes use them for
+//! their wrap dimensions and constants; a custom hash for the pipeline has none.
+//!
+//! *Body force.* `velocity` is the full-step velocity estimate the dampers use
+//! (`v + dt/2 · F_prev / m`), `time` the time of the positions (end of the step). *Wall motion.*
+//! In each step the wall moves by `dt · v(t + dt/2)` and its contacts see that same velocity
+//! `v(t + dt/2)`; at the start (and a restart) the velocity is `v(t)`. With a wall motion, all
+//! wall velocities come from the function (`Simulation::set_wall_velocity` is refused).
+//!
+//! # Types
+//!
+//! | DSL (host) | OpenCL C |
+//! |---|---|
+//! | `f32`, `f64` | `float`, `double` (`f64` needs an f64 spec) |
+//! | `Real` (host: `f64`) | `real`: `float` or `double` per the spec's precision |
+//! | `i32`, `u32`, `i64`, `u64`, `bool` | `int`, `uint`, `long`, `ulong`, `bool` |
+//! | `Vec3`, `DVec3` (glam) | `float3`, `double3` |
+//! | `Real3` (host: glam `DVec3`) | `real3` |
+//!
+//! The host twin computes `Real` in f64 in both precisions: in f32 programs the device agrees with
+//! it to f32 rounding. The DSL keeps `Real`, `f32` and `f64` apart although the host would accept
+//! `f64` for `Real`: mixing them is a compile error (convert with `as`).
+//!
+//! # The subset
+//!
+//! * `let x = e;`, `let mut x: T = e;`, `let x: T;`; shadowing is fine (renamed on the device).
+//! * assignment `=` and compound assignment (`+=`, `-=`, `*=`, `/=`, `%=`, `&=`, `|=`, `^=`,
+//!   `<<=`, `>>=`) to mutable variables and their vector components (`v.x = ..`).
+//! * literals: integers (decimal, hex, binary, octal, suffixes `i32 u32 i64 u64`), floats
+//!   (suffixes `f32 f64`), `true`/`false`. An unsuffixed literal takes the type its context
+//!   expects (the `let` type, the other operand, the parameter), else `i32`/`f64`.
+//! * operators: `+ - * / %` (numbers; vectors: `+ -` and `* /` elementwise or by their scalar,
+//!   `scalar * vector`), `& | ^ << >> !` (integers; `!` on an integer is bitwise not), `== != <
+//!   <= > >=` (scalars), `&& || !` (bool), unary `-`. Both operands have the same type (shift
+//!   amounts: any integer type).
+//! * casts `as` between the number types (and from `bool`). Float → integer saturates and maps
+//!   NaN to 0, exactly like Rust (`convert_T_sat_rtz`).
+//! * `if`/`else` (and `else if`) as a statement, as a `let` value and as the function's result,
+//!   with statements in the branches; inside a larger expression only when the branches are plain
+//!   expressions (a C `?:`).
+//! * `for i in a..b` and `for i in a..=b` over integers (the type of `a`/`b`), `break`,
+//!   `continue`, `return`; blocks `{ .. }`.
+//! * vectors: `Real3::new(x, y, z)`, `Real3::splat(v)`, `Real3::ZERO`, `Real3::ONE` (also `Vec3`,
+//!   `DVec3`), fields `.x .y .z`, methods `dot cross length length_squared normalize distance abs
+//!   min max`.
+//! * float methods: `sqrt sin cos tan asin acos atan exp exp2 ln log2 log10 abs floor ceil round
+//!   trunc cbrt sinh cosh tanh recip min max powf atan2 hypot copysign powi(i32) mul_add(a, b)
+//!   clamp(lo, hi)` (OpenCL's built-ins: correctly rounded where OpenCL says so, else within
+//!   its ulp bounds); constants `f64::consts::{PI, TAU, E, FRAC_PI_2, SQRT_2, LN_2}` (and `f32`).
+//! * integer methods: `wrapping_add wrapping_sub wrapping_mul` (plain C operators on unsigned
+//!   types, computed unsigned for signed ones), `min max abs count_ones leading_zeros`; the
+//!   built-in `mul_hi(a: u64, b: u64) -> u64` (`dem::codegen::dsl::mul_hi`, the high half of
+//!   the 128-bit product).
+//! * calls of other DSL functions (`foo(a, b)` or `path::foo(a, b)`, found as `FOO_DEVICE` beside
+//!   them). The macro cannot see the callee, so its result needs a type from the context
+//!   (`let h: u64 = foo(x);`) and a literal argument needs a suffix or a cast; every call is
+//!   checked at compile time against the callee's descriptor. No recursion.
+//!
+//! Everything else is a compile error with a span on the offending tokens: closures, `while`,
+//! `loop`, `match`, references, pointers, macros, structs, tuples, arrays, indexing, strings,
+//! items inside the function, generics, `self`, unknown methods and functions, type mismatches
+//! the DSL can see, and signatures that do not fit the kind.
+//!
+//! Arithmetic that overflows is the one place host and device may differ: the host panics in a
+//! debug build (write `wrapping_*` where wrapping is meant), the device wraps (unsigned) or is
+//! undefined (signed). Shifts by the type's width or more are likewise undefined on both.
+//!
+//! # Examples
+//!
+//! (These are compiled and run in the tests: `dem-codegen/src/hash.rs` and
+//! `tests/custom_kernels.rs`.)
+//!
+//! A hash, with a helper:
+//!
+//! ```ignore
+//! use dem::codegen::dsl::{Real, Real3};
+//!
+//! #[dem::kernel]
+//! fn spread(v: u64) -> u64 {
+//!     let mut v = v & 0x3FF;
+//!     v = (v | (v << 16)) & 0x030000FF;
+//!     v = (v | (v << 8)) & 0x0300F00F;
+//!     v = (v | (v << 4)) & 0x030C30C3;
+//!     (v | (v << 2)) & 0x09249249
+//! }
+//!
+//! #[dem::hash]
+//! fn morton10(x: i64, y: i64, z: i64) -> u64 {
+//!     let sx: u64 = spread(x as u64);
+//!     let sy: u64 = spread(y as u64);
+//!     let sz: u64 = spread(z as u64);
+//!     sx | (sy << 1) | (sz << 2)
+//! }
+//! // SearchOptions::igm(HashFunction::Custom(MORTON10_DEVICE), TableSize::S2)
+//! ```
+//!
+//! A body force (Stokes drag and buoyancy in a liquid):
+//!
+//! ```ignore
+//! #[dem::body_force]
+//! fn drag(position: Real3, velocity: Real3, mass: Real, radius: Real, time: Real) -> Real3 {
+//!     let viscosity: Real = 1.0;
+//!     let volume = 4.0 / 3.0 * std::f64::consts::PI as Real * radius * radius * radius;
+//!     let buoyancy = Real3::new(0.0, 0.0, 1000.0 * volume * 9.81);
+//!     buoyancy - velocity * (6.0 * std::f64::consts::PI as Real * viscosity * radius)
+//! }
+//! // SimulationOptions { body_force: Some(DRAG_DEVICE), .. }
+//! ```
+//!
+//! A wall motion (wall 1 is a gate that slides up at 0.2 m/s from t = 0.1 s):
+//!
+//! ```ignore
+//! #[dem::wall_motion]
+//! fn gate(body: u32, time: Real) -> Real3 {
+//!     if body == 1 && time > 0.1 {
+//!         Real3::new(0.0, 0.0, 0.2)
+//!     } else {
+//!         Real3::ZERO
+//!     }
+//! }
+//! // SimulationOptions { wall_motion: Some(GATE_DEVICE), .. }
+//! ```
+//!
+//! # The translator
+//!
+//! parse (`syn` → the DSL's syntax tree, refusing what is outside the subset) → validate (the
+//! kind's signature, types, names) → lower (OpenCL C) → emit (host twin, descriptor, call
+//! checks). Each stage works on `proc_macro2` tokens and is unit-tested without the compiler.
+
+mod emit;
+mod lower;
+mod parse;
+mod validate;
+
+use proc_macro::TokenStream;
+use proc_macro2::TokenStream as TokenStream2;
+use quote::quote;
+
+use parse::Kind;
+
+/// Translates one annotated function: the host twin, its descriptor, or the error and the
+/// function unchanged (so that the rest of the crate still sees it).
+fn expand(kind: Kind, attr: TokenStream2, item: TokenStream2) -> TokenStream2 {
+    let parsed: syn::ItemFn = match syn::parse2(item.clone()) {
+        Ok(f) => f,
+        Err(_) => {
+            let e = syn::Error::new_spanned(
+                &item,
+                format!(
+                    "#[dem::{}] goes on a free function (`fn name(..) -> T {{ .. }}`)",
+                    kind.attribute()
+                ),
+            );
+            return e.to_compile_error();
+        }
+    };
+    if !attr.is_empty() {
+        let e = syn::Error::new_spanned(
+            &attr,
+            format!("#[dem::{}] takes no arguments", kind.attribute()),
+        );
+        let host = emit::host_item(&parsed);
+        let err = e.to_compile_error();
+        return quote!(#err #host);
+    }
+    match translate(kind, &parsed) {
+        Ok(tokens) => tokens,
+        Err(e) => {
+            let err = e.to_compile_error();
+            let host = emit::host_item(&parsed);
+            quote!(#err #host)
+        }
+    }
+}
+
+/// parse → validate → lower → emit.
+fn translate(kind: Kind, item: &syn::ItemFn) -> syn::Result<TokenStream2> {
+    let function = parse::parse_function(kind, item)?;
+    let checked = validate::validate(&function)?;
+    let source = lower::lower(&function, &checked)?;
+    Ok(emit::emit(item, &function, &checked, &source))
+}
+
+/// A cell hash of the infinite grid method: `fn(x: i64, y: i64, z: i64) -> u64`, with optional
+/// leading `#[spec]` integer parameters. See the crate docs.
+#[proc_macro_attribute]
+pub fn hash(attr: TokenStream, item: TokenStream) -> TokenStream {
+    expand(Kind::Hash, attr.into(), item.into()).into()
+}
+
+/// An external force per particle:
+/// `fn(position: Real3, velocity: Real3, mass: Real, radius: Real, time: Real) -> Real3`.
+/// See the crate docs.
+#[proc_macro_attribute]
+pub fn body_force(attr: TokenStream, item: TokenStream) -> TokenStream {
+    expand(Kind::BodyForce, attr.into(), item.into()).into()
+}
+
+/// Prescribed wall velocity: `fn(body: u32, time: Real) -> Real3`. See the crate docs.
+#[proc_macro_attribute]
+pub fn wall_motion(attr: TokenStream, item: TokenStream) -> TokenStream {
+    expand(Kind::WallMotion, attr.into(), item.into()).into()
+}
+
+/// A device helper function that other DSL functions call. See the crate docs.
+#[proc_macro_attribute]
+pub fn kernel(attr: TokenStream, item: TokenStream) -> TokenStream {
+    expand(Kind::Kernel, attr.into(), item.into()).into()
+}
+
+#[cfg(test)]
+mod tests;

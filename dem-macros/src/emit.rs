@@ -1,0 +1,158 @@
+//! Stage 4: Rust tokens: the host twin (the function as written, `#[spec]` markers removed), its
+//! `<NAME>_DEVICE` descriptor, and a compile-time check of every call of another DSL function
+//! against the callee's descriptor.
+
+use proc_macro2::{Span, TokenStream};
+use quote::{format_ident, quote, quote_spanned};
+
+use crate::parse::{Function, Kind, Ty};
+use crate::validate::{CallSite, Checked};
+
+/// The path of `dem_codegen::dsl` as seen from the crate being compiled: `crate::dsl` inside
+/// dem-codegen, `::dem_codegen::dsl` in dem-runtime, `::dem::codegen::dsl` everywhere else
+/// (the facade, its tests and examples, user crates).
+pub fn dsl_path() -> TokenStream {
+    match std::env::var("CARGO_PKG_NAME").as_deref() {
+        Ok("dem-codegen") => quote!(crate::dsl),
+        Ok("dem-runtime") => quote!(::dem_codegen::dsl),
+        _ => quote!(::dem::codegen::dsl),
+    }
+}
+
+/// The descriptor constant's name for function `name`.
+pub fn device_const(name: &syn::Ident) -> syn::Ident {
+    format_ident!(
+        "{}_DEVICE",
+        name.to_string().to_uppercase(),
+        span = name.span()
+    )
+}
+
+/// The function as the host compiles it: `#[spec]` attributes removed.
+pub fn host_item(item: &syn::ItemFn) -> syn::ItemFn {
+    let mut item = item.clone();
+    for arg in &mut item.sig.inputs {
+        if let syn::FnArg::Typed(pt) = arg {
+            pt.attrs.retain(|a| !a.path().is_ident("spec"));
+        }
+    }
+    item
+}
+
+fn ty_tokens(dsl: &TokenStream, t: Ty) -> TokenStream {
+    let v = format_ident!("{}", t.variant());
+    quote!(#dsl::DslType::#v)
+}
+
+/// The callee's descriptor path: the call's path with its last segment `foo` → `FOO_DEVICE`.
+fn callee_const(path: &syn::Path) -> syn::Path {
+    let mut p = path.clone();
+    if let Some(last) = p.segments.last_mut() {
+        last.ident = device_const(&last.ident);
+    }
+    p
+}
+
+/// Everything the macro outputs for a valid function.
+pub fn emit(item: &syn::ItemFn, f: &Function, c: &Checked, source: &str) -> TokenStream {
+    let dsl = dsl_path();
+    let host = host_item(item);
+    let vis = &item.vis;
+    let ident = &f.ident;
+    let rust_name = ident.to_string();
+    let c_name = crate::lower::c_function_name(&rust_name);
+    let konst = device_const(ident);
+    let kind = format_ident!("{}", f.kind.variant());
+    let mut spec_params = Vec::new();
+    let mut params = Vec::new();
+    for (p, c_param) in f.params.iter().zip(&c.param_names) {
+        let name = p.ident.to_string();
+        let ty = ty_tokens(&dsl, p.ty);
+        if p.spec {
+            spec_params
+                .push(quote!(#dsl::SpecParam { name: #name, ty: #ty, macro_name: #c_param }));
+        } else {
+            params.push(quote!(#dsl::Param { name: #name, ty: #ty }));
+        }
+    }
+    let ret = ty_tokens(&dsl, f.ret);
+    let mut deps: Vec<syn::Path> = Vec::new();
+    let mut seen = Vec::new();
+    for call in &c.calls {
+        let p = callee_const(&call.path);
+        let key = quote!(#p).to_string();
+        if !seen.contains(&key) {
+            seen.push(key);
+            deps.push(p);
+        }
+    }
+    let checks: Vec<TokenStream> = c.calls.iter().map(|call| call_check(&dsl, call)).collect();
+    let has_spec = !spec_params.is_empty();
+    let host_fn = match f.kind {
+        Kind::Hash if !has_spec => quote!(#dsl::HostFn::Hash(#ident)),
+        Kind::BodyForce => quote!(#dsl::HostFn::BodyForce(#ident)),
+        Kind::WallMotion => quote!(#dsl::HostFn::WallMotion(#ident)),
+        _ => quote!(#dsl::HostFn::Other),
+    };
+    let doc = format!(
+        "Device descriptor of the kernel-DSL function [`{rust_name}`] (`#[dem::{}]`): its \
+         OpenCL C source, signature and callees.",
+        f.kind.attribute()
+    );
+    quote! {
+        #host
+
+        #[doc = #doc]
+        #vis const #konst: &'static #dsl::DeviceFunction = &{
+            #(#checks)*
+            #dsl::DeviceFunction {
+                name: #c_name,
+                rust_name: #rust_name,
+                kind: #dsl::Kind::#kind,
+                spec_params: &[#(#spec_params),*],
+                params: &[#(#params),*],
+                ret: #ret,
+                source: #source,
+                dependencies: &[#(#deps),*],
+                host: #host_fn,
+            }
+        };
+    }
+}
+
+fn call_check(dsl: &TokenStream, call: &CallSite) -> TokenStream {
+    let callee = callee_const(&call.path);
+    let span = call
+        .path
+        .segments
+        .last()
+        .map_or_else(Span::call_site, |s| s.ident.span());
+    let args: Vec<TokenStream> = call.args.iter().map(|&t| ty_tokens(dsl, t)).collect();
+    let ret = match call.ret {
+        Some(t) => {
+            let t = ty_tokens(dsl, t);
+            quote!(::core::option::Option::Some(#t))
+        }
+        None => quote!(::core::option::Option::None),
+    };
+    let name = call
+        .path
+        .segments
+        .last()
+        .map(|s| s.ident.to_string())
+        .unwrap_or_default();
+    let arg_text: Vec<&str> = call.args.iter().map(|t| t.rust()).collect();
+    let message = format!(
+        "this call of the DSL function `{name}` does not match its signature: the caller passes \
+         ({}){}",
+        arg_text.join(", "),
+        call.ret
+            .map(|t| format!(" and expects {}", t.rust()))
+            .unwrap_or_default()
+    );
+    quote_spanned! {span=>
+        const {
+            ::core::assert!(#dsl::call_matches(#callee, &[#(#args),*], #ret), #message);
+        };
+    }
+}

@@ -1,0 +1,173 @@
+//! The translator on token streams, without the compiler: lowered C for each construct, and the
+//! refusals with their messages.
+
+use quote::quote;
+
+use crate::parse::{Kind, parse_function};
+use crate::{lower, validate};
+
+fn c_source(kind: Kind, item: proc_macro2::TokenStream) -> syn::Result<String> {
+    let item: syn::ItemFn = syn::parse2(item)?;
+    let f = parse_function(kind, &item)?;
+    let checked = validate::validate(&f)?;
+    lower::lower(&f, &checked)
+}
+
+fn error(kind: Kind, item: proc_macro2::TokenStream) -> String {
+    match c_source(kind, item) {
+        Ok(src) => panic!("expected an error, got:\n{src}"),
+        Err(e) => e.to_string(),
+    }
+}
+
+#[test]
+fn hash_with_spec_parameters_and_shadowing() {
+    let src = c_source(
+        Kind::Hash,
+        quote! {
+            fn wrap(#[spec] nx: i64, x: i64, y: i64, z: i64) -> u64 {
+                let mut w = x % nx;
+                if w < 0 { w += nx; }
+                let w = w as u64;
+                w ^ (y as u64).wrapping_mul(3) ^ z as u64
+            }
+        },
+    )
+    .unwrap();
+    assert_eq!(
+        src,
+        "inline ulong dsl_wrap(const long x, const long y, const long z) {\n    \
+         long w = x % DSL_WRAP_NX;\n    if (w < 0L) {\n        w += DSL_WRAP_NX;\n    }\n    \
+         const ulong w_1 = (ulong)w;\n    return (w_1 ^ ((ulong)y * 3UL)) ^ (ulong)z;\n}\n"
+    );
+}
+
+#[test]
+fn value_if_becomes_statements_or_a_ternary() {
+    let src = c_source(
+        Kind::Kernel,
+        quote! {
+            fn pick(a: Real, b: Real) -> Real {
+                let m = if a > b { a } else { b };
+                let k = if a > 0.0 { let t = a * 2.0; t } else { 0.5 };
+                m + k
+            }
+        },
+    )
+    .unwrap();
+    assert!(src.contains("const real m = (a > b) ? a : b;"), "{src}");
+    assert!(src.contains("real k;\n    if (a > (real)0.0) {\n        const real t = a * (real)2.0;\n        k = t;\n    } else {\n        k = (real)0.5;\n    }"), "{src}");
+}
+
+#[test]
+fn vectors_methods_casts_and_loops() {
+    let src = c_source(
+        Kind::BodyForce,
+        quote! {
+            fn f(p: Real3, v: Real3, m: Real, r: Real, t: Real) -> Real3 {
+                let mut acc = Real3::ZERO;
+                for i in 0..3u32 {
+                    acc += p.cross(v) * (i as Real);
+                    if acc.length() > r { break; }
+                }
+                let n: i64 = (t * 10.0) as i64;
+                acc.x = m.sqrt().max(n as Real);
+                -acc.normalize() * v.dot(p)
+            }
+        },
+    )
+    .unwrap();
+    for want in [
+        "real3 acc = (real3)((real)0.0);",
+        "for (uint i = 0u; i < 3u; ++i) {",
+        "acc += cross(p, v) * (real)i;",
+        "if (length(acc) > r) {\n            break;",
+        "const long n = convert_long_sat_rtz(t * (real)10.0);",
+        "acc.x = fmax(sqrt(m), (real)n);",
+        "return (-normalize(acc)) * dot(v, p);",
+    ] {
+        assert!(src.contains(want), "missing {want:?} in\n{src}");
+    }
+}
+
+#[test]
+fn refusals_name_what_is_allowed() {
+    let closure = error(
+        Kind::Kernel,
+        quote! { fn f(a: u32) -> u32 { let g = |x: u32| x; a } },
+    );
+    assert!(closure.contains("closures are not in the DSL"), "{closure}");
+    let wrong = error(
+        Kind::WallMotion,
+        quote! { fn g(body: u32, time: f64) -> Real3 { Real3::ZERO } },
+    );
+    assert!(
+        wrong.contains("parameter `time` is f64, Real expected"),
+        "{wrong}"
+    );
+    assert!(
+        wrong.contains("fn(body: u32, time: Real) -> Real3"),
+        "{wrong}"
+    );
+    let mismatch = error(
+        Kind::Kernel,
+        quote! { fn h(a: Real, b: f32) -> Real { a + b } },
+    );
+    assert!(
+        mismatch.contains("mismatched types: Real + f32"),
+        "{mismatch}"
+    );
+    let method = error(
+        Kind::Kernel,
+        quote! { fn k(a: f32) -> f32 { a.frobnicate() } },
+    );
+    assert!(
+        method.contains("unknown method `frobnicate` on f32"),
+        "{method}"
+    );
+    let int_lit = error(Kind::Kernel, quote! { fn k(a: f32) -> f32 { a * 2 } });
+    assert!(
+        int_lit.contains("write it with a decimal point"),
+        "{int_lit}"
+    );
+    let while_loop = error(Kind::Kernel, quote! { fn k(a: u32) { while a > 0 {} } });
+    assert!(
+        while_loop.contains("the only loop is `for i in a..b`"),
+        "{while_loop}"
+    );
+    let reference = error(Kind::Kernel, quote! { fn k(a: &u32) -> u32 { 0 } });
+    assert!(
+        reference.contains("references and pointers are not in the DSL"),
+        "{reference}"
+    );
+    let immutable = error(Kind::Kernel, quote! { fn k(a: u32) -> u32 { a = 1; a } });
+    assert!(immutable.contains("declare it `let mut a`"), "{immutable}");
+    let call = error(
+        Kind::Kernel,
+        quote! { fn k(a: u32) -> u32 { let b = other(a); b } },
+    );
+    assert!(call.contains("give the result a type"), "{call}");
+    let spec = error(
+        Kind::Kernel,
+        quote! { fn k(#[spec] n: u32, a: u32) -> u32 { a } },
+    );
+    assert!(spec.contains("only allowed on #[dem::hash]"), "{spec}");
+}
+
+#[test]
+fn calls_are_recorded_for_the_descriptor() {
+    let item: syn::ItemFn = syn::parse2(quote! {
+        fn k(a: u64) -> u64 { let b: u64 = helpers::spread(a); b + spread(b) }
+    })
+    .unwrap();
+    let f = parse_function(Kind::Kernel, &item).unwrap();
+    let c = validate::validate(&f).unwrap();
+    assert_eq!(c.calls.len(), 2);
+    assert_eq!(c.calls[0].args, vec![crate::parse::Ty::U64]);
+    assert_eq!(c.calls[1].ret, Some(crate::parse::Ty::U64));
+    let src = lower::lower(&f, &c).unwrap();
+    assert!(
+        src.contains("const ulong b = dsl_spread(a);\n    return b + dsl_spread(b);"),
+        "{src}"
+    );
+}
