@@ -190,12 +190,13 @@ fn kernel_names(code: &str) -> Vec<String> {
 fn hash_markers(hash: HashFunction) -> Vec<String> {
     match hash {
         HashFunction::Uniform { wrap } => vec![
-            format!("long wx = x % {}L;", wrap[0]),
-            format!("if (wz < 0) wz += {}L;", wrap[2]),
+            "long wx = x % DSL_UNIFORM_NX;".into(),
+            format!("#define DSL_UNIFORM_NX {}L\n", wrap[0]),
+            format!("#define DSL_UNIFORM_NZ {}L\n", wrap[2]),
         ],
-        HashFunction::Morton => vec!["dem_morton_spread(".into(), "0x1249249249249249UL".into()],
+        HashFunction::Morton => vec!["dsl_morton_spread(".into(), "0x1249249249249249UL".into()],
         HashFunction::UniversalCarterWegman => vec![
-            "dem_mod_mersenne61(".into(),
+            "dsl_mod_mersenne61(".into(),
             "mul_hi(".into(),
             format!("0x{CARTER_WEGMAN_A:016X}UL"),
             format!("0x{CARTER_WEGMAN_B:016X}UL"),
@@ -203,6 +204,7 @@ fn hash_markers(hash: HashFunction) -> Vec<String> {
         HashFunction::UniversalTeschner => {
             TESCHNER_PRIMES.iter().map(|p| format!("{p}UL")).collect()
         }
+        HashFunction::Custom(f) => vec![f.source.into()],
     }
 }
 
@@ -236,7 +238,9 @@ fn generated_sources_have_the_expected_structure() {
         "hash_kind",
         "hash_function",
     ];
-    let helpers = ["dem_morton_spread"];
+    // The DSL functions of the one hash rendered (dsl_morton, DSL_UNIFORM_NX, ...) name it; the
+    // markers below check that no other hash's code is present.
+    let is_dsl_name = |id: &str| id.starts_with("dsl_") || id.starts_with("DSL_");
 
     for (name, spec) in variants() {
         let source = render(&spec);
@@ -340,7 +344,7 @@ fn generated_sources_have_the_expected_structure() {
             let lower = id.to_ascii_lowercase();
             if let Some(word) = kind_words.iter().find(|w| lower.contains(*w)) {
                 assert!(
-                    helpers.contains(id),
+                    is_dsl_name(id),
                     "{name}: identifier `{id}` names the hash kind `{word}`"
                 );
             }

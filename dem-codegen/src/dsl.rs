@@ -320,7 +320,12 @@ impl DeviceFunction {
             }
         }
         for (p, &v) in self.spec_params.iter().zip(spec_values) {
-            let _ = writeln!(out, "#define {} {}", p.macro_name, literal(p, v).map_err(err)?);
+            let _ = writeln!(
+                out,
+                "#define {} {}",
+                p.macro_name,
+                literal(p, v).map_err(err)?
+            );
         }
         out.push_str(self.source);
         for p in self.spec_params {
@@ -351,7 +356,11 @@ fn literal(p: &SpecParam, v: i128) -> Result<String, String> {
             p.name
         ));
     }
-    Ok(format!("{v}{suffix}"))
+    Ok(if p.ty == DslType::U64 {
+        format!("0x{v:016X}{suffix}")
+    } else {
+        format!("{v}{suffix}")
+    })
 }
 
 fn visit(

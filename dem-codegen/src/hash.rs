@@ -5,6 +5,7 @@
 //! `templates/hash.cl` and must agree bit for bit with [`HashFunction::bucket`] (tested on the
 //! device over millions of random and extreme cells).
 
+use crate::dsl::{DeviceFunction, HostFn, Kind, mul_hi};
 use crate::error::SpecError;
 
 /// Multiplier of the Carter–Wegman hash, `1 <= A < P`.
@@ -37,6 +38,9 @@ pub enum HashFunction {
     /// Teschner et al. (2003): `((x * 73856093) ^ (y * 19349663) ^ (z * 83492791)) mod table_size`,
     /// in wrapping 64-bit arithmetic.
     UniversalTeschner,
+    /// A user's `#[dem::hash]` function (without spec parameters), e.g.
+    /// `HashFunction::Custom(MY_HASH_DEVICE)`.
+    Custom(&'static DeviceFunction),
 }
 
 impl HashFunction {
@@ -47,14 +51,26 @@ impl HashFunction {
             HashFunction::Morton => "morton",
             HashFunction::UniversalCarterWegman => "universal_cw",
             HashFunction::UniversalTeschner => "universal_teschner",
+            HashFunction::Custom(f) => f.rust_name,
         }
     }
 
     /// Checks parameters.
     ///
     /// # Errors
-    /// [`SpecError::OutOfRange`] for a wrap dimension outside 1 ..= 2^21.
+    /// [`SpecError::OutOfRange`] for a wrap dimension outside 1 ..= 2^21, [`SpecError::Dsl`]
+    /// for a custom function that is not a `#[dem::hash]` without spec parameters.
     pub fn validate(&self) -> Result<(), SpecError> {
+        if let HashFunction::Custom(f) = self {
+            f.validate_as(Kind::Hash, 0)?;
+            if !matches!(f.host, HostFn::Hash(_)) {
+                return Err(SpecError::Dsl {
+                    function: f.rust_name,
+                    problem: "has no host twin of the hash signature".into(),
+                });
+            }
+            f.with_dependencies()?;
+        }
         if let HashFunction::Uniform { wrap } = self {
             for (field, &n) in ["uniform.wrap.x", "uniform.wrap.y", "uniform.wrap.z"]
                 .iter()
@@ -81,37 +97,63 @@ impl HashFunction {
         (code % u64::from(table_size.max(1))) as u32
     }
 
-    /// The 64-bit hash code before reduction modulo the table size.
+    /// The 64-bit hash code before reduction modulo the table size: the host twin of the DSL
+    /// function the device runs ([`HashFunction::device_function`]).
     pub fn code(&self, [x, y, z]: [i64; 3]) -> u64 {
         match *self {
             HashFunction::Uniform { wrap: [nx, ny, nz] } => {
-                let [nx, ny, nz] = [nx, ny, nz].map(|n| n.max(1));
-                let wx = x.rem_euclid(i64::from(nx)) as u64;
-                let wy = y.rem_euclid(i64::from(ny)) as u64;
-                let wz = z.rem_euclid(i64::from(nz)) as u64;
-                (wz * u64::from(ny) + wy) * u64::from(nx) + wx
+                let [nx, ny, nz] = [nx, ny, nz].map(|n| i64::from(n.max(1)));
+                uniform(nx, ny, nz, x, y, z)
             }
-            HashFunction::Morton => {
-                morton_spread(x as u64)
-                    | (morton_spread(y as u64) << 1)
-                    | (morton_spread(z as u64) << 2)
-            }
+            HashFunction::Morton => morton(x, y, z),
             HashFunction::UniversalCarterWegman => {
-                let key = packed_key([x, y, z]);
-                let p = u128::from(CARTER_WEGMAN_P);
-                ((u128::from(CARTER_WEGMAN_A) * u128::from(key) + u128::from(CARTER_WEGMAN_B)) % p)
-                    as u64
+                universal_carter_wegman(CARTER_WEGMAN_A, CARTER_WEGMAN_B, x, y, z)
             }
-            HashFunction::UniversalTeschner => {
-                (x as u64).wrapping_mul(TESCHNER_PRIMES[0])
-                    ^ (y as u64).wrapping_mul(TESCHNER_PRIMES[1])
-                    ^ (z as u64).wrapping_mul(TESCHNER_PRIMES[2])
-            }
+            HashFunction::UniversalTeschner => universal_teschner(x, y, z),
+            HashFunction::Custom(f) => match f.host {
+                HostFn::Hash(host) => host(x, y, z),
+                // Refused by `validate`; no host twin to call.
+                _ => 0,
+            },
+        }
+    }
+
+    /// The DSL function the device runs and the values of its spec parameters.
+    pub fn device_function(&self) -> (&'static DeviceFunction, Vec<i128>) {
+        match *self {
+            HashFunction::Uniform { wrap } => (UNIFORM_DEVICE, wrap.map(i128::from).to_vec()),
+            HashFunction::Morton => (MORTON_DEVICE, Vec::new()),
+            HashFunction::UniversalCarterWegman => (
+                UNIVERSAL_CARTER_WEGMAN_DEVICE,
+                vec![i128::from(CARTER_WEGMAN_A), i128::from(CARTER_WEGMAN_B)],
+            ),
+            HashFunction::UniversalTeschner => (UNIVERSAL_TESCHNER_DEVICE, Vec::new()),
+            HashFunction::Custom(f) => (f, Vec::new()),
         }
     }
 }
 
+/// The uniform hash: the linear index `(wz * ny + wy) * nx + wx` of the cell wrapped into an
+/// `nx × ny × nz` grid (`w = cell mod n`, Euclidean, per axis). `n` in 1 ..= 2^21.
+#[dem_macros::hash]
+pub fn uniform(#[spec] nx: i64, #[spec] ny: i64, #[spec] nz: i64, x: i64, y: i64, z: i64) -> u64 {
+    let mut wx = x % nx;
+    let mut wy = y % ny;
+    let mut wz = z % nz;
+    if wx < 0 {
+        wx += nx;
+    }
+    if wy < 0 {
+        wy += ny;
+    }
+    if wz < 0 {
+        wz += nz;
+    }
+    (wz as u64 * ny as u64 + wy as u64) * nx as u64 + wx as u64
+}
+
 /// Spreads the low 21 bits of `v` so that bit `k` lands on bit `3k`.
+#[dem_macros::kernel]
 pub fn morton_spread(v: u64) -> u64 {
     let mut v = v & 0x1F_FFFF;
     v = (v | (v << 32)) & 0x001F_0000_0000_FFFF;
@@ -122,10 +164,54 @@ pub fn morton_spread(v: u64) -> u64 {
     v
 }
 
+/// Morton (Z-order): bit k of the low 21 bits of each axis goes to bit 3k (+1 for y, +2 for z).
+#[dem_macros::hash]
+pub fn morton(x: i64, y: i64, z: i64) -> u64 {
+    let sx: u64 = morton_spread(x as u64);
+    let sy: u64 = morton_spread(y as u64);
+    let sz: u64 = morton_spread(z as u64);
+    sx | (sy << 1) | (sz << 2)
+}
+
+/// The low 21 bits of x, y, z packed into one 63-bit key (x lowest).
+#[dem_macros::kernel]
+pub fn packed_cell_key(x: i64, y: i64, z: i64) -> u64 {
+    let m: u64 = 0x1F_FFFF;
+    (x as u64 & m) | ((y as u64 & m) << 21) | ((z as u64 & m) << 42)
+}
+
+/// `(hi · 2^64 + lo) mod (2^61 − 1)` for `hi < 2^59`, without 128-bit arithmetic.
+#[dem_macros::kernel]
+pub fn mod_mersenne61(hi: u64, lo: u64) -> u64 {
+    let p: u64 = 0x1FFF_FFFF_FFFF_FFFF;
+    let mut s = (lo & p) + ((lo >> 61) | (hi << 3));
+    s = (s & p) + (s >> 61);
+    if s >= p { s - p } else { s }
+}
+
+/// Carter–Wegman universal hashing of the packed 63-bit cell key:
+/// `(a · key + b) mod (2^61 − 1)`, for `1 <= a < P`, `0 <= b < P`.
+#[dem_macros::hash]
+pub fn universal_carter_wegman(#[spec] a: u64, #[spec] b: u64, x: i64, y: i64, z: i64) -> u64 {
+    let p: u64 = 0x1FFF_FFFF_FFFF_FFFF;
+    let key: u64 = packed_cell_key(x, y, z);
+    let ak: u64 = mod_mersenne61(mul_hi(a, key), a.wrapping_mul(key));
+    let r = ak + b;
+    if r >= p { r - p } else { r }
+}
+
+/// Teschner et al. (2003): XOR of the coordinates times three primes, in wrapping 64-bit
+/// arithmetic.
+#[dem_macros::hash]
+pub fn universal_teschner(x: i64, y: i64, z: i64) -> u64 {
+    (x as u64).wrapping_mul(73_856_093)
+        ^ (y as u64).wrapping_mul(19_349_663)
+        ^ (z as u64).wrapping_mul(83_492_791)
+}
+
 /// The low 21 bits of x, y, z packed into one 63-bit key (x lowest).
 pub fn packed_key([x, y, z]: [i64; 3]) -> u64 {
-    let m = (1u64 << AXIS_BITS) - 1;
-    ((x as u64) & m) | (((y as u64) & m) << AXIS_BITS) | (((z as u64) & m) << (2 * AXIS_BITS))
+    packed_cell_key(x, y, z)
 }
 
 #[cfg(test)]
@@ -165,6 +251,111 @@ mod tests {
         // x = 2^21 wraps to the same packed key as x = 0.
         assert_eq!(h.code([1 << 21, 0, 0]), h.code([0, 0, 0]));
         assert!(h.code([-1, -1, -1]) < CARTER_WEGMAN_P);
+    }
+
+    /// The definitions the DSL functions replaced, written independently (128-bit arithmetic,
+    /// `rem_euclid`, a bit loop): the DSL host twins must equal them on random and extreme cells.
+    fn reference_code(h: HashFunction, [x, y, z]: [i64; 3]) -> u64 {
+        match h {
+            HashFunction::Uniform { wrap: [nx, ny, nz] } => {
+                let w = |c: i64, n: u32| c.rem_euclid(i64::from(n)) as u64;
+                (w(z, nz) * u64::from(ny) + w(y, ny)) * u64::from(nx) + w(x, nx)
+            }
+            HashFunction::Morton => {
+                let mut code = 0u64;
+                for bit in 0..AXIS_BITS {
+                    for (axis, c) in [x, y, z].into_iter().enumerate() {
+                        code |= ((c as u64 >> bit) & 1) << (3 * bit + axis as u32);
+                    }
+                }
+                code
+            }
+            HashFunction::UniversalCarterWegman => {
+                let m = (1u64 << AXIS_BITS) - 1;
+                let key = (x as u64 & m) | ((y as u64 & m) << 21) | ((z as u64 & m) << 42);
+                let p = u128::from(CARTER_WEGMAN_P);
+                ((u128::from(CARTER_WEGMAN_A) * u128::from(key) + u128::from(CARTER_WEGMAN_B)) % p)
+                    as u64
+            }
+            HashFunction::UniversalTeschner => {
+                (x as u64).wrapping_mul(TESCHNER_PRIMES[0])
+                    ^ (y as u64).wrapping_mul(TESCHNER_PRIMES[1])
+                    ^ (z as u64).wrapping_mul(TESCHNER_PRIMES[2])
+            }
+            HashFunction::Custom(_) => unreachable!("no reference for custom hashes"),
+        }
+    }
+
+    #[test]
+    fn dsl_host_twins_equal_the_reference_definitions() {
+        let mut state = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        let extremes = [
+            i64::MIN,
+            i64::MIN + 1,
+            -1,
+            0,
+            1,
+            (1 << 21) - 1,
+            1 << 21,
+            i64::MAX,
+        ];
+        let hashes = [
+            HashFunction::Uniform {
+                wrap: [7, 13, 1000],
+            },
+            HashFunction::Uniform {
+                wrap: [MAX_UNIFORM_WRAP; 3],
+            },
+            HashFunction::Morton,
+            HashFunction::UniversalCarterWegman,
+            HashFunction::UniversalTeschner,
+        ];
+        for h in hashes {
+            for k in 0..200_000 {
+                let cell = if k < 512 {
+                    [extremes[k % 8], extremes[(k / 8) % 8], extremes[k / 64]]
+                } else {
+                    let r = next();
+                    // Mix full-range and small coordinates.
+                    std::array::from_fn(|a| {
+                        let v = next() as i64;
+                        if (r >> a) & 1 == 0 { v } else { v % 5000 }
+                    })
+                };
+                assert_eq!(h.code(cell), reference_code(h, cell), "{h:?} at {cell:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn custom_hashes_flow_through_and_are_checked() {
+        #[dem_macros::hash]
+        fn plain(x: i64, y: i64, z: i64) -> u64 {
+            (x as u64) ^ ((y as u64) << 1) ^ ((z as u64) << 2)
+        }
+        let h = HashFunction::Custom(PLAIN_DEVICE);
+        assert_eq!(h.validate(), Ok(()));
+        assert_eq!(h.code([1, 1, 1]), 1 ^ 2 ^ 4);
+        assert_eq!(h.name(), "plain");
+        // A spec-parameter hash cannot be used as a custom hash: its values would be missing.
+        assert!(HashFunction::Custom(UNIFORM_DEVICE).validate().is_err());
+        assert!(
+            HashFunction::Custom(MORTON_SPREAD_DEVICE)
+                .validate()
+                .is_err()
+        );
+        // The Morton source brings its helper first.
+        let (f, values) = HashFunction::Morton.device_function();
+        let src = f.render(&values).unwrap();
+        let helper = src.find("inline ulong dsl_morton_spread(").unwrap();
+        let main = src.find("inline ulong dsl_morton(").unwrap();
+        assert!(helper < main, "{src}");
     }
 
     #[test]

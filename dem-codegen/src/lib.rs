@@ -19,6 +19,7 @@
 //! assert!(source.contains("& 4095UL")); // power-of-two table: a mask, not a modulo
 //! ```
 
+pub mod dsl;
 mod error;
 mod hash;
 mod render;
@@ -27,7 +28,10 @@ mod spec;
 pub use error::SpecError;
 pub use hash::{
     AXIS_BITS, CARTER_WEGMAN_A, CARTER_WEGMAN_B, CARTER_WEGMAN_P, HashFunction, MAX_UNIFORM_WRAP,
-    TESCHNER_PRIMES, cell_coord, cell_coord_f32, morton_spread, packed_key,
+    MOD_MERSENNE61_DEVICE, MORTON_DEVICE, MORTON_SPREAD_DEVICE, PACKED_CELL_KEY_DEVICE,
+    TESCHNER_PRIMES, UNIFORM_DEVICE, UNIVERSAL_CARTER_WEGMAN_DEVICE, UNIVERSAL_TESCHNER_DEVICE,
+    cell_coord, cell_coord_f32, mod_mersenne61, morton, morton_spread, packed_cell_key, packed_key,
+    uniform, universal_carter_wegman, universal_teschner,
 };
 pub use render::{RADIX_ITEMS, render_contact_search, render_hash_probe, render_solver};
 pub use spec::{

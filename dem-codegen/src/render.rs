@@ -3,32 +3,28 @@
 use askama::Template;
 
 use crate::error::SpecError;
-use crate::hash::{CARTER_WEGMAN_A, CARTER_WEGMAN_B, HashFunction};
+use crate::hash::HashFunction;
 use crate::spec::{SearchMethod, Spec};
 
 /// Elements each work item sorts per radix pass; a block is `work_group_size × RADIX_ITEMS`.
 pub const RADIX_ITEMS: u32 = 4;
 
-/// What the hash template needs of a [`HashFunction`].
+/// What the hash template needs of a [`HashFunction`]: its DSL source (with its callees and its
+/// spec parameters as literals) and the device name to call.
 struct HashView {
     name: &'static str,
-    wrap: [u32; 3],
-    cw_a: String,
-    cw_b: String,
+    source: String,
+    function: &'static str,
 }
 
 impl HashView {
-    fn new(hash: HashFunction) -> Self {
-        let wrap = match hash {
-            HashFunction::Uniform { wrap } => wrap,
-            _ => [0; 3],
-        };
-        HashView {
+    fn new(hash: HashFunction) -> Result<Self, SpecError> {
+        let (function, values) = hash.device_function();
+        Ok(HashView {
             name: hash.name(),
-            wrap,
-            cw_a: format!("0x{CARTER_WEGMAN_A:016X}"),
-            cw_b: format!("0x{CARTER_WEGMAN_B:016X}"),
-        }
+            source: function.render(&values)?,
+            function: function.name,
+        })
     }
 }
 
@@ -128,7 +124,7 @@ pub fn render_contact_search(spec: &Spec) -> Result<String, SpecError> {
     spec.validate()?;
     let (igm_hash, table_size, ugm_dims, bucket_capacity) = match spec.method {
         SearchMethod::Igm { hash, table_size } => {
-            (Some(HashView::new(hash)), table_size, [0; 3], 0)
+            (Some(HashView::new(hash)?), table_size, [0; 3], 0)
         }
         SearchMethod::Ugm {
             dims,
@@ -162,7 +158,7 @@ pub fn render_hash_probe(spec: &Spec) -> Result<String, SpecError> {
     };
     let source = HashProbeSource {
         prelude: PreludeView::new(spec),
-        igm_hash: Some(HashView::new(hash)),
+        igm_hash: Some(HashView::new(hash)?),
         table_size,
         table_size_is_power_of_two: table_size.is_power_of_two(),
         table_size_minus_one: table_size.saturating_sub(1),
