@@ -219,13 +219,22 @@ void dem_find_wall_contacts(__global const real4* pos_radius, const uint n,
     }
 }
 
-// Moves every wall body by its prescribed velocity.
+{% if let Some(motion) = wall_motion %}// Moves every wall body by the velocity of the DSL wall motion {{ motion }} at `time` (the middle
+// of the step) and stores that velocity, which the wall contacts of this step then see.
+__kernel void dem_move_walls(__global real4* body_offset, __global real4* body_velocity,
+                             const uint n_bodies, const real dt, const real time) {
+    const uint b = get_global_id(0);
+    if (b >= n_bodies) return;
+    const real3 v = {{ motion }}(b, time);
+    body_velocity[b] = (real4)(v, (real)0);
+    body_offset[b].xyz += dt * v;
+}{% else %}// Moves every wall body by its prescribed velocity.
 __kernel void dem_move_walls(__global real4* body_offset, __global const real4* body_velocity,
                              const uint n_bodies, const real dt) {
     const uint b = get_global_id(0);
     if (b >= n_bodies) return;
     body_offset[b].xyz += dt * body_velocity[b].xyz;
-}
+}{% endif %}
 {% endif %}
 // Force{% if rotation %} and torque{% endif %} on every particle: gravity plus its contacts (each particle sums its own
 // list: no atomics, deterministic).
@@ -244,7 +253,8 @@ void dem_forces(__global const real4* pos_radius, __global const real4* vel_inv_
                 __global const real4* body_offset, __global const real4* body_velocity,
                 const uint n_wall_materials, __global const real* wall_pair_table,
                 __global const uint* wall_n, __global const uint* wall_ids{% if friction %},
-                __global real4* wall_history{% endif %}{% endif %}) {
+                __global real4* wall_history{% endif %}{% endif %}{% if body_force.is_some() %},
+                const real time{% endif %}) {
     const uint i = get_global_id(0);
     if (i >= n) return;
     const real4 pr = pos_radius[i];
@@ -260,7 +270,9 @@ void dem_forces(__global const real4* pos_radius, __global const real4* vel_inv_
     const real3 w_full = w + (half_dt * wi.w) * torque_prev[i].xyz;
 {% endif %}    const uint mat = material[i];
     real3 f = m * (real3)(gx, gy, gz);
-    // Largest overlap of this particle as a fraction of the smaller radius of each contact.
+{% if let Some(force) = body_force %}    // The DSL body force at the full-step velocity estimate and the time of these positions.
+    f += {{ force }}(x, v_full, m, r, time);
+{% endif %}    // Largest overlap of this particle as a fraction of the smaller radius of each contact.
     real worst_overlap = (real)0;
 {% if rotation %}    real3 t = (real3)(0, 0, 0);
 {% endif %}    const ulong base = (ulong)i * DEM_CONTACT_CAPACITY;

@@ -1,3 +1,5 @@
 {% include "prelude.cl" %}
 
-{% include "solver.cl" %}
+{% if !dsl_source.is_empty() %}// Kernel-DSL functions of the scenario (dem-macros), callees first.
+{{ dsl_source }}
+{% endif %}{% include "solver.cl" %}

@@ -44,6 +44,8 @@ fn cases() -> Vec<(&'static str, Scene, Features)> {
         walls,
         rolling_resistance,
         meshes: false,
+        body_force: None,
+        wall_motion: None,
     };
     let mut meshes = scene(0.5, 0.0, true);
     meshes.walls.push(Wall::mesh(

@@ -171,7 +171,8 @@ impl std::fmt::Debug for HostFn {
 ///
 /// Equality and hashing are by OpenCL name and source text (the source determines the program),
 /// so a `&'static DeviceFunction` can sit in a [`crate::Spec`], the key of the program cache.
-#[derive(Debug, Clone, Copy)]
+/// `Debug` shows the name only (specs are printed on one line into every program's header).
+#[derive(Clone, Copy)]
 pub struct DeviceFunction {
     /// The OpenCL function name (`dsl_` + the Rust name).
     pub name: &'static str,
@@ -191,6 +192,12 @@ pub struct DeviceFunction {
     pub dependencies: &'static [&'static DeviceFunction],
     /// The host twin.
     pub host: HostFn,
+}
+
+impl std::fmt::Debug for DeviceFunction {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}", self.name)
+    }
 }
 
 impl PartialEq for DeviceFunction {

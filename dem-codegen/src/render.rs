@@ -2,6 +2,7 @@
 
 use askama::Template;
 
+use crate::dsl::DeviceFunction;
 use crate::error::SpecError;
 use crate::hash::HashFunction;
 use crate::spec::{SearchMethod, Spec};
@@ -92,6 +93,41 @@ struct SolverSource {
     walls: bool,
     meshes: bool,
     wall_capacity: u32,
+    /// DSL source of the body force and the wall motion (and their callees), once each.
+    dsl_source: String,
+    /// Device name of the body force.
+    body_force: Option<&'static str>,
+    /// Device name of the wall motion.
+    wall_motion: Option<&'static str>,
+}
+
+/// The source of `roots` (functions without spec parameters) and all their callees, each once,
+/// callees first.
+fn render_functions(roots: &[&'static DeviceFunction]) -> Result<String, SpecError> {
+    let mut order: Vec<&'static DeviceFunction> = Vec::new();
+    for root in roots {
+        for f in root.with_dependencies()? {
+            if let Some(seen) = order.iter().find(|g| g.name == f.name) {
+                if seen != &f {
+                    return Err(SpecError::Dsl {
+                        function: f.rust_name,
+                        problem: format!(
+                            "two different functions are both named {} on the device",
+                            f.name
+                        ),
+                    });
+                }
+            } else {
+                order.push(f);
+            }
+        }
+    }
+    let mut out = String::new();
+    for f in order {
+        out.push_str(f.source);
+        out.push('\n');
+    }
+    Ok(out)
 }
 
 /// Renders the solver program of `spec`: contact forces, wall contacts and integration, with only
@@ -103,7 +139,14 @@ struct SolverSource {
 pub fn render_solver(spec: &Spec) -> Result<String, SpecError> {
     spec.validate()?;
     let f = spec.features;
+    let roots: Vec<&'static DeviceFunction> = [f.body_force, f.wall_motion]
+        .into_iter()
+        .flatten()
+        .collect();
     let source = SolverSource {
+        dsl_source: render_functions(&roots)?,
+        body_force: f.body_force.map(|b| b.name),
+        wall_motion: f.wall_motion.map(|w| w.name),
         prelude: PreludeView::new(spec),
         friction: f.friction,
         rotation: f.rotation,

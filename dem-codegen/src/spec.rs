@@ -4,6 +4,7 @@
 //! rendered into the OpenCL source as a literal or a typedef; run-time values (cell size,
 //! particle count, grid origin) are kernel arguments instead.
 
+use crate::dsl::{DeviceFunction, Kind};
 use crate::error::SpecError;
 use crate::hash::HashFunction;
 
@@ -104,8 +105,9 @@ pub enum SearchMethod {
 /// Physics present in a scene; absent physics is not generated.
 ///
 /// The contact-search program is the same for every feature set; the solver's templates use
-/// these to leave out tangential history, rotation and wall code.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+/// these to leave out tangential history, rotation and wall code. `Debug` leaves out absent DSL
+/// functions.
+#[derive(Clone, Copy, PartialEq, Eq, Hash, Default)]
 pub struct Features {
     /// Coulomb friction with incremental tangential history.
     pub friction: bool,
@@ -117,6 +119,29 @@ pub struct Features {
     pub rolling_resistance: bool,
     /// Triangle-mesh walls: their spatial grid and the shared-edge rule (needs `walls`).
     pub meshes: bool,
+    /// A `#[dem::body_force]` added to every particle's force (absent: no code).
+    pub body_force: Option<&'static DeviceFunction>,
+    /// A `#[dem::wall_motion]` prescribing the wall bodies' velocities over time (needs `walls`;
+    /// absent: constant velocities from the host).
+    pub wall_motion: Option<&'static DeviceFunction>,
+}
+
+impl std::fmt::Debug for Features {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let mut d = f.debug_struct("Features");
+        d.field("friction", &self.friction)
+            .field("rotation", &self.rotation)
+            .field("walls", &self.walls)
+            .field("rolling_resistance", &self.rolling_resistance)
+            .field("meshes", &self.meshes);
+        if let Some(b) = self.body_force {
+            d.field("body_force", b);
+        }
+        if let Some(w) = self.wall_motion {
+            d.field("wall_motion", w);
+        }
+        d.finish()
+    }
 }
 
 /// Every compile-time decision of one generated program.
@@ -180,6 +205,22 @@ impl Spec {
                 min: 0,
                 max: 0,
             });
+        }
+        if let Some(f) = self.features.body_force {
+            f.validate_as(Kind::BodyForce, 0)?;
+            f.with_dependencies()?;
+        }
+        if let Some(f) = self.features.wall_motion {
+            f.validate_as(Kind::WallMotion, 0)?;
+            f.with_dependencies()?;
+            if !self.features.walls {
+                return Err(SpecError::OutOfRange {
+                    field: "features.wall_motion (needs features.walls)",
+                    value: 1,
+                    min: 0,
+                    max: 0,
+                });
+            }
         }
         if self.features.rolling_resistance && !self.features.rotation {
             return Err(SpecError::OutOfRange {

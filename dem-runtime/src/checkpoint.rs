@@ -348,6 +348,9 @@ impl Checkpoint {
             walls: flags[2],
             rolling_resistance: flags[3],
             meshes: flags[4],
+            // The DSL functions are code, not data: a restart takes them from its options.
+            body_force: None,
+            wall_motion: None,
         };
         let contact_capacity = r.u32()?;
         let wall_contact_capacity = r.u32()?;

@@ -157,6 +157,9 @@ impl Scene {
                 .walls
                 .iter()
                 .any(|w| matches!(w.shape, crate::walls::WallShape::Mesh { .. })),
+            // From the simulation options, not the scene.
+            body_force: None,
+            wall_motion: None,
         }
     }
 

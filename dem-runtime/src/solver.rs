@@ -5,6 +5,7 @@
 //! positions with the half-step velocities, then `v += dt/2 F/m`. It is second order for the
 //! conservative (Hertz) part. Nothing is read back inside a step.
 
+use dem_codegen::dsl::DeviceFunction;
 use dem_codegen::{Features, Precision, Spec, render_solver};
 use opencl3::kernel::Kernel;
 
@@ -40,6 +41,14 @@ pub struct SimulationOptions {
     /// blown up; physical overlaps of very soft materials can pass 0.5 (the paper's avalanche
     /// material, E = 9.33 MPa, reaches about 0.52 where the flow hits the dam).
     pub max_overlap: f64,
+    /// A `#[dem::body_force]` function added to every particle's force, besides gravity and
+    /// contacts (default: none, and no code for it). The DSL functions belong to the options, not
+    /// the scene: they are code, and a restart takes them from its options.
+    pub body_force: Option<&'static DeviceFunction>,
+    /// A `#[dem::wall_motion]` function giving each wall body's velocity over time (default:
+    /// none: the walls' constant velocities, changed by [`Simulation::set_wall_velocity`]).
+    /// Needs walls.
+    pub wall_motion: Option<&'static DeviceFunction>,
 }
 
 impl SimulationOptions {
@@ -54,6 +63,8 @@ impl SimulationOptions {
             min_steps_per_contact: 10.0,
             impact_speed: None,
             max_overlap: 1.0,
+            body_force: None,
+            wall_motion: None,
         }
     }
 }
@@ -225,6 +236,7 @@ impl Simulation {
     /// device, build or allocation failures, or an overflow in the first contact search.
     pub fn new(device: &Device, scene: &Scene, options: &SimulationOptions) -> Result<Simulation> {
         let mut sim = Simulation::build(device, scene, options)?;
+        sim.prescribe_wall_velocities()?;
         // Forces at time 0, so that the first half-kick has them.
         sim.contacts_and_forces(false)?;
         sim.search.check()?;
@@ -274,7 +286,18 @@ impl Simulation {
                 TimeStepPolicy::Warn => eprintln!("dem: warning: {problem}"),
             }
         }
-        let features = scene.features();
+        let features = Features {
+            body_force: options.body_force,
+            wall_motion: options.wall_motion,
+            ..scene.features()
+        };
+        if options.wall_motion.is_some() && !features.walls {
+            return Err(DemError::InvalidInput {
+                field: "wall_motion".into(),
+                value: options.wall_motion.map_or("", |f| f.rust_name).into(),
+                limit: "a wall motion needs a scene with walls".into(),
+            });
+        }
         let mut search_options = options.search;
         search_options.features = features;
         let precision = search_options.precision;
@@ -566,7 +589,13 @@ impl Simulation {
         let materials = d.read(&self.material)?;
         let mut scene = self.frame.clone();
         if let Some(w) = &self.walls {
-            for (wall, v) in scene.walls.iter_mut().zip(&w.host_velocities) {
+            // With a wall motion the device holds the velocities of the last step.
+            let velocities = if self.spec.features.wall_motion.is_some() {
+                w.velocities.read(d)?
+            } else {
+                w.host_velocities.clone()
+            };
+            for (wall, v) in scene.walls.iter_mut().zip(&velocities) {
                 wall.velocity = [v[0], v[1], v[2]];
             }
         }
@@ -585,7 +614,11 @@ impl Simulation {
             wall_offsets: self.wall_offsets()?,
             scene,
             precision: self.spec.precision,
-            features: self.spec.features,
+            features: Features {
+                body_force: None,
+                wall_motion: None,
+                ..self.spec.features
+            },
             contact_capacity: self.spec.contact_capacity,
             wall_contact_capacity: self.spec.wall_contact_capacity,
             dt: self.dt,
@@ -729,6 +762,9 @@ impl Simulation {
                 }
             }
         }
+        // The time of the restored state, for the DSL functions of the evaluations below.
+        sim.time = checkpoint.steps as f64 * checkpoint.dt;
+        sim.prescribe_wall_velocities()?;
         if !same_walls {
             // Wall contacts afresh; the restored forces serve the dampers' velocity estimate and
             // the springs do not move in this evaluation.
@@ -736,7 +772,6 @@ impl Simulation {
             sim.search.check()?;
         }
         sim.steps = checkpoint.steps;
-        sim.time = checkpoint.steps as f64 * checkpoint.dt;
         sim.time_origin = (sim.time, sim.steps);
         Ok(sim)
     }
@@ -908,9 +943,38 @@ impl Simulation {
                 args.push(h.current.arg());
             }
         }
+        if self.spec.features.body_force.is_some() {
+            // The time of the positions these forces belong to.
+            let time = if spring {
+                self.time + self.dt
+            } else {
+                self.time
+            };
+            args.push(real_arg(p, time));
+        }
         self.launch(&self.kernels.forces, &args, n)?;
         std::mem::swap(&mut self.forces, &mut self.forces_next);
         std::mem::swap(&mut self.torques, &mut self.torques_next);
+        Ok(())
+    }
+
+    /// With a wall motion: the bodies' velocities at the current time, without moving them (the
+    /// move kernel with dt = 0), for the force evaluation at the start or at a restart.
+    fn prescribe_wall_velocities(&mut self) -> Result<()> {
+        if self.spec.features.wall_motion.is_none() {
+            return Ok(());
+        }
+        if let (Some(w), Some(k)) = (&self.walls, &self.kernels.move_walls) {
+            let p = self.precision();
+            let args = [
+                w.offsets.arg(),
+                w.velocities.arg(),
+                Arg::U32(w.bodies as u32),
+                real_arg(p, 0.0),
+                real_arg(p, self.time),
+            ];
+            self.launch(k, &args, w.bodies)?;
+        }
         Ok(())
     }
 
@@ -937,16 +1001,17 @@ impl Simulation {
         args.extend([Arg::U32(self.n), dt]);
         self.launch(&self.kernels.kick_drift, &args, n)?;
         if let (Some(w), Some(k)) = (&self.walls, &self.kernels.move_walls) {
-            self.launch(
-                k,
-                &[
-                    w.offsets.arg(),
-                    w.velocities.arg(),
-                    Arg::U32(w.bodies as u32),
-                    dt,
-                ],
-                w.bodies,
-            )?;
+            let mut args = vec![
+                w.offsets.arg(),
+                w.velocities.arg(),
+                Arg::U32(w.bodies as u32),
+                dt,
+            ];
+            if self.spec.features.wall_motion.is_some() {
+                // Velocity at the middle of the step: the offset advances by the midpoint rule.
+                args.push(real_arg(self.precision(), self.time + 0.5 * self.dt));
+            }
+            self.launch(k, &args, w.bodies)?;
         }
         self.contacts_and_forces(true)?;
         let mut args = vec![self.velocities.arg(), self.forces.arg()];
@@ -999,7 +1064,8 @@ impl Simulation {
     /// Sets the translation velocity of wall `wall` (takes effect from the next step).
     ///
     /// # Errors
-    /// An unknown wall, a non-finite velocity or a transfer failure.
+    /// An unknown wall, a non-finite velocity, a simulation whose wall velocities come from a
+    /// [`SimulationOptions::wall_motion`], or a transfer failure.
     pub fn set_wall_velocity(&mut self, wall: usize, velocity: [f64; 3]) -> Result<()> {
         let Some(w) = &mut self.walls else {
             return Err(DemError::InvalidInput {
@@ -1008,6 +1074,16 @@ impl Simulation {
                 limit: "the scene has no walls".into(),
             });
         };
+        if let Some(f) = self.spec.features.wall_motion {
+            return Err(DemError::InvalidInput {
+                field: format!("walls[{wall}].velocity"),
+                value: format!("{velocity:?}"),
+                limit: format!(
+                    "the wall motion {} prescribes the wall velocities",
+                    f.rust_name
+                ),
+            });
+        }
         if wall >= w.bodies || velocity.iter().any(|v| !v.is_finite()) {
             return Err(DemError::InvalidInput {
                 field: format!("walls[{wall}].velocity"),
