@@ -33,7 +33,9 @@ pub use hash::{
     cell_coord, cell_coord_f32, mod_mersenne61, morton, morton_spread, packed_cell_key, packed_key,
     uniform, universal_carter_wegman, universal_teschner,
 };
-pub use render::{RADIX_ITEMS, render_contact_search, render_hash_probe, render_solver};
+pub use render::{
+    RADIX_ITEMS, render_contact_search, render_dsl_probe, render_hash_probe, render_solver,
+};
 pub use spec::{
     Features, MAX_BUCKET_CAPACITY, MAX_CONTACT_CAPACITY, MAX_TABLE_SIZE, MAX_WORK_GROUP_SIZE,
     MIN_WORK_GROUP_SIZE, Precision, RADIX_BITS, SearchMethod, Spec, TableSize, radix_passes,

@@ -2,7 +2,8 @@
 
 use askama::Template;
 
-use crate::dsl::DeviceFunction;
+use crate::Precision;
+use crate::dsl::{DeviceFunction, DslType};
 use crate::error::SpecError;
 use crate::hash::HashFunction;
 use crate::spec::{SearchMethod, Spec};
@@ -207,4 +208,89 @@ pub fn render_hash_probe(spec: &Spec) -> Result<String, SpecError> {
         table_size_minus_one: table_size.saturating_sub(1),
     };
     render_template(&source, "hash_probe.cl")
+}
+
+#[derive(Template)]
+#[template(path = "dsl_probe.cl", escape = "none")]
+struct DslProbeSource {
+    prelude: PreludeView,
+    function: &'static str,
+    source: String,
+    /// `(buffer type, load expression)` per parameter, loads of `a{k}[i]`.
+    params: Vec<(&'static str, String)>,
+    out_type: &'static str,
+    store: String,
+}
+
+/// The buffer element type of a DSL value in the probe, and how one element is read into it.
+fn probe_buffer(ty: DslType, k: usize) -> Result<(&'static str, String), SpecError> {
+    Ok(match ty {
+        DslType::Real3 => ("real4", format!("a{k}[i].xyz")),
+        DslType::Vec3 => ("float4", format!("a{k}[i].xyz")),
+        DslType::DVec3 => ("double4", format!("a{k}[i].xyz")),
+        DslType::Unit | DslType::Bool => {
+            return Err(SpecError::Dsl {
+                function: "dem_dsl_probe",
+                problem: format!("the probe has no buffers of {}", ty.rust_name()),
+            });
+        }
+        scalar => (scalar.c_name(), format!("a{k}[i]")),
+    })
+}
+
+/// Renders a test program with one kernel, `dem_dsl_probe(n, a0, a1, .., out)`, that evaluates
+/// the DSL function `f` (with `spec_values` for its spec parameters) on `n` elements of one
+/// buffer per parameter (vectors as 4-wide elements) and writes the results to `out`: the device
+/// side of the host-twin difference tests.
+///
+/// # Errors
+/// [`SpecError::Dsl`] for a function the probe cannot call (a `bool` or no result, wrong spec
+/// values), or a render failure.
+pub fn render_dsl_probe(
+    precision: Precision,
+    f: &'static DeviceFunction,
+    spec_values: &[i128],
+) -> Result<String, SpecError> {
+    let spec = Spec {
+        method: SearchMethod::Igm {
+            hash: HashFunction::Morton,
+            table_size: 1,
+        },
+        precision,
+        features: crate::Features::default(),
+        work_group_size: 64,
+        contact_capacity: 1,
+        wall_contact_capacity: 1,
+    };
+    let params = f
+        .params
+        .iter()
+        .enumerate()
+        .map(|(k, p)| probe_buffer(p.ty, k))
+        .collect::<Result<Vec<_>, _>>()?;
+    let (out_type, _) = probe_buffer(f.ret, 0)?;
+    let call = format!(
+        "{}({})",
+        f.name,
+        params
+            .iter()
+            .map(|(_, load)| load.as_str())
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    let store = match f.ret {
+        DslType::Real3 => format!("(real4)({call}, (real)0)"),
+        DslType::Vec3 => format!("(float4)({call}, 0.0f)"),
+        DslType::DVec3 => format!("(double4)({call}, 0.0)"),
+        _ => call,
+    };
+    let source = DslProbeSource {
+        prelude: PreludeView::new(&spec),
+        function: f.name,
+        source: f.render(spec_values)?,
+        params,
+        out_type,
+        store,
+    };
+    render_template(&source, "dsl_probe.cl")
 }

@@ -352,6 +352,10 @@ fn untyped(e: &Expr) -> bool {
     match &e.kind {
         ExprKind::Int(_, None, _) | ExprKind::Float(_, None) => true,
         ExprKind::Unary(UnOp::Neg, inner) | ExprKind::Paren(inner) => untyped(inner),
+        // `4.0 / 3.0`: its type, too, comes from where it is used.
+        ExprKind::Binary(BinOp::Add | BinOp::Sub | BinOp::Mul | BinOp::Div | BinOp::Rem, l, r) => {
+            untyped(l) && untyped(r)
+        }
         _ => false,
     }
 }

@@ -313,6 +313,18 @@ impl Device {
         Ok(program)
     }
 
+    /// Builds `source` outside the cache (test programs keyed by more than a spec), refusing
+    /// f64 sources on a device without `cl_khr_fp64` as [`Device::check_spec`] does.
+    pub(crate) fn build_uncached(&self, spec: &Spec, source: &str) -> Result<Program> {
+        self.check_spec(spec)?;
+        Program::create_and_build_from_source(&self.inner.context, source, "").map_err(|log| {
+            DemError::Build {
+                spec: format!("{spec:?}"),
+                log,
+            }
+        })
+    }
+
     /// Number of programs built so far (each spec and kind once).
     pub fn cached_programs(&self) -> usize {
         self.lock_programs().len()

@@ -12,6 +12,7 @@
 mod checkpoint;
 mod contact_search;
 mod device;
+mod dsl_probe;
 mod error;
 mod hash_probe;
 mod impact;
@@ -34,6 +35,7 @@ pub use contact_search::{
 };
 pub use dem_codegen::{Features, HashFunction, Precision, Spec, TableSize};
 pub use device::{DEVICE_ENV, Device, DeviceInfo, list_devices};
+pub use dsl_probe::{DslColumn, evaluate_dsl};
 pub use error::{DemError, Result};
 pub use hash_probe::device_buckets;
 pub use impact::ImpactRecord;
