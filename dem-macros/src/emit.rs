@@ -39,6 +39,19 @@ pub fn host_item(item: &syn::ItemFn) -> syn::ItemFn {
     item
 }
 
+/// What stands in for a function the DSL refuses: the same signature with a body that panics,
+/// so that callers still compile and the DSL's error is the only one.
+pub fn stub_item(item: &syn::ItemFn) -> TokenStream {
+    let mut stub = host_item(item);
+    *stub.block = syn::parse_quote!({
+        ::core::unimplemented!("not valid kernel DSL: see the compile error")
+    });
+    quote! {
+        #[allow(unused_variables, unused_mut, dead_code)]
+        #stub
+    }
+}
+
 fn ty_tokens(dsl: &TokenStream, t: Ty) -> TokenStream {
     let v = format_ident!("{}", t.variant());
     quote!(#dsl::DslType::#v)
@@ -100,6 +113,14 @@ pub fn emit(item: &syn::ItemFn, f: &Function, c: &Checked, source: &str) -> Toke
         f.kind.attribute()
     );
     quote! {
+        // Lints whose suggestions leave the DSL (`contains` on a range, `rem_euclid`, dropping
+        // the `let` a call's type needs) are off for host twins.
+        #[allow(
+            clippy::manual_range_contains,
+            clippy::manual_rem_euclid,
+            clippy::let_and_return,
+            clippy::needless_return
+        )]
         #host
 
         #[doc = #doc]

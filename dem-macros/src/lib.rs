@@ -169,8 +169,9 @@ use quote::quote;
 
 use parse::Kind;
 
-/// Translates one annotated function: the host twin, its descriptor, or the error and the
-/// function unchanged (so that the rest of the crate still sees it).
+/// Translates one annotated function: the host twin and its descriptor, or the error and a stub
+/// of the function (its signature, a panicking body: the rest of the crate still compiles and
+/// the DSL's message is the only error).
 fn expand(kind: Kind, attr: TokenStream2, item: TokenStream2) -> TokenStream2 {
     let parsed: syn::ItemFn = match syn::parse2(item.clone()) {
         Ok(f) => f,
@@ -190,16 +191,16 @@ fn expand(kind: Kind, attr: TokenStream2, item: TokenStream2) -> TokenStream2 {
             &attr,
             format!("#[dem::{}] takes no arguments", kind.attribute()),
         );
-        let host = emit::host_item(&parsed);
+        let stub = emit::stub_item(&parsed);
         let err = e.to_compile_error();
-        return quote!(#err #host);
+        return quote!(#err #stub);
     }
     match translate(kind, &parsed) {
         Ok(tokens) => tokens,
         Err(e) => {
             let err = e.to_compile_error();
-            let host = emit::host_item(&parsed);
-            quote!(#err #host)
+            let stub = emit::stub_item(&parsed);
+            quote!(#err #stub)
         }
     }
 }

@@ -123,7 +123,7 @@ impl Lower<'_> {
             self.stmt(s)?;
         }
         if let Some(tail) = &b.tail {
-            self.into_target(tail, target)?;
+            self.send_to(tail, target)?;
         }
         Ok(())
     }
@@ -153,7 +153,7 @@ impl Lower<'_> {
                 match init {
                     Some(e) if self.needs_statements(e) => {
                         self.line(&format!("{} {name};", t.c()));
-                        self.into_target(e, &Target::Assign(name))?;
+                        self.send_to(e, &Target::Assign(name))?;
                     }
                     Some(e) => {
                         let value = strip(self.expr(e)?);
@@ -164,7 +164,7 @@ impl Lower<'_> {
                 }
                 Ok(())
             }
-            Stmt::Expr(e) => self.into_target(e, &Target::Discard),
+            Stmt::Expr(e) => self.send_to(e, &Target::Discard),
         }
     }
 
@@ -191,9 +191,9 @@ impl Lower<'_> {
     }
 
     /// Lowers `e` as statements that send its value to `target`.
-    fn into_target(&mut self, e: &Expr, target: &Target) -> Result<()> {
+    fn send_to(&mut self, e: &Expr, target: &Target) -> Result<()> {
         match &e.kind {
-            ExprKind::Paren(inner) => self.into_target(inner, target),
+            ExprKind::Paren(inner) => self.send_to(inner, target),
             ExprKind::If(cond, then, els) => {
                 let cond = strip(self.expr(cond)?);
                 self.line(&format!("if ({cond}) {{"));
@@ -215,7 +215,7 @@ impl Lower<'_> {
                         _ => {
                             self.line("} else {");
                             self.depth += 1;
-                            self.into_target(e, target)?;
+                            self.send_to(e, target)?;
                             self.depth -= 1;
                             els = None;
                         }
@@ -252,7 +252,7 @@ impl Lower<'_> {
             }
             ExprKind::Return(value) => {
                 match value {
-                    Some(v) => self.into_target(v, &Target::Return)?,
+                    Some(v) => self.send_to(v, &Target::Return)?,
                     None => self.line("return;"),
                 }
                 Ok(())

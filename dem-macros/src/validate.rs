@@ -900,9 +900,9 @@ impl Checker {
             let rt = self.expr(r, partner(lt))?;
             (lt, rt)
         };
-        let result = if lt == rt {
-            lt
-        } else if lt.is_vec() && Some(rt) == lt.element() && matches!(op, BinOp::Mul | BinOp::Div) {
+        let scaled =
+            lt.is_vec() && Some(rt) == lt.element() && matches!(op, BinOp::Mul | BinOp::Div);
+        let result = if lt == rt || scaled {
             lt
         } else if rt.is_vec() && Some(lt) == rt.element() && op == BinOp::Mul {
             rt

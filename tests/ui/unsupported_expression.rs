@@ -1,0 +1,10 @@
+// A closure is outside the DSL.
+use dem::codegen::dsl::Real;
+
+#[dem::kernel]
+fn twice(a: Real) -> Real {
+    let f = |x: Real| x * 2.0;
+    f(a)
+}
+
+fn main() {}

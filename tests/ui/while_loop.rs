@@ -1,0 +1,11 @@
+// The DSL's only loop is `for i in a..b`.
+#[dem::kernel]
+fn count(n: u32) -> u32 {
+    let mut k = 0;
+    while k < n {
+        k += 1;
+    }
+    k
+}
+
+fn main() {}
