@@ -406,3 +406,34 @@ fn the_gate_moves_as_prescribed_and_the_grains_fall_through() {
         assert!(sim.set_wall_velocity(0, [0.0, 0.0, 1.0]).is_err());
     }
 }
+
+/// A restart from a checkpoint taken while the gate moves continues bit for bit: the wall
+/// velocities and the time the DSL functions see are restored with the state (the functions
+/// themselves come from the options).
+#[test]
+fn a_restart_with_dsl_functions_continues_bit_for_bit() {
+    let device = device();
+    let scene = example::scene(4);
+    let options = example::options(example::DT);
+    let mut sim = Simulation::new(&device, &scene, &options).expect("simulation");
+    sim.run((0.2 / example::DT).round() as u64)
+        .expect("to the moving gate");
+    let checkpoint = sim.checkpoint().expect("checkpoint");
+    let more = 300;
+    sim.run(more).expect("uninterrupted");
+    let mut restarted =
+        Simulation::from_checkpoint(&device, &checkpoint, &options).expect("restart");
+    assert_eq!(
+        restarted.spec(),
+        sim.spec(),
+        "the restart lost a DSL function"
+    );
+    restarted.run(more).expect("restarted");
+    assert_eq!(restarted.time(), sim.time());
+    assert_eq!(restarted.state().unwrap(), sim.state().unwrap());
+    assert_eq!(
+        restarted.wall_offsets().unwrap(),
+        sim.wall_offsets().unwrap()
+    );
+    assert!(sim.wall_offsets().unwrap()[example::GATE as usize][0] > 0.0);
+}
