@@ -1,4 +1,5 @@
-//! Code generation for dem: the [`Spec`] of a program and its rendering to OpenCL C.
+//! Code generation for dem: the [`Spec`] of a program and its rendering to OpenCL C, and the
+//! runtime side of the kernel DSL ([`dsl`]: what `#[dem::hash]` and the other macros emit).
 //!
 //! This crate has no OpenCL dependency. It renders the askama templates in the workspace's
 //! `templates/` folder; every compile-time choice (hash function, table size, precision,

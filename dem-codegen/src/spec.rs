@@ -336,6 +336,61 @@ mod tests {
         assert_eq!(radix_passes(18_619_375), 7); // S5 of 3.72M particles: 25 bits
     }
 
+    #[dem_macros::body_force]
+    fn still(
+        _x: crate::dsl::Real3,
+        _v: crate::dsl::Real3,
+        _m: crate::dsl::Real,
+        _r: crate::dsl::Real,
+        _t: crate::dsl::Real,
+    ) -> crate::dsl::Real3 {
+        crate::dsl::Real3::ZERO
+    }
+
+    #[test]
+    fn dsl_functions_in_a_spec_are_checked() {
+        let spec = |features| Spec {
+            method: SearchMethod::Igm {
+                hash: HashFunction::Morton,
+                table_size: 64,
+            },
+            precision: Precision::F64,
+            features,
+            work_group_size: 64,
+            contact_capacity: 8,
+            wall_contact_capacity: 8,
+        };
+        let ok = Features {
+            body_force: Some(STILL_DEVICE),
+            ..Features::default()
+        };
+        assert_eq!(spec(ok).validate(), Ok(()));
+        // A body force where a wall motion belongs, and a wall motion without walls.
+        let wrong_kind = Features {
+            walls: true,
+            wall_motion: Some(STILL_DEVICE),
+            ..Features::default()
+        };
+        assert!(matches!(
+            spec(wrong_kind).validate(),
+            Err(SpecError::Dsl { .. })
+        ));
+        let not_a_force = Features {
+            body_force: Some(crate::MORTON_DEVICE),
+            ..Features::default()
+        };
+        assert!(matches!(
+            spec(not_a_force).validate(),
+            Err(SpecError::Dsl { .. })
+        ));
+        // Specs differ by their DSL functions (the program cache keeps them apart), and the
+        // spec's one-line summary names them without their source.
+        assert_ne!(spec(ok), spec(Features::default()));
+        let summary = format!("{:?}", spec(ok));
+        assert!(summary.contains("body_force: dsl_still"), "{summary}");
+        assert!(!summary.contains('\n'));
+    }
+
     #[test]
     fn table_sizes_resolve_and_reject_bad_sizes() {
         assert_eq!(TableSize::S5.resolve(1000), Ok(5000));

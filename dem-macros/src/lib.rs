@@ -87,10 +87,18 @@
 //!   (`let h: u64 = foo(x);`) and a literal argument needs a suffix or a cast; every call is
 //!   checked at compile time against the callee's descriptor. No recursion.
 //!
+//! A DSL function sees its parameters, its own `let`s and literals only: a Rust `const` is not
+//! visible to the device code, so write the value as a `let` (or, in a hash, a `#[spec]`
+//! parameter).
+//!
 //! Everything else is a compile error with a span on the offending tokens: closures, `while`,
 //! `loop`, `match`, references, pointers, macros, structs, tuples, arrays, indexing, strings,
 //! items inside the function, generics, `self`, unknown methods and functions, type mismatches
 //! the DSL can see, and signatures that do not fit the kind.
+//!
+//! Host twins get `#[allow]`s for the clippy lints whose suggestions leave the DSL
+//! (`manual_range_contains`, `manual_rem_euclid`, `let_and_return`, `needless_return`). A refused
+//! function is replaced by a stub with its signature (so callers still compile) and the error.
 //!
 //! Arithmetic that overflows is the one place host and device may differ: the host panics in a
 //! debug build (write `wrapping_*` where wrapping is meant), the device wraps (unsigned) or is
@@ -98,8 +106,9 @@
 //!
 //! # Examples
 //!
-//! (These are compiled and run in the tests: `dem-codegen/src/hash.rs` and
-//! `tests/custom_kernels.rs`.)
+//! (Sketches, not doc tests: the compiled and tested versions are the built-in hashes in
+//! `dem-codegen/src/hash.rs` and the scenario `examples/custom_kernels.rs`, which
+//! `tests/custom_kernels.rs` runs and compares with the device.)
 //!
 //! A hash, with a helper:
 //!
