@@ -437,3 +437,126 @@ fn a_restart_with_dsl_functions_continues_bit_for_bit() {
     );
     assert!(sim.wall_offsets().unwrap()[example::GATE as usize][0] > 0.0);
 }
+
+/// Most of the DSL in one function of reals: loops with `continue`/`break`, an `if` chain as a
+/// value, compound assignment, saturating casts, math and vector methods.
+#[dem::kernel]
+fn real_constructs(a: Real, b: Real, n: u32) -> Real {
+    let mut acc: Real = 0.0;
+    for i in 0..n {
+        if i % 3 == 0 {
+            continue;
+        }
+        if i > 40 {
+            break;
+        }
+        acc += (i as Real).sqrt() * a.sin() - b.abs().min(2.0);
+    }
+    let saturated = (a * 1e30) as i32;
+    let t = if acc > 0.0 {
+        acc.ln()
+    } else if acc < -1.0 {
+        let c = -acc;
+        c.cbrt()
+    } else {
+        acc.mul_add(b, 0.5)
+    };
+    let v = Real3::new(a, b, t);
+    let w = v.cross(Real3::new(1.0, 2.0, 3.0)).normalize();
+    let mut s = v * 2.0 - w / 4.0;
+    s.y -= a.powi(3);
+    t + w.dot(v)
+        + saturated as Real * 1e-9
+        + s.length_squared().sqrt()
+        + b.clamp(-1.0, 1.0)
+        + a.atan2(b)
+        + (a.floor() % 3.0)
+        + s.x.max(s.z).exp().recip()
+}
+
+/// Integer constructs: wrapping arithmetic, shifts, bit operations, signed division and
+/// remainder, comparisons, an inclusive range, min/max/abs and bit counts.
+#[dem::kernel]
+fn integer_constructs(x: i64, y: i64, n: u32) -> u64 {
+    let mut h: u64 = 0;
+    for i in 0..=n % 17 {
+        h = h.wrapping_mul(31).wrapping_add(i as u64);
+    }
+    let m = x.wrapping_mul(y).wrapping_add(-7);
+    let shifted = (x >> 3) ^ (y << 2) ^ !m;
+    let q = if y != 0 && x > -1000000000000 {
+        x / y + x % y
+    } else {
+        0
+    };
+    let small = x.min(y).max(-5).abs() as u32;
+    let bits = (m as u64).count_ones() + (h | 1).leading_zeros();
+    let mut u = n;
+    u <<= 3;
+    u ^= 0xFFu32;
+    u %= 1000;
+    let small = small as u64;
+    h ^ (shifted as u64) ^ (q as u64) ^ small ^ (((bits + u) as u64) << 7)
+}
+
+#[test]
+fn translated_constructs_behave_as_their_host_twins() {
+    let device = device();
+    let n = 50_000;
+    let mut rng = Rng::new(0x5E_4A17);
+    let a: Vec<f64> = (0..n).map(|_| rng.range(-3.0, 3.0)).collect();
+    let b: Vec<f64> = (0..n).map(|_| rng.range(-3.0, 3.0)).collect();
+    let counts: Vec<u32> = (0..n).map(|_| (rng.next_u64() % 60) as u32).collect();
+    let args = [
+        DslColumn::Real(a.clone()),
+        DslColumn::Real(b.clone()),
+        DslColumn::U32(counts.clone()),
+    ];
+    let DslColumn::Real(got) =
+        evaluate_dsl(&device, Precision::F64, REAL_CONSTRUCTS_DEVICE, &[], &args).expect("reals")
+    else {
+        panic!("not Real");
+    };
+    for k in 0..n {
+        let host = real_constructs(a[k], b[k], counts[k]);
+        // OpenCL's double math functions are within a few ulp, not correctly rounded.
+        assert!(
+            (got[k] - host).abs() <= 1e-12 * (1.0 + host.abs()),
+            "real_constructs({}, {}, {}): device {}, host {host}",
+            a[k],
+            b[k],
+            counts[k],
+            got[k]
+        );
+    }
+    let x: Vec<i64> = (0..n).map(|_| rng.next_u64() as i64).collect();
+    let y: Vec<i64> = (0..n)
+        .map(|k| match k % 3 {
+            0 => rng.next_u64() as i64,
+            1 => (rng.next_u64() % 2001) as i64 - 1000,
+            _ => 0,
+        })
+        .collect();
+    let args = [
+        DslColumn::I64(x.clone()),
+        DslColumn::I64(y.clone()),
+        DslColumn::U32(counts.clone()),
+    ];
+    for p in PRECISIONS {
+        let DslColumn::U64(got) =
+            evaluate_dsl(&device, p, INTEGER_CONSTRUCTS_DEVICE, &[], &args).expect("integers")
+        else {
+            panic!("not u64");
+        };
+        for k in 0..n {
+            assert_eq!(
+                got[k],
+                integer_constructs(x[k], y[k], counts[k]),
+                "integer_constructs({}, {}, {})",
+                x[k],
+                y[k],
+                counts[k]
+            );
+        }
+    }
+}

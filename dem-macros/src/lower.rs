@@ -272,6 +272,10 @@ impl Lower<'_> {
                 let line = match op {
                     None => format!("{p} = {v};"),
                     Some(BinOp::Rem) if t.is_float() => format!("{p} = fmod({p}, {v});"),
+                    Some(BinOp::Shl) if t.is_signed_int() => {
+                        let u = t.unsigned().c();
+                        format!("{p} = ({})(({u}){p} << {});", t.c(), paren_raw(&v))
+                    }
                     Some(op) => format!("{p} {}= {v};", op.symbol()),
                 };
                 self.line(&line);
@@ -315,6 +319,9 @@ impl Lower<'_> {
                 let b = self.expr(r)?;
                 if *op == BinOp::Rem && lt.is_float() {
                     format!("fmod({}, {})", strip(a), strip(b))
+                } else if *op == BinOp::Shl && lt.is_signed_int() {
+                    // A negative value shifted left is undefined in C: shift it unsigned.
+                    format!("(({})(({}){a} << {b}))", lt.c(), lt.unsigned().c())
                 } else {
                     format!("({a} {} {b})", op.symbol())
                 }
@@ -486,6 +493,15 @@ impl Lower<'_> {
             "max" => call("fmax"),
             other => call(other),
         })
+    }
+}
+
+/// `s` in parentheses unless it is one operand already.
+fn paren_raw(s: &str) -> String {
+    if atomic(s) {
+        s.to_string()
+    } else {
+        format!("({s})")
     }
 }
 

@@ -171,3 +171,16 @@ fn calls_are_recorded_for_the_descriptor() {
         "{src}"
     );
 }
+
+#[test]
+fn signed_left_shifts_are_computed_unsigned() {
+    let src = c_source(
+        Kind::Kernel,
+        quote! {
+            fn k(x: i64, n: u32) -> i64 { let mut y = x << 2; y <<= n + 1; y }
+        },
+    )
+    .unwrap();
+    assert!(src.contains("long y = (long)((ulong)x << 2u);"), "{src}");
+    assert!(src.contains("y = (long)((ulong)y << (n + 1u));"), "{src}");
+}
