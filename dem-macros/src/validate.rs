@@ -885,10 +885,7 @@ impl Checker {
             }
         };
         let later = |x: &Expr| untyped(x) || matches!(x.kind, ExprKind::Call(..));
-        if matches!(l.kind, ExprKind::Call(..))
-            && matches!(r.kind, ExprKind::Call(..))
-            && hint.is_none()
-        {
+        if matches!(l.kind, ExprKind::Call(..)) && later(r) && hint.is_none() {
             return Err(call_needs_type(e.span));
         }
         let (lt, rt) = if later(l) && !later(r) {
