@@ -489,7 +489,7 @@ fn integer_constructs(x: i64, y: i64, n: u32) -> u64 {
     } else {
         0
     };
-    let small = x.min(y).max(-5).abs() as u32;
+    let small = x.min(y).max(-5).unsigned_abs() as u32;
     let bits = (m as u64).count_ones() + (h | 1).leading_zeros();
     let mut u = n;
     u <<= 3;

@@ -79,7 +79,8 @@
 //!   clamp(lo, hi)` (OpenCL's built-ins: correctly rounded where OpenCL says so, else within
 //!   its ulp bounds); constants `f64::consts::{PI, TAU, E, FRAC_PI_2, SQRT_2, LN_2}` (and `f32`).
 //! * integer methods: `wrapping_add wrapping_sub wrapping_mul` (plain C operators on unsigned
-//!   types, computed unsigned for signed ones), `min max abs count_ones leading_zeros`; the
+//!   types, computed unsigned for signed ones), `min max abs unsigned_abs count_ones
+//!   leading_zeros`; the
 //!   built-in `mul_hi(a: u64, b: u64) -> u64` (`dem::codegen::dsl::mul_hi`, the high half of
 //!   the 128-bit product).
 //! * calls of other DSL functions (`foo(a, b)` or `path::foo(a, b)`, found as `FOO_DEVICE` beside

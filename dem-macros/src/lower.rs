@@ -481,6 +481,8 @@ impl Lower<'_> {
                     }
                 }
                 "abs" => format!("(({})abs({r}))", t.c()),
+                // OpenCL's abs of a signed integer is already the unsigned magnitude.
+                "unsigned_abs" => format!("abs({r})"),
                 "count_ones" => format!("((uint)popcount({r}))"),
                 "leading_zeros" => format!("((uint)clz({r}))"),
                 other => call(other),

@@ -182,7 +182,7 @@ const FLOAT_METHODS: &str = "float methods in the DSL: sqrt, sin, cos, tan, asin
 exp, exp2, ln, log2, log10, abs, floor, ceil, round, trunc, cbrt, sinh, cosh, tanh, recip, \
 min, max, powf, atan2, hypot, copysign, powi(i32), mul_add(a, b), clamp(lo, hi)";
 const INT_METHODS: &str = "integer methods in the DSL: wrapping_add, wrapping_sub, \
-wrapping_mul, min, max, abs (signed), count_ones, leading_zeros";
+wrapping_mul, min, max, abs and unsigned_abs (signed), count_ones, leading_zeros";
 const VEC_METHODS: &str = "vector methods in the DSL: dot, cross, length, length_squared, \
 normalize, distance, abs, min, max (and the fields .x, .y, .z)";
 
@@ -989,6 +989,10 @@ impl Checker {
                 "abs" if t.is_signed_int() => {
                     same(self, 0, t)?;
                     return Ok(t);
+                }
+                "unsigned_abs" if t.is_signed_int() => {
+                    same(self, 0, t)?;
+                    return Ok(t.unsigned());
                 }
                 "count_ones" | "leading_zeros" => {
                     same(self, 0, t)?;
