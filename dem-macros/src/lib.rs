@@ -59,7 +59,8 @@
 //!   `<<=`, `>>=`) to mutable variables and their vector components (`v.x = ..`).
 //! * literals: integers (decimal, hex, binary, octal, suffixes `i32 u32 i64 u64`), floats
 //!   (suffixes `f32 f64`), `true`/`false`. An unsuffixed literal takes the type its context
-//!   expects (the `let` type, the other operand, the parameter), else `i32`/`f64`.
+//!   expects (the `let` type, the other operand, the parameter), else `i32` or `Real` (on the
+//!   host both are Rust's own fallbacks, `Real` being `f64`).
 //! * operators: `+ - * / %` (numbers; vectors: `+ -` and `* /` elementwise or by their scalar,
 //!   `scalar * vector`), `& | ^ << >> !` (integers; `!` on an integer is bitwise not), `== != <
 //!   <= > >=` (scalars), `&& || !` (bool), unary `-`. Both operands have the same type (shift
@@ -161,6 +162,12 @@
 //! }
 //! // SimulationOptions { wall_motion: Some(GATE_DEVICE), .. }
 //! ```
+//!
+//! # Paths
+//!
+//! The emitted code names `::dem::codegen::dsl` (the facade `dem`), except inside dem-codegen
+//! (`crate::dsl`) and dem-runtime (`::dem_codegen::dsl`), chosen by `CARGO_PKG_NAME`: a crate
+//! using the macros depends on `dem`.
 //!
 //! # The translator
 //!

@@ -184,3 +184,17 @@ fn signed_left_shifts_are_computed_unsigned() {
     assert!(src.contains("long y = (long)((ulong)x << 2u);"), "{src}");
     assert!(src.contains("y = (long)((ulong)y << (n + 1u));"), "{src}");
 }
+
+#[test]
+fn literals_without_context_are_i32_and_real() {
+    let src = c_source(
+        Kind::Kernel,
+        quote! {
+            fn k() -> Real { let h = 0.5; let n = 3; h * (n as Real) }
+        },
+    )
+    .unwrap();
+    assert!(src.contains("const real h = (real)0.5;"), "{src}");
+    assert!(src.contains("const int n = 3;"), "{src}");
+    assert!(src.starts_with("inline real dsl_k(void) {"), "{src}");
+}

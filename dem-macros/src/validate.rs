@@ -547,7 +547,9 @@ impl Checker {
                         format!("a float literal where {} is expected", t.rust()),
                     ));
                 }
-                _ => Ty::F64,
+                // Without a context: the precision alias (f64 on the host, like Rust's
+                // fallback; never a `double` in an f32 program).
+                _ => Ty::Real,
             }),
             ExprKind::Bool(_) => Ok(Ty::Bool),
             ExprKind::Var(ident) => {
