@@ -358,14 +358,14 @@ impl Lower<'_> {
             }
             ExprKind::If(cond, then, els) => {
                 let (Some(tt), Some(other)) = (&then.tail, els) else {
-                    return Err(Error::new(
-                        e.span,
+                    return Err(Error::new_spanned(
+                        &e.span,
                         "an `if` used as a value needs an `else`",
                     ));
                 };
                 if self.needs_statements(e) {
-                    return Err(Error::new(
-                        e.span,
+                    return Err(Error::new_spanned(
+                        &e.span,
                         "an `if` with statements in its branches can be a statement, a `let` \
                          value or the function's result, but not part of a larger expression",
                     ));
@@ -378,8 +378,8 @@ impl Lower<'_> {
             ExprKind::Block(b) => match (&b.tail, b.stmts.is_empty()) {
                 (Some(t), true) => self.expr(t)?,
                 _ => {
-                    return Err(Error::new(
-                        e.span,
+                    return Err(Error::new_spanned(
+                        &e.span,
                         "a block with statements can be a statement, a `let` value or the \
                          function's result, but not part of a larger expression",
                     ));
@@ -411,8 +411,8 @@ impl Lower<'_> {
             | ExprKind::Break
             | ExprKind::Continue
             | ExprKind::Assign(..) => {
-                return Err(Error::new(
-                    e.span,
+                return Err(Error::new_spanned(
+                    &e.span,
                     "loops, `return`, `break`, `continue` and assignments are statements in the \
                      DSL, not values",
                 ));

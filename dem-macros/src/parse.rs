@@ -2,6 +2,7 @@
 //! refused here, with a span on the offending tokens and a message that says what is allowed.
 
 use proc_macro2::Span;
+use quote::ToTokens;
 use syn::spanned::Spanned;
 use syn::{Error, Result};
 
@@ -268,7 +269,8 @@ pub enum UnOp {
 #[derive(Clone)]
 pub struct Expr {
     pub id: usize,
-    pub span: Span,
+    /// The expression's tokens: errors point at all of them (first to last token).
+    pub span: proc_macro2::TokenStream,
     pub kind: ExprKind,
 }
 
@@ -456,7 +458,7 @@ fn unsupported(tokens: impl quote::ToTokens, what: &str) -> Error {
 }
 
 impl Parser {
-    fn expr_node(&mut self, span: Span, kind: ExprKind) -> Expr {
+    fn expr_node(&mut self, span: proc_macro2::TokenStream, kind: ExprKind) -> Expr {
         self.next += 1;
         Expr {
             id: self.next - 1,
@@ -520,7 +522,7 @@ impl Parser {
     }
 
     fn expr(&mut self, e: &syn::Expr) -> Result<Expr> {
-        let span = e.span();
+        let span = e.to_token_stream();
         let kind = match e {
             syn::Expr::Lit(l) => self.lit(&l.lit)?,
             syn::Expr::Path(p) => return self.path_expr(p),
@@ -732,7 +734,7 @@ impl Parser {
     }
 
     fn path_expr(&mut self, p: &syn::ExprPath) -> Result<Expr> {
-        let span = p.span();
+        let span = p.to_token_stream();
         if p.qself.is_some() {
             return Err(unsupported(p, "qualified paths are"));
         }
@@ -761,7 +763,7 @@ impl Parser {
                 };
                 if let Some(v) = one {
                     let elem = ty.element().unwrap_or(Ty::F64);
-                    let lit = self.expr_node(span, ExprKind::Float(v.into(), Some(elem)));
+                    let lit = self.expr_node(span.clone(), ExprKind::Float(v.into(), Some(elem)));
                     return Ok(self.expr_node(span, ExprKind::VecSplat(ty, Box::new(lit))));
                 }
             }
@@ -799,7 +801,7 @@ impl Parser {
     }
 
     fn call(&mut self, c: &syn::ExprCall) -> Result<Expr> {
-        let span = c.span();
+        let span = c.to_token_stream();
         let syn::Expr::Path(p) = &*c.func else {
             return Err(unsupported(&c.func, "calling a computed value is"));
         };

@@ -4,7 +4,7 @@
 
 use std::collections::{HashMap, HashSet};
 
-use proc_macro2::Span;
+use proc_macro2::{Span, TokenStream};
 use syn::{Error, Result};
 
 use crate::parse::{BinOp, Block, Expr, ExprKind, Function, Kind, Stmt, Ty, UnOp};
@@ -360,16 +360,16 @@ fn untyped(e: &Expr) -> bool {
     }
 }
 
-fn call_needs_type(span: Span) -> Error {
-    Error::new(
-        span,
+fn call_needs_type(at: &TokenStream) -> Error {
+    Error::new_spanned(
+        at,
         "the DSL cannot see a callee's return type: give the result a type, e.g. `let h: u64 = f(x);`",
     )
 }
 
-fn mismatch(span: Span, found: Ty, expected: Ty) -> Error {
-    Error::new(
-        span,
+fn mismatch(at: &TokenStream, found: Ty, expected: Ty) -> Error {
+    Error::new_spanned(
+        at,
         format!(
             "mismatched types: expected {}, found {}; the DSL converts only with `as`",
             expected.rust(),
@@ -459,12 +459,12 @@ impl Checker {
                         }
                         (None, Some(e)) => {
                             if matches!(e.kind, ExprKind::Call(..)) {
-                                return Err(call_needs_type(e.span));
+                                return Err(call_needs_type(&e.span));
                             }
                             let t = self.expr(e, None)?;
                             if matches!(t, Ty::Unit | Ty::Never) {
-                                return Err(Error::new(
-                                    e.span,
+                                return Err(Error::new_spanned(
+                                    &e.span,
                                     "a `let` needs a value (this expression has none)",
                                 ));
                             }
@@ -497,7 +497,7 @@ impl Checker {
         if found == expected || found == Ty::Never {
             Ok(())
         } else {
-            Err(mismatch(e.span, found, expected))
+            Err(mismatch(&e.span, found, expected))
         }
     }
 
@@ -513,8 +513,8 @@ impl Checker {
                     (Some(t), _) => *t,
                     (None, Some(t)) if t.is_int() => t,
                     (None, Some(t)) if t.is_float() || t.is_vec() => {
-                        return Err(Error::new(
-                            e.span,
+                        return Err(Error::new_spanned(
+                            &e.span,
                             format!(
                                 "an integer literal where {} is expected: write it with a decimal point (`2.0`)",
                                 t.rust()
@@ -530,8 +530,8 @@ impl Checker {
                     _ => u64::MAX.into(),
                 };
                 if *value > max {
-                    return Err(Error::new(
-                        e.span,
+                    return Err(Error::new_spanned(
+                        &e.span,
                         format!("literal out of range for {}", t.rust()),
                     ));
                 }
@@ -542,8 +542,8 @@ impl Checker {
                 (None, Some(t)) if t.is_float() => t,
                 (None, Some(t)) if t.is_vec() => t.element().unwrap_or(Ty::F64),
                 (None, Some(t)) if t.is_int() => {
-                    return Err(Error::new(
-                        e.span,
+                    return Err(Error::new_spanned(
+                        &e.span,
                         format!("a float literal where {} is expected", t.rust()),
                     ));
                 }
@@ -570,16 +570,16 @@ impl Checker {
                 let t = self.expr(inner, expected)?;
                 match op {
                     UnOp::Neg if t.is_float() || t.is_signed_int() || t.is_vec() => Ok(t),
-                    UnOp::Neg => Err(Error::new(
-                        e.span,
+                    UnOp::Neg => Err(Error::new_spanned(
+                        &e.span,
                         format!(
                             "cannot negate {}: `-` needs a signed integer, a float or a vector",
                             t.rust()
                         ),
                     )),
                     UnOp::Not if t == Ty::Bool || t.is_int() => Ok(t),
-                    UnOp::Not => Err(Error::new(
-                        e.span,
+                    UnOp::Not => Err(Error::new_spanned(
+                        &e.span,
                         format!(
                             "cannot apply `!` to {}: it needs bool or an integer",
                             t.rust()
@@ -593,8 +593,8 @@ impl Checker {
                 if numeric(*target) && (numeric(t) || t == Ty::Bool) {
                     Ok(*target)
                 } else {
-                    Err(Error::new(
-                        e.span,
+                    Err(Error::new_spanned(
+                        &e.span,
                         format!(
                             "cannot cast {} as {}: `as` converts between the scalar number types (and from bool)",
                             t.rust(),
@@ -610,8 +610,8 @@ impl Checker {
                 match els {
                     None => {
                         if !matches!(tt, Ty::Unit | Ty::Never) {
-                            return Err(Error::new(
-                                e.span,
+                            return Err(Error::new_spanned(
+                                &e.span,
                                 format!(
                                     "an `if` without `else` has no value, but its branch gives {}",
                                     tt.rust()
@@ -628,8 +628,8 @@ impl Checker {
                         } else if et == Ty::Never || et == tt {
                             Ok(tt)
                         } else {
-                            Err(Error::new(
-                                other.span,
+                            Err(Error::new_spanned(
+                                &other.span,
                                 format!(
                                     "`if` and `else` have different types: {} and {}",
                                     tt.rust(),
@@ -656,8 +656,8 @@ impl Checker {
                     (ts, self.expr(end, Some(ts))?)
                 };
                 if !ts.is_int() {
-                    return Err(Error::new(
-                        start.span,
+                    return Err(Error::new_spanned(
+                        &start.span,
                         "a `for` range is over an integer type",
                     ));
                 }
@@ -670,7 +670,10 @@ impl Checker {
                 self.scopes.pop();
                 let bt = bt?;
                 if !matches!(bt, Ty::Unit | Ty::Never) {
-                    return Err(Error::new(e.span, "the body of a `for` has no value"));
+                    return Err(Error::new_spanned(
+                        &e.span,
+                        "the body of a `for` has no value",
+                    ));
                 }
                 Ok(Ty::Unit)
             }
@@ -681,8 +684,8 @@ impl Checker {
                         self.expect(v, t, self.ret)?;
                     }
                     None if self.ret != Ty::Unit => {
-                        return Err(Error::new(
-                            e.span,
+                        return Err(Error::new_spanned(
+                            &e.span,
                             format!("`return` needs a value of type {}", self.ret.rust()),
                         ));
                     }
@@ -692,8 +695,8 @@ impl Checker {
             }
             ExprKind::Break | ExprKind::Continue => {
                 if self.loops == 0 {
-                    return Err(Error::new(
-                        e.span,
+                    return Err(Error::new_spanned(
+                        &e.span,
                         "`break` and `continue` belong in a `for` loop",
                     ));
                 }
@@ -705,14 +708,14 @@ impl Checker {
                     Some(BinOp::Shl | BinOp::Shr) => {
                         let vt = self.expr(value, Some(Ty::U32))?;
                         if !pt.is_int() || !vt.is_int() {
-                            return Err(Error::new(e.span, "shifts are on integers"));
+                            return Err(Error::new_spanned(&e.span, "shifts are on integers"));
                         }
                         return Ok(Ty::Unit);
                     }
                     Some(BinOp::Mul | BinOp::Div) if pt.is_vec() => {
                         let vt = self.expr(value, pt.element())?;
                         if vt != pt && Some(vt) != pt.element() {
-                            return Err(mismatch(value.span, vt, pt));
+                            return Err(mismatch(&value.span, vt, pt));
                         }
                         return Ok(Ty::Unit);
                     }
@@ -720,7 +723,7 @@ impl Checker {
                 };
                 self.expect(value, vt, pt)?;
                 if let Some(op) = op {
-                    self.operator_allowed(e.span, *op, pt)?;
+                    self.operator_allowed(&e.span, *op, pt)?;
                 }
                 Ok(Ty::Unit)
             }
@@ -728,8 +731,8 @@ impl Checker {
                 let mut types = Vec::new();
                 for a in args {
                     if untyped(a) {
-                        return Err(Error::new(
-                            a.span,
+                        return Err(Error::new_spanned(
+                            &a.span,
                             "a literal passed to a DSL function needs its type: a suffix (`1u32`, `2.0f64`) or a cast (`0.5 as Real`)",
                         ));
                     }
@@ -754,8 +757,8 @@ impl Checker {
             ExprKind::Field(base, _) => {
                 let t = self.expr(base, None)?;
                 t.element().ok_or_else(|| {
-                    Error::new(
-                        e.span,
+                    Error::new_spanned(
+                        &e.span,
                         format!("{} has no fields; vectors have .x, .y, .z", t.rust()),
                     )
                 })
@@ -783,16 +786,16 @@ impl Checker {
             ExprKind::Field(base, _) => match &base.kind {
                 ExprKind::Var(i) => (i, true),
                 _ => {
-                    return Err(Error::new(
-                        place.span,
+                    return Err(Error::new_spanned(
+                        &place.span,
                         "the DSL assigns to variables and their vector components only",
                     ));
                 }
             },
             ExprKind::Paren(inner) => return self.place(inner),
             _ => {
-                return Err(Error::new(
-                    place.span,
+                return Err(Error::new_spanned(
+                    &place.span,
                     "the DSL assigns to variables and their vector components only",
                 ));
             }
@@ -811,12 +814,12 @@ impl Checker {
         }
         let t = self.expr(place, None)?;
         if field && !v.ty.is_vec() {
-            return Err(Error::new(place.span, "only vectors have fields"));
+            return Err(Error::new_spanned(&place.span, "only vectors have fields"));
         }
         Ok(t)
     }
 
-    fn operator_allowed(&self, span: Span, op: BinOp, t: Ty) -> Result<()> {
+    fn operator_allowed(&self, at: &TokenStream, op: BinOp, t: Ty) -> Result<()> {
         let ok = match op {
             BinOp::Add | BinOp::Sub | BinOp::Mul | BinOp::Div => {
                 t.is_int() || t.is_float() || t.is_vec()
@@ -831,8 +834,8 @@ impl Checker {
         if ok {
             Ok(())
         } else {
-            Err(Error::new(
-                span,
+            Err(Error::new_spanned(
+                at,
                 format!(
                     "operator `{}` is not defined for {} in the DSL",
                     op.symbol(),
@@ -866,8 +869,8 @@ impl Checker {
             let lt = self.expr(l, expected.filter(|t| t.is_int()))?;
             let rt = self.expr(r, Some(Ty::U32))?;
             if !lt.is_int() || !rt.is_int() {
-                return Err(Error::new(
-                    e.span,
+                return Err(Error::new_spanned(
+                    &e.span,
                     format!("`{}` shifts integers", op.symbol()),
                 ));
             }
@@ -888,7 +891,7 @@ impl Checker {
         };
         let later = |x: &Expr| untyped(x) || matches!(x.kind, ExprKind::Call(..));
         if matches!(l.kind, ExprKind::Call(..)) && later(r) && hint.is_none() {
-            return Err(call_needs_type(e.span));
+            return Err(call_needs_type(&e.span));
         }
         let (lt, rt) = if later(l) && !later(r) {
             let rt = self.expr(r, hint)?;
@@ -906,8 +909,8 @@ impl Checker {
         } else if rt.is_vec() && Some(lt) == rt.element() && op == BinOp::Mul {
             rt
         } else {
-            return Err(Error::new(
-                e.span,
+            return Err(Error::new_spanned(
+                &e.span,
                 format!(
                     "mismatched types: {} {} {}; both operands must have the same type (a vector may be scaled by its scalar type); convert with `as`",
                     lt.rust(),
@@ -917,13 +920,16 @@ impl Checker {
             ));
         };
         if lt.is_vec() && rt.is_vec() && op == BinOp::Rem {
-            return Err(Error::new(e.span, "`%` is not defined for vectors"));
+            return Err(Error::new_spanned(
+                &e.span,
+                "`%` is not defined for vectors",
+            ));
         }
         if !(lt.is_vec() || rt.is_vec()) {
-            self.operator_allowed(e.span, op, result)?;
+            self.operator_allowed(&e.span, op, result)?;
         } else if comparison || !matches!(op, BinOp::Add | BinOp::Sub | BinOp::Mul | BinOp::Div) {
-            return Err(Error::new(
-                e.span,
+            return Err(Error::new_spanned(
+                &e.span,
                 format!(
                     "operator `{}` is not defined for vectors in the DSL",
                     op.symbol()
@@ -935,7 +941,7 @@ impl Checker {
 
     fn method(&mut self, e: &Expr, recv: &Expr, method: &syn::Ident, args: &[Expr]) -> Result<Ty> {
         if matches!(recv.kind, ExprKind::Call(..)) {
-            return Err(call_needs_type(recv.span));
+            return Err(call_needs_type(&recv.span));
         }
         let t = self.expr(recv, None)?;
         let name = method.to_string();
@@ -943,8 +949,8 @@ impl Checker {
             if args.len() == n {
                 Ok(())
             } else {
-                Err(Error::new(
-                    e.span,
+                Err(Error::new_spanned(
+                    &e.span,
                     format!("`{name}` takes {n} argument(s)"),
                 ))
             }
