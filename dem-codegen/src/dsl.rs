@@ -270,6 +270,13 @@ impl DeviceFunction {
                 self.kind.attribute(),
                 kind.attribute()
             ))
+        } else if let Some((params, ret)) = required_signature(kind)
+            && (self.ret != ret || !self.params.iter().map(|p| p.ty).eq(params.iter().copied()))
+        {
+            Some(format!(
+                "does not have the signature of a #[dem::{}] function",
+                kind.attribute()
+            ))
         } else if self.spec_params.len() != spec_values {
             Some(format!(
                 "has {} spec parameters, {} values given",
