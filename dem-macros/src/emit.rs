@@ -9,12 +9,13 @@ use crate::parse::{Function, Kind, Ty};
 use crate::validate::{CallSite, Checked};
 
 /// The path of `dem_codegen::dsl` as seen from the crate being compiled: `crate::dsl` inside
-/// dem-codegen, `::dem_codegen::dsl` in dem-runtime, `::dem::codegen::dsl` everywhere else
-/// (the facade, its tests and examples, user crates).
+/// dem-codegen, `::dem_codegen::dsl` in dem-runtime and in dem-codegen's compile-fail tests
+/// (trybuild's `dem-codegen-tests`), `::dem::codegen::dsl` everywhere else (the facade, its
+/// tests and examples, user crates).
 pub fn dsl_path() -> TokenStream {
     match std::env::var("CARGO_PKG_NAME").as_deref() {
         Ok("dem-codegen") => quote!(crate::dsl),
-        Ok("dem-runtime") => quote!(::dem_codegen::dsl),
+        Ok("dem-runtime" | "dem-codegen-tests") => quote!(::dem_codegen::dsl),
         _ => quote!(::dem::codegen::dsl),
     }
 }

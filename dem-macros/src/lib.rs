@@ -166,8 +166,8 @@
 //! # Paths
 //!
 //! The emitted code names `::dem::codegen::dsl` (the facade `dem`), except inside dem-codegen
-//! (`crate::dsl`) and dem-runtime (`::dem_codegen::dsl`), chosen by `CARGO_PKG_NAME`: a crate
-//! using the macros depends on `dem`.
+//! (`crate::dsl`), dem-runtime and dem-codegen's compile-fail tests (`::dem_codegen::dsl`),
+//! chosen by `CARGO_PKG_NAME`: a crate using the macros depends on `dem`.
 //!
 //! # The translator
 //!

@@ -1,5 +1,5 @@
 // The DSL's only loop is `for i in a..b`.
-#[dem::kernel]
+#[dem_macros::kernel]
 fn count(n: u32) -> u32 {
     let mut k = 0;
     while k < n {

@@ -1,11 +1,11 @@
 // `helper` is an ordinary Rust function, not a DSL one: there is no device code to call.
-use dem::codegen::dsl::Real;
+use dem_codegen::dsl::Real;
 
 fn helper(x: Real) -> Real {
     x + 1.0
 }
 
-#[dem::kernel]
+#[dem_macros::kernel]
 fn uses_helper(a: Real) -> Real {
     let b: Real = helper(a);
     b

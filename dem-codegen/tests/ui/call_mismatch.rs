@@ -1,13 +1,13 @@
 // A call of another DSL function is checked against the callee's descriptor. The host accepts
 // f64 for Real (Real is f64 there); the device does not (Real may be float).
-use dem::codegen::dsl::Real;
+use dem_codegen::dsl::Real;
 
-#[dem::kernel]
+#[dem_macros::kernel]
 fn half(v: Real) -> Real {
     v * 0.5
 }
 
-#[dem::kernel]
+#[dem_macros::kernel]
 fn caller(x: f64) -> Real {
     let h: Real = half(x);
     h

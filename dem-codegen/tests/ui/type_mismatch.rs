@@ -1,7 +1,7 @@
 // Real and f32 differ on the device (Real may be double): no implicit conversion.
-use dem::codegen::dsl::Real;
+use dem_codegen::dsl::Real;
 
-#[dem::kernel]
+#[dem_macros::kernel]
 fn mixed(a: Real, b: f32) -> Real {
     a + b
 }

@@ -1,7 +1,7 @@
 // A closure is outside the DSL.
-use dem::codegen::dsl::Real;
+use dem_codegen::dsl::Real;
 
-#[dem::kernel]
+#[dem_macros::kernel]
 fn twice(a: Real) -> Real {
     let f = |x: Real| x * 2.0;
     f(a)

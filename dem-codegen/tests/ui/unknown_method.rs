@@ -1,7 +1,7 @@
 // Only the DSL's math methods exist on the device.
-use dem::codegen::dsl::Real;
+use dem_codegen::dsl::Real;
 
-#[dem::kernel]
+#[dem_macros::kernel]
 fn gamma(a: Real) -> Real {
     a.gamma()
 }
