@@ -294,3 +294,70 @@ pub fn render_dsl_probe(
     };
     render_template(&source, "dsl_probe.cl")
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dsl::{Real, Real3};
+    use crate::{Features, Precision};
+
+    #[dem_macros::kernel]
+    fn ramp(time: Real) -> Real {
+        time.min(1.0)
+    }
+
+    #[dem_macros::body_force]
+    fn ramped_lift(_x: Real3, _v: Real3, m: Real, _r: Real, t: Real) -> Real3 {
+        let k: Real = ramp(t);
+        Real3::new(0.0, 0.0, m * k)
+    }
+
+    #[dem_macros::wall_motion]
+    fn ramped_wall(_body: u32, t: Real) -> Real3 {
+        let k: Real = ramp(t);
+        Real3::new(k, 0.0, 0.0)
+    }
+
+    fn spec(features: Features) -> Spec {
+        Spec {
+            method: SearchMethod::Igm {
+                hash: HashFunction::Morton,
+                table_size: 64,
+            },
+            precision: Precision::F32,
+            features,
+            work_group_size: 64,
+            contact_capacity: 8,
+            wall_contact_capacity: 8,
+        }
+    }
+
+    #[test]
+    fn solver_dsl_functions_share_their_callees() {
+        let with = spec(Features {
+            walls: true,
+            body_force: Some(RAMPED_LIFT_DEVICE),
+            wall_motion: Some(RAMPED_WALL_DEVICE),
+            ..Features::default()
+        });
+        let source = render_solver(&with).unwrap();
+        assert_eq!(
+            source.matches("inline real dsl_ramp(").count(),
+            1,
+            "{source}"
+        );
+        let helper = source.find("inline real dsl_ramp(").unwrap();
+        assert!(helper < source.find("inline real3 dsl_ramped_lift(").unwrap());
+        assert!(helper < source.find("inline real3 dsl_ramped_wall(").unwrap());
+        assert!(source.contains("f += dsl_ramped_lift(x, v_full, m, r, time);"));
+        assert!(source.contains("const real3 v = dsl_ramped_wall(b, time);"));
+        // Without DSL functions: no trace of them, and no time argument.
+        let without = render_solver(&spec(Features {
+            walls: true,
+            ..Features::default()
+        }))
+        .unwrap();
+        assert!(!without.contains("dsl_"));
+        assert!(!without.contains("const real time"));
+    }
+}
