@@ -1,4 +1,5 @@
-//! Code generation for dem: the [`Spec`] of a program and its rendering to OpenCL C.
+//! Code generation for dem: the [`Spec`] of a program and its rendering to OpenCL C, and the
+//! runtime side of the kernel DSL ([`dsl`]: what `#[dem::hash]` and the other macros emit).
 //!
 //! This crate has no OpenCL dependency. It renders the askama templates in the workspace's
 //! `templates/` folder; every compile-time choice (hash function, table size, precision,
@@ -19,6 +20,7 @@
 //! assert!(source.contains("& 4095UL")); // power-of-two table: a mask, not a modulo
 //! ```
 
+pub mod dsl;
 mod error;
 mod hash;
 mod render;
@@ -27,10 +29,14 @@ mod spec;
 pub use error::SpecError;
 pub use hash::{
     AXIS_BITS, CARTER_WEGMAN_A, CARTER_WEGMAN_B, CARTER_WEGMAN_P, HashFunction, MAX_UNIFORM_WRAP,
-    TESCHNER_PRIMES, cell_coord, cell_coord_f32, morton_spread, packed_key,
+    MOD_MERSENNE61_DEVICE, MORTON_DEVICE, MORTON_SPREAD_DEVICE, PACKED_CELL_KEY_DEVICE,
+    TESCHNER_PRIMES, UNIFORM_DEVICE, UNIVERSAL_CARTER_WEGMAN_DEVICE, UNIVERSAL_TESCHNER_DEVICE,
+    cell_coord, cell_coord_f32, mod_mersenne61, morton, morton_spread, packed_cell_key, packed_key,
+    uniform, universal_carter_wegman, universal_teschner,
 };
 pub use render::{
-    RADIX_ITEMS, RADIX_SCAN_ITEMS, render_contact_search, render_hash_probe, render_solver,
+    RADIX_ITEMS, RADIX_SCAN_ITEMS, render_contact_search, render_dsl_probe, render_hash_probe,
+    render_solver,
 };
 pub use spec::{
     Features, MAX_BUCKET_CAPACITY, MAX_CONTACT_CAPACITY, MAX_TABLE_SIZE, MAX_WORK_GROUP_SIZE,

@@ -2,8 +2,10 @@
 
 use askama::Template;
 
+use crate::Precision;
+use crate::dsl::{DeviceFunction, DslType};
 use crate::error::SpecError;
-use crate::hash::{CARTER_WEGMAN_A, CARTER_WEGMAN_B, HashFunction};
+use crate::hash::HashFunction;
 use crate::spec::{SearchMethod, Spec};
 
 /// Elements each work item sorts per radix pass; a block is `work_group_size × RADIX_ITEMS`.
@@ -12,26 +14,22 @@ pub const RADIX_ITEMS: u32 = 4;
 /// `work_group_size × RADIX_SCAN_ITEMS` entries.
 pub const RADIX_SCAN_ITEMS: u32 = 8;
 
-/// What the hash template needs of a [`HashFunction`].
+/// What the hash template needs of a [`HashFunction`]: its DSL source (with its callees and its
+/// spec parameters as literals) and the device name to call.
 struct HashView {
     name: &'static str,
-    wrap: [u32; 3],
-    cw_a: String,
-    cw_b: String,
+    source: String,
+    function: &'static str,
 }
 
 impl HashView {
-    fn new(hash: HashFunction) -> Self {
-        let wrap = match hash {
-            HashFunction::Uniform { wrap } => wrap,
-            _ => [0; 3],
-        };
-        HashView {
+    fn new(hash: HashFunction) -> Result<Self, SpecError> {
+        let (function, values) = hash.device_function();
+        Ok(HashView {
             name: hash.name(),
-            wrap,
-            cw_a: format!("0x{CARTER_WEGMAN_A:016X}"),
-            cw_b: format!("0x{CARTER_WEGMAN_B:016X}"),
-        }
+            source: function.render(&values)?,
+            function: function.name,
+        })
     }
 }
 
@@ -100,6 +98,41 @@ struct SolverSource {
     walls: bool,
     meshes: bool,
     wall_capacity: u32,
+    /// DSL source of the body force and the wall motion (and their callees), once each.
+    dsl_source: String,
+    /// Device name of the body force.
+    body_force: Option<&'static str>,
+    /// Device name of the wall motion.
+    wall_motion: Option<&'static str>,
+}
+
+/// The source of `roots` (functions without spec parameters) and all their callees, each once,
+/// callees first.
+fn render_functions(roots: &[&'static DeviceFunction]) -> Result<String, SpecError> {
+    let mut order: Vec<&'static DeviceFunction> = Vec::new();
+    for root in roots {
+        for f in root.with_dependencies()? {
+            if let Some(seen) = order.iter().find(|g| g.name == f.name) {
+                if seen != &f {
+                    return Err(SpecError::Dsl {
+                        function: f.rust_name,
+                        problem: format!(
+                            "two different functions are both named {} on the device",
+                            f.name
+                        ),
+                    });
+                }
+            } else {
+                order.push(f);
+            }
+        }
+    }
+    let mut out = String::new();
+    for f in order {
+        out.push_str(f.source);
+        out.push('\n');
+    }
+    Ok(out)
 }
 
 /// Renders the solver program of `spec`: contact forces, wall contacts and integration, with only
@@ -111,7 +144,14 @@ struct SolverSource {
 pub fn render_solver(spec: &Spec) -> Result<String, SpecError> {
     spec.validate()?;
     let f = spec.features;
+    let roots: Vec<&'static DeviceFunction> = [f.body_force, f.wall_motion]
+        .into_iter()
+        .flatten()
+        .collect();
     let source = SolverSource {
+        dsl_source: render_functions(&roots)?,
+        body_force: f.body_force.map(|b| b.name),
+        wall_motion: f.wall_motion.map(|w| w.name),
         prelude: PreludeView::new(spec),
         friction: f.friction,
         rotation: f.rotation,
@@ -132,7 +172,7 @@ pub fn render_contact_search(spec: &Spec) -> Result<String, SpecError> {
     spec.validate()?;
     let (igm_hash, table_size, ugm_dims, bucket_capacity) = match spec.method {
         SearchMethod::Igm { hash, table_size } => {
-            (Some(HashView::new(hash)), table_size, [0; 3], 0)
+            (Some(HashView::new(hash)?), table_size, [0; 3], 0)
         }
         SearchMethod::Ugm {
             dims,
@@ -167,10 +207,162 @@ pub fn render_hash_probe(spec: &Spec) -> Result<String, SpecError> {
     };
     let source = HashProbeSource {
         prelude: PreludeView::new(spec),
-        igm_hash: Some(HashView::new(hash)),
+        igm_hash: Some(HashView::new(hash)?),
         table_size,
         table_size_is_power_of_two: table_size.is_power_of_two(),
         table_size_minus_one: table_size.saturating_sub(1),
     };
     render_template(&source, "hash_probe.cl")
+}
+
+#[derive(Template)]
+#[template(path = "dsl_probe.cl", escape = "none")]
+struct DslProbeSource {
+    prelude: PreludeView,
+    function: &'static str,
+    source: String,
+    /// `(buffer type, load expression)` per parameter, loads of `a{k}[i]`.
+    params: Vec<(&'static str, String)>,
+    out_type: &'static str,
+    store: String,
+}
+
+/// The buffer element type of a DSL value in the probe, and how one element is read into it.
+fn probe_buffer(ty: DslType, k: usize) -> Result<(&'static str, String), SpecError> {
+    Ok(match ty {
+        DslType::Real3 => ("real4", format!("a{k}[i].xyz")),
+        DslType::Vec3 => ("float4", format!("a{k}[i].xyz")),
+        DslType::DVec3 => ("double4", format!("a{k}[i].xyz")),
+        DslType::Unit | DslType::Bool => {
+            return Err(SpecError::Dsl {
+                function: "dem_dsl_probe",
+                problem: format!("the probe has no buffers of {}", ty.rust_name()),
+            });
+        }
+        scalar => (scalar.c_name(), format!("a{k}[i]")),
+    })
+}
+
+/// Renders a test program with one kernel, `dem_dsl_probe(n, a0, a1, .., out)`, that evaluates
+/// the DSL function `f` (with `spec_values` for its spec parameters) on `n` elements of one
+/// buffer per parameter (vectors as 4-wide elements) and writes the results to `out`: the device
+/// side of the host-twin difference tests.
+///
+/// # Errors
+/// [`SpecError::Dsl`] for a function the probe cannot call (a `bool` or no result, wrong spec
+/// values), or a render failure.
+pub fn render_dsl_probe(
+    precision: Precision,
+    f: &'static DeviceFunction,
+    spec_values: &[i128],
+) -> Result<String, SpecError> {
+    let spec = Spec {
+        method: SearchMethod::Igm {
+            hash: HashFunction::Morton,
+            table_size: 1,
+        },
+        precision,
+        features: crate::Features::default(),
+        work_group_size: 64,
+        contact_capacity: 1,
+        wall_contact_capacity: 1,
+    };
+    let params = f
+        .params
+        .iter()
+        .enumerate()
+        .map(|(k, p)| probe_buffer(p.ty, k))
+        .collect::<Result<Vec<_>, _>>()?;
+    let (out_type, _) = probe_buffer(f.ret, 0)?;
+    let call = format!(
+        "{}({})",
+        f.name,
+        params
+            .iter()
+            .map(|(_, load)| load.as_str())
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    let store = match f.ret {
+        DslType::Real3 => format!("(real4)({call}, (real)0)"),
+        DslType::Vec3 => format!("(float4)({call}, 0.0f)"),
+        DslType::DVec3 => format!("(double4)({call}, 0.0)"),
+        _ => call,
+    };
+    let source = DslProbeSource {
+        prelude: PreludeView::new(&spec),
+        function: f.name,
+        source: f.render(spec_values)?,
+        params,
+        out_type,
+        store,
+    };
+    render_template(&source, "dsl_probe.cl")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dsl::{Real, Real3};
+    use crate::{Features, Precision};
+
+    #[dem_macros::kernel]
+    fn ramp(time: Real) -> Real {
+        time.min(1.0)
+    }
+
+    #[dem_macros::body_force]
+    fn ramped_lift(_x: Real3, _v: Real3, m: Real, _r: Real, t: Real) -> Real3 {
+        let k: Real = ramp(t);
+        Real3::new(0.0, 0.0, m * k)
+    }
+
+    #[dem_macros::wall_motion]
+    fn ramped_wall(_body: u32, t: Real) -> Real3 {
+        let k: Real = ramp(t);
+        Real3::new(k, 0.0, 0.0)
+    }
+
+    fn spec(features: Features) -> Spec {
+        Spec {
+            method: SearchMethod::Igm {
+                hash: HashFunction::Morton,
+                table_size: 64,
+            },
+            precision: Precision::F32,
+            features,
+            work_group_size: 64,
+            contact_capacity: 8,
+            wall_contact_capacity: 8,
+        }
+    }
+
+    #[test]
+    fn solver_dsl_functions_share_their_callees() {
+        let with = spec(Features {
+            walls: true,
+            body_force: Some(RAMPED_LIFT_DEVICE),
+            wall_motion: Some(RAMPED_WALL_DEVICE),
+            ..Features::default()
+        });
+        let source = render_solver(&with).unwrap();
+        assert_eq!(
+            source.matches("inline real dsl_ramp(").count(),
+            1,
+            "{source}"
+        );
+        let helper = source.find("inline real dsl_ramp(").unwrap();
+        assert!(helper < source.find("inline real3 dsl_ramped_lift(").unwrap());
+        assert!(helper < source.find("inline real3 dsl_ramped_wall(").unwrap());
+        assert!(source.contains("f += dsl_ramped_lift(x, v_full, m, r, time);"));
+        assert!(source.contains("const real3 v = dsl_ramped_wall(b, time);"));
+        // Without DSL functions: no trace of them, and no time argument.
+        let without = render_solver(&spec(Features {
+            walls: true,
+            ..Features::default()
+        }))
+        .unwrap();
+        assert!(!without.contains("dsl_"));
+        assert!(!without.contains("const real time"));
+    }
 }

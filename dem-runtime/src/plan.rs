@@ -6,7 +6,7 @@
 //! device before allocating anything. A test builds simulations of several scenes and compares
 //! their live buffers with the plan, name by name and byte by byte.
 
-use dem_codegen::Spec;
+use dem_codegen::{Features, Spec};
 
 use crate::contact_search::SearchPlan;
 use crate::error::Result;
@@ -34,7 +34,7 @@ impl SimulationPlan {
     /// be converted to device elements.
     pub fn new(scene: &Scene, options: &SimulationOptions) -> Result<SimulationPlan> {
         scene.validate()?;
-        let features = scene.features();
+        let features = simulation_features(scene, options);
         let mut search_options = options.search;
         search_options.features = features;
         let n = scene.particles.len() as u64;
@@ -105,5 +105,14 @@ impl SimulationPlan {
     /// Bytes of all buffers.
     pub fn total_bytes(&self) -> u64 {
         self.memory.total_bytes()
+    }
+}
+
+/// The physics a simulation of `scene` renders: the scene's, plus the DSL functions of `options`.
+pub(crate) fn simulation_features(scene: &Scene, options: &SimulationOptions) -> Features {
+    Features {
+        body_force: options.body_force,
+        wall_motion: options.wall_motion,
+        ..scene.features()
     }
 }
