@@ -14,7 +14,7 @@ use anyhow::{Result, bail};
 use clap::Parser;
 use common::RunArgs;
 use dem::runtime::{Simulation, SimulationOptions};
-use dem::scenarios::{RunConfig, Sample, avalanche, run};
+use dem::scenarios::{Sample, avalanche, run};
 
 /// An avalanche down a 35° chute onto a runout with braking mounds and a dam.
 #[derive(Debug, Parser)]
@@ -57,17 +57,31 @@ fn main() -> Result<()> {
             avalanche::SLOPE_LENGTH / 2.0
         );
     }
-    cli.run.validate(0.0, cli.end_time)?;
-    let scene = avalanche::scene(count, radius);
     let args = &cli.run;
+    let resumed = args.resume_checkpoint()?;
+    let scene = match &resumed {
+        Some(c) => c.scene.clone(),
+        None => avalanche::scene(count, radius),
+    };
+    let dt = match (&resumed, args.dt_fraction) {
+        (Some(c), None) => c.dt,
+        _ => args.dt(&scene, 0.1),
+    };
     let mut options = SimulationOptions::new(
-        args.search(avalanche::domain(), 2.0 * radius)?,
-        args.dt(&scene, 0.1),
+        args.search(avalanche::domain(), 2.0 * scene.max_radius())?,
+        dt,
     );
     let drop = avalanche::SLOPE_LENGTH * avalanche::SLOPE_DEGREES.to_radians().sin();
     options.impact_speed = Some((2.0 * 9.81 * drop).sqrt());
     let device = args.device()?;
-    let mut sim = Simulation::new(&device, &scene, &options)?;
+    let mut sim = match &resumed {
+        Some(c) => {
+            options.search.contact_capacity = c.contact_capacity;
+            Simulation::from_checkpoint(&device, c, &options)?
+        }
+        None => Simulation::new(&device, &scene, &options)?,
+    };
+    args.validate(sim.time(), cli.end_time)?;
     println!(
         "avalanche: {} particles (asked {count}) of radius {radius} m on {}",
         sim.particle_count(),
@@ -79,15 +93,7 @@ fn main() -> Result<()> {
         100.0 * sim.time_step().rayleigh_fraction(),
         sim.time_step().steps_per_contact()
     );
-    let config = RunConfig {
-        end_time: cli.end_time,
-        output_every: ((args.output_interval / sim.dt()).round() as u64).max(1),
-        out: args.out.clone(),
-        name: "avalanche".into(),
-        quiet: args.quiet,
-        plane_extent: 10.0,
-        vtk: !args.no_vtk,
-    };
+    let config = args.config("avalanche", cli.end_time, sim.dt(), 10.0);
     let summary = run(&mut sim, &scene.walls, &config, |s, _| Sample {
         discharged_mass: None,
         front_position: Some(avalanche::front_position(&s.positions)),
@@ -103,8 +109,14 @@ fn main() -> Result<()> {
         )?;
         println!("wrote {}", path.display());
     }
-    let checkpoint = args.out.join("avalanche.ckpt");
-    sim.checkpoint()?.write(&checkpoint)?;
+    let checkpoint = &summary.checkpoint;
+    if let Some(signal) = summary.interrupted {
+        println!(
+            "stopped by signal {signal} at t = {:.3} s; continue with --resume {}",
+            sim.time(),
+            checkpoint.display()
+        );
+    }
     println!("{}", summary.throughput(sim.particle_count()));
     if let Some(last) = summary.rows.last() {
         println!(

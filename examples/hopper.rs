@@ -16,7 +16,7 @@ use anyhow::{Result, bail};
 use clap::{Parser, Subcommand};
 use common::RunArgs;
 use dem::runtime::{Checkpoint, Simulation, SimulationOptions};
-use dem::scenarios::{RunConfig, Sample, hopper, run};
+use dem::scenarios::{Sample, hopper, run};
 
 /// Hopper fill and discharge.
 #[derive(Debug, Parser)]
@@ -92,18 +92,31 @@ fn main() -> Result<()> {
                     hopper::lattice_side(hopper::PAPER_SIZES[0].1),
                 ),
             };
-            args.validate(0.0, end_time)?;
-            let scene = hopper::fill_scene(radius, side);
-            let mut options = SimulationOptions::new(
-                args.search(hopper::domain(false), 2.0 * radius)?,
-                args.dt(&scene, 0.2),
-            );
+            let resumed = args.resume_checkpoint()?;
+            let scene = match &resumed {
+                Some(c) => c.scene.clone(),
+                None => hopper::fill_scene(radius, side),
+            };
+            let radius = scene.max_radius();
+            let dt = match (&resumed, args.dt_fraction) {
+                (Some(c), None) => c.dt,
+                _ => args.dt(&scene, 0.2),
+            };
+            let mut options =
+                SimulationOptions::new(args.search(hopper::domain(false), 2.0 * radius)?, dt);
             options.impact_speed =
                 Some((2.0 * 9.81 * (hopper::PYRAMID_HEIGHT + hopper::CUBIC_HEIGHT)).sqrt());
             let device = args.device()?;
-            let mut sim = Simulation::new(&device, &scene, &options)?;
+            let mut sim = match &resumed {
+                Some(c) => {
+                    options.search.contact_capacity = c.contact_capacity;
+                    Simulation::from_checkpoint(&device, c, &options)?
+                }
+                None => Simulation::new(&device, &scene, &options)?,
+            };
+            args.validate(sim.time(), end_time)?;
             report(&sim, "fill", &device);
-            let config = config(&args, "fill", end_time, &sim);
+            let config = args.config("fill", end_time, sim.dt(), 4.0);
             let summary = run(&mut sim, &scene.walls, &config, |_, _| Sample::default())?;
             if args.png {
                 let path = common::write_png(
@@ -116,7 +129,7 @@ fn main() -> Result<()> {
                 )?;
                 println!("wrote {}", path.display());
             }
-            finish(&sim, &args, "fill", &summary)
+            finish(&sim, &summary)
         }
         Command::Discharge {
             from,
@@ -125,6 +138,7 @@ fn main() -> Result<()> {
         } => {
             let mut checkpoint = Checkpoint::read(&from)?;
             // A fill's state (the gate is removed) or a discharge's (it continues).
+            let continues = checkpoint.scene.walls == hopper::discharge_walls();
             if checkpoint.scene.walls == hopper::hopper_walls() {
                 checkpoint.scene.walls = hopper::discharge_walls();
             } else if checkpoint.scene.walls != hopper::discharge_walls() {
@@ -152,7 +166,8 @@ fn main() -> Result<()> {
             report(&sim, "discharge", &device);
             let end = sim.time() + duration;
             let walls = checkpoint.scene.walls.clone();
-            let config = config(&args, "discharge", end, &sim);
+            let mut config = args.config("discharge", end, sim.dt(), 4.0);
+            config.resume |= continues;
             let summary = run(&mut sim, &walls, &config, |s, masses| Sample {
                 discharged_mass: Some(hopper::discharged_mass(&s.positions, masses)),
                 front_position: None,
@@ -168,20 +183,8 @@ fn main() -> Result<()> {
                 )?;
                 println!("wrote {}", path.display());
             }
-            finish(&sim, &args, "discharge", &summary)
+            finish(&sim, &summary)
         }
-    }
-}
-
-fn config(args: &RunArgs, name: &str, end_time: f64, sim: &Simulation) -> RunConfig {
-    RunConfig {
-        end_time,
-        output_every: ((args.output_interval / sim.dt()).round() as u64).max(1),
-        out: args.out.clone(),
-        name: name.into(),
-        quiet: args.quiet,
-        plane_extent: 4.0,
-        vtk: !args.no_vtk,
     }
 }
 
@@ -200,14 +203,14 @@ fn report(sim: &Simulation, what: &str, device: &dem::runtime::Device) {
     );
 }
 
-fn finish(
-    sim: &Simulation,
-    args: &RunArgs,
-    name: &str,
-    summary: &dem::scenarios::RunSummary,
-) -> Result<()> {
-    let checkpoint = args.out.join(format!("{name}.ckpt"));
-    sim.checkpoint()?.write(&checkpoint)?;
+fn finish(sim: &Simulation, summary: &dem::scenarios::RunSummary) -> Result<()> {
+    if let Some(signal) = summary.interrupted {
+        println!(
+            "stopped by signal {signal} at t = {:.4} s; continue with --resume {}",
+            sim.time(),
+            summary.checkpoint.display()
+        );
+    }
     println!("{}", summary.throughput(sim.particle_count()));
     if let Some(last) = summary.rows.last() {
         println!(
@@ -222,6 +225,6 @@ fn finish(
     if let Some(pvd) = &summary.pvd {
         println!("wrote {} (open it in ParaView)", pvd.display());
     }
-    println!("wrote {}", checkpoint.display());
+    println!("wrote {}", summary.checkpoint.display());
     Ok(())
 }

@@ -24,6 +24,9 @@ typedef {{ prelude.real }}4 real4;
 #define GUARD_UNSTABLE_STEP 8
 #define GUARD_UNSTABLE_KIND 9
 #define GUARD_UNSTABLE_OVERLAP_PERMILLE 10
+// Largest speed beyond the bound, as the bits of a non-negative float: for those, the int order
+// is the float order, so atomic_max on the bits keeps the largest speed.
+#define GUARD_UNSTABLE_SPEED_BITS 11
 #define GUARD_WORDS 16
 
 __kernel void dem_reset_guards(__global int* guards) {

@@ -237,7 +237,8 @@ void dem_forces(__global const real4* pos_radius, __global const real4* vel_inv_
                 __global const uint* material, const uint n,
                 const uint n_materials, __global const real* pair_table, const real gx,
                 const real gy, const real gz, const real dt, const real spring_dt,
-                const uint step, const real max_overlap, __global int* guards,
+                const uint step, const real max_overlap, const real max_speed,
+                __global int* guards,
                 __global const uint* contact_n,
                 __global const uint* contact_ids{% if friction %}, __global real4* history{% endif %}{% if walls %},
                 __global const real4* wall_geom, __global const uint4* wall_info,
@@ -261,7 +262,8 @@ void dem_forces(__global const real4* pos_radius, __global const real4* vel_inv_
 {% endif %}    const uint mat = material[i];
     real3 f = m * (real3)(gx, gy, gz);
     // Largest overlap of this particle as a fraction of the smaller radius of each contact.
-    real worst_overlap = (real)0;
+    real worst_overlap = (real)0;{% if walls %}
+    real worst_wall_overlap = (real)0;{% endif %}
 {% if rotation %}    real3 t = (real3)(0, 0, 0);
 {% endif %}    const ulong base = (ulong)i * DEM_CONTACT_CAPACITY;
     const uint nc = contact_n[i];
@@ -346,7 +348,7 @@ void dem_forces(__global const real4* pos_radius, __global const real4* vel_inv_
         }
         if (skip) continue;
         points[n_points++] = world;
-        worst_overlap = fmax(worst_overlap, delta / r);
+        worst_wall_overlap = fmax(worst_wall_overlap, delta / r);
         const real3 v_wall = body_velocity[info.z].xyz;
 {% if rotation %}        const real3 v_half = (v + cross(w, r * nrm)) - v_wall;
         const real3 v_rel_full = (v_full + cross(w_full, r * nrm)) - v_wall;
@@ -358,16 +360,28 @@ void dem_forces(__global const real4* pos_radius, __global const real4* vel_inv_
         f += c.force;
 {% if rotation %}        t += c.torque;
 {% endif %}    }
-{% endif %}    // Stability guards: a non-finite state or an overlap beyond max_overlap stops the run at the
-    // next check, naming the particle, the step and the quantity.
+{% endif %}    // Stability guards: a non-finite state, an overlap beyond max_overlap or a speed beyond
+    // max_speed (kinetic energy the scene cannot supply) stops the run at the next check, naming
+    // the particle, the step and the quantity. Kind bits: 1 non-finite, 2 overlap with a particle,
+    // 4 overlap with a wall, 8 speed.
     const bool finite = isfinite(x.x) && isfinite(x.y) && isfinite(x.z) && isfinite(v.x)
-        && isfinite(v.y) && isfinite(v.z) && isfinite(f.x) && isfinite(f.y) && isfinite(f.z);
-    if (!finite || worst_overlap > max_overlap) {
+        && isfinite(v.y) && isfinite(v.z) && isfinite(f.x) && isfinite(f.y) && isfinite(f.z){% if rotation %}
+        && isfinite(w.x) && isfinite(w.y) && isfinite(w.z) && isfinite(t.x) && isfinite(t.y)
+        && isfinite(t.z){% endif %};
+    const real speed2 = dot(v, v);
+{% if walls %}    const real worst_any = fmax(worst_overlap, worst_wall_overlap);
+{% else %}    const real worst_any = worst_overlap;
+{% endif %}    const int kind = (finite ? 0 : 1) | (worst_overlap > max_overlap ? 2 : 0){% if walls %}
+        | (worst_wall_overlap > max_overlap ? 4 : 0){% endif %} | (speed2 > max_speed * max_speed ? 8 : 0);
+    if (kind != 0) {
         atomic_min(&guards[GUARD_UNSTABLE_PARTICLE], (int)i);
         atomic_min(&guards[GUARD_UNSTABLE_STEP], (int)min(step, (uint)INT_MAX));
-        atomic_or(&guards[GUARD_UNSTABLE_KIND], finite ? 2 : 1);
-        atomic_max(&guards[GUARD_UNSTABLE_OVERLAP_PERMILLE],
-                   (int)fmin(worst_overlap * (real)1000, (real)INT_MAX));
+        atomic_or(&guards[GUARD_UNSTABLE_KIND], kind);
+        if (finite) {
+            atomic_max(&guards[GUARD_UNSTABLE_OVERLAP_PERMILLE],
+                       (int)fmin(worst_any * (real)1000, (real)INT_MAX));
+            if (kind & 8) atomic_max(&guards[GUARD_UNSTABLE_SPEED_BITS], as_int((float)sqrt(speed2)));
+        }
     }
     force[i] = (real4)(f, (real)0);
 {% if rotation %}    torque[i] = (real4)(t, (real)0);

@@ -687,6 +687,11 @@ fn static_force(
     };
     let mut o = options(1e-7, precision);
     o.impact_speed = Some(0.01);
+    // The sphere is placed pressed into the walls on purpose (up to 6 % of its radius).
+    o.max_initial_overlap = 0.1;
+    // One force evaluation, no dynamics: the seam test below goes to 500 radii from the origin
+    // in f32, at the limit that runs accept.
+    o.max_coordinate_over_radius = Some(1e3);
     let sim = Simulation::new(device, &scene, &o).unwrap();
     sim.forces().unwrap()[0]
 }

@@ -23,6 +23,9 @@ fn config(name: &str, end_time: f64, output_every: u64, vtk: bool) -> RunConfig 
         quiet: true,
         plane_extent: 4.0,
         vtk,
+        checkpoint_every: 0,
+        handle_signals: false,
+        resume: false,
     }
 }
 

@@ -437,8 +437,40 @@ enum Parts {
     Ugm(Box<UgmParts>),
 }
 
+/// What the solver's stability guard saw, from its kind bits (1 non-finite, 2 overlap with a
+/// particle, 4 overlap with a wall, 8 speed), the largest overlap and the largest speed.
+fn unstable_quantity(g: &[i32; guard::WORDS], speed_bound: f64) -> String {
+    let kind = g[guard::UNSTABLE_KIND];
+    let overlap = f64::from(g[guard::UNSTABLE_OVERLAP_PERMILLE]) / 1000.0;
+    let mut seen = Vec::new();
+    if kind & 1 != 0 {
+        seen.push("a non-finite position, velocity, angular velocity, force or torque".to_string());
+    }
+    if kind & 6 != 0 {
+        let with = match kind & 6 {
+            2 => "another particle",
+            4 => "a wall",
+            _ => "a particle or a wall",
+        };
+        seen.push(format!(
+            "an overlap of {overlap:.3} of the radius with {with} (limit: max_overlap)"
+        ));
+    }
+    if kind & 8 != 0 {
+        let speed = f32::from_bits(g[guard::UNSTABLE_SPEED_BITS] as u32);
+        seen.push(format!(
+            "a speed of {speed:.4e} m/s, above the bound {speed_bound:.4e} m/s (kinetic energy \
+             the scene cannot supply; limit: max_speed)"
+        ));
+    }
+    if seen.is_empty() {
+        seen.push(format!("guard kind {kind}"));
+    }
+    seen.join("; ")
+}
+
 /// Guard word indices (see `templates/prelude.cl`).
-mod guard {
+pub(crate) mod guard {
     pub const CONTACT_OVERFLOW_PARTICLE: usize = 0;
     pub const CONTACT_OVERFLOW_COUNT: usize = 1;
     pub const BUCKET_OVERFLOW_PARTICLE: usize = 2;
@@ -450,6 +482,7 @@ mod guard {
     pub const UNSTABLE_STEP: usize = 8;
     pub const UNSTABLE_KIND: usize = 9;
     pub const UNSTABLE_OVERLAP_PERMILLE: usize = 10;
+    pub const UNSTABLE_SPEED_BITS: usize = 11;
     pub const WORDS: usize = 16;
 
     /// The guard words as the reset kernel leaves them: particle words at `i32::MAX`, the rest 0.
@@ -540,6 +573,8 @@ pub struct ContactSearch {
     out: Outputs,
     /// The guards were read by `check`: the next run resets them first.
     reset_pending: std::cell::Cell<bool>,
+    /// The solver's speed bound, for the message of a raised speed guard.
+    speed_bound: f64,
     launcher: Launcher,
     times: KernelTimes,
 }
@@ -663,6 +698,7 @@ impl ContactSearch {
             parts,
             out,
             reset_pending: std::cell::Cell::new(true),
+            speed_bound: f64::INFINITY,
             times: KernelTimes::new(),
         })
     }
@@ -881,8 +917,11 @@ impl ContactSearch {
     /// # Errors
     /// [`DemError::OutsideGrid`], [`DemError::BucketOverflow`], [`DemError::ContactOverflow`].
     pub fn check(&self) -> Result<()> {
-        let g = self.launcher.device.read(&self.out.guards)?;
-        self.reset_pending.set(true);
+        self.raise(&self.guard_words()?)
+    }
+
+    /// The typed error of the first raised guard in `g`, if any.
+    pub(crate) fn raise(&self, g: &[i32; guard::WORDS]) -> Result<()> {
         if g[guard::OUT_OF_GRID_PARTICLE] != i32::MAX {
             // Only the UGM kernels raise this guard.
             let (min, max) = match &self.parts {
@@ -909,18 +948,10 @@ impl ContactSearch {
             });
         }
         if g[guard::UNSTABLE_PARTICLE] != i32::MAX {
-            let non_finite = g[guard::UNSTABLE_KIND] & 1 != 0;
             return Err(DemError::Unstable {
                 particle: g[guard::UNSTABLE_PARTICLE] as u32,
                 step: g[guard::UNSTABLE_STEP] as u64,
-                quantity: if non_finite {
-                    "a non-finite position, velocity or force".into()
-                } else {
-                    format!(
-                        "an overlap of {:.3} of the radius",
-                        f64::from(g[guard::UNSTABLE_OVERLAP_PERMILLE]) / 1000.0
-                    )
-                },
+                quantity: unstable_quantity(g, self.speed_bound),
             });
         }
         if g[guard::WALL_OVERFLOW_PARTICLE] != i32::MAX {
@@ -938,6 +969,31 @@ impl ContactSearch {
             });
         }
         Ok(())
+    }
+
+    /// Reads the guard words (waiting for the queued work); the next run clears them.
+    pub(crate) fn guard_words(&self) -> Result<[i32; guard::WORDS]> {
+        let g = self.launcher.device.read(&self.out.guards)?;
+        self.reset_pending.set(true);
+        let mut words = guard::cleared();
+        for (w, v) in words.iter_mut().zip(g) {
+            *w = v;
+        }
+        Ok(words)
+    }
+
+    /// Clears the guard words on the device (after measurements that raised them on purpose).
+    pub(crate) fn clear_guards(&mut self) -> Result<()> {
+        self.launcher
+            .device
+            .write(&mut self.out.guards, &guard::cleared())?;
+        self.reset_pending.set(false);
+        Ok(())
+    }
+
+    /// Sets the speed bound the solver's guard uses, for its error message.
+    pub(crate) fn set_speed_bound(&mut self, bound: f64) {
+        self.speed_bound = bound;
     }
 
     /// The contact lists the last search wrote.

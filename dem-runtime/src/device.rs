@@ -361,10 +361,14 @@ impl Device {
         Ok(())
     }
 
-    /// Allocates a tracked buffer of `len` elements.
+    /// Allocates a tracked buffer of `len` elements. The size is checked first against
+    /// `CL_DEVICE_MAX_MEM_ALLOC_SIZE` and, with the buffers alive, `CL_DEVICE_GLOBAL_MEM_SIZE`
+    /// (drivers that overcommit, like PoCL, would otherwise fail later or not at all).
     ///
     /// # Errors
-    /// The driver's allocation failure (`CL_MEM_OBJECT_ALLOCATION_FAILURE`, ...).
+    /// [`DemError::DeviceMemory`] or [`DemError::DeviceMemoryTotal`] before allocating;
+    /// [`DemError::OutOfDeviceMemory`] with the bytes requested when the driver fails
+    /// (`CL_MEM_OBJECT_ALLOCATION_FAILURE`, `CL_OUT_OF_RESOURCES`, `CL_INVALID_BUFFER_SIZE`).
     pub fn alloc<T: bytemuck::Pod>(
         &self,
         name: &str,
@@ -379,12 +383,30 @@ impl Device {
                 value: len.to_string(),
                 limit: "its size in bytes must fit the address space".into(),
             })?;
+        let mut plan = MemoryPlan::default();
+        plan.add(name, category, bytes as u64, 1);
+        self.check_plan(&plan, "buffer")?;
+        let live_bytes = self.inner.tracker.live_bytes();
         let registration = self.inner.tracker.register(BufferRecord {
             name: name.to_string(),
             bytes: bytes as u64,
             category,
         });
-        DeviceBuffer::allocate(&self.inner.context, len, registration)
+        DeviceBuffer::allocate(&self.inner.context, len, registration).map_err(|e| match e {
+            DemError::OpenCl {
+                code: -4 | -5 | -6 | -61,
+                name: code_name,
+                ..
+            } => DemError::OutOfDeviceMemory {
+                name: name.to_string(),
+                bytes: bytes as u64,
+                live_bytes,
+                global_mem_bytes: self.inner.info.global_mem_bytes,
+                max_alloc_bytes: self.inner.info.max_alloc_bytes,
+                code_name,
+            },
+            other => other,
+        })
     }
 
     /// Allocates a tracked buffer and fills it with `data`.

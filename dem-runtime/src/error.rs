@@ -120,7 +120,8 @@ pub enum DemError {
         /// The capacity.
         capacity: u32,
     },
-    /// The run became unstable: a non-finite state or an overlap beyond the limit. The state on
+    /// The run became unstable: a non-finite state, an overlap beyond `max_overlap` or a speed
+    /// beyond `max_speed` (energy growth). The state on
     /// the device is left as it was for inspection; nothing is written over the last good output.
     #[error(
         "unstable at step {step}: particle {particle} has {quantity} (reduce the time step, see the README)"
@@ -132,6 +133,41 @@ pub enum DemError {
         step: u64,
         /// What was seen, with its value.
         quantity: String,
+    },
+    /// A new scene whose particles start overlapping each other or a wall beyond the tolerance.
+    #[error(
+        "particles[{particle}] starts overlapping {with} by {overlap:.3} of the radius, more than \
+         max_initial_overlap = {limit} (move the particles apart or inside the walls)"
+    )]
+    InitialOverlap {
+        /// The lowest-numbered particle beyond the tolerance.
+        particle: u32,
+        /// The largest initial overlap, as a fraction of the (smaller) radius.
+        overlap: f64,
+        /// "another particle" or "a wall".
+        with: &'static str,
+        /// The tolerance ([`crate::SimulationOptions::max_initial_overlap`]).
+        limit: f64,
+    },
+    /// The driver could not allocate a buffer.
+    #[error(
+        "the device could not allocate buffer {name:?} of {bytes} bytes ({code_name}): {live_bytes} \
+         bytes were in use of CL_DEVICE_GLOBAL_MEM_SIZE = {global_mem_bytes}, \
+         CL_DEVICE_MAX_MEM_ALLOC_SIZE = {max_alloc_bytes}"
+    )]
+    OutOfDeviceMemory {
+        /// The buffer.
+        name: String,
+        /// Bytes requested.
+        bytes: u64,
+        /// Bytes of the buffers alive before it.
+        live_bytes: u64,
+        /// The device's global memory.
+        global_mem_bytes: u64,
+        /// The device's largest allocation.
+        max_alloc_bytes: u64,
+        /// The OpenCL status (`CL_MEM_OBJECT_ALLOCATION_FAILURE`, `CL_OUT_OF_RESOURCES`, ...).
+        code_name: String,
     },
     /// The time step is too large for the scene (with the numbers).
     #[error("time step refused: {problem}")]

@@ -45,7 +45,10 @@ pub use materials::{
 };
 pub use memory::{BufferRecord, Category, MemoryPlan, MemoryReport, MemoryTracker};
 pub use positions::{MAX_PARTICLES, Positions, validate_particles};
-pub use scene::{Particle, Scene, TimeStepPolicy, TimeStepReport};
+pub use scene::{
+    MIN_SPEED_BOUND, Particle, SPEED_BOUND_SAFETY, Scene, TimeStepPolicy, TimeStepReport,
+    max_coordinate_over_radius,
+};
 pub use solver::{ParticleStates, Simulation, SimulationOptions};
 pub use vtk::{VtkSeries, write_particles_vtp, write_walls_vtp};
 pub use walls::{MAX_POLYGON_VERTICES, Wall, WallShape};

@@ -1,11 +1,11 @@
 //! A scene: materials, particles, walls and gravity, validated, with the physics it needs.
 
-use dem_codegen::Features;
+use dem_codegen::{Features, Precision};
 
 use crate::error::{DemError, Result};
 use crate::materials::{Material, PairConstants, hertz_contact_time, rayleigh_time};
 use crate::positions::validate_particles;
-use crate::walls::{Wall, wall_elements};
+use crate::walls::{Wall, WallShape, wall_elements};
 
 /// One spherical particle at time 0.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -164,7 +164,144 @@ impl Scene {
     pub fn max_radius(&self) -> f64 {
         self.particles.iter().map(|p| p.radius).fold(0.0, f64::max)
     }
+
+    /// Height the scene spans along gravity: the extent, along the unit vector of `gravity`, of
+    /// the particle centres, the polygon and mesh vertices and the planes' points (0 without
+    /// gravity).
+    pub fn drop_height(&self) -> f64 {
+        let g = self.gravity;
+        let norm = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
+        if norm == 0.0 || !norm.is_finite() {
+            return 0.0;
+        }
+        let along = |p: &[f64; 3]| (p[0] * g[0] + p[1] * g[1] + p[2] * g[2]) / norm;
+        let mut points: Vec<f64> = self.particles.iter().map(|p| along(&p.position)).collect();
+        for w in &self.walls {
+            match &w.shape {
+                WallShape::Plane { point, .. } => points.push(along(point)),
+                WallShape::Polygon { vertices } => points.extend(vertices.iter().map(along)),
+                WallShape::Mesh { triangles } => {
+                    points.extend(triangles.iter().flatten().map(along));
+                }
+            }
+        }
+        let lo = points.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = points.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        if hi > lo { hi - lo } else { 0.0 }
+    }
+
+    /// The default bound of the speed guard ([`crate::SimulationOptions::max_speed`]), in m/s:
+    /// [`SPEED_BOUND_SAFETY`] × (largest initial particle speed + largest wall speed +
+    /// `√(2 |g| H)` + `v_el`), at least [`MIN_SPEED_BOUND`]. `H` is [`Scene::drop_height`], so
+    /// `√(2 |g| H)` is the speed of a fall through the whole scene. `v_el` is the speed the
+    /// elastic energy of the initial overlaps could give the smallest particle: 12 Hertz contacts
+    /// of overlap `initial_overlap` × its radius with the stiffest partner,
+    /// `E = 12 · 8/15 E* √R δ^{5/2}`, `v_el = √(2E/m)`. No particle can be faster without energy
+    /// the scene does not have: a faster one means the integration is adding energy (the time
+    /// step is too large). Scenes whose particles can fall farther than their extent (an endless
+    /// slope without walls) need their own bound.
+    pub fn speed_bound(&self, initial_overlap: f64) -> f64 {
+        let speed = |v: [f64; 3]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+        let fastest = self
+            .particles
+            .iter()
+            .map(|p| speed(p.velocity))
+            .fold(0.0, f64::max);
+        let wall = self
+            .walls
+            .iter()
+            .map(|w| speed(w.velocity))
+            .fold(0.0, f64::max);
+        let fall = (2.0 * speed(self.gravity) * self.drop_height()).sqrt();
+        let mut elastic: f64 = 0.0;
+        if initial_overlap > 0.0 {
+            for (k, m) in self.materials.iter().enumerate() {
+                let Some(r) = self
+                    .particles
+                    .iter()
+                    .filter(|p| p.material == k)
+                    .map(|p| p.radius)
+                    .reduce(f64::min)
+                else {
+                    continue;
+                };
+                let partners = self.materials.iter().chain(
+                    self.wall_materials
+                        .iter()
+                        .filter(|_| !self.walls.is_empty()),
+                );
+                let e_star = partners
+                    .map(|b| PairConstants::new(m, b).e_star)
+                    .fold(0.0, f64::max);
+                let delta = initial_overlap * r;
+                let energy = 12.0 * 8.0 / 15.0 * e_star * r.sqrt() * delta.powf(2.5);
+                let mass = m.density * 4.0 / 3.0 * std::f64::consts::PI * r.powi(3);
+                elastic = elastic.max((2.0 * energy / mass).sqrt());
+            }
+        }
+        let bound = SPEED_BOUND_SAFETY * (fastest + wall + fall + elastic);
+        if bound.is_finite() {
+            bound.max(MIN_SPEED_BOUND)
+        } else {
+            f64::INFINITY
+        }
+    }
+
+    /// Refuses particles too far from the origin for the precision to resolve their contacts:
+    /// `|coordinate| ≤ limit × radius` with `limit`, by default that of
+    /// [`max_coordinate_over_radius`].
+    ///
+    /// # Errors
+    /// [`DemError::InvalidInput`] naming the particle's coordinate and the limit.
+    pub fn check_precision(&self, precision: Precision, limit: Option<f64>) -> Result<()> {
+        let limit = limit.unwrap_or(max_coordinate_over_radius(precision));
+        for (i, p) in self.particles.iter().enumerate() {
+            for (axis, &x) in p.position.iter().enumerate() {
+                if x.abs() > limit * p.radius {
+                    return Err(DemError::InvalidInput {
+                        field: format!("particles[{i}].position[{axis}]"),
+                        value: x.to_string(),
+                        limit: format!(
+                            "|coordinate| must be at most {limit:e} radii ({:e} m for radius {}) in {}: \
+                             farther out the precision cannot resolve the contacts (see docs/stability.md); \
+                             move the scene's origin or use f64",
+                            limit * p.radius,
+                            p.radius,
+                            precision.name()
+                        ),
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
 }
+
+/// Safety factor of the default speed bound ([`Scene::speed_bound`]): 3, i.e. 9 times the
+/// kinetic energy the scene can supply to a particle.
+pub const SPEED_BOUND_SAFETY: f64 = 3.0;
+
+/// Smallest default speed bound, m/s (scenes at rest without gravity).
+pub const MIN_SPEED_BOUND: f64 = 1.0;
+
+/// Largest `|coordinate| / radius` a solver run accepts in `precision`: 500 in f32, 10⁹ in f64.
+///
+/// Measured (docs/stability.md, `tests/stability.rs`): a 27-sphere block landing at 1 m/s, run
+/// 800 steps at 20 % of the Rayleigh time, shifted by `d` along (1, 1, 1); the largest position
+/// difference from the unshifted run must stay below 1 % of the radius. In f32 it is 0.47 % at
+/// 500 radii and 2.1 % at 1000; in f64 it is 1.2·10⁻⁵ radii at 10⁹ radii. (The contact search
+/// itself is exact for the stored values at any distance: its cells are 64-bit integers.)
+pub fn max_coordinate_over_radius(precision: Precision) -> f64 {
+    match precision {
+        Precision::F32 => F32_MAX_COORDINATE_OVER_RADIUS,
+        Precision::F64 => F64_MAX_COORDINATE_OVER_RADIUS,
+    }
+}
+
+/// See [`max_coordinate_over_radius`].
+const F32_MAX_COORDINATE_OVER_RADIUS: f64 = 500.0;
+/// See [`max_coordinate_over_radius`].
+const F64_MAX_COORDINATE_OVER_RADIUS: f64 = 1e9;
 
 /// What to do when the time step is too large for the scene's materials.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

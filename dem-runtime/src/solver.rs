@@ -9,7 +9,7 @@ use dem_codegen::{Features, Precision, Spec, render_solver};
 use opencl3::kernel::Kernel;
 
 use crate::checkpoint::{Checkpoint, RawState};
-use crate::contact_search::{ContactListBuffers, ContactSearch, SearchOptions};
+use crate::contact_search::{ContactListBuffers, ContactSearch, SearchOptions, guard};
 use crate::device::{Device, ProgramKind};
 use crate::error::{DemError, Result};
 use crate::launch::{Arg, DeviceBuffer, enqueue};
@@ -40,6 +40,19 @@ pub struct SimulationOptions {
     /// blown up; physical overlaps of very soft materials can pass 0.5 (the paper's avalanche
     /// material, E = 9.33 MPa, reaches about 0.52 where the flow hits the dam).
     pub max_overlap: f64,
+    /// Largest particle speed in m/s before the run is stopped as unstable (the energy guard,
+    /// [`DemError::Unstable`]); `None`: [`Scene::speed_bound`] of the scene with the measured
+    /// initial overlaps; `Some(f64::INFINITY)` turns the guard off.
+    pub max_speed: Option<f64>,
+    /// Largest overlap at time 0 (particle–particle, as a fraction of the smaller radius, and
+    /// particle–wall, of the radius) that [`Simulation::new`] accepts; beyond it the scene is
+    /// refused with [`DemError::InitialOverlap`] (default 0.05). A restart from a checkpoint is
+    /// not checked: its overlaps belong to the state.
+    pub max_initial_overlap: f64,
+    /// Largest `|coordinate| / radius` of a particle at time 0; `None`: the precision's limit,
+    /// [`crate::max_coordinate_over_radius`] (docs/stability.md). Farther out the precision
+    /// cannot resolve the contacts and the scene is refused.
+    pub max_coordinate_over_radius: Option<f64>,
 }
 
 impl SimulationOptions {
@@ -54,6 +67,9 @@ impl SimulationOptions {
             min_steps_per_contact: 10.0,
             impact_speed: None,
             max_overlap: 1.0,
+            max_speed: None,
+            max_initial_overlap: 0.05,
+            max_coordinate_over_radius: None,
         }
     }
 }
@@ -124,6 +140,8 @@ pub struct Simulation {
     n: u32,
     dt: f64,
     max_overlap: f64,
+    /// The speed guard's bound (m/s).
+    max_speed: f64,
     time: f64,
     steps: u64,
     gravity: [f64; 3],
@@ -225,10 +243,65 @@ impl Simulation {
     /// device, build or allocation failures, or an overflow in the first contact search.
     pub fn new(device: &Device, scene: &Scene, options: &SimulationOptions) -> Result<Simulation> {
         let mut sim = Simulation::build(device, scene, options)?;
-        // Forces at time 0, so that the first half-kick has them.
+        // Forces at time 0, so that the first half-kick has them, with the overlap guard at 0 so
+        // that it records the largest initial overlap.
+        let tolerance = options.max_initial_overlap;
+        sim.max_overlap = 0.0;
         sim.contacts_and_forces(false)?;
-        sim.search.check()?;
+        let mut g = sim.search.guard_words()?;
+        let initial = if g[guard::UNSTABLE_PARTICLE] != i32::MAX && g[guard::UNSTABLE_KIND] & 1 == 0
+        {
+            // Per mille, rounded down: one more per mille bounds it from above.
+            (f64::from(g[guard::UNSTABLE_OVERLAP_PERMILLE]) + 1.0) / 1000.0
+        } else {
+            0.0
+        };
+        if initial > tolerance {
+            // Again with the tolerance as the limit, to name the lowest particle beyond it.
+            sim.max_overlap = tolerance;
+            sim.contacts_and_forces(false)?;
+            let g = sim.search.guard_words()?;
+            if g[guard::UNSTABLE_PARTICLE] != i32::MAX {
+                return Err(DemError::InitialOverlap {
+                    particle: g[guard::UNSTABLE_PARTICLE] as u32,
+                    overlap: f64::from(g[guard::UNSTABLE_OVERLAP_PERMILLE]) / 1000.0,
+                    with: if g[guard::UNSTABLE_KIND] & 4 != 0 {
+                        "a wall"
+                    } else {
+                        "another particle"
+                    },
+                    limit: tolerance,
+                });
+            }
+        }
+        if g[guard::UNSTABLE_KIND] & 1 == 0 {
+            // The overlaps were measured, not raised.
+            let clear = guard::cleared();
+            for k in [
+                guard::UNSTABLE_PARTICLE,
+                guard::UNSTABLE_STEP,
+                guard::UNSTABLE_KIND,
+                guard::UNSTABLE_OVERLAP_PERMILLE,
+                guard::UNSTABLE_SPEED_BITS,
+            ] {
+                g[k] = clear[k];
+            }
+        }
+        sim.search.raise(&g)?;
+        sim.search.clear_guards()?;
+        sim.max_overlap = options.max_overlap;
+        sim.set_speed_bound(options.max_speed.unwrap_or(scene.speed_bound(initial)));
         Ok(sim)
+    }
+
+    fn set_speed_bound(&mut self, bound: f64) {
+        self.max_speed = bound;
+        self.search.set_speed_bound(bound);
+    }
+
+    /// The speed guard's bound in m/s ([`SimulationOptions::max_speed`]).
+    pub fn speed_bound(&self) -> f64 {
+        self.max_speed
     }
 
     /// Everything of [`Simulation::new`] but the forces at time 0.
@@ -245,6 +318,19 @@ impl Simulation {
         check_time_step: bool,
     ) -> Result<Simulation> {
         scene.validate()?;
+        scene.check_precision(options.search.precision, options.max_coordinate_over_radius)?;
+        for (field, value) in [
+            ("max_initial_overlap", options.max_initial_overlap),
+            ("max_speed", options.max_speed.unwrap_or(1.0)),
+        ] {
+            if value.is_nan() || value < 0.0 {
+                return Err(DemError::InvalidInput {
+                    field: field.into(),
+                    value: value.to_string(),
+                    limit: "must be >= 0 (infinite turns the guard off)".into(),
+                });
+            }
+        }
         if !(options.max_overlap > 0.0 && options.max_overlap.is_finite()) {
             return Err(DemError::InvalidInput {
                 field: "max_overlap".into(),
@@ -491,6 +577,7 @@ impl Simulation {
             n: n as u32,
             dt: options.dt,
             max_overlap: options.max_overlap,
+            max_speed: f64::INFINITY,
             time: 0.0,
             steps: 0,
             time_origin: (0.0, 0),
@@ -738,6 +825,13 @@ impl Simulation {
         sim.steps = checkpoint.steps;
         sim.time = checkpoint.steps as f64 * checkpoint.dt;
         sim.time_origin = (sim.time, sim.steps);
+        // The restored overlaps are not measured (that would need a force evaluation): the
+        // bound takes the tolerance of a new scene as theirs.
+        sim.set_speed_bound(
+            options
+                .max_speed
+                .unwrap_or(checkpoint.scene.speed_bound(options.max_initial_overlap)),
+        );
         Ok(sim)
     }
 
@@ -886,6 +980,7 @@ impl Simulation {
             real_arg(p, if spring { self.dt } else { 0.0 }),
             Arg::U32(u32::try_from(self.steps + u64::from(spring)).unwrap_or(u32::MAX)),
             real_arg(p, self.max_overlap),
+            real_arg(p, self.max_speed),
             Arg::buf(self.search.guards()),
             Arg::buf(&lists.counts),
             Arg::buf(&lists.ids),

@@ -250,6 +250,43 @@ impl VtkSeries {
         })
     }
 
+    /// Continues the series `name` in `folder`: keeps the frames of its `.pvd` index before time
+    /// `before` (the files of later frames are overwritten as the run writes them again) and
+    /// appends after them. Without an index, a new series.
+    ///
+    /// # Errors
+    /// [`crate::DemError::Io`] when the folder cannot be created.
+    pub fn resume(folder: &Path, name: &str, before: f64) -> Result<VtkSeries> {
+        let mut series = VtkSeries::new(folder, name)?;
+        let Ok(index) = std::fs::read_to_string(series.index_path()) else {
+            return Ok(series);
+        };
+        let attribute = |line: &str, key: &str| -> Option<String> {
+            let start = line.find(&format!("{key}=\""))? + key.len() + 2;
+            let len = line[start..].find('"')?;
+            Some(line[start..start + len].to_string())
+        };
+        let mut pending: Option<(f64, String)> = None;
+        for line in index.lines().filter(|l| l.contains("<DataSet")) {
+            let (Some(t), Some(part), Some(file)) = (
+                attribute(line, "timestep").and_then(|t| t.parse::<f64>().ok()),
+                attribute(line, "part"),
+                attribute(line, "file"),
+            ) else {
+                continue;
+            };
+            match (part.as_str(), pending.take()) {
+                ("0", _) => pending = Some((t, file)),
+                ("1", Some((tp, particles))) if tp == t && t < before => {
+                    series.entries.push((t, particles, file));
+                }
+                _ => {}
+            }
+        }
+        series.write_index()?;
+        Ok(series)
+    }
+
     /// Writes one frame at time `time` and updates the index.
     ///
     /// # Errors

@@ -63,6 +63,15 @@ pub struct RunArgs {
     /// Simulated time between outputs (ParaView frame and CSV row), in s.
     #[arg(long, default_value_t = 0.02)]
     pub output_interval: f64,
+    /// Simulated time between checkpoints (`<out>/<name>.ckpt`, overwritten), in s; written at
+    /// the next output, only after the guards passed. 0: only at the end and on SIGINT/SIGTERM
+    /// (default: every output).
+    #[arg(long)]
+    pub checkpoint_interval: Option<f64>,
+    /// Continue an interrupted run from its checkpoint (same options), appending to its series
+    /// in `--out`.
+    #[arg(long)]
+    pub resume: Option<PathBuf>,
     /// Output folder (ParaView series, CSV time series, checkpoint).
     #[arg(long, default_value = "out")]
     pub out: PathBuf,
@@ -98,12 +107,54 @@ pub fn write_png(
 }
 
 impl RunArgs {
+    /// The run loop's configuration for series `name` to `end_time` with time step `dt`; SIGINT
+    /// and SIGTERM stop the run with a checkpoint.
+    pub fn config(
+        &self,
+        name: &str,
+        end_time: f64,
+        dt: f64,
+        plane_extent: f64,
+    ) -> dem::scenarios::RunConfig {
+        let output_every = ((self.output_interval / dt).round() as u64).max(1);
+        let checkpoint_every = match self.checkpoint_interval {
+            None => output_every,
+            Some(t) if t > 0.0 => ((t / dt).round() as u64).max(1),
+            Some(_) => 0,
+        };
+        dem::scenarios::RunConfig {
+            end_time,
+            output_every,
+            out: self.out.clone(),
+            name: name.into(),
+            quiet: self.quiet,
+            plane_extent,
+            vtk: !self.no_vtk,
+            checkpoint_every,
+            handle_signals: true,
+            resume: self.resume.is_some(),
+        }
+    }
+
+    /// The checkpoint of `--resume`, read.
+    pub fn resume_checkpoint(&self) -> Result<Option<dem::runtime::Checkpoint>> {
+        self.resume
+            .as_ref()
+            .map(|p| Ok(dem::runtime::Checkpoint::read(p)?))
+            .transpose()
+    }
+
     /// Checks the numbers (and that `end_time` lies after `now`).
     pub fn validate(&self, now: f64, end_time: f64) -> Result<()> {
         if let Some(f) = self.dt_fraction
             && !(f > 0.0 && f <= 1.0)
         {
             anyhow::bail!("--dt-fraction {f}: must be in (0, 1] (a fraction of the Rayleigh time)");
+        }
+        if let Some(t) = self.checkpoint_interval
+            && !(t >= 0.0 && t.is_finite())
+        {
+            anyhow::bail!("--checkpoint-interval {t}: must be a time >= 0 in s");
         }
         if !(self.output_interval > 0.0 && self.output_interval.is_finite()) {
             anyhow::bail!(

@@ -2,10 +2,14 @@
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::time::Instant;
 
-use dem_runtime::{Result, Simulation, VtkSeries, Wall, write_atomically};
+use dem_runtime::{DemError, Result, Simulation, VtkSeries, Wall, write_atomically};
 use indicatif::{ProgressBar, ProgressStyle};
+use signal_hook::consts::{SIGINT, SIGTERM};
+use signal_hook::flag;
 
 /// How a scenario runs and what it writes.
 #[derive(Debug, Clone)]
@@ -24,6 +28,17 @@ pub struct RunConfig {
     pub plane_extent: f64,
     /// Write ParaView output (CSV and the checkpoint are always written).
     pub vtk: bool,
+    /// Write the checkpoint `<out>/<name>.ckpt` every this many steps, at an output (0: only at
+    /// the end). It is written only after the guards passed, so the file on disk is always the
+    /// last good state.
+    pub checkpoint_every: u64,
+    /// Catch SIGINT and SIGTERM during the run: the run stops after the current step, writes a
+    /// last frame, CSV row and checkpoint, and returns with [`RunSummary::interrupted`] set. A
+    /// second signal ends the process at once (exit status 130); the files on disk stay whole.
+    pub handle_signals: bool,
+    /// Continue the series of an earlier run in `out` (after [`Simulation::from_checkpoint`]):
+    /// keep its CSV rows and ParaView frames before the simulation's time and append to them.
+    pub resume: bool,
 }
 
 /// The scenario's own measurements at an output time.
@@ -49,6 +64,10 @@ pub struct RunSummary {
     pub csv: PathBuf,
     /// The ParaView index, when written.
     pub pvd: Option<PathBuf>,
+    /// The checkpoint of the last state written.
+    pub checkpoint: PathBuf,
+    /// The signal that stopped the run early (SIGINT = 2, SIGTERM = 15), if one did.
+    pub interrupted: Option<i32>,
 }
 
 impl RunSummary {
@@ -65,13 +84,22 @@ impl RunSummary {
 }
 
 /// Runs `sim` to `config.end_time`, writing a CSV time series (and ParaView frames) every
-/// `output_every` steps and at the end, with a progress bar showing simulated time, steps per
-/// second, the Cundall number (particles × steps per second) and the time left.
-/// `walls` are the scene's walls (for drawing); `sample` measures the scenario's quantities.
+/// `output_every` steps and at the end, and the checkpoint every `checkpoint_every` steps and at
+/// the end, with a progress bar showing simulated time, steps per second, the Cundall number
+/// (particles × steps per second) and the time left. `walls` are the scene's walls (for
+/// drawing); `sample` measures the scenario's quantities.
+///
+/// Nothing computed is lost: every file is written atomically, output and checkpoints are
+/// written only after the guards passed (an unstable state is never written), and the `.pvd`
+/// index is rewritten whole with every frame, so the series on disk is always complete. On an
+/// error the last good checkpoint stays (when the state is still good, e.g. after an I/O error,
+/// a checkpoint of it is written first). With `handle_signals`, SIGINT or SIGTERM stops the run
+/// after the current step with a last frame and a checkpoint, from which
+/// [`Simulation::from_checkpoint`] and `resume` continue.
 ///
 /// # Errors
-/// Device errors, guards raised (contact overflows) and I/O errors; the output written until
-/// then stays valid.
+/// Device errors, guards raised (contact overflows, [`DemError::Unstable`]) and I/O errors; the
+/// output written until then stays valid.
 pub fn run(
     sim: &mut Simulation,
     walls: &[Wall],
@@ -79,16 +107,19 @@ pub fn run(
     mut sample: impl FnMut(&dem_runtime::ParticleStates, &[f64]) -> Sample,
 ) -> Result<RunSummary> {
     let total = ((config.end_time - sim.time()) / sim.dt()).ceil().max(0.0) as u64;
-    let mut series = if config.vtk {
-        Some(VtkSeries::new(&config.out, &config.name)?)
-    } else {
-        std::fs::create_dir_all(&config.out).map_err(|e| dem_runtime::DemError::Io {
-            path: config.out.display().to_string(),
-            message: e.to_string(),
-        })?;
-        None
+    std::fs::create_dir_all(&config.out).map_err(|e| DemError::Io {
+        path: config.out.display().to_string(),
+        message: e.to_string(),
+    })?;
+    // Frames and rows of the earlier run up to (not including) the restart time.
+    let before = sim.time() - 0.5 * sim.dt();
+    let mut series = match (config.vtk, config.resume) {
+        (false, _) => None,
+        (true, false) => Some(VtkSeries::new(&config.out, &config.name)?),
+        (true, true) => Some(VtkSeries::resume(&config.out, &config.name, before)?),
     };
     let csv = config.out.join(format!("{}.csv", config.name));
+    let checkpoint = config.out.join(format!("{}.ckpt", config.name));
     let bar = if config.quiet {
         ProgressBar::hidden()
     } else {
@@ -99,11 +130,17 @@ pub fn run(
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     let mut summary = RunSummary {
-        rows: Vec::new(),
+        rows: if config.resume {
+            read_csv(&csv, before)
+        } else {
+            Vec::new()
+        },
         seconds: 0.0,
         steps: 0,
         csv: csv.clone(),
         pvd: series.as_ref().map(VtkSeries::index_path),
+        checkpoint: checkpoint.clone(),
+        interrupted: None,
     };
     let mut output = |sim: &Simulation, summary: &mut RunSummary| -> Result<()> {
         let state = sim.state()?;
@@ -140,32 +177,145 @@ pub fn run(
         }
         write_atomically(&csv, render_csv(&summary.rows).as_bytes())
     };
-    output(sim, &mut summary)?;
+    let signals = if config.handle_signals {
+        Some(Signals::register()?)
+    } else {
+        None
+    };
     let start = Instant::now();
-    for step in 1..=total {
-        sim.step()?;
-        if (config.output_every > 0 && step % config.output_every == 0) || step == total {
-            sim.check()?;
-            output(sim, &mut summary)?;
+    let mut stepped = 0;
+    let result = (|| -> Result<()> {
+        sim.check()?;
+        output(sim, &mut summary)?;
+        for step in 1..=total {
+            sim.step()?;
+            stepped = step;
+            let stop = signals.as_ref().and_then(Signals::received);
+            let at_output = (config.output_every > 0 && step % config.output_every == 0)
+                || step == total
+                || stop.is_some();
+            if at_output {
+                sim.check()?;
+                output(sim, &mut summary)?;
+                let at_checkpoint = (config.checkpoint_every > 0
+                    && step % config.checkpoint_every == 0)
+                    || step == total
+                    || stop.is_some();
+                if at_checkpoint {
+                    sim.checkpoint()?.write(&checkpoint)?;
+                }
+            }
+            if step % 50 == 0 || step == total {
+                // Measure what the device has done, not what was enqueued.
+                sim.device().finish()?;
+                let rate = step as f64 / start.elapsed().as_secs_f64().max(1e-9);
+                bar.set_position(step);
+                bar.set_message(format!(
+                    "t = {:.4} s, {:.0} steps/s, Cundall {:.3e}",
+                    sim.time(),
+                    rate,
+                    rate * sim.particle_count() as f64
+                ));
+            }
+            if stop.is_some() {
+                summary.interrupted = stop;
+                break;
+            }
         }
-        if step % 50 == 0 || step == total {
-            // Measure what the device has done, not what was enqueued.
-            sim.device().finish()?;
-            let rate = step as f64 / start.elapsed().as_secs_f64().max(1e-9);
-            bar.set_position(step);
-            bar.set_message(format!(
-                "t = {:.4} s, {:.0} steps/s, Cundall {:.3e}",
-                sim.time(),
-                rate,
-                rate * sim.particle_count() as f64
-            ));
+        if total == 0 {
+            sim.checkpoint()?.write(&checkpoint)?;
+        }
+        sim.device().finish()
+    })();
+    bar.finish_and_clear();
+    drop(signals);
+    if let Err(e) = result {
+        // Keep what is good: a state that passes the guards (an I/O or transfer error) is
+        // saved; an unstable one is not, and the last good checkpoint stays.
+        if sim.check().is_ok()
+            && let Ok(c) = sim.checkpoint()
+        {
+            let _ = c.write(&checkpoint);
+        }
+        return Err(e);
+    }
+    summary.seconds = start.elapsed().as_secs_f64();
+    summary.steps = stepped;
+    Ok(summary)
+}
+
+/// SIGINT and SIGTERM handlers for the length of a run (signal-hook: the handler only sets a
+/// flag, which the loop reads after each step).
+struct Signals {
+    received: Arc<AtomicUsize>,
+    ids: Vec<signal_hook::SigId>,
+}
+
+impl Signals {
+    fn register() -> Result<Signals> {
+        let received = Arc::new(AtomicUsize::new(0));
+        let again = Arc::new(AtomicBool::new(false));
+        let mut ids = Vec::new();
+        for signal in [SIGINT, SIGTERM] {
+            let io = |e: std::io::Error| DemError::Io {
+                path: format!("<signal {signal}>"),
+                message: e.to_string(),
+            };
+            // A second signal ends the process at once; the first only raises the flags.
+            ids.push(
+                flag::register_conditional_shutdown(signal, 130, Arc::clone(&again)).map_err(io)?,
+            );
+            ids.push(flag::register(signal, Arc::clone(&again)).map_err(io)?);
+            ids.push(
+                flag::register_usize(signal, Arc::clone(&received), signal as usize).map_err(io)?,
+            );
+        }
+        Ok(Signals { received, ids })
+    }
+
+    fn received(&self) -> Option<i32> {
+        match self.received.load(Ordering::SeqCst) {
+            0 => None,
+            s => i32::try_from(s).ok(),
         }
     }
-    sim.device().finish()?;
-    summary.seconds = start.elapsed().as_secs_f64();
-    summary.steps = total;
-    bar.finish_and_clear();
-    Ok(summary)
+}
+
+impl Drop for Signals {
+    fn drop(&mut self) {
+        for id in self.ids.drain(..) {
+            signal_hook::low_level::unregister(id);
+        }
+    }
+}
+
+/// The rows of an earlier run's CSV before time `before` (none when there is no such file).
+fn read_csv(path: &std::path::Path, before: f64) -> Vec<(f64, f64, u64, u64, Sample, f64)> {
+    let Ok(text) = std::fs::read_to_string(path) else {
+        return Vec::new();
+    };
+    text.lines()
+        .skip(1)
+        .filter_map(|line| {
+            let c: Vec<&str> = line.split(',').collect();
+            if c.len() < 8 {
+                return None;
+            }
+            let opt = |s: &str| s.parse::<f64>().ok();
+            let t = c[0].parse::<f64>().ok()?;
+            (t < before).then_some((
+                t,
+                c[1].parse().ok()?,
+                c[2].parse().ok()?,
+                c[3].parse().ok()?,
+                Sample {
+                    discharged_mass: opt(c[4]),
+                    front_position: opt(c[6]),
+                },
+                c[7].parse().ok()?,
+            ))
+        })
+        .collect()
 }
 
 fn render_csv(rows: &[(f64, f64, u64, u64, Sample, f64)]) -> String {
