@@ -60,7 +60,8 @@ fn expect_invalid(result: Result<Simulation, DemError>, field: &str, limit: &str
 #[test]
 fn bad_materials_radii_and_time_steps_are_typed_errors() {
     let device = Device::from_env().unwrap();
-    let cases: [(&str, fn(&mut Material), &str); 8] = [
+    type Spoil = fn(&mut Material);
+    let cases: [(&str, Spoil, &str); 8] = [
         ("youngs_modulus", |m| m.youngs_modulus = 0.0, "> 0"),
         ("youngs_modulus", |m| m.youngs_modulus = -1.0, "> 0"),
         ("poisson_ratio", |m| m.poisson_ratio = 0.5, "(-1, 0.5)"),
