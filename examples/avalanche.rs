@@ -110,9 +110,9 @@ fn main() -> Result<()> {
         println!("wrote {}", path.display());
     }
     let checkpoint = &summary.checkpoint;
-    if let Some(signal) = summary.interrupted {
+    if summary.interrupted {
         println!(
-            "stopped by signal {signal} at t = {:.3} s; continue with --resume {}",
+            "stopped by a signal at t = {:.3} s; continue with --resume {}",
             sim.time(),
             checkpoint.display()
         );

@@ -204,9 +204,9 @@ fn report(sim: &Simulation, what: &str, device: &dem::runtime::Device) {
 }
 
 fn finish(sim: &Simulation, summary: &dem::scenarios::RunSummary) -> Result<()> {
-    if let Some(signal) = summary.interrupted {
+    if summary.interrupted {
         println!(
-            "stopped by signal {signal} at t = {:.4} s; continue with --resume {}",
+            "stopped by a signal at t = {:.4} s; continue with --resume {}",
             sim.time(),
             summary.checkpoint.display()
         );

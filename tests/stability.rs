@@ -299,17 +299,27 @@ fn packed_bed_stays_at_rest_without_creep() {
     }
 }
 
-/// The same bed for 10⁶ steps (25 s of simulated time) in f32 and f64; prints the numbers of
-/// docs/stability.md. `cargo test --test stability -- --ignored packed_bed_million --nocapture`.
-#[test]
-#[ignore = "10^6 steps: about 4 minutes per precision on 2 CPU cores"]
-fn packed_bed_million_steps() {
+/// The same bed for 10⁶ steps (25 s of simulated time); prints the numbers of
+/// docs/stability.md: `cargo test --test stability -- --ignored packed_bed_million --nocapture`.
+fn packed_bed_million_steps(precision: Precision) {
     let device = Device::from_env().unwrap();
-    for precision in [Precision::F32, Precision::F64] {
-        let r = packed_bed(&device, &bed(6, 5), precision, 30_000, 1_000_000, 100);
-        println!("{precision:?}: {r:?}");
-        assert_bed_at_rest(&r, &format!("{precision:?}"));
-    }
+    let r = packed_bed(&device, &bed(6, 5), precision, 30_000, 1_000_000, 100);
+    println!("{precision:?}: {r:?}");
+    assert_bed_at_rest(&r, &format!("{precision:?}"));
+}
+
+/// [`packed_bed_million_steps`] in f32.
+#[test]
+#[ignore = "10^6 steps: about 5 minutes on 2 CPU cores"]
+fn packed_bed_million_steps_f32() {
+    packed_bed_million_steps(Precision::F32);
+}
+
+/// [`packed_bed_million_steps`] in f64.
+#[test]
+#[ignore = "10^6 steps: about 5 minutes on 2 CPU cores"]
+fn packed_bed_million_steps_f64() {
+    packed_bed_million_steps(Precision::F64);
 }
 
 /// Far from the origin (docs/stability.md): within the precision's limit a shifted scene gives

@@ -2,14 +2,12 @@
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
-use std::sync::Arc;
+use std::sync::OnceLock;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::time::Instant;
 
 use dem_runtime::{DemError, Result, Simulation, VtkSeries, Wall, write_atomically};
 use indicatif::{ProgressBar, ProgressStyle};
-use signal_hook::consts::{SIGINT, SIGTERM};
-use signal_hook::flag;
 
 /// How a scenario runs and what it writes.
 #[derive(Debug, Clone)]
@@ -32,9 +30,11 @@ pub struct RunConfig {
     /// the end). It is written only after the guards passed, so the file on disk is always the
     /// last good state.
     pub checkpoint_every: u64,
-    /// Catch SIGINT and SIGTERM during the run: the run stops after the current step, writes a
-    /// last frame, CSV row and checkpoint, and returns with [`RunSummary::interrupted`] set. A
-    /// second signal ends the process at once (exit status 130); the files on disk stay whole.
+    /// Catch SIGINT, SIGTERM and SIGHUP during the run: the run stops after the current step,
+    /// writes a last frame, CSV row and checkpoint, and returns with [`RunSummary::interrupted`]
+    /// set. A second signal ends the process at once (exit status 130); the files on disk stay
+    /// whole. The handler is process-wide and stays installed: outside a run it ends the process
+    /// (status 130) as the default action would.
     pub handle_signals: bool,
     /// Continue the series of an earlier run in `out` (after [`Simulation::from_checkpoint`]):
     /// keep its CSV rows and ParaView frames before the simulation's time and append to them.
@@ -66,8 +66,8 @@ pub struct RunSummary {
     pub pvd: Option<PathBuf>,
     /// The checkpoint of the last state written.
     pub checkpoint: PathBuf,
-    /// The signal that stopped the run early (SIGINT = 2, SIGTERM = 15), if one did.
-    pub interrupted: Option<i32>,
+    /// Whether a signal (SIGINT, SIGTERM or SIGHUP) stopped the run early.
+    pub interrupted: bool,
 }
 
 impl RunSummary {
@@ -140,7 +140,7 @@ pub fn run(
         csv: csv.clone(),
         pvd: series.as_ref().map(VtkSeries::index_path),
         checkpoint: checkpoint.clone(),
-        interrupted: None,
+        interrupted: false,
     };
     let mut output = |sim: &Simulation, summary: &mut RunSummary| -> Result<()> {
         let state = sim.state()?;
@@ -190,17 +190,20 @@ pub fn run(
         for step in 1..=total {
             sim.step()?;
             stepped = step;
-            let stop = signals.as_ref().and_then(Signals::received);
-            let at_output = (config.output_every > 0 && step % config.output_every == 0)
+            let stop = signals.as_ref().is_some_and(Signals::received);
+            // Cadence of the absolute step count: a resumed run keeps the original's.
+            let absolute = sim.steps();
+            let at_output = (config.output_every > 0
+                && absolute.is_multiple_of(config.output_every))
                 || step == total
-                || stop.is_some();
+                || stop;
             if at_output {
                 sim.check()?;
                 output(sim, &mut summary)?;
                 let at_checkpoint = (config.checkpoint_every > 0
-                    && step % config.checkpoint_every == 0)
+                    && absolute.is_multiple_of(config.checkpoint_every))
                     || step == total
-                    || stop.is_some();
+                    || stop;
                 if at_checkpoint {
                     sim.checkpoint()?.write(&checkpoint)?;
                 }
@@ -217,8 +220,8 @@ pub fn run(
                     rate * sim.particle_count() as f64
                 ));
             }
-            if stop.is_some() {
-                summary.interrupted = stop;
+            if stop {
+                summary.interrupted = true;
                 break;
             }
         }
@@ -244,48 +247,55 @@ pub fn run(
     Ok(summary)
 }
 
-/// SIGINT and SIGTERM handlers for the length of a run (signal-hook: the handler only sets a
-/// flag, which the loop reads after each step).
-struct Signals {
-    received: Arc<AtomicUsize>,
-    ids: Vec<signal_hook::SigId>,
+/// What the process-wide SIGINT/SIGTERM/SIGHUP handler (ctrlc; installed once) does: with no
+/// run armed, end the process (exit status 130) as the default action would; with one armed,
+/// the first signal asks the run to stop, a second ends the process.
+static ARMED: AtomicUsize = AtomicUsize::new(0);
+static REQUESTED: AtomicBool = AtomicBool::new(false);
+static INSTALLED: OnceLock<std::result::Result<(), String>> = OnceLock::new();
+
+/// Whether a signal has asked the armed run to stop (it stops after the current step).
+pub fn stop_requested() -> bool {
+    REQUESTED.load(Ordering::SeqCst)
 }
+
+/// The handler armed for the length of a run.
+///
+/// Not signal-hook: it chains to the handler it replaces, and the LLVM inside PoCL installs one
+/// for SIGINT that restores the default action and re-raises, which kills the process. ctrlc
+/// replaces the handler and runs ours on its own thread.
+struct Signals;
 
 impl Signals {
     fn register() -> Result<Signals> {
-        let received = Arc::new(AtomicUsize::new(0));
-        let again = Arc::new(AtomicBool::new(false));
-        let mut ids = Vec::new();
-        for signal in [SIGINT, SIGTERM] {
-            let io = |e: std::io::Error| DemError::Io {
-                path: format!("<signal {signal}>"),
-                message: e.to_string(),
-            };
-            // A second signal ends the process at once; the first only raises the flags.
-            ids.push(
-                flag::register_conditional_shutdown(signal, 130, Arc::clone(&again)).map_err(io)?,
-            );
-            ids.push(flag::register(signal, Arc::clone(&again)).map_err(io)?);
-            ids.push(
-                flag::register_usize(signal, Arc::clone(&received), signal as usize).map_err(io)?,
-            );
+        let installed = INSTALLED.get_or_init(|| {
+            ctrlc::set_handler(|| {
+                if ARMED.load(Ordering::SeqCst) == 0 || REQUESTED.swap(true, Ordering::SeqCst) {
+                    std::process::exit(130);
+                }
+            })
+            .map_err(|e| e.to_string())
+        });
+        if let Err(message) = installed {
+            return Err(DemError::Io {
+                path: "<signal handler>".into(),
+                message: message.clone(),
+            });
         }
-        Ok(Signals { received, ids })
+        REQUESTED.store(false, Ordering::SeqCst);
+        ARMED.fetch_add(1, Ordering::SeqCst);
+        Ok(Signals)
     }
 
-    fn received(&self) -> Option<i32> {
-        match self.received.load(Ordering::SeqCst) {
-            0 => None,
-            s => i32::try_from(s).ok(),
-        }
+    fn received(&self) -> bool {
+        stop_requested()
     }
 }
 
 impl Drop for Signals {
     fn drop(&mut self) {
-        for id in self.ids.drain(..) {
-            signal_hook::low_level::unregister(id);
-        }
+        ARMED.fetch_sub(1, Ordering::SeqCst);
+        REQUESTED.store(false, Ordering::SeqCst);
     }
 }
 
