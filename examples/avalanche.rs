@@ -4,9 +4,12 @@
 //! ```text
 //! cargo run --release --example avalanche -- --size 1 --out out/avalanche   # 108 640 particles
 //! cargo run --release --example avalanche -- --count 5000 --radius 0.1 --end-time 8
+//! cargo run --release --example avalanche -- --resume out/avalanche/avalanche.ckpt --out out/avalanche
 //! ```
 //!
-//! Output: a ParaView series, a CSV time series (with the front position) and a checkpoint.
+//! Output: a ParaView series, a CSV time series (with the front position) and a checkpoint,
+//! written at every output (see `--checkpoint-interval`) and at the end. Ctrl-C (SIGINT) or
+//! SIGTERM stops the run with a last frame and checkpoint; `--resume` continues it.
 
 mod common;
 

@@ -4,11 +4,14 @@
 //! cargo run --release --example hopper -- fill --size 1 --out out/fill      # 117 649 particles
 //! cargo run --release --example hopper -- discharge --from out/fill/fill.ckpt --out out/discharge
 //! cargo run --release --example hopper -- fill --radius 0.0175 --end-time 0.25   # the demo
+//! cargo run --release --example hopper -- fill --resume out/fill/fill.ckpt --out out/fill
 //! ```
 //!
 //! Output: a ParaView series (`<name>.pvd` with particle and wall `.vtp` files), a CSV time series
 //! (`<name>.csv`: time, kinetic energy, contacts, potential contacts, discharged mass, mass flow
-//! rate, max speed) and a final checkpoint (`<name>.ckpt`).
+//! rate, max speed) and a checkpoint (`<name>.ckpt`), written at every output (see
+//! `--checkpoint-interval`) and at the end. Ctrl-C (SIGINT) or SIGTERM stops the run with a last
+//! frame and checkpoint; `--resume` continues it (a discharge continues with `--from`).
 
 mod common;
 

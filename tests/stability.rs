@@ -301,11 +301,47 @@ fn packed_bed_stays_at_rest_without_creep() {
 
 /// The same bed for 10⁶ steps (25 s of simulated time); prints the numbers of
 /// docs/stability.md: `cargo test --test stability -- --ignored packed_bed_million --nocapture`.
+/// Writes the trace to docs/data/packed_bed_1e6_<precision>.csv. Its bounds: the kinetic energy
+/// stays below 10⁻³ M g r and ends below 10⁻⁶ M g r, the centre of mass moves less than 0.01
+/// radii (a local rearrangement is allowed: its largest displacement is reported).
 fn packed_bed_million_steps(precision: Precision) {
     let device = Device::from_env().unwrap();
     let r = packed_bed(&device, &bed(6, 5), precision, 30_000, 1_000_000, 100);
-    println!("{precision:?}: {r:?}");
-    assert_bed_at_rest(&r, &format!("{precision:?}"));
+    let mut csv =
+        String::from("steps,kinetic_energy_j,centre_drift_radii,max_displacement_radii\n");
+    for (step, ke, drift, moved) in &r.trace {
+        let _ = writeln!(csv, "{step},{ke:.4e},{drift:.4e},{moved:.4e}");
+    }
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join(format!("docs/data/packed_bed_1e6_{}.csv", precision.name()));
+    dem::runtime::write_atomically(&path, csv.as_bytes()).unwrap();
+    println!(
+        "{precision:?}: kinetic energy start {:.3e} J, max {:.3e} J, end {:.3e} J (M g r = {:.4} J); \
+         centre drift {:.2e} r, max displacement {:.3} r; {} steps in {:.0} s",
+        r.kinetic_start,
+        r.kinetic_max,
+        r.kinetic_end,
+        r.energy_scale,
+        r.centre_drift,
+        r.max_displacement,
+        r.steps,
+        r.seconds
+    );
+    assert!(
+        r.kinetic_max < 1e-3 * r.energy_scale,
+        "{precision:?}: {:.3e} J",
+        r.kinetic_max
+    );
+    assert!(
+        r.kinetic_end < 1e-6 * r.energy_scale,
+        "{precision:?}: {:.3e} J",
+        r.kinetic_end
+    );
+    assert!(
+        r.centre_drift < 0.01,
+        "{precision:?}: the bed creeps by {} r",
+        r.centre_drift
+    );
 }
 
 /// [`packed_bed_million_steps`] in f32.

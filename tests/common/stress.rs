@@ -335,6 +335,9 @@ pub struct BedReport {
     pub steps: u64,
     /// Wall-clock seconds of the measured phase.
     pub seconds: f64,
+    /// Per sample: steps into the measured phase, kinetic energy (J), centre-of-mass drift and
+    /// largest displacement so far (radii).
+    pub trace: Vec<(u64, f64, f64, f64)>,
 }
 
 /// Settles `scene` for `settle` steps at 20 % of the Rayleigh time, then runs `steps` more,
@@ -364,21 +367,37 @@ pub fn packed_bed(
     };
     let kinetic_start = sim.kinetic_energy().expect("kinetic energy");
     let mut kinetic_max = kinetic_start;
+    let dist = |a: &[f64; 3], b: &[f64; 3]| {
+        ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+    };
+    let c0 = centre(&start.positions);
     let clock = std::time::Instant::now();
     let chunk = (steps / samples).max(1);
     let mut done = 0;
+    let mut trace = Vec::new();
     while done < steps {
         let n = chunk.min(steps - done);
         sim.run(n).expect("bed run");
         done += n;
-        kinetic_max = kinetic_max.max(sim.kinetic_energy().expect("kinetic energy"));
+        let kinetic = sim.kinetic_energy().expect("kinetic energy");
+        kinetic_max = kinetic_max.max(kinetic);
+        let now = sim.state().expect("state");
+        let moved = start
+            .positions
+            .iter()
+            .zip(&now.positions)
+            .map(|(a, b)| dist(a, b))
+            .fold(0.0, f64::max);
+        trace.push((
+            done,
+            kinetic,
+            dist(&c0, &centre(&now.positions)) / RADIUS,
+            moved / RADIUS,
+        ));
     }
     let seconds = clock.elapsed().as_secs_f64();
     let end = sim.state().expect("state");
-    let (c0, c1) = (centre(&start.positions), centre(&end.positions));
-    let dist = |a: &[f64; 3], b: &[f64; 3]| {
-        ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
-    };
+    let c1 = centre(&end.positions);
     BedReport {
         kinetic_start,
         kinetic_max,
@@ -394,5 +413,6 @@ pub fn packed_bed(
             / RADIUS,
         steps,
         seconds,
+        trace,
     }
 }
