@@ -140,5 +140,9 @@ fn main() -> Result<()> {
             .unwrap_or_default(),
         checkpoint.display()
     );
+    if summary.interrupted {
+        // Like a process ended by SIGINT: scripts see that the run is not complete.
+        std::process::exit(130);
+    }
     Ok(())
 }

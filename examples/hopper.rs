@@ -229,5 +229,9 @@ fn finish(sim: &Simulation, summary: &dem::scenarios::RunSummary) -> Result<()> 
         println!("wrote {} (open it in ParaView)", pvd.display());
     }
     println!("wrote {}", summary.checkpoint.display());
+    if summary.interrupted {
+        // Like a process ended by SIGINT: scripts see that the run is not complete.
+        std::process::exit(130);
+    }
     Ok(())
 }

@@ -27,6 +27,10 @@ typedef {{ prelude.real }}4 real4;
 // Largest speed beyond the bound, as the bits of a non-negative float: for those, the int order
 // is the float order, so atomic_max on the bits keeps the largest speed.
 #define GUARD_UNSTABLE_SPEED_BITS 11
+// First step at which each kind of instability was seen: non-finite, overlap, speed.
+#define GUARD_UNSTABLE_NON_FINITE_STEP 12
+#define GUARD_UNSTABLE_OVERLAP_STEP 13
+#define GUARD_UNSTABLE_SPEED_STEP 14
 #define GUARD_WORDS 16
 
 __kernel void dem_reset_guards(__global int* guards) {
@@ -35,7 +39,8 @@ __kernel void dem_reset_guards(__global int* guards) {
     const bool holds_particle = g == GUARD_CONTACT_OVERFLOW_PARTICLE
         || g == GUARD_BUCKET_OVERFLOW_PARTICLE || g == GUARD_OUT_OF_GRID_PARTICLE
         || g == GUARD_WALL_OVERFLOW_PARTICLE || g == GUARD_UNSTABLE_PARTICLE
-        || g == GUARD_UNSTABLE_STEP;
+        || g == GUARD_UNSTABLE_STEP || g == GUARD_UNSTABLE_NON_FINITE_STEP
+        || g == GUARD_UNSTABLE_OVERLAP_STEP || g == GUARD_UNSTABLE_SPEED_STEP;
     guards[g] = holds_particle ? INT_MAX : 0;
 }
 

@@ -374,9 +374,13 @@ void dem_forces(__global const real4* pos_radius, __global const real4* vel_inv_
 {% endif %}    const int kind = (finite ? 0 : 1) | (worst_overlap > max_overlap ? 2 : 0){% if walls %}
         | (worst_wall_overlap > max_overlap ? 4 : 0){% endif %} | (speed2 > max_speed * max_speed ? 8 : 0);
     if (kind != 0) {
+        const int at = (int)min(step, (uint)INT_MAX);
         atomic_min(&guards[GUARD_UNSTABLE_PARTICLE], (int)i);
-        atomic_min(&guards[GUARD_UNSTABLE_STEP], (int)min(step, (uint)INT_MAX));
+        atomic_min(&guards[GUARD_UNSTABLE_STEP], at);
         atomic_or(&guards[GUARD_UNSTABLE_KIND], kind);
+        if (kind & 1) atomic_min(&guards[GUARD_UNSTABLE_NON_FINITE_STEP], at);
+        if (kind & 6) atomic_min(&guards[GUARD_UNSTABLE_OVERLAP_STEP], at);
+        if (kind & 8) atomic_min(&guards[GUARD_UNSTABLE_SPEED_STEP], at);
         if (finite) {
             atomic_max(&guards[GUARD_UNSTABLE_OVERLAP_PERMILLE],
                        (int)fmin(worst_any * (real)1000, (real)INT_MAX));

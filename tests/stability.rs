@@ -22,12 +22,13 @@ fn describe(o: &Outcome) -> (String, String, String, String) {
             step,
             quantity,
         }) => {
+            // The kinds are listed in the order they were first seen.
             let kind = if quantity.starts_with("a non-finite") {
-                "non-finite"
+                "non-finite first"
             } else if quantity.starts_with("an overlap") {
-                "overlap"
+                "overlap first"
             } else {
-                "speed"
+                "speed first"
             };
             (
                 format!("Unstable ({kind})"),
@@ -62,7 +63,7 @@ fn stability_table() {
         for precision in [Precision::F32, Precision::F64] {
             for &f in &TABLE_FRACTIONS {
                 let start = std::time::Instant::now();
-                let o = stress(&device, scene, precision, f, *duration, 50);
+                let o = stress(&device, scene, precision, f, *duration, 200);
                 let (outcome, step, particle, quantity) = describe(&o);
                 let _ = writeln!(
                     csv,

@@ -442,9 +442,17 @@ enum Parts {
 fn unstable_quantity(g: &[i32; guard::WORDS], speed_bound: f64) -> String {
     let kind = g[guard::UNSTABLE_KIND];
     let overlap = f64::from(g[guard::UNSTABLE_OVERLAP_PERMILLE]) / 1000.0;
-    let mut seen = Vec::new();
+    let from = |word: usize| format!(" (from step {})", g[word]);
+    // (first step, description), in the order they were first seen.
+    let mut seen: Vec<(i32, String)> = Vec::new();
     if kind & 1 != 0 {
-        seen.push("a non-finite position, velocity, angular velocity, force or torque".to_string());
+        seen.push((
+            g[guard::UNSTABLE_NON_FINITE_STEP],
+            format!(
+                "a non-finite position, velocity, angular velocity, force or torque{}",
+                from(guard::UNSTABLE_NON_FINITE_STEP)
+            ),
+        ));
     }
     if kind & 6 != 0 {
         let with = match kind & 6 {
@@ -452,21 +460,33 @@ fn unstable_quantity(g: &[i32; guard::WORDS], speed_bound: f64) -> String {
             4 => "a wall",
             _ => "a particle or a wall",
         };
-        seen.push(format!(
-            "an overlap of {overlap:.3} of the radius with {with} (limit: max_overlap)"
+        seen.push((
+            g[guard::UNSTABLE_OVERLAP_STEP],
+            format!(
+                "an overlap of {overlap:.3} of the radius with {with}{} (limit: max_overlap)",
+                from(guard::UNSTABLE_OVERLAP_STEP)
+            ),
         ));
     }
     if kind & 8 != 0 {
         let speed = f32::from_bits(g[guard::UNSTABLE_SPEED_BITS] as u32);
-        seen.push(format!(
-            "a speed of {speed:.4e} m/s, above the bound {speed_bound:.4e} m/s (kinetic energy \
-             the scene cannot supply; limit: max_speed)"
+        seen.push((
+            g[guard::UNSTABLE_SPEED_STEP],
+            format!(
+                "a speed of {speed:.4e} m/s{}, above the bound {speed_bound:.4e} m/s (kinetic \
+                 energy the scene cannot supply; limit: max_speed)",
+                from(guard::UNSTABLE_SPEED_STEP)
+            ),
         ));
     }
     if seen.is_empty() {
-        seen.push(format!("guard kind {kind}"));
+        seen.push((0, format!("guard kind {kind}")));
     }
-    seen.join("; ")
+    seen.sort_by_key(|(step, _)| *step);
+    seen.into_iter()
+        .map(|(_, s)| s)
+        .collect::<Vec<_>>()
+        .join("; then ")
 }
 
 /// Guard word indices (see `templates/prelude.cl`).
@@ -483,6 +503,9 @@ pub(crate) mod guard {
     pub const UNSTABLE_KIND: usize = 9;
     pub const UNSTABLE_OVERLAP_PERMILLE: usize = 10;
     pub const UNSTABLE_SPEED_BITS: usize = 11;
+    pub const UNSTABLE_NON_FINITE_STEP: usize = 12;
+    pub const UNSTABLE_OVERLAP_STEP: usize = 13;
+    pub const UNSTABLE_SPEED_STEP: usize = 14;
     pub const WORDS: usize = 16;
 
     /// The guard words as the reset kernel leaves them: particle words at `i32::MAX`, the rest 0.
@@ -495,6 +518,9 @@ pub(crate) mod guard {
             WALL_OVERFLOW_PARTICLE,
             UNSTABLE_PARTICLE,
             UNSTABLE_STEP,
+            UNSTABLE_NON_FINITE_STEP,
+            UNSTABLE_OVERLAP_STEP,
+            UNSTABLE_SPEED_STEP,
         ] {
             g[k] = i32::MAX;
         }

@@ -240,7 +240,10 @@ impl Simulation {
     ///
     /// # Errors
     /// Invalid scene or options, a time step refused by the policy ([`DemError::TimeStep`]),
-    /// device, build or allocation failures, or an overflow in the first contact search.
+    /// device, build or allocation failures, or an overflow in the first contact search;
+    /// [`DemError::InitialOverlap`] when particles start overlapping each other or a wall beyond
+    /// [`SimulationOptions::max_initial_overlap`]; [`DemError::InvalidInput`] for particles
+    /// farther from the origin than the precision resolves ([`Scene::check_precision`]).
     pub fn new(device: &Device, scene: &Scene, options: &SimulationOptions) -> Result<Simulation> {
         let mut sim = Simulation::build(device, scene, options)?;
         // Forces at time 0, so that the first half-kick has them, with the overlap guard at 0 so
@@ -283,6 +286,9 @@ impl Simulation {
                 guard::UNSTABLE_KIND,
                 guard::UNSTABLE_OVERLAP_PERMILLE,
                 guard::UNSTABLE_SPEED_BITS,
+                guard::UNSTABLE_NON_FINITE_STEP,
+                guard::UNSTABLE_OVERLAP_STEP,
+                guard::UNSTABLE_SPEED_STEP,
             ] {
                 g[k] = clear[k];
             }
