@@ -46,10 +46,10 @@ fn describe(o: &Outcome) -> (String, String, String, String) {
     }
 }
 
-/// The whole table of docs/stability.md: `cargo test --release --test stability -- --ignored
+/// The whole table of docs/stability.md: `cargo test --test stability -- --ignored
 /// stability_table --nocapture` writes docs/data/stability.csv.
 #[test]
-#[ignore = "the full table (about a minute in release); CI runs the cases below"]
+#[ignore = "the full table (about 15 s); CI runs the cases below"]
 fn stability_table() {
     let device = Device::from_env().unwrap();
     let mut csv = String::from(
@@ -347,14 +347,14 @@ fn packed_bed_million_steps(precision: Precision) {
 
 /// [`packed_bed_million_steps`] in f32.
 #[test]
-#[ignore = "10^6 steps: about 5 minutes on 2 CPU cores"]
+#[ignore = "10^6 steps: about 3.5 minutes on 2 CPU cores"]
 fn packed_bed_million_steps_f32() {
     packed_bed_million_steps(Precision::F32);
 }
 
 /// [`packed_bed_million_steps`] in f64.
 #[test]
-#[ignore = "10^6 steps: about 5 minutes on 2 CPU cores"]
+#[ignore = "10^6 steps: about 3.5 minutes on 2 CPU cores"]
 fn packed_bed_million_steps_f64() {
     packed_bed_million_steps(Precision::F64);
 }

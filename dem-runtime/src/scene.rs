@@ -416,3 +416,51 @@ impl TimeStepReport {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scene(velocity: [f64; 3], gravity: [f64; 3]) -> Scene {
+        Scene {
+            materials: vec![Material::elastic(1e7, 0.3, 2000.0)],
+            wall_materials: vec![Material::elastic(1e9, 0.3, 1.0)],
+            particles: vec![Particle::at([0.0, 0.0, 1.0], 0.01, 0).with_velocity(velocity)],
+            walls: vec![Wall::plane([0.0, 0.0, -0.5], [0.0, 0.0, 1.0], 0).moving([0.5, 0.0, 0.0])],
+            gravity,
+        }
+    }
+
+    #[test]
+    fn the_speed_bound_is_the_energy_the_scene_can_supply() {
+        let s = scene([2.0, 0.0, 0.0], [0.0, 0.0, -9.81]);
+        assert_eq!(s.drop_height(), 1.5);
+        let expected = SPEED_BOUND_SAFETY * (2.0 + 0.5 + (2.0 * 9.81 * 1.5f64).sqrt());
+        assert!((s.speed_bound(0.0) - expected).abs() < 1e-12);
+        // Initial overlaps store elastic energy: a higher bound.
+        assert!(s.speed_bound(0.05) > s.speed_bound(0.0));
+        // At rest without gravity: the floor.
+        let mut still = scene([0.0; 3], [0.0; 3]);
+        still.walls[0].velocity = [0.0; 3];
+        assert_eq!(still.drop_height(), 0.0);
+        assert_eq!(still.speed_bound(0.0), MIN_SPEED_BOUND);
+    }
+
+    #[test]
+    fn far_particles_are_refused_per_precision() {
+        let mut s = scene([0.0; 3], [0.0; 3]);
+        s.particles[0].position = [4.9, 0.0, 0.0];
+        assert!(s.check_precision(Precision::F32, None).is_ok());
+        s.particles[0].position = [0.0, -5.1, 0.0];
+        let err = s
+            .check_precision(Precision::F32, None)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("particles[0].position[1]") && err.contains("5e2 radii"),
+            "{err}"
+        );
+        assert!(s.check_precision(Precision::F64, None).is_ok());
+        assert!(s.check_precision(Precision::F32, Some(1e3)).is_ok());
+    }
+}
