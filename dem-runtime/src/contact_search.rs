@@ -1112,3 +1112,27 @@ impl ContactSearch {
         Ok(&self.times)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unstable_quantities_are_listed_in_the_order_first_seen() {
+        let mut g = guard::cleared();
+        g[guard::UNSTABLE_KIND] = 1 | 4 | 8;
+        g[guard::UNSTABLE_OVERLAP_PERMILLE] = 1250;
+        g[guard::UNSTABLE_SPEED_BITS] = 42.0f32.to_bits() as i32;
+        g[guard::UNSTABLE_NON_FINITE_STEP] = 9;
+        g[guard::UNSTABLE_OVERLAP_STEP] = 7;
+        g[guard::UNSTABLE_SPEED_STEP] = 5;
+        let q = unstable_quantity(&g, 10.0);
+        let speed = q.find("a speed of 4.2000e1 m/s (from step 5)").unwrap();
+        let overlap = q
+            .find("an overlap of 1.250 of the radius with a wall (from step 7)")
+            .unwrap();
+        let non_finite = q.find("a non-finite").unwrap();
+        assert!(speed < overlap && overlap < non_finite, "{q}");
+        assert!(q.contains("above the bound 1.0000e1 m/s"), "{q}");
+    }
+}
