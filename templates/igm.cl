@@ -30,8 +30,12 @@ void igm_find_bucket_bounds(__global const uint* sorted_hash, const uint n,
     const uint i = get_global_id(0);
     if (i >= n) return;
     const uint h = sorted_hash[i];
-    if (i == 0 || sorted_hash[i - 1] != h) bucket_range[h].x = (int)i;
-    if (i == n - 1 || sorted_hash[i + 1] != h) bucket_range[h].y = (int)(i + 1);
+    // Scalar stores: the start and the end of a bucket come from different work items, and a
+    // store to one component of an int2 may be compiled as a store of the whole vector (NVIDIA's
+    // compiler did so: the two writes raced and left ranges of -1).
+    __global int* bounds = (__global int*)bucket_range;
+    if (i == 0 || sorted_hash[i - 1] != h) bounds[2 * (ulong)h] = (int)i;
+    if (i == n - 1 || sorted_hash[i + 1] != h) bounds[2 * (ulong)h + 1] = (int)(i + 1);
 }
 
 // Kernel 4 (narrow phase): the buckets of the 27 neighbour cells, each visited once even when

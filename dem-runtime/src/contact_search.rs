@@ -439,8 +439,60 @@ enum Parts {
     Ugm(Box<UgmParts>),
 }
 
+/// What the solver's stability guard saw, from its kind bits (1 non-finite, 2 overlap with a
+/// particle, 4 overlap with a wall, 8 speed), the largest overlap and the largest speed.
+fn unstable_quantity(g: &[i32; guard::WORDS], speed_bound: f64) -> String {
+    let kind = g[guard::UNSTABLE_KIND];
+    let overlap = f64::from(g[guard::UNSTABLE_OVERLAP_PERMILLE]) / 1000.0;
+    let from = |word: usize| format!(" (from step {})", g[word]);
+    // (first step, description), in the order they were first seen.
+    let mut seen: Vec<(i32, String)> = Vec::new();
+    if kind & 1 != 0 {
+        seen.push((
+            g[guard::UNSTABLE_NON_FINITE_STEP],
+            format!(
+                "a non-finite position, velocity, angular velocity, force or torque{}",
+                from(guard::UNSTABLE_NON_FINITE_STEP)
+            ),
+        ));
+    }
+    if kind & 6 != 0 {
+        let with = match kind & 6 {
+            2 => "another particle",
+            4 => "a wall",
+            _ => "a particle or a wall",
+        };
+        seen.push((
+            g[guard::UNSTABLE_OVERLAP_STEP],
+            format!(
+                "an overlap of {overlap:.3} of the radius with {with}{} (limit: max_overlap)",
+                from(guard::UNSTABLE_OVERLAP_STEP)
+            ),
+        ));
+    }
+    if kind & 8 != 0 {
+        let speed = f32::from_bits(g[guard::UNSTABLE_SPEED_BITS] as u32);
+        seen.push((
+            g[guard::UNSTABLE_SPEED_STEP],
+            format!(
+                "a speed of {speed:.4e} m/s{}, above the bound {speed_bound:.4e} m/s (kinetic \
+                 energy the scene cannot supply; limit: max_speed)",
+                from(guard::UNSTABLE_SPEED_STEP)
+            ),
+        ));
+    }
+    if seen.is_empty() {
+        seen.push((0, format!("guard kind {kind}")));
+    }
+    seen.sort_by_key(|(step, _)| *step);
+    seen.into_iter()
+        .map(|(_, s)| s)
+        .collect::<Vec<_>>()
+        .join("; then ")
+}
+
 /// Guard word indices (see `templates/prelude.cl`).
-mod guard {
+pub(crate) mod guard {
     pub const CONTACT_OVERFLOW_PARTICLE: usize = 0;
     pub const CONTACT_OVERFLOW_COUNT: usize = 1;
     pub const BUCKET_OVERFLOW_PARTICLE: usize = 2;
@@ -452,6 +504,10 @@ mod guard {
     pub const UNSTABLE_STEP: usize = 8;
     pub const UNSTABLE_KIND: usize = 9;
     pub const UNSTABLE_OVERLAP_PERMILLE: usize = 10;
+    pub const UNSTABLE_SPEED_BITS: usize = 11;
+    pub const UNSTABLE_NON_FINITE_STEP: usize = 12;
+    pub const UNSTABLE_OVERLAP_STEP: usize = 13;
+    pub const UNSTABLE_SPEED_STEP: usize = 14;
     pub const WORDS: usize = 16;
 
     /// The guard words as the reset kernel leaves them: particle words at `i32::MAX`, the rest 0.
@@ -464,6 +520,9 @@ mod guard {
             WALL_OVERFLOW_PARTICLE,
             UNSTABLE_PARTICLE,
             UNSTABLE_STEP,
+            UNSTABLE_NON_FINITE_STEP,
+            UNSTABLE_OVERLAP_STEP,
+            UNSTABLE_SPEED_STEP,
         ] {
             g[k] = i32::MAX;
         }
@@ -505,6 +564,8 @@ pub struct ContactSearch {
     out: Outputs,
     /// The guards were read by `check`: the next run resets them first.
     reset_pending: std::cell::Cell<bool>,
+    /// The solver's speed bound, for the message of a raised speed guard.
+    speed_bound: f64,
     launcher: Launcher,
     times: KernelTimes,
 }
@@ -629,6 +690,7 @@ impl ContactSearch {
             parts,
             out,
             reset_pending: std::cell::Cell::new(true),
+            speed_bound: f64::INFINITY,
             times: KernelTimes::new(),
         })
     }
@@ -860,8 +922,11 @@ impl ContactSearch {
     /// # Errors
     /// [`DemError::OutsideGrid`], [`DemError::BucketOverflow`], [`DemError::ContactOverflow`].
     pub fn check(&self) -> Result<()> {
-        let g = self.launcher.device().read(&self.out.guards)?;
-        self.reset_pending.set(true);
+        self.raise(&self.guard_words()?)
+    }
+
+    /// The typed error of the first raised guard in `g`, if any.
+    pub(crate) fn raise(&self, g: &[i32; guard::WORDS]) -> Result<()> {
         if g[guard::OUT_OF_GRID_PARTICLE] != i32::MAX {
             // Only the UGM kernels raise this guard.
             let (min, max) = match &self.parts {
@@ -888,18 +953,10 @@ impl ContactSearch {
             });
         }
         if g[guard::UNSTABLE_PARTICLE] != i32::MAX {
-            let non_finite = g[guard::UNSTABLE_KIND] & 1 != 0;
             return Err(DemError::Unstable {
                 particle: g[guard::UNSTABLE_PARTICLE] as u32,
                 step: g[guard::UNSTABLE_STEP] as u64,
-                quantity: if non_finite {
-                    "a non-finite position, velocity or force".into()
-                } else {
-                    format!(
-                        "an overlap of {:.3} of the radius",
-                        f64::from(g[guard::UNSTABLE_OVERLAP_PERMILLE]) / 1000.0
-                    )
-                },
+                quantity: unstable_quantity(g, self.speed_bound),
             });
         }
         if g[guard::WALL_OVERFLOW_PARTICLE] != i32::MAX {
@@ -917,6 +974,30 @@ impl ContactSearch {
             });
         }
         Ok(())
+    }
+
+    /// Reads the guard words (waiting for the queued work); the next run clears them.
+    pub(crate) fn guard_words(&self) -> Result<[i32; guard::WORDS]> {
+        let g = self.launcher.device().read(&self.out.guards)?;
+        self.reset_pending.set(true);
+        let mut words = guard::cleared();
+        for (w, v) in words.iter_mut().zip(g) {
+            *w = v;
+        }
+        Ok(words)
+    }
+
+    /// Clears the guard words on the device (after measurements that raised them on purpose).
+    pub(crate) fn clear_guards(&mut self) -> Result<()> {
+        let device = self.launcher.device().clone();
+        device.write(&mut self.out.guards, &guard::cleared())?;
+        self.reset_pending.set(false);
+        Ok(())
+    }
+
+    /// Sets the speed bound the solver's guard uses, for its error message.
+    pub(crate) fn set_speed_bound(&mut self, bound: f64) {
+        self.speed_bound = bound;
     }
 
     /// The contact lists the last search wrote.
@@ -997,5 +1078,29 @@ impl ContactSearch {
     pub fn kernel_times(&mut self) -> Result<&KernelTimes> {
         self.launcher.collect(&mut self.times)?;
         Ok(&self.times)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unstable_quantities_are_listed_in_the_order_first_seen() {
+        let mut g = guard::cleared();
+        g[guard::UNSTABLE_KIND] = 1 | 4 | 8;
+        g[guard::UNSTABLE_OVERLAP_PERMILLE] = 1250;
+        g[guard::UNSTABLE_SPEED_BITS] = 42.0f32.to_bits() as i32;
+        g[guard::UNSTABLE_NON_FINITE_STEP] = 9;
+        g[guard::UNSTABLE_OVERLAP_STEP] = 7;
+        g[guard::UNSTABLE_SPEED_STEP] = 5;
+        let q = unstable_quantity(&g, 10.0);
+        let speed = q.find("a speed of 4.2000e1 m/s (from step 5)").unwrap();
+        let overlap = q
+            .find("an overlap of 1.250 of the radius with a wall (from step 7)")
+            .unwrap();
+        let non_finite = q.find("a non-finite").unwrap();
+        assert!(speed < overlap && overlap < non_finite, "{q}");
+        assert!(q.contains("above the bound 1.0000e1 m/s"), "{q}");
     }
 }

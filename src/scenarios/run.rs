@@ -2,9 +2,11 @@
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
+use std::sync::OnceLock;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::time::Instant;
 
-use dem_runtime::{Result, Simulation, VtkSeries, Wall, write_atomically};
+use dem_runtime::{DemError, Result, Simulation, VtkSeries, Wall, write_atomically};
 use indicatif::{ProgressBar, ProgressStyle};
 
 /// How a scenario runs and what it writes.
@@ -24,6 +26,19 @@ pub struct RunConfig {
     pub plane_extent: f64,
     /// Write ParaView output (CSV and the checkpoint are always written).
     pub vtk: bool,
+    /// Write the checkpoint `<out>/<name>.ckpt` every this many steps, at an output (0: only at
+    /// the end). It is written only after the guards passed, so the file on disk is always the
+    /// last good state.
+    pub checkpoint_every: u64,
+    /// Catch SIGINT, SIGTERM and SIGHUP during the run: the run stops after the current step,
+    /// writes a last frame, CSV row and checkpoint, and returns with [`RunSummary::interrupted`]
+    /// set. A second signal ends the process at once (exit status 130); the files on disk stay
+    /// whole. The handler is process-wide and stays installed: outside a run it ends the process
+    /// (status 130) as the default action would.
+    pub handle_signals: bool,
+    /// Continue the series of an earlier run in `out` (after [`Simulation::from_checkpoint`]):
+    /// keep its CSV rows and ParaView frames before the simulation's time and append to them.
+    pub resume: bool,
 }
 
 /// The scenario's own measurements at an output time.
@@ -49,6 +64,10 @@ pub struct RunSummary {
     pub csv: PathBuf,
     /// The ParaView index, when written.
     pub pvd: Option<PathBuf>,
+    /// The checkpoint of the last state written.
+    pub checkpoint: PathBuf,
+    /// Whether a signal (SIGINT, SIGTERM or SIGHUP) stopped the run early.
+    pub interrupted: bool,
 }
 
 impl RunSummary {
@@ -65,13 +84,22 @@ impl RunSummary {
 }
 
 /// Runs `sim` to `config.end_time`, writing a CSV time series (and ParaView frames) every
-/// `output_every` steps and at the end, with a progress bar showing simulated time, steps per
-/// second, the Cundall number (particles × steps per second) and the time left.
-/// `walls` are the scene's walls (for drawing); `sample` measures the scenario's quantities.
+/// `output_every` steps and at the end, and the checkpoint every `checkpoint_every` steps and at
+/// the end, with a progress bar showing simulated time, steps per second, the Cundall number
+/// (particles × steps per second) and the time left. `walls` are the scene's walls (for
+/// drawing); `sample` measures the scenario's quantities.
+///
+/// Nothing computed is lost: every file is written atomically, output and checkpoints are
+/// written only after the guards passed (an unstable state is never written), and the `.pvd`
+/// index is rewritten whole with every frame, so the series on disk is always complete. On an
+/// error the last good checkpoint stays (when the state is still good, e.g. after an I/O error,
+/// a checkpoint of it is written first). With `handle_signals`, SIGINT or SIGTERM stops the run
+/// after the current step with a last frame and a checkpoint, from which
+/// [`Simulation::from_checkpoint`] and `resume` continue.
 ///
 /// # Errors
-/// Device errors, guards raised (contact overflows) and I/O errors; the output written until
-/// then stays valid.
+/// Device errors, guards raised (contact overflows, [`DemError::Unstable`]) and I/O errors; the
+/// output written until then stays valid.
 pub fn run(
     sim: &mut Simulation,
     walls: &[Wall],
@@ -79,16 +107,19 @@ pub fn run(
     mut sample: impl FnMut(&dem_runtime::ParticleStates, &[f64]) -> Sample,
 ) -> Result<RunSummary> {
     let total = ((config.end_time - sim.time()) / sim.dt()).ceil().max(0.0) as u64;
-    let mut series = if config.vtk {
-        Some(VtkSeries::new(&config.out, &config.name)?)
-    } else {
-        std::fs::create_dir_all(&config.out).map_err(|e| dem_runtime::DemError::Io {
-            path: config.out.display().to_string(),
-            message: e.to_string(),
-        })?;
-        None
+    std::fs::create_dir_all(&config.out).map_err(|e| DemError::Io {
+        path: config.out.display().to_string(),
+        message: e.to_string(),
+    })?;
+    // Frames and rows of the earlier run up to (not including) the restart time.
+    let before = sim.time() - 0.5 * sim.dt();
+    let mut series = match (config.vtk, config.resume) {
+        (false, _) => None,
+        (true, false) => Some(VtkSeries::new(&config.out, &config.name)?),
+        (true, true) => Some(VtkSeries::resume(&config.out, &config.name, before)?),
     };
     let csv = config.out.join(format!("{}.csv", config.name));
+    let checkpoint = config.out.join(format!("{}.ckpt", config.name));
     let bar = if config.quiet {
         ProgressBar::hidden()
     } else {
@@ -99,11 +130,17 @@ pub fn run(
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     let mut summary = RunSummary {
-        rows: Vec::new(),
+        rows: if config.resume {
+            read_csv(&csv, before)
+        } else {
+            Vec::new()
+        },
         seconds: 0.0,
         steps: 0,
         csv: csv.clone(),
         pvd: series.as_ref().map(VtkSeries::index_path),
+        checkpoint: checkpoint.clone(),
+        interrupted: false,
     };
     let mut output = |sim: &Simulation, summary: &mut RunSummary| -> Result<()> {
         let state = sim.state()?;
@@ -140,32 +177,155 @@ pub fn run(
         }
         write_atomically(&csv, render_csv(&summary.rows).as_bytes())
     };
-    output(sim, &mut summary)?;
+    let signals = if config.handle_signals {
+        Some(Signals::register()?)
+    } else {
+        None
+    };
     let start = Instant::now();
-    for step in 1..=total {
-        sim.step()?;
-        if (config.output_every > 0 && step % config.output_every == 0) || step == total {
-            sim.check()?;
-            output(sim, &mut summary)?;
+    let mut stepped = 0;
+    let result = (|| -> Result<()> {
+        sim.check()?;
+        output(sim, &mut summary)?;
+        for step in 1..=total {
+            sim.step()?;
+            stepped = step;
+            let stop = signals.as_ref().is_some_and(Signals::received);
+            // Cadence of the absolute step count: a resumed run keeps the original's.
+            let absolute = sim.steps();
+            let at_output = (config.output_every > 0
+                && absolute.is_multiple_of(config.output_every))
+                || step == total
+                || stop;
+            if at_output {
+                sim.check()?;
+                output(sim, &mut summary)?;
+                let at_checkpoint = (config.checkpoint_every > 0
+                    && absolute.is_multiple_of(config.checkpoint_every))
+                    || step == total
+                    || stop;
+                if at_checkpoint {
+                    sim.checkpoint()?.write(&checkpoint)?;
+                }
+            }
+            if step % 50 == 0 || step == total {
+                // Measure what the device has done, not what was enqueued.
+                sim.device().finish()?;
+                let rate = step as f64 / start.elapsed().as_secs_f64().max(1e-9);
+                bar.set_position(step);
+                bar.set_message(format!(
+                    "t = {:.4} s, {:.0} steps/s, Cundall {:.3e}",
+                    sim.time(),
+                    rate,
+                    rate * sim.particle_count() as f64
+                ));
+            }
+            if stop {
+                summary.interrupted = true;
+                break;
+            }
         }
-        if step % 50 == 0 || step == total {
-            // Measure what the device has done, not what was enqueued.
-            sim.device().finish()?;
-            let rate = step as f64 / start.elapsed().as_secs_f64().max(1e-9);
-            bar.set_position(step);
-            bar.set_message(format!(
-                "t = {:.4} s, {:.0} steps/s, Cundall {:.3e}",
-                sim.time(),
-                rate,
-                rate * sim.particle_count() as f64
-            ));
+        if total == 0 {
+            sim.checkpoint()?.write(&checkpoint)?;
         }
-    }
-    sim.device().finish()?;
-    summary.seconds = start.elapsed().as_secs_f64();
-    summary.steps = total;
+        sim.device().finish()
+    })();
     bar.finish_and_clear();
+    drop(signals);
+    if let Err(e) = result {
+        // Keep what is good: a state that passes the guards (an I/O or transfer error) is
+        // saved; an unstable one is not, and the last good checkpoint stays.
+        if sim.check().is_ok()
+            && let Ok(c) = sim.checkpoint()
+        {
+            let _ = c.write(&checkpoint);
+        }
+        return Err(e);
+    }
+    summary.seconds = start.elapsed().as_secs_f64();
+    summary.steps = stepped;
     Ok(summary)
+}
+
+/// What the process-wide SIGINT/SIGTERM/SIGHUP handler (ctrlc; installed once) does: with no
+/// run armed, end the process (exit status 130) as the default action would; with one armed,
+/// the first signal asks the run to stop, a second ends the process.
+static ARMED: AtomicUsize = AtomicUsize::new(0);
+static REQUESTED: AtomicBool = AtomicBool::new(false);
+static INSTALLED: OnceLock<std::result::Result<(), String>> = OnceLock::new();
+
+/// Whether a signal has asked the armed run to stop (it stops after the current step).
+pub fn stop_requested() -> bool {
+    REQUESTED.load(Ordering::SeqCst)
+}
+
+/// The handler armed for the length of a run.
+///
+/// Not signal-hook: it chains to the handler it replaces, and the LLVM inside PoCL installs one
+/// for SIGINT that restores the default action and re-raises, which kills the process. ctrlc
+/// replaces the handler and runs ours on its own thread.
+struct Signals;
+
+impl Signals {
+    fn register() -> Result<Signals> {
+        let installed = INSTALLED.get_or_init(|| {
+            ctrlc::set_handler(|| {
+                if ARMED.load(Ordering::SeqCst) == 0 || REQUESTED.swap(true, Ordering::SeqCst) {
+                    std::process::exit(130);
+                }
+            })
+            .map_err(|e| e.to_string())
+        });
+        if let Err(message) = installed {
+            return Err(DemError::Io {
+                path: "<signal handler>".into(),
+                message: message.clone(),
+            });
+        }
+        REQUESTED.store(false, Ordering::SeqCst);
+        ARMED.fetch_add(1, Ordering::SeqCst);
+        Ok(Signals)
+    }
+
+    fn received(&self) -> bool {
+        stop_requested()
+    }
+}
+
+impl Drop for Signals {
+    fn drop(&mut self) {
+        ARMED.fetch_sub(1, Ordering::SeqCst);
+        REQUESTED.store(false, Ordering::SeqCst);
+    }
+}
+
+/// The rows of an earlier run's CSV before time `before` (none when there is no such file).
+fn read_csv(path: &std::path::Path, before: f64) -> Vec<(f64, f64, u64, u64, Sample, f64)> {
+    let Ok(text) = std::fs::read_to_string(path) else {
+        return Vec::new();
+    };
+    text.lines()
+        .skip(1)
+        .filter_map(|line| {
+            let c: Vec<&str> = line.split(',').collect();
+            if c.len() < 8 {
+                return None;
+            }
+            let opt = |s: &str| s.parse::<f64>().ok();
+            let t = c[0].parse::<f64>().ok()?;
+            (t < before).then_some((
+                t,
+                c[1].parse().ok()?,
+                c[2].parse().ok()?,
+                c[3].parse().ok()?,
+                Sample {
+                    discharged_mass: opt(c[4]),
+                    front_position: opt(c[6]),
+                },
+                c[7].parse().ok()?,
+            ))
+        })
+        .collect()
 }
 
 fn render_csv(rows: &[(f64, f64, u64, u64, Sample, f64)]) -> String {
