@@ -95,6 +95,8 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
         "restitution_error_pct",
     ]);
     let mut impact_curves = Vec::new();
+    // (setting, cost, |error| %) of every run, for the Pareto fronts.
+    let mut impact_runs: Vec<(String, f64, f64)> = Vec::new();
     for precision in [Precision::F32, Precision::F64] {
         let mut points = Vec::new();
         for &f in &args.fractions {
@@ -118,6 +120,11 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
                 e_error.into(),
             ]);
             points.push((spc, force_error.abs().max(e_error.abs()).max(1e-9)));
+            impact_runs.push((
+                format!("{} % of t_R, {}", 100.0 * f, precision.name()),
+                spc,
+                force_error.abs().max(e_error.abs()),
+            ));
         }
         impact_curves.push(Series {
             label: format!("impact, {}", precision.name()),
@@ -156,9 +163,9 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
         .iter()
         .map(|p| p.mass(hopper::particle_material().density))
         .collect();
-    let flow = |fraction: f64, precision: Precision| -> Result<(f64, f64, u64)> {
+    let flow = |scene: &Scene, fraction: f64, precision: Precision| -> Result<(f64, f64, u64)> {
         let dt = fraction * tr;
-        let mut sim = Simulation::new(&ctx.device, &discharge, &options(dt, precision))?;
+        let mut sim = Simulation::new(&ctx.device, scene, &options(dt, precision))?;
         let steps_to = |t: f64| (t / dt).round() as u64;
         let t0 = Instant::now();
         // Discharged mass at 11 times over the window; the flow rate is their least-squares slope.
@@ -182,7 +189,21 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
         }
         Ok((slope(&samples), seconds, sim.steps()))
     };
-    let (reference, ref_seconds, ref_steps) = flow(args.reference, Precision::F64)?;
+    let (reference, ref_seconds, ref_steps) = flow(&discharge, args.reference, Precision::F64)?;
+    // The flow's own variability: the reference run again with every particle moved by up to
+    // 10⁻⁶ of its radius (a fixed pseudo-random pattern). No setting can be told apart from the
+    // reference by less than this.
+    let mut nudged = discharge.clone();
+    let mut state = 0x2545_F491_4F6C_DD1Du64;
+    for p in &mut nudged.particles {
+        for x in &mut p.position {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            *x += 1e-6 * radius * ((state >> 11) as f64 / (1u64 << 53) as f64 - 0.5);
+        }
+    }
+    let (twin, twin_seconds, twin_steps) = flow(&nudged, args.reference, Precision::F64)?;
     let mut discharges = Table::new(&[
         "dt_rayleigh_pct",
         "precision",
@@ -199,11 +220,20 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
         ref_seconds.into(),
         ref_steps.into(),
     ]);
+    discharges.push(vec![
+        (100.0 * args.reference).into(),
+        "f64 (reference, particles moved 1e-6 r)".into(),
+        twin.into(),
+        (100.0 * (twin / reference - 1.0)).into(),
+        twin_seconds.into(),
+        twin_steps.into(),
+    ]);
     let mut flow_curves = Vec::new();
+    let mut flow_runs: Vec<(String, f64, f64)> = Vec::new();
     for precision in [Precision::F32, Precision::F64] {
         let mut points = Vec::new();
         for &f in &args.fractions {
-            let (w, seconds, steps) = flow(f, precision)?;
+            let (w, seconds, steps) = flow(&discharge, f, precision)?;
             let error = 100.0 * (w / reference - 1.0);
             discharges.push(vec![
                 (100.0 * f).into(),
@@ -214,6 +244,11 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
                 steps.into(),
             ]);
             points.push((seconds, error.abs().max(1e-6)));
+            flow_runs.push((
+                format!("{} % of t_R, {}", 100.0 * f, precision.name()),
+                seconds,
+                error.abs(),
+            ));
         }
         flow_curves.push(Series {
             label: format!("discharge, {}", precision.name()),
@@ -221,6 +256,22 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
         });
     }
     discharges.write(&ctx.out, "accuracy_discharge", &meta)?;
+    let mut pareto = Table::new(&["benchmark", "setting", "cost", "cost_unit", "abs_error_pct"]);
+    for (name, unit, runs) in [
+        ("impact", "steps per contact", &impact_runs),
+        ("discharge", "wall s", &flow_runs),
+    ] {
+        for (setting, cost, error) in pareto_front(runs) {
+            pareto.push(vec![
+                name.into(),
+                setting.into(),
+                cost.into(),
+                unit.into(),
+                error.into(),
+            ]);
+        }
+    }
+    pareto.write(&ctx.out, "accuracy_pareto", &meta)?;
     Plot {
         title: "Run time against error: hopper discharge mass flow rate".into(),
         x_label: "wall time of the run (s)".into(),
@@ -252,13 +303,19 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
          over) at every step and precision; mass flow rate (least-squares slope of the discharged mass at 11 times) over {:.2}–{:.2} s after opening \
          against the f64 run at {} % of the Rayleigh time. A discharge is chaotic: runs that \
          differ in rounding part ways, so the error floor is the flow's own variability, not \
-         zero.\n\n![discharge](accuracy_discharge.png)\n\n",
+         zero: the second row is the reference again with every particle moved by up to \
+         10⁻⁶ of its radius, and differences smaller than its are not resolved.\n\n![discharge](accuracy_discharge.png)\n\n",
         side.pow(3),
         window.0,
         window.1,
         100.0 * args.reference
     ));
     md.push_str(&discharges.markdown());
+    md.push_str(
+        "\nPareto fronts, cheapest first: no other run is both cheaper and more accurate. For a \
+         given error, the cheapest setting is the first row whose error is below it.\n\n",
+    );
+    md.push_str(&pareto.markdown());
     ctx.write_section("accuracy", &md)?;
     Ok(())
 }
@@ -271,4 +328,39 @@ fn slope(points: &[(f64, f64)]) -> f64 {
     let sxy: f64 = points.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
     let sxx: f64 = points.iter().map(|p| (p.0 - mx).powi(2)).sum();
     sxy / sxx
+}
+
+/// The runs no other run beats on both cost and error, cheapest first: sorted by cost, a run is
+/// kept when it is more accurate than every cheaper one.
+fn pareto_front(runs: &[(String, f64, f64)]) -> Vec<(String, f64, f64)> {
+    let mut sorted = runs.to_vec();
+    sorted.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.2.total_cmp(&b.2)));
+    let mut best = f64::INFINITY;
+    sorted
+        .into_iter()
+        .filter(|run| {
+            let keep = run.2 < best;
+            best = best.min(run.2);
+            keep
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::pareto_front;
+
+    #[test]
+    fn the_front_keeps_only_runs_no_other_beats() {
+        let run = |name: &str, cost: f64, error: f64| (name.to_string(), cost, error);
+        let runs = [
+            run("cheap, rough", 1.0, 10.0),
+            run("dominated", 2.0, 12.0),
+            run("middle", 3.0, 5.0),
+            run("expensive, exact", 9.0, 0.1),
+            run("expensive, worse", 10.0, 0.2),
+        ];
+        let names: Vec<String> = pareto_front(&runs).into_iter().map(|r| r.0).collect();
+        assert_eq!(names, ["cheap, rough", "middle", "expensive, exact"]);
+    }
 }
