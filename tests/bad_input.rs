@@ -1,6 +1,7 @@
 //! Bad input is refused with a typed error naming the field and the limit, never a panic:
 //! materials, radii, time steps, initial overlaps (particle–particle and particle–wall), table
-//! size 0, contact capacity, STL files, checkpoints (property tests on random, truncated and
+//! size 0, contact capacity, STL files (property tests on random, damaged and binary files with
+//! any coordinates), checkpoints (property tests on random, truncated and
 //! bit-flipped bytes), scene validation (property tests) and device memory.
 
 use std::path::Path;
@@ -345,6 +346,80 @@ proptest! {
                     }
                 }
             }
+            Err(DemError::InvalidInput { field, limit, .. }) => {
+                prop_assert!(!field.is_empty() && !limit.is_empty());
+            }
+            Err(e) => prop_assert!(false, "unexpected error {e:?}"),
+        }
+    }
+}
+
+/// Writes `bytes` to a fresh file and reads it as an STL wall.
+fn read_stl_bytes(bytes: &[u8], case: u64) -> Result<Wall, DemError> {
+    let path = std::env::temp_dir().join(format!("dem-prop-{}-{case}.stl", std::process::id()));
+    std::fs::write(&path, bytes).unwrap();
+    let wall = Wall::from_stl(&path, 1.0, [0.0; 3], 0);
+    std::fs::remove_file(&path).unwrap();
+    wall
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    /// Random bytes, and truncated or bit-flipped ASCII STL: a typed `Stl` error or a wall,
+    /// never a panic.
+    #[test]
+    fn random_and_damaged_stl_files_are_typed_errors(
+        bytes in proptest::collection::vec(any::<u8>(), 0..400),
+        cut in 0.0f64..1.0,
+        flip in 0.0f64..1.0,
+        bit in 0u8..8,
+        case in any::<u64>(),
+    ) {
+        let ascii = b"solid t\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\nvertex 0 1 0\nendloop\nendfacet\nendsolid t\n";
+        let mut flipped = ascii.to_vec();
+        let at = ((flip * flipped.len() as f64) as usize).min(flipped.len() - 1);
+        flipped[at] ^= 1 << bit;
+        let truncated = ascii[..(cut * ascii.len() as f64) as usize].to_vec();
+        for candidate in [bytes, flipped, truncated] {
+            match read_stl_bytes(&candidate, case) {
+                Ok(_) | Err(DemError::Stl { .. }) => {}
+                Err(e) => prop_assert!(false, "unexpected error {e:?}"),
+            }
+        }
+    }
+
+    /// Well-formed binary STL with arbitrary coordinates (NaN and infinities included): the
+    /// reader gives a wall or a typed error, and a scene holding that wall validates or gives a
+    /// typed error naming a field; none panics.
+    #[test]
+    fn binary_stl_with_any_coordinates_is_validated(
+        triangles in proptest::collection::vec(proptest::array::uniform9(any::<u32>()), 1..4),
+        case in any::<u64>(),
+    ) {
+        let mut bytes = vec![0u8; 80];
+        bytes.extend((triangles.len() as u32).to_le_bytes());
+        for t in &triangles {
+            bytes.extend([0u8; 12]); // normal
+            for v in t {
+                bytes.extend(v.to_le_bytes());
+            }
+            bytes.extend([0u8; 2]);
+        }
+        let wall = match read_stl_bytes(&bytes, case) {
+            Ok(wall) => wall,
+            Err(DemError::Stl { .. }) => return Ok(()),
+            Err(e) => return Err(TestCaseError::fail(format!("unexpected error {e:?}"))),
+        };
+        let scene = Scene {
+            materials: vec![grain()],
+            wall_materials: vec![grain()],
+            particles: vec![Particle::at([0.0, 0.0, 5.0], 0.1, 0)],
+            walls: vec![wall],
+            gravity: [0.0, 0.0, -9.81],
+        };
+        match dem::runtime::SimulationPlan::new(&scene, &options()) {
+            Ok(_) => {}
             Err(DemError::InvalidInput { field, limit, .. }) => {
                 prop_assert!(!field.is_empty() && !limit.is_empty());
             }
