@@ -200,9 +200,21 @@ impl std::fmt::Debug for DeviceFunction {
     }
 }
 
+// Equality (and the hash) take the name, the source and which functions it calls: two functions
+// with the same name and body that call different helpers of the same name (in two modules)
+// render different programs, so they must not share an entry of the program cache. The callees
+// are compared by address (each is a `static`): cheap, and safe even for call cycles, which the
+// renderer refuses later.
 impl PartialEq for DeviceFunction {
     fn eq(&self, other: &Self) -> bool {
-        self.name == other.name && self.source == other.source
+        self.name == other.name
+            && self.source == other.source
+            && self.dependencies.len() == other.dependencies.len()
+            && self
+                .dependencies
+                .iter()
+                .zip(other.dependencies)
+                .all(|(a, b)| std::ptr::eq(*a, *b))
     }
 }
 
@@ -212,6 +224,9 @@ impl Hash for DeviceFunction {
     fn hash<H: Hasher>(&self, state: &mut H) {
         self.name.hash(state);
         self.source.hash(state);
+        for d in self.dependencies {
+            (*d as *const DeviceFunction).hash(state);
+        }
     }
 }
 

@@ -102,9 +102,16 @@
 //! (`manual_range_contains`, `manual_rem_euclid`, `let_and_return`, `needless_return`). A refused
 //! function is replaced by a stub with its signature (so callers still compile) and the error.
 //!
-//! Arithmetic that overflows is the one place host and device may differ: the host panics in a
-//! debug build (write `wrapping_*` where wrapping is meant), the device wraps (unsigned) or is
-//! undefined (signed). Shifts by the type's width or more are likewise undefined on both.
+//! Host and device may differ in these places only:
+//! - arithmetic that overflows: the host panics in a debug build (write `wrapping_*` where
+//!   wrapping is meant), the device wraps (unsigned) or is undefined (signed). Shifts by the
+//!   type's width or more are likewise undefined on both;
+//! - `normalize()` of a zero vector: NaN on the host (glam), zero on the device (OpenCL);
+//! - `clamp` of a NaN: NaN on the host, the lower bound on the device (`fmin(fmax(..))`).
+//!
+//! Loops evaluate the end of their range once, as Rust does, and `a..=b` stops at `b` even when
+//! `b` is the type's maximum. Local names that C would read as a macro (all capitals, such as
+//! `INFINITY` or `M_PI`) or that contain `__` are renamed in the generated source.
 //!
 //! # Examples
 //!

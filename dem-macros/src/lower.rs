@@ -241,11 +241,20 @@ impl Lower<'_> {
                 let t = self.ty(start);
                 let start = strip(self.expr(start)?);
                 let end = strip(self.expr(end)?);
-                let cmp = if *inclusive { "<=" } else { "<" };
-                self.line(&format!(
-                    "for ({} {var} = {start}; {var} {cmp} {end}; ++{var}) {{",
-                    t.c()
-                ));
+                // The end is evaluated once, before the loop, as Rust does. An inclusive range
+                // stops at its end without stepping past it, so `a..=MAX` ends too, and
+                // `continue` still reaches the increment.
+                let c = t.c();
+                if *inclusive {
+                    self.line(&format!(
+                        "for ({c} {var} = {start}, {var}__end = {end}, {var}__go = ({c})({var} <= {var}__end); \
+                         {var}__go; {var}__go = ({c})({var} != {var}__end), {var} += {var}__go) {{"
+                    ));
+                } else {
+                    self.line(&format!(
+                        "for ({c} {var} = {start}, {var}__end = {end}; {var} < {var}__end; ++{var}) {{"
+                    ));
+                }
                 self.braced(body, &Target::Discard)?;
                 self.line("}");
                 Ok(())

@@ -79,7 +79,7 @@ fn vectors_methods_casts_and_loops() {
     .unwrap();
     for want in [
         "real3 acc = (real3)((real)0.0);",
-        "for (uint i = 0u; i < 3u; ++i) {",
+        "for (uint i = 0u, i__end = 3u; i < i__end; ++i) {",
         "acc += cross(p, v) * (real)i;",
         "if (length(acc) > r) {\n            break;",
         "const long n = convert_long_sat_rtz(t * (real)10.0);",
@@ -197,4 +197,39 @@ fn literals_without_context_are_i32_and_real() {
     assert!(src.contains("const real h = (real)0.5;"), "{src}");
     assert!(src.contains("const int n = 3;"), "{src}");
     assert!(src.starts_with("inline real dsl_k(void) {"), "{src}");
+}
+
+#[test]
+fn bindings_spelled_like_c_macros_are_renamed() {
+    let src = c_source(
+        Kind::Kernel,
+        quote! {
+            #[allow(non_snake_case)]
+            fn f(x: Real) -> Real {
+                let INFINITY: Real = x * 2.0;
+                let a__b: Real = INFINITY + 1.0;
+                let mut n: u32 = 3;
+                let mut c: u32 = 0;
+                for _i in 0..n {
+                    n += 1;
+                    c += 1;
+                }
+                for _j in 0u32..=4_294_967_295u32 {
+                    c += 1;
+                    if c > 10 { break; }
+                }
+                a__b + (c as Real)
+            }
+        },
+    )
+    .unwrap();
+    assert!(!src.contains(" INFINITY ="), "{src}");
+    assert!(!src.contains("a__b"), "{src}");
+    assert!(src.contains("v_infinity_1"), "{src}");
+    // The end of a range is evaluated once; an inclusive range ends at its end.
+    assert!(
+        src.contains("n__end = n;") || src.contains("__end = n;"),
+        "{src}"
+    );
+    assert!(src.contains("__go"), "{src}");
 }

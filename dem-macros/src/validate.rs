@@ -389,11 +389,29 @@ impl Checker {
                 || n.starts_with("dem_")
                 || n.starts_with("DEM_")
                 || n.starts_with("__")
+                || n.contains("__")
+                // The prelude's and OpenCL's macros (INFINITY, M_PI, INT_MAX, GUARD_*, ...)
+                // are all capitals: a binding spelled so is renamed, whatever it is.
+                || (n.chars().any(|c| c.is_ascii_uppercase())
+                    && !n.chars().any(|c| c.is_ascii_lowercase()))
         };
         let mut c_name = name.to_string();
         let mut k = 1;
+        // A name in a reserved pattern gets a base with a lower-case letter and no `__`, so
+        // that the numbered forms leave the pattern and the loop ends.
+        let patterned = name.contains("__") || !name.chars().any(|c| c.is_ascii_lowercase());
+        let base = if patterned {
+            format!(
+                "v_{}",
+                name.to_ascii_lowercase()
+                    .replace("__", "_")
+                    .trim_start_matches('_')
+            )
+        } else {
+            name.to_string()
+        };
         while clashes(&c_name, &self.used) {
-            c_name = format!("{name}_{k}");
+            c_name = format!("{base}_{k}");
             k += 1;
         }
         self.used.insert(c_name.clone());

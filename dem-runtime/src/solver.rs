@@ -52,7 +52,9 @@ pub struct SimulationOptions {
     pub wall_motion: Option<&'static DeviceFunction>,
     /// Largest particle speed in m/s before the run is stopped as unstable (the energy guard,
     /// [`DemError::Unstable`]); `None`: [`Scene::speed_bound`] of the scene with the measured
-    /// initial overlaps; `Some(f64::INFINITY)` turns the guard off.
+    /// initial overlaps, or no bound when a DSL body force or wall motion is set (the scene's
+    /// energy says nothing of the speeds they give: set a bound yourself there);
+    /// `Some(f64::INFINITY)` turns the guard off.
     pub max_speed: Option<f64>,
     /// Largest overlap at time 0 (particle–particle, as a fraction of the smaller radius, and
     /// particle–wall, of the radius) that [`Simulation::new`] accepts; beyond it the scene is
@@ -192,6 +194,16 @@ impl std::fmt::Debug for Simulation {
     }
 }
 
+/// The speed guard's bound: the options' own, else none with DSL forces or wall motions (whose
+/// speeds the scene cannot bound), else the scene's (`scene_bound`).
+fn default_speed_bound(options: &SimulationOptions, scene_bound: impl FnOnce() -> f64) -> f64 {
+    match options.max_speed {
+        Some(bound) => bound,
+        None if options.body_force.is_some() || options.wall_motion.is_some() => f64::INFINITY,
+        None => scene_bound(),
+    }
+}
+
 /// Zeroes the slots past each particle's count (stale data of earlier steps), so that equal
 /// states give equal checkpoints.
 fn clear_unused_slots(
@@ -311,7 +323,7 @@ impl Simulation {
         sim.search.raise(&g)?;
         sim.search.clear_guards()?;
         sim.max_overlap = options.max_overlap;
-        sim.set_speed_bound(options.max_speed.unwrap_or(scene.speed_bound(initial)));
+        sim.set_speed_bound(default_speed_bound(options, || scene.speed_bound(initial)));
         Ok(sim)
     }
 
@@ -330,8 +342,8 @@ impl Simulation {
         Simulation::build_checked(device, scene, options, true)
     }
 
-    /// [`Simulation::build`], with the time-step check optional (a restart at the time step the
-    /// original run accepted is not checked again).
+    /// [`Simulation::build`], with the time-step and precision checks optional (a restart is not
+    /// checked again: the original run accepted its time step, and its state is what it is).
     fn build_checked(
         device: &Device,
         scene: &Scene,
@@ -339,7 +351,11 @@ impl Simulation {
         check_time_step: bool,
     ) -> Result<Simulation> {
         scene.validate()?;
-        scene.check_precision(options.search.precision, options.max_coordinate_over_radius)?;
+        if check_time_step {
+            // A restart is not refused here: a run may have moved past the limit, and its
+            // checkpoint must still resume.
+            scene.check_precision(options.search.precision, options.max_coordinate_over_radius)?;
+        }
         for (field, value) in [
             ("max_initial_overlap", options.max_initial_overlap),
             ("max_speed", options.max_speed.unwrap_or(1.0)),
@@ -872,11 +888,9 @@ impl Simulation {
         sim.time_origin = (sim.time, sim.steps);
         // The restored overlaps are not measured (that would need a force evaluation): the
         // bound takes the tolerance of a new scene as theirs.
-        sim.set_speed_bound(
-            options
-                .max_speed
-                .unwrap_or(checkpoint.scene.speed_bound(options.max_initial_overlap)),
-        );
+        sim.set_speed_bound(default_speed_bound(options, || {
+            checkpoint.scene.speed_bound(options.max_initial_overlap)
+        }));
         Ok(sim)
     }
 
