@@ -395,7 +395,7 @@ void dem_forces(__global const real4* pos_radius, __global const real4* vel_inv_
         if (kind & 8) atomic_min(&guards[GUARD_UNSTABLE_SPEED_STEP], at);
         if (finite) {
             atomic_max(&guards[GUARD_UNSTABLE_OVERLAP_PERMILLE],
-                       (int)fmin(worst_any * (real)1000, (real)INT_MAX));
+                       convert_int_sat(worst_any * (real)1000)); // saturating: (real)INT_MAX rounds up in f32
             if (kind & 8) atomic_max(&guards[GUARD_UNSTABLE_SPEED_BITS], as_int((float)sqrt(speed2)));
         }
     }

@@ -130,7 +130,7 @@ fn initial_overlaps_beyond_the_tolerance_are_refused() {
             with,
             limit,
         }) => {
-            assert_eq!((particle, with, limit), (0, "another particle", 0.05));
+            assert_eq!((particle, with, limit), (0, "other particles", 0.05));
             assert!((overlap - 0.1).abs() < 2e-3, "{overlap}");
         }
         other => panic!("{other:?}"),
@@ -140,7 +140,31 @@ fn initial_overlaps_beyond_the_tolerance_are_refused() {
     scene.particles[1].position[2] = 0.007;
     match Simulation::new(&device, &scene, &options()) {
         Err(DemError::InitialOverlap { particle, with, .. }) => {
-            assert_eq!((particle, with), (1, "a wall"))
+            assert_eq!((particle, with), (1, "walls"))
+        }
+        other => panic!("{other:?}"),
+    }
+    // Particle 0 6 % into the floor, particles 1 and 2 overlapping by 40 %: the first particle
+    // beyond the tolerance is named, with the scene's largest overlap and both kinds.
+    let mut scene3 = pair(1e-2, 1e-3);
+    scene3.particles[0].position[2] = 0.0094;
+    let p1 = scene3.particles[1].position;
+    scene3
+        .particles
+        .push(Particle::at([p1[0] + 0.016, p1[1], p1[2]], 0.01, 0));
+    match Simulation::new(&device, &scene3, &options()) {
+        Err(e @ DemError::InitialOverlap { .. }) => {
+            let DemError::InitialOverlap {
+                particle,
+                overlap,
+                with,
+                ..
+            } = e
+            else {
+                unreachable!()
+            };
+            assert_eq!((particle, with), (0, "other particles and walls"), "{e}");
+            assert!((overlap - 0.4).abs() < 2e-3, "{overlap}");
         }
         other => panic!("{other:?}"),
     }

@@ -136,15 +136,17 @@ pub enum DemError {
     },
     /// A new scene whose particles start overlapping each other or a wall beyond the tolerance.
     #[error(
-        "particles[{particle}] starts overlapping {with} by {overlap:.3} of the radius, more than \
-         max_initial_overlap = {limit} (move the particles apart or inside the walls)"
+        "particles start overlapping {with} by up to {overlap:.3} of the radius, more than \
+         max_initial_overlap = {limit}; the first beyond it is particles[{particle}] (move the \
+         particles apart or inside the walls)"
     )]
     InitialOverlap {
         /// The lowest-numbered particle beyond the tolerance.
         particle: u32,
-        /// The largest initial overlap, as a fraction of the (smaller) radius.
+        /// The largest initial overlap in the scene, as a fraction of the (smaller) radius.
         overlap: f64,
-        /// "another particle" or "a wall".
+        /// What the particles beyond the tolerance overlap: "other particles", "walls" or
+        /// "other particles and walls".
         with: &'static str,
         /// The tolerance ([`crate::SimulationOptions::max_initial_overlap`]).
         limit: f64,

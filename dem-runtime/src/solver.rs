@@ -292,13 +292,17 @@ impl Simulation {
             sim.contacts_and_forces(false)?;
             let g = sim.search.guard_words()?;
             if g[guard::UNSTABLE_PARTICLE] != i32::MAX {
+                // The particle is the lowest beyond the tolerance; the overlap and what it is
+                // with are the scene's largest (the guard words keep one maximum and the kinds
+                // seen), which need not be that particle's.
+                let kind = g[guard::UNSTABLE_KIND];
                 return Err(DemError::InitialOverlap {
                     particle: g[guard::UNSTABLE_PARTICLE] as u32,
                     overlap: f64::from(g[guard::UNSTABLE_OVERLAP_PERMILLE]) / 1000.0,
-                    with: if g[guard::UNSTABLE_KIND] & 4 != 0 {
-                        "a wall"
-                    } else {
-                        "another particle"
+                    with: match (kind & 2 != 0, kind & 4 != 0) {
+                        (true, true) => "other particles and walls",
+                        (false, true) => "walls",
+                        _ => "other particles",
                     },
                     limit: tolerance,
                 });
