@@ -29,6 +29,9 @@ pub struct Args {
     /// Reference time step of the discharge, as a fraction of the Rayleigh time.
     #[arg(long, default_value_t = 0.025)]
     reference: f64,
+    /// Perturbed repeats of the reference that measure the flow's own noise.
+    #[arg(long, default_value_t = 3)]
+    twins: u32,
 }
 
 fn options(dt: f64, precision: Precision) -> SimulationOptions {
@@ -190,20 +193,35 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
         Ok((slope(&samples), seconds, sim.steps()))
     };
     let (reference, ref_seconds, ref_steps) = flow(&discharge, args.reference, Precision::F64)?;
-    // The flow's own variability: the reference run again with every particle moved by up to
-    // 10⁻⁶ of its radius (a fixed pseudo-random pattern). No setting can be told apart from the
-    // reference by less than this.
-    let mut nudged = discharge.clone();
-    let mut state = 0x2545_F491_4F6C_DD1Du64;
-    for p in &mut nudged.particles {
-        for x in &mut p.position {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            *x += 1e-6 * radius * ((state >> 11) as f64 / (1u64 << 53) as f64 - 0.5);
+    // The flow's own variability: the reference run again, `--twins` times, with every particle
+    // moved by up to 10⁻³ of its radius (a different pseudo-random pattern each time). Their
+    // spread is the noise of the measured flow rate: a setting whose error is within two
+    // standard deviations of it cannot be told apart from the reference.
+    let mut twins = Vec::new();
+    for t in 0..args.twins {
+        let mut nudged = discharge.clone();
+        let mut state = 0x2545_F491_4F6C_DD1Du64 ^ (u64::from(t) + 1).wrapping_mul(0x9E37_79B9);
+        for p in &mut nudged.particles {
+            for x in &mut p.position {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                *x += 1e-3 * radius * ((state >> 11) as f64 / (1u64 << 53) as f64 - 0.5);
+            }
         }
+        twins.push(flow(&nudged, args.reference, Precision::F64)?);
     }
-    let (twin, twin_seconds, twin_steps) = flow(&nudged, args.reference, Precision::F64)?;
+    let ensemble: Vec<f64> = std::iter::once(reference)
+        .chain(twins.iter().map(|t| t.0))
+        .collect();
+    let mean = ensemble.iter().sum::<f64>() / ensemble.len() as f64;
+    let noise_pct = if ensemble.len() > 1 {
+        let var =
+            ensemble.iter().map(|w| (w - mean).powi(2)).sum::<f64>() / (ensemble.len() - 1) as f64;
+        100.0 * var.sqrt() / mean
+    } else {
+        f64::NAN
+    };
     let mut discharges = Table::new(&[
         "dt_rayleigh_pct",
         "precision",
@@ -211,6 +229,7 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
         "flow_error_pct",
         "wall_s",
         "steps",
+        "resolved",
     ]);
     discharges.push(vec![
         (100.0 * args.reference).into(),
@@ -219,15 +238,19 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
         0.0.into(),
         ref_seconds.into(),
         ref_steps.into(),
+        "reference".into(),
     ]);
-    discharges.push(vec![
-        (100.0 * args.reference).into(),
-        "f64 (reference, particles moved 1e-6 r)".into(),
-        twin.into(),
-        (100.0 * (twin / reference - 1.0)).into(),
-        twin_seconds.into(),
-        twin_steps.into(),
-    ]);
+    for (k, (w, seconds, steps)) in twins.iter().enumerate() {
+        discharges.push(vec![
+            (100.0 * args.reference).into(),
+            format!("f64 (reference, particles moved 1e-3 r, #{})", k + 1).into(),
+            (*w).into(),
+            (100.0 * (w / reference - 1.0)).into(),
+            (*seconds).into(),
+            (*steps).into(),
+            "noise".into(),
+        ]);
+    }
     let mut flow_curves = Vec::new();
     let mut flow_runs: Vec<(String, f64, f64)> = Vec::new();
     for precision in [Precision::F32, Precision::F64] {
@@ -242,6 +265,12 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
                 error.into(),
                 seconds.into(),
                 steps.into(),
+                (if error.abs() > 2.0 * noise_pct {
+                    "yes"
+                } else {
+                    "no: within the noise"
+                })
+                .into(),
             ]);
             points.push((seconds, error.abs().max(1e-6)));
             flow_runs.push((
@@ -303,12 +332,16 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
          over) at every step and precision; mass flow rate (least-squares slope of the discharged mass at 11 times) over {:.2}–{:.2} s after opening \
          against the f64 run at {} % of the Rayleigh time. A discharge is chaotic: runs that \
          differ in rounding part ways, so the error floor is the flow's own variability, not \
-         zero: the second row is the reference again with every particle moved by up to \
-         10⁻⁶ of its radius, and differences smaller than its are not resolved.\n\n![discharge](accuracy_discharge.png)\n\n",
+         zero: the rows after the reference repeat it with every particle moved by up to 10⁻³ \
+         of its radius. Their spread, {noise:.2} % (one standard deviation of the flow rate over \
+         the reference and its {twins} repeats), is the noise of the measurement: errors \
+         within twice it are not resolved.\n\n![discharge](accuracy_discharge.png)\n\n",
         side.pow(3),
         window.0,
         window.1,
-        100.0 * args.reference
+        100.0 * args.reference,
+        noise = noise_pct,
+        twins = args.twins,
     ));
     md.push_str(&discharges.markdown());
     md.push_str(

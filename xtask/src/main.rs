@@ -127,7 +127,15 @@ fn bench_smoke() -> Result<(), String> {
             "2",
         ],
         &["peer", "--max-particles", "2000", "--repeat", "1"],
-        &["accuracy", "--fractions", "0.4", "--reference", "0.2"],
+        &[
+            "accuracy",
+            "--fractions",
+            "0.4",
+            "--reference",
+            "0.2",
+            "--twins",
+            "1",
+        ],
     ];
     for args in runs {
         run(cargo()
