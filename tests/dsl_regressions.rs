@@ -137,3 +137,36 @@ fn loops_evaluate_their_end_once_and_stop_at_the_maximum() {
         assert_eq!(got, DslColumn::U32(host.clone()), "{precision:?}");
     }
 }
+
+#[dem::body_force]
+#[allow(clippy::unnecessary_cast)] // Real is f64 on the host; the DSL converts only with `as`
+fn push_in_double(_x: Real3, _v: Real3, m: Real, _r: Real, _t: Real) -> Real3 {
+    let k: f64 = 3.0;
+    Real3::new((m as f64 * k) as Real, 0.0, 0.0)
+}
+
+#[test]
+fn an_f32_program_with_a_double_dsl_function_enables_fp64_and_runs() {
+    let device = Device::from_env().unwrap();
+    let options = SimulationOptions {
+        body_force: Some(PUSH_IN_DOUBLE_DEVICE),
+        search: SearchOptions::igm(HashFunction::Morton, TableSize::S2)
+            .with_precision(Precision::F32),
+        ..options()
+    };
+    assert!(
+        dem::codegen::render_solver(&{
+            let mut spec = *Simulation::new(&device, &one_particle(), &options)
+                .unwrap()
+                .spec();
+            spec.features.body_force = Some(PUSH_IN_DOUBLE_DEVICE);
+            spec
+        })
+        .unwrap()
+        .contains("cl_khr_fp64 : enable")
+    );
+    let mut sim = Simulation::new(&device, &one_particle(), &options).unwrap();
+    sim.run(10).unwrap();
+    let v = sim.state().unwrap().velocities[0][0];
+    assert!((v - 10.0 * 5e-4 * 3.0).abs() < 1e-6, "{v}");
+}

@@ -310,6 +310,16 @@ impl DeviceFunction {
         }
     }
 
+    /// Whether this function or a function it calls computes in `double` (`f64`, `DVec3`).
+    pub fn uses_double(&self) -> bool {
+        fn visit(f: &DeviceFunction, depth: usize) -> bool {
+            // Call cycles are refused when rendering; the depth bound keeps this total anyway.
+            f.source.contains("double")
+                || (depth < 64 && f.dependencies.iter().any(|d| visit(d, depth + 1)))
+        }
+        visit(self, 0)
+    }
+
     /// This function and everything it calls, callees before callers, each once.
     ///
     /// # Errors

@@ -64,6 +64,8 @@ struct PreludeView {
     summary: String,
     real: &'static str,
     fp64: bool,
+    /// `cl_khr_fp64` enabled: f64, or DSL functions computing in `double`.
+    fp64_pragma: bool,
     wg: u32,
     contact_capacity: u32,
 }
@@ -74,6 +76,7 @@ impl PreludeView {
             summary: format!("{spec:?}"),
             real: spec.precision.scalar(),
             fp64: spec.precision == crate::Precision::F64,
+            fp64_pragma: spec.needs_fp64(),
             wg: spec.work_group_size,
             contact_capacity: spec.contact_capacity,
         }
@@ -289,8 +292,10 @@ pub fn render_dsl_probe(
         DslType::DVec3 => format!("(double4)({call}, 0.0)"),
         _ => call,
     };
+    let mut prelude = PreludeView::new(&spec);
+    prelude.fp64_pragma |= f.uses_double();
     let source = DslProbeSource {
-        prelude: PreludeView::new(&spec),
+        prelude,
         function: f.name,
         source: f.render(spec_values)?,
         params,

@@ -173,6 +173,25 @@ pub const MAX_UGM_WORDS: u64 = 1 << 62;
 pub const MAX_BUCKET_CAPACITY: u32 = 1024;
 
 impl Spec {
+    /// Whether the program computes in `double`: in f64, or in an f32 program whose DSL functions
+    /// (or their callees) use `f64`/`DVec3`. Such a program enables `cl_khr_fp64` and needs it.
+    pub fn needs_fp64(&self) -> bool {
+        if self.precision == Precision::F64 {
+            return true;
+        }
+        let hash = match self.method {
+            SearchMethod::Igm {
+                hash: HashFunction::Custom(f),
+                ..
+            } => Some(f),
+            _ => None,
+        };
+        [hash, self.features.body_force, self.features.wall_motion]
+            .into_iter()
+            .flatten()
+            .any(crate::dsl::DeviceFunction::uses_double)
+    }
+
     /// Checks the spec's limits.
     ///
     /// # Errors
@@ -345,6 +364,43 @@ mod tests {
         _t: crate::dsl::Real,
     ) -> crate::dsl::Real3 {
         crate::dsl::Real3::ZERO
+    }
+
+    #[dem_macros::body_force]
+    #[allow(clippy::unnecessary_cast)] // Real is f64 on the host; the DSL converts only with `as`
+    fn in_double(
+        x: crate::dsl::Real3,
+        _v: crate::dsl::Real3,
+        m: crate::dsl::Real,
+        _r: crate::dsl::Real,
+        _t: crate::dsl::Real,
+    ) -> crate::dsl::Real3 {
+        let k: f64 = 2.0;
+        x * ((m as f64 * k) as crate::dsl::Real)
+    }
+
+    #[test]
+    fn f32_programs_with_double_dsl_functions_need_fp64() {
+        let spec = |force| Spec {
+            method: SearchMethod::Igm {
+                hash: HashFunction::Morton,
+                table_size: 64,
+            },
+            precision: Precision::F32,
+            features: Features {
+                body_force: Some(force),
+                ..Features::default()
+            },
+            work_group_size: 64,
+            contact_capacity: 8,
+            wall_contact_capacity: 8,
+        };
+        assert!(!spec(STILL_DEVICE).needs_fp64());
+        assert!(spec(IN_DOUBLE_DEVICE).needs_fp64());
+        let source = crate::render_solver(&spec(IN_DOUBLE_DEVICE)).unwrap();
+        assert!(source.contains("#pragma OPENCL EXTENSION cl_khr_fp64 : enable"));
+        let source = crate::render_solver(&spec(STILL_DEVICE)).unwrap();
+        assert!(!source.contains("cl_khr_fp64"));
     }
 
     #[test]

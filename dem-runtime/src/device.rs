@@ -4,7 +4,7 @@ use std::collections::HashMap;
 use std::fmt;
 use std::sync::{Arc, Mutex, PoisonError};
 
-use dem_codegen::{Precision, Spec};
+use dem_codegen::Spec;
 use opencl3::command_queue::{CL_QUEUE_PROFILING_ENABLE, CommandQueue};
 use opencl3::context::Context;
 use opencl3::device::{CL_DEVICE_TYPE_ALL, CL_DEVICE_TYPE_GPU};
@@ -171,7 +171,7 @@ fn select(
 /// Refuses specs a device cannot run: f64 without `cl_khr_fp64`.
 fn check_spec_for(info: &DeviceInfo, spec: &Spec) -> Result<()> {
     spec.validate()?;
-    if spec.precision == Precision::F64 && !info.fp64 {
+    if spec.needs_fp64() && !info.fp64 {
         return Err(DemError::Fp64Unsupported {
             device: info.name.clone(),
         });
@@ -456,7 +456,7 @@ impl Device {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use dem_codegen::{Features, HashFunction, SearchMethod};
+    use dem_codegen::{Features, HashFunction, Precision, SearchMethod};
 
     fn spec(precision: Precision) -> Spec {
         Spec {

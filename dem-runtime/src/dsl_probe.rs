@@ -113,6 +113,11 @@ pub fn evaluate_dsl(
         contact_capacity: 1,
         wall_contact_capacity: 1,
     };
+    if (precision == Precision::F64 || f.uses_double()) && !device.info().fp64 {
+        return Err(DemError::Fp64Unsupported {
+            device: device.info().name.clone(),
+        });
+    }
     let source = render_dsl_probe(precision, f, spec_values)?;
     let program = device.build_uncached(&spec, &source)?;
     let kernel = Device::kernel(&program, "dem_dsl_probe")?;
