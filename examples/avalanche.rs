@@ -16,7 +16,7 @@ mod common;
 use anyhow::{Result, bail};
 use clap::Parser;
 use common::RunArgs;
-use dem::runtime::{Simulation, SimulationOptions};
+use dem::runtime::SimulationOptions;
 use dem::scenarios::{Sample, avalanche, run};
 
 /// An avalanche down a 35° chute onto a runout with braking mounds and a dam.
@@ -77,13 +77,7 @@ fn main() -> Result<()> {
     let drop = avalanche::SLOPE_LENGTH * avalanche::SLOPE_DEGREES.to_radians().sin();
     options.impact_speed = Some((2.0 * 9.81 * drop).sqrt());
     let device = args.device()?;
-    let mut sim = match &resumed {
-        Some(c) => {
-            options.search.contact_capacity = c.contact_capacity;
-            Simulation::from_checkpoint(&device, c, &options)?
-        }
-        None => Simulation::new(&device, &scene, &options)?,
-    };
+    let mut sim = args.simulation(&device, &scene, &mut options, resumed.as_ref())?;
     args.validate(sim.time(), cli.end_time)?;
     println!(
         "avalanche: {} particles (asked {count}) of radius {radius} m on {}",

@@ -110,13 +110,7 @@ fn main() -> Result<()> {
             options.impact_speed =
                 Some((2.0 * 9.81 * (hopper::PYRAMID_HEIGHT + hopper::CUBIC_HEIGHT)).sqrt());
             let device = args.device()?;
-            let mut sim = match &resumed {
-                Some(c) => {
-                    options.search.contact_capacity = c.contact_capacity;
-                    Simulation::from_checkpoint(&device, c, &options)?
-                }
-                None => Simulation::new(&device, &scene, &options)?,
-            };
+            let mut sim = args.simulation(&device, &scene, &mut options, resumed.as_ref())?;
             args.validate(sim.time(), end_time)?;
             report(&sim, "fill", &device);
             let config = args.config("fill", end_time, sim.dt(), 4.0);

@@ -738,12 +738,7 @@ impl Parser {
         if p.qself.is_some() {
             return Err(unsupported(p, "qualified paths are"));
         }
-        let segs: Vec<String> = p
-            .path
-            .segments
-            .iter()
-            .map(|s| s.ident.to_string())
-            .collect();
+        let segs = segment_names(&p.path);
         if p.path.segments.iter().any(|s| !s.arguments.is_none()) {
             return Err(unsupported(p, "generic arguments are"));
         }
@@ -808,12 +803,7 @@ impl Parser {
         if p.qself.is_some() || p.path.segments.iter().any(|s| !s.arguments.is_none()) {
             return Err(unsupported(p, "generic or qualified calls are"));
         }
-        let segs: Vec<String> = p
-            .path
-            .segments
-            .iter()
-            .map(|s| s.ident.to_string())
-            .collect();
+        let segs = segment_names(&p.path);
         let last = segs.last().cloned().unwrap_or_default();
         let args = self.exprs(&c.args)?;
         let arity = |n: usize, what: &str| -> Result<()> {
@@ -902,4 +892,9 @@ fn bin_op(op: &syn::BinOp) -> Result<(BinOp, bool)> {
         B::ShrAssign(_) => (BinOp::Shr, true),
         other => return Err(unsupported(other, "this operator is")),
     })
+}
+
+/// The identifiers of a path's segments (`f64::consts::PI` → `["f64", "consts", "PI"]`).
+fn segment_names(path: &syn::Path) -> Vec<String> {
+    path.segments.iter().map(|s| s.ident.to_string()).collect()
 }

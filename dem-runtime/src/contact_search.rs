@@ -777,6 +777,8 @@ impl ContactSearch {
                 let (mut keys_alt, mut vals_alt) = (&p.hash_scratch, &p.id_scratch);
                 let groups = u64::from(p.groups);
                 let wg = u64::from(spec.work_group_size);
+                let entries = RADIX_DIGITS * groups;
+                let blocks = scan_blocks(entries, spec.work_group_size);
                 for pass in 0..p.passes {
                     let shift = Arg::U32(pass * RADIX_BITS);
                     l.launch(
@@ -791,8 +793,6 @@ impl ContactSearch {
                         ],
                         groups * wg,
                     )?;
-                    let entries = RADIX_DIGITS * groups;
-                    let blocks = scan_blocks(entries, spec.work_group_size);
                     l.launch(
                         "radix_block_sums",
                         &p.block_sums,

@@ -193,6 +193,13 @@ impl Scene {
         if hi > lo { hi - lo } else { 0.0 }
     }
 
+    /// The largest initial particle speed and the largest wall speed.
+    fn largest_speeds(&self) -> (f64, f64) {
+        let fastest = self.particles.iter().map(|p| norm(p.velocity));
+        let wall = self.walls.iter().map(|w| norm(w.velocity));
+        (fastest.fold(0.0, f64::max), wall.fold(0.0, f64::max))
+    }
+
     /// The default bound of the speed guard ([`crate::SimulationOptions::max_speed`]), in m/s:
     /// [`SPEED_BOUND_SAFETY`] × (largest initial particle speed + largest wall speed +
     /// `√(2 |g| H)` + `v_el`), at least [`MIN_SPEED_BOUND`]. `H` is [`Scene::drop_height`], so
@@ -204,18 +211,8 @@ impl Scene {
     /// step is too large). Scenes whose particles can fall farther than their extent (an endless
     /// slope without walls) need their own bound.
     pub fn speed_bound(&self, initial_overlap: f64) -> f64 {
-        let speed = |v: [f64; 3]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-        let fastest = self
-            .particles
-            .iter()
-            .map(|p| speed(p.velocity))
-            .fold(0.0, f64::max);
-        let wall = self
-            .walls
-            .iter()
-            .map(|w| speed(w.velocity))
-            .fold(0.0, f64::max);
-        let fall = (2.0 * speed(self.gravity) * self.drop_height()).sqrt();
+        let (fastest, wall) = self.largest_speeds();
+        let fall = (2.0 * norm(self.gravity) * self.drop_height()).sqrt();
         let mut elastic: f64 = 0.0;
         if initial_overlap > 0.0 {
             for (k, m) in self.materials.iter().enumerate() {
@@ -370,17 +367,7 @@ impl TimeStepReport {
     /// The report for `scene` at time step `dt`; the impact speed is `impact_speed` when given,
     /// else twice the largest particle speed plus the largest wall speed, at least 1 m/s.
     pub fn new(scene: &Scene, dt: f64, impact_speed: Option<f64>) -> TimeStepReport {
-        let speed = |v: [f64; 3]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-        let fastest = scene
-            .particles
-            .iter()
-            .map(|p| speed(p.velocity))
-            .fold(0.0, f64::max);
-        let wall = scene
-            .walls
-            .iter()
-            .map(|w| speed(w.velocity))
-            .fold(0.0, f64::max);
+        let (fastest, wall) = scene.largest_speeds();
         let impact_speed = impact_speed.unwrap_or((2.0 * fastest + wall).max(1.0));
         let mut rayleigh = f64::INFINITY;
         let mut contact = f64::INFINITY;
@@ -418,6 +405,11 @@ impl TimeStepReport {
             impact_speed,
         }
     }
+}
+
+/// Euclidean length.
+fn norm(v: [f64; 3]) -> f64 {
+    (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
 }
 
 #[cfg(test)]

@@ -77,13 +77,7 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
             let scene = problem.scene(count, radius)?;
             let mut bytes = Vec::new();
             for (k, &variant) in variants.iter().enumerate() {
-                let options = simulation_options(
-                    problem,
-                    variant,
-                    precision,
-                    radius,
-                    problem.rayleigh_fraction(),
-                );
+                let options = simulation_options(problem, variant, precision, radius);
                 let plan = match SimulationPlan::new(&scene, &options) {
                     Ok(p) => p,
                     Err(e) => {

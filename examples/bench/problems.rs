@@ -185,19 +185,20 @@ impl Variant {
     }
 }
 
-/// Simulation options of `problem` for particles of `radius` with `variant`.
+/// Simulation options of `problem` for particles of `radius` with `variant`, at the time step
+/// the scenario's example uses ([`Problem::rayleigh_fraction`]).
 pub fn simulation_options(
     problem: Problem,
     variant: Variant,
     precision: Precision,
     radius: f64,
-    fraction: f64,
 ) -> SimulationOptions {
     let mut o = SimulationOptions::new(
         variant.options(precision, problem.domain(), radius),
-        problem.dt(radius, fraction),
+        problem.dt(radius, problem.rayleigh_fraction()),
     );
-    // The accuracy sweep goes past the default limits on purpose; the others stay inside them.
+    // Warn, never refuse: the time step is the examples' own, and a benchmark should not stop on
+    // the check's estimate of the impact speed.
     o.time_step_policy = TimeStepPolicy::Warn;
     o.min_steps_per_contact = 1.0;
     o.max_rayleigh_fraction = 1.0;

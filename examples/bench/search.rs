@@ -113,13 +113,7 @@ pub fn run_search(ctx: &Bench, args: &SearchArgs) -> Result<()> {
             }
             let scene = problem.scene(count, radius)?;
             let driver_variant = Variant::Igm(Hash::Morton, 5);
-            let options = simulation_options(
-                problem,
-                driver_variant,
-                precision,
-                radius,
-                problem.rayleigh_fraction(),
-            );
+            let options = simulation_options(problem, driver_variant, precision, radius);
             let mut sim = Simulation::new(&ctx.device, &scene, &options)?;
             sim.run(args.warmup)?;
             let mut searches = Vec::new();
@@ -127,7 +121,7 @@ pub fn run_search(ctx: &Bench, args: &SearchArgs) -> Result<()> {
                 let o = variant.options(precision, problem.domain(), radius);
                 let plan = SimulationPlan::new(
                     &scene,
-                    &simulation_options(problem, variant, precision, radius, 0.2),
+                    &simulation_options(problem, variant, precision, radius),
                 )?;
                 if plan.total_bytes() > ctx.device.info().global_mem_bytes / 2 {
                     eprintln!(
@@ -307,13 +301,7 @@ pub fn run_scaling(ctx: &Bench, args: &ScalingArgs) -> Result<()> {
                     continue;
                 }
                 let scene = problem.scene(count, radius)?;
-                let options = simulation_options(
-                    problem,
-                    variant,
-                    precision,
-                    radius,
-                    problem.rayleigh_fraction(),
-                );
+                let options = simulation_options(problem, variant, precision, radius);
                 let skip = |status: String, table: &mut Table| {
                     eprintln!("{} {count} {}: {status}", problem.label(), variant.label());
                     table.push(vec![

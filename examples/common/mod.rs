@@ -144,6 +144,24 @@ impl RunArgs {
             .transpose()
     }
 
+    /// The simulation: continued from `resumed` (the checkpoint of `--resume`, with its contact
+    /// capacity) when there is one, else new from `scene`.
+    pub fn simulation(
+        &self,
+        device: &Device,
+        scene: &Scene,
+        options: &mut dem::runtime::SimulationOptions,
+        resumed: Option<&dem::runtime::Checkpoint>,
+    ) -> Result<dem::runtime::Simulation> {
+        Ok(match resumed {
+            Some(c) => {
+                options.search.contact_capacity = c.contact_capacity;
+                dem::runtime::Simulation::from_checkpoint(device, c, options)?
+            }
+            None => dem::runtime::Simulation::new(device, scene, options)?,
+        })
+    }
+
     /// Checks the numbers (and that `end_time` lies after `now`).
     pub fn validate(&self, now: f64, end_time: f64) -> Result<()> {
         if let Some(f) = self.dt_fraction
