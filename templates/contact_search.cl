@@ -2,7 +2,7 @@
 
 {% if let Some(hash) = igm_hash %}{% include "hash.cl" %}
 
-{% include "radix_sort.cl" %}
+{% include "prefix_sum.cl" %}
 
 {% include "igm.cl" %}
 {% else %}{% include "ugm.cl" %}

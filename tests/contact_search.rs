@@ -133,8 +133,9 @@ fn assert_matches_brute_force(device: &Device, options: &SearchOptions, name: &s
 }
 
 /// Candidates the narrow phase must test, from the host twins: for IGM, every particle of the
-/// distinct buckets of the 27 neighbour cells; for UGM, every particle of the 27 neighbour cells
-/// inside the grid; the particle itself excluded.
+/// buckets of the 27 neighbour cells, a bucket shared by several of them once per cell; for UGM,
+/// every particle of the 27 neighbour cells inside the grid; the particle itself excluded each
+/// time its own bucket or cell is visited.
 fn expected_potential_contacts(
     search: &ContactSearch,
     options: &SearchOptions,
@@ -159,15 +160,13 @@ fn expected_potential_contacts(
                 *occupancy.entry(hash.bucket(*k, table_size)).or_insert(0u64) += 1;
             }
             for k in &cells {
-                let mut buckets: Vec<u32> =
-                    neighbours(*k).map(|n| hash.bucket(n, table_size)).collect();
-                buckets.sort_unstable();
-                buckets.dedup();
-                total += buckets
-                    .iter()
-                    .map(|b| occupancy.get(b).copied().unwrap_or(0))
-                    .sum::<u64>()
-                    - 1;
+                let own = hash.bucket(*k, table_size);
+                total += neighbours(*k)
+                    .map(|n| {
+                        let b = hash.bucket(n, table_size);
+                        occupancy.get(&b).copied().unwrap_or(0) - u64::from(b == own)
+                    })
+                    .sum::<u64>();
             }
         }
         SearchMethod::Ugm { .. } => {
@@ -291,6 +290,29 @@ fn ugm_suite(precision: Precision) {
     }
 }
 
+/// Tables far smaller than the neighbourhood: with 1, 7 or 13 buckets many of the 27 cells
+/// around a particle share a bucket, which the narrow phase visits once per cell; every contact
+/// must still be found exactly once, and every candidate tested counted.
+#[test]
+fn igm_tiny_tables_find_each_contact_once() {
+    let device = Device::from_env().unwrap();
+    for (name, cloud) in [("dense_box", dense_box()), ("cell_faces", cell_faces())] {
+        for table in [1, 7, 13] {
+            for hash in [
+                UNIFORM,
+                HashFunction::Morton,
+                HashFunction::UniversalTeschner,
+            ] {
+                for precision in [Precision::F32, Precision::F64] {
+                    let options = SearchOptions::igm(hash, TableSize::Explicit(table))
+                        .with_precision(precision);
+                    assert_matches_brute_force(&device, &options, name, &cloud);
+                }
+            }
+        }
+    }
+}
+
 #[test]
 fn ugm_f32() {
     ugm_suite(Precision::F32);
@@ -301,15 +323,14 @@ fn ugm_f64() {
     ugm_suite(Precision::F64);
 }
 
-/// The radix sort is stable and complete, and the bucket bounds describe it exactly: compared
-/// with a host stable sort of the host twins' buckets, over enough particles for many
-/// work groups and for odd and even numbers of passes.
+/// The counting sort is complete and the bucket starts describe it exactly: compared with the
+/// host twins' buckets, over enough particles for many work groups and tables from 7 buckets
+/// (every bucket shared by many cells) to one per particle.
 #[test]
-fn sorted_tables_equal_host_stable_sort() {
+fn sorted_tables_equal_host_buckets() {
     let device = Device::from_env().unwrap();
     let mut rng = Rng::new(21);
     let cloud = random_box(&mut rng, 40_000, 0.01, [-3.0, -1.0, 2.0], 4.0);
-    // 40 000 buckets: 16 key bits, 4 passes; 1000 buckets: 10 bits, 3 passes; 7: 1 pass.
     let cases = [
         (TableSize::S1, UNIFORM, 128),
         (TableSize::S1, HashFunction::Morton, 16),
@@ -326,47 +347,37 @@ fn sorted_tables_equal_host_stable_sort() {
         (TableSize::Explicit(7), HashFunction::UniversalTeschner, 16),
     ];
     for (table, hash, work_group_size) in cases {
-        {
-            let mut options = SearchOptions::igm(hash, table);
-            options.work_group_size = work_group_size;
-            let positions =
-                Positions::upload(&device, options.precision, &cloud.centres, &cloud.radii)
-                    .unwrap();
-            let mut search = ContactSearch::new(&device, &options, &positions).unwrap();
-            search.run(&positions).unwrap();
-            let tables = search.igm_tables().unwrap().unwrap();
-            let SearchMethod::Igm { table_size, .. } = search.spec().method else {
-                unreachable!()
-            };
-            let c = search.cell_size();
-            let mut expected: Vec<(u32, u32)> = cloud
-                .centres
-                .iter()
-                .enumerate()
-                .map(|(i, p)| {
-                    let cell = p.map(|x| dem::codegen::cell_coord(x, c));
-                    (hash.bucket(cell, table_size), i as u32)
-                })
-                .collect();
-            expected.sort_by_key(|&(h, _)| h); // stable: ids stay increasing within a bucket
-            let (hashes, ids): (Vec<u32>, Vec<u32>) = expected.into_iter().unzip();
-            assert_eq!(tables.sorted_hash, hashes, "{hash:?} {table:?}");
-            assert_eq!(tables.sorted_id, ids, "{hash:?} {table:?}: sort not stable");
-            for b in 0..table_size as usize {
-                let first = hashes.partition_point(|&h| (h as usize) < b);
-                let last = hashes.partition_point(|&h| (h as usize) <= b);
-                let (s, e) = if first == last {
-                    (-1, -1)
-                } else {
-                    (first as i32, last as i32)
-                };
-                assert_eq!(
-                    (tables.bucket_start[b], tables.bucket_end[b]),
-                    (s, e),
-                    "bucket {b}"
-                );
-            }
+        let mut options = SearchOptions::igm(hash, table);
+        options.work_group_size = work_group_size;
+        let positions =
+            Positions::upload(&device, options.precision, &cloud.centres, &cloud.radii).unwrap();
+        let mut search = ContactSearch::new(&device, &options, &positions).unwrap();
+        search.run(&positions).unwrap();
+        let tables = search.igm_tables().unwrap().unwrap();
+        let SearchMethod::Igm { table_size, .. } = search.spec().method else {
+            unreachable!()
+        };
+        let c = search.cell_size();
+        let buckets: Vec<u32> = cloud
+            .centres
+            .iter()
+            .map(|p| hash.bucket(p.map(|x| dem::codegen::cell_coord(x, c)), table_size))
+            .collect();
+        assert_eq!(tables.particle_bucket, buckets, "{hash:?} {table:?}");
+        let mut members = vec![Vec::new(); table_size as usize];
+        for (i, &b) in buckets.iter().enumerate() {
+            members[b as usize].push(i as u32);
         }
+        assert_eq!(tables.bucket_start.len(), table_size as usize + 1);
+        assert_eq!(tables.bucket_start[0], 0, "{hash:?} {table:?}");
+        for (b, expected) in members.iter().enumerate() {
+            let (s, e) = (tables.bucket_start[b], tables.bucket_start[b + 1]);
+            assert!(s <= e, "{hash:?} {table:?}: bucket {b} runs {s}..{e}");
+            let mut held = tables.sorted_id[s as usize..e as usize].to_vec();
+            held.sort_unstable();
+            assert_eq!(&held, expected, "{hash:?} {table:?}: bucket {b}");
+        }
+        assert_eq!(tables.bucket_start[table_size as usize], cloud.len() as u32);
     }
 }
 

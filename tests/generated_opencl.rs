@@ -212,14 +212,12 @@ fn hash_markers(hash: HashFunction) -> Vec<String> {
 fn generated_sources_have_the_expected_structure() {
     let igm_kernels = [
         "dem_reset_guards",
-        "radix_histogram",
-        "radix_block_sums",
-        "radix_scan",
-        "radix_scan_blocks",
-        "radix_scatter",
+        "scan_block_sums",
+        "scan_single_group",
+        "scan_blocks",
+        "igm_clear_counts",
         "igm_hash_particles",
-        "igm_clear_buckets",
-        "igm_find_bucket_bounds",
+        "igm_scatter",
         "igm_narrow_phase",
     ];
     let ugm_kernels = [

@@ -51,17 +51,15 @@ fn igm_memory_does_not_depend_on_the_domain() {
         let cs_small = live_small.category_bytes(Category::ContactSearch);
         let cs_large = live_large.category_bytes(Category::ContactSearch);
         assert_eq!(cs_small, cs_large, "{table:?}");
-        // Keys, ids, their sort scratch and the histogram, plus 2 bounds per bucket.
+        // Bucket, slot and sorted id per particle, one start per bucket plus the end, and the
+        // prefix sum's block sums (blocks of 128 × 8 starts).
         let factor = match table {
             TableSize::PerParticle(f) => u64::from(f),
             TableSize::Explicit(_) => unreachable!(),
         };
-        let histogram_entries = 16 * (N as u64).div_ceil(128 * 4);
-        let block_sums = histogram_entries.div_ceil(128 * 8);
-        assert_eq!(
-            cs_small,
-            16 * N as u64 + 8 * factor * N as u64 + 4 * (histogram_entries + block_sums)
-        );
+        let starts = factor * N as u64 + 1;
+        let block_sums = starts.div_ceil(128 * 8);
+        assert_eq!(cs_small, 12 * N as u64 + 4 * (starts + block_sums));
     }
 }
 

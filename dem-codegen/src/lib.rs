@@ -35,10 +35,9 @@ pub use hash::{
     uniform, universal_carter_wegman, universal_teschner,
 };
 pub use render::{
-    RADIX_ITEMS, RADIX_SCAN_ITEMS, render_contact_search, render_dsl_probe, render_hash_probe,
-    render_solver,
+    SCAN_ITEMS, render_contact_search, render_dsl_probe, render_hash_probe, render_solver,
 };
 pub use spec::{
     Features, MAX_BUCKET_CAPACITY, MAX_CONTACT_CAPACITY, MAX_TABLE_SIZE, MAX_WORK_GROUP_SIZE,
-    MIN_WORK_GROUP_SIZE, Precision, RADIX_BITS, SearchMethod, Spec, TableSize, radix_passes,
+    MIN_WORK_GROUP_SIZE, Precision, SearchMethod, Spec, TableSize,
 };

@@ -8,11 +8,9 @@ use crate::error::SpecError;
 use crate::hash::HashFunction;
 use crate::spec::{SearchMethod, Spec};
 
-/// Elements each work item sorts per radix pass; a block is `work_group_size × RADIX_ITEMS`.
-pub const RADIX_ITEMS: u32 = 4;
-/// Histogram entries each work item scans in `radix_scan_blocks`; a scan block is
-/// `work_group_size × RADIX_SCAN_ITEMS` entries.
-pub const RADIX_SCAN_ITEMS: u32 = 8;
+/// Entries each work item sums in the prefix-sum kernels (`scan_block_sums`, `scan_blocks`); a
+/// scan block is `work_group_size × SCAN_ITEMS` entries.
+pub const SCAN_ITEMS: u32 = 8;
 
 /// What the hash template needs of a [`HashFunction`]: its DSL source (with its callees and its
 /// spec parameters as literals) and the device name to call.
@@ -41,9 +39,7 @@ struct ContactSearchSource {
     table_size: u32,
     table_size_is_power_of_two: bool,
     table_size_minus_one: u32,
-    radix_passes: u32,
-    radix_items: u32,
-    radix_scan_items: u32,
+    scan_items: u32,
     ugm_dims: [u32; 3],
     ugm_cells: u64,
     bucket_capacity: u32,
@@ -166,8 +162,8 @@ pub fn render_solver(spec: &Spec) -> Result<String, SpecError> {
     render_template(&source, "solver_program.cl")
 }
 
-/// Renders the complete contact-search program of `spec`: prelude, hash function, radix sort and
-/// the IGM kernels, or the UGM kernels. The output depends on nothing but the spec.
+/// Renders the complete contact-search program of `spec`: prelude, hash function, prefix sum
+/// and the IGM kernels, or the UGM kernels. The output depends on nothing but the spec.
 ///
 /// # Errors
 /// The spec's validation error, or [`SpecError::Render`] on a template failure.
@@ -188,9 +184,7 @@ pub fn render_contact_search(spec: &Spec) -> Result<String, SpecError> {
         table_size,
         table_size_is_power_of_two: table_size.is_power_of_two(),
         table_size_minus_one: table_size.saturating_sub(1),
-        radix_passes: spec.radix_passes(),
-        radix_items: RADIX_ITEMS,
-        radix_scan_items: RADIX_SCAN_ITEMS,
+        scan_items: SCAN_ITEMS,
         ugm_dims,
         ugm_cells: ugm_dims.iter().map(|&d| u64::from(d)).product(),
         bucket_capacity,

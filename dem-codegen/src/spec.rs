@@ -80,7 +80,8 @@ impl TableSize {
     }
 }
 
-/// Largest hash table: bucket indices are non-negative `int`s on the device.
+/// Largest hash table: bucket indices, and the table size + 1 bucket starts, fit a 32-bit `uint`
+/// on the device with room to spare.
 pub const MAX_TABLE_SIZE: u64 = i32::MAX as u64;
 
 /// The contact-search method of a program.
@@ -153,7 +154,7 @@ pub struct Spec {
     pub precision: Precision,
     /// Physics present in the scene.
     pub features: Features,
-    /// Work-group size of every kernel (a power of two, 16 ..= 512: the radix sort keeps 16 × size counters in local memory).
+    /// Work-group size of every kernel (a power of two, 16 ..= 512).
     pub work_group_size: u32,
     /// Contacts stored per particle; more is a detected overflow.
     pub contact_capacity: u32,
@@ -161,7 +162,7 @@ pub struct Spec {
     pub wall_contact_capacity: u32,
 }
 
-/// Smallest work-group size the radix sort supports (one work item per digit).
+/// Smallest work-group size accepted.
 pub const MIN_WORK_GROUP_SIZE: u32 = 16;
 /// Largest work-group size accepted.
 pub const MAX_WORK_GROUP_SIZE: u32 = 512;
@@ -321,39 +322,11 @@ impl Spec {
             ),
         }
     }
-
-    /// Number of radix-sort passes of 4 bits that cover every hash value of the table.
-    pub fn radix_passes(&self) -> u32 {
-        match self.method {
-            SearchMethod::Igm { table_size, .. } => radix_passes(table_size),
-            SearchMethod::Ugm { .. } => 0,
-        }
-    }
-}
-
-/// Bits per radix-sort pass.
-pub const RADIX_BITS: u32 = 4;
-
-/// Passes of [`RADIX_BITS`] needed to sort keys in `0 .. table_size`.
-pub fn radix_passes(table_size: u32) -> u32 {
-    let max_key = table_size.saturating_sub(1);
-    let key_bits = u32::BITS - max_key.leading_zeros();
-    key_bits.div_ceil(RADIX_BITS).max(1)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn radix_passes_cover_exactly_the_key_bits() {
-        assert_eq!(radix_passes(1), 1);
-        assert_eq!(radix_passes(16), 1); // keys 0..=15: 4 bits
-        assert_eq!(radix_passes(17), 2); // key 16 needs a fifth bit
-        assert_eq!(radix_passes(1 << 20), 5);
-        assert_eq!(radix_passes((1 << 20) + 1), 6);
-        assert_eq!(radix_passes(18_619_375), 7); // S5 of 3.72M particles: 25 bits
-    }
 
     #[dem_macros::body_force]
     fn still(

@@ -7,8 +7,8 @@
 use std::collections::BTreeMap;
 
 use dem_codegen::{
-    Features, HashFunction, Precision, RADIX_BITS, RADIX_ITEMS, RADIX_SCAN_ITEMS, SearchMethod,
-    Spec, TableSize, render_contact_search,
+    Features, HashFunction, Precision, SCAN_ITEMS, SearchMethod, Spec, TableSize,
+    render_contact_search,
 };
 use opencl3::kernel::Kernel;
 
@@ -120,9 +120,6 @@ struct UgmGrid {
     domain_max: [f64; 3],
 }
 
-/// Digits of one radix-sort pass.
-const RADIX_DIGITS: u64 = 1 << RADIX_BITS;
-
 /// Exact `floor(x / c)` of the values as the device stores them in `precision` (the host twins of
 /// the device's `dem_cell_coord`), so the grid's origin is the device's cell of the domain corner.
 fn cell_of(x: f64, c: f64, precision: Precision) -> f64 {
@@ -208,28 +205,16 @@ impl SearchPlan {
         );
         match spec.method {
             SearchMethod::Igm { table_size, .. } => {
-                let groups = radix_groups(n, spec.work_group_size);
-                memory.add("cell_hash", Category::ContactSearch, n, 4);
-                memory.add("particle_id", Category::ContactSearch, n, 4);
-                memory.add("cell_hash_scratch", Category::ContactSearch, n, 4);
-                memory.add("particle_id_scratch", Category::ContactSearch, n, 4);
+                let starts = u64::from(table_size) + 1;
+                memory.add("particle_bucket", Category::ContactSearch, n, 4);
+                memory.add("bucket_slot", Category::ContactSearch, n, 4);
+                memory.add("sorted_id", Category::ContactSearch, n, 4);
+                memory.add("bucket_start", Category::ContactSearch, starts, 4);
                 memory.add(
-                    "radix_histogram",
+                    "scan_block_sums",
                     Category::ContactSearch,
-                    RADIX_DIGITS * groups,
+                    scan_blocks(starts, spec.work_group_size),
                     4,
-                );
-                memory.add(
-                    "radix_block_sums",
-                    Category::ContactSearch,
-                    scan_blocks(RADIX_DIGITS * groups, spec.work_group_size),
-                    4,
-                );
-                memory.add(
-                    "bucket_range",
-                    Category::ContactSearch,
-                    table_size.into(),
-                    8,
                 );
             }
             SearchMethod::Ugm {
@@ -264,15 +249,11 @@ impl SearchPlan {
     }
 }
 
-/// Blocks of the histogram scan for `entries` histogram entries.
+/// Blocks of the prefix sum over `entries` entries.
 fn scan_blocks(entries: u64, work_group_size: u32) -> u64 {
     entries
         .max(1)
-        .div_ceil(u64::from(work_group_size * RADIX_SCAN_ITEMS))
-}
-
-fn radix_groups(n: u64, work_group_size: u32) -> u64 {
-    n.max(1).div_ceil(u64::from(work_group_size * RADIX_ITEMS))
+        .div_ceil(u64::from(work_group_size * SCAN_ITEMS))
 }
 
 fn plan_ugm_grid(
@@ -379,49 +360,36 @@ pub struct KernelTime {
 
 struct IgmParts {
     table_size: u32,
-    passes: u32,
-    groups: u32,
+    clear_counts: Kernel,
     hash_particles: Kernel,
-    clear_buckets: Kernel,
-    histogram: Kernel,
-    scan: Kernel,
     block_sums: Kernel,
+    scan_single_group: Kernel,
     scan_blocks: Kernel,
     scatter: Kernel,
-    bucket_bounds: Kernel,
     narrow: Kernel,
-    cell_hash: DeviceBuffer<u32>,
-    particle_id: DeviceBuffer<u32>,
-    hash_scratch: DeviceBuffer<u32>,
-    id_scratch: DeviceBuffer<u32>,
-    histogram_buf: DeviceBuffer<u32>,
+    /// Bucket of each particle (the paper's `CELL_HASH`, unsorted).
+    particle_bucket: DeviceBuffer<u32>,
+    /// Place of each particle within its bucket.
+    bucket_slot: DeviceBuffer<u32>,
+    /// Particle ids sorted by bucket (`PARTICLE_ID`).
+    sorted_id: DeviceBuffer<u32>,
+    /// Counts per bucket, then (after the prefix sum) the first sorted index of each bucket and,
+    /// as the last of its table size + 1 entries, the particle count (`BUCKET_START`; bucket b
+    /// ends where b + 1 starts).
+    bucket_start: DeviceBuffer<u32>,
     block_sums_buf: DeviceBuffer<u32>,
-    /// (BUCKET_START, BUCKET_END) of each bucket.
-    bucket_range: DeviceBuffer<[i32; 2]>,
-}
-
-impl IgmParts {
-    /// The buffers that hold the sorted (hash, id) pairs after an odd or even number of passes.
-    fn sorted(&self) -> (&DeviceBuffer<u32>, &DeviceBuffer<u32>) {
-        if self.passes.is_multiple_of(2) {
-            (&self.cell_hash, &self.particle_id)
-        } else {
-            (&self.hash_scratch, &self.id_scratch)
-        }
-    }
 }
 
 /// The IGM tables of the last search, read back for inspection.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct IgmTables {
-    /// Bucket of each particle, sorted (`CELL_HASH` after kernel 2).
-    pub sorted_hash: Vec<u32>,
-    /// Particle ids in the sorted order (`PARTICLE_ID`).
+    /// Bucket of each particle, in particle order (the paper's `CELL_HASH`).
+    pub particle_bucket: Vec<u32>,
+    /// Particle ids sorted by bucket (`PARTICLE_ID`); within a bucket in no particular order.
     pub sorted_id: Vec<u32>,
-    /// First sorted index of each bucket, −1 when empty (`BUCKET_START`).
-    pub bucket_start: Vec<i32>,
-    /// One past the last sorted index of each bucket, −1 when empty (`BUCKET_END`).
-    pub bucket_end: Vec<i32>,
+    /// First sorted index of each bucket (`BUCKET_START`), table size + 1 entries: bucket `b`
+    /// holds `sorted_id[bucket_start[b] .. bucket_start[b + 1]]`, empty when the two are equal.
+    pub bucket_start: Vec<u32>,
 }
 
 struct UgmParts {
@@ -618,37 +586,26 @@ impl ContactSearch {
         let capacity = plan.spec.contact_capacity as usize;
         let parts = match plan.spec.method {
             SearchMethod::Igm { table_size, .. } => {
-                let groups = radix_groups(n.into(), plan.spec.work_group_size) as u32;
+                let starts = u64::from(table_size) + 1;
                 let cs = Category::ContactSearch;
                 Parts::Igm(Box::new(IgmParts {
                     table_size,
-                    passes: plan.spec.radix_passes(),
-                    groups,
+                    clear_counts: Device::kernel(&program, "igm_clear_counts")?,
                     hash_particles: Device::kernel(&program, "igm_hash_particles")?,
-                    clear_buckets: Device::kernel(&program, "igm_clear_buckets")?,
-                    histogram: Device::kernel(&program, "radix_histogram")?,
-                    scan: Device::kernel(&program, "radix_scan")?,
-                    block_sums: Device::kernel(&program, "radix_block_sums")?,
-                    scan_blocks: Device::kernel(&program, "radix_scan_blocks")?,
-                    scatter: Device::kernel(&program, "radix_scatter")?,
-                    bucket_bounds: Device::kernel(&program, "igm_find_bucket_bounds")?,
+                    block_sums: Device::kernel(&program, "scan_block_sums")?,
+                    scan_single_group: Device::kernel(&program, "scan_single_group")?,
+                    scan_blocks: Device::kernel(&program, "scan_blocks")?,
+                    scatter: Device::kernel(&program, "igm_scatter")?,
                     narrow: Device::kernel(&program, "igm_narrow_phase")?,
-                    cell_hash: device.alloc("cell_hash", cs, nz)?,
-                    particle_id: device.alloc("particle_id", cs, nz)?,
-                    hash_scratch: device.alloc("cell_hash_scratch", cs, nz)?,
-                    id_scratch: device.alloc("particle_id_scratch", cs, nz)?,
-                    histogram_buf: device.alloc(
-                        "radix_histogram",
-                        cs,
-                        (RADIX_DIGITS * u64::from(groups)) as usize,
-                    )?,
+                    particle_bucket: device.alloc("particle_bucket", cs, nz)?,
+                    bucket_slot: device.alloc("bucket_slot", cs, nz)?,
+                    sorted_id: device.alloc("sorted_id", cs, nz)?,
+                    bucket_start: device.alloc("bucket_start", cs, starts as usize)?,
                     block_sums_buf: device.alloc(
-                        "radix_block_sums",
+                        "scan_block_sums",
                         cs,
-                        scan_blocks(RADIX_DIGITS * u64::from(groups), plan.spec.work_group_size)
-                            as usize,
+                        scan_blocks(starts, plan.spec.work_group_size) as usize,
                     )?,
-                    bucket_range: device.alloc("bucket_range", cs, table_size as usize)?,
                 }))
             }
             SearchMethod::Ugm {
@@ -760,6 +717,14 @@ impl ContactSearch {
         }
         match &self.parts {
             Parts::Igm(p) => {
+                let starts = u64::from(p.table_size) + 1;
+                l.launch(
+                    "igm_clear_counts",
+                    &p.clear_counts,
+                    &[Arg::buf(&p.bucket_start)],
+                    starts,
+                )?;
+                // Kernel 1, counting every particle into its bucket.
                 l.launch(
                     "igm_hash_particles",
                     &p.hash_particles,
@@ -767,86 +732,52 @@ impl ContactSearch {
                         pos,
                         Arg::U32(n),
                         cell,
-                        Arg::buf(&p.cell_hash),
-                        Arg::buf(&p.particle_id),
+                        Arg::buf(&p.particle_bucket),
+                        Arg::buf(&p.bucket_slot),
+                        Arg::buf(&p.bucket_start),
                     ],
                     n.into(),
                 )?;
-                // Kernel 2: radix sort, ping-ponging between the buffers and their scratch twins.
-                let (mut keys, mut vals) = (&p.cell_hash, &p.particle_id);
-                let (mut keys_alt, mut vals_alt) = (&p.hash_scratch, &p.id_scratch);
-                let groups = u64::from(p.groups);
+                // Kernel 3 by prefix sum: the counts become the bucket starts.
                 let wg = u64::from(spec.work_group_size);
-                let entries = RADIX_DIGITS * groups;
-                let blocks = scan_blocks(entries, spec.work_group_size);
-                for pass in 0..p.passes {
-                    let shift = Arg::U32(pass * RADIX_BITS);
-                    l.launch(
-                        "radix_histogram",
-                        &p.histogram,
-                        &[
-                            Arg::buf(keys),
-                            Arg::U32(n),
-                            shift,
-                            Arg::U32(p.groups),
-                            Arg::buf(&p.histogram_buf),
-                        ],
-                        groups * wg,
-                    )?;
-                    l.launch(
-                        "radix_block_sums",
-                        &p.block_sums,
-                        &[
-                            Arg::buf(&p.histogram_buf),
-                            Arg::U32(entries as u32),
-                            Arg::buf(&p.block_sums_buf),
-                        ],
-                        blocks * wg,
-                    )?;
-                    l.launch(
-                        "radix_scan",
-                        &p.scan,
-                        &[Arg::buf(&p.block_sums_buf), Arg::U32(blocks as u32)],
-                        wg,
-                    )?;
-                    l.launch(
-                        "radix_scan_blocks",
-                        &p.scan_blocks,
-                        &[
-                            Arg::buf(&p.histogram_buf),
-                            Arg::U32(entries as u32),
-                            Arg::buf(&p.block_sums_buf),
-                        ],
-                        blocks * wg,
-                    )?;
-                    l.launch(
-                        "radix_scatter",
-                        &p.scatter,
-                        &[
-                            Arg::buf(keys),
-                            Arg::buf(vals),
-                            Arg::buf(keys_alt),
-                            Arg::buf(vals_alt),
-                            Arg::U32(n),
-                            shift,
-                            Arg::U32(p.groups),
-                            Arg::buf(&p.histogram_buf),
-                        ],
-                        groups * wg,
-                    )?;
-                    std::mem::swap(&mut keys, &mut keys_alt);
-                    std::mem::swap(&mut vals, &mut vals_alt);
-                }
+                let blocks = scan_blocks(starts, spec.work_group_size);
                 l.launch(
-                    "igm_clear_buckets",
-                    &p.clear_buckets,
-                    &[Arg::buf(&p.bucket_range)],
-                    p.table_size.into(),
+                    "scan_block_sums",
+                    &p.block_sums,
+                    &[
+                        Arg::buf(&p.bucket_start),
+                        Arg::U32(starts as u32),
+                        Arg::buf(&p.block_sums_buf),
+                    ],
+                    blocks * wg,
                 )?;
                 l.launch(
-                    "igm_find_bucket_bounds",
-                    &p.bucket_bounds,
-                    &[Arg::buf(keys), Arg::U32(n), Arg::buf(&p.bucket_range)],
+                    "scan_single_group",
+                    &p.scan_single_group,
+                    &[Arg::buf(&p.block_sums_buf), Arg::U32(blocks as u32)],
+                    wg,
+                )?;
+                l.launch(
+                    "scan_blocks",
+                    &p.scan_blocks,
+                    &[
+                        Arg::buf(&p.bucket_start),
+                        Arg::U32(starts as u32),
+                        Arg::buf(&p.block_sums_buf),
+                    ],
+                    blocks * wg,
+                )?;
+                // Kernel 2: the counting sort's scatter.
+                l.launch(
+                    "igm_scatter",
+                    &p.scatter,
+                    &[
+                        Arg::buf(&p.particle_bucket),
+                        Arg::buf(&p.bucket_slot),
+                        Arg::U32(n),
+                        Arg::buf(&p.bucket_start),
+                        Arg::buf(&p.sorted_id),
+                    ],
                     n.into(),
                 )?;
                 l.launch(
@@ -856,8 +787,8 @@ impl ContactSearch {
                         pos,
                         Arg::U32(n),
                         cell,
-                        Arg::buf(vals),
-                        Arg::buf(&p.bucket_range),
+                        Arg::buf(&p.sorted_id),
+                        Arg::buf(&p.bucket_start),
                         Arg::buf(&out.lists.counts),
                         Arg::buf(&out.lists.ids),
                         Arg::buf(&out.potential_n),
@@ -1021,7 +952,7 @@ impl ContactSearch {
         &self.out.guards
     }
 
-    /// IGM only: the sorted hashes and ids and the bucket bounds of the last search.
+    /// IGM only: the buckets, the sorted ids and the bucket starts of the last search.
     ///
     /// # Errors
     /// A transfer failure.
@@ -1030,13 +961,10 @@ impl ContactSearch {
             return Ok(None);
         };
         let device = &self.launcher.device();
-        let (keys, ids) = p.sorted();
-        let ranges = device.read(&p.bucket_range)?;
         Ok(Some(IgmTables {
-            sorted_hash: device.read(keys)?,
-            sorted_id: device.read(ids)?,
-            bucket_start: ranges.iter().map(|r| r[0]).collect(),
-            bucket_end: ranges.iter().map(|r| r[1]).collect(),
+            particle_bucket: device.read(&p.particle_bucket)?,
+            sorted_id: device.read(&p.sorted_id)?,
+            bucket_start: device.read(&p.bucket_start)?,
         }))
     }
 

@@ -177,14 +177,14 @@ fn check_spec_for(info: &DeviceInfo, spec: &Spec) -> Result<()> {
         });
     }
     let wg = spec.work_group_size as usize;
-    // The radix sort keeps one counter per digit and work item in local memory.
-    let local = (1usize << dem_codegen::RADIX_BITS) * wg * 4;
+    // The prefix sum keeps one uint per work item in local memory.
+    let local = wg * 4;
     if wg > info.max_work_group_size || local as u64 > info.local_mem_bytes {
         return Err(DemError::InvalidInput {
             field: "work_group_size".into(),
             value: wg.to_string(),
             limit: format!(
-                "device {:?} allows at most {} work items and {} bytes of local memory (the sort needs {local})",
+                "device {:?} allows at most {} work items and {} bytes of local memory (the prefix sum needs {local})",
                 info.name, info.max_work_group_size, info.local_mem_bytes
             ),
         });

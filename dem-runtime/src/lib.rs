@@ -4,8 +4,9 @@
 //!   an in-order profiling queue, the program cache (one build per spec) and the
 //!   [`MemoryTracker`] through which every buffer is allocated.
 //! * [`Positions`]: particle centres and radii on the device.
-//! * [`ContactSearch`]: the IGM pipeline (hash, radix sort, bucket bounds, narrow phase) or the
-//!   UGM baseline, producing per-particle contact lists with overflow detection.
+//! * [`ContactSearch`]: the IGM pipeline (hash and count, prefix sum into bucket starts,
+//!   scatter, narrow phase) or the UGM baseline, producing per-particle contact lists with
+//!   overflow detection.
 //!
 //! All `unsafe` OpenCL calls live in one private module, the launch layer.
 

@@ -190,7 +190,14 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
                 precision.name()
             );
         }
-        Ok((slope(&samples), seconds, sim.steps()))
+        let rate = slope(&samples);
+        eprintln!(
+            "discharge at {:.1} % of t_R, {}: {rate:.4} kg/s, {} steps in {seconds:.1} s",
+            100.0 * fraction,
+            precision.name(),
+            sim.steps()
+        );
+        Ok((rate, seconds, sim.steps()))
     };
     let (reference, ref_seconds, ref_steps) = flow(&discharge, args.reference, Precision::F64)?;
     // The flow's own variability: the reference run again, `--twins` times, with every particle

@@ -12,7 +12,7 @@
 # Then call the device tool with carry [".device"] and command `bash examples/bench/gpu.sh`.
 # Results come back as $OUT/results.tgz (packed after every step, so a cut-off run keeps them).
 . .device/opencl-env.sh
-export DEM_DEVICE=nvidia INSTA_WORKSPACE_ROOT=$PWD PYTHONUNBUFFERED=1
+export DEM_DEVICE=nvidia INSTA_WORKSPACE_ROOT=$PWD PYTHONUNBUFFERED=1 PYTHONIOENCODING=utf-8
 R=/tmp/results; mkdir -p "$R"; B=.device/bin/bench; T0=$(date +%s)
 pack() { echo "-- $(( $(date +%s) - T0 )) s"; tar czf "$OUT/results.tgz" -C "$R" . ; }
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader | tee "$R/gpu.txt"
@@ -24,4 +24,5 @@ mkdir -p /tmp/wp && tar xzf .device/warp-slim.tgz -C /tmp/wp
 PYTHONPATH=/tmp/wp timeout 60 python3 examples/bench/warp_peer.py .device /tmp/points "$R/peer_ours.csv" "$R" 2>&1 | tee "$R/warp.log" | tail -3; pack
 timeout 100 $B --out "$R" --scale paper search --warmup 60 --samples 2 --every 40 --repeat 2 2>&1 | tee "$R/search.log" | grep -v "^ "; pack
 timeout 120 $B --out "$R/scaling2" --scale paper scaling --problems avalanche,discharge --methods morton-s5,ugm --warmup 20 --steps 60 --profiled 10 2>&1 | tee "$R/scaling2.log" | grep -v "^ "; pack
-timeout 120 $B --out "$R" --scale paper accuracy --twins 2 2>&1 | tee "$R/accuracy.log" | tail -2; pack
+timeout 30 $B --out "$R" --scale paper memory 2>&1 | tee "$R/memory.log" | tail -2; pack
+timeout 200 $B --out "$R" --scale paper accuracy --twins 2 2>&1 | tee "$R/accuracy.log" | tail -14; pack

@@ -64,9 +64,8 @@ pub struct SearchArgs {
 fn stage(kernel: &str) -> &'static str {
     match kernel {
         "igm_hash_particles" => "hash",
-        "radix_histogram" | "radix_block_sums" | "radix_scan" | "radix_scan_blocks"
-        | "radix_scatter" => "sort",
-        "igm_clear_buckets" | "igm_find_bucket_bounds" => "buckets",
+        "igm_scatter" => "sort",
+        "igm_clear_counts" | "scan_block_sums" | "scan_single_group" | "scan_blocks" => "buckets",
         "ugm_clear_cells" | "ugm_insert" => "grid",
         "igm_narrow_phase" | "ugm_narrow_phase" => "narrow",
         "dem_reset_guards" => "guards",
@@ -123,7 +122,11 @@ pub fn run_search(ctx: &Bench, args: &SearchArgs) -> Result<()> {
                     &scene,
                     &simulation_options(problem, variant, precision, radius),
                 )?;
-                if plan.total_bytes() > ctx.device.info().global_mem_bytes / 2 {
+                // Beside the driving simulation: half the device, and every buffer within the
+                // allocation limit.
+                let too_large = plan.total_bytes() > ctx.device.info().global_mem_bytes / 2
+                    || ctx.device.check_plan(&plan.memory, "search").is_err();
+                if too_large {
                     eprintln!(
                         "{} {count} {}: skipped, too large",
                         problem.label(),
@@ -291,8 +294,18 @@ pub fn run_scaling(ctx: &Bench, args: &ScalingArgs) -> Result<()> {
         "contacts_per_particle",
         "status",
     ]);
+    // Device time per step of every kernel, for the breakdown behind each row.
+    let mut kernels = Table::new(&[
+        "problem",
+        "particles",
+        "method",
+        "precision",
+        "kernel",
+        "stage",
+        "launches_per_step",
+        "ms_per_step",
+    ]);
     let mut curves = Vec::new();
-    let global = ctx.device.info().global_mem_bytes;
     for &problem in &args.problems {
         for &variant in &variants {
             let mut points = Vec::new();
@@ -319,23 +332,13 @@ pub fn run_scaling(ctx: &Bench, args: &ScalingArgs) -> Result<()> {
                         status.into(),
                     ]);
                 };
-                match SimulationPlan::new(&scene, &options) {
-                    Ok(plan) if plan.total_bytes() > global / 10 * 9 => {
-                        skip(
-                            format!(
-                                "not run: needs {:.1} GiB of {:.1}",
-                                plan.total_bytes() as f64 / (1u64 << 30) as f64,
-                                global as f64 / (1u64 << 30) as f64
-                            ),
-                            &mut table,
-                        );
-                        continue;
-                    }
-                    Err(e) => {
-                        skip(format!("not run: {e}"), &mut table);
-                        continue;
-                    }
-                    Ok(_) => {}
+                // Cases the device cannot hold (in total, or one buffer over the allocation
+                // limit) are listed as not run, with the reason, and the others go on.
+                let fits = SimulationPlan::new(&scene, &options)
+                    .and_then(|plan| ctx.device.check_plan(&plan.memory, "simulation"));
+                if let Err(e) = fits {
+                    skip(format!("not run: {e}"), &mut table);
+                    continue;
                 }
                 let mut sim = Simulation::new(&ctx.device, &scene, &options)?;
                 sim.run(args.warmup)?;
@@ -347,6 +350,18 @@ pub fn run_scaling(ctx: &Bench, args: &ScalingArgs) -> Result<()> {
                 sim.run(args.profiled)?;
                 let times = sim.kernel_times()?;
                 let stages = stage_ms(&times, args.profiled as f64);
+                for (kernel, t) in times.iter() {
+                    kernels.push(vec![
+                        problem.label().into(),
+                        count.into(),
+                        variant.label().into(),
+                        precision.name().into(),
+                        (*kernel).into(),
+                        stage(kernel).into(),
+                        (t.launches as f64 / args.profiled as f64).into(),
+                        (t.nanoseconds as f64 * 1e-6 / args.profiled as f64).into(),
+                    ]);
+                }
                 let stats = sim.search_stats()?;
                 let energy = sim.kinetic_energy()?;
                 if stats.contact_entries == 0 || !energy.is_finite() {
@@ -387,6 +402,7 @@ pub fn run_scaling(ctx: &Bench, args: &ScalingArgs) -> Result<()> {
                     "ok".into(),
                 ]);
                 table.write(&ctx.out, "scaling", &ctx.meta())?; // kept if a later size is cut off
+                kernels.write(&ctx.out, "scaling_kernels", &ctx.meta())?;
                 points.push((count as f64, ms));
             }
             curves.push(Series {
@@ -416,6 +432,9 @@ pub fn run_scaling(ctx: &Bench, args: &ScalingArgs) -> Result<()> {
         args.steps, args.warmup, args.profiled
     ));
     md.push_str(&table.markdown());
+    md.push_str(
+        "\nDevice time per step of every kernel, for each row above: `scaling_kernels.csv`.\n",
+    );
     ctx.write_section("scaling", &md)?;
     Ok(())
 }

@@ -14,7 +14,7 @@ import warp_contact_search as peer  # noqa: E402
 
 points_dir, ours_csv, out_dir = sys.argv[2], sys.argv[3], sys.argv[4]
 rows = []
-for case in csv.DictReader(open(os.path.join(points_dir, "cases.csv"))):
+for case in csv.DictReader(open(os.path.join(points_dir, "cases.csv"), encoding="utf-8")):
     pts = np.load(os.path.join(points_dir, case["file"])).astype(np.float32)
     r = float(case["radius"])
     n = len(pts)
@@ -25,12 +25,12 @@ for case in csv.DictReader(open(os.path.join(points_dir, "cases.csv"))):
                          total_ms=b + q, contacts=c))
         print(f"{case['case']:<24} S{f} warp build {b:.3f} + query {q:.3f} = {b + q:.3f} ms, {c} contacts",
               flush=True)
-with open(os.path.join(out_dir, "peer_warp.csv"), "w") as fh:
+with open(os.path.join(out_dir, "peer_warp.csv"), "w", encoding="utf-8") as fh:
     w = csv.DictWriter(fh, fieldnames=list(rows[0]))
     w.writeheader()
     w.writerows(rows)
 
-ours = list(csv.DictReader(open(ours_csv)))
+ours = list(csv.DictReader(open(ours_csv, encoding="utf-8")))
 md = [f"Warp {wp.config.version} on {wp.get_device().name}; the same particle sets (f32). Times are "
       "wall clock per search (Warp: build + query, each synchronised; ours: `search.run` then "
       "`finish`, averaged over 10), contacts are pairs.\n",
@@ -44,5 +44,5 @@ for row in rows:
     md.append(f"| {row['case']} | {row['particles']} | {row['table']} | {row['total_ms']:.3f} | "
               f"{float(uni['search_ms_wall']):.3f} | {float(mor['search_ms_wall']):.3f} | "
               f"{row['total_ms'] / best:.2f} | {row['contacts']} | {uni['contacts']} |")
-open(os.path.join(out_dir, "peer.md"), "w").write("\n".join(md) + "\n")
+open(os.path.join(out_dir, "peer.md"), "w", encoding="utf-8").write("\n".join(md) + "\n")
 print("\n".join(md))

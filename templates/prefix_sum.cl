@@ -1,0 +1,82 @@
+// Exclusive prefix sum of a uint array in place, in three kernels: sums of blocks of SCAN_BLOCK
+// entries (scan_block_sums), their scan by one work group (scan_single_group), and the scan of
+// each block from its offset (scan_blocks), so that every work group of the device takes part.
+#define SCAN_ITEMS {{ scan_items }}u
+#define SCAN_BLOCK (DEM_WG * SCAN_ITEMS)
+
+// Sum of each block of SCAN_BLOCK consecutive entries of values[0 .. total).
+__kernel __attribute__((reqd_work_group_size(DEM_WG, 1, 1)))
+void scan_block_sums(__global const uint* values, const uint total, __global uint* block_sums) {
+    __local uint sums[DEM_WG];
+    const uint lid = get_local_id(0);
+    const uint base = get_group_id(0) * SCAN_BLOCK;
+    uint own = 0;
+    for (uint k = 0; k < SCAN_ITEMS; ++k) {
+        const uint idx = base + k * DEM_WG + lid;
+        if (idx < total) own += values[idx];
+    }
+    sums[lid] = own;
+    barrier(CLK_LOCAL_MEM_FENCE);
+    for (uint width = DEM_WG / 2u; width > 0u; width >>= 1) {
+        if (lid < width) sums[lid] += sums[lid + width];
+        barrier(CLK_LOCAL_MEM_FENCE);
+    }
+    if (lid == 0u) block_sums[get_group_id(0)] = sums[0];
+}
+
+// Exclusive prefix sum of each block of values[0 .. total) in place, starting from the block's
+// offset (the exclusive scan of the block sums).
+__kernel __attribute__((reqd_work_group_size(DEM_WG, 1, 1)))
+void scan_blocks(__global uint* values, const uint total, __global const uint* block_offsets) {
+    __local uint sums[DEM_WG];
+    const uint lid = get_local_id(0);
+    const uint group = get_group_id(0);
+    const uint first = group * SCAN_BLOCK + lid * SCAN_ITEMS;
+    uint own = 0;
+    for (uint k = 0; k < SCAN_ITEMS; ++k) {
+        if (first + k < total) own += values[first + k];
+    }
+    sums[lid] = own;
+    barrier(CLK_LOCAL_MEM_FENCE);
+    for (uint offset = 1; offset < DEM_WG; offset <<= 1) {
+        const uint left = lid >= offset ? sums[lid - offset] : 0u;
+        barrier(CLK_LOCAL_MEM_FENCE);
+        sums[lid] += left;
+        barrier(CLK_LOCAL_MEM_FENCE);
+    }
+    uint running = block_offsets[group] + sums[lid] - own;
+    for (uint k = 0; k < SCAN_ITEMS; ++k) {
+        if (first + k < total) {
+            const uint count = values[first + k];
+            values[first + k] = running;
+            running += count;
+        }
+    }
+}
+
+// Exclusive prefix sum of values[0 .. total) in place, by a single work group (here: of the
+// block sums, a few thousand entries at most for millions of particles).
+__kernel __attribute__((reqd_work_group_size(DEM_WG, 1, 1)))
+void scan_single_group(__global uint* values, const uint total) {
+    __local uint sums[DEM_WG];
+    const uint lid = get_local_id(0);
+    const uint chunk = (total + DEM_WG - 1u) / DEM_WG;
+    const uint begin = min(lid * chunk, total);
+    const uint end = min(begin + chunk, total);
+    uint own = 0;
+    for (uint i = begin; i < end; ++i) own += values[i];
+    sums[lid] = own;
+    barrier(CLK_LOCAL_MEM_FENCE);
+    for (uint offset = 1; offset < DEM_WG; offset <<= 1) {
+        const uint left = lid >= offset ? sums[lid - offset] : 0u;
+        barrier(CLK_LOCAL_MEM_FENCE);
+        sums[lid] += left;
+        barrier(CLK_LOCAL_MEM_FENCE);
+    }
+    uint running = sums[lid] - own;
+    for (uint i = begin; i < end; ++i) {
+        const uint count = values[i];
+        values[i] = running;
+        running += count;
+    }
+}
