@@ -58,8 +58,13 @@ void igm_narrow_phase(__global const real4* pos_radius, const uint n, const real
     __global uint* list = contact_ids + (ulong)i * DEM_CONTACT_CAPACITY;
     uint found = 0;
     uint tested = 0;
+    // Not unrolled: NVIDIA's OpenCL compiler (driver 580) once produced a faulting kernel from
+    // the unrolled 27-cell loop of an earlier version of this kernel (docs/gpu-validation.md).
+    #pragma unroll 1
     for (int dz = -1; dz <= 1; ++dz) {
+        #pragma unroll 1
         for (int dy = -1; dy <= 1; ++dy) {
+            #pragma unroll 1
             for (int dx = -1; dx <= 1; ++dx) {
                 const uint b = dem_bucket(cx + dx, cy + dy, cz + dz);
                 const uint end = bucket_start[b + 1u];
