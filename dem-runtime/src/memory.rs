@@ -48,7 +48,7 @@ impl Category {
 /// One buffer: its name, size and category.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct BufferRecord {
-    /// Name, e.g. `bucket_range`.
+    /// Name, e.g. `bucket_start`.
     pub name: String,
     /// Size in bytes.
     pub bytes: u64,
