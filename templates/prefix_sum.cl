@@ -55,7 +55,8 @@ void scan_blocks(__global uint* values, const uint total, __global const uint* b
 }
 
 // Exclusive prefix sum of values[0 .. total) in place, by a single work group (here: of the
-// block sums, a few thousand entries at most for millions of particles).
+// block sums, one per SCAN_BLOCK buckets: about 18 000 for S5 of 3.7 million particles with
+// work groups of 128, so about 140 entries summed in sequence per work item).
 __kernel __attribute__((reqd_work_group_size(DEM_WG, 1, 1)))
 void scan_single_group(__global uint* values, const uint total) {
     __local uint sums[DEM_WG];

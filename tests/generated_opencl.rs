@@ -414,7 +414,8 @@ fn generated_sources_have_the_expected_structure() {
                     "dem_hash_code",
                     "dem_bucket",
                     "DEM_TABLE_SIZE",
-                    "RADIX_BLOCK",
+                    "SCAN_BLOCK",
+                    "scan_blocks",
                 ] {
                     assert!(!ids.contains(&banned), "{name}: UGM code has {banned}");
                 }

@@ -64,7 +64,7 @@ impl TableSize {
     ///
     /// # Errors
     /// [`SpecError::TableSize`] when the result is 0 or does not fit the 31-bit bucket index
-    /// (bucket start/end are `int` on the device, with −1 marking an empty bucket).
+    /// (the device keeps table size + 1 bucket starts as `uint`s).
     pub fn resolve(self, particles: u32) -> Result<u32, SpecError> {
         let buckets = match self {
             TableSize::PerParticle(factor) => u64::from(factor) * u64::from(particles.max(1)),

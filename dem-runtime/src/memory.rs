@@ -11,7 +11,7 @@ use std::sync::{Arc, Mutex, PoisonError};
 /// What a buffer is for, as the paper's memory figures group it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Category {
-    /// Hash keys, particle ids, sort scratch, bucket bounds, UGM cells.
+    /// Buckets, slots and sorted ids of the particles, bucket starts, UGM cells.
     ContactSearch,
     /// Positions, radii, velocities and the rest of the particle state.
     ParticleState,
