@@ -24,5 +24,5 @@ mkdir -p /tmp/wp && tar xzf .device/warp-slim.tgz -C /tmp/wp
 PYTHONPATH=/tmp/wp timeout 60 python3 examples/bench/warp_peer.py .device /tmp/points "$R/peer_ours.csv" "$R" 2>&1 | tee "$R/warp.log" | tail -3; pack
 timeout 100 $B --out "$R" --scale paper search --warmup 60 --samples 2 --every 40 --repeat 2 2>&1 | tee "$R/search.log" | grep -v "^ "; pack
 timeout 30 $B --out "$R" --scale paper memory 2>&1 | tee "$R/memory.log" | tail -2; pack
-timeout 120 $B --out "$R/scaling2" --scale paper scaling --problems avalanche,discharge --methods morton-s5,ugm --warmup 20 --steps 60 --profiled 10 2>&1 | tee "$R/scaling2.log" | grep -v "^ "; pack
+timeout 120 $B --out "$R/scaling2" --scale paper scaling --problems discharge,avalanche --methods morton-s5,ugm --warmup 20 --steps 60 --profiled 10 2>&1 | tee "$R/scaling2.log" | grep -v "^ "; pack
 timeout 200 $B --out "$R" --scale paper accuracy --twins 2 2>&1 | tee "$R/accuracy.log" | tail -14; pack
