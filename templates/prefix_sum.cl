@@ -4,6 +4,20 @@
 #define SCAN_ITEMS {{ scan_items }}u
 #define SCAN_BLOCK (DEM_WG * SCAN_ITEMS)
 
+// Sum of `own` over the work items before this one (a Hillis-Steele scan in `sums`, one entry
+// per work item); every work item of the group must call it.
+inline uint dem_exclusive_scan_in_group(__local uint* sums, const uint lid, const uint own) {
+    sums[lid] = own;
+    barrier(CLK_LOCAL_MEM_FENCE);
+    for (uint offset = 1; offset < DEM_WG; offset <<= 1) {
+        const uint left = lid >= offset ? sums[lid - offset] : 0u;
+        barrier(CLK_LOCAL_MEM_FENCE);
+        sums[lid] += left;
+        barrier(CLK_LOCAL_MEM_FENCE);
+    }
+    return sums[lid] - own;
+}
+
 // Sum of each block of SCAN_BLOCK consecutive entries of values[0 .. total).
 __kernel __attribute__((reqd_work_group_size(DEM_WG, 1, 1)))
 void scan_block_sums(__global const uint* values, const uint total, __global uint* block_sums) {
@@ -36,15 +50,7 @@ void scan_blocks(__global uint* values, const uint total, __global const uint* b
     for (uint k = 0; k < SCAN_ITEMS; ++k) {
         if (first + k < total) own += values[first + k];
     }
-    sums[lid] = own;
-    barrier(CLK_LOCAL_MEM_FENCE);
-    for (uint offset = 1; offset < DEM_WG; offset <<= 1) {
-        const uint left = lid >= offset ? sums[lid - offset] : 0u;
-        barrier(CLK_LOCAL_MEM_FENCE);
-        sums[lid] += left;
-        barrier(CLK_LOCAL_MEM_FENCE);
-    }
-    uint running = block_offsets[group] + sums[lid] - own;
+    uint running = block_offsets[group] + dem_exclusive_scan_in_group(sums, lid, own);
     for (uint k = 0; k < SCAN_ITEMS; ++k) {
         if (first + k < total) {
             const uint count = values[first + k];
@@ -66,15 +72,7 @@ void scan_single_group(__global uint* values, const uint total) {
     const uint end = min(begin + chunk, total);
     uint own = 0;
     for (uint i = begin; i < end; ++i) own += values[i];
-    sums[lid] = own;
-    barrier(CLK_LOCAL_MEM_FENCE);
-    for (uint offset = 1; offset < DEM_WG; offset <<= 1) {
-        const uint left = lid >= offset ? sums[lid - offset] : 0u;
-        barrier(CLK_LOCAL_MEM_FENCE);
-        sums[lid] += left;
-        barrier(CLK_LOCAL_MEM_FENCE);
-    }
-    uint running = sums[lid] - own;
+    uint running = dem_exclusive_scan_in_group(sums, lid, own);
     for (uint i = begin; i < end; ++i) {
         const uint count = values[i];
         values[i] = running;

@@ -741,32 +741,20 @@ impl ContactSearch {
                 // Kernel 3 by prefix sum: the counts become the bucket starts.
                 let wg = u64::from(spec.work_group_size);
                 let blocks = scan_blocks(starts, spec.work_group_size);
-                l.launch(
-                    "scan_block_sums",
-                    &p.block_sums,
-                    &[
-                        Arg::buf(&p.bucket_start),
-                        Arg::U32(starts as u32),
-                        Arg::buf(&p.block_sums_buf),
-                    ],
-                    blocks * wg,
-                )?;
+                // The first and the last kernel of the scan take the same arguments.
+                let scan_args = [
+                    Arg::buf(&p.bucket_start),
+                    Arg::U32(starts as u32),
+                    Arg::buf(&p.block_sums_buf),
+                ];
+                l.launch("scan_block_sums", &p.block_sums, &scan_args, blocks * wg)?;
                 l.launch(
                     "scan_single_group",
                     &p.scan_single_group,
                     &[Arg::buf(&p.block_sums_buf), Arg::U32(blocks as u32)],
                     wg,
                 )?;
-                l.launch(
-                    "scan_blocks",
-                    &p.scan_blocks,
-                    &[
-                        Arg::buf(&p.bucket_start),
-                        Arg::U32(starts as u32),
-                        Arg::buf(&p.block_sums_buf),
-                    ],
-                    blocks * wg,
-                )?;
+                l.launch("scan_blocks", &p.scan_blocks, &scan_args, blocks * wg)?;
                 // Kernel 2: the counting sort's scatter.
                 l.launch(
                     "igm_scatter",

@@ -193,6 +193,15 @@ impl Scene {
         if hi > lo { hi - lo } else { 0.0 }
     }
 
+    /// The smallest radius of the particles of material `material`, if it has any.
+    fn smallest_radius(&self, material: usize) -> Option<f64> {
+        self.particles
+            .iter()
+            .filter(|p| p.material == material)
+            .map(|p| p.radius)
+            .reduce(f64::min)
+    }
+
     /// The largest initial particle speed and the largest wall speed.
     fn largest_speeds(&self) -> (f64, f64) {
         let fastest = self.particles.iter().map(|p| norm(p.velocity));
@@ -216,13 +225,7 @@ impl Scene {
         let mut elastic: f64 = 0.0;
         if initial_overlap > 0.0 {
             for (k, m) in self.materials.iter().enumerate() {
-                let Some(r) = self
-                    .particles
-                    .iter()
-                    .filter(|p| p.material == k)
-                    .map(|p| p.radius)
-                    .reduce(f64::min)
-                else {
+                let Some(r) = self.smallest_radius(k) else {
                     continue;
                 };
                 let partners = self.materials.iter().chain(
@@ -373,13 +376,7 @@ impl TimeStepReport {
         let mut contact = f64::INFINITY;
         // The smallest particle of each material gives its shortest times.
         for (k, m) in scene.materials.iter().enumerate() {
-            let Some(r) = scene
-                .particles
-                .iter()
-                .filter(|p| p.material == k)
-                .map(|p| p.radius)
-                .reduce(f64::min)
-            else {
+            let Some(r) = scene.smallest_radius(k) else {
                 continue;
             };
             let mass = m.density * 4.0 / 3.0 * std::f64::consts::PI * r.powi(3);
