@@ -3,12 +3,18 @@
 // over the table and one scatter give both the sorted PARTICLE_ID (kernel 2) and the bucket
 // bounds (kernel 3): bucket b holds sorted_id[bucket_start[b] .. bucket_start[b + 1]).
 
-// Zeroes the DEM_TABLE_SIZE + 1 bucket counters before kernel 1 counts into them.
+// Zeroes the DEM_TABLE_SIZE + 1 bucket counters before kernel 1 counts into them, four per work
+// item (one 16-byte store; the buffer starts at an aligned address), the last few one by one.
 __kernel __attribute__((reqd_work_group_size(DEM_WG, 1, 1)))
 void igm_clear_counts(__global uint* bucket_start) {
-    const uint b = get_global_id(0);
-    if (b > DEM_TABLE_SIZE) return;
-    bucket_start[b] = 0u;
+    const uint g = get_global_id(0);
+    const uint first = 4u * g;
+    if (first > DEM_TABLE_SIZE) return;
+    if (DEM_TABLE_SIZE - first >= 3u) {
+        ((__global uint4*)bucket_start)[g] = (uint4)(0u);
+        return;
+    }
+    for (uint b = first; b <= DEM_TABLE_SIZE; ++b) bucket_start[b] = 0u;
 }
 
 // Kernel 1: the bucket (hash of the cell) of every particle, counted into its bucket; the count
@@ -59,7 +65,9 @@ void igm_narrow_phase(__global const real4* pos_radius, const uint n, const real
     uint found = 0;
     uint tested = 0;
     // Not unrolled: NVIDIA's OpenCL compiler (driver 580) once produced a faulting kernel from
-    // the unrolled 27-cell loop of an earlier version of this kernel (docs/gpu-validation.md).
+    // the unrolled 27-cell loop of an earlier version of this kernel, and with this version the
+    // unrolled loop kept the contact-search tests from finishing within 40 s on an H200, where
+    // they take 13 s as written (docs/benchmarks.md, call 4).
     #pragma unroll 1
     for (int dz = -1; dz <= 1; ++dz) {
         #pragma unroll 1

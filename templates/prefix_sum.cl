@@ -38,25 +38,39 @@ void scan_block_sums(__global const uint* values, const uint total, __global uin
     if (lid == 0u) block_sums[get_group_id(0)] = sums[0];
 }
 
+// Index into a block staged in local memory, padded by one word every 32, so that work items
+// reading SCAN_ITEMS consecutive entries each hit distinct banks.
+#define SCAN_PADDED(k) ((k) + ((k) >> 5))
+
 // Exclusive prefix sum of each block of values[0 .. total) in place, starting from the block's
-// offset (the exclusive scan of the block sums).
+// offset (the exclusive scan of the block sums). The block passes through local memory, so that
+// global memory is read and written in coalesced rows while every work item scans SCAN_ITEMS
+// consecutive entries.
 __kernel __attribute__((reqd_work_group_size(DEM_WG, 1, 1)))
 void scan_blocks(__global uint* values, const uint total, __global const uint* block_offsets) {
+    __local uint tile[SCAN_PADDED(SCAN_BLOCK)];
     __local uint sums[DEM_WG];
     const uint lid = get_local_id(0);
     const uint group = get_group_id(0);
-    const uint first = group * SCAN_BLOCK + lid * SCAN_ITEMS;
-    uint own = 0;
+    const uint base = group * SCAN_BLOCK;
     for (uint k = 0; k < SCAN_ITEMS; ++k) {
-        if (first + k < total) own += values[first + k];
+        const uint e = k * DEM_WG + lid;
+        tile[SCAN_PADDED(e)] = base + e < total ? values[base + e] : 0u;
     }
+    barrier(CLK_LOCAL_MEM_FENCE);
+    const uint first = lid * SCAN_ITEMS;
+    uint own = 0;
+    for (uint k = 0; k < SCAN_ITEMS; ++k) own += tile[SCAN_PADDED(first + k)];
     uint running = block_offsets[group] + dem_exclusive_scan_in_group(sums, lid, own);
     for (uint k = 0; k < SCAN_ITEMS; ++k) {
-        if (first + k < total) {
-            const uint count = values[first + k];
-            values[first + k] = running;
-            running += count;
-        }
+        const uint count = tile[SCAN_PADDED(first + k)];
+        tile[SCAN_PADDED(first + k)] = running;
+        running += count;
+    }
+    barrier(CLK_LOCAL_MEM_FENCE);
+    for (uint k = 0; k < SCAN_ITEMS; ++k) {
+        const uint e = k * DEM_WG + lid;
+        if (base + e < total) values[base + e] = tile[SCAN_PADDED(e)];
     }
 }
 

@@ -722,7 +722,7 @@ impl ContactSearch {
                     "igm_clear_counts",
                     &p.clear_counts,
                     &[Arg::buf(&p.bucket_start)],
-                    starts,
+                    starts.div_ceil(4),
                 )?;
                 // Kernel 1, counting every particle into its bucket.
                 l.launch(
