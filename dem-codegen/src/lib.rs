@@ -36,6 +36,7 @@ pub use hash::{
 };
 pub use render::{
     SCAN_ITEMS, render_contact_search, render_dsl_probe, render_hash_probe, render_solver,
+    scan_local_memory_bytes,
 };
 pub use spec::{
     Features, MAX_BUCKET_CAPACITY, MAX_CONTACT_CAPACITY, MAX_TABLE_SIZE, MAX_WORK_GROUP_SIZE,

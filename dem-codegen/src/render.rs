@@ -12,6 +12,16 @@ use crate::spec::{SearchMethod, Spec};
 /// scan block is `work_group_size × SCAN_ITEMS` entries.
 pub const SCAN_ITEMS: u32 = 8;
 
+/// Local memory of the prefix sum's largest work group (`scan_blocks`), in bytes: its block of
+/// `work_group_size × SCAN_ITEMS` counters, padded by one word in 32 against bank conflicts
+/// (`SCAN_PADDED` in `templates/prefix_sum.cl`), and one partial sum per work item.
+#[must_use]
+pub fn scan_local_memory_bytes(work_group_size: u32) -> u64 {
+    let block = u64::from(work_group_size) * u64::from(SCAN_ITEMS);
+    let padded = block + block / 32;
+    4 * (padded + u64::from(work_group_size))
+}
+
 /// What the hash template needs of a [`HashFunction`]: its DSL source (with its callees and its
 /// spec parameters as literals) and the device name to call.
 struct HashView {

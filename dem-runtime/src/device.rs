@@ -4,7 +4,7 @@ use std::collections::HashMap;
 use std::fmt;
 use std::sync::{Arc, Mutex, PoisonError};
 
-use dem_codegen::Spec;
+use dem_codegen::{Spec, scan_local_memory_bytes};
 use opencl3::command_queue::{CL_QUEUE_PROFILING_ENABLE, CommandQueue};
 use opencl3::context::Context;
 use opencl3::device::{CL_DEVICE_TYPE_ALL, CL_DEVICE_TYPE_GPU};
@@ -177,9 +177,8 @@ fn check_spec_for(info: &DeviceInfo, spec: &Spec) -> Result<()> {
         });
     }
     let wg = spec.work_group_size as usize;
-    // The prefix sum keeps one uint per work item in local memory.
-    let local = wg * 4;
-    if wg > info.max_work_group_size || local as u64 > info.local_mem_bytes {
+    let local = scan_local_memory_bytes(spec.work_group_size);
+    if wg > info.max_work_group_size || local > info.local_mem_bytes {
         return Err(DemError::InvalidInput {
             field: "work_group_size".into(),
             value: wg.to_string(),
@@ -502,6 +501,24 @@ mod tests {
         );
         assert!(err.to_string().contains("cl_khr_fp64"));
         assert!(check_spec_for(&info, &spec(Precision::F32)).is_ok());
+        // The prefix sum stages 8 counters per work item (padded) and one partial sum in local
+        // memory: 9472 bytes for work groups of 256, over a device with 8 KiB.
+        assert_eq!(scan_local_memory_bytes(256), 9472);
+        let small_local = DeviceInfo {
+            local_mem_bytes: 8192,
+            ..info
+        };
+        let mut wg256 = spec(Precision::F32);
+        wg256.work_group_size = 256;
+        let err = check_spec_for(&small_local, &wg256)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("work_group_size") && err.contains("needs 9472"),
+            "{err}"
+        );
+        wg256.work_group_size = 128;
+        assert!(check_spec_for(&small_local, &wg256).is_ok());
     }
 
     #[test]
