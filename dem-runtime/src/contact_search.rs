@@ -718,6 +718,7 @@ impl ContactSearch {
         match &self.parts {
             Parts::Igm(p) => {
                 let starts = u64::from(p.table_size) + 1;
+                // `igm_clear_counts` zeroes four counters per work item.
                 l.launch(
                     "igm_clear_counts",
                     &p.clear_counts,
