@@ -14,6 +14,7 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use clap::Parser;
+use dem::runtime::probe::record_impact;
 use dem::runtime::{
     Device, HashFunction, HertzImpact, Material, PairConstants, Particle, Precision, Scene,
     SearchOptions, Simulation, SimulationOptions, TableSize, Wall, write_atomically,
@@ -122,7 +123,7 @@ fn main() -> Result<()> {
             &on_wall(alumina, alloy, r, [vt, 0.0, -vn]),
             &options(closed.duration / 500.0, Precision::F64),
         )?;
-        let got = sim.record_impact(wall_overlap, 1_000_000)?;
+        let got = record_impact(&mut sim, wall_overlap, 1_000_000)?;
         let sliding = theta.tan() >= 3.5 * mu * (1.0 + e);
         let (spin, et) = if sliding {
             (
@@ -176,7 +177,7 @@ fn main() -> Result<()> {
                 &head_on(glass, 0.01, 10.0),
                 &options(c1.duration / steps, precision),
             )?;
-            let g1 = sim.record_impact(pair_overlap, 1_000_000)?;
+            let g1 = record_impact(&mut sim, pair_overlap, 1_000_000)?;
             let c2 = HertzImpact::new(
                 PairConstants::new(&aluminium, &rigid).e_star,
                 0.1,
@@ -188,7 +189,7 @@ fn main() -> Result<()> {
                 &on_wall(aluminium, rigid, 0.1, [0.0, 0.0, -0.2]),
                 &options(c2.duration / steps, precision),
             )?;
-            let g2 = sim.record_impact(wall_overlap, 1_000_000)?;
+            let g2 = record_impact(&mut sim, wall_overlap, 1_000_000)?;
             let c3 = HertzImpact::new(
                 PairConstants::new(&cast_iron, &rigid_half).e_star,
                 2.5e-3,
@@ -200,7 +201,7 @@ fn main() -> Result<()> {
                 &on_wall(cast_iron, rigid_half, 2.5e-3, [0.0, 0.0, -3.9]),
                 &options(c3.duration / steps, precision),
             )?;
-            let g3 = sim.record_impact(wall_overlap, 1_000_000)?;
+            let g3 = record_impact(&mut sim, wall_overlap, 1_000_000)?;
             let row = [
                 rel(g1.max_overlap, c1.max_overlap),
                 rel(g1.max_force, c1.max_force),

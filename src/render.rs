@@ -236,7 +236,7 @@ impl Image {
     pub fn write_png(&self, path: &Path) -> Result<()> {
         let bytes = self.encode_png().map_err(|message| DemError::Io {
             path: path.display().to_string(),
-            message: format!("PNG encoding: {message}"),
+            source: std::io::Error::other(format!("PNG encoding: {message}")),
         })?;
         dem_runtime::write_atomically(path, &bytes)
     }

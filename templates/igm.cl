@@ -5,8 +5,7 @@
 
 // Zeroes the DEM_TABLE_SIZE + 1 bucket counters before kernel 1 counts into them, four per work
 // item (one 16-byte store; the buffer starts at an aligned address), the last few one by one.
-__kernel __attribute__((reqd_work_group_size(DEM_WG, 1, 1)))
-void igm_clear_counts(__global uint* bucket_start) {
+{{ self.signature(kernels::IGM_CLEAR_COUNTS) }} {
     const uint g = get_global_id(0);
     const uint first = 4u * g;
     if (first > DEM_TABLE_SIZE) return;
@@ -19,10 +18,7 @@ void igm_clear_counts(__global uint* bucket_start) {
 
 // Kernel 1: the bucket (hash of the cell) of every particle, counted into its bucket; the count
 // before this particle's is its slot within the bucket.
-__kernel __attribute__((reqd_work_group_size(DEM_WG, 1, 1)))
-void igm_hash_particles(__global const real4* pos_radius, const uint n, const real cell_size,
-                        __global uint* particle_bucket, __global uint* bucket_slot,
-                        __global uint* bucket_count) {
+{{ self.signature(kernels::IGM_HASH_PARTICLES) }} {
     const uint i = get_global_id(0);
     if (i >= n) return;
     const real4 p = pos_radius[i];
@@ -35,9 +31,7 @@ void igm_hash_particles(__global const real4* pos_radius, const uint n, const re
 // Kernel 2 (after the prefix sum has turned the counts into bucket starts): every particle id
 // goes to its bucket's range. The order within a bucket follows the atomic counts, so it may
 // differ between runs; the narrow phase's output does not depend on it.
-__kernel __attribute__((reqd_work_group_size(DEM_WG, 1, 1)))
-void igm_scatter(__global const uint* particle_bucket, __global const uint* bucket_slot,
-                 const uint n, __global const uint* bucket_start, __global uint* sorted_id) {
+{{ self.signature(kernels::IGM_SCATTER) }} {
     const uint i = get_global_id(0);
     if (i >= n) return;
     sorted_id[bucket_start[particle_bucket[i]] + bucket_slot[i]] = i;
@@ -48,12 +42,7 @@ void igm_scatter(__global const uint* particle_bucket, __global const uint* buck
 // turn; when two cells share a bucket, its particles are tested twice, and a contact is kept
 // only from the cell the partner is in (a touching partner is at most one cell away, so that
 // cell is among the 27): each contact is found once, without a list of visited buckets.
-__kernel __attribute__((reqd_work_group_size(DEM_WG, 1, 1)))
-void igm_narrow_phase(__global const real4* pos_radius, const uint n, const real cell_size,
-                      __global const uint* sorted_id, __global const uint* bucket_start,
-                      __global uint* contact_n,
-                      __global uint* contact_ids, __global uint* potential_n,
-                      __global int* guards) {
+{{ self.signature(kernels::IGM_NARROW_PHASE) }} {
     const uint t = get_global_id(0);
     if (t >= n) return;
     const uint i = sorted_id[t];

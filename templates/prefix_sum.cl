@@ -19,8 +19,7 @@ inline uint dem_exclusive_scan_in_group(__local uint* sums, const uint lid, cons
 }
 
 // Sum of each block of SCAN_BLOCK consecutive entries of values[0 .. total).
-__kernel __attribute__((reqd_work_group_size(DEM_WG, 1, 1)))
-void scan_block_sums(__global const uint* values, const uint total, __global uint* block_sums) {
+{{ self.signature(kernels::SCAN_BLOCK_SUMS) }} {
     __local uint sums[DEM_WG];
     const uint lid = get_local_id(0);
     const uint base = get_group_id(0) * SCAN_BLOCK;
@@ -46,8 +45,7 @@ void scan_block_sums(__global const uint* values, const uint total, __global uin
 // offset (the exclusive scan of the block sums). The block passes through local memory, so that
 // global memory is read and written in coalesced rows while every work item scans SCAN_ITEMS
 // consecutive entries.
-__kernel __attribute__((reqd_work_group_size(DEM_WG, 1, 1)))
-void scan_blocks(__global uint* values, const uint total, __global const uint* block_offsets) {
+{{ self.signature(kernels::SCAN_BLOCKS) }} {
     __local uint tile[SCAN_PADDED(SCAN_BLOCK)];
     __local uint sums[DEM_WG];
     const uint lid = get_local_id(0);
@@ -77,8 +75,7 @@ void scan_blocks(__global uint* values, const uint total, __global const uint* b
 // Exclusive prefix sum of values[0 .. total) in place, by a single work group (here: of the
 // block sums, one per SCAN_BLOCK buckets: about 18 000 for S5 of 3.7 million particles with
 // work groups of 128, so about 140 entries summed in sequence per work item).
-__kernel __attribute__((reqd_work_group_size(DEM_WG, 1, 1)))
-void scan_single_group(__global uint* values, const uint total) {
+{{ self.signature(kernels::SCAN_SINGLE_GROUP) }} {
     __local uint sums[DEM_WG];
     const uint lid = get_local_id(0);
     const uint chunk = (total + DEM_WG - 1u) / DEM_WG;

@@ -13,34 +13,12 @@ typedef {{ prelude.real }}4 real4;
 #define DEM_CONTACT_CAPACITY {{ prelude.contact_capacity }}u
 
 // Guard words: written by kernels with atomics, read by the host only when it asks for diagnostics.
-#define GUARD_CONTACT_OVERFLOW_PARTICLE 0
-#define GUARD_CONTACT_OVERFLOW_COUNT 1
-#define GUARD_BUCKET_OVERFLOW_PARTICLE 2
-#define GUARD_BUCKET_OVERFLOW_COUNT 3
-#define GUARD_OUT_OF_GRID_PARTICLE 4
-#define GUARD_WALL_OVERFLOW_PARTICLE 5
-#define GUARD_WALL_OVERFLOW_COUNT 6
-#define GUARD_UNSTABLE_PARTICLE 7
-#define GUARD_UNSTABLE_STEP 8
-#define GUARD_UNSTABLE_KIND 9
-#define GUARD_UNSTABLE_OVERLAP_PERMILLE 10
-// Largest speed beyond the bound, as the bits of a non-negative float: for those, the int order
-// is the float order, so atomic_max on the bits keeps the largest speed.
-#define GUARD_UNSTABLE_SPEED_BITS 11
-// First step at which each kind of instability was seen: non-finite, overlap, speed.
-#define GUARD_UNSTABLE_NON_FINITE_STEP 12
-#define GUARD_UNSTABLE_OVERLAP_STEP 13
-#define GUARD_UNSTABLE_SPEED_STEP 14
-#define GUARD_WORDS 16
+{{ prelude.guard_defines }}
 
-__kernel void dem_reset_guards(__global int* guards) {
+{{ self.signature(kernels::DEM_RESET_GUARDS) }} {
     const uint g = get_global_id(0);
     if (g >= GUARD_WORDS) return;
-    const bool holds_particle = g == GUARD_CONTACT_OVERFLOW_PARTICLE
-        || g == GUARD_BUCKET_OVERFLOW_PARTICLE || g == GUARD_OUT_OF_GRID_PARTICLE
-        || g == GUARD_WALL_OVERFLOW_PARTICLE || g == GUARD_UNSTABLE_PARTICLE
-        || g == GUARD_UNSTABLE_STEP || g == GUARD_UNSTABLE_NON_FINITE_STEP
-        || g == GUARD_UNSTABLE_OVERLAP_STEP || g == GUARD_UNSTABLE_SPEED_STEP;
+    const bool holds_particle = {{ prelude.guard_minimum_words }};
     guards[g] = holds_particle ? INT_MAX : 0;
 }
 

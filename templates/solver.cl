@@ -11,6 +11,8 @@
 #define PAIR_GAMMA_T 3
 #define PAIR_MU 4
 #define PAIR_MU_ROLL 5
+// Kind bits of GUARD_UNSTABLE_KIND.
+{{ unstable_kinds }}
 {% if walls %}#define DEM_WALL_CAPACITY {{ wall_capacity }}u
 {% endif %}
 typedef struct {
@@ -77,11 +79,7 @@ inline dem_wrench dem_contact(const real3 n, const real delta, const real3 v_hal
 {% if friction %}
 // Carries each contact's tangential history from the previous list to the current one by matching
 // partner ids (both lists sorted); new contacts start from zero, ended contacts are dropped.
-__kernel __attribute__((reqd_work_group_size(DEM_WG, 1, 1)))
-void dem_remap_history(const uint n, const uint capacity, __global const uint* prev_n,
-                       __global const uint* prev_ids, __global const real4* prev_hist,
-                       __global const uint* cur_n, __global const uint* cur_ids,
-                       __global real4* cur_hist) {
+{{ self.signature(kernels::DEM_REMAP_HISTORY) }} {
     const uint i = get_global_id(0);
     if (i >= n) return;
     const ulong base = (ulong)i * capacity;
@@ -181,15 +179,7 @@ inline void dem_wall_candidate(const uint e, const real3 p, const real r,
 // Wall contacts of every particle, in element order: the loose elements (planes, polygons) are
 // all tested;{% if meshes %} mesh triangles only from the particle's cell of the mesh's grid,
 // where every triangle is registered in the cells its box, widened by the largest radius, overlaps.{% else %} this scene has no meshes.{% endif %}
-__kernel __attribute__((reqd_work_group_size(DEM_WG, 1, 1)))
-void dem_find_wall_contacts(__global const real4* pos_radius, const uint n,
-                            __global const real4* wall_geom, __global const uint4* wall_info,
-                            const uint n_loose, __global const real4* body_offset,{% if meshes %}
-                            __global const real4* mesh_origin_cell, __global const uint4* mesh_dims,
-                            __global const uint* mesh_body, const uint n_meshes,
-                            __global const uint* mesh_cell_start,
-                            __global const uint* mesh_cell_items,{% endif %}
-                            __global uint* wall_n, __global uint* wall_ids, __global int* guards) {
+{{ self.signature(kernels::DEM_FIND_WALL_CONTACTS) }} {
     const uint i = get_global_id(0);
     if (i >= n) return;
     const real4 pr = pos_radius[i];
@@ -221,16 +211,14 @@ void dem_find_wall_contacts(__global const real4* pos_radius, const uint n,
 
 {% if let Some(motion) = wall_motion %}// Moves every wall body by the velocity of the DSL wall motion {{ motion }} at `time` (the middle
 // of the step) and stores that velocity, which the wall contacts of this step then see.
-__kernel void dem_move_walls(__global real4* body_offset, __global real4* body_velocity,
-                             const uint n_bodies, const real dt, const real time) {
+{{ self.signature(kernels::DEM_MOVE_WALLS) }} {
     const uint b = get_global_id(0);
     if (b >= n_bodies) return;
     const real3 v = {{ motion }}(b, time);
     body_velocity[b] = (real4)(v, (real)0);
     body_offset[b].xyz += dt * v;
 }{% else %}// Moves every wall body by its prescribed velocity.
-__kernel void dem_move_walls(__global real4* body_offset, __global const real4* body_velocity,
-                             const uint n_bodies, const real dt) {
+{{ self.signature(kernels::DEM_MOVE_WALLS) }} {
     const uint b = get_global_id(0);
     if (b >= n_bodies) return;
     body_offset[b].xyz += dt * body_velocity[b].xyz;
@@ -238,24 +226,7 @@ __kernel void dem_move_walls(__global real4* body_offset, __global const real4* 
 {% endif %}
 // Force{% if rotation %} and torque{% endif %} on every particle: gravity plus its contacts (each particle sums its own
 // list: no atomics, deterministic).
-__kernel __attribute__((reqd_work_group_size(DEM_WG, 1, 1)))
-void dem_forces(__global const real4* pos_radius, __global const real4* vel_inv_mass,
-{% if rotation %}                __global const real4* omega_inv_inertia, __global const real4* torque_prev,
-                __global real4* torque,
-{% endif %}                __global const real4* force_prev, __global real4* force,
-                __global const uint* material, const uint n,
-                const uint n_materials, __global const real* pair_table, const real gx,
-                const real gy, const real gz, const real dt, const real spring_dt,
-                const uint step, const real max_overlap, const real max_speed,
-                __global int* guards,
-                __global const uint* contact_n,
-                __global const uint* contact_ids{% if friction %}, __global real4* history{% endif %}{% if walls %},
-                __global const real4* wall_geom, __global const uint4* wall_info,
-                __global const real4* body_offset, __global const real4* body_velocity,
-                const uint n_wall_materials, __global const real* wall_pair_table,
-                __global const uint* wall_n, __global const uint* wall_ids{% if friction %},
-                __global real4* wall_history{% endif %}{% endif %}{% if body_force.is_some() %},
-                const real time{% endif %}) {
+{{ self.signature(kernels::DEM_FORCES) }} {
     const uint i = get_global_id(0);
     if (i >= n) return;
     const real4 pr = pos_radius[i];
@@ -374,8 +345,7 @@ void dem_forces(__global const real4* pos_radius, __global const real4* vel_inv_
 {% endif %}    }
 {% endif %}    // Stability guards: a non-finite state, an overlap beyond max_overlap or a speed beyond
     // max_speed (kinetic energy the scene cannot supply) stops the run at the next check, naming
-    // the particle, the step and the quantity. Kind bits: 1 non-finite, 2 overlap with a particle,
-    // 4 overlap with a wall, 8 speed.
+    // the particle, the step and the quantity (kind bits UNSTABLE_*).
     const bool finite = isfinite(x.x) && isfinite(x.y) && isfinite(x.z) && isfinite(v.x)
         && isfinite(v.y) && isfinite(v.z) && isfinite(f.x) && isfinite(f.y) && isfinite(f.z){% if rotation %}
         && isfinite(w.x) && isfinite(w.y) && isfinite(w.z) && isfinite(t.x) && isfinite(t.y)
@@ -383,20 +353,23 @@ void dem_forces(__global const real4* pos_radius, __global const real4* vel_inv_
     const real speed2 = dot(v, v);
 {% if walls %}    const real worst_any = fmax(worst_overlap, worst_wall_overlap);
 {% else %}    const real worst_any = worst_overlap;
-{% endif %}    const int kind = (finite ? 0 : 1) | (worst_overlap > max_overlap ? 2 : 0){% if walls %}
-        | (worst_wall_overlap > max_overlap ? 4 : 0){% endif %} | (speed2 > max_speed * max_speed ? 8 : 0);
+{% endif %}    const int kind = (finite ? 0 : UNSTABLE_NON_FINITE)
+        | (worst_overlap > max_overlap ? UNSTABLE_PARTICLE_OVERLAP : 0){% if walls %}
+        | (worst_wall_overlap > max_overlap ? UNSTABLE_WALL_OVERLAP : 0){% endif %}
+        | (speed2 > max_speed * max_speed ? UNSTABLE_SPEED : 0);
     if (kind != 0) {
         const int at = (int)min(step, (uint)INT_MAX);
         atomic_min(&guards[GUARD_UNSTABLE_PARTICLE], (int)i);
         atomic_min(&guards[GUARD_UNSTABLE_STEP], at);
         atomic_or(&guards[GUARD_UNSTABLE_KIND], kind);
-        if (kind & 1) atomic_min(&guards[GUARD_UNSTABLE_NON_FINITE_STEP], at);
-        if (kind & 6) atomic_min(&guards[GUARD_UNSTABLE_OVERLAP_STEP], at);
-        if (kind & 8) atomic_min(&guards[GUARD_UNSTABLE_SPEED_STEP], at);
+        if (kind & UNSTABLE_NON_FINITE) atomic_min(&guards[GUARD_UNSTABLE_NON_FINITE_STEP], at);
+        if (kind & (UNSTABLE_PARTICLE_OVERLAP | UNSTABLE_WALL_OVERLAP))
+            atomic_min(&guards[GUARD_UNSTABLE_OVERLAP_STEP], at);
+        if (kind & UNSTABLE_SPEED) atomic_min(&guards[GUARD_UNSTABLE_SPEED_STEP], at);
         if (finite) {
             atomic_max(&guards[GUARD_UNSTABLE_OVERLAP_PERMILLE],
                        convert_int_sat(worst_any * (real)1000)); // saturating: (real)INT_MAX rounds up in f32
-            if (kind & 8) atomic_max(&guards[GUARD_UNSTABLE_SPEED_BITS], as_int((float)sqrt(speed2)));
+            if (kind & UNSTABLE_SPEED) atomic_max(&guards[GUARD_UNSTABLE_SPEED_BITS], as_int((float)sqrt(speed2)));
         }
     }
     force[i] = (real4)(f, (real)0);
@@ -404,10 +377,7 @@ void dem_forces(__global const real4* pos_radius, __global const real4* vel_inv_
 {% endif %}}
 
 // Velocity Verlet, first half: v += dt/2 a; x += dt v{% if rotation %}; w += dt/2 T/I{% endif %}.
-__kernel __attribute__((reqd_work_group_size(DEM_WG, 1, 1)))
-void dem_kick_drift(__global real4* pos_radius, __global real4* vel_inv_mass,
-                    __global const real4* force,{% if rotation %} __global real4* omega_inv_inertia,
-                    __global const real4* torque,{% endif %} const uint n, const real dt) {
+{{ self.signature(kernels::DEM_KICK_DRIFT) }} {
     const uint i = get_global_id(0);
     if (i >= n) return;
     real4 vm = vel_inv_mass[i];
@@ -422,10 +392,7 @@ void dem_kick_drift(__global real4* pos_radius, __global real4* vel_inv_mass,
 {% endif %}}
 
 // Velocity Verlet, second half: v += dt/2 a with the forces at the new positions.
-__kernel __attribute__((reqd_work_group_size(DEM_WG, 1, 1)))
-void dem_kick(__global real4* vel_inv_mass, __global const real4* force,{% if rotation %}
-              __global real4* omega_inv_inertia, __global const real4* torque,{% endif %} const uint n,
-              const real dt) {
+{{ self.signature(kernels::DEM_KICK) }} {
     const uint i = get_global_id(0);
     if (i >= n) return;
     real4 vm = vel_inv_mass[i];

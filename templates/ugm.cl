@@ -12,18 +12,14 @@ inline long ugm_cell_index(const long x, const long y, const long z) {
     return (z * UGM_NY + y) * UGM_NX + x;
 }
 
-__kernel __attribute__((reqd_work_group_size(DEM_WG, 1, 1)))
-void ugm_clear_cells(__global uint* cell_count) {
+{{ self.signature(kernels::UGM_CLEAR_CELLS) }} {
     const ulong c = get_global_id(0);
     if (c >= UGM_CELLS) return;
     cell_count[c] = 0;
 }
 
 // Registers every particle in its cell; a full cell or a particle outside the grid raises a guard.
-__kernel __attribute__((reqd_work_group_size(DEM_WG, 1, 1)))
-void ugm_insert(__global const real4* pos_radius, const uint n, const real cell_size,
-                const long origin_x, const long origin_y, const long origin_z,
-                __global uint* cell_count, __global uint* cell_particles, __global int* guards) {
+{{ self.signature(kernels::UGM_INSERT) }} {
     const uint i = get_global_id(0);
     if (i >= n) return;
     const real4 p = pos_radius[i];
@@ -44,12 +40,7 @@ void ugm_insert(__global const real4* pos_radius, const uint n, const real cell_
 }
 
 // Narrow phase over the 27 neighbour cells inside the grid.
-__kernel __attribute__((reqd_work_group_size(DEM_WG, 1, 1)))
-void ugm_narrow_phase(__global const real4* pos_radius, const uint n, const real cell_size,
-                      const long origin_x, const long origin_y, const long origin_z,
-                      __global const uint* cell_count, __global const uint* cell_particles,
-                      __global uint* contact_n, __global uint* contact_ids,
-                      __global uint* potential_n, __global int* guards) {
+{{ self.signature(kernels::UGM_NARROW_PHASE) }} {
     const uint i = get_global_id(0);
     if (i >= n) return;
     const real4 p = pos_radius[i];

@@ -15,9 +15,9 @@ use dem::codegen::{
     CARTER_WEGMAN_A, CARTER_WEGMAN_B, HashFunction, Precision, render_contact_search,
     render_dsl_probe, render_solver,
 };
+use dem::runtime::probe::{DslColumn, evaluate_dsl};
 use dem::runtime::{
-    Device, DslColumn, Material, Particle, Scene, SearchOptions, Simulation, SimulationOptions,
-    TableSize, evaluate_dsl,
+    Device, Material, Particle, Scene, SearchOptions, Simulation, SimulationOptions, TableSize,
 };
 use example::{
     DRAG_AND_BUOYANCY_DEVICE, GATE_DEVICE, MIXED_CELL_HASH_DEVICE, drag_and_buoyancy, gate,

@@ -4,9 +4,10 @@
 //! on the device as on the host.
 
 use dem::codegen::dsl::{Real, Real3};
+use dem::runtime::probe::{DslColumn, evaluate_dsl};
 use dem::runtime::{
-    Device, DslColumn, HashFunction, Material, Particle, Precision, Scene, SearchOptions,
-    Simulation, SimulationOptions, TableSize, evaluate_dsl,
+    Device, HashFunction, Material, Particle, Precision, Scene, SearchOptions, Simulation,
+    SimulationOptions, TableSize,
 };
 
 mod a {

@@ -453,7 +453,6 @@ fn options_for(spec: &Spec) -> SearchOptions {
         contact_capacity: spec.contact_capacity,
         wall_contact_capacity: spec.wall_contact_capacity,
         work_group_size: spec.work_group_size,
-        features: spec.features,
         cell_size: None,
     }
 }

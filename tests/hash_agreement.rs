@@ -1,6 +1,6 @@
 //! The device hash functions agree bit for bit with their host twins.
 //!
-//! `dem::runtime::device_buckets` runs the hash code rendered from `templates/hash.cl` on the
+//! `dem::runtime::probe::device_buckets` runs the hash code rendered from `templates/hash.cl` on the
 //! device; `HashFunction::bucket` is the host twin of `dem-codegen/src/hash.rs`. Both are compared
 //! exactly over about a million random cells at every coordinate scale (each axis drawn
 //! independently: any `i64`, small values around 0, and values near ±2^21, ±2^31 and ±2^62), over
@@ -16,7 +16,8 @@ use std::sync::OnceLock;
 
 use common::Rng;
 use dem::codegen::{AXIS_BITS, CARTER_WEGMAN_A, CARTER_WEGMAN_B, CARTER_WEGMAN_P, packed_key};
-use dem::runtime::{Device, HashFunction, device_buckets};
+use dem::runtime::probe::device_buckets;
+use dem::runtime::{Device, HashFunction};
 
 /// Table sizes of the agreement tests: 1 (everything in bucket 0), even and prime non-powers of
 /// two, a power of two (a mask on the device) and the largest table, `i32::MAX` = 2^31 − 1.

@@ -2,9 +2,10 @@
 //! verification.md`), energy and momentum of an elastic collision, and a pile coming to rest.
 //! f64 with tight tolerances; f32 with the looser ones stated at each test.
 
+use dem::runtime::probe::{self, ImpactRecord};
 use dem::runtime::{
-    Device, HashFunction, HertzImpact, ImpactRecord, Material, PairConstants, Particle, Precision,
-    Scene, SearchOptions, Simulation, SimulationOptions, TableSize, Wall,
+    Device, HashFunction, HertzImpact, Material, PairConstants, Particle, Precision, Scene,
+    SearchOptions, Simulation, SimulationOptions, TableSize, Wall,
 };
 
 const PI: f64 = std::f64::consts::PI;
@@ -25,8 +26,7 @@ fn record_impact(
     sim: &mut Simulation,
     overlap_of: impl Fn(&[[f64; 3]], &[f64]) -> f64,
 ) -> ImpactRecord {
-    sim.record_impact(|s| overlap_of(&s.positions, &s.radii), 200_000)
-        .unwrap()
+    probe::record_impact(sim, |s| overlap_of(&s.positions, &s.radii), 200_000).unwrap()
 }
 
 fn relative(a: f64, b: f64) -> f64 {

@@ -22,11 +22,14 @@
 
 pub mod dsl;
 mod error;
+mod guards;
 mod hash;
+pub mod kernels;
 mod render;
 mod spec;
 
 pub use error::SpecError;
+pub use guards::{GUARD_WORDS, Guard, UnstableKind, cleared_guards};
 pub use hash::{
     AXIS_BITS, CARTER_WEGMAN_A, CARTER_WEGMAN_B, CARTER_WEGMAN_P, HashFunction, MAX_UNIFORM_WRAP,
     MOD_MERSENNE61_DEVICE, MORTON_DEVICE, MORTON_SPREAD_DEVICE, PACKED_CELL_KEY_DEVICE,
@@ -40,5 +43,5 @@ pub use render::{
 };
 pub use spec::{
     Features, MAX_BUCKET_CAPACITY, MAX_CONTACT_CAPACITY, MAX_TABLE_SIZE, MAX_WORK_GROUP_SIZE,
-    MIN_WORK_GROUP_SIZE, Precision, SearchMethod, Spec, TableSize,
+    MIN_WORK_GROUP_SIZE, Precision, SearchMethod, SolverSpec, Spec, TableSize,
 };

@@ -5,8 +5,14 @@ use askama::Template;
 use crate::Precision;
 use crate::dsl::{DeviceFunction, DslType};
 use crate::error::SpecError;
+use crate::guards::{
+    render_guard_defines, render_minimum_words_test, render_unstable_kind_defines,
+};
 use crate::hash::HashFunction;
-use crate::spec::{SearchMethod, Spec};
+#[allow(unused_imports)] // used by the templates
+use crate::kernels;
+use crate::kernels::KernelDecl;
+use crate::spec::{Features, SearchMethod, Spec};
 
 /// Entries each work item sums in the prefix-sum kernels (`scan_block_sums`, `scan_blocks`); a
 /// scan block is `work_group_size × SCAN_ITEMS` entries.
@@ -41,6 +47,16 @@ impl HashView {
     }
 }
 
+/// Kernel signatures for the templates: `{{ self.signature(kernels::NAME) }}` renders a
+/// kernel's OpenCL signature from its declaration with the program's physics.
+trait Signatures {
+    fn features(&self) -> Features;
+
+    fn signature(&self, decl: KernelDecl) -> String {
+        decl.signature(&self.features())
+    }
+}
+
 #[derive(Template)]
 #[template(path = "contact_search.cl", escape = "none")]
 struct ContactSearchSource {
@@ -65,9 +81,25 @@ struct HashProbeSource {
     table_size_minus_one: u32,
 }
 
+impl Signatures for ContactSearchSource {
+    fn features(&self) -> Features {
+        Features::default()
+    }
+}
+
+impl Signatures for HashProbeSource {
+    fn features(&self) -> Features {
+        Features::default()
+    }
+}
+
 /// What `templates/prelude.cl` needs of a spec (every program starts with it).
 struct PreludeView {
     summary: String,
+    /// The `GUARD_*` defines, from [`crate::Guard`].
+    guard_defines: String,
+    /// The reset kernel's test for the guard words that keep a minimum.
+    guard_minimum_words: String,
     real: &'static str,
     fp64: bool,
     /// `cl_khr_fp64` enabled: f64, or DSL functions computing in `double`.
@@ -80,6 +112,8 @@ impl PreludeView {
     fn new(spec: &Spec) -> Self {
         PreludeView {
             summary: format!("{spec:?}"),
+            guard_defines: render_guard_defines(),
+            guard_minimum_words: render_minimum_words_test(),
             real: spec.precision.scalar(),
             fp64: spec.precision == crate::Precision::F64,
             fp64_pragma: spec.needs_fp64(),
@@ -101,6 +135,9 @@ fn render_template(source: &impl Template, template: &'static str) -> Result<Str
 #[template(path = "solver_program.cl", escape = "none")]
 struct SolverSource {
     prelude: PreludeView,
+    features: Features,
+    /// The `UNSTABLE_*` kind-bit defines, from [`crate::UnstableKind`].
+    unstable_kinds: String,
     friction: bool,
     rotation: bool,
     rolling: bool,
@@ -113,6 +150,12 @@ struct SolverSource {
     body_force: Option<&'static str>,
     /// Device name of the wall motion.
     wall_motion: Option<&'static str>,
+}
+
+impl Signatures for SolverSource {
+    fn features(&self) -> Features {
+        self.features
+    }
 }
 
 /// The source of `roots` (functions without spec parameters) and all their callees, each once,
@@ -161,7 +204,13 @@ pub fn render_solver(spec: &Spec) -> Result<String, SpecError> {
         dsl_source: render_functions(&roots)?,
         body_force: f.body_force.map(|b| b.name),
         wall_motion: f.wall_motion.map(|w| w.name),
-        prelude: PreludeView::new(spec),
+        // The solver does not read the search method: its summary leaves it out.
+        prelude: PreludeView {
+            summary: format!("{:?}", spec.solver()),
+            ..PreludeView::new(spec)
+        },
+        features: f,
+        unstable_kinds: render_unstable_kind_defines(),
         friction: f.friction,
         rotation: f.rotation,
         rolling: f.rolling_resistance,
@@ -232,6 +281,12 @@ struct DslProbeSource {
     params: Vec<(&'static str, String)>,
     out_type: &'static str,
     store: String,
+}
+
+impl Signatures for DslProbeSource {
+    fn features(&self) -> Features {
+        Features::default()
+    }
 }
 
 /// The buffer element type of a DSL value in the probe, and how one element is read into it.

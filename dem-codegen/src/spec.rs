@@ -162,6 +162,22 @@ pub struct Spec {
     pub wall_contact_capacity: u32,
 }
 
+/// What the solver program reads of a [`Spec`]: everything but the contact-search method, so
+/// one solver program serves every hash function and table size (the runtime's cache key).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct SolverSpec {
+    /// Precision of positions and arithmetic.
+    pub precision: Precision,
+    /// Physics present in the scene.
+    pub features: Features,
+    /// Work-group size of every kernel.
+    pub work_group_size: u32,
+    /// Contacts stored per particle.
+    pub contact_capacity: u32,
+    /// Wall contacts stored per particle.
+    pub wall_contact_capacity: u32,
+}
+
 /// Smallest work-group size accepted.
 pub const MIN_WORK_GROUP_SIZE: u32 = 16;
 /// Largest work-group size accepted.
@@ -174,6 +190,17 @@ pub const MAX_UGM_WORDS: u64 = 1 << 62;
 pub const MAX_BUCKET_CAPACITY: u32 = 1024;
 
 impl Spec {
+    /// What the solver program reads of the spec.
+    pub fn solver(&self) -> SolverSpec {
+        SolverSpec {
+            precision: self.precision,
+            features: self.features,
+            work_group_size: self.work_group_size,
+            contact_capacity: self.contact_capacity,
+            wall_contact_capacity: self.wall_contact_capacity,
+        }
+    }
+
     /// Whether the program computes in `double`: in f64, or in an f32 program whose DSL functions
     /// (or their callees) use `f64`/`DVec3`. Such a program enables `cl_khr_fp64` and needs it.
     pub fn needs_fp64(&self) -> bool {

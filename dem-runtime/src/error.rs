@@ -177,7 +177,7 @@ pub enum DemError {
         /// The rule that is broken, with the numbers.
         problem: String,
         /// The time step against the scene's characteristic times.
-        report: crate::scene::TimeStepReport,
+        report: crate::model::time_step::TimeStepReport,
     },
     /// A UGM cell received more particles than its bucket capacity.
     #[error(
@@ -212,12 +212,22 @@ pub enum DemError {
         limit: String,
     },
     /// A file could not be read or written.
-    #[error("{path}: {message}")]
+    #[error("{path}: {source}")]
     Io {
         /// The file.
         path: String,
-        /// The operating system's message.
-        message: String,
+        /// The operating system's error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A kernel's arguments do not match its declaration (a bug of the runtime or of the
+    /// templates, never of the input).
+    #[error("kernel {kernel}: {problem}")]
+    KernelContract {
+        /// The kernel.
+        kernel: &'static str,
+        /// What does not match.
+        problem: String,
     },
     /// An STL file is malformed.
     #[error("STL {file}: {problem}")]

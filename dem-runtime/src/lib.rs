@@ -1,59 +1,65 @@
 //! The OpenCL runtime of dem.
 //!
-//! * [`Device`]: device choice (first GPU, else the CPU through PoCL; `DEM_DEVICE` overrides),
-//!   an in-order profiling queue, the program cache (one build per spec) and the
-//!   [`MemoryTracker`] through which every buffer is allocated.
-//! * [`Positions`]: particle centres and radii on the device.
-//! * [`ContactSearch`]: the IGM pipeline (hash and count, prefix sum into bucket starts,
-//!   scatter, narrow phase) or the UGM baseline, producing per-particle contact lists with
-//!   overflow detection.
+//! The crate is layered; each layer uses only those above it in this list:
 //!
-//! All `unsafe` OpenCL calls live in one private module, the launch layer.
+//! * `error`: [`DemError`], the typed errors of every layer.
+//! * `model` (host only): [`Particle`], [`Material`], [`Wall`], [`Scene`] and its time-step
+//!   report: what is simulated, validated, with the physics it needs.
+//! * `cl`: the OpenCL layer: [`Device`] (choice, queue, program cache), tracked buffers
+//!   ([`MemoryTracker`], [`MemoryPlan`]) and the launch layer, the only `unsafe` code, which
+//!   creates kernels from their declarations in dem-codegen and checks every argument list.
+//! * `search`: the contact search, [`ContactSearch`]: IGM (hash and count, prefix sum into
+//!   bucket starts, scatter, narrow phase) or the UGM baseline, producing per-particle contact
+//!   lists with overflow detection; its plan ([`SearchPlan`]), lists and guards.
+//! * `io`: checkpoints ([`Checkpoint`]) and ParaView output ([`VtkSeries`]).
+//! * `solver`: [`Simulation`], the DEM time step: options, the plan every buffer is allocated
+//!   from ([`SimulationPlan`]), building, stepping, restoring and reading back.
+//! * [`probe`]: test and probe helpers (device runs of hashes and DSL functions, impacts).
+//!
+//! Scenario code needs little more than [`prelude`].
 
-mod checkpoint;
-mod contact_search;
-mod device;
-mod dsl_probe;
+mod cl;
 mod error;
-mod hash_probe;
-mod impact;
 mod io;
-mod launch;
-mod materials;
-mod memory;
-mod plan;
-mod positions;
-mod real;
-mod scene;
+mod model;
+pub mod probe;
+mod search;
 mod solver;
-mod vtk;
-mod walls;
 
-pub use checkpoint::{CHECKPOINT_MAGIC, CHECKPOINT_VERSION, Checkpoint};
-pub use contact_search::{
-    ContactLists, ContactSearch, DEFAULT_BUCKET_CAPACITY, DEFAULT_CONTACT_CAPACITY,
-    DEFAULT_WORK_GROUP_SIZE, IgmTables, KernelTime, KernelTimes, Method, SearchOptions, SearchPlan,
-    SearchStats, uniform_wrap_for_box,
-};
+/// What a scenario writer uses: the scene, the options, the simulation and its output.
+pub mod prelude {
+    pub use crate::{
+        Checkpoint, DemError, Device, HashFunction, Material, Particle, Precision, Result, Scene,
+        SearchOptions, Simulation, SimulationOptions, TableSize, TimeStepPolicy, VtkSeries, Wall,
+    };
+}
+
+pub use cl::buffer::DeviceBuffer;
+pub use cl::device::{DEVICE_ENV, Device, DeviceInfo, list_devices};
+pub use cl::launch::{KernelTime, KernelTimes, SYNC_LAUNCH_ENV};
+pub use cl::memory::{BufferRecord, Category, MemoryPlan, MemoryReport, MemoryTracker};
 pub use dem_codegen::{Features, HashFunction, Precision, Spec, TableSize};
-pub use device::{DEVICE_ENV, Device, DeviceInfo, list_devices};
-pub use dsl_probe::{DslColumn, evaluate_dsl};
 pub use error::{DemError, Result};
-pub use hash_probe::device_buckets;
-pub use impact::ImpactRecord;
-pub use io::write_atomically;
-pub use launch::{DeviceBuffer, SYNC_LAUNCH_ENV};
-pub use materials::{
+pub use io::atomic::write_atomically;
+pub use io::checkpoint::{CHECKPOINT_MAGIC, CHECKPOINT_VERSION, Checkpoint};
+pub use io::vtk::{VtkSeries, write_particles_vtp, write_walls_vtp};
+pub use model::materials::{
     HertzImpact, Material, PairConstants, damping_for_restitution, hertz_contact_time,
     rayleigh_time,
 };
-pub use memory::{BufferRecord, Category, MemoryPlan, MemoryReport, MemoryTracker};
-pub use plan::SimulationPlan;
-pub use positions::{MAX_PARTICLES, Positions, validate_particles};
-pub use scene::{
-    MIN_SPEED_BOUND, Particle, SPEED_BOUND_SAFETY, Scene, TimeStepPolicy, TimeStepReport,
-    max_coordinate_over_radius,
+pub use model::particles::{MAX_PARTICLES, Particle, ParticleStates, validate_particles};
+pub use model::scene::{MIN_SPEED_BOUND, SPEED_BOUND_SAFETY, Scene, max_coordinate_over_radius};
+pub use model::time_step::{TimeStepPolicy, TimeStepReport};
+pub use model::walls::{MAX_POLYGON_VERTICES, Wall, WallShape};
+pub use search::ContactSearch;
+pub use search::igm::IgmTables;
+pub use search::lists::{ContactLists, SearchStats};
+pub use search::options::{
+    DEFAULT_BUCKET_CAPACITY, DEFAULT_CONTACT_CAPACITY, DEFAULT_WORK_GROUP_SIZE, Method,
+    SearchOptions, uniform_wrap_for_box,
 };
-pub use solver::{ParticleStates, Simulation, SimulationOptions};
-pub use vtk::{VtkSeries, write_particles_vtp, write_walls_vtp};
-pub use walls::{MAX_POLYGON_VERTICES, Wall, WallShape};
+pub use search::plan::SearchPlan;
+pub use search::positions::Positions;
+pub use solver::Simulation;
+pub use solver::options::SimulationOptions;
+pub use solver::plan::SimulationPlan;

@@ -10,6 +10,7 @@ use std::f64::consts::PI;
 use std::time::Instant;
 
 use anyhow::{Result, bail};
+use dem::runtime::probe::record_impact;
 use dem::runtime::{
     HashFunction, HertzImpact, Material, PairConstants, Particle, ParticleStates, Precision, Scene,
     SearchOptions, Simulation, SimulationOptions, TableSize, TimeStepPolicy, Wall, rayleigh_time,
@@ -56,7 +57,7 @@ fn impact(
     speed: f64,
     fraction: f64,
     precision: Precision,
-) -> Result<(dem::runtime::ImpactRecord, HertzImpact, f64, f64)> {
+) -> Result<(dem::runtime::probe::ImpactRecord, HertzImpact, f64, f64)> {
     let r = 2.5e-3;
     let alumina = Material {
         restitution,
@@ -75,7 +76,7 @@ fn impact(
     let tr = rayleigh_time(&alumina, r);
     let mut sim = Simulation::new(&ctx.device, &scene, &options(fraction * tr, precision))?;
     let t0 = Instant::now();
-    let got = sim.record_impact(wall_overlap, 10_000_000)?;
+    let got = record_impact(&mut sim, wall_overlap, 10_000_000)?;
     let seconds = t0.elapsed().as_secs_f64();
     let mass = alumina.density * 4.0 / 3.0 * PI * r.powi(3);
     let closed = HertzImpact::new(

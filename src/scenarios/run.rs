@@ -109,7 +109,7 @@ pub fn run(
     let total = ((config.end_time - sim.time()) / sim.dt()).ceil().max(0.0) as u64;
     std::fs::create_dir_all(&config.out).map_err(|e| DemError::Io {
         path: config.out.display().to_string(),
-        message: e.to_string(),
+        source: e,
     })?;
     // Frames and rows of the earlier run up to (not including) the restart time.
     let before = sim.time() - 0.5 * sim.dt();
@@ -279,7 +279,7 @@ impl Signals {
         if let Err(message) = installed {
             return Err(DemError::Io {
                 path: "<signal handler>".into(),
-                message: message.clone(),
+                source: std::io::Error::other(message.clone()),
             });
         }
         REQUESTED.store(false, Ordering::SeqCst);

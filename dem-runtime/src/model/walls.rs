@@ -88,7 +88,7 @@ impl Wall {
     ) -> Result<Wall> {
         let bytes = std::fs::read(path).map_err(|e| DemError::Io {
             path: path.display().to_string(),
-            message: e.to_string(),
+            source: e,
         })?;
         let triangles = read_stl(&bytes, &path.display().to_string())?
             .into_iter()

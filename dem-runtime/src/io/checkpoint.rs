@@ -13,9 +13,10 @@ use std::path::Path;
 use dem_codegen::{Features, Precision};
 
 use crate::error::{DemError, Result};
-use crate::materials::Material;
-use crate::scene::{Particle, Scene};
-use crate::walls::{Wall, WallShape};
+use crate::model::materials::Material;
+use crate::model::particles::Particle;
+use crate::model::scene::Scene;
+use crate::model::walls::{Wall, WallShape};
 
 /// The file's first bytes.
 pub const CHECKPOINT_MAGIC: &[u8; 8] = b"DEMCKPT\0";
@@ -276,7 +277,7 @@ impl Checkpoint {
         file.extend_from_slice(&(body.len() as u64).to_le_bytes());
         file.extend_from_slice(&body);
         file.extend_from_slice(&crc32fast::hash(&body).to_le_bytes());
-        crate::io::write_atomically(path, &file)
+        crate::io::atomic::write_atomically(path, &file)
     }
 
     /// Reads and verifies a checkpoint.
@@ -287,7 +288,7 @@ impl Checkpoint {
     pub fn read(path: &Path) -> Result<Checkpoint> {
         let data = std::fs::read(path).map_err(|e| DemError::Io {
             path: path.display().to_string(),
-            message: e.to_string(),
+            source: e,
         })?;
         Checkpoint::decode(&data, path)
     }

@@ -13,7 +13,7 @@ use crate::error::{DemError, Result};
 pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
     let io = |e: std::io::Error| DemError::Io {
         path: path.display().to_string(),
-        message: e.to_string(),
+        source: e,
     };
     let name = path
         .file_name()

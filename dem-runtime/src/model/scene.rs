@@ -3,48 +3,12 @@
 use dem_codegen::{Features, Precision};
 
 use crate::error::{DemError, Result};
-use crate::materials::{Material, PairConstants, hertz_contact_time, rayleigh_time};
-use crate::positions::validate_particles;
-use crate::walls::{Wall, WallShape, wall_elements};
-
-/// One spherical particle at time 0.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Particle {
-    /// Centre in m.
-    pub position: [f64; 3],
-    /// Velocity in m/s.
-    pub velocity: [f64; 3],
-    /// Angular velocity in rad/s.
-    pub angular_velocity: [f64; 3],
-    /// Radius in m (> 0).
-    pub radius: f64,
-    /// Index into [`Scene::materials`].
-    pub material: usize,
-}
-
-impl Particle {
-    /// A particle at rest.
-    pub fn at(position: [f64; 3], radius: f64, material: usize) -> Particle {
-        Particle {
-            position,
-            velocity: [0.0; 3],
-            angular_velocity: [0.0; 3],
-            radius,
-            material,
-        }
-    }
-
-    /// The same particle with a velocity.
-    pub fn with_velocity(mut self, velocity: [f64; 3]) -> Particle {
-        self.velocity = velocity;
-        self
-    }
-
-    /// Mass for the given material density.
-    pub fn mass(&self, density: f64) -> f64 {
-        density * 4.0 / 3.0 * std::f64::consts::PI * self.radius.powi(3)
-    }
-}
+use crate::model::materials::{Material, PairConstants, hertz_contact_time, rayleigh_time};
+use crate::model::particles::{Particle, validate_particles};
+#[cfg(doc)]
+use crate::model::time_step::TimeStepPolicy;
+use crate::model::time_step::TimeStepReport;
+use crate::model::walls::{Wall, WallElements, WallShape, wall_elements};
 
 /// Everything that is simulated.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -67,6 +31,17 @@ impl Scene {
     /// # Errors
     /// [`DemError::InvalidInput`] naming the field and the limit.
     pub fn validate(&self) -> Result<()> {
+        self.validated_wall_elements().map(drop)
+    }
+
+    /// Validates the scene ([`Scene::validate`]) and lays its walls out for the device (which
+    /// validates them): what a simulation plan needs, computed once.
+    pub(crate) fn validated_wall_elements(&self) -> Result<WallElements> {
+        self.check_materials_and_particles()?;
+        wall_elements(&self.walls, self.wall_materials.len(), self.max_radius())
+    }
+
+    fn check_materials_and_particles(&self) -> Result<()> {
         if self.materials.is_empty() {
             return Err(DemError::InvalidInput {
                 field: "materials".into(),
@@ -118,7 +93,6 @@ impl Scene {
                 }
             }
         }
-        wall_elements(&self.walls, self.wall_materials.len(), self.max_radius())?;
         Ok(())
     }
 
@@ -156,7 +130,7 @@ impl Scene {
             meshes: self
                 .walls
                 .iter()
-                .any(|w| matches!(w.shape, crate::walls::WallShape::Mesh { .. })),
+                .any(|w| matches!(w.shape, crate::model::walls::WallShape::Mesh { .. })),
             // From the simulation options, not the scene.
             body_force: None,
             wall_motion: None,
@@ -306,67 +280,7 @@ const F32_MAX_COORDINATE_OVER_RADIUS: f64 = 500.0;
 /// See [`max_coordinate_over_radius`].
 const F64_MAX_COORDINATE_OVER_RADIUS: f64 = 1e9;
 
-/// What to do when the time step is too large for the scene's materials.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum TimeStepPolicy {
-    /// Refuse to build the simulation ([`DemError::TimeStep`]).
-    Refuse,
-    /// Print a warning with the numbers to standard error and go on.
-    Warn,
-}
-
-/// The time step against the scene's characteristic times.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct TimeStepReport {
-    /// The time step.
-    pub dt: f64,
-    /// Smallest Rayleigh time of any particle.
-    pub rayleigh_time: f64,
-    /// Shortest Hertz contact duration at the characteristic impact speed.
-    pub contact_time: f64,
-    /// The impact speed used for the contact time.
-    pub impact_speed: f64,
-}
-
 impl TimeStepReport {
-    /// `dt` as a fraction of the Rayleigh time.
-    pub fn rayleigh_fraction(&self) -> f64 {
-        self.dt / self.rayleigh_time
-    }
-
-    /// Time steps per contact duration.
-    pub fn steps_per_contact(&self) -> f64 {
-        self.contact_time / self.dt
-    }
-
-    /// Checks `dt ≤ max_rayleigh_fraction × t_R` and at least `min_steps_per_contact` steps per
-    /// contact; returns a description of the first violated rule.
-    pub fn violation(
-        &self,
-        max_rayleigh_fraction: f64,
-        min_steps_per_contact: f64,
-    ) -> Option<String> {
-        if self.rayleigh_fraction() > max_rayleigh_fraction {
-            return Some(format!(
-                "dt = {:.4e} s is {:.1} % of the Rayleigh time {:.4e} s (limit {:.1} %)",
-                self.dt,
-                100.0 * self.rayleigh_fraction(),
-                self.rayleigh_time,
-                100.0 * max_rayleigh_fraction
-            ));
-        }
-        if self.steps_per_contact() < min_steps_per_contact {
-            return Some(format!(
-                "dt = {:.4e} s gives {:.1} steps per Hertz contact of {:.4e} s at {:.3} m/s (limit {min_steps_per_contact})",
-                self.dt,
-                self.steps_per_contact(),
-                self.contact_time,
-                self.impact_speed
-            ));
-        }
-        None
-    }
-
     /// The report for `scene` at time step `dt`; the impact speed is `impact_speed` when given,
     /// else twice the largest particle speed plus the largest wall speed, at least 1 m/s.
     pub fn new(scene: &Scene, dt: f64, impact_speed: Option<f64>) -> TimeStepReport {

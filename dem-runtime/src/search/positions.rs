@@ -3,61 +3,18 @@
 
 use dem_codegen::Precision;
 
-use crate::device::Device;
+use crate::cl::device::Device;
+use crate::cl::launch::Arg;
+use crate::cl::memory::Category;
+use crate::cl::real::Real4Buffer;
 use crate::error::{DemError, Result};
-use crate::launch::Arg;
-use crate::memory::Category;
-use crate::real::Real4Buffer;
-
-/// Largest particle count: particle ids are non-negative `int`s in the device's guard words.
-pub const MAX_PARTICLES: usize = i32::MAX as usize;
+use crate::model::particles::validate_particles;
 
 /// Positions and radii of all particles, on the device.
 #[derive(Debug)]
 pub struct Positions {
     buffer: Real4Buffer,
     max_radius: f64,
-}
-
-/// Checks positions and radii: equal lengths, 1 ..= [`MAX_PARTICLES`] particles, finite
-/// coordinates, finite positive radii. Returns the largest radius.
-///
-/// # Errors
-/// [`DemError::InvalidInput`] naming the field, the particle and the limit.
-pub fn validate_particles(centres: &[[f64; 3]], radii: &[f64]) -> Result<f64> {
-    if centres.len() != radii.len() {
-        return Err(DemError::InvalidInput {
-            field: "radii.len()".into(),
-            value: radii.len().to_string(),
-            limit: format!("must equal positions.len() = {}", centres.len()),
-        });
-    }
-    if centres.is_empty() || centres.len() > MAX_PARTICLES {
-        return Err(DemError::InvalidInput {
-            field: "positions.len()".into(),
-            value: centres.len().to_string(),
-            limit: format!("must be between 1 and {MAX_PARTICLES}"),
-        });
-    }
-    let mut max_radius: f64 = 0.0;
-    for (i, (c, &r)) in centres.iter().zip(radii).enumerate() {
-        if let Some(axis) = c.iter().position(|v| !v.is_finite()) {
-            return Err(DemError::InvalidInput {
-                field: format!("positions[{i}][{axis}]"),
-                value: c[axis].to_string(),
-                limit: "must be finite".into(),
-            });
-        }
-        if !(r.is_finite() && r > 0.0) {
-            return Err(DemError::InvalidInput {
-                field: format!("radii[{i}]"),
-                value: r.to_string(),
-                limit: "must be finite and > 0".into(),
-            });
-        }
-        max_radius = max_radius.max(r);
-    }
-    Ok(max_radius)
 }
 
 /// Largest |coordinate| as a multiple of the cell edge: cell indices are 64-bit on the device.
@@ -192,7 +149,7 @@ impl Positions {
             .write_bytes(device, "checkpoint positions", bytes)
     }
 
-    pub(crate) fn arg(&self) -> Arg {
+    pub(crate) fn arg(&self) -> Arg<'_> {
         self.buffer.arg()
     }
 }

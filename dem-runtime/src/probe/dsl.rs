@@ -2,12 +2,14 @@
 
 use dem_codegen::dsl::{DeviceFunction, DslType};
 use dem_codegen::{Features, HashFunction, Precision, SearchMethod, Spec, render_dsl_probe};
+use opencl3::kernel::Kernel;
 
-use crate::device::Device;
-use crate::error::{DemError, Result};
-use crate::launch::{Arg, DeviceBuffer, enqueue};
-use crate::memory::Category;
-use crate::real::{Real4Buffer, RealBuffer};
+use crate::cl::buffer::DeviceBuffer;
+use crate::cl::device::Device;
+use crate::cl::launch::{Arg, enqueue};
+use crate::cl::memory::Category;
+use crate::cl::real::{Real4Buffer, RealBuffer};
+use crate::error::{ClContext, DemError, Result};
 
 /// One argument (or the result) of a DSL function for every element: the values of a `Real`
 /// parameter, of a `Real3`, ...
@@ -62,7 +64,7 @@ enum Buffer {
 }
 
 impl Buffer {
-    fn arg(&self) -> Arg {
+    fn arg(&self) -> Arg<'_> {
         match self {
             Buffer::Real(b) => b.arg(),
             Buffer::Real3(b) => b.arg(),
@@ -120,7 +122,7 @@ pub fn evaluate_dsl(
     }
     let source = render_dsl_probe(precision, f, spec_values)?;
     let program = device.build_uncached(&spec, &source)?;
-    let kernel = Device::kernel(&program, "dem_dsl_probe")?;
+    let kernel = Kernel::create(&program, "dem_dsl_probe").call("clCreateKernel")?;
     let c = Category::Other;
     let mut buffers = Vec::new();
     for a in args {

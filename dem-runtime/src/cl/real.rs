@@ -2,10 +2,11 @@
 
 use dem_codegen::Precision;
 
-use crate::device::Device;
-use crate::error::Result;
-use crate::launch::{Arg, DeviceBuffer};
-use crate::memory::Category;
+use crate::cl::buffer::DeviceBuffer;
+use crate::cl::device::Device;
+use crate::cl::launch::Arg;
+use crate::cl::memory::Category;
+use crate::error::{DemError, Result};
 
 /// A buffer of `[real; N]` elements (`N` = 1 for scalars, 4 for `real4`).
 #[derive(Debug)]
@@ -95,7 +96,7 @@ where
     pub fn write_bytes(&mut self, device: &Device, name: &str, bytes: &[u8]) -> Result<()> {
         let expected = self.len() * N * self.precision().bytes() as usize;
         if bytes.len() != expected {
-            return Err(crate::error::DemError::InvalidInput {
+            return Err(DemError::InvalidInput {
                 field: name.to_string(),
                 value: format!("{} bytes", bytes.len()),
                 limit: format!("must be {expected} bytes"),
@@ -128,18 +129,10 @@ where
     }
 
     /// The buffer as a kernel argument.
-    pub fn arg(&self) -> Arg {
+    pub fn arg(&self) -> Arg<'_> {
         match self {
             RealBuffer::F32(b) => Arg::buf(b),
             RealBuffer::F64(b) => Arg::buf(b),
         }
-    }
-}
-
-/// A real-valued kernel argument in the given precision.
-pub(crate) fn real_arg(precision: Precision, value: f64) -> Arg {
-    match precision {
-        Precision::F32 => Arg::F32(value as f32),
-        Precision::F64 => Arg::F64(value),
     }
 }

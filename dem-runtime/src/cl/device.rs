@@ -1,6 +1,6 @@
-//! Device choice, the command queue, the program cache and tracked allocation.
+//! Device choice, the command queue and tracked allocation; the device also owns the program
+//! cache ([`super::programs`]).
 
-use std::collections::HashMap;
 use std::fmt;
 use std::sync::{Arc, Mutex, PoisonError};
 
@@ -8,13 +8,12 @@ use dem_codegen::{Spec, scan_local_memory_bytes};
 use opencl3::command_queue::{CL_QUEUE_PROFILING_ENABLE, CommandQueue};
 use opencl3::context::Context;
 use opencl3::device::{CL_DEVICE_TYPE_ALL, CL_DEVICE_TYPE_GPU};
-use opencl3::kernel::Kernel;
 use opencl3::platform::get_platforms;
-use opencl3::program::Program;
 
+use crate::cl::buffer::DeviceBuffer;
+use crate::cl::memory::{BufferRecord, Category, MemoryPlan, MemoryReport, MemoryTracker};
+use crate::cl::programs::ProgramCache;
 use crate::error::{ClContext, DemError, Result};
-use crate::launch::DeviceBuffer;
-use crate::memory::{BufferRecord, Category, MemoryPlan, MemoryReport, MemoryTracker};
 
 /// The environment variable that overrides device choice: `P:D` (platform and device index, as
 /// listed by [`list_devices`]), or a case-insensitive substring of `platform name / device name`.
@@ -191,19 +190,11 @@ fn check_spec_for(info: &DeviceInfo, spec: &Spec) -> Result<()> {
     Ok(())
 }
 
-/// Which program of a spec.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub(crate) enum ProgramKind {
-    ContactSearch,
-    HashProbe,
-    Solver,
-}
-
 struct Inner {
     info: DeviceInfo,
     context: Context,
     queue: CommandQueue,
-    programs: Mutex<HashMap<(ProgramKind, Spec), Arc<Program>>>,
+    programs: ProgramCache,
     tracker: MemoryTracker,
 }
 
@@ -248,7 +239,7 @@ impl Device {
                 info,
                 context,
                 queue,
-                programs: Mutex::new(HashMap::new()),
+                programs: ProgramCache::default(),
                 tracker: MemoryTracker::default(),
             }),
         })
@@ -281,65 +272,25 @@ impl Device {
         &self.inner.queue
     }
 
+    pub(crate) fn context(&self) -> &Context {
+        &self.inner.context
+    }
+
+    pub(crate) fn programs(&self) -> &ProgramCache {
+        &self.inner.programs
+    }
+
+    /// Number of programs built so far (each once per what it reads of its spec).
+    pub fn cached_programs(&self) -> usize {
+        self.inner.programs.len()
+    }
+
     /// Refuses specs the device cannot run (f64 without `cl_khr_fp64`).
     ///
     /// # Errors
     /// [`DemError::Fp64Unsupported`].
     pub fn check_spec(&self, spec: &Spec) -> Result<()> {
         check_spec_for(&self.inner.info, spec)
-    }
-
-    /// The built program of `kind` for `spec`, from the cache or rendered and built now.
-    pub(crate) fn program(
-        &self,
-        kind: ProgramKind,
-        spec: &Spec,
-        render: impl FnOnce(&Spec) -> Result<String>,
-    ) -> Result<Arc<Program>> {
-        self.check_spec(spec)?;
-        let key = (kind, *spec);
-        if let Some(p) = self.lock_programs().get(&key) {
-            return Ok(p.clone());
-        }
-        let source = render(spec)?;
-        let program = Program::create_and_build_from_source(&self.inner.context, &source, "")
-            .map_err(|log| DemError::Build {
-                spec: format!("{spec:?}"),
-                log,
-            })?;
-        let program = Arc::new(program);
-        self.lock_programs().insert(key, program.clone());
-        Ok(program)
-    }
-
-    /// Builds `source` outside the cache (test programs keyed by more than a spec), refusing
-    /// f64 sources on a device without `cl_khr_fp64` as [`Device::check_spec`] does.
-    pub(crate) fn build_uncached(&self, spec: &Spec, source: &str) -> Result<Program> {
-        self.check_spec(spec)?;
-        Program::create_and_build_from_source(&self.inner.context, source, "").map_err(|log| {
-            DemError::Build {
-                spec: format!("{spec:?}"),
-                log,
-            }
-        })
-    }
-
-    /// Number of programs built so far (each spec and kind once).
-    pub fn cached_programs(&self) -> usize {
-        self.lock_programs().len()
-    }
-
-    fn lock_programs(
-        &self,
-    ) -> std::sync::MutexGuard<'_, HashMap<(ProgramKind, Spec), Arc<Program>>> {
-        self.inner
-            .programs
-            .lock()
-            .unwrap_or_else(PoisonError::into_inner)
-    }
-
-    pub(crate) fn kernel(program: &Program, name: &str) -> Result<Kernel> {
-        Kernel::create(program, name).call("clCreateKernel")
     }
 
     /// Checks a plan against the device: every buffer within `CL_DEVICE_MAX_MEM_ALLOC_SIZE` and
@@ -455,6 +406,7 @@ impl Device {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::cl::programs::ProgramKey;
     use dem_codegen::{Features, HashFunction, Precision, SearchMethod};
 
     fn spec(precision: Precision) -> Spec {
@@ -542,7 +494,7 @@ mod tests {
         let device = Device::from_env().expect("an OpenCL device (PoCL in CI)");
         let s = spec(Precision::F32);
         let err = device
-            .program(ProgramKind::ContactSearch, &s, |_| {
+            .program(ProgramKey::ContactSearch(s), &s, || {
                 Ok("__kernel void broken(__global int* x) { x[0] = undeclared_name; }".into())
             })
             .unwrap_err();

@@ -5,9 +5,9 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use crate::error::Result;
-use crate::io::write_atomically;
-use crate::solver::ParticleStates;
-use crate::walls::{Wall, WallShape};
+use crate::io::atomic::write_atomically;
+use crate::model::particles::ParticleStates;
+use crate::model::walls::{Wall, WallShape};
 
 /// One array of a `.vtp` file.
 enum Array<'a> {
@@ -241,7 +241,7 @@ impl VtkSeries {
     pub fn new(folder: &Path, name: &str) -> Result<VtkSeries> {
         std::fs::create_dir_all(folder).map_err(|e| crate::DemError::Io {
             path: folder.display().to_string(),
-            message: e.to_string(),
+            source: e,
         })?;
         Ok(VtkSeries {
             folder: folder.to_path_buf(),

@@ -1,0 +1,561 @@
+//! The host ↔ device contract of every pipeline kernel, declared once.
+//!
+//! A [`KernelDecl`] names a kernel and lists its parameters in order: name, type, whether it is
+//! a buffer (read-only or written) or a scalar, and the physics feature that enables it. The
+//! templates render each kernel's OpenCL signature from its declaration
+//! ([`KernelDecl::signature`]), and the runtime builds each launch's argument list from the same
+//! declaration (by parameter name, checked against the declared kind), so a parameter added in
+//! one place cannot be missing in the other.
+
+use crate::Precision;
+use crate::spec::Features;
+
+/// A physics feature that enables a parameter or a whole kernel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Feature {
+    /// [`Features::friction`]: tangential history.
+    Friction,
+    /// [`Features::rotation`]: angular velocities and torques.
+    Rotation,
+    /// [`Features::walls`]: wall elements and wall contacts.
+    Walls,
+    /// [`Features::meshes`]: the spatial grids of the mesh walls.
+    Meshes,
+    /// [`Features::body_force`]: a DSL body force (it needs the time).
+    BodyForce,
+    /// [`Features::wall_motion`]: a DSL wall motion (it needs the time, and writes velocities).
+    WallMotion,
+}
+
+impl Feature {
+    /// Whether `features` has this feature.
+    pub fn holds(self, features: &Features) -> bool {
+        match self {
+            Feature::Friction => features.friction,
+            Feature::Rotation => features.rotation,
+            Feature::Walls => features.walls,
+            Feature::Meshes => features.meshes,
+            Feature::BodyForce => features.body_force.is_some(),
+            Feature::WallMotion => features.wall_motion.is_some(),
+        }
+    }
+}
+
+/// When a parameter or a kernel is present.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Needs {
+    /// In every program.
+    Always,
+    /// With the feature.
+    Has(Feature),
+    /// With both features.
+    Both(Feature, Feature),
+    /// Without the feature.
+    Lacks(Feature),
+}
+
+impl Needs {
+    /// Whether the parameter or kernel is present with `features`.
+    pub fn holds(self, features: &Features) -> bool {
+        match self {
+            Needs::Always => true,
+            Needs::Has(f) => f.holds(features),
+            Needs::Both(a, b) => a.holds(features) && b.holds(features),
+            Needs::Lacks(f) => !f.holds(features),
+        }
+    }
+}
+
+/// An OpenCL C type of a parameter, or of a buffer's elements.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum CType {
+    /// `real`: `float` or `double` per the spec's precision.
+    Real,
+    /// `real4`.
+    Real4,
+    /// `uint`.
+    Uint,
+    /// `uint4`.
+    Uint4,
+    /// `int`.
+    Int,
+    /// `long`.
+    Long,
+}
+
+impl CType {
+    /// The name in OpenCL C (the prelude's typedefs for the reals).
+    pub fn c_name(self) -> &'static str {
+        match self {
+            CType::Real => "real",
+            CType::Real4 => "real4",
+            CType::Uint => "uint",
+            CType::Uint4 => "uint4",
+            CType::Int => "int",
+            CType::Long => "long",
+        }
+    }
+
+    /// Bytes of one value in `precision`.
+    pub fn bytes(self, precision: Precision) -> u64 {
+        match self {
+            CType::Real => precision.bytes(),
+            CType::Real4 => 4 * precision.bytes(),
+            CType::Uint | CType::Int => 4,
+            CType::Uint4 => 16,
+            CType::Long => 8,
+        }
+    }
+}
+
+/// How a kernel takes a parameter.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum ParamKind {
+    /// By value: `const T name`.
+    Scalar(CType),
+    /// A buffer the kernel only reads: `__global const T* name`.
+    Reads(CType),
+    /// A buffer the kernel writes (and may read): `__global T* name`.
+    Writes(CType),
+}
+
+impl ParamKind {
+    /// The type of the value, or of the buffer's elements.
+    pub fn c_type(self) -> CType {
+        match self {
+            ParamKind::Scalar(t) | ParamKind::Reads(t) | ParamKind::Writes(t) => t,
+        }
+    }
+
+    /// Whether the parameter is a buffer.
+    pub fn is_buffer(self) -> bool {
+        !matches!(self, ParamKind::Scalar(_))
+    }
+}
+
+/// One kernel parameter.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct Param {
+    /// Its name in OpenCL C, and the key the runtime supplies its value by.
+    pub name: &'static str,
+    /// Scalar or buffer, and its type.
+    pub kind: ParamKind,
+    /// When it is present.
+    pub needs: Needs,
+}
+
+/// One kernel: its name, work-group attribute and parameters.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct KernelDecl {
+    /// The kernel's name (in OpenCL C, in profiles and in errors).
+    pub name: &'static str,
+    /// Declared with `reqd_work_group_size(DEM_WG, 1, 1)`: launched in work groups of the spec's
+    /// size.
+    pub fixed_work_group: bool,
+    /// When the kernel is in its program.
+    pub needs: Needs,
+    /// Every parameter, in order.
+    pub params: &'static [Param],
+}
+
+impl KernelDecl {
+    /// The parameters present with `features`, in order.
+    pub fn params_for<'a>(&'a self, features: &'a Features) -> impl Iterator<Item = &'a Param> {
+        self.params.iter().filter(|p| p.needs.holds(features))
+    }
+
+    /// The kernel's OpenCL signature with `features`, up to the opening brace of its body:
+    /// `__kernel [attribute]\nvoid name(param,\n          param, ..)` with one parameter per line.
+    pub fn signature(&self, features: &Features) -> String {
+        let mut out = String::from("__kernel ");
+        if self.fixed_work_group {
+            out.push_str("__attribute__((reqd_work_group_size(DEM_WG, 1, 1)))\n");
+        }
+        let head = format!("void {}(", self.name);
+        let indent = " ".repeat(head.len());
+        out.push_str(&head);
+        for (k, p) in self.params_for(features).enumerate() {
+            if k > 0 {
+                out.push_str(",\n");
+                out.push_str(&indent);
+            }
+            let ty = p.kind.c_type().c_name();
+            match p.kind {
+                ParamKind::Scalar(_) => out.push_str(&format!("const {ty} {}", p.name)),
+                ParamKind::Reads(_) => out.push_str(&format!("__global const {ty}* {}", p.name)),
+                ParamKind::Writes(_) => out.push_str(&format!("__global {ty}* {}", p.name)),
+            }
+        }
+        out.push(')');
+        out
+    }
+}
+
+const fn param(name: &'static str, kind: ParamKind) -> Param {
+    Param {
+        name,
+        kind,
+        needs: Needs::Always,
+    }
+}
+
+const fn param_if(name: &'static str, kind: ParamKind, needs: Needs) -> Param {
+    Param { name, kind, needs }
+}
+
+const fn kernel(name: &'static str, params: &'static [Param]) -> KernelDecl {
+    KernelDecl {
+        name,
+        fixed_work_group: true,
+        needs: Needs::Always,
+        params,
+    }
+}
+
+use CType::{Int, Long, Real, Real4, Uint, Uint4};
+use Feature::{BodyForce, Friction, Meshes, Rotation, WallMotion, Walls};
+use ParamKind::{Reads, Scalar, Writes};
+
+/// Resets the guard words (prelude; every program).
+pub const DEM_RESET_GUARDS: KernelDecl = KernelDecl {
+    fixed_work_group: false,
+    ..kernel("dem_reset_guards", &[param("guards", Writes(Int))])
+};
+
+/// IGM: zeroes the table size + 1 bucket counters, four per work item.
+pub const IGM_CLEAR_COUNTS: KernelDecl =
+    kernel("igm_clear_counts", &[param("bucket_start", Writes(Uint))]);
+
+/// IGM kernel 1: the bucket of every particle, counted into it.
+pub const IGM_HASH_PARTICLES: KernelDecl = kernel(
+    "igm_hash_particles",
+    &[
+        param("pos_radius", Reads(Real4)),
+        param("n", Scalar(Uint)),
+        param("cell_size", Scalar(Real)),
+        param("particle_bucket", Writes(Uint)),
+        param("bucket_slot", Writes(Uint)),
+        param("bucket_count", Writes(Uint)),
+    ],
+);
+
+/// Prefix sum, first pass: the sum of each block.
+pub const SCAN_BLOCK_SUMS: KernelDecl = kernel(
+    "scan_block_sums",
+    &[
+        param("values", Reads(Uint)),
+        param("total", Scalar(Uint)),
+        param("block_sums", Writes(Uint)),
+    ],
+);
+
+/// Prefix sum, last pass: each block scanned from its offset.
+pub const SCAN_BLOCKS: KernelDecl = kernel(
+    "scan_blocks",
+    &[
+        param("values", Writes(Uint)),
+        param("total", Scalar(Uint)),
+        param("block_offsets", Reads(Uint)),
+    ],
+);
+
+/// Prefix sum of the block sums in one work group.
+pub const SCAN_SINGLE_GROUP: KernelDecl = kernel(
+    "scan_single_group",
+    &[param("values", Writes(Uint)), param("total", Scalar(Uint))],
+);
+
+/// IGM kernel 2: the counting sort's scatter.
+pub const IGM_SCATTER: KernelDecl = kernel(
+    "igm_scatter",
+    &[
+        param("particle_bucket", Reads(Uint)),
+        param("bucket_slot", Reads(Uint)),
+        param("n", Scalar(Uint)),
+        param("bucket_start", Reads(Uint)),
+        param("sorted_id", Writes(Uint)),
+    ],
+);
+
+/// IGM kernel 4: the narrow phase over the 27 neighbour cells' buckets.
+pub const IGM_NARROW_PHASE: KernelDecl = kernel(
+    "igm_narrow_phase",
+    &[
+        param("pos_radius", Reads(Real4)),
+        param("n", Scalar(Uint)),
+        param("cell_size", Scalar(Real)),
+        param("sorted_id", Reads(Uint)),
+        param("bucket_start", Reads(Uint)),
+        param("contact_n", Writes(Uint)),
+        param("contact_ids", Writes(Uint)),
+        param("potential_n", Writes(Uint)),
+        param("guards", Writes(Int)),
+    ],
+);
+
+/// UGM: empties every cell.
+pub const UGM_CLEAR_CELLS: KernelDecl =
+    kernel("ugm_clear_cells", &[param("cell_count", Writes(Uint))]);
+
+/// UGM: registers every particle in its cell.
+pub const UGM_INSERT: KernelDecl = kernel(
+    "ugm_insert",
+    &[
+        param("pos_radius", Reads(Real4)),
+        param("n", Scalar(Uint)),
+        param("cell_size", Scalar(Real)),
+        param("origin_x", Scalar(Long)),
+        param("origin_y", Scalar(Long)),
+        param("origin_z", Scalar(Long)),
+        param("cell_count", Writes(Uint)),
+        param("cell_particles", Writes(Uint)),
+        param("guards", Writes(Int)),
+    ],
+);
+
+/// UGM: the narrow phase over the 27 neighbour cells.
+pub const UGM_NARROW_PHASE: KernelDecl = kernel(
+    "ugm_narrow_phase",
+    &[
+        param("pos_radius", Reads(Real4)),
+        param("n", Scalar(Uint)),
+        param("cell_size", Scalar(Real)),
+        param("origin_x", Scalar(Long)),
+        param("origin_y", Scalar(Long)),
+        param("origin_z", Scalar(Long)),
+        param("cell_count", Reads(Uint)),
+        param("cell_particles", Reads(Uint)),
+        param("contact_n", Writes(Uint)),
+        param("contact_ids", Writes(Uint)),
+        param("potential_n", Writes(Uint)),
+        param("guards", Writes(Int)),
+    ],
+);
+
+/// Solver: carries tangential histories from the previous contact lists to the current ones.
+pub const DEM_REMAP_HISTORY: KernelDecl = KernelDecl {
+    needs: Needs::Has(Friction),
+    ..kernel(
+        "dem_remap_history",
+        &[
+            param("n", Scalar(Uint)),
+            param("capacity", Scalar(Uint)),
+            param("prev_n", Reads(Uint)),
+            param("prev_ids", Reads(Uint)),
+            param("prev_hist", Reads(Real4)),
+            param("cur_n", Reads(Uint)),
+            param("cur_ids", Reads(Uint)),
+            param("cur_hist", Writes(Real4)),
+        ],
+    )
+};
+
+/// Solver: the wall elements each particle touches.
+pub const DEM_FIND_WALL_CONTACTS: KernelDecl = KernelDecl {
+    needs: Needs::Has(Walls),
+    ..kernel(
+        "dem_find_wall_contacts",
+        &[
+            param("pos_radius", Reads(Real4)),
+            param("n", Scalar(Uint)),
+            param("wall_geom", Reads(Real4)),
+            param("wall_info", Reads(Uint4)),
+            param("n_loose", Scalar(Uint)),
+            param("body_offset", Reads(Real4)),
+            param_if("mesh_origin_cell", Reads(Real4), Needs::Has(Meshes)),
+            param_if("mesh_dims", Reads(Uint4), Needs::Has(Meshes)),
+            param_if("mesh_body", Reads(Uint), Needs::Has(Meshes)),
+            param_if("n_meshes", Scalar(Uint), Needs::Has(Meshes)),
+            param_if("mesh_cell_start", Reads(Uint), Needs::Has(Meshes)),
+            param_if("mesh_cell_items", Reads(Uint), Needs::Has(Meshes)),
+            param("wall_n", Writes(Uint)),
+            param("wall_ids", Writes(Uint)),
+            param("guards", Writes(Int)),
+        ],
+    )
+};
+
+/// Solver: moves the wall bodies (with a DSL wall motion: by its velocity at `time`, stored).
+pub const DEM_MOVE_WALLS: KernelDecl = KernelDecl {
+    fixed_work_group: false,
+    needs: Needs::Has(Walls),
+    ..kernel(
+        "dem_move_walls",
+        &[
+            param("body_offset", Writes(Real4)),
+            param_if("body_velocity", Writes(Real4), Needs::Has(WallMotion)),
+            param_if("body_velocity", Reads(Real4), Needs::Lacks(WallMotion)),
+            param("n_bodies", Scalar(Uint)),
+            param("dt", Scalar(Real)),
+            param_if("time", Scalar(Real), Needs::Has(WallMotion)),
+        ],
+    )
+};
+
+/// Solver: gravity, body force and contact forces (and torques) on every particle, with the
+/// stability guards.
+pub const DEM_FORCES: KernelDecl = kernel(
+    "dem_forces",
+    &[
+        param("pos_radius", Reads(Real4)),
+        param("vel_inv_mass", Reads(Real4)),
+        param_if("omega_inv_inertia", Reads(Real4), Needs::Has(Rotation)),
+        param_if("torque_prev", Reads(Real4), Needs::Has(Rotation)),
+        param_if("torque", Writes(Real4), Needs::Has(Rotation)),
+        param("force_prev", Reads(Real4)),
+        param("force", Writes(Real4)),
+        param("material", Reads(Uint)),
+        param("n", Scalar(Uint)),
+        param("n_materials", Scalar(Uint)),
+        param("pair_table", Reads(Real)),
+        param("gx", Scalar(Real)),
+        param("gy", Scalar(Real)),
+        param("gz", Scalar(Real)),
+        param("dt", Scalar(Real)),
+        param("spring_dt", Scalar(Real)),
+        param("step", Scalar(Uint)),
+        param("max_overlap", Scalar(Real)),
+        param("max_speed", Scalar(Real)),
+        param("guards", Writes(Int)),
+        param("contact_n", Reads(Uint)),
+        param("contact_ids", Reads(Uint)),
+        param_if("history", Writes(Real4), Needs::Has(Friction)),
+        param_if("wall_geom", Reads(Real4), Needs::Has(Walls)),
+        param_if("wall_info", Reads(Uint4), Needs::Has(Walls)),
+        param_if("body_offset", Reads(Real4), Needs::Has(Walls)),
+        param_if("body_velocity", Reads(Real4), Needs::Has(Walls)),
+        param_if("n_wall_materials", Scalar(Uint), Needs::Has(Walls)),
+        param_if("wall_pair_table", Reads(Real), Needs::Has(Walls)),
+        param_if("wall_n", Reads(Uint), Needs::Has(Walls)),
+        param_if("wall_ids", Reads(Uint), Needs::Has(Walls)),
+        param_if("wall_history", Writes(Real4), Needs::Both(Walls, Friction)),
+        param_if("time", Scalar(Real), Needs::Has(BodyForce)),
+    ],
+);
+
+/// Solver: the first half of velocity Verlet (half kick, drift).
+pub const DEM_KICK_DRIFT: KernelDecl = kernel(
+    "dem_kick_drift",
+    &[
+        param("pos_radius", Writes(Real4)),
+        param("vel_inv_mass", Writes(Real4)),
+        param("force", Reads(Real4)),
+        param_if("omega_inv_inertia", Writes(Real4), Needs::Has(Rotation)),
+        param_if("torque", Reads(Real4), Needs::Has(Rotation)),
+        param("n", Scalar(Uint)),
+        param("dt", Scalar(Real)),
+    ],
+);
+
+/// Solver: the second half kick of velocity Verlet.
+pub const DEM_KICK: KernelDecl = kernel(
+    "dem_kick",
+    &[
+        param("vel_inv_mass", Writes(Real4)),
+        param("force", Reads(Real4)),
+        param_if("omega_inv_inertia", Writes(Real4), Needs::Has(Rotation)),
+        param_if("torque", Reads(Real4), Needs::Has(Rotation)),
+        param("n", Scalar(Uint)),
+        param("dt", Scalar(Real)),
+    ],
+);
+
+/// Test program: the IGM hash of `n` cells.
+pub const DEM_HASH_PROBE: KernelDecl = KernelDecl {
+    fixed_work_group: false,
+    ..kernel(
+        "dem_hash_probe",
+        &[
+            param("cells", Reads(Long)),
+            param("n", Scalar(Uint)),
+            param("buckets", Writes(Uint)),
+        ],
+    )
+};
+
+/// The kernels of the IGM contact-search program.
+pub const IGM_KERNELS: &[&KernelDecl] = &[
+    &DEM_RESET_GUARDS,
+    &IGM_CLEAR_COUNTS,
+    &IGM_HASH_PARTICLES,
+    &SCAN_BLOCK_SUMS,
+    &SCAN_BLOCKS,
+    &SCAN_SINGLE_GROUP,
+    &IGM_SCATTER,
+    &IGM_NARROW_PHASE,
+];
+
+/// The kernels of the UGM contact-search program.
+pub const UGM_KERNELS: &[&KernelDecl] = &[
+    &DEM_RESET_GUARDS,
+    &UGM_CLEAR_CELLS,
+    &UGM_INSERT,
+    &UGM_NARROW_PHASE,
+];
+
+/// The kernels of the solver program (each present when its [`KernelDecl::needs`] holds).
+pub const SOLVER_KERNELS: &[&KernelDecl] = &[
+    &DEM_RESET_GUARDS,
+    &DEM_REMAP_HISTORY,
+    &DEM_FIND_WALL_CONTACTS,
+    &DEM_MOVE_WALLS,
+    &DEM_FORCES,
+    &DEM_KICK_DRIFT,
+    &DEM_KICK,
+];
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn signatures_follow_the_features() {
+        let none = Features::default();
+        let sig = DEM_KICK.signature(&none);
+        assert_eq!(
+            sig,
+            "__kernel __attribute__((reqd_work_group_size(DEM_WG, 1, 1)))\n\
+             void dem_kick(__global real4* vel_inv_mass,\n              \
+             __global const real4* force,\n              const uint n,\n              \
+             const real dt)"
+        );
+        let rotating = Features {
+            rotation: true,
+            ..Features::default()
+        };
+        assert_eq!(DEM_KICK.params_for(&rotating).count(), 6);
+        // The wall motion's variant writes the velocities and takes the time.
+        let moving = DEM_MOVE_WALLS.signature(&none);
+        assert!(
+            moving.starts_with("__kernel void dem_move_walls("),
+            "{moving}"
+        );
+        assert!(moving.contains("__global const real4* body_velocity"));
+        assert!(!moving.contains("time"));
+        assert!(DEM_REMAP_HISTORY.needs.holds(&Features {
+            friction: true,
+            ..none
+        }));
+        assert!(!DEM_REMAP_HISTORY.needs.holds(&none));
+    }
+
+    #[test]
+    fn every_feature_set_names_each_parameter_once() {
+        for bits in 0..16u32 {
+            let f = Features {
+                friction: bits & 1 != 0,
+                rotation: bits & 2 != 0,
+                walls: bits & 4 != 0,
+                meshes: bits & 12 == 12,
+                ..Features::default()
+            };
+            for k in SOLVER_KERNELS.iter().chain(IGM_KERNELS).chain(UGM_KERNELS) {
+                let mut names: Vec<&str> = k.params_for(&f).map(|p| p.name).collect();
+                let all = names.len();
+                names.sort_unstable();
+                names.dedup();
+                assert_eq!(names.len(), all, "{} with {f:?}", k.name);
+            }
+        }
+    }
+}

@@ -1,0 +1,6 @@
+//! Files: checkpoints ([`checkpoint`]), ParaView output ([`vtk`]), and the atomic write both use
+//! ([`atomic`]).
+
+pub(crate) mod atomic;
+pub(crate) mod checkpoint;
+pub(crate) mod vtk;

@@ -1,0 +1,159 @@
+//! The IGM on the device (paper Section 3): cells hashed into a fixed-size table, a counting
+//! sort into it, and the narrow phase over the 27 neighbour cells' buckets.
+
+use dem_codegen::kernels::{
+    IGM_CLEAR_COUNTS, IGM_HASH_PARTICLES, IGM_NARROW_PHASE, IGM_SCATTER, SCAN_BLOCK_SUMS,
+    SCAN_BLOCKS, SCAN_SINGLE_GROUP,
+};
+use dem_codegen::{Features, Precision};
+use opencl3::program::Program;
+
+use crate::cl::buffer::DeviceBuffer;
+use crate::cl::device::Device;
+use crate::cl::launch::{Arg, DeclaredKernel, Launcher};
+use crate::cl::memory::Category;
+use crate::error::Result;
+use crate::search::plan::scan_blocks;
+use crate::search::{Outputs, SearchInputs};
+
+/// The kernels and tables of an IGM search.
+pub(crate) struct Igm {
+    table_size: u32,
+    work_group_size: u32,
+    clear_counts: DeclaredKernel,
+    hash_particles: DeclaredKernel,
+    block_sums: DeclaredKernel,
+    scan_single_group: DeclaredKernel,
+    scan_blocks: DeclaredKernel,
+    scatter: DeclaredKernel,
+    narrow: DeclaredKernel,
+    /// Bucket of each particle (the paper's `CELL_HASH`, unsorted).
+    particle_bucket: DeviceBuffer<u32>,
+    /// Place of each particle within its bucket.
+    bucket_slot: DeviceBuffer<u32>,
+    /// Particle ids sorted by bucket (`PARTICLE_ID`).
+    sorted_id: DeviceBuffer<u32>,
+    /// Counts per bucket, then (after the prefix sum) the first sorted index of each bucket and,
+    /// as the last of its table size + 1 entries, the particle count (`BUCKET_START`; bucket b
+    /// ends where b + 1 starts).
+    bucket_start: DeviceBuffer<u32>,
+    block_sums_buf: DeviceBuffer<u32>,
+}
+
+/// The IGM tables of the last search, read back for inspection.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct IgmTables {
+    /// Bucket of each particle, in particle order (the paper's `CELL_HASH`).
+    pub particle_bucket: Vec<u32>,
+    /// Particle ids sorted by bucket (`PARTICLE_ID`); within a bucket in no particular order.
+    pub sorted_id: Vec<u32>,
+    /// First sorted index of each bucket (`BUCKET_START`), table size + 1 entries: bucket `b`
+    /// holds `sorted_id[bucket_start[b] .. bucket_start[b + 1]]`, empty when the two are equal.
+    pub bucket_start: Vec<u32>,
+}
+
+impl Igm {
+    /// Creates the kernels of `program` and allocates the tables for `n` particles.
+    pub(crate) fn new(
+        device: &Device,
+        program: &Program,
+        precision: Precision,
+        n: usize,
+        table_size: u32,
+        work_group_size: u32,
+    ) -> Result<Igm> {
+        let starts = u64::from(table_size) + 1;
+        let cs = Category::ContactSearch;
+        let kernel = |decl| DeclaredKernel::new(program, decl, Features::default(), precision);
+        Ok(Igm {
+            table_size,
+            work_group_size,
+            clear_counts: kernel(&IGM_CLEAR_COUNTS)?,
+            hash_particles: kernel(&IGM_HASH_PARTICLES)?,
+            block_sums: kernel(&SCAN_BLOCK_SUMS)?,
+            scan_single_group: kernel(&SCAN_SINGLE_GROUP)?,
+            scan_blocks: kernel(&SCAN_BLOCKS)?,
+            scatter: kernel(&IGM_SCATTER)?,
+            narrow: kernel(&IGM_NARROW_PHASE)?,
+            particle_bucket: device.alloc("particle_bucket", cs, n)?,
+            bucket_slot: device.alloc("bucket_slot", cs, n)?,
+            sorted_id: device.alloc("sorted_id", cs, n)?,
+            bucket_start: device.alloc("bucket_start", cs, starts as usize)?,
+            block_sums_buf: device.alloc(
+                "scan_block_sums",
+                cs,
+                scan_blocks(starts, work_group_size) as usize,
+            )?,
+        })
+    }
+
+    /// Enqueues one search: clear, hash and count, prefix sum, scatter, narrow phase.
+    pub(crate) fn run(&self, l: &Launcher, input: &SearchInputs<'_>, out: &Outputs) -> Result<()> {
+        let starts = u64::from(self.table_size) + 1;
+        let n = input.n;
+        // The arguments every kernel of the search may take, by parameter name.
+        let common = |name: &str| -> Option<Arg<'_>> {
+            Some(match name {
+                "pos_radius" => input.positions,
+                "n" => Arg::U32(n),
+                "cell_size" => input.cell_size,
+                "particle_bucket" => Arg::buf(&self.particle_bucket),
+                "bucket_slot" => Arg::buf(&self.bucket_slot),
+                "bucket_count" | "bucket_start" => Arg::buf(&self.bucket_start),
+                "sorted_id" => Arg::buf(&self.sorted_id),
+                "contact_n" => Arg::buf(&out.lists.counts),
+                "contact_ids" => Arg::buf(&out.lists.ids),
+                "potential_n" => Arg::buf(&out.potential_n),
+                "guards" => Arg::buf(&out.guards),
+                _ => return None,
+            })
+        };
+        // `igm_clear_counts` zeroes four counters per work item.
+        l.launch(
+            &self.clear_counts,
+            &self.clear_counts.args(common)?,
+            starts.div_ceil(4),
+        )?;
+        // Kernel 1, counting every particle into its bucket.
+        l.launch(
+            &self.hash_particles,
+            &self.hash_particles.args(common)?,
+            n.into(),
+        )?;
+        // Kernel 3 by prefix sum: the counts become the bucket starts.
+        let wg = u64::from(self.work_group_size);
+        let blocks = scan_blocks(starts, self.work_group_size);
+        let scan = |name: &str| -> Option<Arg<'_>> {
+            Some(match name {
+                "values" => Arg::buf(&self.bucket_start),
+                "total" => Arg::U32(starts as u32),
+                "block_sums" | "block_offsets" => Arg::buf(&self.block_sums_buf),
+                _ => return None,
+            })
+        };
+        l.launch(&self.block_sums, &self.block_sums.args(scan)?, blocks * wg)?;
+        let scan_sums = self.scan_single_group.args(|name| match name {
+            "values" => Some(Arg::buf(&self.block_sums_buf)),
+            "total" => Some(Arg::U32(blocks as u32)),
+            _ => None,
+        })?;
+        l.launch(&self.scan_single_group, &scan_sums, wg)?;
+        l.launch(
+            &self.scan_blocks,
+            &self.scan_blocks.args(scan)?,
+            blocks * wg,
+        )?;
+        // Kernel 2: the counting sort's scatter.
+        l.launch(&self.scatter, &self.scatter.args(common)?, n.into())?;
+        l.launch(&self.narrow, &self.narrow.args(common)?, n.into())
+    }
+
+    /// The buckets, the sorted ids and the bucket starts of the last search.
+    pub(crate) fn tables(&self, device: &Device) -> Result<IgmTables> {
+        Ok(IgmTables {
+            particle_bucket: device.read(&self.particle_bucket)?,
+            sorted_id: device.read(&self.sorted_id)?,
+            bucket_start: device.read(&self.bucket_start)?,
+        })
+    }
+}

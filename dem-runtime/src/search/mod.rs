@@ -1,0 +1,357 @@
+//! The contact-search pipeline on the device: IGM (paper Section 3, kernels 1–4, [`igm`]) or the
+//! UGM baseline ([`ugm`]), producing `CONTACT_N` and `CONTACT_IDS` ([`lists`]).
+//!
+//! [`ContactSearch::run`] only enqueues kernels: nothing is read back until the caller asks for
+//! diagnostics ([`ContactSearch::check`], [`ContactSearch::contacts`], [`ContactSearch::stats`]).
+//! [`plan`] computes the spec and the buffers of a search without a device; [`guards`] decodes
+//! the guard words into typed errors.
+
+pub(crate) mod guards;
+pub(crate) mod igm;
+pub(crate) mod lists;
+pub(crate) mod options;
+pub(crate) mod plan;
+pub(crate) mod positions;
+pub(crate) mod ugm;
+
+use std::cell::Cell;
+
+use dem_codegen::kernels::DEM_RESET_GUARDS;
+use dem_codegen::{
+    Features, GUARD_WORDS, SearchMethod, Spec, cleared_guards, render_contact_search,
+};
+
+use crate::cl::buffer::DeviceBuffer;
+use crate::cl::device::Device;
+use crate::cl::launch::{Arg, DeclaredKernel, KernelTimes, Launcher};
+use crate::cl::memory::{Category, MemoryReport};
+use crate::cl::programs::ProgramKey;
+use crate::error::{DemError, Result};
+use guards::{GuardContext, GuardWords};
+use igm::{Igm, IgmTables};
+use lists::{ContactListBuffers, ContactLists, SearchStats};
+use options::SearchOptions;
+use plan::SearchPlan;
+use positions::Positions;
+use ugm::Ugm;
+
+/// Output buffers shared by both methods.
+pub(crate) struct Outputs {
+    pub(crate) lists: ContactListBuffers,
+    pub(crate) potential_n: DeviceBuffer<u32>,
+    pub(crate) guards: DeviceBuffer<i32>,
+}
+
+/// What every search kernel reads besides its method's tables.
+pub(crate) struct SearchInputs<'a> {
+    pub(crate) positions: Arg<'a>,
+    pub(crate) n: u32,
+    pub(crate) cell_size: Arg<'static>,
+}
+
+enum Method {
+    Igm(Box<Igm>),
+    Ugm(Box<Ugm>),
+}
+
+/// A built contact search for a fixed number of particles.
+pub struct ContactSearch {
+    plan: SearchPlan,
+    n: u32,
+    method: Method,
+    reset_guards: DeclaredKernel,
+    out: Outputs,
+    /// The guards were read by `check`: the next run resets them first.
+    reset_pending: Cell<bool>,
+    /// The solver's speed bound, for the message of a raised speed guard.
+    speed_bound: f64,
+    launcher: Launcher,
+    times: KernelTimes,
+}
+
+impl std::fmt::Debug for ContactSearch {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ContactSearch")
+            .field("device", &self.launcher.device().info().name)
+            .field("spec", &self.plan.spec)
+            .field("particles", &self.n)
+            .field("cell_size", &self.plan.cell_size)
+            .finish()
+    }
+}
+
+impl ContactSearch {
+    /// Builds the search for the particles in `positions`: renders and builds (or takes from the
+    /// cache) the program of the spec, checks the plan against the device, then allocates.
+    ///
+    /// # Errors
+    /// Invalid options, f64 on a device without fp64, a build failure, a plan that does not fit
+    /// the device (with the bytes needed), or an allocation failure.
+    pub fn new(device: &Device, options: &SearchOptions, positions: &Positions) -> Result<Self> {
+        if positions.precision() != options.precision {
+            return Err(DemError::InvalidInput {
+                field: "positions precision".into(),
+                value: positions.precision().name().into(),
+                limit: format!("must equal the search's {}", options.precision.name()),
+            });
+        }
+        let plan = SearchPlan::new(options, positions.len(), positions.max_radius())?;
+        // The positions are already allocated; check the rest of the plan.
+        let mut rest = plan.memory.clone();
+        rest.buffers.retain(|b| b.name != "pos_radius");
+        device.check_plan(&rest, "contact search")?;
+        ContactSearch::from_plan(device, plan, positions)
+    }
+
+    /// Builds the search of `plan` (checked against the device by the caller) for the
+    /// particles in `positions`.
+    pub(crate) fn from_plan(
+        device: &Device,
+        plan: SearchPlan,
+        positions: &Positions,
+    ) -> Result<Self> {
+        let spec = plan.program_spec();
+        let program = device.program(ProgramKey::ContactSearch(spec), &spec, || {
+            Ok(render_contact_search(&spec)?)
+        })?;
+        let n = positions.len() as u32;
+        let nz = n as usize;
+        let precision = spec.precision;
+        let method = match spec.method {
+            SearchMethod::Igm { table_size, .. } => Method::Igm(Box::new(Igm::new(
+                device,
+                &program,
+                precision,
+                nz,
+                table_size,
+                spec.work_group_size,
+            )?)),
+            SearchMethod::Ugm {
+                bucket_capacity, ..
+            } => {
+                let grid = plan.ugm.ok_or(DemError::InvalidInput {
+                    field: "method".into(),
+                    value: "ugm".into(),
+                    limit: "a UGM plan carries its grid".into(),
+                })?;
+                Method::Ugm(Box::new(Ugm::new(
+                    device,
+                    &program,
+                    precision,
+                    grid,
+                    bucket_capacity,
+                )?))
+            }
+        };
+        let capacity = spec.contact_capacity as usize;
+        let out = Outputs {
+            lists: ContactListBuffers::new(device, "contact", nz, capacity)?,
+            potential_n: device.alloc("potential_n", Category::Other, nz)?,
+            guards: device.upload("guards", Category::Other, &cleared_guards())?,
+        };
+        Ok(ContactSearch {
+            reset_guards: DeclaredKernel::new(
+                &program,
+                &DEM_RESET_GUARDS,
+                Features::default(),
+                precision,
+            )?,
+            launcher: Launcher::new(device, spec.work_group_size),
+            plan,
+            n,
+            method,
+            out,
+            reset_pending: Cell::new(true),
+            speed_bound: f64::INFINITY,
+            times: KernelTimes::new(),
+        })
+    }
+
+    /// The program's spec.
+    pub fn spec(&self) -> &Spec {
+        &self.plan.spec
+    }
+
+    /// Cell edge in use.
+    pub fn cell_size(&self) -> f64 {
+        self.plan.cell_size
+    }
+
+    /// The buffers of this search (the positions included), as a report.
+    pub fn memory_report(&self) -> MemoryReport {
+        self.plan.memory.report()
+    }
+
+    /// Records device time per kernel from now on (see [`ContactSearch::kernel_times`]).
+    pub fn set_profiling(&mut self, on: bool) {
+        self.launcher.set_profiling(on);
+    }
+
+    /// Enqueues one complete contact search over `positions` (kernels only, no host transfer).
+    ///
+    /// # Errors
+    /// Positions of another count or precision, radii grown past the cell size, or an enqueue
+    /// failure. Overflows are found later by [`ContactSearch::check`].
+    pub fn run(&mut self, positions: &Positions) -> Result<()> {
+        let spec = self.plan.spec;
+        if positions.len() != self.n as usize || positions.precision() != spec.precision {
+            return Err(DemError::InvalidInput {
+                field: "positions".into(),
+                value: format!(
+                    "{} particles, {}",
+                    positions.len(),
+                    positions.precision().name()
+                ),
+                limit: format!(
+                    "must be the {} particles in {} the search was built for",
+                    self.n,
+                    spec.precision.name()
+                ),
+            });
+        }
+        if 2.0 * positions.max_radius() > self.plan.cell_size {
+            return Err(DemError::InvalidInput {
+                field: "largest particle diameter".into(),
+                value: (2.0 * positions.max_radius()).to_string(),
+                limit: format!("must not exceed the cell size {}", self.plan.cell_size),
+            });
+        }
+        let l = &self.launcher;
+        // Guards are sticky: they collect every run until `check` has read them.
+        if self.reset_pending.replace(false) {
+            let args = self.reset_guards.args(|name| match name {
+                "guards" => Some(Arg::buf(&self.out.guards)),
+                _ => None,
+            })?;
+            l.launch(&self.reset_guards, &args, GUARD_WORDS as u64)?;
+        }
+        let input = SearchInputs {
+            positions: positions.arg(),
+            n: self.n,
+            cell_size: Arg::real(spec.precision, self.plan.cell_size),
+        };
+        match &self.method {
+            Method::Igm(igm) => igm.run(l, &input, &self.out),
+            Method::Ugm(ugm) => ugm.run(l, &input, &self.out),
+        }
+    }
+
+    /// Reads the guard words (waiting for the queued searches) and turns a raised guard into its
+    /// typed error. Guards collect every search since the last check, so an overflow in any of
+    /// them is reported; the next search starts with cleared guards: a particle outside the UGM
+    /// grid, a full UGM cell, or a contact-list overflow. The device state is untouched, so
+    /// nothing computed is lost.
+    ///
+    /// # Errors
+    /// [`DemError::OutsideGrid`], [`DemError::BucketOverflow`], [`DemError::ContactOverflow`].
+    pub fn check(&self) -> Result<()> {
+        self.raise(&self.guard_words()?)
+    }
+
+    /// The typed error of the first raised guard in `g`, if any.
+    pub(crate) fn raise(&self, g: &GuardWords) -> Result<()> {
+        let (domain, bucket_capacity) = match &self.method {
+            Method::Ugm(u) => ((u.grid.domain_min, u.grid.domain_max), u.bucket_capacity),
+            Method::Igm(_) => (([f64::NEG_INFINITY; 3], [f64::INFINITY; 3]), 0),
+        };
+        g.raise(&GuardContext {
+            domain,
+            bucket_capacity,
+            contact_capacity: self.plan.spec.contact_capacity,
+            wall_contact_capacity: self.plan.spec.wall_contact_capacity,
+            speed_bound: self.speed_bound,
+        })
+    }
+
+    /// Reads the guard words (waiting for the queued work); the next run clears them.
+    pub(crate) fn guard_words(&self) -> Result<GuardWords> {
+        let g = self.launcher.device().read(&self.out.guards)?;
+        self.reset_pending.set(true);
+        Ok(GuardWords::from_slice(&g))
+    }
+
+    /// Clears the guard words on the device (after measurements that raised them on purpose).
+    pub(crate) fn clear_guards(&mut self) -> Result<()> {
+        let device = self.launcher.device().clone();
+        device.write(&mut self.out.guards, &cleared_guards())?;
+        self.reset_pending.set(false);
+        Ok(())
+    }
+
+    /// Sets the speed bound the solver's guard uses, for its error message.
+    pub(crate) fn set_speed_bound(&mut self, bound: f64) {
+        self.speed_bound = bound;
+    }
+
+    /// The contact lists the last search wrote.
+    pub(crate) fn lists(&self) -> &ContactListBuffers {
+        &self.out.lists
+    }
+
+    /// The contact lists, for restoring them from a checkpoint.
+    pub(crate) fn lists_mut(&mut self) -> &mut ContactListBuffers {
+        &mut self.out.lists
+    }
+
+    /// Exchanges the search's lists with `other`: the next search writes into what was `other`,
+    /// and `other` keeps the lists of the last search (no copy).
+    pub(crate) fn swap_lists(&mut self, other: &mut ContactListBuffers) {
+        std::mem::swap(&mut self.out.lists, other);
+    }
+
+    /// The guard words (see [`dem_codegen::Guard`]), reset by every search.
+    pub(crate) fn guards(&self) -> &DeviceBuffer<i32> {
+        &self.out.guards
+    }
+
+    /// IGM only: the buckets, the sorted ids and the bucket starts of the last search.
+    ///
+    /// # Errors
+    /// A transfer failure.
+    pub fn igm_tables(&self) -> Result<Option<IgmTables>> {
+        match &self.method {
+            Method::Igm(igm) => Ok(Some(igm.tables(self.launcher.device())?)),
+            Method::Ugm(_) => Ok(None),
+        }
+    }
+
+    /// Checks the guards, then reads `CONTACT_N` and `CONTACT_IDS` back.
+    ///
+    /// # Errors
+    /// A raised guard ([`ContactSearch::check`]) or a transfer failure.
+    pub fn contacts(&self) -> Result<ContactLists> {
+        self.check()?;
+        let device = &self.launcher.device();
+        Ok(ContactLists {
+            counts: device.read(&self.out.lists.counts)?,
+            ids: device.read(&self.out.lists.ids)?,
+            capacity: self.plan.spec.contact_capacity,
+        })
+    }
+
+    /// Checks the guards, then sums the per-particle counters of the last search.
+    ///
+    /// # Errors
+    /// A raised guard or a transfer failure.
+    pub fn stats(&self) -> Result<SearchStats> {
+        self.check()?;
+        let device = &self.launcher.device();
+        let counts = device.read(&self.out.lists.counts)?;
+        let potential = device.read(&self.out.potential_n)?;
+        Ok(SearchStats {
+            contact_entries: counts.iter().map(|&c| u64::from(c)).sum(),
+            potential_contacts: potential.iter().map(|&c| u64::from(c)).sum(),
+            max_contacts_per_particle: counts.iter().copied().max().unwrap_or(0),
+        })
+    }
+
+    /// Device time per kernel of every launch since profiling was switched on (waits for the
+    /// queue). Accumulates across calls.
+    ///
+    /// # Errors
+    /// A queue or profiling-query failure.
+    pub fn kernel_times(&mut self) -> Result<&KernelTimes> {
+        self.launcher.collect(&mut self.times)?;
+        Ok(&self.times)
+    }
+}

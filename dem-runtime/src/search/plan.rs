@@ -1,0 +1,200 @@
+//! The plan of a contact search: its spec and the buffers it allocates, without a device.
+
+use dem_codegen::{Features, GUARD_WORDS, Precision, SCAN_ITEMS, SearchMethod, Spec};
+
+use crate::cl::memory::{Category, MemoryPlan};
+use crate::error::{DemError, Result};
+use crate::search::options::{DEFAULT_WALL_CONTACT_CAPACITY, Method, SearchOptions};
+
+/// A UGM grid placed in the infinite cell lattice.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct UgmGrid {
+    pub(crate) origin: [i64; 3],
+    pub(crate) dims: [u32; 3],
+    pub(crate) domain_min: [f64; 3],
+    pub(crate) domain_max: [f64; 3],
+}
+
+/// Exact `floor(x / c)` of the values as the device stores them in `precision` (the host twins of
+/// the device's `dem_cell_coord`), so the grid's origin is the device's cell of the domain corner.
+fn cell_of(x: f64, c: f64, precision: Precision) -> f64 {
+    match precision {
+        Precision::F32 => dem_codegen::cell_coord_f32(x as f32, c as f32) as f64,
+        Precision::F64 => dem_codegen::cell_coord(x, c) as f64,
+    }
+}
+
+/// A spec and the buffers it would allocate, computed without a device.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SearchPlan {
+    /// The program's spec (default physics: the search does not read them).
+    pub spec: Spec,
+    /// Cell edge.
+    pub cell_size: f64,
+    /// Buffers the search allocates (positions included).
+    pub memory: MemoryPlan,
+    pub(crate) ugm: Option<UgmGrid>,
+}
+
+impl SearchPlan {
+    /// Plans a search of `particles` particles whose largest radius is `max_radius`.
+    ///
+    /// # Errors
+    /// Invalid options (capacity, work-group size, table size, cell size, domain) or a UGM grid
+    /// whose size cannot even be addressed ([`DemError::GridTooLarge`]).
+    pub fn new(options: &SearchOptions, particles: usize, max_radius: f64) -> Result<SearchPlan> {
+        let n = particles as u64;
+        let cell_size = options.cell_size.unwrap_or(2.0 * max_radius);
+        if !(cell_size.is_finite() && cell_size > 0.0 && cell_size >= 2.0 * max_radius) {
+            return Err(DemError::InvalidInput {
+                field: "cell_size".into(),
+                value: cell_size.to_string(),
+                limit: format!(
+                    "must be finite and at least the largest particle diameter {}",
+                    2.0 * max_radius
+                ),
+            });
+        }
+        let (method, ugm) = match options.method {
+            Method::Igm { hash, table } => {
+                let table_size = table.resolve(u32::try_from(n).unwrap_or(u32::MAX))?;
+                (SearchMethod::Igm { hash, table_size }, None)
+            }
+            Method::Ugm {
+                domain_min,
+                domain_max,
+                bucket_capacity,
+            } => {
+                let grid = plan_ugm_grid(
+                    domain_min,
+                    domain_max,
+                    cell_size,
+                    options.precision,
+                    bucket_capacity,
+                )?;
+                (
+                    SearchMethod::Ugm {
+                        dims: grid.dims,
+                        bucket_capacity,
+                    },
+                    Some(grid),
+                )
+            }
+        };
+        let spec = Spec {
+            method,
+            precision: options.precision,
+            features: Features::default(),
+            work_group_size: options.work_group_size,
+            contact_capacity: options.contact_capacity,
+            wall_contact_capacity: options.wall_contact_capacity,
+        };
+        spec.validate()?;
+
+        let mut memory = MemoryPlan::default();
+        memory.add(
+            "pos_radius",
+            Category::ParticleState,
+            n,
+            4 * options.precision.bytes(),
+        );
+        match spec.method {
+            SearchMethod::Igm { table_size, .. } => {
+                let starts = u64::from(table_size) + 1;
+                memory.add("particle_bucket", Category::ContactSearch, n, 4);
+                memory.add("bucket_slot", Category::ContactSearch, n, 4);
+                memory.add("sorted_id", Category::ContactSearch, n, 4);
+                memory.add("bucket_start", Category::ContactSearch, starts, 4);
+                memory.add(
+                    "scan_block_sums",
+                    Category::ContactSearch,
+                    scan_blocks(starts, spec.work_group_size),
+                    4,
+                );
+            }
+            SearchMethod::Ugm {
+                dims,
+                bucket_capacity,
+            } => {
+                let cells: u64 = dims.iter().map(|&d| u64::from(d)).product();
+                memory.add("ugm_cell_count", Category::ContactSearch, cells, 4);
+                memory.add(
+                    "ugm_cell_particles",
+                    Category::ContactSearch,
+                    cells.saturating_mul(bucket_capacity.into()),
+                    4,
+                );
+            }
+        }
+        memory.add("contact_n", Category::Contacts, n, 4);
+        memory.add(
+            "contact_ids",
+            Category::Contacts,
+            n * u64::from(spec.contact_capacity),
+            4,
+        );
+        memory.add("potential_n", Category::Other, n, 4);
+        memory.add("guards", Category::Other, GUARD_WORDS as u64, 4);
+        Ok(SearchPlan {
+            spec,
+            cell_size,
+            memory,
+            ugm,
+        })
+    }
+}
+
+impl SearchPlan {
+    /// The spec the contact-search program is built from and cached by: the wall capacity at
+    /// its default (the search does not read it either), so one program serves every scene with
+    /// the same search.
+    pub(crate) fn program_spec(&self) -> Spec {
+        Spec {
+            wall_contact_capacity: DEFAULT_WALL_CONTACT_CAPACITY,
+            ..self.spec
+        }
+    }
+}
+
+/// Blocks of the prefix sum over `entries` entries.
+pub(crate) fn scan_blocks(entries: u64, work_group_size: u32) -> u64 {
+    entries
+        .max(1)
+        .div_ceil(u64::from(work_group_size * SCAN_ITEMS))
+}
+
+fn plan_ugm_grid(
+    min: [f64; 3],
+    max: [f64; 3],
+    cell_size: f64,
+    precision: Precision,
+    bucket_capacity: u32,
+) -> Result<UgmGrid> {
+    for a in 0..3 {
+        if !(min[a].is_finite() && max[a].is_finite() && min[a] <= max[a]) {
+            return Err(DemError::InvalidInput {
+                field: format!("ugm.domain[{a}]"),
+                value: format!("{} ..= {}", min[a], max[a]),
+                limit: "bounds must be finite with min <= max".into(),
+            });
+        }
+    }
+    let first: [f64; 3] = std::array::from_fn(|a| cell_of(min[a], cell_size, precision));
+    let last: [f64; 3] = std::array::from_fn(|a| cell_of(max[a], cell_size, precision));
+    let dims_f: [f64; 3] = std::array::from_fn(|a| last[a] - first[a] + 1.0);
+    let dims_u: [u64; 3] = dims_f.map(|d| d.min(u64::MAX as f64) as u64);
+    let cells: u128 = dims_u.iter().map(|&d| u128::from(d)).product();
+    if dims_f.iter().any(|&d| d > f64::from(u32::MAX)) || cells > u128::from(u64::MAX / 64) {
+        return Err(DemError::GridTooLarge {
+            dims: dims_u,
+            cells,
+            bytes: cells.saturating_mul(4 * (1 + u128::from(bucket_capacity))),
+        });
+    }
+    Ok(UgmGrid {
+        origin: first.map(|f| f as i64),
+        dims: dims_u.map(|d| d as u32),
+        domain_min: min,
+        domain_max: max,
+    })
+}

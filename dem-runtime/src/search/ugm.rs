@@ -1,0 +1,79 @@
+//! The UGM baseline on the device: a dense grid over the domain with fixed-capacity buckets.
+
+use dem_codegen::kernels::{UGM_CLEAR_CELLS, UGM_INSERT, UGM_NARROW_PHASE};
+use dem_codegen::{Features, Precision};
+use opencl3::program::Program;
+
+use crate::cl::buffer::DeviceBuffer;
+use crate::cl::device::Device;
+use crate::cl::launch::{Arg, DeclaredKernel, Launcher};
+use crate::cl::memory::Category;
+use crate::error::Result;
+use crate::search::plan::UgmGrid;
+use crate::search::{Outputs, SearchInputs};
+
+/// The kernels and the grid of a UGM search.
+pub(crate) struct Ugm {
+    pub(crate) grid: UgmGrid,
+    pub(crate) bucket_capacity: u32,
+    cells: u64,
+    clear: DeclaredKernel,
+    insert: DeclaredKernel,
+    narrow: DeclaredKernel,
+    cell_count: DeviceBuffer<u32>,
+    cell_particles: DeviceBuffer<u32>,
+}
+
+impl Ugm {
+    /// Creates the kernels of `program` and allocates the grid.
+    pub(crate) fn new(
+        device: &Device,
+        program: &Program,
+        precision: Precision,
+        grid: UgmGrid,
+        bucket_capacity: u32,
+    ) -> Result<Ugm> {
+        let cells: u64 = grid.dims.iter().map(|&d| u64::from(d)).product();
+        let cs = Category::ContactSearch;
+        let kernel = |decl| DeclaredKernel::new(program, decl, Features::default(), precision);
+        Ok(Ugm {
+            grid,
+            bucket_capacity,
+            cells,
+            clear: kernel(&UGM_CLEAR_CELLS)?,
+            insert: kernel(&UGM_INSERT)?,
+            narrow: kernel(&UGM_NARROW_PHASE)?,
+            cell_count: device.alloc("ugm_cell_count", cs, cells as usize)?,
+            cell_particles: device.alloc(
+                "ugm_cell_particles",
+                cs,
+                (cells * u64::from(bucket_capacity)) as usize,
+            )?,
+        })
+    }
+
+    /// Enqueues one search: clear the cells, insert every particle, narrow phase.
+    pub(crate) fn run(&self, l: &Launcher, input: &SearchInputs<'_>, out: &Outputs) -> Result<()> {
+        let [ox, oy, oz] = self.grid.origin;
+        let args = |name: &str| -> Option<Arg<'_>> {
+            Some(match name {
+                "pos_radius" => input.positions,
+                "n" => Arg::U32(input.n),
+                "cell_size" => input.cell_size,
+                "origin_x" => Arg::I64(ox),
+                "origin_y" => Arg::I64(oy),
+                "origin_z" => Arg::I64(oz),
+                "cell_count" => Arg::buf(&self.cell_count),
+                "cell_particles" => Arg::buf(&self.cell_particles),
+                "contact_n" => Arg::buf(&out.lists.counts),
+                "contact_ids" => Arg::buf(&out.lists.ids),
+                "potential_n" => Arg::buf(&out.potential_n),
+                "guards" => Arg::buf(&out.guards),
+                _ => return None,
+            })
+        };
+        l.launch(&self.clear, &self.clear.args(args)?, self.cells)?;
+        l.launch(&self.insert, &self.insert.args(args)?, input.n.into())?;
+        l.launch(&self.narrow, &self.narrow.args(args)?, input.n.into())
+    }
+}

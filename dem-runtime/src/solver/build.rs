@@ -1,0 +1,163 @@
+//! Building a simulation: the plan, the time-step check, the programs, the allocation, and the
+//! forces at time 0 with the initial overlaps measured.
+
+use dem_codegen::kernels::{
+    DEM_FIND_WALL_CONTACTS, DEM_FORCES, DEM_KICK, DEM_KICK_DRIFT, DEM_MOVE_WALLS,
+    DEM_REMAP_HISTORY, KernelDecl,
+};
+use dem_codegen::{Guard, UnstableKind, render_solver};
+
+use crate::cl::device::Device;
+use crate::cl::launch::{DeclaredKernel, KernelTimes, Launcher};
+use crate::cl::programs::ProgramKey;
+use crate::error::{DemError, Result};
+use crate::model::scene::Scene;
+use crate::model::time_step::{TimeStepPolicy, TimeStepReport};
+use crate::search::ContactSearch;
+use crate::solver::options::{SimulationOptions, default_speed_bound};
+use crate::solver::plan::SimulationPlan;
+use crate::solver::{Kernels, Simulation};
+
+impl Simulation {
+    /// Validates the scene, checks the time step, renders and builds the programs for the
+    /// scene's physics, uploads the state and computes the forces at time 0.
+    ///
+    /// # Errors
+    /// Invalid scene or options, a time step refused by the policy ([`DemError::TimeStep`]),
+    /// device, build or allocation failures, or an overflow in the first contact search;
+    /// [`DemError::InitialOverlap`] when particles start overlapping each other or a wall beyond
+    /// [`SimulationOptions::max_initial_overlap`]; [`DemError::InvalidInput`] for particles
+    /// farther from the origin than the precision resolves ([`Scene::check_precision`]).
+    pub fn new(device: &Device, scene: &Scene, options: &SimulationOptions) -> Result<Simulation> {
+        let mut sim = Simulation::build(device, scene, options, true)?;
+        sim.prescribe_wall_velocities()?;
+        // Forces at time 0, so that the first half-kick has them, with the overlap guard at 0 so
+        // that it records the largest initial overlap.
+        let tolerance = options.max_initial_overlap;
+        sim.max_overlap = 0.0;
+        sim.contacts_and_forces(false)?;
+        let mut g = sim.search.guard_words()?;
+        let non_finite = UnstableKind::NonFinite.is_in(g.unstable_kind());
+        let initial = if g.raised(Guard::UnstableParticle) && !non_finite {
+            // Per mille, rounded down: one more per mille bounds it from above.
+            (f64::from(g.get(Guard::UnstableOverlapPermille)) + 1.0) / 1000.0
+        } else {
+            0.0
+        };
+        if initial > tolerance {
+            // Again with the tolerance as the limit, to name the lowest particle beyond it.
+            sim.max_overlap = tolerance;
+            sim.contacts_and_forces(false)?;
+            let g = sim.search.guard_words()?;
+            if g.raised(Guard::UnstableParticle) {
+                // The particle is the lowest beyond the tolerance; the overlap and what it is
+                // with are the scene's largest (the guard words keep one maximum and the kinds
+                // seen), which need not be that particle's.
+                let kind = g.unstable_kind();
+                return Err(DemError::InitialOverlap {
+                    particle: g.get(Guard::UnstableParticle) as u32,
+                    overlap: f64::from(g.get(Guard::UnstableOverlapPermille)) / 1000.0,
+                    with: match (
+                        UnstableKind::ParticleOverlap.is_in(kind),
+                        UnstableKind::WallOverlap.is_in(kind),
+                    ) {
+                        (true, true) => "other particles and walls",
+                        (false, true) => "walls",
+                        _ => "other particles",
+                    },
+                    limit: tolerance,
+                });
+            }
+        }
+        if !non_finite {
+            // The overlaps were measured, not raised.
+            g.clear_unstable();
+        }
+        sim.search.raise(&g)?;
+        sim.search.clear_guards()?;
+        sim.max_overlap = options.max_overlap;
+        sim.set_speed_bound(default_speed_bound(options, || scene.speed_bound(initial)));
+        Ok(sim)
+    }
+
+    /// Everything of [`Simulation::new`] but the forces at time 0, with the time-step and
+    /// precision checks optional (a restart is not checked again: the original run accepted its
+    /// time step, and its state is what it is).
+    pub(crate) fn build(
+        device: &Device,
+        scene: &Scene,
+        options: &SimulationOptions,
+        check_time_step: bool,
+    ) -> Result<Simulation> {
+        let plan = SimulationPlan::new(scene, options)?;
+        if check_time_step {
+            // A restart is not refused here: a run may have moved past the limit, and its
+            // checkpoint must still resume.
+            scene.check_precision(options.search.precision, options.max_coordinate_over_radius)?;
+        }
+        let time_step = TimeStepReport::new(scene, options.dt, options.impact_speed);
+        if let Some(problem) = time_step
+            .violation(options.max_rayleigh_fraction, options.min_steps_per_contact)
+            .filter(|_| check_time_step)
+        {
+            match options.time_step_policy {
+                TimeStepPolicy::Refuse => {
+                    return Err(DemError::TimeStep {
+                        problem,
+                        report: time_step,
+                    });
+                }
+                TimeStepPolicy::Warn => eprintln!("dem: warning: {problem}"),
+            }
+        }
+        let spec = *plan.spec();
+        device.check_spec(&spec)?;
+        device.check_plan(&plan.memory, "simulation")?;
+        let state = plan.allocate(device, scene)?;
+        let search = ContactSearch::from_plan(device, plan.search.clone(), &state.positions)?;
+        // The solver program reads the physics and the capacities, not the search method.
+        let solver_spec = spec.solver();
+        let program = device.program(ProgramKey::Solver(solver_spec), &spec, || {
+            Ok(render_solver(&spec)?)
+        })?;
+        let features = spec.features;
+        let kernel = |decl: &'static KernelDecl| {
+            decl.needs
+                .holds(&features)
+                .then(|| DeclaredKernel::new(&program, decl, features, spec.precision))
+                .transpose()
+        };
+        let required = |decl: &'static KernelDecl| {
+            DeclaredKernel::new(&program, decl, features, spec.precision)
+        };
+        let kernels = Kernels {
+            forces: required(&DEM_FORCES)?,
+            kick_drift: required(&DEM_KICK_DRIFT)?,
+            kick: required(&DEM_KICK)?,
+            remap: kernel(&DEM_REMAP_HISTORY)?,
+            find_walls: kernel(&DEM_FIND_WALL_CONTACTS)?,
+            move_walls: kernel(&DEM_MOVE_WALLS)?,
+        };
+        Ok(Simulation {
+            frame: Scene {
+                particles: Vec::new(),
+                ..scene.clone()
+            },
+            device: device.clone(),
+            spec,
+            n: scene.particles.len() as u32,
+            dt: options.dt,
+            max_overlap: options.max_overlap,
+            max_speed: f64::INFINITY,
+            time: 0.0,
+            steps: 0,
+            time_origin: (0.0, 0),
+            state,
+            search,
+            kernels,
+            time_step,
+            launcher: Launcher::new(device, spec.work_group_size),
+            kernel_times: KernelTimes::new(),
+        })
+    }
+}

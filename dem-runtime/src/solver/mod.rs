@@ -1,0 +1,181 @@
+//! The DEM time step on the device.
+//!
+//! Velocity Verlet (the form LIGGGHTS calls `nve/sphere`): with the forces `F(t)` of the last step,
+//! `v += dt/2 F/m; x += dt v` (and `ω += dt/2 T/I`), then contact search and forces at the new
+//! positions with the half-step velocities, then `v += dt/2 F/m`. It is second order for the
+//! conservative (Hertz) part. Nothing is read back inside a step.
+//!
+//! [`options`]: what a simulation is built from; [`plan`]: its buffers, planned once and
+//! allocated from the plan; [`build`]: [`Simulation::new`]; [`step`]: the time step;
+//! [`restore`]: checkpoints; [`readback`]: the state read back.
+
+pub(crate) mod build;
+pub(crate) mod options;
+pub(crate) mod plan;
+pub(crate) mod readback;
+pub(crate) mod restore;
+pub(crate) mod step;
+
+use dem_codegen::{Features, Precision, Spec};
+
+use crate::cl::device::Device;
+use crate::cl::launch::{DeclaredKernel, KernelTimes, Launcher};
+use crate::cl::memory::MemoryReport;
+use crate::error::Result;
+use crate::model::scene::Scene;
+use crate::model::time_step::TimeStepReport;
+use crate::search::ContactSearch;
+use crate::search::lists::SearchStats;
+use crate::search::positions::Positions;
+use plan::SolverBuffers;
+
+/// The solver's kernels (those of absent physics are not in the program).
+struct Kernels {
+    forces: DeclaredKernel,
+    kick_drift: DeclaredKernel,
+    kick: DeclaredKernel,
+    remap: Option<DeclaredKernel>,
+    find_walls: Option<DeclaredKernel>,
+    move_walls: Option<DeclaredKernel>,
+}
+
+/// A scene on the device, advanced step by step.
+pub struct Simulation {
+    /// The scene without its particles: materials, walls, gravity (for checkpoints).
+    frame: Scene,
+    /// Time and step count the run (re)started from.
+    time_origin: (f64, u64),
+    device: Device,
+    spec: Spec,
+    n: u32,
+    dt: f64,
+    max_overlap: f64,
+    /// The speed guard's bound (m/s).
+    max_speed: f64,
+    time: f64,
+    steps: u64,
+    /// The state on the device (and the masses and inertias on the host).
+    state: SolverBuffers,
+    search: ContactSearch,
+    kernels: Kernels,
+    time_step: TimeStepReport,
+    launcher: Launcher,
+    kernel_times: KernelTimes,
+}
+
+impl std::fmt::Debug for Simulation {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Simulation")
+            .field("spec", &self.spec)
+            .field("particles", &self.n)
+            .field("time", &self.time)
+            .field("steps", &self.steps)
+            .finish()
+    }
+}
+
+impl Simulation {
+    fn set_speed_bound(&mut self, bound: f64) {
+        self.max_speed = bound;
+        self.search.set_speed_bound(bound);
+    }
+
+    /// The speed guard's bound in m/s ([`options::SimulationOptions::max_speed`]).
+    pub fn speed_bound(&self) -> f64 {
+        self.max_speed
+    }
+
+    /// The programs' spec (method, precision, features, capacities).
+    pub fn spec(&self) -> &Spec {
+        &self.spec
+    }
+
+    /// The physics present.
+    pub fn features(&self) -> Features {
+        self.spec.features
+    }
+
+    /// Simulated time in s.
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// Steps taken.
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    /// The time step and the scene's characteristic times.
+    pub fn time_step(&self) -> &TimeStepReport {
+        &self.time_step
+    }
+
+    /// The device.
+    pub fn device(&self) -> &Device {
+        &self.device
+    }
+
+    /// Number of particles.
+    pub fn particle_count(&self) -> usize {
+        self.n as usize
+    }
+
+    /// Time step.
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    /// Particle masses (host copy).
+    pub fn masses(&self) -> &[f64] {
+        &self.state.masses
+    }
+
+    /// Memory of every buffer alive on the device.
+    pub fn memory_report(&self) -> MemoryReport {
+        self.device.memory_report()
+    }
+
+    /// Positions and radii on the device (for running other contact searches on the same state).
+    pub fn positions(&self) -> &Positions {
+        &self.state.positions
+    }
+
+    fn precision(&self) -> Precision {
+        self.spec.precision
+    }
+
+    /// Records the device time of every kernel of a step from now on: the contact search's and
+    /// the solver's (see [`Simulation::kernel_times`]).
+    pub fn set_profiling(&mut self, on: bool) {
+        self.launcher.set_profiling(on);
+        self.search.set_profiling(on);
+    }
+
+    /// Device time per kernel of every launch since profiling was switched on, the contact
+    /// search's kernels included (waits for the queue). Accumulates across calls.
+    ///
+    /// # Errors
+    /// A queue or profiling-query failure.
+    pub fn kernel_times(&mut self) -> Result<KernelTimes> {
+        self.launcher.collect(&mut self.kernel_times)?;
+        let mut all = self.kernel_times.clone();
+        all.extend(self.search.kernel_times()?.iter().map(|(k, v)| (*k, *v)));
+        Ok(all)
+    }
+
+    /// Reads the guards of the last step: contact, wall-contact and bucket overflows.
+    ///
+    /// # Errors
+    /// The overflow's typed error.
+    pub fn check(&self) -> Result<()> {
+        self.search.check()
+    }
+
+    /// Contact totals of the last step (read back: a diagnostic).
+    ///
+    /// # Errors
+    /// A raised guard or a transfer failure.
+    pub fn search_stats(&self) -> Result<SearchStats> {
+        self.search.stats()
+    }
+}

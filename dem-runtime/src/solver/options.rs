@@ -1,0 +1,87 @@
+//! How a simulation is built, besides its scene.
+
+use dem_codegen::dsl::DeviceFunction;
+
+use crate::model::time_step::TimeStepPolicy;
+use crate::search::options::SearchOptions;
+#[cfg(doc)]
+use crate::{error::DemError, model::scene::Scene, solver::Simulation};
+
+/// How a simulation is built, besides its scene.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimulationOptions {
+    /// Contact search, precision, capacities and work-group size.
+    pub search: SearchOptions,
+    /// Time step in s.
+    pub dt: f64,
+    /// Refuse or warn when `dt` breaks the limits below.
+    pub time_step_policy: TimeStepPolicy,
+    /// Largest `dt` as a fraction of the Rayleigh time (practice: 0.1 – 0.4).
+    pub max_rayleigh_fraction: f64,
+    /// Fewest steps per Hertz contact duration.
+    pub min_steps_per_contact: f64,
+    /// Characteristic impact speed for the contact duration (default: from the scene).
+    pub impact_speed: Option<f64>,
+    /// Largest overlap, as a fraction of the smaller radius of a contact, before the run is
+    /// stopped as unstable ([`DemError::Unstable`]). The default, 1.0, catches runs that have
+    /// blown up; physical overlaps of very soft materials can pass 0.5 (the paper's avalanche
+    /// material, E = 9.33 MPa, reaches about 0.52 where the flow hits the dam).
+    pub max_overlap: f64,
+    /// A `#[dem::body_force]` function added to every particle's force, besides gravity and
+    /// contacts (default: none, and no code for it). The DSL functions belong to the options, not
+    /// the scene: they are code, and a restart takes them from its options.
+    pub body_force: Option<&'static DeviceFunction>,
+    /// A `#[dem::wall_motion]` function giving each wall body's velocity over time (default:
+    /// none: the walls' constant velocities, changed by [`Simulation::set_wall_velocity`]).
+    /// Needs walls.
+    pub wall_motion: Option<&'static DeviceFunction>,
+    /// Largest particle speed in m/s before the run is stopped as unstable (the energy guard,
+    /// [`DemError::Unstable`]); `None`: [`Scene::speed_bound`] of the scene with the measured
+    /// initial overlaps, or no bound when a DSL body force or wall motion is set (the scene's
+    /// energy says nothing of the speeds they give: set a bound yourself there);
+    /// `Some(f64::INFINITY)` turns the guard off.
+    pub max_speed: Option<f64>,
+    /// Largest overlap at time 0 (particle–particle, as a fraction of the smaller radius, and
+    /// particle–wall, of the radius) that [`Simulation::new`] accepts; beyond it the scene is
+    /// refused with [`DemError::InitialOverlap`] (default 0.05). A restart from a checkpoint is
+    /// not checked: its overlaps belong to the state.
+    pub max_initial_overlap: f64,
+    /// Largest `|coordinate| / radius` of a particle at time 0; `None`: the precision's limit,
+    /// [`crate::max_coordinate_over_radius`] (docs/stability.md). Farther out the precision
+    /// cannot resolve the contacts and the scene is refused.
+    pub max_coordinate_over_radius: Option<f64>,
+}
+
+impl SimulationOptions {
+    /// Options with time step `dt`, refusing more than 40 % of the Rayleigh time or fewer than
+    /// 10 steps per contact.
+    pub fn new(search: SearchOptions, dt: f64) -> Self {
+        SimulationOptions {
+            search,
+            dt,
+            time_step_policy: TimeStepPolicy::Refuse,
+            max_rayleigh_fraction: 0.4,
+            min_steps_per_contact: 10.0,
+            impact_speed: None,
+            max_overlap: 1.0,
+            body_force: None,
+            wall_motion: None,
+            max_speed: None,
+            max_initial_overlap: 0.05,
+            max_coordinate_over_radius: None,
+        }
+    }
+}
+
+/// The speed guard's bound: the options' own, else none with DSL forces or wall motions (whose
+/// speeds the scene cannot bound), else the scene's (`scene_bound`).
+pub(crate) fn default_speed_bound(
+    options: &SimulationOptions,
+    scene_bound: impl FnOnce() -> f64,
+) -> f64 {
+    match options.max_speed {
+        Some(bound) => bound,
+        None if options.body_force.is_some() || options.wall_motion.is_some() => f64::INFINITY,
+        None => scene_bound(),
+    }
+}

@@ -1,0 +1,455 @@
+//! The plan of a whole simulation: built once from a scene and options, without a device.
+//!
+//! [`SimulationPlan::new`] validates the scene and the options (all but the time step, which
+//! [`Simulation::new`](crate::Simulation::new) checks with its policy), lays the walls out for
+//! the device, plans the contact search, and lists every buffer the simulation allocates: the
+//! search's ([`SearchPlan`]) and the solver's. The memory benchmark reports it for cases too
+//! large to allocate; the simulation checks it against the device and then allocates exactly
+//! its buffers ([`SimulationPlan::allocate`]), sizes and categories from the plan. A test builds
+//! simulations of several scenes and compares their live buffers with the plan, name by name and
+//! byte by byte.
+
+use dem_codegen::{Features, Spec};
+
+use crate::cl::buffer::DeviceBuffer;
+use crate::cl::device::Device;
+use crate::cl::memory::{Category, MemoryPlan};
+use crate::cl::real::{Real4Buffer, RealBuffer};
+use crate::error::{DemError, Result};
+use crate::model::materials;
+use crate::model::scene::Scene;
+use crate::model::walls::WallElements;
+use crate::search::lists::ContactListBuffers;
+use crate::search::plan::SearchPlan;
+use crate::search::positions::Positions;
+use crate::solver::options::SimulationOptions;
+
+/// Every buffer a simulation of a scene allocates, and its spec.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimulationPlan {
+    /// The contact search's part (positions included).
+    pub search: SearchPlan,
+    /// All buffers: the search's, then the solver's.
+    pub memory: MemoryPlan,
+    /// The solver's spec: the search's with the scene's physics and the options' DSL functions.
+    spec: Spec,
+    /// The walls laid out for the device (`None` without walls).
+    walls: Option<WallElements>,
+}
+
+/// Tangential history of one contact list, current and previous.
+pub(crate) struct History {
+    pub(crate) current: Real4Buffer,
+    pub(crate) previous: Real4Buffer,
+}
+
+/// The spatial grids of the mesh walls.
+pub(crate) struct MeshBuffers {
+    pub(crate) count: usize,
+    pub(crate) origin_cell: Real4Buffer,
+    pub(crate) dims: DeviceBuffer<[u32; 4]>,
+    pub(crate) body: DeviceBuffer<u32>,
+    pub(crate) cell_start: DeviceBuffer<u32>,
+    pub(crate) cell_items: DeviceBuffer<u32>,
+}
+
+/// The walls on the device.
+pub(crate) struct WallBuffers {
+    /// Planes and polygons: tested by every particle.
+    pub(crate) loose: usize,
+    pub(crate) meshes: Option<MeshBuffers>,
+    pub(crate) bodies: usize,
+    pub(crate) geometry: Real4Buffer,
+    pub(crate) info: DeviceBuffer<[u32; 4]>,
+    pub(crate) offsets: Real4Buffer,
+    pub(crate) velocities: Real4Buffer,
+    pub(crate) host_velocities: Vec<[f64; 4]>,
+    pub(crate) pair_table: RealBuffer<1>,
+    pub(crate) materials: usize,
+    pub(crate) lists: ContactListBuffers,
+    pub(crate) previous_lists: ContactListBuffers,
+    pub(crate) history: Option<History>,
+}
+
+/// The solver's state on the device, as the plan allocates it from a scene.
+pub(crate) struct SolverBuffers {
+    pub(crate) masses: Vec<f64>,
+    pub(crate) inertias: Vec<f64>,
+    pub(crate) positions: Positions,
+    pub(crate) velocities: Real4Buffer,
+    pub(crate) omegas: Option<Real4Buffer>,
+    /// Forces (and torques) at the current positions; the `_next` buffers receive the next
+    /// ones, whose kernel reads these to estimate full-step velocities for the dampers.
+    pub(crate) forces: Real4Buffer,
+    pub(crate) forces_next: Real4Buffer,
+    pub(crate) torques: Option<Real4Buffer>,
+    pub(crate) torques_next: Option<Real4Buffer>,
+    pub(crate) material: DeviceBuffer<u32>,
+    pub(crate) pair_table: RealBuffer<1>,
+    pub(crate) previous_lists: ContactListBuffers,
+    pub(crate) history: Option<History>,
+    pub(crate) walls: Option<WallBuffers>,
+}
+
+impl SimulationPlan {
+    /// Plans the simulation of `scene` with `options`. Validates the scene and the options but
+    /// not the time step, and needs no device.
+    ///
+    /// # Errors
+    /// An invalid scene or options ([`DemError::InvalidInput`] naming the field), a UGM grid too
+    /// large to address, or walls that cannot be converted to device elements.
+    pub fn new(scene: &Scene, options: &SimulationOptions) -> Result<SimulationPlan> {
+        let elements = scene.validated_wall_elements()?;
+        check_options(options)?;
+        let features = simulation_features(scene, options);
+        if options.wall_motion.is_some() && !features.walls {
+            return Err(DemError::InvalidInput {
+                field: "wall_motion".into(),
+                value: options.wall_motion.map_or("", |f| f.rust_name).into(),
+                limit: "a wall motion needs a scene with walls".into(),
+            });
+        }
+        let n = scene.particles.len() as u64;
+        let search = SearchPlan::new(&options.search, scene.particles.len(), scene.max_radius())?;
+        let spec = Spec {
+            features,
+            ..search.spec
+        };
+        spec.validate()?;
+        let real4 = 4 * spec.precision.bytes();
+        let real = spec.precision.bytes();
+        let capacity = u64::from(spec.contact_capacity);
+
+        let mut memory = search.memory.clone();
+        let ps = Category::ParticleState;
+        memory.add("vel_inv_mass", ps, n, real4);
+        if features.rotation {
+            memory.add("omega_inv_inertia", ps, n, real4);
+        }
+        memory.add("force", ps, n, real4);
+        memory.add("force_next", ps, n, real4);
+        if features.rotation {
+            memory.add("torque", ps, n, real4);
+            memory.add("torque_next", ps, n, real4);
+        }
+        memory.add("material", ps, n, 4);
+        let pairs = materials::pair_table(&scene.materials, &scene.materials).len() as u64;
+        memory.add("pair_table", Category::Other, pairs, real);
+        memory.add("contact_prev_n", Category::Contacts, n, 4);
+        memory.add("contact_prev_ids", Category::Contacts, n * capacity, 4);
+        if features.friction {
+            memory.add("history", Category::Contacts, n * capacity, real4);
+            memory.add("history_prev", Category::Contacts, n * capacity, real4);
+        }
+        let walls = if features.walls {
+            let e = elements;
+            let wc = Category::Walls;
+            let wcap = u64::from(spec.wall_contact_capacity);
+            memory.add("wall_contact_prev_n", Category::Contacts, n, 4);
+            memory.add("wall_contact_prev_ids", Category::Contacts, n * wcap, 4);
+            if features.meshes {
+                let grids = e.grids.len() as u64;
+                memory.add("mesh_grid_origin", wc, grids, real4);
+                memory.add("mesh_grid_dims", wc, grids, 16);
+                memory.add("mesh_body", wc, grids, 4);
+                memory.add("mesh_cell_start", wc, e.cell_start.len() as u64, 4);
+                memory.add("mesh_cell_items", wc, e.cell_items.len() as u64, 4);
+            }
+            let bodies = e.velocities.len() as u64;
+            memory.add("wall_geometry", wc, e.geometry.len() as u64, real4);
+            memory.add("wall_info", wc, e.info.len() as u64, 16);
+            memory.add("wall_offsets", wc, bodies, real4);
+            memory.add("wall_velocities", wc, bodies, real4);
+            let wall_pairs =
+                materials::pair_table(&scene.materials, &scene.wall_materials).len() as u64;
+            memory.add("wall_pair_table", wc, wall_pairs, real);
+            memory.add("wall_contact_n", Category::Contacts, n, 4);
+            memory.add("wall_contact_ids", Category::Contacts, n * wcap, 4);
+            if features.friction {
+                memory.add("wall_history", wc, n * wcap, real4);
+                memory.add("wall_history_prev", wc, n * wcap, real4);
+            }
+            Some(e)
+        } else {
+            None
+        };
+        Ok(SimulationPlan {
+            search,
+            memory,
+            spec,
+            walls,
+        })
+    }
+
+    /// The solver program's spec (the contact search's spec with the physics).
+    pub fn spec(&self) -> &Spec {
+        &self.spec
+    }
+
+    /// Bytes of all buffers.
+    pub fn total_bytes(&self) -> u64 {
+        self.memory.total_bytes()
+    }
+
+    /// A planned buffer of `T` elements, allocated with the plan's name, size and category.
+    fn alloc<T: bytemuck::Pod>(&self, device: &Device, name: &str) -> Result<DeviceBuffer<T>> {
+        let (len, category) = self.planned(name, std::mem::size_of::<T>() as u64)?;
+        device.alloc(name, category, len)
+    }
+
+    /// A planned buffer of `T` elements, allocated and filled with `data` (all of it).
+    fn upload<T: bytemuck::Pod>(
+        &self,
+        device: &Device,
+        name: &str,
+        data: &[T],
+    ) -> Result<DeviceBuffer<T>> {
+        let mut buffer = self.alloc(device, name)?;
+        self.check_len(name, buffer.len(), data.len())?;
+        device.write(&mut buffer, data)?;
+        Ok(buffer)
+    }
+
+    /// A planned buffer of reals (`N` per element) in the spec's precision, filled with `data`
+    /// or zeroed.
+    fn reals<const N: usize>(
+        &self,
+        device: &Device,
+        name: &str,
+        data: Option<&[[f64; N]]>,
+    ) -> Result<RealBuffer<N>>
+    where
+        [f32; N]: bytemuck::Pod,
+        [f64; N]: bytemuck::Pod,
+    {
+        let p = self.spec.precision;
+        let (len, category) = self.planned(name, N as u64 * p.bytes())?;
+        match data {
+            Some(d) => {
+                self.check_len(name, len, d.len())?;
+                RealBuffer::upload(device, p, name, category, d)
+            }
+            None => RealBuffer::zeros(device, p, name, category, len),
+        }
+    }
+
+    /// Planned contact lists `<prefix>_n` and `<prefix>_ids`.
+    fn lists(&self, device: &Device, prefix: &str) -> Result<ContactListBuffers> {
+        Ok(ContactListBuffers {
+            counts: self.alloc(device, &format!("{prefix}_n"))?,
+            ids: self.alloc(device, &format!("{prefix}_ids"))?,
+        })
+    }
+
+    /// Planned contact lists that start empty.
+    fn empty_lists(&self, device: &Device, prefix: &str) -> Result<ContactListBuffers> {
+        let mut lists = self.lists(device, prefix)?;
+        let n = lists.counts.len();
+        device.write(&mut lists.counts, &vec![0u32; n])?;
+        Ok(lists)
+    }
+
+    fn history(&self, device: &Device, prefix: &str) -> Result<Option<History>> {
+        if !self.spec.features.friction {
+            return Ok(None);
+        }
+        Ok(Some(History {
+            current: self.reals(device, prefix, None)?,
+            previous: self.reals(device, &format!("{prefix}_prev"), None)?,
+        }))
+    }
+
+    /// Elements and category of the planned buffer `name` of `element_bytes` per element.
+    fn planned(&self, name: &str, element_bytes: u64) -> Result<(usize, Category)> {
+        let record = self.memory.buffers.iter().find(|b| b.name == name);
+        match record {
+            Some(b) if b.bytes % element_bytes == 0 => {
+                Ok(((b.bytes / element_bytes) as usize, b.category))
+            }
+            _ => Err(DemError::InvalidInput {
+                field: format!("buffer {name:?}"),
+                value: record.map_or("absent".into(), |b| format!("{} bytes", b.bytes)),
+                limit: format!("must be planned, in elements of {element_bytes} bytes"),
+            }),
+        }
+    }
+
+    fn check_len(&self, name: &str, planned: usize, given: usize) -> Result<()> {
+        if planned == given {
+            return Ok(());
+        }
+        Err(DemError::InvalidInput {
+            field: format!("buffer {name:?}"),
+            value: format!("{given} elements"),
+            limit: format!("must be the {planned} elements planned"),
+        })
+    }
+
+    /// Allocates every buffer of the plan but the contact search's own (the positions
+    /// included), filled from `scene`, the scene the plan was made for.
+    pub(crate) fn allocate(&self, device: &Device, scene: &Scene) -> Result<SolverBuffers> {
+        let features = self.spec.features;
+        let precision = self.spec.precision;
+        let centres: Vec<[f64; 3]> = scene.particles.iter().map(|p| p.position).collect();
+        let radii: Vec<f64> = scene.particles.iter().map(|p| p.radius).collect();
+        let positions = Positions::upload(device, precision, &centres, &radii)?;
+        let masses: Vec<f64> = scene
+            .particles
+            .iter()
+            .map(|p| p.mass(scene.materials[p.material].density))
+            .collect();
+        let inertias: Vec<f64> = scene
+            .particles
+            .iter()
+            .zip(&masses)
+            .map(|(p, m)| 0.4 * m * p.radius * p.radius)
+            .collect();
+        let vel_inv_mass: Vec<[f64; 4]> = scene
+            .particles
+            .iter()
+            .zip(&masses)
+            .map(|(p, m)| [p.velocity[0], p.velocity[1], p.velocity[2], 1.0 / m])
+            .collect();
+        let omegas = if features.rotation {
+            let data: Vec<[f64; 4]> = scene
+                .particles
+                .iter()
+                .zip(&inertias)
+                .map(|(p, i)| {
+                    let w = p.angular_velocity;
+                    [w[0], w[1], w[2], 1.0 / i]
+                })
+                .collect();
+            Some(self.reals(device, "omega_inv_inertia", Some(&data))?)
+        } else {
+            None
+        };
+        let velocities = self.reals(device, "vel_inv_mass", Some(&vel_inv_mass))?;
+        let forces = self.reals(device, "force", None)?;
+        let forces_next = self.reals(device, "force_next", None)?;
+        let (torques, torques_next) = if features.rotation {
+            (
+                Some(self.reals(device, "torque", None)?),
+                Some(self.reals(device, "torque_next", None)?),
+            )
+        } else {
+            (None, None)
+        };
+        let material: Vec<u32> = scene.particles.iter().map(|p| p.material as u32).collect();
+        let material = self.upload(device, "material", &material)?;
+        let pairs = materials::pair_table(&scene.materials, &scene.materials);
+        let pairs: Vec<[f64; 1]> = pairs.iter().map(|&v| [v]).collect();
+        let pair_table = self.reals(device, "pair_table", Some(&pairs))?;
+        let previous_lists = self.empty_lists(device, "contact_prev")?;
+        let history = self.history(device, "history")?;
+        let walls = match &self.walls {
+            Some(e) => Some(self.allocate_walls(device, scene, e)?),
+            None => None,
+        };
+        Ok(SolverBuffers {
+            masses,
+            inertias,
+            positions,
+            velocities,
+            omegas,
+            forces,
+            forces_next,
+            torques,
+            torques_next,
+            material,
+            pair_table,
+            previous_lists,
+            history,
+            walls,
+        })
+    }
+
+    fn allocate_walls(
+        &self,
+        device: &Device,
+        scene: &Scene,
+        e: &WallElements,
+    ) -> Result<WallBuffers> {
+        let previous_lists = self.empty_lists(device, "wall_contact_prev")?;
+        let meshes = if self.spec.features.meshes {
+            let origin_cell: Vec<[f64; 4]> = e
+                .grids
+                .iter()
+                .map(|g| [g.origin[0], g.origin[1], g.origin[2], g.cell])
+                .collect();
+            let dims: Vec<[u32; 4]> = e
+                .grids
+                .iter()
+                .map(|g| [g.dims[0], g.dims[1], g.dims[2], g.cell_offset])
+                .collect();
+            let body: Vec<u32> = e.grids.iter().map(|g| g.body).collect();
+            Some(MeshBuffers {
+                count: e.grids.len(),
+                origin_cell: self.reals(device, "mesh_grid_origin", Some(&origin_cell))?,
+                dims: self.upload(device, "mesh_grid_dims", &dims)?,
+                body: self.upload(device, "mesh_body", &body)?,
+                cell_start: self.upload(device, "mesh_cell_start", &e.cell_start)?,
+                cell_items: self.upload(device, "mesh_cell_items", &e.cell_items)?,
+            })
+        } else {
+            None
+        };
+        let wall_pairs = materials::pair_table(&scene.materials, &scene.wall_materials);
+        let wall_pairs: Vec<[f64; 1]> = wall_pairs.iter().map(|&v| [v]).collect();
+        Ok(WallBuffers {
+            loose: e.loose,
+            meshes,
+            bodies: e.velocities.len(),
+            geometry: self.reals(device, "wall_geometry", Some(&e.geometry))?,
+            info: self.upload(device, "wall_info", &e.info)?,
+            offsets: self.reals(device, "wall_offsets", None)?,
+            velocities: self.reals(device, "wall_velocities", Some(&e.velocities))?,
+            host_velocities: e.velocities.clone(),
+            pair_table: self.reals(device, "wall_pair_table", Some(&wall_pairs))?,
+            materials: scene.wall_materials.len(),
+            lists: self.lists(device, "wall_contact")?,
+            previous_lists,
+            history: self.history(device, "wall_history")?,
+        })
+    }
+}
+
+/// The physics a simulation of `scene` renders: the scene's, plus the DSL functions of `options`.
+fn simulation_features(scene: &Scene, options: &SimulationOptions) -> Features {
+    Features {
+        body_force: options.body_force,
+        wall_motion: options.wall_motion,
+        ..scene.features()
+    }
+}
+
+/// The options' own limits (the time step's against the scene are checked by the simulation).
+fn check_options(options: &SimulationOptions) -> Result<()> {
+    for (field, value) in [
+        ("max_initial_overlap", options.max_initial_overlap),
+        ("max_speed", options.max_speed.unwrap_or(1.0)),
+    ] {
+        if value.is_nan() || value < 0.0 {
+            return Err(DemError::InvalidInput {
+                field: field.into(),
+                value: value.to_string(),
+                limit: "must be >= 0 (infinite turns the guard off)".into(),
+            });
+        }
+    }
+    if !(options.max_overlap > 0.0 && options.max_overlap.is_finite()) {
+        return Err(DemError::InvalidInput {
+            field: "max_overlap".into(),
+            value: options.max_overlap.to_string(),
+            limit: "must be finite and > 0 (a fraction of the radius)".into(),
+        });
+    }
+    if !(options.dt > 0.0 && options.dt.is_finite()) {
+        return Err(DemError::InvalidInput {
+            field: "dt".into(),
+            value: options.dt.to_string(),
+            limit: "must be finite and > 0".into(),
+        });
+    }
+    Ok(())
+}

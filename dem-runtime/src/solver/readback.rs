@@ -1,0 +1,129 @@
+//! The state read back from the device, and the walls' velocities set from the host.
+
+use crate::error::{DemError, Result};
+use crate::model::particles::ParticleStates;
+use crate::solver::Simulation;
+
+impl Simulation {
+    /// Sets the translation velocity of wall `wall` (takes effect from the next step).
+    ///
+    /// # Errors
+    /// An unknown wall, a non-finite velocity, a simulation whose wall velocities come from a
+    /// [`SimulationOptions::wall_motion`], or a transfer failure.
+    pub fn set_wall_velocity(&mut self, wall: usize, velocity: [f64; 3]) -> Result<()> {
+        let Some(w) = &mut self.state.walls else {
+            return Err(DemError::InvalidInput {
+                field: "wall".into(),
+                value: wall.to_string(),
+                limit: "the scene has no walls".into(),
+            });
+        };
+        if let Some(f) = self.spec.features.wall_motion {
+            return Err(DemError::InvalidInput {
+                field: format!("walls[{wall}].velocity"),
+                value: format!("{velocity:?}"),
+                limit: format!(
+                    "the wall motion {} prescribes the wall velocities",
+                    f.rust_name
+                ),
+            });
+        }
+        if wall >= w.bodies || velocity.iter().any(|v| !v.is_finite()) {
+            return Err(DemError::InvalidInput {
+                field: format!("walls[{wall}].velocity"),
+                value: format!("{velocity:?}"),
+                limit: format!(
+                    "the wall must be one of {} and the velocity finite",
+                    w.bodies
+                ),
+            });
+        }
+        w.host_velocities[wall] = [velocity[0], velocity[1], velocity[2], 0.0];
+        w.velocities.write(&self.device, &w.host_velocities)
+    }
+
+    /// Displacement of each wall since time 0.
+    ///
+    /// # Errors
+    /// A transfer failure.
+    pub fn wall_offsets(&self) -> Result<Vec<[f64; 3]>> {
+        match &self.state.walls {
+            Some(w) => Ok(w
+                .offsets
+                .read(&self.device)?
+                .into_iter()
+                .map(|o| [o[0], o[1], o[2]])
+                .collect()),
+            None => Ok(Vec::new()),
+        }
+    }
+
+    /// Reads positions, radii, velocities and angular velocities back.
+    ///
+    /// # Errors
+    /// A transfer failure.
+    pub fn state(&self) -> Result<ParticleStates> {
+        let pr = self.state.positions.read(&self.device)?;
+        let v = self.state.velocities.read(&self.device)?;
+        let w = match &self.state.omegas {
+            Some(o) => o.read(&self.device)?,
+            None => vec![[0.0; 4]; pr.len()],
+        };
+        let xyz = |a: &[f64; 4]| [a[0], a[1], a[2]];
+        Ok(ParticleStates {
+            positions: pr.iter().map(xyz).collect(),
+            radii: pr.iter().map(|a| a[3]).collect(),
+            velocities: v.iter().map(xyz).collect(),
+            angular_velocities: w.iter().map(xyz).collect(),
+        })
+    }
+
+    /// The total force on each particle (gravity included) of the last step.
+    ///
+    /// # Errors
+    /// A transfer failure.
+    pub fn forces(&self) -> Result<Vec<[f64; 3]>> {
+        Ok(self
+            .state
+            .forces
+            .read(&self.device)?
+            .into_iter()
+            .map(|f| [f[0], f[1], f[2]])
+            .collect())
+    }
+
+    /// Translational plus rotational kinetic energy in J.
+    ///
+    /// # Errors
+    /// A transfer failure.
+    pub fn kinetic_energy(&self) -> Result<f64> {
+        let s = self.state()?;
+        let sq = |v: &[f64; 3]| v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+        Ok(s.velocities
+            .iter()
+            .zip(&self.state.masses)
+            .map(|(v, m)| 0.5 * m * sq(v))
+            .chain(
+                s.angular_velocities
+                    .iter()
+                    .zip(&self.state.inertias)
+                    .map(|(w, i)| 0.5 * i * sq(w)),
+            )
+            .sum())
+    }
+
+    /// Total linear momentum in kg·m/s.
+    ///
+    /// # Errors
+    /// A transfer failure.
+    pub fn momentum(&self) -> Result<[f64; 3]> {
+        let s = self.state()?;
+        let mut p = [0.0; 3];
+        for (v, m) in s.velocities.iter().zip(&self.state.masses) {
+            for a in 0..3 {
+                p[a] += m * v[a];
+            }
+        }
+        Ok(p)
+    }
+}

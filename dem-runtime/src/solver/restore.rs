@@ -1,0 +1,342 @@
+//! Checkpoints: the complete state read back ([`Simulation::checkpoint`]) and a run continued
+//! from it bit for bit ([`Simulation::from_checkpoint`]).
+
+use dem_codegen::Features;
+
+use crate::cl::device::Device;
+use crate::cl::real::Real4Buffer;
+use crate::error::{DemError, Result};
+use crate::io::checkpoint::{Checkpoint, RawState};
+use crate::model::particles::Particle;
+use crate::solver::Simulation;
+use crate::solver::options::{SimulationOptions, default_speed_bound};
+
+/// Zeroes the slots past each particle's count (stale data of earlier steps), so that equal
+/// states give equal checkpoints.
+fn clear_unused_slots(
+    counts: &mut [u32],
+    ids: &mut [u32],
+    history: &mut [u8],
+    capacity: usize,
+    slot_bytes: usize,
+) {
+    for (i, &count) in counts.iter().enumerate() {
+        let used = (count as usize).min(capacity);
+        ids[i * capacity + used..(i + 1) * capacity].fill(0);
+        if !history.is_empty() {
+            history[(i * capacity + used) * slot_bytes..(i + 1) * capacity * slot_bytes].fill(0);
+        }
+    }
+}
+
+/// Checks restored contact lists: `n` particles of `capacity` slots, counts within the
+/// capacity, ids below `id_limit` and ascending (the history remap relies on it).
+fn check_lists(
+    what: &str,
+    counts: &[u32],
+    ids: &[u32],
+    capacity: usize,
+    n: usize,
+    id_limit: usize,
+) -> Result<()> {
+    let bad = |problem: String| DemError::Checkpoint {
+        path: "<restored state>".into(),
+        problem: format!("{what} lists: {problem}"),
+    };
+    if counts.len() != n || ids.len() != n * capacity {
+        return Err(bad(format!(
+            "{} counts and {} ids for {n} particles of {capacity} slots",
+            counts.len(),
+            ids.len()
+        )));
+    }
+    for (i, &c) in counts.iter().enumerate() {
+        let c = c as usize;
+        if c > capacity {
+            return Err(bad(format!(
+                "particle {i} has {c} entries, more than {capacity}"
+            )));
+        }
+        let list = &ids[i * capacity..i * capacity + c];
+        if list.iter().any(|&id| id as usize >= id_limit) || list.windows(2).any(|w| w[0] >= w[1]) {
+            return Err(bad(format!(
+                "particle {i}: ids {list:?} must be ascending and below {id_limit}"
+            )));
+        }
+    }
+    Ok(())
+}
+
+impl Simulation {
+    /// The complete state now, for [`Checkpoint::write`] and [`Simulation::from_checkpoint`].
+    ///
+    /// # Errors
+    /// A transfer failure.
+    pub fn checkpoint(&self) -> Result<Checkpoint> {
+        let d = &self.device;
+        let lists = self.search.lists();
+        let bytes =
+            |b: &Option<Real4Buffer>| b.as_ref().map_or(Ok(Vec::new()), |b| b.read_bytes(d));
+        let history = self
+            .state
+            .history
+            .as_ref()
+            .map(|h| h.current.read_bytes(d))
+            .transpose()?;
+        let (wall_counts, wall_ids, wall_history) = match &self.state.walls {
+            Some(w) => (
+                d.read(&w.lists.counts)?,
+                d.read(&w.lists.ids)?,
+                w.history
+                    .as_ref()
+                    .map(|h| h.current.read_bytes(d))
+                    .transpose()?
+                    .unwrap_or_default(),
+            ),
+            None => Default::default(),
+        };
+        let real4 = 4 * self.spec.precision.bytes() as usize;
+        let mut contact_counts = d.read(&lists.counts)?;
+        let mut contact_ids = d.read(&lists.ids)?;
+        let mut history = history.unwrap_or_default();
+        clear_unused_slots(
+            &mut contact_counts,
+            &mut contact_ids,
+            &mut history,
+            self.spec.contact_capacity as usize,
+            real4,
+        );
+        let (mut wall_counts, mut wall_ids, mut wall_history) =
+            (wall_counts, wall_ids, wall_history);
+        clear_unused_slots(
+            &mut wall_counts,
+            &mut wall_ids,
+            &mut wall_history,
+            self.spec.wall_contact_capacity as usize,
+            real4,
+        );
+        let state = self.state()?;
+        let materials = d.read(&self.state.material)?;
+        let mut scene = self.frame.clone();
+        if let Some(w) = &self.state.walls {
+            // With a wall motion the device holds the velocities of the last step.
+            let velocities = if self.spec.features.wall_motion.is_some() {
+                w.velocities.read(d)?
+            } else {
+                w.host_velocities.clone()
+            };
+            for (wall, v) in scene.walls.iter_mut().zip(&velocities) {
+                wall.velocity = [v[0], v[1], v[2]];
+            }
+        }
+        scene.particles = (0..self.n as usize)
+            .map(|i| Particle {
+                position: state.positions[i],
+                velocity: state.velocities[i],
+                angular_velocity: state.angular_velocities[i],
+                radius: state.radii[i],
+                material: materials[i] as usize,
+            })
+            .collect();
+        Ok(Checkpoint {
+            saved_walls: scene.walls.clone(),
+            saved_materials: scene.materials.clone(),
+            wall_offsets: self.wall_offsets()?,
+            scene,
+            precision: self.spec.precision,
+            features: Features {
+                body_force: None,
+                wall_motion: None,
+                ..self.spec.features
+            },
+            contact_capacity: self.spec.contact_capacity,
+            wall_contact_capacity: self.spec.wall_contact_capacity,
+            dt: self.dt,
+            steps: self.steps,
+            raw: RawState {
+                pos_radius: self.state.positions.read_bytes(d)?,
+                velocities: self.state.velocities.read_bytes(d)?,
+                omegas: bytes(&self.state.omegas)?,
+                forces: self.state.forces.read_bytes(d)?,
+                torques: bytes(&self.state.torques)?,
+                contact_counts,
+                contact_ids,
+                history,
+                wall_counts,
+                wall_ids,
+                wall_history,
+            },
+        })
+    }
+
+    /// Continues a run from a checkpoint. With the checkpoint's scene unchanged and the same
+    /// options, the run continues bit for bit as if it had never stopped. The scene's walls may
+    /// be changed (e.g. a gate removed): wall contacts are then found afresh and the forces
+    /// recomputed from the restored particles, contacts and tangential histories.
+    ///
+    /// # Errors
+    /// [`DemError::CheckpointMismatch`] when precision, physics or capacities differ from the
+    /// options and scene; any error of [`Simulation::new`].
+    pub fn from_checkpoint(
+        device: &Device,
+        checkpoint: &Checkpoint,
+        options: &SimulationOptions,
+    ) -> Result<Simulation> {
+        let mismatch = |field, found: String, expected: String| DemError::CheckpointMismatch {
+            field,
+            found,
+            expected,
+        };
+        let o = &options.search;
+        if o.precision != checkpoint.precision {
+            return Err(mismatch(
+                "precision",
+                format!("{:?}", checkpoint.precision),
+                format!("{:?}", o.precision),
+            ));
+        }
+        if o.contact_capacity != checkpoint.contact_capacity {
+            return Err(mismatch(
+                "contact_capacity",
+                checkpoint.contact_capacity.to_string(),
+                o.contact_capacity.to_string(),
+            ));
+        }
+        let features = checkpoint.scene.features();
+        if features != checkpoint.features {
+            return Err(mismatch(
+                "features",
+                format!("{:?}", checkpoint.features),
+                format!("{features:?}"),
+            ));
+        }
+        if checkpoint.scene.materials != checkpoint.saved_materials {
+            // The device holds 1/m of each particle from the saved densities.
+            return Err(mismatch(
+                "materials",
+                format!("{:?}", checkpoint.saved_materials),
+                format!("{:?}", checkpoint.scene.materials),
+            ));
+        }
+        let n = checkpoint.scene.particles.len();
+        let raw = &checkpoint.raw;
+        check_lists(
+            "contact",
+            &raw.contact_counts,
+            &raw.contact_ids,
+            checkpoint.contact_capacity as usize,
+            n,
+            n,
+        )?;
+        let mut sim = Simulation::build(
+            device,
+            &checkpoint.scene,
+            options,
+            options.dt != checkpoint.dt,
+        )?;
+        let d = device.clone();
+        sim.state.positions.write_bytes(&d, &raw.pos_radius)?;
+        sim.state
+            .velocities
+            .write_bytes(&d, "checkpoint velocities", &raw.velocities)?;
+        if let Some(o) = &mut sim.state.omegas {
+            o.write_bytes(&d, "checkpoint angular velocities", &raw.omegas)?;
+        }
+        sim.state
+            .forces
+            .write_bytes(&d, "checkpoint forces", &raw.forces)?;
+        if let Some(t) = &mut sim.state.torques {
+            t.write_bytes(&d, "checkpoint torques", &raw.torques)?;
+        }
+        let lists = sim.search.lists_mut();
+        d.write(&mut lists.counts, &raw.contact_counts)?;
+        d.write(&mut lists.ids, &raw.contact_ids)?;
+        if let Some(h) = &mut sim.state.history {
+            h.current
+                .write_bytes(&d, "checkpoint history", &raw.history)?;
+        }
+        let same_walls = checkpoint.scene.walls == checkpoint.saved_walls
+            && o.wall_contact_capacity == checkpoint.wall_contact_capacity;
+        if let Some(w) = &mut sim.state.walls {
+            // A wall kept at its index keeps its displacement; a new wall starts from its shape.
+            let offsets: Vec<[f64; 4]> = checkpoint
+                .scene
+                .walls
+                .iter()
+                .enumerate()
+                .map(|(k, wall)| {
+                    match (
+                        checkpoint.saved_walls.get(k),
+                        checkpoint.wall_offsets.get(k),
+                    ) {
+                        (Some(saved), Some(o)) if saved.shape == wall.shape => {
+                            [o[0], o[1], o[2], 0.0]
+                        }
+                        _ => [0.0; 4],
+                    }
+                })
+                .collect();
+            w.offsets.write(&d, &offsets)?;
+            if same_walls {
+                check_lists(
+                    "wall contact",
+                    &raw.wall_counts,
+                    &raw.wall_ids,
+                    checkpoint.wall_contact_capacity as usize,
+                    n,
+                    w.info.len(),
+                )?;
+                d.write(&mut w.lists.counts, &raw.wall_counts)?;
+                d.write(&mut w.lists.ids, &raw.wall_ids)?;
+                if let Some(h) = &mut w.history {
+                    h.current
+                        .write_bytes(&d, "checkpoint wall history", &raw.wall_history)?;
+                }
+            }
+        }
+        // The time of the restored state, for the DSL functions of the evaluations below.
+        sim.time = checkpoint.steps as f64 * checkpoint.dt;
+        sim.prescribe_wall_velocities()?;
+        if !same_walls {
+            // Wall contacts afresh; the restored forces serve the dampers' velocity estimate and
+            // the springs do not move in this evaluation.
+            sim.contacts_and_forces(false)?;
+            sim.search.check()?;
+        }
+        sim.steps = checkpoint.steps;
+        sim.time_origin = (sim.time, sim.steps);
+        // The restored overlaps are not measured (that would need a force evaluation): the
+        // bound takes the tolerance of a new scene as theirs.
+        sim.set_speed_bound(default_speed_bound(options, || {
+            checkpoint.scene.speed_bound(options.max_initial_overlap)
+        }));
+        Ok(sim)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn restored_lists_are_checked() {
+        // Two particles, two slots each.
+        assert!(check_lists("c", &[1, 2], &[1, 0, 0, 1], 2, 2, 2).is_ok());
+        let err = check_lists("c", &[3, 0], &[0, 1, 0, 0], 2, 2, 2)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("more than 2"), "{err}");
+        assert!(
+            check_lists("c", &[2, 0], &[1, 0, 0, 0], 2, 2, 2).is_err(),
+            "descending"
+        );
+        assert!(
+            check_lists("c", &[1, 0], &[7, 0, 0, 0], 2, 2, 2).is_err(),
+            "id out of range"
+        );
+        assert!(
+            check_lists("c", &[1], &[0, 0], 2, 2, 2).is_err(),
+            "wrong length"
+        );
+    }
+}

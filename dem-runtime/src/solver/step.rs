@@ -1,0 +1,209 @@
+//! One time step: half kick and drift, wall motion, contact search, wall contacts, history
+//! carried over, forces, half kick. Kernels only: nothing is read back.
+
+use std::mem::swap;
+
+use crate::cl::launch::{Arg, DeclaredKernel};
+use crate::error::Result;
+use crate::solver::Simulation;
+
+impl Simulation {
+    fn launch(&self, kernel: &DeclaredKernel, args: &[Arg<'_>], global: usize) -> Result<()> {
+        self.launcher.launch(kernel, args, global as u64)
+    }
+
+    /// The buffers and values every solver kernel may take, by parameter name (those of the
+    /// wall motion's and the body force's time, and the wall lists' history remap, aside).
+    fn solver_arg(&self, name: &str, spring: bool) -> Option<Arg<'_>> {
+        let s = &self.state;
+        let p = self.precision();
+        let real = |v: f64| Some(Arg::real(p, v));
+        let w = s.walls.as_ref();
+        let mesh = w.and_then(|w| w.meshes.as_ref());
+        match name {
+            "pos_radius" => Some(s.positions.arg()),
+            "vel_inv_mass" => Some(s.velocities.arg()),
+            "omega_inv_inertia" => s.omegas.as_ref().map(|b| b.arg()),
+            // The forces kernel reads the last forces and writes the next ones.
+            "force_prev" => Some(s.forces.arg()),
+            "force" => Some(s.forces_next.arg()),
+            "torque_prev" => s.torques.as_ref().map(|b| b.arg()),
+            "torque" => s.torques_next.as_ref().map(|b| b.arg()),
+            "material" => Some(Arg::buf(&s.material)),
+            "n" => Some(Arg::U32(self.n)),
+            "n_materials" => Some(Arg::U32(self.frame.materials.len() as u32)),
+            "pair_table" => Some(s.pair_table.arg()),
+            "gx" => real(self.frame.gravity[0]),
+            "gy" => real(self.frame.gravity[1]),
+            "gz" => real(self.frame.gravity[2]),
+            "dt" => real(self.dt),
+            "spring_dt" => real(if spring { self.dt } else { 0.0 }),
+            "step" => Some(Arg::U32(
+                u32::try_from(self.steps + u64::from(spring)).unwrap_or(u32::MAX),
+            )),
+            "max_overlap" => real(self.max_overlap),
+            "max_speed" => real(self.max_speed),
+            "guards" => Some(Arg::buf(self.search.guards())),
+            "contact_n" => Some(Arg::buf(&self.search.lists().counts)),
+            "contact_ids" => Some(Arg::buf(&self.search.lists().ids)),
+            "history" => s.history.as_ref().map(|h| h.current.arg()),
+            "wall_geom" => w.map(|w| w.geometry.arg()),
+            "wall_info" => w.map(|w| Arg::buf(&w.info)),
+            "n_loose" => w.map(|w| Arg::U32(w.loose as u32)),
+            "body_offset" => w.map(|w| w.offsets.arg()),
+            "body_velocity" => w.map(|w| w.velocities.arg()),
+            "n_bodies" => w.map(|w| Arg::U32(w.bodies as u32)),
+            "n_wall_materials" => w.map(|w| Arg::U32(w.materials as u32)),
+            "wall_pair_table" => w.map(|w| w.pair_table.arg()),
+            "wall_n" => w.map(|w| Arg::buf(&w.lists.counts)),
+            "wall_ids" => w.map(|w| Arg::buf(&w.lists.ids)),
+            "wall_history" => w.and_then(|w| w.history.as_ref()).map(|h| h.current.arg()),
+            "mesh_origin_cell" => mesh.map(|m| m.origin_cell.arg()),
+            "mesh_dims" => mesh.map(|m| Arg::buf(&m.dims)),
+            "mesh_body" => mesh.map(|m| Arg::buf(&m.body)),
+            "n_meshes" => mesh.map(|m| Arg::U32(m.count as u32)),
+            "mesh_cell_start" => mesh.map(|m| Arg::buf(&m.cell_start)),
+            "mesh_cell_items" => mesh.map(|m| Arg::buf(&m.cell_items)),
+            _ => None,
+        }
+    }
+
+    /// Contact search, wall contacts, history carried over, and forces at the current positions.
+    /// `spring`: whether this evaluation belongs to a step (the tangential springs move by
+    /// dt × the half-step sliding velocity) or stands alone (time 0, restart: they do not move).
+    pub(crate) fn contacts_and_forces(&mut self, spring: bool) -> Result<()> {
+        let n = self.n as usize;
+        let s = &mut self.state;
+        self.search.swap_lists(&mut s.previous_lists);
+        self.search.run(&s.positions)?;
+        if let Some(h) = &mut s.history {
+            swap(&mut h.current, &mut h.previous);
+        }
+        if let Some(w) = &mut s.walls {
+            swap(&mut w.lists, &mut w.previous_lists);
+            if let Some(h) = &mut w.history {
+                swap(&mut h.current, &mut h.previous);
+            }
+        }
+        if let Some(k) = &self.kernels.find_walls {
+            let args = k.args(|name| self.solver_arg(name, spring))?;
+            self.launch(k, &args, n)?;
+        }
+        if let Some(remap) = &self.kernels.remap {
+            let s = &self.state;
+            let lists = self.search.lists();
+            // (capacity, previous lists, current lists, history) of the particles' and the
+            // walls' contacts.
+            let mut remaps = Vec::new();
+            if let Some(h) = &s.history {
+                remaps.push((self.spec.contact_capacity, &s.previous_lists, lists, h));
+            }
+            if let Some(w) = &s.walls
+                && let Some(h) = &w.history
+            {
+                remaps.push((
+                    self.spec.wall_contact_capacity,
+                    &w.previous_lists,
+                    &w.lists,
+                    h,
+                ));
+            }
+            for (capacity, previous, current, h) in remaps {
+                let args = remap.args(|name| {
+                    Some(match name {
+                        "n" => Arg::U32(self.n),
+                        "capacity" => Arg::U32(capacity),
+                        "prev_n" => Arg::buf(&previous.counts),
+                        "prev_ids" => Arg::buf(&previous.ids),
+                        "prev_hist" => h.previous.arg(),
+                        "cur_n" => Arg::buf(&current.counts),
+                        "cur_ids" => Arg::buf(&current.ids),
+                        "cur_hist" => h.current.arg(),
+                        _ => return None,
+                    })
+                })?;
+                self.launch(remap, &args, n)?;
+            }
+        }
+        // The time of the positions these forces belong to (for a DSL body force).
+        let time = if spring {
+            self.time + self.dt
+        } else {
+            self.time
+        };
+        let k = &self.kernels.forces;
+        let args = k.args(|name| match name {
+            "time" => Some(Arg::real(self.precision(), time)),
+            _ => self.solver_arg(name, spring),
+        })?;
+        self.launch(k, &args, n)?;
+        let s = &mut self.state;
+        swap(&mut s.forces, &mut s.forces_next);
+        swap(&mut s.torques, &mut s.torques_next);
+        Ok(())
+    }
+
+    /// With a wall motion: the bodies' velocities at the current time, without moving them (the
+    /// move kernel with dt = 0), for the force evaluation at the start or at a restart.
+    pub(crate) fn prescribe_wall_velocities(&mut self) -> Result<()> {
+        if self.spec.features.wall_motion.is_none() {
+            return Ok(());
+        }
+        self.move_walls(0.0, self.time)
+    }
+
+    /// Moves the wall bodies by `dt` (with a wall motion, at its velocity at `time`).
+    fn move_walls(&self, dt: f64, time: f64) -> Result<()> {
+        if let (Some(w), Some(k)) = (&self.state.walls, &self.kernels.move_walls) {
+            let p = self.precision();
+            let args = k.args(|name| match name {
+                "dt" => Some(Arg::real(p, dt)),
+                "time" => Some(Arg::real(p, time)),
+                _ => self.solver_arg(name, false),
+            })?;
+            self.launch(k, &args, w.bodies)?;
+        }
+        Ok(())
+    }
+
+    /// Advances one time step (kernels only; no transfer).
+    ///
+    /// # Errors
+    /// An enqueue failure. Overflows are found by [`Simulation::check`].
+    pub fn step(&mut self) -> Result<()> {
+        let n = self.n as usize;
+        // The integration kernels read the forces at the current positions.
+        let integration_arg = |name: &str| match name {
+            "force" => Some(self.state.forces.arg()),
+            "torque" => self.state.torques.as_ref().map(|b| b.arg()),
+            _ => self.solver_arg(name, false),
+        };
+        let k = &self.kernels.kick_drift;
+        self.launch(k, &k.args(integration_arg)?, n)?;
+        // Velocity at the middle of the step: the offset advances by the midpoint rule.
+        self.move_walls(self.dt, self.time + 0.5 * self.dt)?;
+        self.contacts_and_forces(true)?;
+        let integration_arg = |name: &str| match name {
+            "force" => Some(self.state.forces.arg()),
+            "torque" => self.state.torques.as_ref().map(|b| b.arg()),
+            _ => self.solver_arg(name, false),
+        };
+        let k = &self.kernels.kick;
+        self.launch(k, &k.args(integration_arg)?, n)?;
+        self.steps += 1;
+        let (t0, s0) = self.time_origin;
+        self.time = t0 + (self.steps - s0) as f64 * self.dt;
+        Ok(())
+    }
+
+    /// Advances `count` steps, then checks the guards.
+    ///
+    /// # Errors
+    /// As [`Simulation::step`] and [`Simulation::check`].
+    pub fn run(&mut self, count: u64) -> Result<()> {
+        for _ in 0..count {
+            self.step()?;
+        }
+        self.check()
+    }
+}
