@@ -1,5 +1,12 @@
 //! Code generation for dem: the [`Spec`] of a program and its rendering to OpenCL C, and the
-//! runtime side of the kernel DSL ([`dsl`]: what `#[dem::hash]` and the other macros emit).
+//! runtime side of the kernel DSL ([`dsl`]: crate `dem-dsl`, re-exported, what `#[dem::hash]` and
+//! the other macros emit).
+//!
+//! The built-in cell hashes are written in the kernel DSL (`src/builtin_hashes.dsl.rs`). This
+//! crate does not depend on the macros of `dem-macros`: its build script translates that file
+//! with `dem_dsl::expand_file` (as the macros would, with `crate = crate::dsl`) into `$OUT_DIR`,
+//! and `hash.rs` includes the host twins and the `*_DEVICE` descriptors. The unit tests' DSL
+//! functions (`src/test_functions.dsl.rs`) are translated the same way.
 //!
 //! This crate has no OpenCL dependency. It renders the askama templates in the workspace's
 //! `templates/` folder; every compile-time choice (hash function, table size, precision,
@@ -42,3 +49,10 @@ pub use spec::{
     Features, MAX_BUCKET_CAPACITY, MAX_CONTACT_CAPACITY, MAX_TABLE_SIZE, MAX_WORK_GROUP_SIZE,
     MIN_WORK_GROUP_SIZE, Precision, SearchMethod, Spec, TableSize,
 };
+
+/// The unit tests' DSL functions (`test_functions.dsl.rs`, translated by the build script).
+#[cfg(test)]
+mod test_functions {
+    use crate::dsl::{Real, Real3};
+    include!(concat!(env!("OUT_DIR"), "/test_functions.rs"));
+}

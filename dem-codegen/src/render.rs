@@ -312,25 +312,9 @@ pub fn render_dsl_probe(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dsl::{Real, Real3};
+    // `ramped_lift` and `ramped_wall` both call the helper `ramp`.
+    use crate::test_functions::{RAMPED_LIFT_DEVICE, RAMPED_WALL_DEVICE};
     use crate::{Features, Precision};
-
-    #[dem_macros::kernel]
-    fn ramp(time: Real) -> Real {
-        time.min(1.0)
-    }
-
-    #[dem_macros::body_force]
-    fn ramped_lift(_x: Real3, _v: Real3, m: Real, _r: Real, t: Real) -> Real3 {
-        let k: Real = ramp(t);
-        Real3::new(0.0, 0.0, m * k)
-    }
-
-    #[dem_macros::wall_motion]
-    fn ramped_wall(_body: u32, t: Real) -> Real3 {
-        let k: Real = ramp(t);
-        Real3::new(k, 0.0, 0.0)
-    }
 
     fn spec(features: Features) -> Spec {
         Spec {

@@ -328,29 +328,8 @@ impl Spec {
 mod tests {
     use super::*;
 
-    #[dem_macros::body_force]
-    fn still(
-        _x: crate::dsl::Real3,
-        _v: crate::dsl::Real3,
-        _m: crate::dsl::Real,
-        _r: crate::dsl::Real,
-        _t: crate::dsl::Real,
-    ) -> crate::dsl::Real3 {
-        crate::dsl::Real3::ZERO
-    }
-
-    #[dem_macros::body_force]
-    #[allow(clippy::unnecessary_cast)] // Real is f64 on the host; the DSL converts only with `as`
-    fn in_double(
-        x: crate::dsl::Real3,
-        _v: crate::dsl::Real3,
-        m: crate::dsl::Real,
-        _r: crate::dsl::Real,
-        _t: crate::dsl::Real,
-    ) -> crate::dsl::Real3 {
-        let k: f64 = 2.0;
-        x * ((m as f64 * k) as crate::dsl::Real)
-    }
+    // `still` returns zero; `in_double` computes in `f64`.
+    use crate::test_functions::{IN_DOUBLE_DEVICE, STILL_DEVICE};
 
     #[test]
     fn f32_programs_with_double_dsl_functions_need_fp64() {

@@ -8,7 +8,8 @@
 //!
 //! An annotated function `foo` stays an ordinary Rust function: its *host twin*, callable on the
 //! host and the reference of the device code in tests. Beside it the macro emits
-//! `FOO_DEVICE: &'static dem::codegen::dsl::DeviceFunction` (same visibility), which holds the
+//! `FOO_DEVICE: &'static dem::codegen::dsl::DeviceFunction` (same visibility; the path is
+//! `crate = path`'s, see [Paths](#paths)), which holds the
 //! OpenCL C source of `foo` (named `dsl_foo` on the device), its kind, its signature and the DSL
 //! functions it calls. The code generator renders the source of the function and of its callees
 //! (callees first) into the program, and the pipeline calls it directly: which function runs is
@@ -116,7 +117,7 @@
 //! # Examples
 //!
 //! (Sketches, not doc tests: the compiled and tested versions are the built-in hashes in
-//! `dem-codegen/src/hash.rs` and the scenario `examples/custom_kernels.rs`, which
+//! `dem-codegen/src/builtin_hashes.dsl.rs` and the scenario `examples/custom_kernels.rs`, which
 //! `tests/custom_kernels.rs` runs and compares with the device.)
 //!
 //! A hash, with a helper:
@@ -172,97 +173,74 @@
 //!
 //! # Paths
 //!
-//! The emitted code names `::dem::codegen::dsl` (the facade `dem`), except inside dem-codegen
-//! (`crate::dsl`), dem-runtime and dem-codegen's compile-fail tests (`::dem_codegen::dsl`),
-//! chosen by `CARGO_PKG_NAME`: a crate using the macros depends on `dem`.
+//! The emitted code names the DSL's types and descriptors (crate `dem-dsl`) through a path,
+//! `::dem::codegen::dsl` by default: the facade `dem`, which a scenario depends on. The one
+//! argument every attribute takes, `crate = path`, sets another, as serde's `crate` attribute
+//! does:
+//!
+//! ```ignore
+//! #[dem_macros::hash(crate = ::dem_dsl)] // a crate that depends on dem-dsl, not on dem
+//! fn plain(x: i64, y: i64, z: i64) -> u64 {
+//!     (x as u64) ^ ((y as u64) << 1) ^ ((z as u64) << 2)
+//! }
+//! ```
+//!
+//! `::dem_codegen::dsl` names the same items (dem-codegen re-exports dem-dsl as its `dsl`).
+//! dem-codegen itself does not depend on these macros: its build script translates its built-in
+//! hashes with `dem_dsl::expand_file` and `crate = crate::dsl`.
 //!
 //! # The translator
 //!
-//! parse (`syn` → the DSL's syntax tree, refusing what is outside the subset) → validate (the
-//! kind's signature, types, names) → lower (OpenCL C) → emit (host twin, descriptor, call
-//! checks). Each stage works on `proc_macro2` tokens and is unit-tested without the compiler.
+//! This crate is a thin wrapper: each attribute calls `dem_dsl::expand` and turns a refusal into
+//! `compile_error!` beside a stub of the function. The translator lives in `dem-dsl`: parse
+//! (`syn` → the DSL's syntax tree, refusing what is outside the subset) → validate (the kind's
+//! signature, types, names) → lower (OpenCL C) → emit (host twin, descriptor, call checks). Each
+//! stage works on `proc_macro2` tokens and is unit-tested there without the compiler; the
+//! compile-fail tests (`tests/ui/`) are here.
 
-mod emit;
-mod lower;
-mod parse;
-mod validate;
-
+use dem_dsl::Kind;
 use proc_macro::TokenStream;
-use proc_macro2::TokenStream as TokenStream2;
-use quote::quote;
 
-use parse::Kind;
-
-/// Translates one annotated function: the host twin and its descriptor, or the error and a stub
-/// of the function (its signature, a panicking body: the rest of the crate still compiles and
-/// the DSL's message is the only error).
-fn expand(kind: Kind, attr: TokenStream2, item: TokenStream2) -> TokenStream2 {
-    let parsed: syn::ItemFn = match syn::parse2(item.clone()) {
-        Ok(f) => f,
-        Err(_) => {
-            let e = syn::Error::new_spanned(
-                &item,
-                format!(
-                    "#[dem::{}] goes on a free function (`fn name(..) -> T {{ .. }}`)",
-                    kind.attribute()
-                ),
-            );
-            return e.to_compile_error();
-        }
-    };
-    if !attr.is_empty() {
-        let e = syn::Error::new_spanned(
-            &attr,
-            format!("#[dem::{}] takes no arguments", kind.attribute()),
-        );
-        let stub = emit::stub_item(&parsed);
-        let err = e.to_compile_error();
-        return quote!(#err #stub);
-    }
-    match translate(kind, &parsed) {
-        Ok(tokens) => tokens,
+/// Translates one annotated function with [`dem_dsl::expand`]: the host twin and its descriptor,
+/// or the error and a stub of the function (its signature, a panicking body: the rest of the
+/// crate still compiles and the DSL's message is the only error).
+fn expand(kind: Kind, attr: TokenStream, item: TokenStream) -> TokenStream {
+    let item = proc_macro2::TokenStream::from(item);
+    match dem_dsl::expand(kind, attr.into(), item.clone()) {
+        Ok(tokens) => tokens.into(),
         Err(e) => {
-            let err = e.to_compile_error();
-            let stub = emit::stub_item(&parsed);
-            quote!(#err #stub)
+            let mut tokens = e.to_compile_error();
+            tokens.extend(dem_dsl::stub(item));
+            tokens.into()
         }
     }
-}
-
-/// parse → validate → lower → emit.
-fn translate(kind: Kind, item: &syn::ItemFn) -> syn::Result<TokenStream2> {
-    let function = parse::parse_function(kind, item)?;
-    let checked = validate::validate(&function)?;
-    let source = lower::lower(&function, &checked)?;
-    Ok(emit::emit(item, &function, &checked, &source))
 }
 
 /// A cell hash of the infinite grid method: `fn(x: i64, y: i64, z: i64) -> u64`, with optional
-/// leading `#[spec]` integer parameters. See the crate docs.
+/// leading `#[spec]` integer parameters. Takes `crate = path` (see the crate docs).
 #[proc_macro_attribute]
 pub fn hash(attr: TokenStream, item: TokenStream) -> TokenStream {
-    expand(Kind::Hash, attr.into(), item.into()).into()
+    expand(Kind::Hash, attr, item)
 }
 
 /// An external force per particle:
 /// `fn(position: Real3, velocity: Real3, mass: Real, radius: Real, time: Real) -> Real3`.
-/// See the crate docs.
+/// Takes `crate = path` (see the crate docs).
 #[proc_macro_attribute]
 pub fn body_force(attr: TokenStream, item: TokenStream) -> TokenStream {
-    expand(Kind::BodyForce, attr.into(), item.into()).into()
+    expand(Kind::BodyForce, attr, item)
 }
 
-/// Prescribed wall velocity: `fn(body: u32, time: Real) -> Real3`. See the crate docs.
+/// Prescribed wall velocity: `fn(body: u32, time: Real) -> Real3`. Takes `crate = path` (see
+/// the crate docs).
 #[proc_macro_attribute]
 pub fn wall_motion(attr: TokenStream, item: TokenStream) -> TokenStream {
-    expand(Kind::WallMotion, attr.into(), item.into()).into()
+    expand(Kind::WallMotion, attr, item)
 }
 
-/// A device helper function that other DSL functions call. See the crate docs.
+/// A device helper function that other DSL functions call. Takes `crate = path` (see the crate
+/// docs).
 #[proc_macro_attribute]
 pub fn kernel(attr: TokenStream, item: TokenStream) -> TokenStream {
-    expand(Kind::Kernel, attr.into(), item.into()).into()
+    expand(Kind::Kernel, attr, item)
 }
-
-#[cfg(test)]
-mod tests;

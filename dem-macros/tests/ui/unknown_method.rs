@@ -1,7 +1,7 @@
 // Only the DSL's math methods exist on the device.
-use dem_codegen::dsl::Real;
+use dem_dsl::Real;
 
-#[dem_macros::kernel]
+#[dem_macros::kernel(crate = ::dem_dsl)]
 fn gamma(a: Real) -> Real {
     a.gamma()
 }

@@ -6,167 +6,19 @@ use quote::ToTokens;
 use syn::spanned::Spanned;
 use syn::{Error, Result};
 
+use crate::types::{DslType, Kind};
+
 /// What every refusal adds: the subset in one line.
 pub const ALLOWED: &str = "the DSL allows literals, variables, `let`, assignment, arithmetic, \
 comparison, logical and bit operators, `as` casts, `if`/`else`, `for i in a..b`, `break`, \
 `continue`, `return`, vector constructors (`Real3::new`), math and vector methods, and calls of \
 other DSL functions";
 
-/// The kind of a DSL function, from its attribute.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Kind {
-    /// `#[dem::hash]`
-    Hash,
-    /// `#[dem::body_force]`
-    BodyForce,
-    /// `#[dem::wall_motion]`
-    WallMotion,
-    /// `#[dem::kernel]`
-    Kernel,
-}
-
-impl Kind {
-    /// The attribute name.
-    pub fn attribute(self) -> &'static str {
-        match self {
-            Kind::Hash => "hash",
-            Kind::BodyForce => "body_force",
-            Kind::WallMotion => "wall_motion",
-            Kind::Kernel => "kernel",
-        }
-    }
-
-    /// The variant name of `dem_codegen::dsl::Kind`.
-    pub fn variant(self) -> &'static str {
-        match self {
-            Kind::Hash => "Hash",
-            Kind::BodyForce => "BodyForce",
-            Kind::WallMotion => "WallMotion",
-            Kind::Kernel => "Kernel",
-        }
-    }
-}
-
-/// DSL types (mirrors `dem_codegen::dsl::DslType`, plus `Never` for `return`/`break`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Ty {
-    F32,
-    F64,
-    Real,
-    I32,
-    U32,
-    I64,
-    U64,
-    Bool,
-    Vec3,
-    DVec3,
-    Real3,
-    Unit,
-    /// The type of `return`, `break`, `continue`: fits anywhere.
-    Never,
-}
-
-impl Ty {
-    /// Rust spelling.
-    pub fn rust(self) -> &'static str {
-        match self {
-            Ty::F32 => "f32",
-            Ty::F64 => "f64",
-            Ty::Real => "Real",
-            Ty::I32 => "i32",
-            Ty::U32 => "u32",
-            Ty::I64 => "i64",
-            Ty::U64 => "u64",
-            Ty::Bool => "bool",
-            Ty::Vec3 => "Vec3",
-            Ty::DVec3 => "DVec3",
-            Ty::Real3 => "Real3",
-            Ty::Unit => "()",
-            Ty::Never => "!",
-        }
-    }
-
-    /// OpenCL C spelling.
-    pub fn c(self) -> &'static str {
-        match self {
-            Ty::F32 => "float",
-            Ty::F64 => "double",
-            Ty::Real => "real",
-            Ty::I32 => "int",
-            Ty::U32 => "uint",
-            Ty::I64 => "long",
-            Ty::U64 => "ulong",
-            Ty::Bool => "bool",
-            Ty::Vec3 => "float3",
-            Ty::DVec3 => "double3",
-            Ty::Real3 => "real3",
-            Ty::Unit | Ty::Never => "void",
-        }
-    }
-
-    /// The `DslType` variant name (`Unit` for `Never`, which never appears in a signature).
-    pub fn variant(self) -> &'static str {
-        match self {
-            Ty::F32 => "F32",
-            Ty::F64 => "F64",
-            Ty::Real => "Real",
-            Ty::I32 => "I32",
-            Ty::U32 => "U32",
-            Ty::I64 => "I64",
-            Ty::U64 => "U64",
-            Ty::Bool => "Bool",
-            Ty::Vec3 => "Vec3",
-            Ty::DVec3 => "DVec3",
-            Ty::Real3 => "Real3",
-            Ty::Unit | Ty::Never => "Unit",
-        }
-    }
-
-    /// `f32`, `f64`, `Real`.
-    pub fn is_float(self) -> bool {
-        matches!(self, Ty::F32 | Ty::F64 | Ty::Real)
-    }
-
-    /// The integer types.
-    pub fn is_int(self) -> bool {
-        matches!(self, Ty::I32 | Ty::U32 | Ty::I64 | Ty::U64)
-    }
-
-    /// `i32`, `i64`.
-    pub fn is_signed_int(self) -> bool {
-        matches!(self, Ty::I32 | Ty::I64)
-    }
-
-    /// The three-vectors.
-    pub fn is_vec(self) -> bool {
-        matches!(self, Ty::Vec3 | Ty::DVec3 | Ty::Real3)
-    }
-
-    /// The scalar of a vector.
-    pub fn element(self) -> Option<Ty> {
-        match self {
-            Ty::Vec3 => Some(Ty::F32),
-            Ty::DVec3 => Some(Ty::F64),
-            Ty::Real3 => Some(Ty::Real),
-            _ => None,
-        }
-    }
-
-    /// The unsigned type of the same width (for wrapping arithmetic on signed integers).
-    pub fn unsigned(self) -> Ty {
-        match self {
-            Ty::I32 => Ty::U32,
-            Ty::I64 => Ty::U64,
-            other => other,
-        }
-    }
-}
-
 /// A parameter.
 #[derive(Clone)]
 pub struct Param {
     pub ident: syn::Ident,
-    pub ty: Ty,
+    pub ty: DslType,
     pub ty_span: Span,
     pub mutable: bool,
     /// `#[spec]`: a compile-time parameter (hash functions).
@@ -179,7 +31,7 @@ pub struct Function {
     pub kind: Kind,
     pub ident: syn::Ident,
     pub params: Vec<Param>,
-    pub ret: Ty,
+    pub ret: DslType,
     pub ret_span: Span,
     pub body: Block,
     /// Number of expression ids handed out.
@@ -202,7 +54,7 @@ pub enum Stmt {
         id: usize,
         ident: syn::Ident,
         mutable: bool,
-        ty: Option<(Ty, Span)>,
+        ty: Option<(DslType, Span)>,
         init: Option<Expr>,
     },
     /// An expression statement.
@@ -278,14 +130,14 @@ pub struct Expr {
 #[derive(Clone)]
 pub enum ExprKind {
     /// An integer literal: its value and its suffix type, if any.
-    Int(u128, Option<Ty>, bool),
+    Int(u128, Option<DslType>, bool),
     /// A float literal: its digits (C-compatible) and its suffix type, if any.
-    Float(String, Option<Ty>),
+    Float(String, Option<DslType>),
     Bool(bool),
     Var(syn::Ident),
     Binary(BinOp, Box<Expr>, Box<Expr>),
     Unary(UnOp, Box<Expr>),
-    Cast(Box<Expr>, Ty),
+    Cast(Box<Expr>, DslType),
     If(Box<Expr>, Block, Option<Box<Expr>>),
     Block(Block),
     For {
@@ -308,14 +160,14 @@ pub enum ExprKind {
     /// `.x`, `.y`, `.z`.
     Field(Box<Expr>, char),
     /// `Real3::new(a, b, c)` and the like.
-    VecNew(Ty, Vec<Expr>),
+    VecNew(DslType, Vec<Expr>),
     /// `Real3::splat(a)`.
-    VecSplat(Ty, Box<Expr>),
+    VecSplat(DslType, Box<Expr>),
     Paren(Box<Expr>),
 }
 
 /// Parses a type of the DSL.
-pub fn parse_type(ty: &syn::Type) -> Result<Ty> {
+pub fn parse_type(ty: &syn::Type) -> Result<DslType> {
     match ty {
         syn::Type::Path(p) if p.qself.is_none() => {
             let last = p
@@ -328,7 +180,7 @@ pub fn parse_type(ty: &syn::Type) -> Result<Ty> {
             }
             named_type(&last.ident.to_string()).ok_or_else(|| Error::new_spanned(ty, TYPES))
         }
-        syn::Type::Tuple(t) if t.elems.is_empty() => Ok(Ty::Unit),
+        syn::Type::Tuple(t) if t.elems.is_empty() => Ok(DslType::Unit),
         syn::Type::Reference(_) | syn::Type::Ptr(_) => Err(Error::new_spanned(
             ty,
             format!("references and pointers are not in the DSL: pass values; {TYPES}"),
@@ -342,21 +194,8 @@ pub fn parse_type(ty: &syn::Type) -> Result<Ty> {
 const TYPES: &str = "unsupported type: the DSL's types are f32, f64, Real, i32, u32, i64, u64, \
 bool, Vec3, DVec3 and Real3";
 
-fn named_type(name: &str) -> Option<Ty> {
-    Some(match name {
-        "f32" => Ty::F32,
-        "f64" => Ty::F64,
-        "Real" => Ty::Real,
-        "i32" => Ty::I32,
-        "u32" => Ty::U32,
-        "i64" => Ty::I64,
-        "u64" => Ty::U64,
-        "bool" => Ty::Bool,
-        "Vec3" => Ty::Vec3,
-        "DVec3" => Ty::DVec3,
-        "Real3" => Ty::Real3,
-        _ => return None,
-    })
+fn named_type(name: &str) -> Option<DslType> {
+    DslType::from_rust_name(name).filter(|&t| t != DslType::Unit)
 }
 
 /// Parses an annotated function.
@@ -420,7 +259,7 @@ pub fn parse_function(kind: Kind, item: &syn::ItemFn) -> Result<Function> {
         });
     }
     let (ret, ret_span) = match &sig.output {
-        syn::ReturnType::Default => (Ty::Unit, sig.ident.span()),
+        syn::ReturnType::Default => (DslType::Unit, sig.ident.span()),
         syn::ReturnType::Type(_, t) => (parse_type(t)?, t.span()),
     };
     let mut p = Parser { next: 0 };
@@ -715,8 +554,8 @@ impl Parser {
             syn::Lit::Float(f) => {
                 let ty = match f.suffix() {
                     "" => None,
-                    "f32" => Some(Ty::F32),
-                    "f64" => Some(Ty::F64),
+                    "f32" => Some(DslType::F32),
+                    "f64" => Some(DslType::F64),
                     _ => return Err(Error::new_spanned(f, "float literal suffixes: f32, f64")),
                 };
                 let mut digits = f.base10_digits().to_string();
@@ -757,7 +596,7 @@ impl Parser {
                     _ => None,
                 };
                 if let Some(v) = one {
-                    let elem = ty.element().unwrap_or(Ty::F64);
+                    let elem = ty.element().unwrap_or(DslType::F64);
                     let lit = self.expr_node(span.clone(), ExprKind::Float(v.into(), Some(elem)));
                     return Ok(self.expr_node(span, ExprKind::VecSplat(ty, Box::new(lit))));
                 }
@@ -765,8 +604,8 @@ impl Parser {
             // Float constants: f64::consts::PI, std::f32::consts::E, ...
             if segs.len() >= 3 && segs[segs.len() - 2] == "consts" {
                 let ty = match segs[segs.len() - 3].as_str() {
-                    "f32" => Some(Ty::F32),
-                    "f64" => Some(Ty::F64),
+                    "f32" => Some(DslType::F32),
+                    "f64" => Some(DslType::F64),
                     _ => None,
                 };
                 let value = match last {
@@ -779,7 +618,7 @@ impl Parser {
                     _ => None,
                 };
                 if let (Some(ty), Some(v)) = (ty, value) {
-                    let digits = if ty == Ty::F32 {
+                    let digits = if ty == DslType::F32 {
                         format!("{:e}", v as f32)
                     } else {
                         format!("{v:e}")

@@ -8,7 +8,8 @@ use std::fmt::Write as _;
 
 use syn::{Error, Result};
 
-use crate::parse::{BinOp, Block, Expr, ExprKind, Function, Stmt, Ty, UnOp};
+use crate::parse::{BinOp, Block, Expr, ExprKind, Function, Stmt, UnOp};
+use crate::types::DslType;
 use crate::validate::{Checked, FLOAT_BINARY, FLOAT_UNARY};
 
 /// The OpenCL name of DSL function `rust_name`.
@@ -30,7 +31,7 @@ pub fn lower(f: &Function, c: &Checked) -> Result<String> {
         .filter(|(p, _)| !p.spec)
         .map(|(p, name)| {
             let constness = if p.mutable { "" } else { "const " };
-            format!("{constness}{} {name}", p.ty.c())
+            format!("{constness}{} {name}", p.ty.c_name())
         })
         .collect();
     let params = if params.is_empty() {
@@ -40,10 +41,10 @@ pub fn lower(f: &Function, c: &Checked) -> Result<String> {
     };
     let mut out = format!(
         "inline {} {}({params}) {{\n",
-        f.ret.c(),
+        f.ret.c_name(),
         c_function_name(&f.ident.to_string())
     );
-    let target = if f.ret == Ty::Unit {
+    let target = if f.ret == DslType::Unit {
         Target::Discard
     } else {
         Target::Return
@@ -106,8 +107,8 @@ impl Lower<'_> {
         self.out.push('\n');
     }
 
-    fn ty(&self, e: &Expr) -> Ty {
-        self.c.types[e.id]
+    fn ty(&self, e: &Expr) -> DslType {
+        self.c.types[e.id].dsl()
     }
 
     fn name(&self, id: usize) -> String {
@@ -148,19 +149,19 @@ impl Lower<'_> {
                 let t = match (ty, init) {
                     (Some((t, _)), _) => *t,
                     (None, Some(e)) => self.ty(e),
-                    (None, None) => Ty::Unit,
+                    (None, None) => DslType::Unit,
                 };
                 match init {
                     Some(e) if self.needs_statements(e) => {
-                        self.line(&format!("{} {name};", t.c()));
+                        self.line(&format!("{} {name};", t.c_name()));
                         self.send_to(e, &Target::Assign(name))?;
                     }
                     Some(e) => {
                         let value = strip(self.expr(e)?);
                         let constness = if *mutable { "" } else { "const " };
-                        self.line(&format!("{constness}{} {name} = {value};", t.c()));
+                        self.line(&format!("{constness}{} {name} = {value};", t.c_name()));
                     }
-                    None => self.line(&format!("{} {name};", t.c())),
+                    None => self.line(&format!("{} {name};", t.c_name())),
                 }
                 Ok(())
             }
@@ -244,7 +245,7 @@ impl Lower<'_> {
                 // The end is evaluated once, before the loop, as Rust does. An inclusive range
                 // stops at its end without stepping past it, so `a..=MAX` ends too, and
                 // `continue` still reaches the increment.
-                let c = t.c();
+                let c = t.c_name();
                 if *inclusive {
                     self.line(&format!(
                         "for ({c} {var} = {start}, {var}__end = {end}, {var}__go = ({c})({var} <= {var}__end); \
@@ -282,8 +283,8 @@ impl Lower<'_> {
                     None => format!("{p} = {v};"),
                     Some(BinOp::Rem) if t.is_float() => format!("{p} = fmod({p}, {v});"),
                     Some(BinOp::Shl) if t.is_signed_int() => {
-                        let u = t.unsigned().c();
-                        format!("{p} = ({})(({u}){p} << {});", t.c(), paren_raw(&v))
+                        let u = t.unsigned().c_name();
+                        format!("{p} = ({})(({u}){p} << {});", t.c_name(), paren_raw(&v))
                     }
                     Some(op) => format!("{p} {}= {v};", op.symbol()),
                 };
@@ -315,8 +316,8 @@ impl Lower<'_> {
         Ok(match &e.kind {
             ExprKind::Int(value, _, hex) => int_literal(*value, t, *hex),
             ExprKind::Float(digits, _) => match t {
-                Ty::F32 => format!("{digits}f"),
-                Ty::Real => format!("(real){digits}"),
+                DslType::F32 => format!("{digits}f"),
+                DslType::Real => format!("(real){digits}"),
                 _ => digits.clone(),
             },
             ExprKind::Bool(b) => b.to_string(),
@@ -330,15 +331,19 @@ impl Lower<'_> {
                     format!("fmod({}, {})", strip(a), strip(b))
                 } else if *op == BinOp::Shl && lt.is_signed_int() {
                     // A negative value shifted left is undefined in C: shift it unsigned.
-                    format!("(({})(({}){a} << {b}))", lt.c(), lt.unsigned().c())
+                    format!(
+                        "(({})(({}){a} << {b}))",
+                        lt.c_name(),
+                        lt.unsigned().c_name()
+                    )
                 } else {
                     format!("({a} {} {b})", op.symbol())
                 }
             }
             ExprKind::Unary(UnOp::Neg, inner)
                 if matches!(inner.kind, ExprKind::Int(v, _, _)
-                    if (t == Ty::I64 && v == i64::MAX as u128 + 1)
-                        || (t == Ty::I32 && v == i32::MAX as u128 + 1)) =>
+                    if (t == DslType::I64 && v == i64::MAX as u128 + 1)
+                        || (t == DslType::I32 && v == i32::MAX as u128 + 1)) =>
             {
                 int_literal(u128::MAX, t, false)
             }
@@ -346,7 +351,7 @@ impl Lower<'_> {
                 let a = self.expr(inner)?;
                 let sym = match op {
                     UnOp::Neg => "-",
-                    UnOp::Not if self.ty(inner) == Ty::Bool => "!",
+                    UnOp::Not if self.ty(inner) == DslType::Bool => "!",
                     UnOp::Not => "~",
                 };
                 format!("({sym}{a})")
@@ -358,11 +363,11 @@ impl Lower<'_> {
                     a
                 } else if from.is_float() && target.is_int() {
                     // Rust's `as` saturates and maps NaN to 0: so does convert_T_sat_rtz.
-                    format!("convert_{}_sat_rtz({})", target.c(), strip(a))
+                    format!("convert_{}_sat_rtz({})", target.c_name(), strip(a))
                 } else if atomic(&a) {
-                    format!("({}){a}", target.c())
+                    format!("({}){a}", target.c_name())
                 } else {
-                    format!("({})({})", target.c(), strip(a))
+                    format!("({})({})", target.c_name(), strip(a))
                 }
             }
             ExprKind::If(cond, then, els) => {
@@ -413,8 +418,8 @@ impl Lower<'_> {
                 let b = self.expr(base)?;
                 format!("{b}.{axis}")
             }
-            ExprKind::VecNew(ty, args) => format!("({})({})", ty.c(), self.args(args)?),
-            ExprKind::VecSplat(ty, a) => format!("({})({})", ty.c(), strip(self.expr(a)?)),
+            ExprKind::VecNew(ty, args) => format!("({})({})", ty.c_name(), self.args(args)?),
+            ExprKind::VecSplat(ty, a) => format!("({})({})", ty.c_name(), strip(self.expr(a)?)),
             ExprKind::For { .. }
             | ExprKind::Return(_)
             | ExprKind::Break
@@ -467,7 +472,7 @@ impl Lower<'_> {
                 return Ok(call(f));
             }
             return Ok(match name.as_str() {
-                "recip" => format!("(({})1 / {raw})", t.c()),
+                "recip" => format!("(({})1 / {raw})", t.c_name()),
                 "powi" => call("pown"),
                 "mul_add" => call("fma"),
                 _ => call("clamp"),
@@ -483,13 +488,13 @@ impl Lower<'_> {
                     };
                     if t.is_signed_int() {
                         // Signed overflow is undefined in C: compute in the unsigned type.
-                        let u = t.unsigned().c();
-                        format!("(({})(({u}){raw} {sym} ({u}){raw_arg}))", t.c())
+                        let u = t.unsigned().c_name();
+                        format!("(({})(({u}){raw} {sym} ({u}){raw_arg}))", t.c_name())
                     } else {
                         format!("({raw} {sym} {raw_arg})")
                     }
                 }
-                "abs" => format!("(({})abs({r}))", t.c()),
+                "abs" => format!("(({})abs({r}))", t.c_name()),
                 // OpenCL's abs of a signed integer is already the unsigned magnitude.
                 "unsigned_abs" => format!("abs({r})"),
                 "count_ones" => format!("((uint)popcount({r}))"),
@@ -516,15 +521,15 @@ fn paren_raw(s: &str) -> String {
     }
 }
 
-fn int_literal(value: u128, t: Ty, hex: bool) -> String {
+fn int_literal(value: u128, t: DslType, hex: bool) -> String {
     let digits = if hex {
         format!("0x{value:X}")
     } else {
         value.to_string()
     };
     match t {
-        Ty::U32 => format!("{digits}u"),
-        Ty::I64 => {
+        DslType::U32 => format!("{digits}u"),
+        DslType::I64 => {
             if value > i64::MAX as u128 {
                 // -2^63 cannot be written as a literal in C: its magnitude does not fit.
                 "(-9223372036854775807L - 1L)".to_string()
@@ -532,8 +537,8 @@ fn int_literal(value: u128, t: Ty, hex: bool) -> String {
                 format!("{digits}L")
             }
         }
-        Ty::U64 => format!("{digits}UL"),
-        Ty::I32 if value > i32::MAX as u128 => "(-2147483647 - 1)".to_string(),
+        DslType::U64 => format!("{digits}UL"),
+        DslType::I32 if value > i32::MAX as u128 => "(-2147483647 - 1)".to_string(),
         _ => digits,
     }
 }

@@ -7,7 +7,74 @@ use std::collections::{HashMap, HashSet};
 use proc_macro2::{Span, TokenStream};
 use syn::{Error, Result};
 
-use crate::parse::{BinOp, Block, Expr, ExprKind, Function, Kind, Stmt, Ty, UnOp};
+use crate::parse::{BinOp, Block, Expr, ExprKind, Function, Stmt, UnOp};
+use crate::types::{DslType, Kind};
+
+/// What the checker finds an expression to be: a value of a DSL type, or no value at all for
+/// `return`, `break` and `continue` (Rust's `!`), which fit wherever a value is expected.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Ty {
+    /// A value of this type.
+    Value(DslType),
+    /// The expression never has a value: it leaves (`return`, `break`, `continue`).
+    Never,
+}
+
+impl From<DslType> for Ty {
+    fn from(t: DslType) -> Ty {
+        Ty::Value(t)
+    }
+}
+
+impl Ty {
+    /// The DSL type the lowering and the descriptors see (`()` for `!`, C's `void` for both).
+    pub fn dsl(self) -> DslType {
+        match self {
+            Ty::Value(t) => t,
+            Ty::Never => DslType::Unit,
+        }
+    }
+
+    /// Rust spelling, for the messages.
+    pub fn rust(self) -> &'static str {
+        match self {
+            Ty::Value(t) => t.rust_name(),
+            Ty::Never => "!",
+        }
+    }
+
+    /// Whether this is a value of a type with `property`.
+    fn is(self, property: fn(DslType) -> bool) -> bool {
+        matches!(self, Ty::Value(t) if property(t))
+    }
+
+    fn is_float(self) -> bool {
+        self.is(DslType::is_float)
+    }
+
+    fn is_int(self) -> bool {
+        self.is(DslType::is_int)
+    }
+
+    fn is_signed_int(self) -> bool {
+        self.is(DslType::is_signed_int)
+    }
+
+    fn is_vec(self) -> bool {
+        self.is(DslType::is_vec)
+    }
+
+    fn element(self) -> Option<Ty> {
+        self.dsl().element().map(Ty::Value)
+    }
+
+    fn unsigned(self) -> Ty {
+        match self {
+            Ty::Value(t) => Ty::Value(t.unsigned()),
+            Ty::Never => Ty::Never,
+        }
+    }
+}
 
 /// A call of another DSL function.
 #[derive(Clone)]
@@ -190,12 +257,12 @@ normalize, distance, abs, min, max (and the fields .x, .y, .z)";
 pub fn validate(f: &Function) -> Result<Checked> {
     check_signature(f)?;
     let mut c = Checker {
-        types: vec![Ty::Unit; f.exprs],
+        types: vec![Ty::Value(DslType::Unit); f.exprs],
         names: HashMap::new(),
         scopes: vec![HashMap::new()],
         used: HashSet::new(),
         calls: Vec::new(),
-        ret: f.ret,
+        ret: f.ret.into(),
         loops: 0,
     };
     let mut param_names = Vec::new();
@@ -210,19 +277,19 @@ pub fn validate(f: &Function) -> Result<Checked> {
             p.ident.to_string(),
             Var {
                 c_name: name,
-                ty: p.ty,
+                ty: p.ty.into(),
                 mutable: p.mutable && !p.spec,
                 spec: p.spec,
             },
         );
     }
-    let body_ty = c.block(&f.body, Some(f.ret))?;
-    if f.ret != Ty::Unit && body_ty == Ty::Unit && !ends_with_return(&f.body) {
+    let body_ty = c.block(&f.body, Some(f.ret.into()))?;
+    if f.ret != DslType::Unit && body_ty == Ty::Value(DslType::Unit) && !ends_with_return(&f.body) {
         return Err(Error::new(
             f.ret_span,
             format!(
                 "the function must end with a value of type {} (a tail expression or `return`)",
-                f.ret.rust()
+                f.ret.rust_name()
             ),
         ));
     }
@@ -244,14 +311,14 @@ fn ends_with_return(b: &Block) -> bool {
     ) && b.tail.is_none()
 }
 
-fn signature_text(kind: Kind) -> &'static str {
-    match kind {
-        Kind::Hash => "fn(x: i64, y: i64, z: i64) -> u64 (after any `#[spec]` parameters)",
-        Kind::BodyForce => {
-            "fn(position: Real3, velocity: Real3, mass: Real, radius: Real, time: Real) -> Real3"
+/// The signature a kind requires, as the messages spell it.
+fn signature_text(kind: Kind) -> String {
+    match kind.signature() {
+        Some(signature) if kind == Kind::Hash => {
+            format!("{signature} (after any `#[spec]` parameters)")
         }
-        Kind::WallMotion => "fn(body: u32, time: Real) -> Real3",
-        Kind::Kernel => "any DSL parameter and return types",
+        Some(signature) => signature.to_string(),
+        None => "any DSL parameter and return types".into(),
     }
 }
 
@@ -291,39 +358,41 @@ fn check_signature(f: &Function) -> Result<()> {
             seen_runtime = true;
         }
     }
-    let runtime: Vec<_> = f.params.iter().filter(|p| !p.spec).collect();
-    let (want, want_ret): (&[Ty], Ty) = match f.kind {
-        Kind::Hash => (&[Ty::I64, Ty::I64, Ty::I64], Ty::U64),
-        Kind::BodyForce => (
-            &[Ty::Real3, Ty::Real3, Ty::Real, Ty::Real, Ty::Real],
-            Ty::Real3,
-        ),
-        Kind::WallMotion => (&[Ty::U32, Ty::Real], Ty::Real3),
-        Kind::Kernel => return Ok(()),
+    let Some(want) = f.kind.signature() else {
+        return Ok(());
     };
-    if runtime.len() != want.len() {
+    let runtime: Vec<_> = f.params.iter().filter(|p| !p.spec).collect();
+    if runtime.len() != want.params.len() {
         return Err(wrong(
             f.ident.span(),
-            &format!("{} parameters, {} expected", runtime.len(), want.len()),
+            &format!(
+                "{} parameters, {} expected",
+                runtime.len(),
+                want.params.len()
+            ),
         ));
     }
-    for (p, &t) in runtime.iter().zip(want) {
-        if p.ty != t {
+    for (p, w) in runtime.iter().zip(want.params) {
+        if p.ty != w.ty {
             return Err(wrong(
                 p.ty_span,
                 &format!(
                     "parameter `{}` is {}, {} expected",
                     p.ident,
-                    p.ty.rust(),
-                    t.rust()
+                    p.ty.rust_name(),
+                    w.ty.rust_name()
                 ),
             ));
         }
     }
-    if f.ret != want_ret {
+    if f.ret != want.ret {
         return Err(wrong(
             f.ret_span,
-            &format!("returns {}, {} expected", f.ret.rust(), want_ret.rust()),
+            &format!(
+                "returns {}, {} expected",
+                f.ret.rust_name(),
+                want.ret.rust_name()
+            ),
         ));
     }
     Ok(())
@@ -471,16 +540,17 @@ impl Checker {
                 } => {
                     let t = match (ty, init) {
                         (Some((t, _)), Some(e)) => {
-                            let found = self.expr(e, Some(*t))?;
-                            self.expect(e, found, *t)?;
-                            *t
+                            let t = Ty::from(*t);
+                            let found = self.expr(e, Some(t))?;
+                            self.expect(e, found, t)?;
+                            t
                         }
                         (None, Some(e)) => {
                             if matches!(e.kind, ExprKind::Call(..)) {
                                 return Err(call_needs_type(&e.span));
                             }
                             let t = self.expr(e, None)?;
-                            if matches!(t, Ty::Unit | Ty::Never) {
+                            if matches!(t, Ty::Value(DslType::Unit) | Ty::Never) {
                                 return Err(Error::new_spanned(
                                     &e.span,
                                     "a `let` needs a value (this expression has none)",
@@ -488,7 +558,7 @@ impl Checker {
                             }
                             t
                         }
-                        (Some((t, _)), None) => *t,
+                        (Some((t, _)), None) => Ty::from(*t),
                         (None, None) => {
                             return Err(Error::new(
                                 ident.span(),
@@ -507,7 +577,7 @@ impl Checker {
         match &b.tail {
             Some(e) => self.expr(e, expected),
             None if diverges => Ok(Ty::Never),
-            None => Ok(Ty::Unit),
+            None => Ok(Ty::Value(DslType::Unit)),
         }
     }
 
@@ -528,7 +598,7 @@ impl Checker {
         match &e.kind {
             ExprKind::Int(value, suffix, _) => {
                 let t = match (suffix, expected) {
-                    (Some(t), _) => *t,
+                    (Some(t), _) => Ty::from(*t),
                     (None, Some(t)) if t.is_int() => t,
                     (None, Some(t)) if t.is_float() || t.is_vec() => {
                         return Err(Error::new_spanned(
@@ -539,12 +609,12 @@ impl Checker {
                             ),
                         ));
                     }
-                    _ => Ty::I32,
+                    _ => Ty::Value(DslType::I32),
                 };
                 let max: u128 = match t {
-                    Ty::I32 => i32::MAX as u128 + 1,
-                    Ty::U32 => u32::MAX.into(),
-                    Ty::I64 => i64::MAX as u128 + 1,
+                    Ty::Value(DslType::I32) => i32::MAX as u128 + 1,
+                    Ty::Value(DslType::U32) => u32::MAX.into(),
+                    Ty::Value(DslType::I64) => i64::MAX as u128 + 1,
                     _ => u64::MAX.into(),
                 };
                 if *value > max {
@@ -556,9 +626,9 @@ impl Checker {
                 Ok(t)
             }
             ExprKind::Float(_, suffix) => Ok(match (suffix, expected) {
-                (Some(t), _) => *t,
+                (Some(t), _) => Ty::from(*t),
                 (None, Some(t)) if t.is_float() => t,
-                (None, Some(t)) if t.is_vec() => t.element().unwrap_or(Ty::F64),
+                (None, Some(t)) if t.is_vec() => t.element().unwrap_or(Ty::Value(DslType::F64)),
                 (None, Some(t)) if t.is_int() => {
                     return Err(Error::new_spanned(
                         &e.span,
@@ -567,9 +637,9 @@ impl Checker {
                 }
                 // Without a context: the precision alias (f64 on the host, like Rust's
                 // fallback; never a `double` in an f32 program).
-                _ => Ty::Real,
+                _ => Ty::Value(DslType::Real),
             }),
-            ExprKind::Bool(_) => Ok(Ty::Bool),
+            ExprKind::Bool(_) => Ok(Ty::Value(DslType::Bool)),
             ExprKind::Var(ident) => {
                 let Some(v) = self.lookup(&ident.to_string()).cloned() else {
                     return Err(Error::new(
@@ -595,7 +665,7 @@ impl Checker {
                             t.rust()
                         ),
                     )),
-                    UnOp::Not if t == Ty::Bool || t.is_int() => Ok(t),
+                    UnOp::Not if t == Ty::Value(DslType::Bool) || t.is_int() => Ok(t),
                     UnOp::Not => Err(Error::new_spanned(
                         &e.span,
                         format!(
@@ -606,10 +676,11 @@ impl Checker {
                 }
             }
             ExprKind::Cast(inner, target) => {
+                let target = Ty::from(*target);
                 let t = self.expr(inner, None)?;
                 let numeric = |t: Ty| t.is_int() || t.is_float();
-                if numeric(*target) && (numeric(t) || t == Ty::Bool) {
-                    Ok(*target)
+                if numeric(target) && (numeric(t) || t == Ty::Value(DslType::Bool)) {
+                    Ok(target)
                 } else {
                     Err(Error::new_spanned(
                         &e.span,
@@ -622,12 +693,12 @@ impl Checker {
                 }
             }
             ExprKind::If(cond, then, els) => {
-                let c = self.expr(cond, Some(Ty::Bool))?;
-                self.expect(cond, c, Ty::Bool)?;
+                let c = self.expr(cond, Some(Ty::Value(DslType::Bool)))?;
+                self.expect(cond, c, Ty::Value(DslType::Bool))?;
                 let tt = self.block(then, expected)?;
                 match els {
                     None => {
-                        if !matches!(tt, Ty::Unit | Ty::Never) {
+                        if !matches!(tt, Ty::Value(DslType::Unit) | Ty::Never) {
                             return Err(Error::new_spanned(
                                 &e.span,
                                 format!(
@@ -636,7 +707,7 @@ impl Checker {
                                 ),
                             ));
                         }
-                        Ok(Ty::Unit)
+                        Ok(Ty::Value(DslType::Unit))
                     }
                     Some(other) => {
                         let hint = if tt == Ty::Never { expected } else { Some(tt) };
@@ -683,17 +754,17 @@ impl Checker {
                 self.scopes.push(HashMap::new());
                 self.bind(e.id, var, ts, false)?;
                 self.loops += 1;
-                let bt = self.block(body, Some(Ty::Unit));
+                let bt = self.block(body, Some(Ty::Value(DslType::Unit)));
                 self.loops -= 1;
                 self.scopes.pop();
                 let bt = bt?;
-                if !matches!(bt, Ty::Unit | Ty::Never) {
+                if !matches!(bt, Ty::Value(DslType::Unit) | Ty::Never) {
                     return Err(Error::new_spanned(
                         &e.span,
                         "the body of a `for` has no value",
                     ));
                 }
-                Ok(Ty::Unit)
+                Ok(Ty::Value(DslType::Unit))
             }
             ExprKind::Return(value) => {
                 match value {
@@ -701,7 +772,7 @@ impl Checker {
                         let t = self.expr(v, Some(self.ret))?;
                         self.expect(v, t, self.ret)?;
                     }
-                    None if self.ret != Ty::Unit => {
+                    None if self.ret != Ty::Value(DslType::Unit) => {
                         return Err(Error::new_spanned(
                             &e.span,
                             format!("`return` needs a value of type {}", self.ret.rust()),
@@ -724,18 +795,18 @@ impl Checker {
                 let pt = self.place(place)?;
                 let vt = match op {
                     Some(BinOp::Shl | BinOp::Shr) => {
-                        let vt = self.expr(value, Some(Ty::U32))?;
+                        let vt = self.expr(value, Some(Ty::Value(DslType::U32)))?;
                         if !pt.is_int() || !vt.is_int() {
                             return Err(Error::new_spanned(&e.span, "shifts are on integers"));
                         }
-                        return Ok(Ty::Unit);
+                        return Ok(Ty::Value(DslType::Unit));
                     }
                     Some(BinOp::Mul | BinOp::Div) if pt.is_vec() => {
                         let vt = self.expr(value, pt.element())?;
                         if vt != pt && Some(vt) != pt.element() {
                             return Err(mismatch(&value.span, vt, pt));
                         }
-                        return Ok(Ty::Unit);
+                        return Ok(Ty::Value(DslType::Unit));
                     }
                     _ => self.expr(value, Some(pt))?,
                 };
@@ -743,7 +814,7 @@ impl Checker {
                 if let Some(op) = op {
                     self.operator_allowed(&e.span, *op, pt)?;
                 }
-                Ok(Ty::Unit)
+                Ok(Ty::Value(DslType::Unit))
             }
             ExprKind::Call(path, args) => {
                 let mut types = Vec::new();
@@ -756,20 +827,20 @@ impl Checker {
                     }
                     types.push(self.expr(a, None)?);
                 }
-                let ret = expected.filter(|t| !matches!(t, Ty::Unit | Ty::Never));
+                let ret = expected.filter(|t| !matches!(t, Ty::Value(DslType::Unit) | Ty::Never));
                 self.calls.push(CallSite {
                     path: path.clone(),
                     args: types,
                     ret,
                 });
-                Ok(ret.unwrap_or(Ty::Unit))
+                Ok(ret.unwrap_or(Ty::Value(DslType::Unit)))
             }
             ExprKind::MulHi(a, b) => {
                 for x in [a, b] {
-                    let t = self.expr(x, Some(Ty::U64))?;
-                    self.expect(x, t, Ty::U64)?;
+                    let t = self.expr(x, Some(Ty::Value(DslType::U64)))?;
+                    self.expect(x, t, Ty::Value(DslType::U64))?;
                 }
-                Ok(Ty::U64)
+                Ok(Ty::Value(DslType::U64))
             }
             ExprKind::Method(recv, method, args) => self.method(e, recv, method, args),
             ExprKind::Field(base, _) => {
@@ -782,18 +853,20 @@ impl Checker {
                 })
             }
             ExprKind::VecNew(ty, args) => {
-                let elem = ty.element().unwrap_or(Ty::F64);
+                let ty = Ty::from(*ty);
+                let elem = ty.element().unwrap_or(Ty::Value(DslType::F64));
                 for a in args {
                     let t = self.expr(a, Some(elem))?;
                     self.expect(a, t, elem)?;
                 }
-                Ok(*ty)
+                Ok(ty)
             }
             ExprKind::VecSplat(ty, a) => {
-                let elem = ty.element().unwrap_or(Ty::F64);
+                let ty = Ty::from(*ty);
+                let elem = ty.element().unwrap_or(Ty::Value(DslType::F64));
                 let t = self.expr(a, Some(elem))?;
                 self.expect(a, t, elem)?;
-                Ok(*ty)
+                Ok(ty)
             }
         }
     }
@@ -843,10 +916,12 @@ impl Checker {
                 t.is_int() || t.is_float() || t.is_vec()
             }
             BinOp::Rem => t.is_int() || t.is_float(),
-            BinOp::BitAnd | BinOp::BitOr | BinOp::BitXor => t.is_int() || t == Ty::Bool,
+            BinOp::BitAnd | BinOp::BitOr | BinOp::BitXor => {
+                t.is_int() || t == Ty::Value(DslType::Bool)
+            }
             BinOp::Shl | BinOp::Shr => t.is_int(),
-            BinOp::And | BinOp::Or => t == Ty::Bool,
-            BinOp::Eq | BinOp::Ne => t.is_int() || t.is_float() || t == Ty::Bool,
+            BinOp::And | BinOp::Or => t == Ty::Value(DslType::Bool),
+            BinOp::Eq | BinOp::Ne => t.is_int() || t.is_float() || t == Ty::Value(DslType::Bool),
             BinOp::Lt | BinOp::Le | BinOp::Gt | BinOp::Ge => t.is_int() || t.is_float(),
         };
         if ok {
@@ -878,14 +953,14 @@ impl Checker {
         let logical = matches!(op, BinOp::And | BinOp::Or);
         if logical {
             for x in [l, r] {
-                let t = self.expr(x, Some(Ty::Bool))?;
-                self.expect(x, t, Ty::Bool)?;
+                let t = self.expr(x, Some(Ty::Value(DslType::Bool)))?;
+                self.expect(x, t, Ty::Value(DslType::Bool))?;
             }
-            return Ok(Ty::Bool);
+            return Ok(Ty::Value(DslType::Bool));
         }
         if matches!(op, BinOp::Shl | BinOp::Shr) {
             let lt = self.expr(l, expected.filter(|t| t.is_int()))?;
-            let rt = self.expr(r, Some(Ty::U32))?;
+            let rt = self.expr(r, Some(Ty::Value(DslType::U32)))?;
             if !lt.is_int() || !rt.is_int() {
                 return Err(Error::new_spanned(
                     &e.span,
@@ -954,7 +1029,11 @@ impl Checker {
                 ),
             ));
         }
-        Ok(if comparison { Ty::Bool } else { result })
+        Ok(if comparison {
+            Ty::Value(DslType::Bool)
+        } else {
+            result
+        })
     }
 
     fn method(&mut self, e: &Expr, recv: &Expr, method: &syn::Ident, args: &[Expr]) -> Result<Ty> {
@@ -992,7 +1071,7 @@ impl Checker {
             }
             match name.as_str() {
                 "powi" => {
-                    same(self, 1, Ty::I32)?;
+                    same(self, 1, Ty::Value(DslType::I32))?;
                     return Ok(t);
                 }
                 "mul_add" | "clamp" => {
@@ -1022,7 +1101,7 @@ impl Checker {
                 }
                 "count_ones" | "leading_zeros" => {
                     same(self, 0, t)?;
-                    return Ok(Ty::U32);
+                    return Ok(Ty::Value(DslType::U32));
                 }
                 _ => {}
             }
@@ -1032,7 +1111,7 @@ impl Checker {
             ));
         }
         if t.is_vec() {
-            let elem = t.element().unwrap_or(Ty::F64);
+            let elem = t.element().unwrap_or(Ty::Value(DslType::F64));
             match name.as_str() {
                 "dot" | "distance" => {
                     same(self, 1, t)?;

@@ -1,9 +1,11 @@
-//! The translator on token streams, without the compiler: lowered C for each construct, and the
-//! refusals with their messages.
+//! The translator on token streams, without the compiler: lowered C for each construct, the
+//! refusals with their messages, and [`crate::expand`]'s arguments.
 
 use quote::quote;
 
-use crate::parse::{Kind, parse_function};
+use crate::parse::parse_function;
+use crate::types::{DslType, Kind};
+use crate::validate::Ty;
 use crate::{lower, validate};
 
 fn c_source(kind: Kind, item: proc_macro2::TokenStream) -> syn::Result<String> {
@@ -163,8 +165,8 @@ fn calls_are_recorded_for_the_descriptor() {
     let f = parse_function(Kind::Kernel, &item).unwrap();
     let c = validate::validate(&f).unwrap();
     assert_eq!(c.calls.len(), 2);
-    assert_eq!(c.calls[0].args, vec![crate::parse::Ty::U64]);
-    assert_eq!(c.calls[1].ret, Some(crate::parse::Ty::U64));
+    assert_eq!(c.calls[0].args, vec![Ty::Value(DslType::U64)]);
+    assert_eq!(c.calls[1].ret, Some(Ty::Value(DslType::U64)));
     let src = lower::lower(&f, &c).unwrap();
     assert!(
         src.contains("const ulong b = dsl_spread(a);\n    return b + dsl_spread(b);"),
@@ -232,4 +234,125 @@ fn bindings_spelled_like_c_macros_are_renamed() {
         "{src}"
     );
     assert!(src.contains("__go"), "{src}");
+}
+
+/// The tokens' text without the spaces `to_string` puts between tokens.
+fn squeezed(tokens: &proc_macro2::TokenStream) -> String {
+    tokens.to_string().replace(' ', "")
+}
+
+#[test]
+fn emitted_code_names_the_crate_path() {
+    let item = quote! {
+        fn spread(v: u64) -> u64 { v }
+    };
+    let default = crate::expand(Kind::Kernel, quote!(), item.clone()).unwrap();
+    let text = squeezed(&default);
+    assert!(
+        text.contains("SPREAD_DEVICE:&::dem::codegen::dsl::DeviceFunction"),
+        "{text}"
+    );
+    assert!(
+        text.contains("kind:::dem::codegen::dsl::Kind::Kernel"),
+        "{text}"
+    );
+    let own = crate::expand(Kind::Kernel, quote!(crate = ::dem_dsl), item.clone()).unwrap();
+    let text = squeezed(&own);
+    assert!(text.contains("ret:::dem_dsl::DslType::U64"), "{text}");
+    assert!(!text.contains("codegen"), "{text}");
+    let inside = crate::expand(Kind::Kernel, quote!(crate = crate::dsl), item).unwrap();
+    assert!(squeezed(&inside).contains("host:crate::dsl::HostFn::Other"));
+}
+
+#[test]
+fn arguments_other_than_the_crate_path_are_refused() {
+    let item = quote! { fn f(x: i64, y: i64, z: i64) -> u64 { x as u64 } };
+    for attr in [
+        quote!(krate = ::dem_dsl),
+        quote!(crate),
+        quote!(crate = ::dem_dsl, crate = ::dem_dsl),
+        quote!("::dem_dsl"),
+    ] {
+        let e = crate::expand(Kind::Hash, attr.clone(), item.clone())
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default();
+        assert!(!e.is_empty(), "{attr} accepted");
+    }
+    let e = crate::expand(Kind::Hash, quote!(krate = x), item.clone()).unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("#[dem::hash] takes one optional argument, `crate = path`"),
+        "{e}"
+    );
+    let e = crate::expand(
+        Kind::Kernel,
+        quote!(),
+        quote!(
+            struct S;
+        ),
+    )
+    .unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("#[dem::kernel] goes on a free function")
+    );
+}
+
+#[test]
+fn a_refused_function_leaves_a_stub() {
+    let item = quote! { fn f(#[spec] n: u64, a: u32) -> u32 { while a > 0 {} a } };
+    assert!(crate::expand(Kind::Kernel, quote!(), item.clone()).is_err());
+    let text = squeezed(&crate::stub(item));
+    assert!(text.contains("fnf(n:u64,a:u32)->u32"), "{text}");
+    assert!(text.contains("unimplemented!"), "{text}");
+    assert!(
+        crate::stub(quote!(
+            struct S;
+        ))
+        .is_empty()
+    );
+}
+
+#[test]
+fn files_expand_their_annotated_functions() {
+    let source = r#"
+        /// Kept as it is.
+        pub const K: u64 = 3;
+
+        /// A helper.
+        #[kernel]
+        pub fn twice(v: u64) -> u64 { v * 2 }
+
+        #[dem::hash(crate = ::elsewhere)]
+        pub fn h(x: i64, y: i64, z: i64) -> u64 {
+            let t: u64 = twice(x as u64);
+            t ^ (y as u64) ^ (z as u64)
+        }
+
+        fn plain() {}
+    "#;
+    let text = squeezed(&crate::expand_file(source, quote!(crate = crate::dsl)).unwrap());
+    assert!(text.contains("pubconstK:u64=3;"), "{text}");
+    assert!(
+        text.contains("pubconstTWICE_DEVICE:&crate::dsl::DeviceFunction"),
+        "{text}"
+    );
+    assert!(
+        text.contains("pubconstH_DEVICE:&::elsewhere::DeviceFunction"),
+        "{text}"
+    );
+    assert!(text.contains("#[doc=\"Ahelper.\"]pubfntwice"), "{text}");
+    assert!(text.contains("fnplain(){}"), "{text}");
+    assert!(
+        !text.contains("#[kernel]pubfn") && !text.contains("#[dem::hash(crate"),
+        "{text}"
+    );
+    let refused = crate::expand_file("#[kernel] fn bad(a: u32) { loop {} }", quote!()).unwrap_err();
+    assert!(
+        refused
+            .to_string()
+            .starts_with("`fn bad`: `loop` is not in the DSL"),
+        "{refused}"
+    );
 }

@@ -1,7 +1,7 @@
 // Real and f32 differ on the device (Real may be double): no implicit conversion.
-use dem_codegen::dsl::Real;
+use dem_dsl::Real;
 
-#[dem_macros::kernel]
+#[dem_macros::kernel(crate = ::dem_dsl)]
 fn mixed(a: Real, b: f32) -> Real {
     a + b
 }

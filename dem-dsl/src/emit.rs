@@ -1,24 +1,14 @@
 //! Stage 4: Rust tokens: the host twin (the function as written, `#[spec]` markers removed), its
 //! `<NAME>_DEVICE` descriptor, and a compile-time check of every call of another DSL function
-//! against the callee's descriptor.
+//! against the callee's descriptor. The emitted code names this crate's items through the path
+//! the caller gives (`crate = path`, by default `::dem::codegen::dsl`).
 
 use proc_macro2::{Span, TokenStream};
 use quote::{format_ident, quote, quote_spanned};
 
-use crate::parse::{Function, Kind, Ty};
+use crate::parse::Function;
+use crate::types::{DslType, Kind};
 use crate::validate::{CallSite, Checked};
-
-/// The path of `dem_codegen::dsl` as seen from the crate being compiled: `crate::dsl` inside
-/// dem-codegen, `::dem_codegen::dsl` in dem-runtime and in dem-codegen's compile-fail tests
-/// (trybuild's `dem-codegen-tests`), `::dem::codegen::dsl` everywhere else (the facade, its
-/// tests and examples, user crates).
-pub fn dsl_path() -> TokenStream {
-    match std::env::var("CARGO_PKG_NAME").as_deref() {
-        Ok("dem-codegen") => quote!(crate::dsl),
-        Ok("dem-runtime" | "dem-codegen-tests") => quote!(::dem_codegen::dsl),
-        _ => quote!(::dem::codegen::dsl),
-    }
-}
 
 /// The descriptor constant's name for function `name`.
 pub fn device_const(name: &syn::Ident) -> syn::Ident {
@@ -53,8 +43,14 @@ pub fn stub_item(item: &syn::ItemFn) -> TokenStream {
     }
 }
 
-fn ty_tokens(dsl: &TokenStream, t: Ty) -> TokenStream {
-    let v = format_ident!("{}", t.variant());
+/// The name of an enum's variant: its `Debug` form.
+fn variant(value: impl std::fmt::Debug) -> syn::Ident {
+    syn::Ident::new(&format!("{value:?}"), Span::call_site())
+}
+
+/// `path::DslType::U64`.
+fn ty_tokens(dsl: &syn::Path, t: DslType) -> TokenStream {
+    let v = variant(t);
     quote!(#dsl::DslType::#v)
 }
 
@@ -68,20 +64,25 @@ fn callee_const(path: &syn::Path) -> syn::Path {
 }
 
 /// Everything the macro outputs for a valid function.
-pub fn emit(item: &syn::ItemFn, f: &Function, c: &Checked, source: &str) -> TokenStream {
-    let dsl = dsl_path();
+pub fn emit(
+    item: &syn::ItemFn,
+    f: &Function,
+    c: &Checked,
+    source: &str,
+    dsl: &syn::Path,
+) -> TokenStream {
     let host = host_item(item);
     let vis = &item.vis;
     let ident = &f.ident;
     let rust_name = ident.to_string();
     let c_name = crate::lower::c_function_name(&rust_name);
     let konst = device_const(ident);
-    let kind = format_ident!("{}", f.kind.variant());
+    let kind = variant(f.kind);
     let mut spec_params = Vec::new();
     let mut params = Vec::new();
     for (p, c_param) in f.params.iter().zip(&c.param_names) {
         let name = p.ident.to_string();
-        let ty = ty_tokens(&dsl, p.ty);
+        let ty = ty_tokens(dsl, p.ty);
         if p.spec {
             spec_params
                 .push(quote!(#dsl::SpecParam { name: #name, ty: #ty, macro_name: #c_param }));
@@ -89,7 +90,7 @@ pub fn emit(item: &syn::ItemFn, f: &Function, c: &Checked, source: &str) -> Toke
             params.push(quote!(#dsl::Param { name: #name, ty: #ty }));
         }
     }
-    let ret = ty_tokens(&dsl, f.ret);
+    let ret = ty_tokens(dsl, f.ret);
     let mut deps: Vec<syn::Path> = Vec::new();
     let mut seen = Vec::new();
     for call in &c.calls {
@@ -100,7 +101,7 @@ pub fn emit(item: &syn::ItemFn, f: &Function, c: &Checked, source: &str) -> Toke
             deps.push(p);
         }
     }
-    let checks: Vec<TokenStream> = c.calls.iter().map(|call| call_check(&dsl, call)).collect();
+    let checks: Vec<TokenStream> = c.calls.iter().map(|call| call_check(dsl, call)).collect();
     let has_spec = !spec_params.is_empty();
     let host_fn = match f.kind {
         Kind::Hash if !has_spec => quote!(#dsl::HostFn::Hash(#ident)),
@@ -125,7 +126,7 @@ pub fn emit(item: &syn::ItemFn, f: &Function, c: &Checked, source: &str) -> Toke
         #host
 
         #[doc = #doc]
-        #vis const #konst: &'static #dsl::DeviceFunction = &{
+        #vis const #konst: &#dsl::DeviceFunction = &{
             #(#checks)*
             #dsl::DeviceFunction {
                 name: #c_name,
@@ -142,17 +143,17 @@ pub fn emit(item: &syn::ItemFn, f: &Function, c: &Checked, source: &str) -> Toke
     }
 }
 
-fn call_check(dsl: &TokenStream, call: &CallSite) -> TokenStream {
+fn call_check(dsl: &syn::Path, call: &CallSite) -> TokenStream {
     let callee = callee_const(&call.path);
     let span = call
         .path
         .segments
         .last()
         .map_or_else(Span::call_site, |s| s.ident.span());
-    let args: Vec<TokenStream> = call.args.iter().map(|&t| ty_tokens(dsl, t)).collect();
+    let args: Vec<TokenStream> = call.args.iter().map(|t| ty_tokens(dsl, t.dsl())).collect();
     let ret = match call.ret {
         Some(t) => {
-            let t = ty_tokens(dsl, t);
+            let t = ty_tokens(dsl, t.dsl());
             quote!(::core::option::Option::Some(#t))
         }
         None => quote!(::core::option::Option::None),

@@ -1,7 +1,7 @@
 // A closure is outside the DSL.
-use dem_codegen::dsl::Real;
+use dem_dsl::Real;
 
-#[dem_macros::kernel]
+#[dem_macros::kernel(crate = ::dem_dsl)]
 fn twice(a: Real) -> Real {
     let f = |x: Real| x * 2.0;
     f(a)

@@ -1,5 +1,5 @@
 // The DSL's only loop is `for i in a..b`.
-#[dem_macros::kernel]
+#[dem_macros::kernel(crate = ::dem_dsl)]
 fn count(n: u32) -> u32 {
     let mut k = 0;
     while k < n {
