@@ -67,7 +67,8 @@ fn emitted_opencl_snapshots() {
             let mut settings = insta::Settings::clone_current();
             settings.set_snapshot_suffix(format!("{name}_{}", precision.name()));
             settings.set_omit_expression(true);
-            settings.bind(|| insta::assert_snapshot!("dsl_probe", source));
+            settings
+                .bind(|| insta::assert_snapshot!("dsl_probe", common::variant_snapshot(&source)));
         }
     }
     // Spec parameters are rendered as literals around the function and nowhere else.
@@ -357,7 +358,7 @@ fn the_gate_moves_as_prescribed_and_the_grains_fall_through() {
             let mut settings = insta::Settings::clone_current();
             settings.set_snapshot_suffix(format!("custom_{}", p.name()));
             settings.set_omit_expression(true);
-            settings.bind(|| insta::assert_snapshot!(what, source));
+            settings.bind(|| insta::assert_snapshot!(what, common::variant_snapshot(&source)));
         }
         let gate_index = example::GATE as usize;
         let host_offset = |steps: u64| -> f64 {

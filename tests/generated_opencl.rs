@@ -100,8 +100,15 @@ fn contact_search_snapshots() {
         settings.set_snapshot_suffix(name);
         settings.set_description(format!("render_contact_search(&{spec:?})"));
         settings.set_omit_expression(true);
-        settings.bind(|| insta::assert_snapshot!("contact_search", source));
+        settings
+            .bind(|| insta::assert_snapshot!("contact_search", common::variant_snapshot(&source)));
     }
+}
+
+/// The prelude every program shares, once (each variant's snapshot holds only its head).
+#[test]
+fn prelude_snapshot() {
+    insta::assert_snapshot!("prelude", common::shared_prelude());
 }
 
 #[test]

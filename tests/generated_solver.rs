@@ -2,6 +2,8 @@
 //! of four feature sets, each built and run by the OpenCL driver, with the absent code and buffers
 //! checked to be absent.
 
+mod common;
+
 use dem::codegen::render_solver;
 use dem::runtime::{
     Device, Features, HashFunction, Material, Particle, Precision, Scene, SearchOptions,
@@ -115,7 +117,8 @@ fn solver_programs_have_only_the_physics_the_scene_needs() {
             if precision == Precision::F64 {
                 let mut settings = insta::Settings::clone_current();
                 settings.set_snapshot_suffix(name);
-                settings.bind(|| insta::assert_snapshot!("solver", source));
+                settings
+                    .bind(|| insta::assert_snapshot!("solver", common::variant_snapshot(&source)));
             }
             let body = code(&source);
             assert_eq!(

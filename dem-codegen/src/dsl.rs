@@ -15,15 +15,3 @@
 //! subset of Rust, the types, the kinds, examples) is the documentation of `dem-macros`.
 
 pub use dem_dsl::*;
-
-use crate::error::SpecError;
-
-/// A DSL function that does not fit where it is used, as a spec error.
-impl From<DslError> for SpecError {
-    fn from(e: DslError) -> Self {
-        SpecError::Dsl {
-            function: e.function,
-            problem: e.problem,
-        }
-    }
-}

@@ -24,14 +24,14 @@ pub enum SpecError {
         max: u64,
     },
     /// A work-group size that is not a power of two in the supported range.
-    #[error(
-        "work_group_size = {value}: it must be a power of two between {} and {}",
-        crate::spec::MIN_WORK_GROUP_SIZE,
-        crate::spec::MAX_WORK_GROUP_SIZE
-    )]
+    #[error("work_group_size = {value}: it must be a power of two between {min} and {max}")]
     WorkGroupSize {
         /// The size asked for.
         value: u32,
+        /// The smallest size accepted.
+        min: u32,
+        /// The largest size accepted.
+        max: u32,
     },
     /// A program that only exists for the IGM (the hash probe) was asked for with a UGM spec.
     #[error("the hash probe renders an IGM hash function: the spec's method must be Igm")]
@@ -52,4 +52,14 @@ pub enum SpecError {
         /// askama's message.
         message: String,
     },
+}
+
+/// A DSL function that does not fit where it is used, as a spec error.
+impl From<dem_dsl::DslError> for SpecError {
+    fn from(e: dem_dsl::DslError) -> Self {
+        SpecError::Dsl {
+            function: e.function,
+            problem: e.problem,
+        }
+    }
 }

@@ -227,7 +227,11 @@ impl Spec {
     pub fn validate(&self) -> Result<(), SpecError> {
         let wg = self.work_group_size;
         if !wg.is_power_of_two() || !(MIN_WORK_GROUP_SIZE..=MAX_WORK_GROUP_SIZE).contains(&wg) {
-            return Err(SpecError::WorkGroupSize { value: wg });
+            return Err(SpecError::WorkGroupSize {
+                value: wg,
+                min: MIN_WORK_GROUP_SIZE,
+                max: MAX_WORK_GROUP_SIZE,
+            });
         }
         if self.contact_capacity == 0 || self.contact_capacity > MAX_CONTACT_CAPACITY {
             return Err(SpecError::OutOfRange {

@@ -1,5 +1,9 @@
 //! Stage 1: `syn` syntax → the DSL's own small syntax tree. Everything outside the subset is
 //! refused here, with a span on the offending tokens and a message that says what is allowed.
+//!
+//! Longer than 600 lines: one recursive descent over syn's statement and expression trees, each
+//! arm refusing what the subset leaves out with its own message; the arms share no state to
+//! split along.
 
 use proc_macro2::Span;
 use quote::ToTokens;

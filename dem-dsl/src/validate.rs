@@ -1,6 +1,10 @@
 //! Stage 2: the signature each kind requires, and types. Every expression gets a type, every
 //! binding an OpenCL name (renamed where Rust shadows a name or uses a word C reserves), every
 //! call of another DSL function is recorded for the descriptor and its compile-time check.
+//!
+//! Longer than 600 lines: the type checker is one recursive pass (`Checker`) over statements
+//! and expressions whose arms share its scope stack and expected types; split over files it
+//! would be the same pass with that state threaded through modules.
 
 use std::collections::{HashMap, HashSet};
 

@@ -127,3 +127,54 @@ pub fn assert_lists_consistent(lists: &ContactLists) {
         }
     }
 }
+
+/// The shared part of every program's prelude, from a reference program: everything after the
+/// spec-dependent head (summary, pragma, typedefs, work-group size, contact capacity) up to the
+/// end of `dem_finish_contact_list`.
+pub fn shared_prelude() -> String {
+    use dem::codegen::{Features, HashFunction, SearchMethod, Spec, render_contact_search};
+    let spec = Spec {
+        method: SearchMethod::Igm {
+            hash: HashFunction::Morton,
+            table_size: 64,
+        },
+        precision: Precision::F64,
+        features: Features::default(),
+        work_group_size: 64,
+        contact_capacity: 8,
+        wall_contact_capacity: 8,
+    };
+    let source = render_contact_search(&spec).expect("the reference program renders");
+    split_program(&source).1.to_string()
+}
+
+/// A generated program as (prelude head, shared prelude, rest). The head ends with the line
+/// `#define DEM_CONTACT_CAPACITY ..`; the shared prelude with `dem_finish_contact_list`.
+pub fn split_program(source: &str) -> (&str, &str, &str) {
+    let head_end = source
+        .find("#define DEM_CONTACT_CAPACITY")
+        .and_then(|i| source[i..].find('\n').map(|j| i + j + 1))
+        .expect("the prelude defines DEM_CONTACT_CAPACITY");
+    let last = source
+        .find("inline void dem_finish_contact_list(")
+        .expect("the prelude ends with dem_finish_contact_list");
+    let body_end = last + source[last..].find("\n}\n").expect("its body ends") + 3;
+    (
+        &source[..head_end],
+        &source[head_end..body_end],
+        &source[body_end..],
+    )
+}
+
+/// What a variant's snapshot holds: its prelude head and everything after the prelude, with
+/// the shared prelude (snapshotted once, as `generated_opencl__prelude`) checked equal to the
+/// reference's and left out.
+pub fn variant_snapshot(source: &str) -> String {
+    let (head, shared, rest) = split_program(source);
+    assert_eq!(
+        shared,
+        shared_prelude(),
+        "the shared prelude differs between programs"
+    );
+    format!("{head}// [the shared prelude: snapshot generated_opencl__prelude]\n{rest}")
+}

@@ -9,10 +9,11 @@ use opencl3::command_queue::{CL_QUEUE_PROFILING_ENABLE, CommandQueue};
 use opencl3::context::Context;
 use opencl3::device::{CL_DEVICE_TYPE_ALL, CL_DEVICE_TYPE_GPU};
 use opencl3::platform::get_platforms;
+use opencl3::program::Program;
 
 use crate::cl::buffer::DeviceBuffer;
 use crate::cl::memory::{BufferRecord, Category, MemoryPlan, MemoryReport, MemoryTracker};
-use crate::cl::programs::ProgramCache;
+use crate::cl::programs::{ProgramCache, ProgramKey, build};
 use crate::error::{ClContext, DemError, Result};
 
 /// The environment variable that overrides device choice: `P:D` (platform and device index, as
@@ -272,12 +273,30 @@ impl Device {
         &self.inner.queue
     }
 
-    pub(crate) fn context(&self) -> &Context {
-        &self.inner.context
+    /// The built program of `key`, from the cache or rendered by `render` and built now.
+    /// `spec` is the spec the program belongs to, checked against the device first
+    /// ([`Device::check_spec`]).
+    ///
+    /// # Errors
+    /// The spec refused by the device, a render failure, or [`DemError::Build`] with the
+    /// driver's log (a failed build is not cached).
+    pub(crate) fn program(
+        &self,
+        key: ProgramKey,
+        spec: &Spec,
+        render: impl FnOnce() -> Result<String>,
+    ) -> Result<Arc<Program>> {
+        self.check_spec(spec)?;
+        self.inner
+            .programs
+            .get_or_build(&self.inner.context, key, spec, render)
     }
 
-    pub(crate) fn programs(&self) -> &ProgramCache {
-        &self.inner.programs
+    /// Builds `source` outside the cache (test programs keyed by more than a spec), refusing
+    /// f64 sources on a device without `cl_khr_fp64` as [`Device::check_spec`] does.
+    pub(crate) fn build_uncached(&self, spec: &Spec, source: &str) -> Result<Program> {
+        self.check_spec(spec)?;
+        build(&self.inner.context, spec, source)
     }
 
     /// Number of programs built so far (each once per what it reads of its spec).
@@ -406,7 +425,6 @@ impl Device {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::cl::programs::ProgramKey;
     use dem_codegen::{Features, HashFunction, Precision, SearchMethod};
 
     fn spec(precision: Precision) -> Spec {

@@ -10,8 +10,8 @@ use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 use dem_codegen::{SolverSpec, Spec};
 use opencl3::program::Program;
 
-use crate::cl::device::Device;
 use crate::error::{DemError, Result};
+use opencl3::context::Context;
 
 /// What a built program depends on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -41,42 +41,36 @@ impl ProgramCache {
     }
 }
 
-impl Device {
-    /// The built program of `key`, from the cache or rendered by `render` and built now.
-    /// `spec` is the spec the program belongs to, checked against the device first
-    /// ([`Device::check_spec`]).
+impl ProgramCache {
+    /// The built program of `key`, from the cache or rendered by `render` and built now in
+    /// `context`.
     ///
     /// # Errors
-    /// The spec refused by the device, a render failure, or [`DemError::Build`] with the
-    /// driver's log (a failed build is not cached).
-    pub(crate) fn program(
+    /// A render failure, or [`DemError::Build`] with the driver's log and `spec` (a failed
+    /// build is not cached).
+    pub(crate) fn get_or_build(
         &self,
+        context: &Context,
         key: ProgramKey,
         spec: &Spec,
         render: impl FnOnce() -> Result<String>,
     ) -> Result<Arc<Program>> {
-        self.check_spec(spec)?;
-        if let Some(p) = self.programs().lock().get(&key) {
+        if let Some(p) = self.lock().get(&key) {
             return Ok(p.clone());
         }
-        let program = Arc::new(self.build(spec, &render()?)?);
-        self.programs().lock().insert(key, program.clone());
+        let program = Arc::new(build(context, spec, &render()?)?);
+        self.lock().insert(key, program.clone());
         Ok(program)
     }
+}
 
-    /// Builds `source` outside the cache (test programs keyed by more than a spec), refusing
-    /// f64 sources on a device without `cl_khr_fp64` as [`Device::check_spec`] does.
-    pub(crate) fn build_uncached(&self, spec: &Spec, source: &str) -> Result<Program> {
-        self.check_spec(spec)?;
-        self.build(spec, source)
-    }
-
-    fn build(&self, spec: &Spec, source: &str) -> Result<Program> {
-        Program::create_and_build_from_source(self.context(), source, "").map_err(|log| {
-            DemError::Build {
-                spec: format!("{spec:?}"),
-                log,
-            }
-        })
-    }
+/// Builds `source`, naming `spec` in a failure.
+///
+/// # Errors
+/// [`DemError::Build`] with the driver's log.
+pub(crate) fn build(context: &Context, spec: &Spec, source: &str) -> Result<Program> {
+    Program::create_and_build_from_source(context, source, "").map_err(|log| DemError::Build {
+        spec: format!("{spec:?}"),
+        log,
+    })
 }

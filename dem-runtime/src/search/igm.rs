@@ -13,8 +13,8 @@ use crate::cl::device::Device;
 use crate::cl::launch::{Arg, DeclaredKernel, Launcher};
 use crate::cl::memory::Category;
 use crate::error::Result;
+use crate::search::outputs::{Outputs, SearchInputs};
 use crate::search::plan::scan_blocks;
-use crate::search::{Outputs, SearchInputs};
 
 /// The kernels and tables of an IGM search.
 pub(crate) struct Igm {

@@ -10,6 +10,7 @@ pub(crate) mod guards;
 pub(crate) mod igm;
 pub(crate) mod lists;
 pub(crate) mod options;
+pub(crate) mod outputs;
 pub(crate) mod plan;
 pub(crate) mod positions;
 pub(crate) mod ugm;
@@ -31,23 +32,10 @@ use guards::{GuardContext, GuardWords};
 use igm::{Igm, IgmTables};
 use lists::{ContactListBuffers, ContactLists, SearchStats};
 use options::SearchOptions;
+use outputs::{Outputs, SearchInputs};
 use plan::SearchPlan;
 use positions::Positions;
 use ugm::Ugm;
-
-/// Output buffers shared by both methods.
-pub(crate) struct Outputs {
-    pub(crate) lists: ContactListBuffers,
-    pub(crate) potential_n: DeviceBuffer<u32>,
-    pub(crate) guards: DeviceBuffer<i32>,
-}
-
-/// What every search kernel reads besides its method's tables.
-pub(crate) struct SearchInputs<'a> {
-    pub(crate) positions: Arg<'a>,
-    pub(crate) n: u32,
-    pub(crate) cell_size: Arg<'static>,
-}
 
 enum Method {
     Igm(Box<Igm>),
@@ -96,6 +84,7 @@ impl ContactSearch {
             });
         }
         let plan = SearchPlan::new(options, positions.len(), positions.max_radius())?;
+        device.check_spec(&plan.spec)?;
         // The positions are already allocated; check the rest of the plan.
         let mut rest = plan.memory.clone();
         rest.buffers.retain(|b| b.name != "pos_radius");

@@ -9,8 +9,8 @@ use crate::cl::device::Device;
 use crate::cl::launch::{Arg, DeclaredKernel, Launcher};
 use crate::cl::memory::Category;
 use crate::error::Result;
+use crate::search::outputs::{Outputs, SearchInputs};
 use crate::search::plan::UgmGrid;
-use crate::search::{Outputs, SearchInputs};
 
 /// The kernels and the grid of a UGM search.
 pub(crate) struct Ugm {

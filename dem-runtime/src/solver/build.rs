@@ -89,32 +89,41 @@ impl Simulation {
         options: &SimulationOptions,
         check_time_step: bool,
     ) -> Result<Simulation> {
-        let plan = SimulationPlan::new(scene, options)?;
-        if check_time_step {
-            // A restart is not refused here: a run may have moved past the limit, and its
-            // checkpoint must still resume.
-            scene.check_precision(options.search.precision, options.max_coordinate_over_radius)?;
-        }
         let time_step = TimeStepReport::new(scene, options.dt, options.impact_speed);
-        if let Some(problem) = time_step
-            .violation(options.max_rayleigh_fraction, options.min_steps_per_contact)
-            .filter(|_| check_time_step)
-        {
-            match options.time_step_policy {
-                TimeStepPolicy::Refuse => {
-                    return Err(DemError::TimeStep {
-                        problem,
-                        report: time_step,
-                    });
-                }
-                TimeStepPolicy::Warn => eprintln!("dem: warning: {problem}"),
+        let precision = || {
+            if check_time_step {
+                // A restart is not refused here: a run may have moved past the limit, and its
+                // checkpoint must still resume.
+                scene.check_precision(
+                    options.search.precision,
+                    options.max_coordinate_over_radius,
+                )?;
             }
-        }
+            Ok(())
+        };
+        let step = || {
+            let violation = time_step
+                .violation(options.max_rayleigh_fraction, options.min_steps_per_contact)
+                .filter(|_| check_time_step);
+            match (violation, options.time_step_policy) {
+                (Some(problem), TimeStepPolicy::Refuse) => Err(DemError::TimeStep {
+                    problem,
+                    report: time_step,
+                }),
+                (Some(problem), TimeStepPolicy::Warn) => {
+                    eprintln!("dem: warning: {problem}");
+                    Ok(())
+                }
+                (None, _) => Ok(()),
+            }
+        };
+        let plan = SimulationPlan::checked(scene, options, precision, step)?;
         let spec = *plan.spec();
         device.check_spec(&spec)?;
         device.check_plan(&plan.memory, "simulation")?;
-        let state = plan.allocate(device, scene)?;
-        let search = ContactSearch::from_plan(device, plan.search.clone(), &state.positions)?;
+        let positions = plan.allocate_positions(device, scene)?;
+        let search = ContactSearch::from_plan(device, plan.search.clone(), &positions)?;
+        let state = plan.allocate(device, scene, positions)?;
         // The solver program reads the physics and the capacities, not the search method.
         let solver_spec = spec.solver();
         let program = device.program(ProgramKey::Solver(solver_spec), &spec, || {

@@ -99,8 +99,22 @@ impl SimulationPlan {
     /// An invalid scene or options ([`DemError::InvalidInput`] naming the field), a UGM grid too
     /// large to address, or walls that cannot be converted to device elements.
     pub fn new(scene: &Scene, options: &SimulationOptions) -> Result<SimulationPlan> {
+        SimulationPlan::checked(scene, options, || Ok(()), || Ok(()))
+    }
+
+    /// [`SimulationPlan::new`] with the simulation's own checks in their places: `precision`
+    /// after the scene's validation, `time_step` after the options' limits (so that a bad input
+    /// meets the checks in the order it always did).
+    pub(crate) fn checked(
+        scene: &Scene,
+        options: &SimulationOptions,
+        precision: impl FnOnce() -> Result<()>,
+        time_step: impl FnOnce() -> Result<()>,
+    ) -> Result<SimulationPlan> {
         let elements = scene.validated_wall_elements()?;
+        precision()?;
         check_options(options)?;
+        time_step()?;
         let features = simulation_features(scene, options);
         if options.wall_motion.is_some() && !features.walls {
             return Err(DemError::InvalidInput {
@@ -285,14 +299,22 @@ impl SimulationPlan {
         })
     }
 
-    /// Allocates every buffer of the plan but the contact search's own (the positions
-    /// included), filled from `scene`, the scene the plan was made for.
-    pub(crate) fn allocate(&self, device: &Device, scene: &Scene) -> Result<SolverBuffers> {
-        let features = self.spec.features;
-        let precision = self.spec.precision;
+    /// The positions and radii of `scene` on the device (the first buffer of the plan).
+    pub(crate) fn allocate_positions(&self, device: &Device, scene: &Scene) -> Result<Positions> {
         let centres: Vec<[f64; 3]> = scene.particles.iter().map(|p| p.position).collect();
         let radii: Vec<f64> = scene.particles.iter().map(|p| p.radius).collect();
-        let positions = Positions::upload(device, precision, &centres, &radii)?;
+        Positions::upload(device, self.spec.precision, &centres, &radii)
+    }
+
+    /// Allocates the solver's buffers of the plan (after the positions and the contact
+    /// search's), filled from `scene`, the scene the plan was made for.
+    pub(crate) fn allocate(
+        &self,
+        device: &Device,
+        scene: &Scene,
+        positions: Positions,
+    ) -> Result<SolverBuffers> {
+        let features = self.spec.features;
         let masses: Vec<f64> = scene
             .particles
             .iter()
@@ -310,6 +332,7 @@ impl SimulationPlan {
             .zip(&masses)
             .map(|(p, m)| [p.velocity[0], p.velocity[1], p.velocity[2], 1.0 / m])
             .collect();
+        let velocities = self.reals(device, "vel_inv_mass", Some(&vel_inv_mass))?;
         let omegas = if features.rotation {
             let data: Vec<[f64; 4]> = scene
                 .particles
@@ -324,7 +347,6 @@ impl SimulationPlan {
         } else {
             None
         };
-        let velocities = self.reals(device, "vel_inv_mass", Some(&vel_inv_mass))?;
         let forces = self.reals(device, "force", None)?;
         let forces_next = self.reals(device, "force_next", None)?;
         let (torques, torques_next) = if features.rotation {
