@@ -8,6 +8,12 @@
 //! and `hash.rs` includes the host twins and the `*_DEVICE` descriptors. The unit tests' DSL
 //! functions (`src/test_functions.dsl.rs`) are translated the same way.
 //!
+//! The host ↔ device contract is declared here once: [`kernels`] lists every pipeline kernel
+//! with its parameters (the templates render the signatures from it, the runtime builds and
+//! checks each launch's arguments from it), and [`Guard`] / [`UnstableKind`] the guard words and
+//! the stability guard's kind bits (rendered as the `GUARD_*` and `UNSTABLE_*` defines, decoded
+//! by the runtime into its typed errors).
+//!
 //! This crate has no OpenCL dependency. It renders the askama templates in the workspace's
 //! `templates/` folder; every compile-time choice (hash function, table size, precision,
 //! work-group size, capacities) becomes a literal or a typedef in the source, so the device code
