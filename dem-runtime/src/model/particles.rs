@@ -13,7 +13,7 @@ pub struct Particle {
     pub angular_velocity: [f64; 3],
     /// Radius in m (> 0).
     pub radius: f64,
-    /// Index into [`Scene::materials`].
+    /// Index into [`Scene::materials`](crate::Scene::materials).
     pub material: usize,
 }
 

@@ -9,7 +9,7 @@ impl Simulation {
     ///
     /// # Errors
     /// An unknown wall, a non-finite velocity, a simulation whose wall velocities come from a
-    /// [`SimulationOptions::wall_motion`], or a transfer failure.
+    /// [`SimulationOptions::wall_motion`](crate::SimulationOptions::wall_motion), or a transfer failure.
     pub fn set_wall_velocity(&mut self, wall: usize, velocity: [f64; 3]) -> Result<()> {
         let Some(w) = &mut self.state.walls else {
             return Err(DemError::InvalidInput {
