@@ -167,3 +167,28 @@ fn solver_programs_have_only_the_physics_the_scene_needs() {
         }
     }
 }
+
+/// The solver program reads the physics, not the search method: one build serves S1, S2 and S5
+/// (each table size still builds its own contact search).
+#[test]
+fn one_solver_program_serves_every_table_size() {
+    let device = Device::select(None).unwrap();
+    let (_, scene, _) = cases().remove(0);
+    let mut sims = Vec::new();
+    for table in [TableSize::S1, TableSize::S2, TableSize::S5] {
+        let options = SimulationOptions {
+            search: SearchOptions::igm(HashFunction::Morton, table),
+            ..options(Precision::F64)
+        };
+        sims.push(Simulation::new(&device, &scene, &options).unwrap());
+    }
+    assert_eq!(
+        device.cached_programs(),
+        1 + 3,
+        "one solver and three searches"
+    );
+    // A different physics is another solver program.
+    let (_, other, _) = cases().remove(1);
+    sims.push(Simulation::new(&device, &other, &options(Precision::F64)).unwrap());
+    assert_eq!(device.cached_programs(), 2 + 3);
+}

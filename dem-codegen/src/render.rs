@@ -207,6 +207,7 @@ pub fn render_solver(spec: &Spec) -> Result<String, SpecError> {
         // The solver does not read the search method: its summary leaves it out.
         prelude: PreludeView {
             summary: format!("{:?}", spec.solver()),
+            fp64_pragma: spec.solver().needs_fp64(),
             ..PreludeView::new(spec)
         },
         features: f,

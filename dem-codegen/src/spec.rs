@@ -189,6 +189,18 @@ pub const MAX_UGM_WORDS: u64 = 1 << 62;
 /// Largest UGM bucket capacity accepted.
 pub const MAX_BUCKET_CAPACITY: u32 = 1024;
 
+impl SolverSpec {
+    /// Whether the solver program computes in `double`: in f64, or in an f32 program whose DSL
+    /// body force or wall motion (or their callees) use `f64`/`DVec3`.
+    pub fn needs_fp64(&self) -> bool {
+        self.precision == Precision::F64
+            || [self.features.body_force, self.features.wall_motion]
+                .into_iter()
+                .flatten()
+                .any(crate::dsl::DeviceFunction::uses_double)
+    }
+}
+
 impl Spec {
     /// What the solver program reads of the spec.
     pub fn solver(&self) -> SolverSpec {

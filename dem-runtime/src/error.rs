@@ -208,8 +208,8 @@ pub enum DemError {
         field: String,
         /// Its value, as text.
         value: String,
-        /// The limit it breaks.
-        limit: String,
+        /// The limit it breaks, as data where it is a bound ([`Limit`]).
+        limit: Limit,
     },
     /// A file could not be read or written.
     #[error("{path}: {source}")]
@@ -262,6 +262,101 @@ pub enum DemError {
     Spec(#[from] SpecError),
 }
 
+/// The limit an input breaks ([`DemError::InvalidInput`]): a bound as numbers where it is one,
+/// else the rule in words. `Display` says it as a sentence ("must be finite and > 0").
+#[derive(Debug, Clone, PartialEq)]
+pub enum Limit {
+    /// Must be finite.
+    Finite,
+    /// Must be finite and greater than 0.
+    Positive,
+    /// Must be finite and at least 0.
+    NonNegative,
+    /// Must lie between `min` and `max`, each end included unless it is open.
+    Interval {
+        /// Lower end.
+        min: f64,
+        /// Whether `min` itself is refused.
+        min_open: bool,
+        /// Upper end.
+        max: f64,
+        /// Whether `max` itself is refused.
+        max_open: bool,
+    },
+    /// Must be at most this.
+    AtMost(f64),
+    /// Must be at least this.
+    AtLeast(f64),
+    /// Must index one of `count` items of a list.
+    Index {
+        /// Items in the list.
+        count: usize,
+        /// What the list holds, e.g. `materials`.
+        of: &'static str,
+    },
+    /// Any other rule, in words.
+    Rule(String),
+}
+
+impl Limit {
+    /// `min ..= max`.
+    pub fn closed(min: f64, max: f64) -> Limit {
+        Limit::Interval {
+            min,
+            min_open: false,
+            max,
+            max_open: false,
+        }
+    }
+
+    /// Whether the limit says nothing (an empty rule).
+    pub fn is_empty(&self) -> bool {
+        matches!(self, Limit::Rule(r) if r.is_empty())
+    }
+
+    /// Whether the limit's sentence contains `text`.
+    pub fn contains(&self, text: &str) -> bool {
+        self.to_string().contains(text)
+    }
+}
+
+impl std::fmt::Display for Limit {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Limit::Finite => write!(f, "must be finite"),
+            Limit::Positive => write!(f, "must be finite and > 0"),
+            Limit::NonNegative => write!(f, "must be finite and >= 0"),
+            Limit::Interval {
+                min,
+                min_open,
+                max,
+                max_open,
+            } => write!(
+                f,
+                "must be in {}{min}, {max}{}",
+                if *min_open { '(' } else { '[' },
+                if *max_open { ')' } else { ']' }
+            ),
+            Limit::AtMost(max) => write!(f, "must be at most {max}"),
+            Limit::AtLeast(min) => write!(f, "must be at least {min}"),
+            Limit::Index { count, of } => write!(f, "must index the {count} {of}"),
+            Limit::Rule(rule) => write!(f, "{rule}"),
+        }
+    }
+}
+
+impl From<String> for Limit {
+    fn from(rule: String) -> Limit {
+        Limit::Rule(rule)
+    }
+}
+
+impl From<&str> for Limit {
+    fn from(rule: &str) -> Limit {
+        Limit::Rule(rule.to_string())
+    }
+}
+
 impl DemError {
     /// Wraps an OpenCL status code.
     pub(crate) fn cl(call: &'static str, code: i32) -> Self {
@@ -288,5 +383,52 @@ pub(crate) trait ClContext<T> {
 impl<T> ClContext<T> for std::result::Result<T, opencl3::error_codes::ClError> {
     fn call(self, call: &'static str) -> Result<T> {
         self.map_err(|e| DemError::cl(call, e.0))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::materials::Material;
+
+    #[test]
+    fn limits_are_data_and_say_themselves() {
+        let mut m = Material::elastic(1e7, 0.3, 2000.0);
+        m.poisson_ratio = 0.5;
+        let Err(DemError::InvalidInput { field, limit, .. }) = m.validate("materials[0]") else {
+            panic!("a Poisson ratio of 0.5 is refused");
+        };
+        assert_eq!(field, "materials[0].poisson_ratio");
+        assert_eq!(
+            limit,
+            Limit::Interval {
+                min: -1.0,
+                min_open: true,
+                max: 0.5,
+                max_open: true
+            }
+        );
+        assert_eq!(limit.to_string(), "must be in (-1, 0.5)");
+        assert_eq!(Limit::closed(1.0, 8.0).to_string(), "must be in [1, 8]");
+        assert_eq!(
+            Limit::Index {
+                count: 3,
+                of: "materials"
+            }
+            .to_string(),
+            "must index the 3 materials"
+        );
+        assert!(Limit::Positive.contains("> 0"));
+        assert!(Limit::from("").is_empty() && !Limit::Finite.is_empty());
+    }
+
+    #[test]
+    fn io_errors_keep_their_source() {
+        let e = DemError::Io {
+            path: "x".into(),
+            source: std::io::Error::other("disk full"),
+        };
+        let source = std::error::Error::source(&e).map(ToString::to_string);
+        assert_eq!(source.as_deref(), Some("disk full"));
     }
 }

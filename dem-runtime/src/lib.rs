@@ -39,7 +39,7 @@ pub use cl::device::{DEVICE_ENV, Device, DeviceInfo, list_devices};
 pub use cl::launch::{KernelTime, KernelTimes, SYNC_LAUNCH_ENV};
 pub use cl::memory::{BufferRecord, Category, MemoryPlan, MemoryReport, MemoryTracker};
 pub use dem_codegen::{Features, HashFunction, Precision, Spec, TableSize};
-pub use error::{DemError, Result};
+pub use error::{DemError, Limit, Result};
 pub use io::atomic::write_atomically;
 pub use io::checkpoint::{CHECKPOINT_MAGIC, CHECKPOINT_VERSION, Checkpoint};
 pub use io::vtk::{VtkSeries, write_particles_vtp, write_walls_vtp};

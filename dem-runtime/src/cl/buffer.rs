@@ -62,7 +62,7 @@ impl<T: bytemuck::Pod> DeviceBuffer<T> {
             return Err(DemError::InvalidInput {
                 field: "data.len()".into(),
                 value: data.len().to_string(),
-                limit: format!("must not exceed the buffer's {} elements", self.len),
+                limit: format!("must not exceed the buffer's {} elements", self.len).into(),
             });
         }
         if data.is_empty() {

@@ -185,7 +185,7 @@ fn check_spec_for(info: &DeviceInfo, spec: &Spec) -> Result<()> {
             limit: format!(
                 "device {:?} allows at most {} work items and {} bytes of local memory (the prefix sum needs {local})",
                 info.name, info.max_work_group_size, info.local_mem_bytes
-            ),
+            ).into(),
         });
     }
     Ok(())
@@ -388,6 +388,19 @@ impl Device {
             },
             other => other,
         })
+    }
+
+    /// Allocates the buffer `name` of `plan`, with the plan's size and category.
+    ///
+    /// # Errors
+    /// A buffer the plan does not list (or not in elements of `T`), or as [`Device::alloc`].
+    pub fn alloc_planned<T: bytemuck::Pod>(
+        &self,
+        plan: &MemoryPlan,
+        name: &str,
+    ) -> Result<DeviceBuffer<T>> {
+        let (len, category) = plan.planned(name, std::mem::size_of::<T>() as u64)?;
+        self.alloc(name, category, len)
     }
 
     /// Allocates a tracked buffer and fills it with `data`.

@@ -316,3 +316,124 @@ impl Launcher {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use dem_codegen::kernels::{KernelDecl, Needs, Param};
+    use dem_codegen::{HashFunction, SearchMethod, Spec};
+
+    use crate::cl::memory::Category;
+
+    const TWO: KernelDecl = KernelDecl {
+        name: "dem_contract_probe",
+        fixed_work_group: false,
+        needs: Needs::Always,
+        params: &[
+            Param {
+                name: "values",
+                kind: ParamKind::Writes(CType::Uint),
+                needs: Needs::Always,
+            },
+            Param {
+                name: "n",
+                kind: ParamKind::Scalar(CType::Uint),
+                needs: Needs::Always,
+            },
+        ],
+    };
+    const THREE: KernelDecl = KernelDecl {
+        params: &[
+            TWO.params[0],
+            TWO.params[1],
+            Param {
+                name: "extra",
+                kind: ParamKind::Scalar(CType::Real),
+                needs: Needs::Always,
+            },
+        ],
+        ..TWO
+    };
+
+    fn program(device: &Device) -> Program {
+        let spec = Spec {
+            method: SearchMethod::Igm {
+                hash: HashFunction::Morton,
+                table_size: 1,
+            },
+            precision: Precision::F32,
+            features: Features::default(),
+            work_group_size: 64,
+            contact_capacity: 1,
+            wall_contact_capacity: 1,
+        };
+        let source = format!(
+            "{} {{ const uint i = get_global_id(0); if (i < n) values[i] = 7u * i; }}",
+            TWO.signature(&Features::default())
+        );
+        device
+            .build_uncached(&spec, &source)
+            .expect("the probe builds")
+    }
+
+    #[test]
+    fn arguments_are_checked_against_the_declaration() {
+        let device = Device::from_env().expect("an OpenCL device (PoCL in CI)");
+        let program = program(&device);
+        let f = Features::default();
+        // A declaration with more parameters than the built kernel is refused at creation.
+        let err = DeclaredKernel::new(&program, &THREE, f, Precision::F32).unwrap_err();
+        assert!(
+            matches!(err, DemError::KernelContract { kernel: "dem_contract_probe", ref problem }
+                if problem.contains("takes 2 arguments") && problem.contains("lists 3")),
+            "{err}"
+        );
+        let kernel = DeclaredKernel::new(&program, &TWO, f, Precision::F32).unwrap();
+        let mut out = device
+            .alloc::<u32>("contract_out", Category::Other, 5)
+            .unwrap();
+        device.write(&mut out, &[0; 5]).unwrap();
+        // A missing value and a value of the wrong kind are refused, naming the parameter.
+        let missing = kernel
+            .args(|name| (name == "values").then(|| Arg::buf(&out)))
+            .unwrap_err()
+            .to_string();
+        assert!(missing.contains("no value for parameter n"), "{missing}");
+        let wrong = kernel
+            .args(|name| {
+                Some(match name {
+                    "values" => Arg::buf(&out),
+                    _ => Arg::F32(5.0),
+                })
+            })
+            .unwrap_err()
+            .to_string();
+        assert!(wrong.contains("parameter n is declared"), "{wrong}");
+        let small = device
+            .alloc::<u8>("contract_bytes", Category::Other, 5)
+            .unwrap();
+        assert!(
+            kernel
+                .args(|name| Some(match name {
+                    "values" => Arg::buf(&small),
+                    _ => Arg::U32(5),
+                }))
+                .is_err()
+        );
+        // The right arguments run it; a short list is refused in debug builds.
+        let args = kernel
+            .args(|name| {
+                Some(match name {
+                    "values" => Arg::buf(&out),
+                    _ => Arg::U32(5),
+                })
+            })
+            .unwrap();
+        let launcher = Launcher::new(&device, 64);
+        launcher.launch(&kernel, &args, 5).unwrap();
+        assert_eq!(device.read(&out).unwrap(), [0, 7, 14, 21, 28]);
+        if cfg!(debug_assertions) {
+            assert!(launcher.launch(&kernel, &args[..1], 5).is_err());
+        }
+    }
+}

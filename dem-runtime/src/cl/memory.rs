@@ -8,6 +8,8 @@ use std::collections::BTreeMap;
 use std::fmt;
 use std::sync::{Arc, Mutex, PoisonError};
 
+use crate::error::{DemError, Result};
+
 /// What a buffer is for, as the paper's memory figures group it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Category {
@@ -71,6 +73,25 @@ impl MemoryPlan {
             bytes: count.saturating_mul(element_bytes),
             category,
         });
+    }
+
+    /// Elements and category of the planned buffer `name`, in elements of `element_bytes`.
+    ///
+    /// # Errors
+    /// [`DemError::InvalidInput`] when the buffer is not planned or its size is not a whole
+    /// number of such elements (a bug of the caller: plans and allocations disagree).
+    pub fn planned(&self, name: &str, element_bytes: u64) -> Result<(usize, Category)> {
+        let record = self.buffers.iter().find(|b| b.name == name);
+        match record {
+            Some(b) if element_bytes > 0 && b.bytes % element_bytes == 0 => {
+                Ok(((b.bytes / element_bytes) as usize, b.category))
+            }
+            _ => Err(DemError::InvalidInput {
+                field: format!("buffer {name:?}"),
+                value: record.map_or("absent".into(), |b| format!("{} bytes", b.bytes)),
+                limit: format!("must be planned, in elements of {element_bytes} bytes").into(),
+            }),
+        }
     }
 
     /// Bytes of the whole plan (saturating).

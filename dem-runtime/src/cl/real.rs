@@ -99,7 +99,7 @@ where
             return Err(DemError::InvalidInput {
                 field: name.to_string(),
                 value: format!("{} bytes", bytes.len()),
-                limit: format!("must be {expected} bytes"),
+                limit: format!("must be {expected} bytes").into(),
             });
         }
         match self {

@@ -5,7 +5,7 @@
 //! of the two materials' values (so a frictionless wall gives a frictionless pair). A rigid wall is
 //! a material with `youngs_modulus = f64::INFINITY`.
 
-use crate::error::{DemError, Result};
+use crate::error::{DemError, Limit, Result};
 
 /// Elastic and contact properties of a particle or wall material.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -48,37 +48,55 @@ impl Material {
     /// # Errors
     /// [`DemError::InvalidInput`] naming the field and the limit.
     pub fn validate(&self, what: &str) -> Result<()> {
-        let bad = |field: &str, value: f64, limit: &str| {
+        let bad = |field: &str, value: f64, limit: Limit| {
             Err(DemError::InvalidInput {
                 field: format!("{what}.{field}"),
                 value: value.to_string(),
-                limit: limit.into(),
+                limit,
             })
         };
         if self.youngs_modulus.is_nan() || self.youngs_modulus <= 0.0 {
             return bad(
                 "youngs_modulus",
                 self.youngs_modulus,
-                "must be > 0 (infinite = rigid)",
+                Limit::Rule("must be > 0 (infinite = rigid)".into()),
             );
         }
         if !(self.poisson_ratio > -1.0 && self.poisson_ratio < 0.5) {
-            return bad("poisson_ratio", self.poisson_ratio, "must be in (-1, 0.5)");
+            return bad(
+                "poisson_ratio",
+                self.poisson_ratio,
+                Limit::Interval {
+                    min: -1.0,
+                    min_open: true,
+                    max: 0.5,
+                    max_open: true,
+                },
+            );
         }
         if !(self.density > 0.0 && self.density.is_finite()) {
-            return bad("density", self.density, "must be finite and > 0");
+            return bad("density", self.density, Limit::Positive);
         }
         if !(self.friction >= 0.0 && self.friction.is_finite()) {
-            return bad("friction", self.friction, "must be finite and >= 0");
+            return bad("friction", self.friction, Limit::NonNegative);
         }
         if !(self.restitution > 0.0 && self.restitution <= 1.0) {
-            return bad("restitution", self.restitution, "must be in (0, 1]");
+            return bad(
+                "restitution",
+                self.restitution,
+                Limit::Interval {
+                    min: 0.0,
+                    min_open: true,
+                    max: 1.0,
+                    max_open: false,
+                },
+            );
         }
         if !(self.rolling_friction >= 0.0 && self.rolling_friction.is_finite()) {
             return bad(
                 "rolling_friction",
                 self.rolling_friction,
-                "must be finite and >= 0",
+                Limit::NonNegative,
             );
         }
         Ok(())

@@ -1,6 +1,6 @@
 //! Particles on the host: a particle of a scene, their validation, and a state read back.
 
-use crate::error::{DemError, Result};
+use crate::error::{DemError, Limit, Result};
 
 /// One spherical particle at time 0.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -67,14 +67,14 @@ pub fn validate_particles(centres: &[[f64; 3]], radii: &[f64]) -> Result<f64> {
         return Err(DemError::InvalidInput {
             field: "radii.len()".into(),
             value: radii.len().to_string(),
-            limit: format!("must equal positions.len() = {}", centres.len()),
+            limit: format!("must equal positions.len() = {}", centres.len()).into(),
         });
     }
     if centres.is_empty() || centres.len() > MAX_PARTICLES {
         return Err(DemError::InvalidInput {
             field: "positions.len()".into(),
             value: centres.len().to_string(),
-            limit: format!("must be between 1 and {MAX_PARTICLES}"),
+            limit: Limit::closed(1.0, MAX_PARTICLES as f64),
         });
     }
     let mut max_radius: f64 = 0.0;
@@ -83,14 +83,14 @@ pub fn validate_particles(centres: &[[f64; 3]], radii: &[f64]) -> Result<f64> {
             return Err(DemError::InvalidInput {
                 field: format!("positions[{i}][{axis}]"),
                 value: c[axis].to_string(),
-                limit: "must be finite".into(),
+                limit: Limit::Finite,
             });
         }
         if !(r.is_finite() && r > 0.0) {
             return Err(DemError::InvalidInput {
                 field: format!("radii[{i}]"),
                 value: r.to_string(),
-                limit: "must be finite and > 0".into(),
+                limit: Limit::Positive,
             });
         }
         max_radius = max_radius.max(r);

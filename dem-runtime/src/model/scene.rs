@@ -2,7 +2,7 @@
 
 use dem_codegen::{Features, Precision};
 
-use crate::error::{DemError, Result};
+use crate::error::{DemError, Limit, Result};
 use crate::model::materials::{Material, PairConstants, hertz_contact_time, rayleigh_time};
 use crate::model::particles::{Particle, validate_particles};
 #[cfg(doc)]
@@ -66,7 +66,7 @@ impl Scene {
             return Err(DemError::InvalidInput {
                 field: "gravity".into(),
                 value: format!("{:?}", self.gravity),
-                limit: "must be finite".into(),
+                limit: Limit::Finite,
             });
         }
         let centres: Vec<[f64; 3]> = self.particles.iter().map(|p| p.position).collect();
@@ -77,7 +77,10 @@ impl Scene {
                 return Err(DemError::InvalidInput {
                     field: format!("particles[{i}].material"),
                     value: p.material.to_string(),
-                    limit: format!("must index the {} materials", self.materials.len()),
+                    limit: Limit::Index {
+                        count: self.materials.len(),
+                        of: "materials",
+                    },
                 });
             }
             for (field, v) in [
@@ -88,7 +91,7 @@ impl Scene {
                     return Err(DemError::InvalidInput {
                         field: format!("particles[{i}].{field}"),
                         value: format!("{v:?}"),
-                        limit: "must be finite".into(),
+                        limit: Limit::Finite,
                     });
                 }
             }
@@ -245,7 +248,7 @@ impl Scene {
                             limit * p.radius,
                             p.radius,
                             precision.name()
-                        ),
+                        ).into(),
                     });
                 }
             }

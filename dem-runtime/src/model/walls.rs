@@ -7,7 +7,7 @@
 
 use glam::DVec3;
 
-use crate::error::{DemError, Result};
+use crate::error::{DemError, Limit, Result};
 
 /// Most vertices of one polygon element (the device stores four).
 pub const MAX_POLYGON_VERTICES: usize = 4;
@@ -191,7 +191,7 @@ impl WallElements {
     }
 }
 
-fn invalid(field: String, value: String, limit: &str) -> DemError {
+fn invalid(field: String, value: String, limit: impl Into<Limit>) -> DemError {
     DemError::InvalidInput {
         field,
         value,
@@ -220,14 +220,17 @@ pub(crate) fn wall_elements(
             return Err(invalid(
                 format!("walls[{w}].material"),
                 wall.material.to_string(),
-                &format!("must index the {wall_materials} wall materials"),
+                Limit::Index {
+                    count: wall_materials,
+                    of: "wall materials",
+                },
             ));
         }
         if wall.velocity.iter().any(|v| !v.is_finite()) {
             return Err(invalid(
                 format!("walls[{w}].velocity"),
                 format!("{:?}", wall.velocity),
-                "must be finite",
+                Limit::Finite,
             ));
         }
         let [vx, vy, vz] = wall.velocity;

@@ -93,7 +93,7 @@ pub fn evaluate_dsl(
     let bad = |limit: String| DemError::InvalidInput {
         field: format!("arguments of {}", f.rust_name),
         value: format!("{:?}", args.iter().map(DslColumn::ty).collect::<Vec<_>>()),
-        limit,
+        limit: limit.into(),
     };
     let n = args.first().map_or(0, DslColumn::len);
     let wanted: Vec<DslType> = f.params.iter().map(|p| p.ty).collect();

@@ -38,7 +38,7 @@ pub fn device_buckets(
     let n = u32::try_from(cells.len()).map_err(|_| DemError::InvalidInput {
         field: "cells.len()".into(),
         value: cells.len().to_string(),
-        limit: format!("at most {} cells per call", u32::MAX),
+        limit: format!("at most {} cells per call", u32::MAX).into(),
     })?;
     let args = kernel.args(|name| {
         Some(match name {

@@ -11,7 +11,7 @@ use opencl3::program::Program;
 use crate::cl::buffer::DeviceBuffer;
 use crate::cl::device::Device;
 use crate::cl::launch::{Arg, DeclaredKernel, Launcher};
-use crate::cl::memory::Category;
+use crate::cl::memory::MemoryPlan;
 use crate::error::Result;
 use crate::search::outputs::{Outputs, SearchInputs};
 use crate::search::plan::scan_blocks;
@@ -57,13 +57,11 @@ impl Igm {
     pub(crate) fn new(
         device: &Device,
         program: &Program,
+        plan: &MemoryPlan,
         precision: Precision,
-        n: usize,
         table_size: u32,
         work_group_size: u32,
     ) -> Result<Igm> {
-        let starts = u64::from(table_size) + 1;
-        let cs = Category::ContactSearch;
         let kernel = |decl| DeclaredKernel::new(program, decl, Features::default(), precision);
         Ok(Igm {
             table_size,
@@ -75,15 +73,11 @@ impl Igm {
             scan_blocks: kernel(&SCAN_BLOCKS)?,
             scatter: kernel(&IGM_SCATTER)?,
             narrow: kernel(&IGM_NARROW_PHASE)?,
-            particle_bucket: device.alloc("particle_bucket", cs, n)?,
-            bucket_slot: device.alloc("bucket_slot", cs, n)?,
-            sorted_id: device.alloc("sorted_id", cs, n)?,
-            bucket_start: device.alloc("bucket_start", cs, starts as usize)?,
-            block_sums_buf: device.alloc(
-                "scan_block_sums",
-                cs,
-                scan_blocks(starts, work_group_size) as usize,
-            )?,
+            particle_bucket: device.alloc_planned(plan, "particle_bucket")?,
+            bucket_slot: device.alloc_planned(plan, "bucket_slot")?,
+            sorted_id: device.alloc_planned(plan, "sorted_id")?,
+            bucket_start: device.alloc_planned(plan, "bucket_start")?,
+            block_sums_buf: device.alloc_planned(plan, "scan_block_sums")?,
         })
     }
 

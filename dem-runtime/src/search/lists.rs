@@ -3,7 +3,7 @@
 
 use crate::cl::buffer::DeviceBuffer;
 use crate::cl::device::Device;
-use crate::cl::memory::Category;
+use crate::cl::memory::MemoryPlan;
 use crate::error::Result;
 
 /// Contact lists read back from the device.
@@ -60,7 +60,6 @@ pub struct SearchStats {
     pub max_contacts_per_particle: u32,
 }
 
-/// Output buffers shared by both methods.
 /// Per-particle contact lists on the device: `CONTACT_N` and `CONTACT_IDS` (capacity slots per
 /// particle, partner ids sorted).
 #[derive(Debug)]
@@ -70,11 +69,11 @@ pub struct ContactListBuffers {
 }
 
 impl ContactListBuffers {
-    /// Allocates lists for `n` particles of `capacity` slots, named `<prefix>_n` and `<prefix>_ids`.
-    pub(crate) fn new(device: &Device, prefix: &str, n: usize, capacity: usize) -> Result<Self> {
+    /// Allocates the planned lists `<prefix>_n` and `<prefix>_ids` of `plan`.
+    pub(crate) fn planned(device: &Device, plan: &MemoryPlan, prefix: &str) -> Result<Self> {
         Ok(ContactListBuffers {
-            counts: device.alloc(&format!("{prefix}_n"), Category::Contacts, n)?,
-            ids: device.alloc(&format!("{prefix}_ids"), Category::Contacts, n * capacity)?,
+            counts: device.alloc_planned(plan, &format!("{prefix}_n"))?,
+            ids: device.alloc_planned(plan, &format!("{prefix}_ids"))?,
         })
     }
 }

@@ -25,7 +25,7 @@ use dem_codegen::{
 use crate::cl::buffer::DeviceBuffer;
 use crate::cl::device::Device;
 use crate::cl::launch::{Arg, DeclaredKernel, KernelTimes, Launcher};
-use crate::cl::memory::{Category, MemoryReport};
+use crate::cl::memory::MemoryReport;
 use crate::cl::programs::ProgramKey;
 use crate::error::{DemError, Result};
 use guards::{GuardContext, GuardWords};
@@ -80,7 +80,7 @@ impl ContactSearch {
             return Err(DemError::InvalidInput {
                 field: "positions precision".into(),
                 value: positions.precision().name().into(),
-                limit: format!("must equal the search's {}", options.precision.name()),
+                limit: format!("must equal the search's {}", options.precision.name()).into(),
             });
         }
         let plan = SearchPlan::new(options, positions.len(), positions.max_radius())?;
@@ -104,14 +104,13 @@ impl ContactSearch {
             Ok(render_contact_search(&spec)?)
         })?;
         let n = positions.len() as u32;
-        let nz = n as usize;
         let precision = spec.precision;
         let method = match spec.method {
             SearchMethod::Igm { table_size, .. } => Method::Igm(Box::new(Igm::new(
                 device,
                 &program,
+                &plan.memory,
                 precision,
-                nz,
                 table_size,
                 spec.work_group_size,
             )?)),
@@ -126,17 +125,20 @@ impl ContactSearch {
                 Method::Ugm(Box::new(Ugm::new(
                     device,
                     &program,
+                    &plan.memory,
                     precision,
                     grid,
                     bucket_capacity,
                 )?))
             }
         };
-        let capacity = spec.contact_capacity as usize;
+        let memory = &plan.memory;
+        let mut guards = device.alloc_planned(memory, "guards")?;
+        device.write(&mut guards, &cleared_guards())?;
         let out = Outputs {
-            lists: ContactListBuffers::new(device, "contact", nz, capacity)?,
-            potential_n: device.alloc("potential_n", Category::Other, nz)?,
-            guards: device.upload("guards", Category::Other, &cleared_guards())?,
+            lists: ContactListBuffers::planned(device, memory, "contact")?,
+            potential_n: device.alloc_planned(memory, "potential_n")?,
+            guards,
         };
         Ok(ContactSearch {
             reset_guards: DeclaredKernel::new(
@@ -195,14 +197,15 @@ impl ContactSearch {
                     "must be the {} particles in {} the search was built for",
                     self.n,
                     spec.precision.name()
-                ),
+                )
+                .into(),
             });
         }
         if 2.0 * positions.max_radius() > self.plan.cell_size {
             return Err(DemError::InvalidInput {
                 field: "largest particle diameter".into(),
                 value: (2.0 * positions.max_radius()).to_string(),
-                limit: format!("must not exceed the cell size {}", self.plan.cell_size),
+                limit: format!("must not exceed the cell size {}", self.plan.cell_size).into(),
             });
         }
         let l = &self.launcher;

@@ -52,7 +52,8 @@ impl SearchPlan {
                 limit: format!(
                     "must be finite and at least the largest particle diameter {}",
                     2.0 * max_radius
-                ),
+                )
+                .into(),
             });
         }
         let (method, ugm) = match options.method {

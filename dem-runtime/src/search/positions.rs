@@ -43,7 +43,8 @@ fn check_representable(
                     limit: format!(
                         "must be finite in {} and below {limit:e} in magnitude (2^61 cell edges)",
                         precision.name()
-                    ),
+                    )
+                    .into(),
                 });
             }
         }
@@ -102,7 +103,8 @@ impl Positions {
                 limit: format!(
                     "must stay {} (the count the buffers were made for)",
                     self.len()
-                ),
+                )
+                .into(),
             });
         }
         check_representable(centres, radii, self.precision(), max_radius)?;

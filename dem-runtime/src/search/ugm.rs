@@ -7,7 +7,7 @@ use opencl3::program::Program;
 use crate::cl::buffer::DeviceBuffer;
 use crate::cl::device::Device;
 use crate::cl::launch::{Arg, DeclaredKernel, Launcher};
-use crate::cl::memory::Category;
+use crate::cl::memory::MemoryPlan;
 use crate::error::Result;
 use crate::search::outputs::{Outputs, SearchInputs};
 use crate::search::plan::UgmGrid;
@@ -29,12 +29,12 @@ impl Ugm {
     pub(crate) fn new(
         device: &Device,
         program: &Program,
+        plan: &MemoryPlan,
         precision: Precision,
         grid: UgmGrid,
         bucket_capacity: u32,
     ) -> Result<Ugm> {
         let cells: u64 = grid.dims.iter().map(|&d| u64::from(d)).product();
-        let cs = Category::ContactSearch;
         let kernel = |decl| DeclaredKernel::new(program, decl, Features::default(), precision);
         Ok(Ugm {
             grid,
@@ -43,12 +43,8 @@ impl Ugm {
             clear: kernel(&UGM_CLEAR_CELLS)?,
             insert: kernel(&UGM_INSERT)?,
             narrow: kernel(&UGM_NARROW_PHASE)?,
-            cell_count: device.alloc("ugm_cell_count", cs, cells as usize)?,
-            cell_particles: device.alloc(
-                "ugm_cell_particles",
-                cs,
-                (cells * u64::from(bucket_capacity)) as usize,
-            )?,
+            cell_count: device.alloc_planned(plan, "ugm_cell_count")?,
+            cell_particles: device.alloc_planned(plan, "ugm_cell_particles")?,
         })
     }
 

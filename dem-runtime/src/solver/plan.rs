@@ -15,7 +15,7 @@ use crate::cl::buffer::DeviceBuffer;
 use crate::cl::device::Device;
 use crate::cl::memory::{Category, MemoryPlan};
 use crate::cl::real::{Real4Buffer, RealBuffer};
-use crate::error::{DemError, Result};
+use crate::error::{DemError, Limit, Result};
 use crate::model::materials;
 use crate::model::scene::Scene;
 use crate::model::walls::WallElements;
@@ -207,8 +207,7 @@ impl SimulationPlan {
 
     /// A planned buffer of `T` elements, allocated with the plan's name, size and category.
     fn alloc<T: bytemuck::Pod>(&self, device: &Device, name: &str) -> Result<DeviceBuffer<T>> {
-        let (len, category) = self.planned(name, std::mem::size_of::<T>() as u64)?;
-        device.alloc(name, category, len)
+        device.alloc_planned(&self.memory, name)
     }
 
     /// A planned buffer of `T` elements, allocated and filled with `data` (all of it).
@@ -237,7 +236,7 @@ impl SimulationPlan {
         [f64; N]: bytemuck::Pod,
     {
         let p = self.spec.precision;
-        let (len, category) = self.planned(name, N as u64 * p.bytes())?;
+        let (len, category) = self.memory.planned(name, N as u64 * p.bytes())?;
         match data {
             Some(d) => {
                 self.check_len(name, len, d.len())?;
@@ -249,10 +248,7 @@ impl SimulationPlan {
 
     /// Planned contact lists `<prefix>_n` and `<prefix>_ids`.
     fn lists(&self, device: &Device, prefix: &str) -> Result<ContactListBuffers> {
-        Ok(ContactListBuffers {
-            counts: self.alloc(device, &format!("{prefix}_n"))?,
-            ids: self.alloc(device, &format!("{prefix}_ids"))?,
-        })
+        ContactListBuffers::planned(device, &self.memory, prefix)
     }
 
     /// Planned contact lists that start empty.
@@ -273,21 +269,6 @@ impl SimulationPlan {
         }))
     }
 
-    /// Elements and category of the planned buffer `name` of `element_bytes` per element.
-    fn planned(&self, name: &str, element_bytes: u64) -> Result<(usize, Category)> {
-        let record = self.memory.buffers.iter().find(|b| b.name == name);
-        match record {
-            Some(b) if b.bytes % element_bytes == 0 => {
-                Ok(((b.bytes / element_bytes) as usize, b.category))
-            }
-            _ => Err(DemError::InvalidInput {
-                field: format!("buffer {name:?}"),
-                value: record.map_or("absent".into(), |b| format!("{} bytes", b.bytes)),
-                limit: format!("must be planned, in elements of {element_bytes} bytes"),
-            }),
-        }
-    }
-
     fn check_len(&self, name: &str, planned: usize, given: usize) -> Result<()> {
         if planned == given {
             return Ok(());
@@ -295,7 +276,7 @@ impl SimulationPlan {
         Err(DemError::InvalidInput {
             field: format!("buffer {name:?}"),
             value: format!("{given} elements"),
-            limit: format!("must be the {planned} elements planned"),
+            limit: format!("must be the {planned} elements planned").into(),
         })
     }
 
@@ -470,7 +451,7 @@ fn check_options(options: &SimulationOptions) -> Result<()> {
         return Err(DemError::InvalidInput {
             field: "dt".into(),
             value: options.dt.to_string(),
-            limit: "must be finite and > 0".into(),
+            limit: Limit::Positive,
         });
     }
     Ok(())

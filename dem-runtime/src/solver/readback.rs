@@ -25,7 +25,8 @@ impl Simulation {
                 limit: format!(
                     "the wall motion {} prescribes the wall velocities",
                     f.rust_name
-                ),
+                )
+                .into(),
             });
         }
         if wall >= w.bodies || velocity.iter().any(|v| !v.is_finite()) {
@@ -35,7 +36,8 @@ impl Simulation {
                 limit: format!(
                     "the wall must be one of {} and the velocity finite",
                     w.bodies
-                ),
+                )
+                .into(),
             });
         }
         w.host_velocities[wall] = [velocity[0], velocity[1], velocity[2], 0.0];
