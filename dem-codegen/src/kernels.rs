@@ -216,10 +216,25 @@ use CType::{Int, Long, Real, Real4, Uint, Uint4};
 use Feature::{BodyForce, Friction, Meshes, Rotation, WallMotion, Walls};
 use ParamKind::{Reads, Scalar, Writes};
 
+/// Parameters several kernels share, under the same name and type.
+const POS_RADIUS: Param = param("pos_radius", Reads(Real4));
+const N: Param = param("n", Scalar(Uint));
+const CELL_SIZE: Param = param("cell_size", Scalar(Real));
+const GUARDS: Param = param("guards", Writes(Int));
+const CONTACT_N: Param = param("contact_n", Writes(Uint));
+const CONTACT_IDS: Param = param("contact_ids", Writes(Uint));
+const POTENTIAL_N: Param = param("potential_n", Writes(Uint));
+const ORIGIN_X: Param = param("origin_x", Scalar(Long));
+const ORIGIN_Y: Param = param("origin_y", Scalar(Long));
+const ORIGIN_Z: Param = param("origin_z", Scalar(Long));
+const DT: Param = param("dt", Scalar(Real));
+const ROTATION_OMEGA: Param = param_if("omega_inv_inertia", Writes(Real4), Needs::Has(Rotation));
+const ROTATION_TORQUE: Param = param_if("torque", Reads(Real4), Needs::Has(Rotation));
+
 /// Resets the guard words (prelude; every program).
 pub const DEM_RESET_GUARDS: KernelDecl = KernelDecl {
     fixed_work_group: false,
-    ..kernel("dem_reset_guards", &[param("guards", Writes(Int))])
+    ..kernel("dem_reset_guards", &[GUARDS])
 };
 
 /// IGM: zeroes the table size + 1 bucket counters, four per work item.
@@ -230,9 +245,9 @@ pub const IGM_CLEAR_COUNTS: KernelDecl =
 pub const IGM_HASH_PARTICLES: KernelDecl = kernel(
     "igm_hash_particles",
     &[
-        param("pos_radius", Reads(Real4)),
-        param("n", Scalar(Uint)),
-        param("cell_size", Scalar(Real)),
+        POS_RADIUS,
+        N,
+        CELL_SIZE,
         param("particle_bucket", Writes(Uint)),
         param("bucket_slot", Writes(Uint)),
         param("bucket_count", Writes(Uint)),
@@ -281,15 +296,15 @@ pub const IGM_SCATTER: KernelDecl = kernel(
 pub const IGM_NARROW_PHASE: KernelDecl = kernel(
     "igm_narrow_phase",
     &[
-        param("pos_radius", Reads(Real4)),
-        param("n", Scalar(Uint)),
-        param("cell_size", Scalar(Real)),
+        POS_RADIUS,
+        N,
+        CELL_SIZE,
         param("sorted_id", Reads(Uint)),
         param("bucket_start", Reads(Uint)),
-        param("contact_n", Writes(Uint)),
-        param("contact_ids", Writes(Uint)),
-        param("potential_n", Writes(Uint)),
-        param("guards", Writes(Int)),
+        CONTACT_N,
+        CONTACT_IDS,
+        POTENTIAL_N,
+        GUARDS,
     ],
 );
 
@@ -301,15 +316,15 @@ pub const UGM_CLEAR_CELLS: KernelDecl =
 pub const UGM_INSERT: KernelDecl = kernel(
     "ugm_insert",
     &[
-        param("pos_radius", Reads(Real4)),
-        param("n", Scalar(Uint)),
-        param("cell_size", Scalar(Real)),
-        param("origin_x", Scalar(Long)),
-        param("origin_y", Scalar(Long)),
-        param("origin_z", Scalar(Long)),
+        POS_RADIUS,
+        N,
+        CELL_SIZE,
+        ORIGIN_X,
+        ORIGIN_Y,
+        ORIGIN_Z,
         param("cell_count", Writes(Uint)),
         param("cell_particles", Writes(Uint)),
-        param("guards", Writes(Int)),
+        GUARDS,
     ],
 );
 
@@ -317,18 +332,18 @@ pub const UGM_INSERT: KernelDecl = kernel(
 pub const UGM_NARROW_PHASE: KernelDecl = kernel(
     "ugm_narrow_phase",
     &[
-        param("pos_radius", Reads(Real4)),
-        param("n", Scalar(Uint)),
-        param("cell_size", Scalar(Real)),
-        param("origin_x", Scalar(Long)),
-        param("origin_y", Scalar(Long)),
-        param("origin_z", Scalar(Long)),
+        POS_RADIUS,
+        N,
+        CELL_SIZE,
+        ORIGIN_X,
+        ORIGIN_Y,
+        ORIGIN_Z,
         param("cell_count", Reads(Uint)),
         param("cell_particles", Reads(Uint)),
-        param("contact_n", Writes(Uint)),
-        param("contact_ids", Writes(Uint)),
-        param("potential_n", Writes(Uint)),
-        param("guards", Writes(Int)),
+        CONTACT_N,
+        CONTACT_IDS,
+        POTENTIAL_N,
+        GUARDS,
     ],
 );
 
@@ -370,7 +385,7 @@ pub const DEM_FIND_WALL_CONTACTS: KernelDecl = KernelDecl {
             param_if("mesh_cell_items", Reads(Uint), Needs::Has(Meshes)),
             param("wall_n", Writes(Uint)),
             param("wall_ids", Writes(Uint)),
-            param("guards", Writes(Int)),
+            GUARDS,
         ],
     )
 };
@@ -416,7 +431,7 @@ pub const DEM_FORCES: KernelDecl = kernel(
         param("step", Scalar(Uint)),
         param("max_overlap", Scalar(Real)),
         param("max_speed", Scalar(Real)),
-        param("guards", Writes(Int)),
+        GUARDS,
         param("contact_n", Reads(Uint)),
         param("contact_ids", Reads(Uint)),
         param_if("history", Writes(Real4), Needs::Has(Friction)),
@@ -440,10 +455,10 @@ pub const DEM_KICK_DRIFT: KernelDecl = kernel(
         param("pos_radius", Writes(Real4)),
         param("vel_inv_mass", Writes(Real4)),
         param("force", Reads(Real4)),
-        param_if("omega_inv_inertia", Writes(Real4), Needs::Has(Rotation)),
-        param_if("torque", Reads(Real4), Needs::Has(Rotation)),
-        param("n", Scalar(Uint)),
-        param("dt", Scalar(Real)),
+        ROTATION_OMEGA,
+        ROTATION_TORQUE,
+        N,
+        DT,
     ],
 );
 
@@ -453,10 +468,10 @@ pub const DEM_KICK: KernelDecl = kernel(
     &[
         param("vel_inv_mass", Writes(Real4)),
         param("force", Reads(Real4)),
-        param_if("omega_inv_inertia", Writes(Real4), Needs::Has(Rotation)),
-        param_if("torque", Reads(Real4), Needs::Has(Rotation)),
-        param("n", Scalar(Uint)),
-        param("dt", Scalar(Real)),
+        ROTATION_OMEGA,
+        ROTATION_TORQUE,
+        N,
+        DT,
     ],
 );
 

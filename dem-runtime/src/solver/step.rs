@@ -68,6 +68,15 @@ impl Simulation {
         }
     }
 
+    /// The integration kernels' arguments: they read the forces at the current positions.
+    fn integration_arg(&self, name: &str) -> Option<Arg<'_>> {
+        match name {
+            "force" => Some(self.state.forces.arg()),
+            "torque" => self.state.torques.as_ref().map(|b| b.arg()),
+            _ => self.solver_arg(name, false),
+        }
+    }
+
     /// Contact search, wall contacts, history carried over, and forces at the current positions.
     /// `spring`: whether this evaluation belongs to a step (the tangential springs move by
     /// dt × the half-step sliding velocity) or stands alone (time 0, restart: they do not move).
@@ -172,24 +181,13 @@ impl Simulation {
     /// An enqueue failure. Overflows are found by [`Simulation::check`].
     pub fn step(&mut self) -> Result<()> {
         let n = self.n as usize;
-        // The integration kernels read the forces at the current positions.
-        let integration_arg = |name: &str| match name {
-            "force" => Some(self.state.forces.arg()),
-            "torque" => self.state.torques.as_ref().map(|b| b.arg()),
-            _ => self.solver_arg(name, false),
-        };
         let k = &self.kernels.kick_drift;
-        self.launch(k, &k.args(integration_arg)?, n)?;
+        self.launch(k, &k.args(|name| self.integration_arg(name))?, n)?;
         // Velocity at the middle of the step: the offset advances by the midpoint rule.
         self.move_walls(self.dt, self.time + 0.5 * self.dt)?;
         self.contacts_and_forces(true)?;
-        let integration_arg = |name: &str| match name {
-            "force" => Some(self.state.forces.arg()),
-            "torque" => self.state.torques.as_ref().map(|b| b.arg()),
-            _ => self.solver_arg(name, false),
-        };
         let k = &self.kernels.kick;
-        self.launch(k, &k.args(integration_arg)?, n)?;
+        self.launch(k, &k.args(|name| self.integration_arg(name))?, n)?;
         self.steps += 1;
         let (t0, s0) = self.time_origin;
         self.time = t0 + (self.steps - s0) as f64 * self.dt;
