@@ -3,6 +3,7 @@
 //! ```text
 //! cargo run --release --example bench -- memory            # Fig. 3: device memory, UGM vs IGM
 //! cargo run --release --example bench -- search            # Figs. 4–5: contact-search time per step
+//! cargo run --release --example bench -- states            # settled fill, flowing discharge, running avalanche
 //! cargo run --release --example bench -- scaling           # Fig. 6: time per step, Cundall number
 //! cargo run --release --example bench -- accuracy          # run time against error
 //! cargo run --release --example bench -- peer              # the particle sets of the Warp peer
@@ -19,6 +20,7 @@ mod memory;
 mod plot;
 mod problems;
 mod search;
+mod states;
 mod table;
 
 use std::path::{Path, PathBuf};
@@ -54,8 +56,12 @@ enum Command {
     /// Paper Figs. 4–5: contact-search time per step of every hash function and table size
     /// and of the UGM, on the same states of a running simulation.
     Search(search::SearchArgs),
-    /// Paper Fig. 6: time per step and Cundall number over the sizes, per method.
+    /// Paper Fig. 6: time per step and Cundall number over the sizes, per method (on the
+    /// initial lattices, or with `--states` on the states `states` produced).
     Scaling(search::ScalingArgs),
+    /// The states a user's run has, as checkpoints for `scaling --states`: the fill settled at
+    /// rest, the discharge while it flows, the avalanche while it runs.
+    States(states::Args),
     /// Run time against error: Chung & Ooi impacts and a small hopper discharge over dt and
     /// precision.
     Accuracy(accuracy::Args),
@@ -170,6 +176,7 @@ fn main() -> Result<()> {
         Command::Memory(a) => memory::run(&ctx, a),
         Command::Search(a) => search::run_search(&ctx, a),
         Command::Scaling(a) => search::run_scaling(&ctx, a),
+        Command::States(a) => states::run(&ctx, a),
         Command::Accuracy(a) => accuracy::run(&ctx, a),
         Command::Peer(a) => search::run_peer(&ctx, a),
     }

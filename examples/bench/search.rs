@@ -8,11 +8,14 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use clap::ValueEnum;
-use dem::runtime::{ContactSearch, KernelTimes, Positions, Precision, Simulation, SimulationPlan};
+use dem::runtime::{
+    Checkpoint, ContactSearch, KernelTimes, Positions, Precision, Simulation, SimulationPlan,
+};
 
 use crate::Bench;
 use crate::plot::{Plot, Series};
 use crate::problems::{Hash, Problem, Variant, simulation_options};
+use crate::states;
 use crate::table::Table;
 use dem::runtime::write_atomically;
 
@@ -258,6 +261,10 @@ pub struct ScalingArgs {
     /// Steps profiled per kernel after the timed ones.
     #[arg(long, default_value_t = 20)]
     profiled: u64,
+    /// Time the states `states` wrote to `<out>/states` (a settled fill, a flowing discharge, a
+    /// running avalanche) instead of the initial lattices.
+    #[arg(long)]
+    states: bool,
 }
 
 fn parse_method(s: &str) -> Result<Variant> {
@@ -292,6 +299,9 @@ pub fn run_scaling(ctx: &Bench, args: &ScalingArgs) -> Result<()> {
         "walls_ms",
         "other_ms",
         "contacts_per_particle",
+        "wall_contacts_per_particle",
+        "state",
+        "particle_order",
         "status",
     ]);
     // Device time per step of every kernel, for the breakdown behind each row.
@@ -313,8 +323,24 @@ pub fn run_scaling(ctx: &Bench, args: &ScalingArgs) -> Result<()> {
                 if count > ctx.max_particles {
                     continue;
                 }
-                let scene = problem.scene(count, radius)?;
                 let options = simulation_options(problem, variant, precision, radius);
+                let restored = if args.states {
+                    let path = states::state_path(&states::states_dir(&ctx.out), problem, count);
+                    let checkpoint = Checkpoint::read(&path).with_context(|| {
+                        format!("{path:?}: run `bench states` first with the same --out")
+                    })?;
+                    Some(checkpoint)
+                } else {
+                    None
+                };
+                let (state, order) = match &restored {
+                    Some(c) => states::describe(problem, c),
+                    None => ("lattice at t = 0".to_string(), "lattice (ids as built)"),
+                };
+                let scene = match &restored {
+                    Some(c) => c.scene.clone(),
+                    None => problem.scene(count, radius)?,
+                };
                 let skip = |status: String, table: &mut Table| {
                     eprintln!("{} {count} {}: {status}", problem.label(), variant.label());
                     table.push(vec![
@@ -329,6 +355,9 @@ pub fn run_scaling(ctx: &Bench, args: &ScalingArgs) -> Result<()> {
                         f64::NAN.into(),
                         f64::NAN.into(),
                         f64::NAN.into(),
+                        f64::NAN.into(),
+                        state.clone().into(),
+                        order.into(),
                         status.into(),
                     ]);
                 };
@@ -340,7 +369,10 @@ pub fn run_scaling(ctx: &Bench, args: &ScalingArgs) -> Result<()> {
                     skip(format!("not run: {e}"), &mut table);
                     continue;
                 }
-                let mut sim = Simulation::new(&ctx.device, &scene, &options)?;
+                let mut sim = match &restored {
+                    Some(c) => Simulation::from_checkpoint(&ctx.device, c, &options)?,
+                    None => Simulation::new(&ctx.device, &scene, &options)?,
+                };
                 sim.run(args.warmup)?;
                 ctx.device.finish()?;
                 let t0 = Instant::now();
@@ -363,6 +395,7 @@ pub fn run_scaling(ctx: &Bench, args: &ScalingArgs) -> Result<()> {
                     ]);
                 }
                 let stats = sim.search_stats()?;
+                let wall_contacts = sim.wall_contact_entries()?;
                 let energy = sim.kinetic_energy()?;
                 if stats.contact_entries == 0 || !energy.is_finite() {
                     bail!(
@@ -399,6 +432,9 @@ pub fn run_scaling(ctx: &Bench, args: &ScalingArgs) -> Result<()> {
                     walls.into(),
                     (all - search - forces - walls).into(),
                     (stats.contact_entries as f64 / count as f64).into(),
+                    (wall_contacts as f64 / count as f64).into(),
+                    state.clone().into(),
+                    order.into(),
                     "ok".into(),
                 ]);
                 table.write(&ctx.out, "scaling", &ctx.meta())?; // kept if a later size is cut off

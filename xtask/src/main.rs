@@ -96,7 +96,7 @@ fn test(args: &[String]) -> Result<(), String> {
 /// Every benchmark subcommand at its smallest, on whatever device there is (PoCL in CI), so the
 /// suite cannot rot: each run checks its own results and fails on a wrong one.
 fn bench_smoke() -> Result<(), String> {
-    let runs: [&[&str]; 5] = [
+    let runs: [&[&str]; 7] = [
         &["memory", "--allocate-up-to", "2000"],
         &[
             "search",
@@ -127,6 +127,21 @@ fn bench_smoke() -> Result<(), String> {
             "2",
         ],
         &["peer", "--max-particles", "2000", "--repeat", "1"],
+        &["states", "--max-particles", "1000"],
+        &[
+            "scaling",
+            "--states",
+            "--max-particles",
+            "1000",
+            "--methods",
+            "ugm,morton-s5",
+            "--warmup",
+            "2",
+            "--steps",
+            "5",
+            "--profiled",
+            "2",
+        ],
         &[
             "accuracy",
             "--fractions",

@@ -44,6 +44,23 @@ impl Simulation {
         w.velocities.write(&self.device, &w.host_velocities)
     }
 
+    /// Wall contacts of the last step, summed over the particles (0 without walls; read back:
+    /// a diagnostic).
+    ///
+    /// # Errors
+    /// A transfer failure.
+    pub fn wall_contact_entries(&self) -> Result<u64> {
+        match &self.state.walls {
+            Some(w) => Ok(self
+                .device
+                .read(&w.lists.counts)?
+                .iter()
+                .map(|&c| u64::from(c))
+                .sum()),
+            None => Ok(0),
+        }
+    }
+
     /// Displacement of each wall since time 0.
     ///
     /// # Errors
