@@ -54,6 +54,12 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
         "total_MiB",
         "contact_search_MiB",
         "contact_search_share_pct",
+        "bytes_per_particle",
+        "search_bytes_per_particle",
+        "state_bytes_per_particle",
+        "contacts_bytes_per_particle",
+        "walls_bytes_per_particle",
+        "other_bytes_per_particle",
         "source",
     ]);
     let mut ratios = Table::new(&[
@@ -91,6 +97,7 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
                     }
                 };
                 let report = plan.memory.report();
+                let (per_category, per_particle) = plan.bytes_per_particle();
                 let total = report.total_bytes();
                 let search = report.category_bytes(Category::ContactSearch);
                 let fits = total < global / 10 * 9;
@@ -123,6 +130,12 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
                     (total as f64 / MIB).into(),
                     (search as f64 / MIB).into(),
                     (100.0 * search as f64 / total as f64).into(),
+                    per_particle.into(),
+                    per_category[0].1.into(),
+                    per_category[1].1.into(),
+                    per_category[2].1.into(),
+                    per_category[3].1.into(),
+                    per_category[4].1.into(),
                     source.into(),
                 ]);
                 per_variant[k].push((count as f64, total as f64 / MIB));

@@ -31,6 +31,8 @@ pub struct SearchPlan {
     pub spec: Spec,
     /// Cell edge.
     pub cell_size: f64,
+    /// Particles searched.
+    pub particles: usize,
     /// Buffers the search allocates (positions included).
     pub memory: MemoryPlan,
     pub(crate) ugm: Option<UgmGrid>,
@@ -139,6 +141,7 @@ impl SearchPlan {
         Ok(SearchPlan {
             spec,
             cell_size,
+            particles,
             memory,
             ugm,
         })

@@ -205,6 +205,17 @@ impl SimulationPlan {
         self.memory.total_bytes()
     }
 
+    /// Planned bytes per particle of each category ([`Category::ALL`] order), and in all.
+    pub fn bytes_per_particle(&self) -> (Vec<(Category, f64)>, f64) {
+        let n = self.search.particles.max(1) as f64;
+        let report = self.memory.report();
+        let per = Category::ALL
+            .iter()
+            .map(|&c| (c, report.category_bytes(c) as f64 / n))
+            .collect();
+        (per, report.total_bytes() as f64 / n)
+    }
+
     /// A planned buffer of `T` elements, allocated with the plan's name, size and category.
     fn alloc<T: bytemuck::Pod>(&self, device: &Device, name: &str) -> Result<DeviceBuffer<T>> {
         device.alloc_planned(&self.memory, name)
