@@ -44,6 +44,16 @@ impl Simulation {
         w.velocities.write(&self.device, &w.host_velocities)
     }
 
+    /// The particle pairs the last step's forces were computed for, `(i, j)` with `i < j`,
+    /// sorted (read back: a diagnostic, and the tests' check against brute force). Checks the
+    /// guards first.
+    ///
+    /// # Errors
+    /// A raised guard or a transfer failure.
+    pub fn contact_pairs(&self) -> Result<Vec<(u32, u32)>> {
+        Ok(self.search.contacts()?.pairs())
+    }
+
     /// Wall contacts of the last step, summed over the particles (0 without walls; read back:
     /// a diagnostic).
     ///
