@@ -52,7 +52,7 @@ fn scene(rng: &mut Rng) -> Scene {
 
 fn check(search: SearchOptions, precision: Precision, steps: u64) {
     let device = Device::from_env().expect("an OpenCL device (PoCL in CI)");
-    let mut rng = Rng::new(0x5EED_0F_11575);
+    let mut rng = Rng::new(0x05EE_D0F1_1575);
     let scene = scene(&mut rng);
     let mut options = SimulationOptions::new(search.with_precision(precision), 7e-5);
     options.time_step_policy = TimeStepPolicy::Warn;
