@@ -34,6 +34,16 @@ pub mod prelude {
     };
 }
 
+/// Fault injection for tests: failing allocations and launches, poisoned fresh buffers (cargo
+/// feature `fault-injection`, off by default).
+#[cfg(feature = "fault-injection")]
+pub mod fault {
+    pub use crate::cl::fault::{
+        CL_MEM_OBJECT_ALLOCATION_FAILURE, CL_OUT_OF_RESOURCES, allocations, clear, fail_allocation,
+        fail_launch, launches, poison_fresh_buffers,
+    };
+}
+
 pub use cl::buffer::DeviceBuffer;
 pub use cl::device::{DEVICE_ENV, Device, DeviceInfo, list_devices};
 pub use cl::launch::{KernelTime, KernelTimes, SYNC_LAUNCH_ENV};

@@ -23,11 +23,20 @@ pub struct DeviceBuffer<T> {
 
 impl<T: bytemuck::Pod> DeviceBuffer<T> {
     /// Allocates an uninitialised buffer (at least one element, as OpenCL forbids empty buffers).
+    ///
+    /// With the `fault-injection` feature, `cl::fault` may fail it as a driver would, or
+    /// fill it with its poison byte.
     pub(crate) fn allocate(
         context: &Context,
         len: usize,
         registration: Registration,
     ) -> Result<Self> {
+        #[cfg(feature = "fault-injection")]
+        if let Some(byte) = crate::cl::fault::on_allocation()
+            .map_err(|code| crate::error::DemError::cl("clCreateBuffer", code))?
+        {
+            return Self::allocate_filled(context, len, byte, registration);
+        }
         // SAFETY: no host pointer is passed (null, no CL_MEM_USE/COPY_HOST_PTR flags), so the
         // driver owns the allocation; `len.max(1)` elements of a Pod type are a valid size.
         let buffer = unsafe {
@@ -36,6 +45,34 @@ impl<T: bytemuck::Pod> DeviceBuffer<T> {
                 CL_MEM_READ_WRITE,
                 len.max(1),
                 ptr::null_mut::<c_void>(),
+            )
+        }
+        .call("clCreateBuffer")?;
+        Ok(DeviceBuffer {
+            buffer,
+            len,
+            _registration: registration,
+        })
+    }
+
+    /// Allocates a buffer whose every byte is `byte` (fault injection's poisoned buffers).
+    #[cfg(feature = "fault-injection")]
+    fn allocate_filled(
+        context: &Context,
+        len: usize,
+        byte: u8,
+        registration: Registration,
+    ) -> Result<Self> {
+        use opencl3::memory::CL_MEM_COPY_HOST_PTR;
+        let mut fill = vec![byte; len.max(1) * std::mem::size_of::<T>()];
+        // SAFETY: with CL_MEM_COPY_HOST_PTR the driver copies `len.max(1)` elements of `T` from
+        // the host pointer during the call; `fill` holds exactly that many bytes and outlives it.
+        let buffer = unsafe {
+            Buffer::<T>::create(
+                context,
+                CL_MEM_READ_WRITE | CL_MEM_COPY_HOST_PTR,
+                len.max(1),
+                fill.as_mut_ptr().cast::<c_void>(),
             )
         }
         .call("clCreateBuffer")?;

@@ -211,6 +211,8 @@ pub(crate) fn enqueue(
             };
         }
     }
+    #[cfg(feature = "fault-injection")]
+    crate::cl::fault::on_launch().map_err(|code| DemError::cl("clEnqueueNDRangeKernel", code))?;
     let padded = global.max(1).div_ceil(local) * local;
     exec.set_global_work_size(padded).set_local_work_size(local);
     // SAFETY: all arguments are set above; sizes are positive and a multiple of `local`, which
