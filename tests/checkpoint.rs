@@ -224,3 +224,41 @@ fn restoring_with_other_settings_is_refused_and_changed_walls_are_allowed() {
             .all(|x| x.is_finite())
     );
 }
+
+/// Nothing computed depends on what fresh device buffers hold (PoCL hands them out as its heap
+/// left them): with every fresh buffer filled with 0x00, 0xA5 or 0xFF (`dem::runtime::fault`),
+/// a new run and its restarts, with the walls kept and with the gate removed, end bit for bit
+/// where they end with the driver's buffers.
+#[test]
+fn fresh_buffer_contents_change_nothing() {
+    use dem::runtime::fault;
+    let device = Device::from_env().unwrap();
+    let o = options(Precision::F32);
+    let run = |poison: Option<u8>| {
+        fault::poison_fresh_buffers(poison);
+        let sim = Simulation::new(&device, &scene(), &o);
+        fault::clear();
+        let mut sim = sim.unwrap();
+        sim.run(50).unwrap();
+        let middle = sim.checkpoint().unwrap();
+        let mut opened = middle.clone();
+        opened.scene.walls.pop();
+        let mut ends = Vec::new();
+        for checkpoint in [&middle, &opened] {
+            fault::poison_fresh_buffers(poison);
+            let restarted = Simulation::from_checkpoint(&device, checkpoint, &o);
+            fault::clear();
+            let mut restarted = restarted.unwrap();
+            restarted.run(50).unwrap();
+            ends.push(restarted.checkpoint().unwrap());
+        }
+        (middle, ends)
+    };
+    let reference = run(None);
+    for poison in [0x00, 0xA5, 0xFF] {
+        assert!(
+            run(Some(poison)) == reference,
+            "fresh buffers of {poison:#04x} change the results"
+        );
+    }
+}

@@ -4,15 +4,49 @@
 //! the series and the CSV.
 //!
 //! The signal is raised by the process itself from the output callback, at a known step, so the
-//! test does not depend on timing. Its own test binary: the handlers are process-wide.
+//! test does not depend on timing. Its own test binary: the handlers are process-wide, and the
+//! tests here take turns ([`SERIAL`]), since a signal asks every armed run to stop.
 
 use std::path::PathBuf;
+use std::sync::{Mutex, MutexGuard, PoisonError};
 
 use dem::runtime::{
     Checkpoint, Device, HashFunction, SearchOptions, Simulation, SimulationOptions, TableSize,
     rayleigh_time,
 };
 use dem::scenarios::{RunConfig, Sample, hopper, run};
+
+/// One test at a time: signals reach every armed run of the process.
+static SERIAL: Mutex<()> = Mutex::new(());
+
+fn serial() -> MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(PoisonError::into_inner)
+}
+
+/// The hopper fill of the tests: 216 spheres, 20 % of the Rayleigh time.
+fn fill() -> (dem::runtime::Scene, SimulationOptions) {
+    let r = 0.08;
+    let scene = hopper::fill_scene(r, hopper::lattice_side(r));
+    let dt = 0.2 * rayleigh_time(&scene.materials[0], r);
+    let mut options =
+        SimulationOptions::new(SearchOptions::igm(HashFunction::Morton, TableSize::S2), dt);
+    options.impact_speed = Some(5.0);
+    (scene, options)
+}
+
+/// Raises `signal` and waits until the handler (on its own thread) has seen it.
+fn raise_and_wait(signal: i32) {
+    signal_hook::low_level::raise(signal).unwrap();
+    let start = std::time::Instant::now();
+    while !dem::scenarios::stop_requested() {
+        assert!(start.elapsed().as_secs() < 30, "the signal was not seen");
+        std::thread::yield_now();
+    }
+}
+
+fn temp(name: &str) -> PathBuf {
+    std::env::temp_dir().join(format!("dem-interrupt-{}-{name}", std::process::id()))
+}
 
 fn config(out: PathBuf, end_time: f64, resume: bool) -> RunConfig {
     RunConfig {
@@ -29,19 +63,24 @@ fn config(out: PathBuf, end_time: f64, resume: bool) -> RunConfig {
     }
 }
 
+/// The run stops after the step in which the signal came, with a checkpoint of exactly that
+/// state, and the resumed run ends bit for bit where the uninterrupted run ends.
 #[test]
 fn a_signal_stops_the_run_with_a_checkpoint_and_the_run_resumes() {
+    let _serial = serial();
     let device = Device::from_env().unwrap();
-    let r = 0.08;
-    let scene = hopper::fill_scene(r, hopper::lattice_side(r));
-    let dt = 0.2 * rayleigh_time(&scene.materials[0], r);
-    let mut options =
-        SimulationOptions::new(SearchOptions::igm(HashFunction::Morton, TableSize::S2), dt);
-    options.impact_speed = Some(5.0);
+    let (scene, options) = fill();
+    let dt = options.dt;
     let end = 30.0 * dt;
+    // The uninterrupted run, at the step the interrupted one stops and at the end.
+    let mut straight = Simulation::new(&device, &scene, &options).unwrap();
+    straight.run(11).unwrap();
+    let at_stop = straight.checkpoint().unwrap();
+    straight.run(19).unwrap();
+    let at_end = straight.checkpoint().unwrap();
+    drop(straight);
     for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        let out =
-            std::env::temp_dir().join(format!("dem-interrupt-{}-{signal}", std::process::id()));
+        let out = temp(&signal.to_string());
         let mut sim = Simulation::new(&device, &scene, &options).unwrap();
         let mut outputs = 0;
         let summary = run(
@@ -51,14 +90,9 @@ fn a_signal_stops_the_run_with_a_checkpoint_and_the_run_resumes() {
             |_, _| {
                 outputs += 1;
                 if outputs == 2 {
-                    // The output at step 10: the loop stops after step 11.
-                    signal_hook::low_level::raise(signal).unwrap();
-                    // The handler runs on its own thread: wait for it (no timing assumptions).
-                    let start = std::time::Instant::now();
-                    while !dem::scenarios::stop_requested() {
-                        assert!(start.elapsed().as_secs() < 30, "the signal was not seen");
-                        std::thread::yield_now();
-                    }
+                    // The output at step 10: the loop stops after step 11. The handler runs on
+                    // its own thread: wait for it (no timing assumptions).
+                    raise_and_wait(signal);
                 }
                 Sample::default()
             },
@@ -68,8 +102,12 @@ fn a_signal_stops_the_run_with_a_checkpoint_and_the_run_resumes() {
         assert_eq!((summary.steps, sim.steps()), (11, 11));
         let checkpoint = Checkpoint::read(&summary.checkpoint).unwrap();
         assert_eq!(checkpoint.steps, 11);
-        // The file holds exactly the state the run stopped in.
+        // The file holds exactly the state the run stopped in, the uninterrupted run's.
         assert!(checkpoint == sim.checkpoint().unwrap());
+        assert!(
+            checkpoint == at_stop,
+            "signal {signal}: the stopped state differs from the uninterrupted run's at step 11"
+        );
         let pvd = std::fs::read_to_string(summary.pvd.as_ref().unwrap()).unwrap();
         assert!(pvd.trim_end().ends_with("</VTKFile>"), "{pvd}");
         assert_eq!(
@@ -100,12 +138,12 @@ fn a_signal_stops_the_run_with_a_checkpoint_and_the_run_resumes() {
         .unwrap();
         assert!(!summary.interrupted);
         assert_eq!(resumed.steps(), 30);
-        let state = resumed.state().unwrap();
-        assert!(state.positions.iter().flatten().all(|x| x.is_finite()));
-        // Not asserted: that the resumed state equals the uninterrupted run's bit for bit. It
-        // does without a signal (tests/checkpoint.rs), but on PoCL with its kernel cache on, a
-        // signal during the run changes the last bits of later steps in about one run in four
-        // (never with POCL_KERNEL_CACHE=0): see docs/stability.md.
+        // Every buffer of the state (positions, velocities, spins, forces, contact lists,
+        // tangential histories, wall contacts) equals the uninterrupted run's, bit for bit.
+        assert!(
+            resumed.checkpoint().unwrap() == at_end,
+            "signal {signal}: the resumed run ends elsewhere than the uninterrupted one"
+        );
         let pvd = std::fs::read_to_string(summary.pvd.as_ref().unwrap()).unwrap();
         let times: Vec<f64> = pvd
             .lines()
@@ -128,4 +166,103 @@ fn a_signal_stops_the_run_with_a_checkpoint_and_the_run_resumes() {
         assert_eq!(Checkpoint::read(&summary.checkpoint).unwrap().steps, 30);
         std::fs::remove_dir_all(&out).unwrap();
     }
+}
+
+/// Two runs armed at once (here the second is started from the first's output callback, which
+/// keeps the order of events fixed): a signal that stops the inner run also stops the outer one,
+/// though the inner run ends (and disarms) first.
+#[test]
+fn a_stop_reaches_every_armed_run() {
+    let _serial = serial();
+    let device = Device::from_env().unwrap();
+    let (scene, options) = fill();
+    let end = 30.0 * options.dt;
+    let (outer_out, inner_out) = (temp("outer"), temp("inner"));
+    let mut outer = Simulation::new(&device, &scene, &options).unwrap();
+    let mut outputs = 0;
+    let mut inner_summary = None;
+    let summary = run(
+        &mut outer,
+        &scene.walls,
+        &config(outer_out.clone(), end, false),
+        |_, _| {
+            outputs += 1;
+            if outputs == 2 {
+                // Step 10 of the outer run: the inner run is raised a signal at its step 10.
+                let mut inner = Simulation::new(&device, &scene, &options).unwrap();
+                let mut inner_outputs = 0;
+                let s = run(
+                    &mut inner,
+                    &scene.walls,
+                    &config(inner_out.clone(), end, false),
+                    |_, _| {
+                        inner_outputs += 1;
+                        if inner_outputs == 2 {
+                            raise_and_wait(signal_hook::consts::SIGINT);
+                        }
+                        Sample::default()
+                    },
+                )
+                .unwrap();
+                inner_summary = Some(s);
+            }
+            Sample::default()
+        },
+    )
+    .unwrap();
+    let inner = inner_summary.unwrap();
+    assert!(inner.interrupted && inner.steps == 11, "inner: {inner:?}");
+    assert!(
+        summary.interrupted,
+        "the outer run did not stop: the inner run's end swallowed the signal"
+    );
+    assert_eq!(summary.steps, 11);
+    assert!(!dem::scenarios::stop_requested());
+    std::fs::remove_dir_all(&outer_out).unwrap();
+    std::fs::remove_dir_all(&inner_out).unwrap();
+}
+
+/// A run armed after a signal (started from the callback of a run that was asked to stop) is
+/// not asked to stop by it, and does not clear the stop asked of the other run.
+#[test]
+fn a_run_that_starts_keeps_a_stop_pending() {
+    let _serial = serial();
+    let device = Device::from_env().unwrap();
+    let (scene, options) = fill();
+    let end = 30.0 * options.dt;
+    let (outer_out, inner_out) = (temp("pending-outer"), temp("pending-inner"));
+    let mut outer = Simulation::new(&device, &scene, &options).unwrap();
+    let mut outputs = 0;
+    let mut inner_summary = None;
+    let summary = run(
+        &mut outer,
+        &scene.walls,
+        &config(outer_out.clone(), end, false),
+        |_, _| {
+            outputs += 1;
+            if outputs == 2 {
+                raise_and_wait(signal_hook::consts::SIGTERM);
+                let mut inner = Simulation::new(&device, &scene, &options).unwrap();
+                let s = run(
+                    &mut inner,
+                    &scene.walls,
+                    &config(inner_out.clone(), 20.0 * options.dt, false),
+                    |_, _| Sample::default(),
+                )
+                .unwrap();
+                inner_summary = Some(s);
+            }
+            Sample::default()
+        },
+    )
+    .unwrap();
+    let inner = inner_summary.unwrap();
+    assert!(!inner.interrupted && inner.steps == 20, "inner: {inner:?}");
+    assert!(
+        summary.interrupted,
+        "the outer run did not stop: the inner run's start cleared the signal"
+    );
+    assert_eq!(summary.steps, 11);
+    std::fs::remove_dir_all(&outer_out).unwrap();
+    std::fs::remove_dir_all(&inner_out).unwrap();
 }

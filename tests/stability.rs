@@ -156,7 +156,11 @@ fn non_finite_states_stop_the_run_with_a_typed_error() {
 /// The CI part of the table: both scenes in both precisions run stable at 10 % and 40 % of the
 /// Rayleigh time (finite, overlaps below a quarter of the radius, speeds within the bound), and
 /// at 70 % and 100 % stop with [`DemError::Unstable`] (the table has them unstable) before any
-/// non-finite state is sampled.
+/// non-finite state is sampled, by the guards below: the same kinds at the same steps in f32 and
+/// f64 (measured on PoCL; docs/stability.md). The packing's speed guard fires first and the
+/// overlap guard some steps later (both seen before the guards are read); at the impact the
+/// overlap guard (with a particle at 70 %, with the wall at 100 %) and the speed guard fire in
+/// the same step.
 #[test]
 fn growing_time_steps_are_stable_then_stopped_by_the_guards() {
     let device = Device::from_env().unwrap();
@@ -176,9 +180,20 @@ fn growing_time_steps_are_stable_then_stopped_by_the_guards() {
             }
             for f in [0.7, 1.0] {
                 let o = stress(&device, scene, precision, f, *duration, 10);
+                let expected: &[(Guard, u64)] = match (*name, f) {
+                    ("dense packing", 0.7) => {
+                        &[(Guard::Speed, 20), (Guard::ParticleOrWallOverlap, 26)]
+                    }
+                    ("dense packing", _) => &[(Guard::Speed, 6), (Guard::ParticleOrWallOverlap, 8)],
+                    ("impact", 0.7) => &[(Guard::ParticleOverlap, 8), (Guard::Speed, 8)],
+                    _ => &[(Guard::WallOverlap, 5), (Guard::Speed, 5)],
+                };
                 match &o.error {
-                    Some(DemError::Unstable { step, .. }) => {
-                        assert!(*step >= 1 && *step <= o.steps, "{o:?}")
+                    Some(DemError::Unstable { step, quantity, .. }) => {
+                        let mut seen = guard_kinds(quantity);
+                        seen.sort_by_key(|&(guard, first)| (first, guard));
+                        assert_eq!(seen, expected, "{name} {precision:?} {f}: {quantity}");
+                        assert_eq!(*step, expected[0].1, "{o:?}");
                     }
                     other => panic!("{name} {precision:?} {f}: expected Unstable, got {other:?}"),
                 }
@@ -251,6 +266,41 @@ fn the_run_loop_writes_no_nan_and_keeps_the_last_good_checkpoint() {
     assert_eq!(restarted.steps(), checkpoint.steps);
     restarted.run(100).unwrap();
     std::fs::remove_dir_all(&out).unwrap();
+}
+
+/// A restart measures the overlaps of the restored state for its speed bound, as a new
+/// simulation measures its scene's, so the bound does not depend on `max_initial_overlap` (which
+/// only checks new scenes) and stays finite with that check off (`f64::INFINITY`). Restarted at
+/// step 0, the dense packing at 100 % of the Rayleigh time gets the new run's bound and is
+/// stopped by the speed guard at the same step, with the same error.
+#[test]
+fn a_restart_bounds_speeds_by_its_measured_overlaps() {
+    let device = Device::from_env().unwrap();
+    let o = options(Precision::F64, 1.0);
+    let scene = dense_packing(4);
+    let mut sim = Simulation::new(&device, &scene, &o).unwrap();
+    let checkpoint = sim.checkpoint().unwrap();
+    let mut unchecked = o;
+    unchecked.max_initial_overlap = f64::INFINITY;
+    for options in [o, unchecked] {
+        let restarted = Simulation::from_checkpoint(&device, &checkpoint, &options).unwrap();
+        assert!(
+            restarted.speed_bound() == sim.speed_bound(),
+            "max_initial_overlap {}: bound {} m/s after the restart, {} m/s new",
+            options.max_initial_overlap,
+            restarted.speed_bound(),
+            sim.speed_bound()
+        );
+    }
+    let mut restarted = Simulation::from_checkpoint(&device, &checkpoint, &unchecked).unwrap();
+    let expected = sim.run(100).unwrap_err();
+    let got = restarted.run(100).unwrap_err();
+    let kinds = |e: &DemError| match e {
+        DemError::Unstable { quantity, .. } => guard_kinds(quantity),
+        other => panic!("expected Unstable, got {other:?}"),
+    };
+    assert_eq!(kinds(&expected)[0].0, Guard::Speed, "{expected:?}");
+    assert_eq!(got.to_string(), expected.to_string());
 }
 
 /// Same input, same device, two fresh simulations: bit-identical states after 300 steps (every

@@ -257,6 +257,17 @@ pub enum DemError {
         /// In the options or scene.
         expected: String,
     },
+    /// A step failed (one of its kernels could not be enqueued, possibly after others ran): the
+    /// state on the device may lie between two steps, so the simulation neither steps on nor
+    /// checkpoints.
+    #[error(
+        "step {step} failed part-way; the state on the device lies between two steps and can \
+         neither continue nor be saved: restart from the last checkpoint"
+    )]
+    IncompleteStep {
+        /// The step that failed (the steps before it completed).
+        step: u64,
+    },
     /// An invalid spec.
     #[error(transparent)]
     Spec(#[from] SpecError),

@@ -2,8 +2,7 @@
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
-use std::sync::OnceLock;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Mutex, MutexGuard, OnceLock, PoisonError};
 use std::time::Instant;
 
 use dem_runtime::{DemError, Result, Simulation, VtkSeries, Wall, write_atomically};
@@ -34,7 +33,8 @@ pub struct RunConfig {
     /// writes a last frame, CSV row and checkpoint, and returns with [`RunSummary::interrupted`]
     /// set. A second signal ends the process at once (exit status 130); the files on disk stay
     /// whole. The handler is process-wide and stays installed: outside a run it ends the process
-    /// (status 130) as the default action would.
+    /// (status 130) as the default action would. Runs armed at the same time (threads, or a run
+    /// started from another's callback) are each asked to stop by the first signal.
     pub handle_signals: bool,
     /// Continue the series of an earlier run in `out` (after [`Simulation::from_checkpoint`]):
     /// keep its CSV rows and ParaView frames before the simulation's time and append to them.
@@ -92,10 +92,10 @@ impl RunSummary {
 /// Nothing computed is lost: every file is written atomically, output and checkpoints are
 /// written only after the guards passed (an unstable state is never written), and the `.pvd`
 /// index is rewritten whole with every frame, so the series on disk is always complete. On an
-/// error the last good checkpoint stays (when the state is still good, e.g. after an I/O error,
-/// a checkpoint of it is written first). With `handle_signals`, SIGINT or SIGTERM stops the run
-/// after the current step with a last frame and a checkpoint, from which
-/// [`Simulation::from_checkpoint`] and `resume` continue.
+/// error the last good checkpoint stays (when the state is still a good one, e.g. after an I/O
+/// error, a checkpoint of it is written first; a step that failed part-way is never saved).
+/// With `handle_signals`, SIGINT or SIGTERM stops the run after the current step with a last
+/// frame and a checkpoint, from which [`Simulation::from_checkpoint`] and `resume` continue.
 ///
 /// # Errors
 /// Device errors, guards raised (contact overflows, [`DemError::Unstable`]) and I/O errors; the
@@ -233,8 +233,10 @@ pub fn run(
     bar.finish_and_clear();
     drop(signals);
     if let Err(e) = result {
-        // Keep what is good: a state that passes the guards (an I/O or transfer error) is
-        // saved; an unstable one is not, and the last good checkpoint stays.
+        // Keep what is good: a whole step that passes the guards (after an I/O or transfer
+        // error) is saved; an unstable state is not, nor one of a step that failed part-way
+        // (`checkpoint` refuses it: `DemError::IncompleteStep`), and the last good checkpoint
+        // stays.
         if sim.check().is_ok()
             && let Ok(c) = sim.checkpoint()
         {
@@ -248,31 +250,64 @@ pub fn run(
 }
 
 /// What the process-wide SIGINT/SIGTERM/SIGHUP handler (ctrlc; installed once) does: with no
-/// run armed, end the process (exit status 130) as the default action would; with one armed,
-/// the first signal asks the run to stop, a second ends the process.
-static ARMED: AtomicUsize = AtomicUsize::new(0);
-static REQUESTED: AtomicBool = AtomicBool::new(false);
+/// run armed, end the process (exit status 130) as the default action would; with runs armed,
+/// the first signal asks every one of them to stop, and a second one while any of them has not
+/// yet stopped ends the process.
+///
+/// Each armed run keeps the signal count it started from and stops once the count has passed
+/// it, so a run that starts or ends does not clear a stop asked of another one (the state is
+/// per run, not one flag for the process).
+#[derive(Debug, Default)]
+struct Armed {
+    /// Signals received while a run was armed.
+    signals: u64,
+    /// The armed runs: id and the signal count when it was armed.
+    runs: Vec<(u64, u64)>,
+    /// The next run's id.
+    next_id: u64,
+}
+
+impl Armed {
+    /// Whether a signal has asked some armed run to stop that has not stopped yet.
+    fn pending(&self) -> bool {
+        self.runs.iter().any(|&(_, from)| from < self.signals)
+    }
+}
+
+static ARMED: Mutex<Armed> = Mutex::new(Armed {
+    signals: 0,
+    runs: Vec::new(),
+    next_id: 0,
+});
 static INSTALLED: OnceLock<std::result::Result<(), String>> = OnceLock::new();
 
-/// Whether a signal has asked the armed run to stop (it stops after the current step).
+fn armed() -> MutexGuard<'static, Armed> {
+    ARMED.lock().unwrap_or_else(PoisonError::into_inner)
+}
+
+/// Whether a signal has asked an armed run to stop (it stops after the current step).
 pub fn stop_requested() -> bool {
-    REQUESTED.load(Ordering::SeqCst)
+    armed().pending()
 }
 
 /// The handler armed for the length of a run.
 ///
 /// Not signal-hook: it chains to the handler it replaces, and the LLVM inside PoCL installs one
 /// for SIGINT that restores the default action and re-raises, which kills the process. ctrlc
-/// replaces the handler and runs ours on its own thread.
-struct Signals;
+/// replaces the handler and runs ours on its own thread (so it may take a lock).
+struct Signals {
+    id: u64,
+}
 
 impl Signals {
     fn register() -> Result<Signals> {
         let installed = INSTALLED.get_or_init(|| {
             ctrlc::set_handler(|| {
-                if ARMED.load(Ordering::SeqCst) == 0 || REQUESTED.swap(true, Ordering::SeqCst) {
+                let mut armed = armed();
+                if armed.runs.is_empty() || armed.pending() {
                     std::process::exit(130);
                 }
+                armed.signals += 1;
             })
             .map_err(|e| e.to_string())
         });
@@ -282,20 +317,27 @@ impl Signals {
                 source: std::io::Error::other(message.clone()),
             });
         }
-        REQUESTED.store(false, Ordering::SeqCst);
-        ARMED.fetch_add(1, Ordering::SeqCst);
-        Ok(Signals)
+        let mut armed = armed();
+        let id = armed.next_id;
+        armed.next_id += 1;
+        let from = armed.signals;
+        armed.runs.push((id, from));
+        Ok(Signals { id })
     }
 
+    /// Whether a signal came since this run was armed.
     fn received(&self) -> bool {
-        stop_requested()
+        let armed = armed();
+        armed
+            .runs
+            .iter()
+            .any(|&(id, from)| id == self.id && from < armed.signals)
     }
 }
 
 impl Drop for Signals {
     fn drop(&mut self) {
-        ARMED.fetch_sub(1, Ordering::SeqCst);
-        REQUESTED.store(false, Ordering::SeqCst);
+        armed().runs.retain(|&(id, _)| id != self.id);
     }
 }
 

@@ -115,6 +115,58 @@ pub fn options(precision: Precision, fraction: f64) -> SimulationOptions {
     o
 }
 
+/// A stability guard, as [`DemError::Unstable`]'s `quantity` names it (the host renders it from
+/// the kind bits of `dem-codegen/src/guards.rs`, `UnstableKind`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Guard {
+    /// A non-finite position, velocity, angular velocity, force or torque.
+    NonFinite,
+    /// An overlap beyond `max_overlap` with another particle.
+    ParticleOverlap,
+    /// An overlap beyond `max_overlap` with a wall.
+    WallOverlap,
+    /// Overlaps beyond `max_overlap` with particles and walls (the largest of either).
+    ParticleOrWallOverlap,
+    /// A speed beyond the bound.
+    Speed,
+}
+
+/// The guards an `Unstable` quantity lists, each with the first step it was seen, in the order
+/// listed (first seen first; kinds seen at the same step in the order non-finite, overlap,
+/// speed). Panics on a quantity it does not recognise.
+#[allow(dead_code)] // not every test binary that includes this file uses it
+pub fn guard_kinds(quantity: &str) -> Vec<(Guard, u64)> {
+    quantity
+        .split("; then ")
+        .map(|part| {
+            let guard = if part.starts_with("a non-finite") {
+                Guard::NonFinite
+            } else if part.starts_with("a speed of") {
+                Guard::Speed
+            } else if part.starts_with("an overlap of") {
+                if part.contains("with another particle") {
+                    Guard::ParticleOverlap
+                } else if part.contains("with a wall") {
+                    Guard::WallOverlap
+                } else if part.contains("with a particle or a wall") {
+                    Guard::ParticleOrWallOverlap
+                } else {
+                    panic!("overlap with what? {part:?}")
+                }
+            } else {
+                panic!("unknown guard in {part:?}")
+            };
+            let step = part
+                .split("(from step ")
+                .nth(1)
+                .and_then(|rest| rest.split(')').next())
+                .and_then(|n| n.parse().ok())
+                .unwrap_or_else(|| panic!("no first step in {part:?}"));
+            (guard, step)
+        })
+        .collect()
+}
+
 /// What one stress run did.
 #[derive(Debug)]
 pub struct Outcome {

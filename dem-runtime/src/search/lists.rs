@@ -70,10 +70,13 @@ pub struct ContactListBuffers {
 }
 
 impl ContactListBuffers {
-    /// Allocates lists for `n` particles of `capacity` slots, named `<prefix>_n` and `<prefix>_ids`.
+    /// Allocates empty lists (every count zero) for `n` particles of `capacity` slots, named
+    /// `<prefix>_n` and `<prefix>_ids`.
     pub(crate) fn new(device: &Device, prefix: &str, n: usize, capacity: usize) -> Result<Self> {
+        let mut counts = device.alloc(&format!("{prefix}_n"), Category::Contacts, n)?;
+        device.write(&mut counts, &vec![0u32; n])?;
         Ok(ContactListBuffers {
-            counts: device.alloc(&format!("{prefix}_n"), Category::Contacts, n)?,
+            counts,
             ids: device.alloc(&format!("{prefix}_ids"), Category::Contacts, n * capacity)?,
         })
     }

@@ -14,6 +14,7 @@ use crate::error::{DemError, Result};
 use crate::model::scene::Scene;
 use crate::model::time_step::{TimeStepPolicy, TimeStepReport};
 use crate::search::ContactSearch;
+use crate::search::guards::GuardWords;
 use crate::solver::options::{SimulationOptions, default_speed_bound};
 use crate::solver::plan::SimulationPlan;
 use crate::solver::{Kernels, Simulation};
@@ -31,19 +32,10 @@ impl Simulation {
     pub fn new(device: &Device, scene: &Scene, options: &SimulationOptions) -> Result<Simulation> {
         let mut sim = Simulation::build(device, scene, options, true)?;
         sim.prescribe_wall_velocities()?;
-        // Forces at time 0, so that the first half-kick has them, with the overlap guard at 0 so
-        // that it records the largest initial overlap.
+        // Forces at time 0, so that the first half-kick has them, with the largest initial
+        // overlap measured.
         let tolerance = options.max_initial_overlap;
-        sim.max_overlap = 0.0;
-        sim.contacts_and_forces(false)?;
-        let mut g = sim.search.guard_words()?;
-        let non_finite = UnstableKind::NonFinite.is_in(g.unstable_kind());
-        let initial = if g.raised(Guard::UnstableParticle) && !non_finite {
-            // Per mille, rounded down: one more per mille bounds it from above.
-            (f64::from(g.get(Guard::UnstableOverlapPermille)) + 1.0) / 1000.0
-        } else {
-            0.0
-        };
+        let (initial, g) = sim.evaluate_measuring_overlaps()?;
         if initial > tolerance {
             // Again with the tolerance as the limit, to name the lowest particle beyond it.
             sim.max_overlap = tolerance;
@@ -69,15 +61,41 @@ impl Simulation {
                 });
             }
         }
-        if !non_finite {
-            // The overlaps were measured, not raised.
-            g.clear_unstable();
-        }
-        sim.search.raise(&g)?;
-        sim.search.clear_guards()?;
+        sim.finish_measurement(g)?;
         sim.max_overlap = options.max_overlap;
         sim.set_speed_bound(default_speed_bound(options, || scene.speed_bound(initial)));
         Ok(sim)
+    }
+
+    /// Contacts and forces at the current state with the overlap guard at 0, so that the guard
+    /// words record the largest overlap: that overlap as a fraction of the radius (rounded up to
+    /// the next thousandth; 0 without contacts or when the state is not finite) and the words.
+    pub(crate) fn evaluate_measuring_overlaps(&mut self) -> Result<(f64, GuardWords)> {
+        let limit = self.max_overlap;
+        self.max_overlap = 0.0;
+        let evaluated = self.contacts_and_forces(false);
+        self.max_overlap = limit;
+        evaluated?;
+        let g = self.search.guard_words()?;
+        let non_finite = UnstableKind::NonFinite.is_in(g.unstable_kind());
+        let overlap = if g.raised(Guard::UnstableParticle) && !non_finite {
+            // Per mille, rounded down: one more per mille bounds it from above.
+            (f64::from(g.get(Guard::UnstableOverlapPermille)) + 1.0) / 1000.0
+        } else {
+            0.0
+        };
+        Ok((overlap, g))
+    }
+
+    /// After [`Simulation::evaluate_measuring_overlaps`]: the typed error of what else its guard
+    /// words hold (a non-finite state, an overflow), else the guards cleared (the overlaps were
+    /// measured, not raised).
+    pub(crate) fn finish_measurement(&mut self, mut g: GuardWords) -> Result<()> {
+        if !UnstableKind::NonFinite.is_in(g.unstable_kind()) {
+            g.clear_unstable();
+        }
+        self.search.raise(&g)?;
+        self.search.clear_guards()
     }
 
     /// Everything of [`Simulation::new`] but the forces at time 0, with the time-step and
@@ -160,6 +178,7 @@ impl Simulation {
             max_speed: f64::INFINITY,
             time: 0.0,
             steps: 0,
+            incomplete: None,
             time_origin: (0.0, 0),
             state,
             search,
@@ -168,5 +187,60 @@ impl Simulation {
             launcher: Launcher::new(device, spec.work_group_size),
             kernel_times: KernelTimes::new(),
         })
+    }
+}
+
+#[cfg(all(test, feature = "fault-injection"))]
+mod tests {
+    use super::*;
+    use crate::cl::fault;
+    use crate::model::materials::Material;
+    use crate::model::particles::Particle;
+    use crate::model::walls::Wall;
+    use crate::search::options::SearchOptions;
+    use dem_codegen::{HashFunction, TableSize};
+
+    /// A row of frictional spheres touching each other and a floor: particle and wall contacts
+    /// with tangential histories from time 0.
+    fn scene() -> Scene {
+        let grain = Material {
+            friction: 0.4,
+            restitution: 0.5,
+            ..Material::elastic(1e7, 0.3, 2000.0)
+        };
+        let r = 0.01;
+        Scene {
+            materials: vec![grain],
+            wall_materials: vec![grain],
+            particles: (0..8)
+                .map(|i| Particle::at([1.99 * r * f64::from(i), 0.0, 0.999 * r], r, 0))
+                .collect(),
+            walls: vec![Wall::plane([0.0; 3], [0.0, 0.0, 1.0], 0)],
+            gravity: [0.0, 0.0, -9.81],
+        }
+    }
+
+    /// The evaluation at time 0 carries the tangential histories over from the lists the
+    /// search held before (its previous lists): they must be empty, not the fresh buffers'
+    /// contents (which PoCL leaves as its heap had them; the remap then read ids and histories
+    /// past the lists' ends). Fresh buffers are poisoned here, so stale contents would show.
+    #[test]
+    fn time_zero_carries_nothing_over_from_fresh_buffers() {
+        let device = Device::from_env().expect("an OpenCL device (PoCL in CI)");
+        let options = SimulationOptions::new(
+            SearchOptions::igm(HashFunction::Morton, TableSize::S2),
+            1e-5,
+        );
+        fault::poison_fresh_buffers(Some(0xA5));
+        let sim = Simulation::new(&device, &scene(), &options);
+        fault::clear();
+        let sim = sim.expect("the simulation");
+        assert!(sim.search_stats().expect("stats").contact_entries > 0);
+        // The lists the evaluation read as the previous ones.
+        let counts = device.read(&sim.state.previous_lists.counts).unwrap();
+        assert!(counts.iter().all(|&c| c == 0), "{counts:x?}");
+        let walls = sim.state.walls.as_ref().expect("walls");
+        let counts = device.read(&walls.previous_lists.counts).unwrap();
+        assert!(counts.iter().all(|&c| c == 0), "{counts:x?}");
     }
 }

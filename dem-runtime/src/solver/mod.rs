@@ -54,6 +54,8 @@ pub struct Simulation {
     max_speed: f64,
     time: f64,
     steps: u64,
+    /// The step that failed part-way, if one did ([`crate::DemError::IncompleteStep`]).
+    incomplete: Option<u64>,
     /// The state on the device (and the masses and inertias on the host).
     state: SolverBuffers,
     search: ContactSearch,

@@ -37,14 +37,16 @@ pub struct SimulationOptions {
     pub wall_motion: Option<&'static DeviceFunction>,
     /// Largest particle speed in m/s before the run is stopped as unstable (the energy guard,
     /// [`DemError::Unstable`]); `None`: [`Scene::speed_bound`] of the scene with the measured
-    /// initial overlaps, or no bound when a DSL body force or wall motion is set (the scene's
+    /// initial overlaps (after a restart, those of the restored state, measured the same way),
+    /// or no bound when a DSL body force or wall motion is set (the scene's
     /// energy says nothing of the speeds they give: set a bound yourself there);
     /// `Some(f64::INFINITY)` turns the guard off.
     pub max_speed: Option<f64>,
     /// Largest overlap at time 0 (particle–particle, as a fraction of the smaller radius, and
     /// particle–wall, of the radius) that [`Simulation::new`] accepts; beyond it the scene is
     /// refused with [`DemError::InitialOverlap`] (default 0.05). A restart from a checkpoint is
-    /// not checked: its overlaps belong to the state.
+    /// not checked: its overlaps belong to the state. It does not enter the speed bound either,
+    /// which takes the measured overlaps, so `f64::INFINITY` (no check) keeps the speed guard.
     pub max_initial_overlap: f64,
     /// Largest `|coordinate| / radius` of a particle at time 0; `None`: the precision's limit,
     /// [`crate::max_coordinate_over_radius`] (docs/stability.md). Farther out the precision

@@ -429,7 +429,7 @@ impl SimulationPlan {
             host_velocities: e.velocities.clone(),
             pair_table: self.reals(device, "wall_pair_table", Some(&wall_pairs))?,
             materials: scene.wall_materials.len(),
-            lists: self.lists(device, "wall_contact")?,
+            lists: self.empty_lists(device, "wall_contact")?,
             previous_lists,
             history: self.history(device, "wall_history")?,
         })

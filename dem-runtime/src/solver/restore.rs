@@ -71,8 +71,10 @@ impl Simulation {
     /// The complete state now, for [`Checkpoint::write`] and [`Simulation::from_checkpoint`].
     ///
     /// # Errors
-    /// A transfer failure.
+    /// A transfer failure; [`DemError::IncompleteStep`] after a step that failed part-way (its
+    /// state is no state of the run).
     pub fn checkpoint(&self) -> Result<Checkpoint> {
+        self.require_whole_step()?;
         let d = &self.device;
         let lists = self.search.lists();
         let bytes =
@@ -172,7 +174,10 @@ impl Simulation {
     /// Continues a run from a checkpoint. With the checkpoint's scene unchanged and the same
     /// options, the run continues bit for bit as if it had never stopped. The scene's walls may
     /// be changed (e.g. a gate removed): wall contacts are then found afresh and the forces
-    /// recomputed from the restored particles, contacts and tangential histories.
+    /// recomputed from the restored particles, contacts and tangential histories. The speed
+    /// guard's default bound is [`crate::Scene::speed_bound`] of the restored state with its
+    /// overlaps measured as [`Simulation::new`] measures a scene's (one force evaluation whose
+    /// results are discarded: the restored state is uploaded again).
     ///
     /// # Errors
     /// [`DemError::CheckpointMismatch`] when precision, physics or capacities differ from the
@@ -234,30 +239,59 @@ impl Simulation {
             options,
             options.dt != checkpoint.dt,
         )?;
-        let d = device.clone();
-        sim.state.positions.write_bytes(&d, &raw.pos_radius)?;
-        sim.state
+        let same_walls = checkpoint.scene.walls == checkpoint.saved_walls
+            && o.wall_contact_capacity == checkpoint.wall_contact_capacity;
+        sim.upload_state(checkpoint, same_walls)?;
+        // The time of the restored state, for the DSL functions of the evaluations below.
+        sim.time = checkpoint.steps as f64 * checkpoint.dt;
+        sim.prescribe_wall_velocities()?;
+        // The speed bound takes the restored overlaps, measured as Simulation::new measures a
+        // scene's: one force evaluation with the overlap guard at 0. It moves the lists,
+        // histories and forces, so the restored state is uploaded again after it.
+        let (overlap, guards) = sim.evaluate_measuring_overlaps()?;
+        sim.finish_measurement(guards)?;
+        sim.upload_state(checkpoint, same_walls)?;
+        if !same_walls {
+            // Wall contacts afresh; the restored forces serve the dampers' velocity estimate and
+            // the springs do not move in this evaluation.
+            sim.contacts_and_forces(false)?;
+            sim.search.check()?;
+        }
+        sim.steps = checkpoint.steps;
+        sim.time_origin = (sim.time, sim.steps);
+        sim.set_speed_bound(default_speed_bound(options, || {
+            checkpoint.scene.speed_bound(overlap)
+        }));
+        Ok(sim)
+    }
+
+    /// Writes the checkpoint's device state into the simulation's buffers: particles, contact
+    /// lists, tangential histories, wall displacements and, with `same_walls`, wall contacts.
+    fn upload_state(&mut self, checkpoint: &Checkpoint, same_walls: bool) -> Result<()> {
+        let n = checkpoint.scene.particles.len();
+        let raw = &checkpoint.raw;
+        let d = self.device.clone();
+        self.state.positions.write_bytes(&d, &raw.pos_radius)?;
+        self.state
             .velocities
             .write_bytes(&d, "checkpoint velocities", &raw.velocities)?;
-        if let Some(o) = &mut sim.state.omegas {
+        if let Some(o) = &mut self.state.omegas {
             o.write_bytes(&d, "checkpoint angular velocities", &raw.omegas)?;
         }
-        sim.state
+        self.state
             .forces
             .write_bytes(&d, "checkpoint forces", &raw.forces)?;
-        if let Some(t) = &mut sim.state.torques {
+        if let Some(t) = &mut self.state.torques {
             t.write_bytes(&d, "checkpoint torques", &raw.torques)?;
         }
-        let lists = sim.search.lists_mut();
+        let lists = self.search.lists_mut();
         d.write(&mut lists.counts, &raw.contact_counts)?;
         d.write(&mut lists.ids, &raw.contact_ids)?;
-        if let Some(h) = &mut sim.state.history {
+        if let Some(h) = &mut self.state.history {
             h.current
                 .write_bytes(&d, "checkpoint history", &raw.history)?;
         }
-        let same_walls = checkpoint.scene.walls == checkpoint.saved_walls
-            && o.wall_contact_capacity == checkpoint.wall_contact_capacity;
-        if let Some(w) = &mut sim.state.walls {
+        if let Some(w) = &mut self.state.walls {
             // A wall kept at its index keeps its displacement; a new wall starts from its shape.
             let offsets: Vec<[f64; 4]> = checkpoint
                 .scene
@@ -292,25 +326,16 @@ impl Simulation {
                     h.current
                         .write_bytes(&d, "checkpoint wall history", &raw.wall_history)?;
                 }
+            } else {
+                // No wall contacts before the new walls' are found.
+                d.write(&mut w.lists.counts, &vec![0u32; n])?;
+                if let Some(h) = &mut w.history {
+                    let len = h.current.len();
+                    h.current.write(&d, &vec![[0.0; 4]; len])?;
+                }
             }
         }
-        // The time of the restored state, for the DSL functions of the evaluations below.
-        sim.time = checkpoint.steps as f64 * checkpoint.dt;
-        sim.prescribe_wall_velocities()?;
-        if !same_walls {
-            // Wall contacts afresh; the restored forces serve the dampers' velocity estimate and
-            // the springs do not move in this evaluation.
-            sim.contacts_and_forces(false)?;
-            sim.search.check()?;
-        }
-        sim.steps = checkpoint.steps;
-        sim.time_origin = (sim.time, sim.steps);
-        // The restored overlaps are not measured (that would need a force evaluation): the
-        // bound takes the tolerance of a new scene as theirs.
-        sim.set_speed_bound(default_speed_bound(options, || {
-            checkpoint.scene.speed_bound(options.max_initial_overlap)
-        }));
-        Ok(sim)
+        Ok(())
     }
 }
 

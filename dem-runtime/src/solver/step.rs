@@ -4,7 +4,7 @@
 use std::mem::swap;
 
 use crate::cl::launch::{Arg, DeclaredKernel};
-use crate::error::Result;
+use crate::error::{DemError, Result};
 use crate::solver::Simulation;
 
 impl Simulation {
@@ -169,8 +169,26 @@ impl Simulation {
     /// Advances one time step (kernels only; no transfer).
     ///
     /// # Errors
-    /// An enqueue failure. Overflows are found by [`Simulation::check`].
+    /// An enqueue failure; after one, the step is incomplete and every later step and
+    /// checkpoint is [`DemError::IncompleteStep`]. Overflows are found by [`Simulation::check`].
     pub fn step(&mut self) -> Result<()> {
+        self.require_whole_step()?;
+        // Marked until every kernel of the step is enqueued.
+        self.incomplete = Some(self.steps + 1);
+        self.enqueue_step()?;
+        self.incomplete = None;
+        Ok(())
+    }
+
+    /// [`DemError::IncompleteStep`] when a step failed part-way.
+    pub(crate) fn require_whole_step(&self) -> Result<()> {
+        match self.incomplete {
+            Some(step) => Err(DemError::IncompleteStep { step }),
+            None => Ok(()),
+        }
+    }
+
+    fn enqueue_step(&mut self) -> Result<()> {
         let n = self.n as usize;
         // The integration kernels read the forces at the current positions.
         let integration_arg = |name: &str| match name {
