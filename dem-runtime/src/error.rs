@@ -257,6 +257,17 @@ pub enum DemError {
         /// In the options or scene.
         expected: String,
     },
+    /// A step failed (one of its kernels could not be enqueued, possibly after others ran): the
+    /// state on the device may lie between two steps, so the simulation neither steps on nor
+    /// checkpoints.
+    #[error(
+        "step {step} failed part-way; the state on the device lies between two steps and can \
+         neither continue nor be saved: restart from the last checkpoint"
+    )]
+    IncompleteStep {
+        /// The step that failed (the steps before it completed).
+        step: u64,
+    },
     /// An invalid spec.
     #[error(transparent)]
     Spec(#[from] SpecError),
@@ -389,26 +400,16 @@ impl<T> ClContext<T> for std::result::Result<T, opencl3::error_codes::ClError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::materials::Material;
 
     #[test]
-    fn limits_are_data_and_say_themselves() {
-        let mut m = Material::elastic(1e7, 0.3, 2000.0);
-        m.poisson_ratio = 0.5;
-        let Err(DemError::InvalidInput { field, limit, .. }) = m.validate("materials[0]") else {
-            panic!("a Poisson ratio of 0.5 is refused");
+    fn limits_say_themselves() {
+        let open = Limit::Interval {
+            min: -1.0,
+            min_open: true,
+            max: 0.5,
+            max_open: true,
         };
-        assert_eq!(field, "materials[0].poisson_ratio");
-        assert_eq!(
-            limit,
-            Limit::Interval {
-                min: -1.0,
-                min_open: true,
-                max: 0.5,
-                max_open: true
-            }
-        );
-        assert_eq!(limit.to_string(), "must be in (-1, 0.5)");
+        assert_eq!(open.to_string(), "must be in (-1, 0.5)");
         assert_eq!(Limit::closed(1.0, 8.0).to_string(), "must be in [1, 8]");
         assert_eq!(
             Limit::Index {

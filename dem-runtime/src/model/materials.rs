@@ -303,4 +303,23 @@ mod tests {
         let expected = std::f64::consts::PI * 0.01 * (1290.0f64 / (2.36e8 / 2.4)).sqrt() / 0.90922;
         assert!((t / expected - 1.0).abs() < 1e-12);
     }
+
+    #[test]
+    fn a_refused_material_names_its_limit_as_data() {
+        let mut m = Material::elastic(1e7, 0.3, 2000.0);
+        m.poisson_ratio = 0.5;
+        let Err(DemError::InvalidInput { field, limit, .. }) = m.validate("materials[0]") else {
+            panic!("a Poisson ratio of 0.5 is refused");
+        };
+        assert_eq!(field, "materials[0].poisson_ratio");
+        assert_eq!(
+            limit,
+            Limit::Interval {
+                min: -1.0,
+                min_open: true,
+                max: 0.5,
+                max_open: true
+            }
+        );
+    }
 }

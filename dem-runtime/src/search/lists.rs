@@ -69,10 +69,14 @@ pub struct ContactListBuffers {
 }
 
 impl ContactListBuffers {
-    /// Allocates the planned lists `<prefix>_n` and `<prefix>_ids` of `plan`.
+    /// Allocates the planned lists `<prefix>_n` and `<prefix>_ids` of `plan`, empty (every
+    /// count zero: a list is read as the previous one before anything has written it).
     pub(crate) fn planned(device: &Device, plan: &MemoryPlan, prefix: &str) -> Result<Self> {
+        let mut counts = device.alloc_planned(plan, &format!("{prefix}_n"))?;
+        let n = counts.len();
+        device.write(&mut counts, &vec![0u32; n])?;
         Ok(ContactListBuffers {
-            counts: device.alloc_planned(plan, &format!("{prefix}_n"))?,
+            counts,
             ids: device.alloc_planned(plan, &format!("{prefix}_ids"))?,
         })
     }

@@ -257,17 +257,9 @@ impl SimulationPlan {
         }
     }
 
-    /// Planned contact lists `<prefix>_n` and `<prefix>_ids`.
+    /// Planned contact lists `<prefix>_n` and `<prefix>_ids`, empty.
     fn lists(&self, device: &Device, prefix: &str) -> Result<ContactListBuffers> {
         ContactListBuffers::planned(device, &self.memory, prefix)
-    }
-
-    /// Planned contact lists that start empty.
-    fn empty_lists(&self, device: &Device, prefix: &str) -> Result<ContactListBuffers> {
-        let mut lists = self.lists(device, prefix)?;
-        let n = lists.counts.len();
-        device.write(&mut lists.counts, &vec![0u32; n])?;
-        Ok(lists)
     }
 
     fn history(&self, device: &Device, prefix: &str) -> Result<Option<History>> {
@@ -354,7 +346,7 @@ impl SimulationPlan {
         let pairs = materials::pair_table(&scene.materials, &scene.materials);
         let pairs: Vec<[f64; 1]> = pairs.iter().map(|&v| [v]).collect();
         let pair_table = self.reals(device, "pair_table", Some(&pairs))?;
-        let previous_lists = self.empty_lists(device, "contact_prev")?;
+        let previous_lists = self.lists(device, "contact_prev")?;
         let history = self.history(device, "history")?;
         let walls = match &self.walls {
             Some(e) => Some(self.allocate_walls(device, scene, e)?),
@@ -384,7 +376,7 @@ impl SimulationPlan {
         scene: &Scene,
         e: &WallElements,
     ) -> Result<WallBuffers> {
-        let previous_lists = self.empty_lists(device, "wall_contact_prev")?;
+        let previous_lists = self.lists(device, "wall_contact_prev")?;
         let meshes = if self.spec.features.meshes {
             let origin_cell: Vec<[f64; 4]> = e
                 .grids
