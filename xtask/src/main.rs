@@ -192,12 +192,58 @@ fn opencl_present() -> bool {
     loader && driver
 }
 
-fn ensure_opencl() -> Result<(), String> {
-    if opencl_present() {
-        return Ok(());
+/// The apt packages that give a CPU OpenCL: the PoCL driver, the ICD loader and `clinfo`.
+const POCL_PACKAGES: [&str; 3] = ["pocl-opencl-icd", "ocl-icd-opencl-dev", "clinfo"];
+
+/// What to do about a missing tool or driver.
+#[derive(Debug, PartialEq, Eq)]
+enum Install {
+    /// It is there: nothing to do.
+    Nothing,
+    /// It is missing and installing is forbidden (`DEM_NO_INSTALL`): fail with this message,
+    /// having installed (and announced) nothing.
+    Refuse(String),
+    /// It is missing: install it, announcing this first.
+    Go {
+        /// What is printed before installing.
+        announcement: String,
+    },
+}
+
+/// The decision for OpenCL: `present` from [`opencl_present`], `no_install` whether
+/// `DEM_NO_INSTALL` is set. The refusal is decided before anything is announced.
+fn opencl_install(present: bool, no_install: bool) -> Install {
+    match (present, no_install) {
+        (true, _) => Install::Nothing,
+        (false, true) => Install::Refuse(format!(
+            "no OpenCL driver found, and DEM_NO_INSTALL is set, so nothing was installed; \
+             install one, e.g. `sudo apt-get install --no-install-recommends {}` (PoCL, a CPU \
+             OpenCL; it pulls clang and LLVM, about 390 MB installed), or unset DEM_NO_INSTALL",
+            POCL_PACKAGES.join(" ")
+        )),
+        (false, false) => Install::Go {
+            announcement: format!(
+                "xtask: no OpenCL driver found; installing PoCL (CPU OpenCL) through apt: {} \
+                 (with their dependencies: clang and LLVM 15, 32-bit C libraries, and possibly a \
+                 libc upgrade; about 390 MB installed)",
+                POCL_PACKAGES.join(" ")
+            ),
+        },
     }
-    eprintln!("xtask: no OpenCL driver found; installing PoCL (CPU OpenCL) through apt");
-    apt_install(&["pocl-opencl-icd", "ocl-icd-opencl-dev", "clinfo"])?;
+}
+
+/// Whether `DEM_NO_INSTALL` forbids installing (set to anything).
+fn no_install() -> bool {
+    std::env::var_os("DEM_NO_INSTALL").is_some()
+}
+
+fn ensure_opencl() -> Result<(), String> {
+    match opencl_install(opencl_present(), no_install()) {
+        Install::Nothing => return Ok(()),
+        Install::Refuse(message) => return Err(message),
+        Install::Go { announcement } => eprintln!("{announcement}"),
+    }
+    apt_install(&POCL_PACKAGES)?;
     if opencl_present() {
         Ok(())
     } else {
@@ -205,8 +251,10 @@ fn ensure_opencl() -> Result<(), String> {
     }
 }
 
+/// Installs `packages` through apt (with `sudo` when not root); refuses when `DEM_NO_INSTALL`
+/// is set (callers decide and announce before, this is the last safeguard).
 fn apt_install(packages: &[&str]) -> Result<(), String> {
-    if std::env::var_os("DEM_NO_INSTALL").is_some() {
+    if no_install() {
         return Err(format!(
             "missing packages {packages:?} and DEM_NO_INSTALL is set; install them with apt-get"
         ));
@@ -240,9 +288,33 @@ fn ensure_cargo_insta() -> Result<(), String> {
     if present {
         return Ok(());
     }
-    if std::env::var_os("DEM_NO_INSTALL").is_some() {
+    if no_install() {
         return Err("cargo-insta is missing and DEM_NO_INSTALL is set".into());
     }
     eprintln!("xtask: installing cargo-insta");
     run(cargo().args(["install", "cargo-insta", "--locked"]))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn with_dem_no_install_a_missing_driver_is_refused_without_announcing_an_install() {
+        let Install::Refuse(message) = opencl_install(false, true) else {
+            panic!("not refused: {:?}", opencl_install(false, true));
+        };
+        assert!(message.contains("DEM_NO_INSTALL"), "{message}");
+        assert!(message.contains("nothing was installed"), "{message}");
+        assert!(!message.contains("installing"), "{message}");
+        assert_eq!(opencl_install(true, true), Install::Nothing);
+        assert_eq!(opencl_install(true, false), Install::Nothing);
+        let Install::Go { announcement } = opencl_install(false, false) else {
+            panic!("no install without DEM_NO_INSTALL");
+        };
+        assert!(announcement.contains("installing PoCL"), "{announcement}");
+        for package in POCL_PACKAGES {
+            assert!(announcement.contains(package), "{announcement}");
+        }
+    }
 }
