@@ -507,8 +507,13 @@ mod tests {
         );
     }
 
-    #[test]
-    fn a_build_failure_carries_the_log_and_the_spec_and_is_not_cached() {
+    /// Set in the child process that runs the failing build of
+    /// [`a_build_failure_carries_the_log_and_the_spec_and_is_not_cached`].
+    const BUILD_FAILURE_CHILD: &str = "DEM_TEST_BUILD_FAILURE_CHILD";
+
+    /// The failing build itself: the error carries the driver's log and the spec, and nothing
+    /// is cached.
+    fn build_failure_case() {
         let device = Device::from_env().expect("an OpenCL device (PoCL in CI)");
         let s = spec(Precision::F32);
         let err = device
@@ -522,5 +527,40 @@ mod tests {
         assert!(spec.contains("Morton"), "{spec}");
         assert!(log.contains("undeclared_name"), "{log}");
         assert_eq!(device.cached_programs(), 0);
+    }
+
+    /// The build fails on purpose, and the driver's compiler (PoCL's clang) prints its
+    /// diagnostics (`1 error generated.`) straight to the process's standard error, past the
+    /// test harness's capture. So the case runs in a child process (this test binary, running
+    /// only this test) whose output is captured here: the expected driver output stays out of
+    /// the test log, and is shown only when the case fails.
+    #[test]
+    fn a_build_failure_carries_the_log_and_the_spec_and_is_not_cached() {
+        if std::env::var_os(BUILD_FAILURE_CHILD).is_some() {
+            build_failure_case();
+            return;
+        }
+        let module = module_path!();
+        // The harness names tests by their path without the crate's name.
+        let module = module.split_once("::").map_or(module, |(_, rest)| rest);
+        let name =
+            format!("{module}::a_build_failure_carries_the_log_and_the_spec_and_is_not_cached");
+        let exe = std::env::current_exe().expect("the test binary's path");
+        let output = std::process::Command::new(exe)
+            .args([name.as_str(), "--exact", "--test-threads=1", "--nocapture"])
+            .env(BUILD_FAILURE_CHILD, "1")
+            .output()
+            .expect("the test binary runs again");
+        let stdout = String::from_utf8_lossy(&output.stdout);
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert!(
+            output.status.success(),
+            "the build-failure case failed in its child process\n--- stdout\n{stdout}\n--- stderr\n{stderr}"
+        );
+        // It ran (a filter matching nothing also succeeds).
+        assert!(
+            stdout.contains("1 passed"),
+            "the child ran no test\n--- stdout\n{stdout}\n--- stderr\n{stderr}"
+        );
     }
 }
