@@ -9,7 +9,8 @@
 //!
 //! Output: a ParaView series, a CSV time series (with the front position) and a checkpoint,
 //! written at every output (see `--checkpoint-interval`) and at the end. Ctrl-C (SIGINT) or
-//! SIGTERM stops the run with a last frame and checkpoint; `--resume` continues it.
+//! SIGTERM stops the run with a last frame and checkpoint and exit status 130 (SIGINT) or 143
+//! (SIGTERM); `--resume` continues it. A wrong option prints its message, without a backtrace.
 
 mod common;
 
@@ -39,7 +40,13 @@ struct Cli {
     run: RunArgs,
 }
 
-fn main() -> Result<()> {
+/// Errors are reported as their message and causes, without a backtrace even with
+/// `RUST_BACKTRACE` set (`dem::cli`); panics, which are bugs, keep theirs.
+fn main() -> std::process::ExitCode {
+    dem::cli::exit_code(program())
+}
+
+fn program() -> Result<()> {
     let cli = Cli::parse();
     let (count, radius) = match cli.size {
         Some(level) => {
@@ -130,13 +137,15 @@ fn main() -> Result<()> {
         summary.csv.display(),
         summary
             .pvd
+            .as_ref()
             .map(|p| p.display().to_string())
             .unwrap_or_default(),
         checkpoint.display()
     );
-    if summary.interrupted {
-        // Like a process ended by SIGINT: scripts see that the run is not complete.
-        std::process::exit(130);
+    if let Some(status) = summary.exit_status() {
+        // Like a process ended by the signal (130 for SIGINT, 143 for SIGTERM): scripts see that
+        // the run is not complete.
+        std::process::exit(status);
     }
     Ok(())
 }

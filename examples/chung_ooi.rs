@@ -85,7 +85,13 @@ fn pair_overlap(s: &dem::runtime::ParticleStates) -> f64 {
     s.radii[0] + s.radii[1] - d
 }
 
-fn main() -> Result<()> {
+/// Errors are reported as their message and causes, without a backtrace even with
+/// `RUST_BACKTRACE` set (`dem::cli`); panics, which are bugs, keep theirs.
+fn main() -> std::process::ExitCode {
+    dem::cli::exit_code(program())
+}
+
+fn program() -> Result<()> {
     let args = Args::parse();
     let device = match &args.device {
         Some(sel) => Device::select(Some(sel)),

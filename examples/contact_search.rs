@@ -106,7 +106,13 @@ fn packing(count: usize, radius: f64) -> (Vec<[f64; 3]>, Vec<f64>) {
     (centres, radii)
 }
 
-fn main() -> Result<()> {
+/// Errors are reported as their message and causes, without a backtrace even with
+/// `RUST_BACKTRACE` set (`dem::cli`); panics, which are bugs, keep theirs.
+fn main() -> std::process::ExitCode {
+    dem::cli::exit_code(program())
+}
+
+fn program() -> Result<()> {
     let args = Args::parse();
     if !(args.radius.is_finite() && args.radius > 0.0) {
         bail!("--radius {} must be positive", args.radius);

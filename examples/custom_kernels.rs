@@ -179,7 +179,13 @@ pub fn options(dt: f64) -> SimulationOptions {
 /// Time step, s (a sixth of the grains' Rayleigh time, 11 steps per wall contact at 1 m/s).
 pub const DT: f64 = 8e-5;
 
-fn main() -> Result<()> {
+/// Errors are reported as their message and causes, without a backtrace even with
+/// `RUST_BACKTRACE` set (`dem::cli`); panics, which are bugs, keep theirs.
+fn main() -> std::process::ExitCode {
+    dem::cli::exit_code(program())
+}
+
+fn program() -> Result<()> {
     let args = Args::parse();
     let device = Device::select(args.device.as_deref())?;
     println!("device: {}", device.info());

@@ -11,7 +11,8 @@
 //! (`<name>.csv`: time, kinetic energy, contacts, potential contacts, discharged mass, mass flow
 //! rate, max speed) and a checkpoint (`<name>.ckpt`), written at every output (see
 //! `--checkpoint-interval`) and at the end. Ctrl-C (SIGINT) or SIGTERM stops the run with a last
-//! frame and checkpoint; `--resume` continues it (a discharge continues with `--from`).
+//! frame and checkpoint and exit status 130 (SIGINT) or 143 (SIGTERM); `--resume` continues it (a
+//! discharge continues with `--from`). A wrong option prints its message, without a backtrace.
 
 mod common;
 
@@ -61,7 +62,13 @@ enum Command {
     },
 }
 
-fn main() -> Result<()> {
+/// Errors are reported as their message and causes, without a backtrace even with
+/// `RUST_BACKTRACE` set (`dem::cli`); panics, which are bugs, keep theirs.
+fn main() -> std::process::ExitCode {
+    dem::cli::exit_code(program())
+}
+
+fn program() -> Result<()> {
     match Cli::parse().command {
         Command::Fill {
             size,
@@ -223,9 +230,10 @@ fn finish(sim: &Simulation, summary: &dem::scenarios::RunSummary) -> Result<()> 
         println!("wrote {} (open it in ParaView)", pvd.display());
     }
     println!("wrote {}", summary.checkpoint.display());
-    if summary.interrupted {
-        // Like a process ended by SIGINT: scripts see that the run is not complete.
-        std::process::exit(130);
+    if let Some(status) = summary.exit_status() {
+        // Like a process ended by the signal (130 for SIGINT, 143 for SIGTERM): scripts see that
+        // the run is not complete.
+        std::process::exit(status);
     }
     Ok(())
 }

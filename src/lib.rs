@@ -9,8 +9,10 @@
 //!   [`hash`], [`body_force`], [`wall_motion`], [`kernel`] (`#[dem::hash]`, ...; the DSL
 //!   reference is in their crate's docs, the host types in [`codegen::dsl`]);
 //! * [`scenarios`]: the paper's hopper fill, hopper discharge and avalanche, and their run loop;
-//! * [`render`]: a small headless renderer of particles and walls to PNG.
+//! * [`render`]: a small headless renderer of particles and walls to PNG;
+//! * [`cli`]: how the scenario programs end (errors as messages, not backtraces).
 
+pub mod cli;
 pub mod render;
 pub mod scenarios;
 

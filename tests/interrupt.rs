@@ -65,6 +65,14 @@ fn a_signal_stops_the_run_with_a_checkpoint_and_the_run_resumes() {
         )
         .unwrap();
         assert!(summary.interrupted);
+        assert_eq!(summary.signal, Some(signal));
+        // The conventional statuses: 128 + the signal's number.
+        let expected = if signal == signal_hook::consts::SIGTERM {
+            143
+        } else {
+            130
+        };
+        assert_eq!(summary.exit_status(), Some(expected));
         assert_eq!((summary.steps, sim.steps()), (11, 11));
         let checkpoint = Checkpoint::read(&summary.checkpoint).unwrap();
         assert_eq!(checkpoint.steps, 11);
@@ -99,6 +107,7 @@ fn a_signal_stops_the_run_with_a_checkpoint_and_the_run_resumes() {
         )
         .unwrap();
         assert!(!summary.interrupted);
+        assert_eq!((summary.signal, summary.exit_status()), (None, None));
         assert_eq!(resumed.steps(), 30);
         let state = resumed.state().unwrap();
         assert!(state.positions.iter().flatten().all(|x| x.is_finite()));

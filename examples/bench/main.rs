@@ -148,7 +148,13 @@ fn utc_now() -> String {
     )
 }
 
-fn main() -> Result<()> {
+/// Errors are reported as their message and causes, without a backtrace even with
+/// `RUST_BACKTRACE` set (`dem::cli`); panics, which are bugs, keep theirs.
+fn main() -> std::process::ExitCode {
+    dem::cli::exit_code(program())
+}
+
+fn program() -> Result<()> {
     let cli = Cli::parse();
     std::fs::create_dir_all(&cli.out).with_context(|| format!("creating {:?}", cli.out))?;
     let device = match &cli.device {

@@ -5,4 +5,4 @@ pub mod avalanche;
 pub mod hopper;
 mod run;
 
-pub use run::{RunConfig, RunSummary, Sample, run, stop_requested};
+pub use run::{RunConfig, RunSummary, Sample, exit_status, run, stop_requested};

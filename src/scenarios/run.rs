@@ -2,8 +2,8 @@
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
-use std::sync::OnceLock;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, OnceLock};
 use std::time::Instant;
 
 use dem_runtime::{DemError, Result, Simulation, VtkSeries, Wall, write_atomically};
@@ -32,9 +32,11 @@ pub struct RunConfig {
     pub checkpoint_every: u64,
     /// Catch SIGINT, SIGTERM and SIGHUP during the run: the run stops after the current step,
     /// writes a last frame, CSV row and checkpoint, and returns with [`RunSummary::interrupted`]
-    /// set. A second signal ends the process at once (exit status 130); the files on disk stay
-    /// whole. The handler is process-wide and stays installed: outside a run it ends the process
-    /// (status 130) as the default action would.
+    /// and [`RunSummary::signal`] set. A second signal ends the process at once, with the
+    /// conventional status 128 + the signal's number ([`exit_status`]: 130 for SIGINT, 143 for
+    /// SIGTERM, 129 for SIGHUP); the files on disk stay whole. The handler is process-wide and
+    /// stays installed: outside a run it ends the process with that status, as the default action
+    /// would end it by the signal.
     pub handle_signals: bool,
     /// Continue the series of an earlier run in `out` (after [`Simulation::from_checkpoint`]):
     /// keep its CSV rows and ParaView frames before the simulation's time and append to them.
@@ -68,6 +70,8 @@ pub struct RunSummary {
     pub checkpoint: PathBuf,
     /// Whether a signal (SIGINT, SIGTERM or SIGHUP) stopped the run early.
     pub interrupted: bool,
+    /// The number of the signal that stopped the run (`None` when none did).
+    pub signal: Option<i32>,
 }
 
 impl RunSummary {
@@ -81,6 +85,19 @@ impl RunSummary {
             rate * particles as f64
         )
     }
+
+    /// The exit status a program should end with after this run: `None` when it ran to its
+    /// end; after a signal, 128 + the signal's number ([`exit_status`]), as shells report a
+    /// process ended by that signal, so that scripts see the run is not complete.
+    pub fn exit_status(&self) -> Option<i32> {
+        self.signal.map(exit_status)
+    }
+}
+
+/// The conventional exit status of a process ended by signal `signal`: 128 + its number (130
+/// for SIGINT, 143 for SIGTERM, 129 for SIGHUP).
+pub fn exit_status(signal: i32) -> i32 {
+    128 + signal
 }
 
 /// Runs `sim` to `config.end_time`, writing a CSV time series (and ParaView frames) every
@@ -95,7 +112,8 @@ impl RunSummary {
 /// error the last good checkpoint stays (when the state is still good, e.g. after an I/O error,
 /// a checkpoint of it is written first). With `handle_signals`, SIGINT or SIGTERM stops the run
 /// after the current step with a last frame and a checkpoint, from which
-/// [`Simulation::from_checkpoint`] and `resume` continue.
+/// [`Simulation::from_checkpoint`] and `resume` continue; [`RunSummary::exit_status`] is then
+/// the status to end the program with.
 ///
 /// # Errors
 /// Device errors, guards raised (contact overflows, [`DemError::Unstable`]) and I/O errors; the
@@ -141,6 +159,7 @@ pub fn run(
         pvd: series.as_ref().map(VtkSeries::index_path),
         checkpoint: checkpoint.clone(),
         interrupted: false,
+        signal: None,
     };
     let mut output = |sim: &Simulation, summary: &mut RunSummary| -> Result<()> {
         let state = sim.state()?;
@@ -222,6 +241,7 @@ pub fn run(
             }
             if stop {
                 summary.interrupted = true;
+                summary.signal = signals.as_ref().and_then(Signals::received_signal);
                 break;
             }
         }
@@ -248,33 +268,58 @@ pub fn run(
 }
 
 /// What the process-wide SIGINT/SIGTERM/SIGHUP handler (ctrlc; installed once) does: with no
-/// run armed, end the process (exit status 130) as the default action would; with one armed,
-/// the first signal asks the run to stop, a second ends the process.
+/// run armed, end the process with [`exit_status`] of the signal, as the default action would
+/// end it by the signal; with one armed, the first signal asks the run to stop, a second ends
+/// the process.
 static ARMED: AtomicUsize = AtomicUsize::new(0);
-static REQUESTED: AtomicBool = AtomicBool::new(false);
+/// The number of the signal that asked the armed run to stop (0: none).
+static STOP_SIGNAL: AtomicUsize = AtomicUsize::new(0);
 static INSTALLED: OnceLock<std::result::Result<(), String>> = OnceLock::new();
+/// The signals handled: SIGINT, SIGTERM and SIGHUP (ctrlc's set with its `termination` feature).
+const HANDLED: [i32; 3] = [
+    signal_hook::consts::SIGINT,
+    signal_hook::consts::SIGTERM,
+    signal_hook::consts::SIGHUP,
+];
 
 /// Whether a signal has asked the armed run to stop (it stops after the current step).
 pub fn stop_requested() -> bool {
-    REQUESTED.load(Ordering::SeqCst)
+    STOP_SIGNAL.load(Ordering::SeqCst) != 0
 }
 
 /// The handler armed for the length of a run.
 ///
-/// Not signal-hook: it chains to the handler it replaces, and the LLVM inside PoCL installs one
-/// for SIGINT that restores the default action and re-raises, which kills the process. ctrlc
-/// replaces the handler and runs ours on its own thread.
+/// Not signal-hook alone: it chains to the handler it replaces, and the LLVM inside PoCL
+/// installs one for SIGINT that restores the default action and re-raises, which kills the
+/// process. ctrlc replaces the handler and runs ours on its own thread, but does not say which
+/// signal came. So signal-hook's flags are registered after ctrlc (they chain to ctrlc's
+/// handler, not to LLVM's) and record the number of the signal for ours to read.
 struct Signals;
 
 impl Signals {
     fn register() -> Result<Signals> {
         let installed = INSTALLED.get_or_init(|| {
-            ctrlc::set_handler(|| {
-                if ARMED.load(Ordering::SeqCst) == 0 || REQUESTED.swap(true, Ordering::SeqCst) {
-                    std::process::exit(130);
+            let last = Arc::new(AtomicUsize::new(0));
+            let seen = Arc::clone(&last);
+            ctrlc::set_handler(move || {
+                let signal = take_signal(&seen);
+                let code = exit_status(signal);
+                if ARMED.load(Ordering::SeqCst) == 0 {
+                    std::process::exit(code);
+                }
+                let first = STOP_SIGNAL
+                    .compare_exchange(0, signal as usize, Ordering::SeqCst, Ordering::SeqCst)
+                    .is_ok();
+                if !first {
+                    std::process::exit(code);
                 }
             })
-            .map_err(|e| e.to_string())
+            .map_err(|e| e.to_string())?;
+            for signal in HANDLED {
+                signal_hook::flag::register_usize(signal, Arc::clone(&last), signal as usize)
+                    .map_err(|e| format!("signal {signal}: {e}"))?;
+            }
+            Ok(())
         });
         if let Err(message) = installed {
             return Err(DemError::Io {
@@ -282,7 +327,7 @@ impl Signals {
                 source: std::io::Error::other(message.clone()),
             });
         }
-        REQUESTED.store(false, Ordering::SeqCst);
+        STOP_SIGNAL.store(0, Ordering::SeqCst);
         ARMED.fetch_add(1, Ordering::SeqCst);
         Ok(Signals)
     }
@@ -290,12 +335,37 @@ impl Signals {
     fn received(&self) -> bool {
         stop_requested()
     }
+
+    /// The number of the signal that asked the run to stop.
+    fn received_signal(&self) -> Option<i32> {
+        match STOP_SIGNAL.load(Ordering::SeqCst) {
+            0 => None,
+            n => i32::try_from(n).ok(),
+        }
+    }
+}
+
+/// The number of the signal that woke ctrlc's thread, taken from `last` (reset to 0 for the
+/// next one). signal-hook's flag is set in the same signal handler as ctrlc is woken, just after
+/// it, so it is waited for (briefly); SIGINT if it never shows.
+fn take_signal(last: &AtomicUsize) -> i32 {
+    let start = Instant::now();
+    loop {
+        let n = last.swap(0, Ordering::SeqCst);
+        if n != 0 {
+            return i32::try_from(n).unwrap_or(signal_hook::consts::SIGINT);
+        }
+        if start.elapsed().as_secs_f64() > 1.0 {
+            return signal_hook::consts::SIGINT;
+        }
+        std::thread::yield_now();
+    }
 }
 
 impl Drop for Signals {
     fn drop(&mut self) {
         ARMED.fetch_sub(1, Ordering::SeqCst);
-        REQUESTED.store(false, Ordering::SeqCst);
+        STOP_SIGNAL.store(0, Ordering::SeqCst);
     }
 }
 

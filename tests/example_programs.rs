@@ -1,0 +1,154 @@
+//! The scenario programs as a user runs them (`examples/hopper.rs`, `examples/avalanche.rs`):
+//! a user error prints its message and causes, never a stack backtrace, even with
+//! `RUST_BACKTRACE=1`; SIGTERM and SIGINT stop a run with a checkpoint and the conventional exit
+//! statuses 143 and 130.
+//!
+//! The examples are built here with the profile of this test (`cargo build --example`, a no-op
+//! when `cargo test` has just built them), so the binaries run are never stale.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+use std::time::{Duration, Instant};
+
+/// The path of example `name`, built first.
+fn example(name: &str) -> PathBuf {
+    let exe = std::env::current_exe().unwrap();
+    // target/<profile dir>/deps/<this test>
+    let profile_dir = exe.parent().unwrap().parent().unwrap();
+    let profile = if profile_dir.ends_with("release") {
+        "bench"
+    } else {
+        "test"
+    };
+    let status = Command::new(env!("CARGO"))
+        .args(["build", "--quiet", "--profile", profile, "--example", name])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .status()
+        .unwrap();
+    assert!(status.success(), "building example {name}: {status}");
+    let path = profile_dir.join("examples").join(name);
+    assert!(path.exists(), "{} missing", path.display());
+    path
+}
+
+fn text(output: &Output) -> String {
+    format!(
+        "status {:?}\n--- stdout\n{}\n--- stderr\n{}",
+        output.status,
+        String::from_utf8_lossy(&output.stdout),
+        String::from_utf8_lossy(&output.stderr)
+    )
+}
+
+fn out_dir(what: &str) -> PathBuf {
+    std::env::temp_dir().join(format!(
+        "dem-example-programs-{}-{what}",
+        std::process::id()
+    ))
+}
+
+#[test]
+fn a_user_error_prints_its_message_and_causes_without_a_backtrace() {
+    let out = out_dir("errors");
+    let cases: [(&str, &[&str], &[&str]); 3] = [
+        (
+            "hopper",
+            &["fill", "--count", "8", "--table", "foo"],
+            &[
+                "error: --table \"foo\": expected s1, s2, s5 or a bucket count\n",
+                "  caused by: invalid digit found in string\n",
+            ],
+        ),
+        (
+            "hopper",
+            &["fill", "--size", "9"],
+            &["error: --size 9: the paper's levels are 1 to 5\n"],
+        ),
+        (
+            "avalanche",
+            &["--size", "9"],
+            &["error: --size 9: the paper's levels are 1 to 6\n"],
+        ),
+    ];
+    for (name, args, expected) in cases {
+        let output = Command::new(example(name))
+            .args(args)
+            .arg("--out")
+            .arg(&out)
+            .env("RUST_BACKTRACE", "1")
+            .env("RUST_LIB_BACKTRACE", "1")
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert_eq!(
+            output.status.code(),
+            Some(1),
+            "{name} {args:?}: {}",
+            text(&output)
+        );
+        for line in expected {
+            assert!(stderr.contains(line), "{name} {args:?}: {}", text(&output));
+        }
+        assert!(
+            !stderr.to_lowercase().contains("backtrace"),
+            "{name} {args:?} printed a backtrace: {}",
+            text(&output)
+        );
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn sigterm_and_sigint_stop_a_run_with_statuses_143_and_130() {
+    let hopper = example("hopper");
+    for (signal, status) in [("TERM", 143), ("INT", 130)] {
+        let out = out_dir(signal);
+        let _ = std::fs::remove_dir_all(&out);
+        let mut child = Command::new(&hopper)
+            .args([
+                "fill",
+                "--count",
+                "8",
+                "--end-time",
+                "1000",
+                "--quiet",
+                "--no-vtk",
+            ])
+            .args(["--output-interval", "0.01", "--out"])
+            .arg(&out)
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        // The first CSV row is written at step 0, after the handler is armed.
+        let start = Instant::now();
+        while !out.join("fill.csv").exists() {
+            if child.try_wait().unwrap().is_some() {
+                let output = child.wait_with_output().unwrap();
+                panic!("{signal}: ended before the run started: {}", text(&output));
+            }
+            assert!(
+                start.elapsed() < Duration::from_secs(600),
+                "{signal}: no CSV"
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let kill = Command::new("kill")
+            .arg(format!("-{signal}"))
+            .arg(child.id().to_string())
+            .status()
+            .unwrap();
+        assert!(kill.success());
+        let output = child.wait_with_output().unwrap();
+        assert_eq!(
+            output.status.code(),
+            Some(status),
+            "SIG{signal}: {}",
+            text(&output)
+        );
+        let stdout = String::from_utf8_lossy(&output.stdout);
+        assert!(stdout.contains("stopped by a signal"), "{}", text(&output));
+        assert!(out.join("fill.ckpt").exists(), "{}", text(&output));
+        std::fs::remove_dir_all(&out).unwrap();
+    }
+}
