@@ -18,11 +18,21 @@
 //!
 //! Polygons draw their outline, meshes every triangle's outline, planes a square of half-size
 //! `plane_extent` around their point (or nothing when `plane_extent` is not positive).
+//!
+//! [`Image::draw_legend`] then adds the legend: the simulated time and a colour bar with the
+//! quantity, its units and its scale ([`Legend::speed`] for the speed colouring, whose top is
+//! [`speed_scale`]), in a built-in bitmap font (no font library).
+
+mod colormap;
+mod font;
+mod legend;
 
 use std::path::Path;
 
+use colormap::{to_byte, viridis};
 use dem_runtime::{DemError, ParticleStates, Result, Wall, WallShape};
 use glam::DVec3;
+pub use legend::Legend;
 
 /// Relative margin that [`View::fit`] leaves around the box.
 const FIT_MARGIN: f64 = 0.05;
@@ -251,7 +261,8 @@ impl Image {
 ///   since time 0, e.g. from `Simulation::wall_offsets`; missing offsets count as zero).
 /// * `max_speed`: the speed drawn with the colormap's top colour (yellow); slower particles
 ///   run down to dark purple at rest and faster ones are clamped. `None`, or a value that is
-///   not positive and finite, uses the largest speed in `state` (or 1 when all are at rest).
+///   not positive and finite, uses the largest speed in `state` (or 1 when all are at rest):
+///   [`speed_scale`] says which, for the legend ([`Image::draw_legend`] with [`Legend::speed`]).
 /// * `plane_extent`: half-size of the square drawn for each plane wall, around its point;
 ///   planes are skipped when it is not positive and finite.
 ///
@@ -413,6 +424,30 @@ fn clip(a: DVec3, b: DVec3, width: f64, height: f64) -> Option<(DVec3, DVec3)> {
     (t0 <= t1).then(|| (a + d * t0, a + d * t1))
 }
 
+/// The speed of particle `i` (zero when its velocity is missing).
+fn particle_speed(state: &ParticleStates, i: usize) -> f64 {
+    state
+        .velocities
+        .get(i)
+        .map_or(0.0, |v| DVec3::from_array(*v).length())
+}
+
+/// The speed [`render`] draws with the colour map's top colour, for its `max_speed` argument:
+/// `max_speed` when it is positive and finite, else the largest finite speed of the particles
+/// in `state` (those with a position and a radius), or 1 when all are at rest. The colour bar of
+/// [`Legend::speed`] runs from 0 to it.
+pub fn speed_scale(state: &ParticleStates, max_speed: Option<f64>) -> f64 {
+    let count = state.positions.len().min(state.radii.len());
+    let top = match max_speed {
+        Some(s) if s.is_finite() && s > 0.0 => s,
+        _ => (0..count)
+            .map(|i| particle_speed(state, i))
+            .filter(|s| s.is_finite())
+            .fold(0.0, f64::max),
+    };
+    if top > 0.0 { top } else { 1.0 }
+}
+
 /// Mean disc area, in pixels, above which [`draw_particles`] sorts the particles nearest first:
 /// then most pixels of farther particles fail the cheap depth test, which pays for the sort.
 const SORT_ABOVE_PX2: f64 = 16.0;
@@ -425,20 +460,8 @@ fn draw_particles(
     max_speed: Option<f64>,
 ) {
     let count = state.positions.len().min(state.radii.len());
-    let speed = |i: usize| {
-        state
-            .velocities
-            .get(i)
-            .map_or(0.0, |v| DVec3::from_array(*v).length())
-    };
-    let top = match max_speed {
-        Some(s) if s.is_finite() && s > 0.0 => s,
-        _ => (0..count)
-            .map(speed)
-            .filter(|s| s.is_finite())
-            .fold(0.0, f64::max),
-    };
-    let top = if top > 0.0 { top } else { 1.0 };
+    let speed = |i: usize| particle_speed(state, i);
+    let top = speed_scale(state, max_speed);
     let (width, height) = (target.width, target.height);
     let mut draw = |i: usize| {
         let radius = state.radii[i];
@@ -557,60 +580,6 @@ fn wall_polygons(
         }
     }
     polygons
-}
-
-/// A channel in `[0, 1]` as a byte (clamped, rounded).
-fn to_byte(c: f64) -> u8 {
-    (c.clamp(0.0, 1.0) * 255.0).round() as u8
-}
-
-/// The viridis colormap at `t ∈ [0, 1]` (clamped), as RGB in `[0, 1]`: a degree-6 polynomial
-/// fit (within about 2 % of the matplotlib table).
-fn viridis(t: f64) -> [f64; 3] {
-    const C: [[f64; 3]; 7] = [
-        [
-            0.277_727_327_223_417_7,
-            0.005_407_344_544_966_578,
-            0.334_099_805_335_306_1,
-        ],
-        [
-            0.105_093_043_108_577_4,
-            1.404_613_529_898_575,
-            1.384_590_162_594_685,
-        ],
-        [
-            -0.330_861_828_725_556_3,
-            0.214_847_559_468_213,
-            0.095_095_163_028_236_59,
-        ],
-        [
-            -4.634_230_498_983_486,
-            -5.799_100_973_351_585,
-            -19.332_440_956_279_87,
-        ],
-        [
-            6.228_269_936_347_081,
-            14.179_933_366_805_09,
-            56.690_552_600_681_05,
-        ],
-        [
-            4.776_384_997_670_288,
-            -13.745_145_377_746_01,
-            -65.353_032_633_372_34,
-        ],
-        [
-            -5.435_455_855_934_631,
-            4.645_852_612_178_535,
-            26.312_435_249_583_2,
-        ],
-    ];
-    let t = t.clamp(0.0, 1.0);
-    std::array::from_fn(|a| {
-        C.iter()
-            .rev()
-            .fold(0.0, |acc, c| acc * t + c[a])
-            .clamp(0.0, 1.0)
-    })
 }
 
 #[cfg(test)]

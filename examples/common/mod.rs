@@ -90,7 +90,8 @@ pub struct RunArgs {
 }
 
 /// Renders the final state of `sim` to `<out>/<name>.png`, framing the box `min ..= max` seen from
-/// `eye` (z up); returns the path.
+/// `eye` (z up), with the legend (the simulated time and the speed's colour bar, 0 to the largest
+/// speed, in m/s); returns the path.
 pub fn write_png(
     sim: &dem::runtime::Simulation,
     walls: &[dem::runtime::Wall],
@@ -100,7 +101,10 @@ pub fn write_png(
     eye: [f64; 3],
 ) -> Result<PathBuf> {
     let view = dem::render::View::fit(min, max, eye, [0.0, 0.0, 1.0], 1200, 900);
-    let image = dem::render::render(&sim.state()?, walls, &sim.wall_offsets()?, &view, None, 0.0);
+    let state = sim.state()?;
+    let mut image = dem::render::render(&state, walls, &sim.wall_offsets()?, &view, None, 0.0);
+    let top = dem::render::speed_scale(&state, None);
+    image.draw_legend(&dem::render::Legend::speed(top, Some(sim.time())));
     let path = out.join(format!("{name}.png"));
     image.write_png(&path)?;
     Ok(path)

@@ -223,3 +223,163 @@ fn viridis_matches_reference_points() {
         }
     }
 }
+
+/// Pixels that differ between two images of the same size.
+fn differences(a: &Image, b: &Image) -> Vec<(u32, u32)> {
+    let mut out = Vec::new();
+    for y in 0..a.height {
+        for x in 0..a.width {
+            if a.pixel(x, y) != b.pixel(x, y) {
+                out.push((x, y));
+            }
+        }
+    }
+    out
+}
+
+fn inside(r: legend::Rect, (x, y): (u32, u32)) -> bool {
+    x >= r.x && x < r.x + r.width && y >= r.y && y < r.y + r.height
+}
+
+#[test]
+fn the_legend_shows_the_colour_scale_with_its_units_and_the_time() {
+    let view = View::fit(
+        [-2.0, -1.5, -1.0],
+        [2.0, 1.5, 1.0],
+        [0.0, 0.0, 1.0],
+        [0.0, 1.0, 0.0],
+        1200,
+        900,
+    );
+    let state = particles(&[([1.0, 0.0, 0.0], 0.3, 2.0), ([-1.0, 0.0, 0.0], 0.3, 0.5)]);
+    let scene = render(&state, &[], &[], &view, None, 1.0);
+    // The scale render used: the fastest particle's speed, or the given one.
+    assert_eq!(speed_scale(&state, None), 2.0);
+    assert_eq!(speed_scale(&state, Some(5.0)), 5.0);
+    assert_eq!(speed_scale(&particles(&[([0.0; 3], 0.1, 0.0)]), None), 1.0);
+    let legend = Legend::speed(speed_scale(&state, None), Some(0.25));
+    let mut image = scene.clone();
+    image.draw_legend(&legend);
+    assert_ne!(image, scene);
+
+    let layout = legend::layout(&legend, 1200, 900);
+    assert_eq!(layout.scale, 3);
+    assert_eq!(layout.title.2, "speed (m/s)");
+    assert_eq!(layout.labels[0].2, "0");
+    assert_eq!(layout.labels[1].2, "2.00");
+    assert_eq!(
+        layout.time.as_ref().map(|t| t.2.as_str()),
+        Some("t = 0.2500 s")
+    );
+    // The bar runs through the colour map, dark purple on the left to yellow on the right.
+    let bar = layout.bar;
+    assert!(bar.width >= 64 * 3 && bar.height == 15, "{bar:?}");
+    for row in [bar.y, bar.y + bar.height / 2, bar.y + bar.height - 1] {
+        for i in 0..bar.width {
+            let t = (f64::from(i) + 0.5) / f64::from(bar.width);
+            assert_eq!(
+                image.pixel(bar.x + i, row),
+                Some(viridis(t).map(to_byte)),
+                "{i}"
+            );
+        }
+    }
+    let left = image.pixel(bar.x, bar.y).unwrap();
+    let right = image.pixel(bar.x + bar.width - 1, bar.y).unwrap();
+    assert!(left[2] > left[1] && left[0] < 100, "{left:?}");
+    assert!(
+        right[0] > 200 && right[1] > 200 && right[2] < 100,
+        "{right:?}"
+    );
+    // Text is drawn where each line goes: dark pixels in the box of the title, of each label
+    // and of the time.
+    let lines = [
+        layout.title.clone(),
+        layout.labels[0].clone(),
+        layout.labels[1].clone(),
+    ]
+    .into_iter()
+    .chain(layout.time.clone());
+    for (x, y, text) in lines {
+        let r = legend::Rect {
+            x,
+            y,
+            width: font::text_width(&text, 3),
+            height: font::GLYPH_HEIGHT * 3,
+        };
+        let dark = (r.y..r.y + r.height)
+            .flat_map(|j| (r.x..r.x + r.width).map(move |i| (i, j)))
+            .filter(|&(i, j)| image.pixel(i, j).is_some_and(|p| p.iter().all(|&c| c < 60)))
+            .count();
+        assert!(dark > 20 * text.len(), "{text:?}: {dark} dark pixels");
+    }
+    // Nothing changes outside the panel, and the panel lies in the top-left corner.
+    let panel = layout.panel;
+    assert!(
+        panel.x + panel.width < 600 && panel.y + panel.height < 300,
+        "{panel:?}"
+    );
+    assert!(
+        differences(&scene, &image)
+            .into_iter()
+            .all(|p| inside(panel, p))
+    );
+
+    // Another time changes the picture, only in the time line.
+    let mut later = scene.clone();
+    later.draw_legend(&Legend::speed(2.0, Some(0.5)));
+    let changed = differences(&image, &later);
+    assert!(!changed.is_empty());
+    let (tx, ty, text) = layout.time.clone().unwrap();
+    let time_box = legend::Rect {
+        x: tx,
+        y: ty,
+        width: font::text_width(&text, 3),
+        height: font::GLYPH_HEIGHT * 3,
+    };
+    assert!(changed.into_iter().all(|p| inside(time_box, p)));
+    // Another scale changes the labels; no time, no time line.
+    let mut faster = scene.clone();
+    faster.draw_legend(&Legend::speed(4.0, Some(0.25)));
+    assert_ne!(faster, image);
+    assert_eq!(
+        legend::layout(&Legend::speed(4.0, None), 1200, 900).time,
+        None
+    );
+    // A small image gets the smallest font; a tiny one is clipped, not out of bounds.
+    assert_eq!(legend::layout(&legend, 200, 150).scale, 1);
+    let mut tiny = Image::blank(8, 6);
+    tiny.draw_legend(&legend);
+    assert_eq!(tiny.rgb.len(), 8 * 6 * 3);
+}
+
+#[test]
+fn legend_numbers_and_the_font() {
+    let value = legend::format_value;
+    assert_eq!(value(0.0), "0");
+    assert_eq!(value(2.4567), "2.46");
+    assert_eq!(value(24.567), "24.6");
+    assert_eq!(value(1234.6), "1235");
+    assert_eq!(value(0.012345), "0.0123");
+    assert_eq!(value(1.2345e-5), "1.23e-5");
+    assert_eq!(value(123456.0), "1.23e5");
+    let time = legend::format_time;
+    assert_eq!(time(0.25), "0.2500");
+    assert_eq!(time(12.0), "12.0000");
+    assert_eq!(time(0.0), "0.0000");
+    assert_eq!(time(1.234e-4), "1.23e-4");
+    // Every glyph is 7 rows of 5 columns; every character the legend writes has its own glyph.
+    for (c, rows) in font::GLYPHS {
+        assert!(
+            rows.iter()
+                .all(|r| r.chars().count() == 5 && r.chars().all(|b| b == ' ' || b == '#')),
+            "{c:?}"
+        );
+    }
+    let question = font::glyph('?');
+    for c in "t = 0123456789.e-+ s speed (m/s) ABCXYZ abcxyz%".chars() {
+        assert!(c == '?' || font::glyph(c) != question, "{c:?} has no glyph");
+    }
+    assert_eq!(font::glyph('€'), question);
+    assert_eq!(font::text_width("ab", 2), 11 * 2);
+}
