@@ -15,8 +15,10 @@ fn example(name: &str) -> PathBuf {
     let exe = std::env::current_exe().unwrap();
     // target/<profile dir>/deps/<this test>
     let profile_dir = exe.parent().unwrap().parent().unwrap();
+    // `cargo test` builds into target/debug with the test profile, `cargo test --release` into
+    // target/release with the release profile.
     let profile = if profile_dir.ends_with("release") {
-        "bench"
+        "release"
     } else {
         "test"
     };
@@ -151,4 +153,72 @@ fn sigterm_and_sigint_stop_a_run_with_statuses_143_and_130() {
         assert!(out.join("fill.ckpt").exists(), "{}", text(&output));
         std::fs::remove_dir_all(&out).unwrap();
     }
+}
+
+/// `text` with every run of white space made one space (Markdown wraps its lines anywhere).
+fn one_line(text: &str) -> String {
+    text.split_whitespace().collect::<Vec<_>>().join(" ")
+}
+
+#[test]
+fn the_default_time_steps_are_what_the_help_and_the_docs_say() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let readme = one_line(&std::fs::read_to_string(root.join("README.md")).unwrap());
+    let verification =
+        one_line(&std::fs::read_to_string(root.join("docs/verification.md")).unwrap());
+    for (doc, phrase) in [
+        (
+            &readme,
+            "(of the Rayleigh time: 0.2 for the hopper, 0.1 for the avalanche by default)",
+        ),
+        (&readme, "20 % of the Rayleigh time (the hopper's default)"),
+        (&readme, "under 0.13 % at 10 % (the avalanche's)"),
+        (
+            &verification,
+            "their defaults are 20 % of the Rayleigh time for the hopper and 10 % for the avalanche",
+        ),
+        (&verification, "These give about **12 steps per contact**"),
+    ] {
+        assert!(doc.contains(phrase), "the docs lack {phrase:?}");
+    }
+    assert!(!readme.contains("the examples' default"));
+
+    let help = Command::new(example("hopper"))
+        .args(["fill", "--help"])
+        .output()
+        .unwrap();
+    let help = one_line(&String::from_utf8_lossy(&help.stdout));
+    for phrase in [
+        "0.2 for the hopper, 0.1 for the avalanche",
+        "Both defaults give about 12 steps per Hertz contact",
+    ] {
+        assert!(help.contains(phrase), "--help lacks {phrase:?}: {help}");
+    }
+
+    // What the programs do with no --dt-fraction (they print it before running).
+    let out = out_dir("defaults");
+    let runs: [(&str, &[&str], &str); 2] = [
+        (
+            "hopper",
+            &["fill", "--count", "8"],
+            "(20 % of the Rayleigh time, 12 steps per contact)",
+        ),
+        (
+            "avalanche",
+            &["--count", "8", "--radius", "0.1"],
+            "(10 % of the Rayleigh time, 12 steps per contact)",
+        ),
+    ];
+    for (name, args, expected) in runs {
+        let output = Command::new(example(name))
+            .args(args)
+            .args(["--end-time", "0.002", "--quiet", "--no-vtk", "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(output.status.success(), "{name}: {}", text(&output));
+        let stdout = String::from_utf8_lossy(&output.stdout);
+        assert!(stdout.contains(expected), "{name}: {}", text(&output));
+    }
+    let _ = std::fs::remove_dir_all(&out);
 }

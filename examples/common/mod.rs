@@ -57,7 +57,16 @@ pub struct RunArgs {
     #[arg(long, value_enum, default_value_t = PrecisionArg::F64)]
     pub precision: PrecisionArg,
     /// Time step as a fraction of the smallest particle's Rayleigh time (default: the
-    /// scenario's, 0.2 for the hopper, 0.1 for the avalanche whose impacts are faster).
+    /// scenario's, 0.2 for the hopper, 0.1 for the avalanche, whose impacts are faster).
+    ///
+    /// Both defaults give about 12 steps per Hertz contact at the fastest impact the scene
+    /// allows (the run prints the number), fewer than the 100 that docs/verification.md asks for
+    /// accurate single impacts (about 0.02 for the hopper, 0.01 for the avalanche). Measured (docs/benchmarks.md, "Run time against error", on an H200): a
+    /// hopper discharge's mass flow rate at 0.2 is within 1.2 % (f64) / 2.1 % (f32) of a run at
+    /// 0.025, and at 0.1 within 1.4 % / 0.4 %, all inside that measurement's noise (1.2 %). Chung
+    /// & Ooi impacts at 10 and 20 steps per contact (docs/verification.md) keep the peak overlap,
+    /// force and contact time within 0.6 %, and the restitution within 4.7 % at 10 steps and
+    /// 0.08 % at 20.
     #[arg(long)]
     pub dt_fraction: Option<f64>,
     /// Simulated time between outputs (ParaView frame and CSV row), in s.
