@@ -2,7 +2,8 @@
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
-use std::sync::{Mutex, MutexGuard, OnceLock, PoisonError};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard, OnceLock, PoisonError};
 use std::time::Instant;
 
 use dem_runtime::{DemError, Result, Simulation, VtkSeries, Wall, write_atomically};
@@ -31,10 +32,12 @@ pub struct RunConfig {
     pub checkpoint_every: u64,
     /// Catch SIGINT, SIGTERM and SIGHUP during the run: the run stops after the current step,
     /// writes a last frame, CSV row and checkpoint, and returns with [`RunSummary::interrupted`]
-    /// set. A second signal ends the process at once (exit status 130); the files on disk stay
-    /// whole. The handler is process-wide and stays installed: outside a run it ends the process
-    /// (status 130) as the default action would. Runs armed at the same time (threads, or a run
-    /// started from another's callback) are each asked to stop by the first signal.
+    /// and [`RunSummary::signal`] set. A second signal ends the process at once, with the
+    /// conventional status 128 + the signal's number ([`exit_status`]: 130 for SIGINT, 143 for
+    /// SIGTERM, 129 for SIGHUP); the files on disk stay whole. The handler is process-wide and
+    /// stays installed: outside a run it ends the process with that status, as the default action
+    /// would end it by the signal. Runs armed at the same time (threads, or a run started from
+    /// another's callback) are each asked to stop by the first signal.
     pub handle_signals: bool,
     /// Continue the series of an earlier run in `out` (after [`Simulation::from_checkpoint`]):
     /// keep its CSV rows and ParaView frames before the simulation's time and append to them.
@@ -68,6 +71,8 @@ pub struct RunSummary {
     pub checkpoint: PathBuf,
     /// Whether a signal (SIGINT, SIGTERM or SIGHUP) stopped the run early.
     pub interrupted: bool,
+    /// The number of the signal that stopped the run (`None` when none did).
+    pub signal: Option<i32>,
 }
 
 impl RunSummary {
@@ -81,6 +86,19 @@ impl RunSummary {
             rate * particles as f64
         )
     }
+
+    /// The exit status a program should end with after this run: `None` when it ran to its
+    /// end; after a signal, 128 + the signal's number ([`exit_status`]), as shells report a
+    /// process ended by that signal, so that scripts see the run is not complete.
+    pub fn exit_status(&self) -> Option<i32> {
+        self.signal.map(exit_status)
+    }
+}
+
+/// The conventional exit status of a process ended by signal `signal`: 128 + its number (130
+/// for SIGINT, 143 for SIGTERM, 129 for SIGHUP).
+pub fn exit_status(signal: i32) -> i32 {
+    128 + signal
 }
 
 /// Runs `sim` to `config.end_time`, writing a CSV time series (and ParaView frames) every
@@ -95,7 +113,8 @@ impl RunSummary {
 /// error the last good checkpoint stays (when the state is still a good one, e.g. after an I/O
 /// error, a checkpoint of it is written first; a step that failed part-way is never saved).
 /// With `handle_signals`, SIGINT or SIGTERM stops the run after the current step with a last
-/// frame and a checkpoint, from which [`Simulation::from_checkpoint`] and `resume` continue.
+/// frame and a checkpoint, from which [`Simulation::from_checkpoint`] and `resume` continue;
+/// [`RunSummary::exit_status`] is then the status to end the program with.
 ///
 /// # Errors
 /// Device errors, guards raised (contact overflows, [`DemError::Unstable`]) and I/O errors; the
@@ -141,6 +160,7 @@ pub fn run(
         pvd: series.as_ref().map(VtkSeries::index_path),
         checkpoint: checkpoint.clone(),
         interrupted: false,
+        signal: None,
     };
     let mut output = |sim: &Simulation, summary: &mut RunSummary| -> Result<()> {
         let state = sim.state()?;
@@ -222,6 +242,7 @@ pub fn run(
             }
             if stop {
                 summary.interrupted = true;
+                summary.signal = signals.as_ref().and_then(Signals::received_signal);
                 break;
             }
         }
@@ -250,9 +271,9 @@ pub fn run(
 }
 
 /// What the process-wide SIGINT/SIGTERM/SIGHUP handler (ctrlc; installed once) does: with no
-/// run armed, end the process (exit status 130) as the default action would; with runs armed,
-/// the first signal asks every one of them to stop, and a second one while any of them has not
-/// yet stopped ends the process.
+/// run armed, end the process with [`exit_status`] of the signal, as the default action would
+/// end it by the signal; with runs armed, the first signal asks every one of them to stop, and
+/// a second one while any of them has not yet stopped ends the process.
 ///
 /// Each armed run keeps the signal count it started from and stops once the count has passed
 /// it, so a run that starts or ends does not clear a stop asked of another one (the state is
@@ -261,6 +282,8 @@ pub fn run(
 struct Armed {
     /// Signals received while a run was armed.
     signals: u64,
+    /// The number of the last of them.
+    last_signal: i32,
     /// The armed runs: id and the signal count when it was armed.
     runs: Vec<(u64, u64)>,
     /// The next run's id.
@@ -276,10 +299,17 @@ impl Armed {
 
 static ARMED: Mutex<Armed> = Mutex::new(Armed {
     signals: 0,
+    last_signal: 0,
     runs: Vec::new(),
     next_id: 0,
 });
 static INSTALLED: OnceLock<std::result::Result<(), String>> = OnceLock::new();
+/// The signals handled: SIGINT, SIGTERM and SIGHUP (ctrlc's set with its `termination` feature).
+const HANDLED: [i32; 3] = [
+    signal_hook::consts::SIGINT,
+    signal_hook::consts::SIGTERM,
+    signal_hook::consts::SIGHUP,
+];
 
 fn armed() -> MutexGuard<'static, Armed> {
     ARMED.lock().unwrap_or_else(PoisonError::into_inner)
@@ -292,9 +322,11 @@ pub fn stop_requested() -> bool {
 
 /// The handler armed for the length of a run.
 ///
-/// Not signal-hook: it chains to the handler it replaces, and the LLVM inside PoCL installs one
-/// for SIGINT that restores the default action and re-raises, which kills the process. ctrlc
-/// replaces the handler and runs ours on its own thread (so it may take a lock).
+/// Not signal-hook alone: it chains to the handler it replaces, and the LLVM inside PoCL
+/// installs one for SIGINT that restores the default action and re-raises, which kills the
+/// process. ctrlc replaces the handler and runs ours on its own thread (so it may take a lock),
+/// but does not say which signal came. So signal-hook's flags are registered after ctrlc (they
+/// chain to ctrlc's handler, not to LLVM's) and record the number of the signal for ours to read.
 struct Signals {
     id: u64,
 }
@@ -302,14 +334,23 @@ struct Signals {
 impl Signals {
     fn register() -> Result<Signals> {
         let installed = INSTALLED.get_or_init(|| {
-            ctrlc::set_handler(|| {
+            let last = Arc::new(AtomicUsize::new(0));
+            let seen = Arc::clone(&last);
+            ctrlc::set_handler(move || {
+                let signal = take_signal(&seen);
                 let mut armed = armed();
                 if armed.runs.is_empty() || armed.pending() {
-                    std::process::exit(130);
+                    std::process::exit(exit_status(signal));
                 }
                 armed.signals += 1;
+                armed.last_signal = signal;
             })
-            .map_err(|e| e.to_string())
+            .map_err(|e| e.to_string())?;
+            for signal in HANDLED {
+                signal_hook::flag::register_usize(signal, Arc::clone(&last), signal as usize)
+                    .map_err(|e| format!("signal {signal}: {e}"))?;
+            }
+            Ok(())
         });
         if let Err(message) = installed {
             return Err(DemError::Io {
@@ -332,6 +373,32 @@ impl Signals {
             .runs
             .iter()
             .any(|&(id, from)| id == self.id && from < armed.signals)
+    }
+
+    /// The number of the signal that asked the run to stop.
+    fn received_signal(&self) -> Option<i32> {
+        if self.received() {
+            Some(armed().last_signal)
+        } else {
+            None
+        }
+    }
+}
+
+/// The number of the signal that woke ctrlc's thread, taken from `last` (reset to 0 for the
+/// next one). signal-hook's flag is set in the same signal handler as ctrlc is woken, just after
+/// it, so it is waited for (briefly); SIGINT if it never shows.
+fn take_signal(last: &AtomicUsize) -> i32 {
+    let start = Instant::now();
+    loop {
+        let n = last.swap(0, Ordering::SeqCst);
+        if n != 0 {
+            return i32::try_from(n).unwrap_or(signal_hook::consts::SIGINT);
+        }
+        if start.elapsed().as_secs_f64() > 1.0 {
+            return signal_hook::consts::SIGINT;
+        }
+        std::thread::yield_now();
     }
 }
 
