@@ -111,6 +111,7 @@ fn restart_continues_bit_for_bit() {
 
         let mut first = Simulation::new(&device, &scene(), &options(precision)).unwrap();
         first.run(n).unwrap();
+        let stats = first.search_stats().unwrap();
         let path = temp(&format!("restart-{precision:?}.ckpt"));
         first.checkpoint().unwrap().write(&path).unwrap();
         drop(first);
@@ -119,6 +120,16 @@ fn restart_continues_bit_for_bit() {
         let mut second =
             Simulation::from_checkpoint(&device, &restored, &options(precision)).unwrap();
         assert_eq!(second.steps(), n);
+        // The contact search's counters are those of the stopped run (potential contacts
+        // included, which the checkpoint does not hold).
+        assert!(stats.potential_contacts > 0);
+        assert_eq!(second.search_stats().unwrap(), stats, "{precision:?}");
+        // The record of the run's contact search.
+        let record = dem::runtime::SearchRecord::of(&second.spec().method);
+        assert!(
+            matches!(&record, dem::runtime::SearchRecord::Igm { hash, .. } if hash == "morton")
+        );
+        assert_eq!(restored.search, Some(record));
         second.run(n).unwrap();
         let got = second.checkpoint().unwrap();
         assert_eq!(got.steps, 2 * n);
@@ -177,6 +188,56 @@ fn damaged_checkpoints_are_typed_errors() {
         Err(DemError::Io { .. }) => {}
         other => panic!("{other:?}"),
     }
+}
+
+/// A version-1 file: `good` (version 2) without its search record, which ends the body (tag 1,
+/// the hash name's length and bytes, the table size), framed again.
+fn as_version_1(good: &[u8], hash: &str) -> Vec<u8> {
+    let body = &good[20..good.len() - 4];
+    let record = 1 + 8 + hash.len() + 4;
+    let body = &body[..body.len() - record];
+    let mut file = dem::runtime::CHECKPOINT_MAGIC.to_vec();
+    file.extend(1u32.to_le_bytes());
+    file.extend((body.len() as u64).to_le_bytes());
+    file.extend(body);
+    file.extend(crc32fast_hash(body).to_le_bytes());
+    file
+}
+
+/// CRC-32 (IEEE), as the checkpoint's.
+fn crc32fast_hash(bytes: &[u8]) -> u32 {
+    let mut crc = !0u32;
+    for &b in bytes {
+        crc ^= u32::from(b);
+        for _ in 0..8 {
+            crc = if crc & 1 != 0 {
+                (crc >> 1) ^ 0xEDB8_8320
+            } else {
+                crc >> 1
+            };
+        }
+    }
+    !crc
+}
+
+#[test]
+fn version_1_files_are_still_read() {
+    let device = Device::from_env().unwrap();
+    let mut sim = Simulation::new(&device, &scene(), &options(Precision::F64)).unwrap();
+    sim.run(10).unwrap();
+    let path = temp("v1.ckpt");
+    sim.checkpoint().unwrap().write(&path).unwrap();
+    let good = std::fs::read(&path).unwrap();
+    std::fs::remove_file(&path).unwrap();
+    assert_eq!(good[8..12], dem::runtime::CHECKPOINT_VERSION.to_le_bytes());
+    let mut v2 = Checkpoint::decode(&good, &path).unwrap();
+    let v1 = Checkpoint::decode(&as_version_1(&good, "morton"), &path).unwrap();
+    assert_eq!(v1.search, None, "version 1 did not record the search");
+    assert!(v2.search.is_some());
+    v2.search = None;
+    assert!(v2 == v1, "the rest is the same");
+    let mut restored = Simulation::from_checkpoint(&device, &v1, &options(Precision::F64)).unwrap();
+    restored.run(10).unwrap();
 }
 
 #[test]

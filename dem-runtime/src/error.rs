@@ -260,6 +260,107 @@ pub enum DemError {
     /// An invalid spec.
     #[error(transparent)]
     Spec(#[from] SpecError),
+    /// A large host allocation that the host's memory cannot hold, refused before anything was
+    /// allocated (see [`crate::HostMemory`]).
+    #[error(
+        "{what} needs {bytes} bytes ({}) of host memory, {}",
+        gib(*bytes),
+        host_available(*available, available_from)
+    )]
+    HostMemory {
+        /// What needs the memory, with the option or field that sized it.
+        what: String,
+        /// Bytes needed (the estimated peak).
+        bytes: u64,
+        /// Bytes available, when known.
+        available: Option<u64>,
+        /// Where `available` was read (`MemAvailable in /proc/meminfo`), or why it is unknown.
+        available_from: &'static str,
+    },
+    /// A command-line option outside its limits, or in conflict with another option or with the
+    /// checkpoint a run continues.
+    #[error(
+        "{option}{}: {problem}",
+        if value.is_empty() { String::new() } else { format!(" {value}") }
+    )]
+    InvalidOption {
+        /// The option as the user types it (`--dt-fraction`).
+        option: String,
+        /// The value given (empty for a flag).
+        value: String,
+        /// What is wrong and what is accepted.
+        problem: String,
+    },
+    /// What a command-line option asked for, refused by the runtime: the option (with its value)
+    /// and the runtime's own error, which names the runtime's field.
+    #[error("{option}: {error}")]
+    OptionRefused {
+        /// The option or options that led to the error, as typed (`--count 5000000`).
+        option: String,
+        /// The runtime's error.
+        error: Box<DemError>,
+    },
+    /// A run's output folder is, or lies inside, an existing file.
+    #[error(
+        "{}: name a folder with --out (it is created when missing), or move the file away",
+        if folder == path {
+            format!("the output folder {folder} is an existing file, not a folder")
+        } else {
+            format!("the output folder {folder} lies inside {path}, an existing file")
+        }
+    )]
+    OutputIsFile {
+        /// The output folder given.
+        folder: String,
+        /// The file: the folder itself or a folder above it.
+        path: String,
+    },
+    /// A run's output folder holds the files of an earlier run of the same series, which a new
+    /// run would replace or mix with its own.
+    #[error("{}", run_exists(folder, name, files))]
+    RunExists {
+        /// The output folder.
+        folder: String,
+        /// The series (`fill`, `discharge`, `avalanche`).
+        name: String,
+        /// The earlier run's files found there (names within the folder).
+        files: Vec<String>,
+    },
+}
+
+/// `bytes` in GiB, for messages.
+fn gib(bytes: u64) -> String {
+    format!("{:.1} GiB", bytes as f64 / (1u64 << 30) as f64)
+}
+
+/// The end of [`DemError::HostMemory`]'s message.
+fn host_available(available: Option<u64>, from: &str) -> String {
+    match available {
+        Some(a) => format!("more than the {a} bytes ({}) available ({from})", gib(a)),
+        None => format!("which could not be allocated (the memory available is unknown: {from})"),
+    }
+}
+
+/// [`DemError::RunExists`]'s message: the files (the first few), and what to do.
+fn run_exists(folder: &str, name: &str, files: &[String]) -> String {
+    let shown: Vec<&str> = files.iter().take(4).map(String::as_str).collect();
+    let more = files.len().saturating_sub(shown.len());
+    let list = if more > 0 {
+        format!("{} and {more} more", shown.join(", "))
+    } else {
+        shown.join(", ")
+    };
+    let checkpoint = format!("{name}.ckpt");
+    let resume = if files.contains(&checkpoint) {
+        let path = std::path::Path::new(folder).join(&checkpoint);
+        format!(", --resume {} to continue it", path.display())
+    } else {
+        String::new()
+    };
+    format!(
+        "the output folder {folder} holds an earlier {name} run ({list}): pass --overwrite to \
+         remove that run's files and start afresh{resume}, or choose another --out"
+    )
 }
 
 impl DemError {

@@ -41,8 +41,9 @@ pub use cl::memory::{BufferRecord, Category, MemoryPlan, MemoryReport, MemoryTra
 pub use dem_codegen::{Features, HashFunction, Precision, Spec, TableSize};
 pub use error::{DemError, Result};
 pub use io::atomic::write_atomically;
-pub use io::checkpoint::{CHECKPOINT_MAGIC, CHECKPOINT_VERSION, Checkpoint};
+pub use io::checkpoint::{CHECKPOINT_MAGIC, CHECKPOINT_VERSION, Checkpoint, SearchRecord};
 pub use io::vtk::{VtkSeries, write_particles_vtp, write_walls_vtp};
+pub use model::host_memory::{HostMemory, MEMINFO_PATH};
 pub use model::materials::{
     HertzImpact, Material, PairConstants, damping_for_restitution, hertz_contact_time,
     rayleigh_time,

@@ -5,12 +5,14 @@
 //! features and capacities, time step, step count, gravity, materials, walls (with their current
 //! velocities and displacements), particle materials, and the raw device bytes of positions,
 //! velocities, angular velocities, forces, torques, contact lists, tangential histories and wall
-//! contacts, so a restored run continues bit for bit. Files are written to a temporary name and
-//! renamed, so a crash never leaves a half-written checkpoint under the final name.
+//! contacts, so a restored run continues bit for bit; from version 2 on, it ends with the run's
+//! contact search ([`SearchRecord`]). Version 1 files (without it) are still read. Files are
+//! written to a temporary name and renamed, so a crash never leaves a half-written checkpoint
+//! under the final name.
 
 use std::path::Path;
 
-use dem_codegen::{Features, Precision};
+use dem_codegen::{Features, Precision, SearchMethod};
 
 use crate::error::{DemError, Result};
 use crate::model::materials::Material;
@@ -20,8 +22,67 @@ use crate::model::walls::{Wall, WallShape};
 
 /// The file's first bytes.
 pub const CHECKPOINT_MAGIC: &[u8; 8] = b"DEMCKPT\0";
-/// The format version this build writes and reads.
-pub const CHECKPOINT_VERSION: u32 = 1;
+/// The format version this build writes; it reads this one and version 1.
+pub const CHECKPOINT_VERSION: u32 = 2;
+
+/// The contact search of the run that wrote a checkpoint (recorded from format version 2 on):
+/// what a continued run compares its own options with. The search holds no state between steps,
+/// so a run may continue with another one; the record says which it was.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum SearchRecord {
+    /// The infinite grid method.
+    Igm {
+        /// The hash function's name ([`dem_codegen::HashFunction::name`]; a uniform hash's wrap
+        /// follows from the domain and is not recorded).
+        hash: String,
+        /// Buckets of the hash table.
+        table_size: u32,
+    },
+    /// The uniform grid method.
+    Ugm {
+        /// Cells per axis.
+        dims: [u32; 3],
+        /// Particles per cell.
+        bucket_capacity: u32,
+    },
+}
+
+impl SearchRecord {
+    /// The record of a spec's search method.
+    pub fn of(method: &SearchMethod) -> SearchRecord {
+        match *method {
+            SearchMethod::Igm { hash, table_size } => SearchRecord::Igm {
+                hash: hash.name().to_string(),
+                table_size,
+            },
+            SearchMethod::Ugm {
+                dims,
+                bucket_capacity,
+            } => SearchRecord::Ugm {
+                dims,
+                bucket_capacity,
+            },
+        }
+    }
+}
+
+impl std::fmt::Display for SearchRecord {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            SearchRecord::Igm { hash, table_size } => {
+                write!(f, "IGM with the {hash} hash and {table_size} buckets")
+            }
+            SearchRecord::Ugm {
+                dims,
+                bucket_capacity,
+            } => write!(
+                f,
+                "UGM of {} × {} × {} cells of {bucket_capacity} particles",
+                dims[0], dims[1], dims[2]
+            ),
+        }
+    }
+}
 
 /// Raw device bytes of every state buffer (in the spec's precision).
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -59,6 +120,8 @@ pub struct Checkpoint {
     pub steps: u64,
     /// Wall displacements since time 0.
     pub wall_offsets: Vec<[f64; 3]>,
+    /// The run's contact search (`None` in version 1 files, which did not record it).
+    pub search: Option<SearchRecord>,
     /// The walls as saved: wall contact state is restored only while `scene.walls` equals them.
     pub(crate) saved_walls: Vec<Wall>,
     /// The particle materials as saved: the device state holds masses from their densities.
@@ -262,6 +325,22 @@ impl Checkpoint {
         w.u32s(&r.wall_counts);
         w.u32s(&r.wall_ids);
         w.bytes(&r.wall_history);
+        match &self.search {
+            None => w.u8(0),
+            Some(SearchRecord::Igm { hash, table_size }) => {
+                w.u8(1);
+                w.bytes(hash.as_bytes());
+                w.u32(*table_size);
+            }
+            Some(SearchRecord::Ugm {
+                dims,
+                bucket_capacity,
+            }) => {
+                w.u8(2);
+                dims.iter().for_each(|&d| w.u32(d));
+                w.u32(*bucket_capacity);
+            }
+        }
         w.0
     }
 
@@ -302,10 +381,12 @@ impl Checkpoint {
             return Err(corrupt(path, "not a dem checkpoint (bad magic)"));
         }
         let version = u32::from_le_bytes([data[8], data[9], data[10], data[11]]);
-        if version != CHECKPOINT_VERSION {
+        if version != CHECKPOINT_VERSION && version != 1 {
             return Err(corrupt(
                 path,
-                format!("format version {version}; this build reads version {CHECKPOINT_VERSION}"),
+                format!(
+                    "format version {version}; this build reads versions 1 to {CHECKPOINT_VERSION}"
+                ),
             ));
         }
         let mut len = [0u8; 8];
@@ -419,6 +500,27 @@ impl Checkpoint {
             wall_ids: r.u32s("wall contact ids")?,
             wall_history: r.bytes("wall history")?,
         };
+        let search = if version == 1 {
+            None
+        } else {
+            match r.u8()? {
+                0 => None,
+                1 => {
+                    let name = r.bytes("hash name")?;
+                    let hash = String::from_utf8(name)
+                        .map_err(|_| corrupt(path, "the hash name is not UTF-8"))?;
+                    Some(SearchRecord::Igm {
+                        hash,
+                        table_size: r.u32()?,
+                    })
+                }
+                2 => Some(SearchRecord::Ugm {
+                    dims: [r.u32()?, r.u32()?, r.u32()?],
+                    bucket_capacity: r.u32()?,
+                }),
+                other => return Err(corrupt(path, format!("unknown search tag {other}"))),
+            }
+        };
         if r.at != body.len() {
             return Err(corrupt(
                 path,
@@ -478,6 +580,7 @@ impl Checkpoint {
             dt,
             steps,
             wall_offsets,
+            search,
             saved_walls: walls_copy,
             saved_materials,
             raw,

@@ -11,6 +11,7 @@ use crate::cl::device::Device;
 use crate::cl::launch::{DeclaredKernel, KernelTimes, Launcher};
 use crate::cl::programs::ProgramKey;
 use crate::error::{DemError, Result};
+use crate::model::host_memory::HostMemory;
 use crate::model::scene::Scene;
 use crate::model::time_step::{TimeStepPolicy, TimeStepReport};
 use crate::search::ContactSearch;
@@ -27,7 +28,9 @@ impl Simulation {
     /// device, build or allocation failures, or an overflow in the first contact search;
     /// [`DemError::InitialOverlap`] when particles start overlapping each other or a wall beyond
     /// [`SimulationOptions::max_initial_overlap`]; [`DemError::InvalidInput`] for particles
-    /// farther from the origin than the precision resolves ([`Scene::check_precision`]).
+    /// farther from the origin than the precision resolves ([`Scene::check_precision`]);
+    /// [`DemError::HostMemory`] when the host cannot hold the simulation's upload and checkpoints
+    /// ([`SimulationPlan::host_bytes`]).
     pub fn new(device: &Device, scene: &Scene, options: &SimulationOptions) -> Result<Simulation> {
         let mut sim = Simulation::build(device, scene, options, true)?;
         sim.prescribe_wall_velocities()?;
@@ -117,10 +120,14 @@ impl Simulation {
                 (None, _) => Ok(()),
             }
         };
-        let plan = SimulationPlan::checked(scene, options, precision, step)?;
+        let n = scene.particles.len();
+        let plan = SimulationPlan::checked(scene, n, options, precision, step)?;
         let spec = *plan.spec();
         device.check_spec(&spec)?;
         device.check_plan(&plan.memory, "simulation")?;
+        HostMemory::detect().check(plan.host_bytes(), || {
+            format!("a simulation of {n} particles (its upload and checkpoints)")
+        })?;
         let positions = plan.allocate_positions(device, scene)?;
         let search = ContactSearch::from_plan(device, plan.search.clone(), &positions)?;
         let state = plan.allocate(device, scene, positions)?;

@@ -17,6 +17,7 @@ use crate::cl::memory::{Category, MemoryPlan};
 use crate::cl::real::{Real4Buffer, RealBuffer};
 use crate::error::{DemError, Result};
 use crate::model::materials;
+use crate::model::particles::{MAX_PARTICLES, Particle};
 use crate::model::scene::Scene;
 use crate::model::walls::WallElements;
 use crate::search::lists::ContactListBuffers;
@@ -35,7 +36,38 @@ pub struct SimulationPlan {
     spec: Spec,
     /// The walls laid out for the device (`None` without walls).
     walls: Option<WallElements>,
+    /// Particles planned for.
+    particles: u64,
 }
+
+/// The buffers [`Simulation::checkpoint`](crate::Simulation::checkpoint) reads back.
+const CHECKPOINT_BUFFERS: [&str; 11] = [
+    "pos_radius",
+    "vel_inv_mass",
+    "omega_inv_inertia",
+    "force",
+    "torque",
+    "contact_n",
+    "contact_ids",
+    "history",
+    "wall_contact_n",
+    "wall_contact_ids",
+    "wall_history",
+];
+
+/// Host bytes per particle of a checkpoint besides its raw device state: the state read back
+/// (three `[f64; 4]` arrays and the [`ParticleStates`](crate::ParticleStates) made from them),
+/// the checkpoint's particles, and their materials.
+const CHECKPOINT_BYTES_PER_PARTICLE: u64 =
+    3 * 32 + 3 * 24 + 8 + std::mem::size_of::<Particle>() as u64 + 4;
+
+/// Host bytes per particle of the upload when a simulation is built: centres and radii, the
+/// positions converted, velocities and inverse masses, angular velocities and inverse inertias,
+/// materials and the empty contact counts.
+const BUILD_BYTES_PER_PARTICLE: u64 = 24 + 8 + 32 + 32 + 32 + 4 + 2 * 4;
+
+/// Host bytes per particle that a simulation keeps: its masses and inertias.
+const KEPT_BYTES_PER_PARTICLE: u64 = 2 * 8;
 
 /// Tangential history of one contact list, current and previous.
 pub(crate) struct History {
@@ -99,7 +131,54 @@ impl SimulationPlan {
     /// An invalid scene or options ([`DemError::InvalidInput`] naming the field), a UGM grid too
     /// large to address, or walls that cannot be converted to device elements.
     pub fn new(scene: &Scene, options: &SimulationOptions) -> Result<SimulationPlan> {
-        SimulationPlan::checked(scene, options, || Ok(()), || Ok(()))
+        let n = scene.particles.len();
+        SimulationPlan::checked(scene, n, options, || Ok(()), || Ok(()))
+    }
+
+    /// Plans the simulation of a scene like `scene` with `particles` particles, without building
+    /// that scene: its materials and walls, and particles whose physics and largest radius are
+    /// those of `scene`'s (a few representatives, e.g. the corners of a lattice). Memory grows
+    /// with the particle count alone, so this is the plan of the full scene: what a scenario
+    /// checks against the host ([`SimulationPlan::host_bytes`]) and the device before it builds
+    /// a large scene.
+    ///
+    /// # Errors
+    /// Those of [`SimulationPlan::new`]; [`DemError::InvalidInput`] for `particles` outside
+    /// 1 ..= [`MAX_PARTICLES`].
+    pub fn for_particle_count(
+        scene: &Scene,
+        particles: usize,
+        options: &SimulationOptions,
+    ) -> Result<SimulationPlan> {
+        if particles == 0 || particles > MAX_PARTICLES {
+            return Err(DemError::InvalidInput {
+                field: "particles".into(),
+                value: particles.to_string(),
+                limit: format!("must be between 1 and {MAX_PARTICLES}"),
+            });
+        }
+        SimulationPlan::checked(scene, particles, options, || Ok(()), || Ok(()))
+    }
+
+    /// Host memory a simulation of this plan needs at its peak, in bytes, besides the scene it is
+    /// built from: what it keeps (masses and inertias), and the larger of the upload when it is
+    /// built and a checkpoint taken and written (its raw device state read back, encoded and
+    /// framed, three copies, with the particle state read back). Output written by a run loop
+    /// (frames, CSV rows) comes on top.
+    pub fn host_bytes(&self) -> u64 {
+        let n = self.particles;
+        let raw = self
+            .memory
+            .buffers
+            .iter()
+            .filter(|b| CHECKPOINT_BUFFERS.contains(&b.name.as_str()))
+            .fold(0u64, |sum, b| sum.saturating_add(b.bytes));
+        let checkpoint = raw
+            .saturating_mul(3)
+            .saturating_add(n.saturating_mul(CHECKPOINT_BYTES_PER_PARTICLE));
+        let build = n.saturating_mul(BUILD_BYTES_PER_PARTICLE);
+        n.saturating_mul(KEPT_BYTES_PER_PARTICLE)
+            .saturating_add(checkpoint.max(build))
     }
 
     /// [`SimulationPlan::new`] with the simulation's own checks in their places: `precision`
@@ -107,6 +186,7 @@ impl SimulationPlan {
     /// meets the checks in the order it always did).
     pub(crate) fn checked(
         scene: &Scene,
+        particles: usize,
         options: &SimulationOptions,
         precision: impl FnOnce() -> Result<()>,
         time_step: impl FnOnce() -> Result<()>,
@@ -123,8 +203,8 @@ impl SimulationPlan {
                 limit: "a wall motion needs a scene with walls".into(),
             });
         }
-        let n = scene.particles.len() as u64;
-        let search = SearchPlan::new(&options.search, scene.particles.len(), scene.max_radius())?;
+        let n = particles as u64;
+        let search = SearchPlan::new(&options.search, particles, scene.max_radius())?;
         let spec = Spec {
             features,
             ..search.spec
@@ -192,6 +272,7 @@ impl SimulationPlan {
             memory,
             spec,
             walls,
+            particles: n,
         })
     }
 

@@ -6,7 +6,7 @@ use dem_codegen::Features;
 use crate::cl::device::Device;
 use crate::cl::real::Real4Buffer;
 use crate::error::{DemError, Result};
-use crate::io::checkpoint::{Checkpoint, RawState};
+use crate::io::checkpoint::{Checkpoint, RawState, SearchRecord};
 use crate::model::particles::Particle;
 use crate::solver::Simulation;
 use crate::solver::options::{SimulationOptions, default_speed_bound};
@@ -142,6 +142,7 @@ impl Simulation {
             saved_walls: scene.walls.clone(),
             saved_materials: scene.materials.clone(),
             wall_offsets: self.wall_offsets()?,
+            search: Some(SearchRecord::of(&self.spec.method)),
             scene,
             precision: self.spec.precision,
             features: Features {
@@ -236,6 +237,11 @@ impl Simulation {
         )?;
         let d = device.clone();
         sim.state.positions.write_bytes(&d, &raw.pos_radius)?;
+        // One search at the restored positions, for its counters (the potential contacts of
+        // `search_stats`); the contact lists it writes are replaced by the checkpoint's below,
+        // which it found at these same positions.
+        sim.search.run(&sim.state.positions)?;
+        sim.search.check()?;
         sim.state
             .velocities
             .write_bytes(&d, "checkpoint velocities", &raw.velocities)?;
