@@ -8,7 +8,8 @@
 //! * [`macros`] (`dem-macros`): procedural macros of the kernel DSL, also at the crate root:
 //!   [`hash`], [`body_force`], [`wall_motion`], [`kernel`] (`#[dem::hash]`, ...; the DSL
 //!   reference is in their crate's docs, the host types in [`codegen::dsl`]);
-//! * [`scenarios`]: the paper's hopper fill, hopper discharge and avalanche, and their run loop;
+//! * [`scenarios`]: the paper's hopper fill, hopper discharge and avalanche, their run loop, and
+//!   the command line of their examples;
 //! * [`render`]: a small headless renderer of particles and walls to PNG.
 
 pub mod render;

@@ -1,7 +1,7 @@
 //! SIGINT and SIGTERM during a scenario run (the run loop of `examples/hopper.rs` and
 //! `examples/avalanche.rs`): the run stops after the current step with a last frame, CSV row and
 //! checkpoint, the ParaView series is whole, and the run resumes from the checkpoint, continuing
-//! the series and the CSV.
+//! the series and the CSV (the row at the stop keeps its contact counts).
 //!
 //! The signal is raised by the process itself from the output callback, at a known step, so the
 //! test does not depend on timing. Its own test binary: the handlers are process-wide.
@@ -26,6 +26,7 @@ fn config(out: PathBuf, end_time: f64, resume: bool) -> RunConfig {
         checkpoint_every: 0,
         handle_signals: true,
         resume,
+        overwrite: false,
     }
 }
 
@@ -33,7 +34,7 @@ fn config(out: PathBuf, end_time: f64, resume: bool) -> RunConfig {
 fn a_signal_stops_the_run_with_a_checkpoint_and_the_run_resumes() {
     let device = Device::from_env().unwrap();
     let r = 0.08;
-    let scene = hopper::fill_scene(r, hopper::lattice_side(r));
+    let scene = hopper::fill_scene(r, hopper::lattice_side(r)).unwrap();
     let dt = 0.2 * rayleigh_time(&scene.materials[0], r);
     let mut options =
         SimulationOptions::new(SearchOptions::igm(HashFunction::Morton, TableSize::S2), dt);
@@ -66,6 +67,8 @@ fn a_signal_stops_the_run_with_a_checkpoint_and_the_run_resumes() {
         .unwrap();
         assert!(summary.interrupted);
         assert_eq!((summary.steps, sim.steps()), (11, 11));
+        let stopped = *summary.rows.last().unwrap();
+        assert!(stopped.3 > 0, "potential contacts at the stop: {stopped:?}");
         let checkpoint = Checkpoint::read(&summary.checkpoint).unwrap();
         assert_eq!(checkpoint.steps, 11);
         // The file holds exactly the state the run stopped in.
@@ -125,6 +128,14 @@ fn a_signal_stops_the_run_with_a_checkpoint_and_the_run_resumes() {
         assert_eq!(steps, [0, 10, 11, 20, 30]);
         let csv = std::fs::read_to_string(&summary.csv).unwrap();
         assert_eq!(csv.lines().count(), 1 + 5, "{csv}");
+        // The row at the stop, written again by the resumed run from the restored state: its
+        // contacts and potential contacts as before the stop (not 0).
+        let restart = summary.rows.iter().find(|r| r.0 == stopped.0).unwrap();
+        assert_eq!(
+            (restart.2, restart.3),
+            (stopped.2, stopped.3),
+            "contacts and potential contacts at the restart"
+        );
         assert_eq!(Checkpoint::read(&summary.checkpoint).unwrap().steps, 30);
         std::fs::remove_dir_all(&out).unwrap();
     }

@@ -138,7 +138,7 @@ fn simulation_plan_lists_every_buffer_the_simulation_allocates() {
     use dem::runtime::{Material, Particle, Precision, Scene, Wall};
     use dem::scenarios::hopper;
     // Hopper walls (polygons), friction and rotation.
-    let fill = hopper::fill_scene(0.05, 4);
+    let fill = hopper::fill_scene(0.05, 4).unwrap();
     let (min, max) = hopper::domain(false);
     // No walls, no friction, no rotation.
     let mut bare = Scene {

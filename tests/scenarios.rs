@@ -26,6 +26,7 @@ fn config(name: &str, end_time: f64, output_every: u64, vtk: bool) -> RunConfig 
         checkpoint_every: 0,
         handle_signals: false,
         resume: false,
+        overwrite: false,
     }
 }
 
@@ -54,7 +55,7 @@ fn inside_hopper(p: [f64; 3], r: f64) -> bool {
 fn hopper_fill_settles_inside_then_discharges() {
     let device = Device::from_env().unwrap();
     let r = 0.04;
-    let scene = hopper::fill_scene(r, hopper::lattice_side(r));
+    let scene = hopper::fill_scene(r, hopper::lattice_side(r)).unwrap();
     assert_eq!(scene.particles.len(), 12 * 12 * 12);
     let mut sim = Simulation::new(&device, &scene, &options(&scene, 0.2, 5.0)).unwrap();
     let fill = run(
@@ -147,7 +148,7 @@ fn hopper_fill_settles_inside_then_discharges() {
 #[test]
 fn avalanche_front_advances_and_stops() {
     let device = Device::from_env().unwrap();
-    let scene = avalanche::scene(1000, 0.2);
+    let scene = avalanche::scene(1000, 0.2).unwrap();
     // The uniform grid refuses any particle that leaves the domain: the runout is closed.
     let mut o = options(&scene, 0.1, 22.0);
     let (lo, hi) = avalanche::domain();

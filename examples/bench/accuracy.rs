@@ -148,7 +148,7 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
         crate::Scale::Small => (0.3, (0.1, 0.3)),
     };
     let side = hopper::lattice_side(radius);
-    let fill = hopper::fill_scene(radius, side);
+    let fill = hopper::fill_scene(radius, side)?;
     let tr = rayleigh_time(&hopper::particle_material(), radius);
     let fill_dt = 0.1 * tr;
     let mut fill_sim = Simulation::new(&ctx.device, &fill, &options(fill_dt, Precision::F64))?;

@@ -54,7 +54,7 @@ impl Problem {
                 if side.pow(3) != count {
                     bail!("{}: {count} is not a cubic lattice", self.label());
                 }
-                let mut scene = hopper::fill_scene(radius, side);
+                let mut scene = hopper::fill_scene(radius, side)?;
                 if self == Problem::Discharge {
                     scene.walls = hopper::discharge_walls();
                 }
@@ -64,7 +64,7 @@ impl Problem {
                 if !avalanche::block_fits(count, radius) {
                     bail!("AVA: {count} particles of radius {radius} do not fit the chute");
                 }
-                Ok(avalanche::scene(count, radius))
+                Ok(avalanche::scene(count, radius)?)
             }
         }
     }

@@ -13,7 +13,7 @@
 //! Coordinates: x runs down the slope and along the runout (the chute's top edge is at x = 0, its
 //! foot at x = 40 cos 35°), y across, z up (the runout floor is z = 0).
 
-use dem_runtime::{Material, Particle, Scene, Wall};
+use dem_runtime::{DemError, HostMemory, MAX_PARTICLES, Material, Particle, Result, Scene, Wall};
 
 /// The paper's particle counts and radii.
 pub const PAPER_SIZES: [(usize, f64); 6] = [
@@ -81,18 +81,27 @@ pub fn foot() -> f64 {
 /// The lattice of the released block: cells along the slope, across and deep, with
 /// `along × across × deep` within 1 % of `count`, the block's cross-section as close as possible
 /// to the nominal 10 m × 1 m (searched around it), and the count as close as possible after that.
+/// Defined for every input: a radius that is not finite and positive gives `(count.max(1), 1,
+/// 1)`, and the cells per axis saturate (check [`block_fits`] and [`block_count`]).
 pub fn block_lattice(count: usize, radius: f64) -> (usize, usize, usize) {
     let d = 2.0 * radius;
-    let across0 = (BLOCK_WIDTH / d).round().max(1.0) as i64;
-    let deep0 = (BLOCK_DEPTH / d).round().max(1.0) as i64;
-    type Rank = (bool, i64, usize);
-    let mut best: Option<(Rank, (usize, usize, usize))> = None;
+    if !(d.is_finite() && d > 0.0) {
+        return (count.max(1), 1, 1);
+    }
+    // Cells across and deep: at most 2^40 each, so that every product below fits an i128.
+    let cells = |extent: f64| (extent / d).round().clamp(1.0, (1u64 << 40) as f64) as i128;
+    let (across0, deep0) = (cells(BLOCK_WIDTH), cells(BLOCK_DEPTH));
+    let count = count as i128;
+    type Rank = (bool, i128, i128);
+    let mut best: Option<(Rank, (i128, i128, i128))> = None;
     for across in (across0 - 8).max(1)..=across0 + 8 {
         for deep in (deep0 - 2).max(1)..=deep0 + 2 {
-            let along = ((count as f64) / (across * deep) as f64).round().max(1.0) as i64;
-            let n = (along * across * deep) as usize;
-            let error = n.abs_diff(count);
-            let within = error as f64 <= 0.01 * count as f64;
+            let area = across * deep;
+            // Rounded to the nearest, at least 1.
+            let along = ((count + area / 2) / area).max(1);
+            let n = along * across * deep;
+            let error = (n - count).abs();
+            let within = error * 100 <= count;
             // Ranked: within 1 % first, then the shape closest to nominal, then the count.
             let rank = (
                 !within,
@@ -100,11 +109,23 @@ pub fn block_lattice(count: usize, radius: f64) -> (usize, usize, usize) {
                 error,
             );
             if best.is_none_or(|(b, _)| rank < b) {
-                best = Some((rank, (along as usize, across as usize, deep as usize)));
+                best = Some((rank, (along, across, deep)));
             }
         }
     }
-    best.map_or((count.max(1), 1, 1), |(_, shape)| shape)
+    let size = |v: i128| usize::try_from(v).unwrap_or(usize::MAX);
+    best.map_or((size(count).max(1), 1, 1), |(_, (a, b, c))| {
+        (size(a), size(b), size(c))
+    })
+}
+
+/// Particles of the block of [`block_lattice`]`(count, radius)`, when at most [`MAX_PARTICLES`].
+pub fn block_count(count: usize, radius: f64) -> Option<usize> {
+    let (along, across, deep) = block_lattice(count, radius);
+    along
+        .checked_mul(across)
+        .and_then(|n| n.checked_mul(deep))
+        .filter(|&n| n <= MAX_PARTICLES)
 }
 
 /// The chute, runout, mounds and dam as walls (convex polygons).
@@ -192,30 +213,22 @@ pub fn block_fits(count: usize, radius: f64) -> bool {
     (across as f64) * d < CHUTE_WIDTH && (along as f64) * d < SLOPE_LENGTH / 2.0
 }
 
-/// The avalanche: `count` particles (within 1 %) of `radius` on a lattice aligned with the slope,
-/// resting on it just below the back wall, under gravity (check [`block_fits`] first).
-pub fn scene(count: usize, radius: f64) -> Scene {
+/// Particle `(i, j, k)` (along, across, deep) of a block of `across` cells across, at rest on
+/// the slope just below the back wall.
+fn block_particle(radius: f64, across: usize, [i, j, k]: [usize; 3]) -> Particle {
     let (theta, _, h) = slope();
-    let (along, across, deep) = block_lattice(count, radius);
     let d = 2.0 * radius;
     // Unit vectors down the slope and normal to it.
     let (ux, uz) = (theta.cos(), -theta.sin());
     let (nx, nz) = (theta.sin(), theta.cos());
-    let mut particles = Vec::with_capacity(along * across * deep);
-    for k in 0..deep {
-        for j in 0..across {
-            for i in 0..along {
-                let s = radius * 1.01 + d * i as f64; // along the slope from the back wall
-                let n = radius * 1.01 + d * k as f64; // above the slope
-                let y = -(across as f64 - 1.0) * radius + d * j as f64;
-                particles.push(Particle::at(
-                    [s * ux + n * nx, y, h + s * uz + n * nz],
-                    radius,
-                    0,
-                ));
-            }
-        }
-    }
+    let s = radius * 1.01 + d * i as f64; // along the slope from the back wall
+    let n = radius * 1.01 + d * k as f64; // above the slope
+    let y = -(across as f64 - 1.0) * radius + d * j as f64;
+    Particle::at([s * ux + n * nx, y, h + s * uz + n * nz], radius, 0)
+}
+
+/// The avalanche's scene around `particles`: materials, walls, gravity.
+fn frame(particles: Vec<Particle>) -> Scene {
     Scene {
         materials: vec![particle_material()],
         wall_materials: vec![wall_material()],
@@ -223,6 +236,82 @@ pub fn scene(count: usize, radius: f64) -> Scene {
         walls: walls(),
         gravity: [0.0, 0.0, -9.81],
     }
+}
+
+/// Checks the block: a finite positive radius, at least one particle, a block that fits the
+/// chute and has at most [`MAX_PARTICLES`]. Returns its lattice and count.
+fn check_block(count: usize, radius: f64) -> Result<((usize, usize, usize), usize)> {
+    if !(radius.is_finite() && radius > 0.0) {
+        return Err(DemError::InvalidInput {
+            field: "radius".into(),
+            value: radius.to_string(),
+            limit: "must be finite and > 0".into(),
+        });
+    }
+    let invalid = |limit: String| DemError::InvalidInput {
+        field: "count".into(),
+        value: count.to_string(),
+        limit,
+    };
+    if count == 0 {
+        return Err(invalid("must be at least 1".into()));
+    }
+    if !block_fits(count, radius) {
+        return Err(invalid(format!(
+            "the block of particles of radius {radius} m must fit the chute (at most {CHUTE_WIDTH} m \
+             wide and {} m long)",
+            SLOPE_LENGTH / 2.0
+        )));
+    }
+    let n = block_count(count, radius).ok_or_else(|| {
+        invalid(format!(
+            "the block must hold at most {MAX_PARTICLES} particles"
+        ))
+    })?;
+    Ok((block_lattice(count, radius), n))
+}
+
+/// The avalanche: `count` particles (within 1 %) of `radius` on a lattice aligned with the slope,
+/// resting on it just below the back wall, under gravity.
+///
+/// # Errors
+/// [`DemError::InvalidInput`] for a radius that is not finite and positive, no particles, a
+/// block that does not fit the chute ([`block_fits`]) or holds more than [`MAX_PARTICLES`];
+/// [`DemError::HostMemory`] when the host cannot hold the particles (checked before they are
+/// allocated).
+pub fn scene(count: usize, radius: f64) -> Result<Scene> {
+    let ((along, across, deep), n) = check_block(count, radius)?;
+    let mut particles = HostMemory::detect().vec_with_capacity(n, || {
+        format!("the avalanche's block of {along} × {across} × {deep} = {n} particles")
+    })?;
+    for k in 0..deep {
+        for j in 0..across {
+            for i in 0..along {
+                particles.push(block_particle(radius, across, [i, j, k]));
+            }
+        }
+    }
+    Ok(frame(particles))
+}
+
+/// The avalanche's scene with only the corners of its block (1 to 8 particles): its walls,
+/// materials, physics, largest radius and extent, without the memory (see
+/// [`dem_runtime::SimulationPlan::for_particle_count`]).
+///
+/// # Errors
+/// As [`scene`], but for the memory.
+pub fn template(count: usize, radius: f64) -> Result<Scene> {
+    let ((along, across, deep), _) = check_block(count, radius)?;
+    let ends = |n: usize| if n > 1 { vec![0, n - 1] } else { vec![0] };
+    let mut corners = Vec::new();
+    for &k in &ends(deep) {
+        for &j in &ends(across) {
+            for &i in &ends(along) {
+                corners.push(block_particle(radius, across, [i, j, k]));
+            }
+        }
+    }
+    Ok(frame(corners))
 }
 
 /// The domain a uniform grid must cover.
@@ -275,7 +364,7 @@ mod tests {
 
     #[test]
     fn the_scene_is_valid_and_starts_above_the_slope() {
-        let s = scene(2000, 0.1);
+        let s = scene(2000, 0.1).unwrap();
         s.validate().unwrap();
         let (theta, _, h) = slope();
         for p in &s.particles {
@@ -288,5 +377,34 @@ mod tests {
         let cells: f64 = (0..3).map(|a| (hi[a] - lo[a]) / fine).product();
         assert!(cells > 1e9, "{cells}");
         assert_eq!(front_position(&[[1.0, 0.0, 0.0], [3.0, 0.0, 0.0]]), 3.0);
+        let corners = template(2000, 0.1).unwrap();
+        assert_eq!(corners.particles.len(), 8);
+        assert!(corners.particles.iter().all(|c| s.particles.contains(c)));
+    }
+
+    #[test]
+    fn any_count_and_radius_give_a_lattice_or_a_typed_error() {
+        for radius in [
+            0.0,
+            -1.0,
+            f64::NAN,
+            f64::INFINITY,
+            1e-300,
+            5e-324,
+            1e-5,
+            0.1,
+            1e300,
+        ] {
+            for count in [0, 1, 5000, 1 << 40, usize::MAX] {
+                let (a, b, c) = block_lattice(count, radius);
+                assert!(a >= 1 && b >= 1 && c >= 1);
+                let _ = block_fits(count, radius);
+                let _ = block_count(count, radius);
+                if let Err(e) = template(count, radius) {
+                    assert!(matches!(e, DemError::InvalidInput { .. }), "{e}");
+                }
+            }
+        }
+        assert!(scene(1 << 40, 1e-5).is_err(), "beyond MAX_PARTICLES");
     }
 }

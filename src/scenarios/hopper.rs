@@ -8,7 +8,7 @@
 //! the discharge, the orifice's gate is removed and the material falls into a box 8 m × 8 m × 0.5 m
 //! inside, whose floor is at z = −0.5 m.
 
-use dem_runtime::{Material, Particle, Scene, Wall};
+use dem_runtime::{DemError, HostMemory, MAX_PARTICLES, Material, Particle, Result, Scene, Wall};
 
 /// The paper's particle counts and radii: cubic lattices of 49³, 99³, 124³, 142³ and 155³.
 pub const PAPER_SIZES: [(usize, f64); 5] = [
@@ -85,33 +85,37 @@ pub fn box_walls() -> Vec<Wall> {
     ]
 }
 
-/// Spheres per lattice side for `radius`: as many as fit 0.995 m (the paper's lattices).
+/// Spheres per lattice side for `radius`: as many as fit 0.995 m (the paper's lattices), at
+/// least 1 (saturating: a tiny radius gives a side too large for [`fill_scene`], which refuses it).
 pub fn lattice_side(radius: f64) -> usize {
     ((0.995 / (2.0 * radius)).floor() as usize).max(1)
 }
 
-/// The fill: `side³` touching spheres of `radius` on a cubic lattice at the bottom of the cubic
-/// part, at rest, under gravity, with the gate closed.
-pub fn fill_scene(radius: f64, side: usize) -> Scene {
+/// Particles of a lattice of `side` per axis: `side³`, when that is at most [`MAX_PARTICLES`].
+pub fn lattice_count(side: usize) -> Option<usize> {
+    side.checked_mul(side)
+        .and_then(|sq| sq.checked_mul(side))
+        .filter(|&n| n <= MAX_PARTICLES)
+}
+
+/// Particle `(i, j, k)` of the fill's lattice of `side` spheres of `radius` per axis.
+fn lattice_particle(radius: f64, side: usize, [i, j, k]: [usize; 3]) -> Particle {
     let spacing = 2.0 * radius;
     let x0 = -(side as f64 - 1.0) * radius;
     let z0 = PYRAMID_HEIGHT + radius * 1.01;
-    let mut particles = Vec::with_capacity(side * side * side);
-    for k in 0..side {
-        for j in 0..side {
-            for i in 0..side {
-                particles.push(Particle::at(
-                    [
-                        x0 + spacing * i as f64,
-                        x0 + spacing * j as f64,
-                        z0 + spacing * k as f64,
-                    ],
-                    radius,
-                    0,
-                ));
-            }
-        }
-    }
+    Particle::at(
+        [
+            x0 + spacing * i as f64,
+            x0 + spacing * j as f64,
+            z0 + spacing * k as f64,
+        ],
+        radius,
+        0,
+    )
+}
+
+/// The fill's scene around `particles`: materials, the hopper's walls, gravity.
+fn fill_frame(particles: Vec<Particle>) -> Scene {
     Scene {
         materials: vec![particle_material()],
         wall_materials: vec![wall_material()],
@@ -119,6 +123,69 @@ pub fn fill_scene(radius: f64, side: usize) -> Scene {
         walls: hopper_walls(),
         gravity: [0.0, 0.0, -9.81],
     }
+}
+
+/// Checks the fill's lattice: a finite positive radius, and `side³` particles, 1 ..=
+/// [`MAX_PARTICLES`]. Returns the count.
+fn check_lattice(radius: f64, side: usize) -> Result<usize> {
+    if !(radius.is_finite() && radius > 0.0) {
+        return Err(DemError::InvalidInput {
+            field: "radius".into(),
+            value: radius.to_string(),
+            limit: "must be finite and > 0".into(),
+        });
+    }
+    match lattice_count(side) {
+        Some(n) if n > 0 => Ok(n),
+        _ => Err(DemError::InvalidInput {
+            field: "side".into(),
+            value: side.to_string(),
+            limit: format!("side³ particles must be between 1 and {MAX_PARTICLES}"),
+        }),
+    }
+}
+
+/// The fill: `side³` touching spheres of `radius` on a cubic lattice at the bottom of the cubic
+/// part, at rest, under gravity, with the gate closed.
+///
+/// # Errors
+/// [`DemError::InvalidInput`] for a radius that is not finite and positive or a lattice of more
+/// than [`MAX_PARTICLES`]; [`DemError::HostMemory`] when the host cannot hold the particles
+/// (checked before they are allocated).
+pub fn fill_scene(radius: f64, side: usize) -> Result<Scene> {
+    let n = check_lattice(radius, side)?;
+    let mut particles = HostMemory::detect().vec_with_capacity(n, || {
+        format!("the hopper fill's lattice of {side}³ = {n} particles")
+    })?;
+    for k in 0..side {
+        for j in 0..side {
+            for i in 0..side {
+                particles.push(lattice_particle(radius, side, [i, j, k]));
+            }
+        }
+    }
+    Ok(fill_frame(particles))
+}
+
+/// The fill's scene with only the corners of its lattice (1 to 8 particles): its walls,
+/// materials, physics, largest radius and extent, without the memory. With
+/// [`dem_runtime::SimulationPlan::for_particle_count`] it plans the full scene before that is
+/// built.
+///
+/// # Errors
+/// As [`fill_scene`], but for the memory.
+pub fn fill_template(radius: f64, side: usize) -> Result<Scene> {
+    check_lattice(radius, side)?;
+    let ends = if side > 1 { vec![0, side - 1] } else { vec![0] };
+    let mut corners = Vec::new();
+    for &k in &ends {
+        for &j in &ends {
+            for &i in &ends {
+                corners.push(lattice_particle(radius, side, [i, j, k]));
+            }
+        }
+    }
+    Ok(fill_frame(corners))
 }
 
 /// The discharge scene from the fill's scene: the gate removed, the box added.
@@ -162,7 +229,7 @@ mod tests {
         for (count, radius) in PAPER_SIZES {
             let side = lattice_side(radius);
             assert_eq!(side * side * side, count, "radius {radius}");
-            let scene = fill_scene(radius, side);
+            let scene = fill_scene(radius, side).unwrap();
             assert_eq!(scene.particles.len(), count);
             let top = scene
                 .particles
@@ -175,7 +242,7 @@ mod tests {
 
     #[test]
     fn walls_are_valid_and_the_lattice_starts_clear_of_them() {
-        let scene = fill_scene(0.02, lattice_side(0.02));
+        let scene = fill_scene(0.02, lattice_side(0.02)).unwrap();
         scene.validate().unwrap();
         let h = WIDTH / 2.0;
         for p in &scene.particles {
@@ -186,5 +253,33 @@ mod tests {
         discharge.walls = discharge_walls();
         discharge.validate().unwrap();
         assert_eq!(discharge.walls.len(), 8 + 5);
+    }
+
+    #[test]
+    fn the_template_holds_the_lattice_corners_and_bad_lattices_are_refused() {
+        let (r, side) = (0.04, lattice_side(0.04));
+        let full = fill_scene(r, side).unwrap();
+        let corners = fill_template(r, side).unwrap();
+        assert_eq!(corners.particles.len(), 8);
+        for c in &corners.particles {
+            assert!(full.particles.contains(c), "{c:?}");
+        }
+        let top = |s: &Scene| {
+            s.particles
+                .iter()
+                .map(|p| p.position[2])
+                .fold(0.0, f64::max)
+        };
+        assert_eq!(top(&full), top(&corners));
+        assert_eq!(fill_template(0.1, 1).unwrap().particles.len(), 1);
+        for (radius, side) in [(0.0, 2), (f64::NAN, 2), (-1.0, 2), (0.01, 0), (0.01, 1291)] {
+            assert!(
+                matches!(fill_scene(radius, side), Err(DemError::InvalidInput { .. })),
+                "{radius} {side}"
+            );
+        }
+        // A saturated side: no overflow, a typed error.
+        assert_eq!(lattice_side(1e-300), usize::MAX);
+        assert!(fill_scene(1e-300, lattice_side(1e-300)).is_err());
     }
 }

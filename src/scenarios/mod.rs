@@ -1,8 +1,13 @@
-//! The paper's benchmark problems (Section 4) as scenes, and the run loop that writes their
-//! output: ParaView series, a CSV time series, a progress bar and a final checkpoint.
+//! The paper's benchmark problems (Section 4) as scenes, the run loop that writes their output
+//! (ParaView series, a CSV time series, a progress bar and a final checkpoint) into a folder that
+//! holds no other run of the series unless told to replace or continue it, and the examples'
+//! command line ([`cli`]).
 
 pub mod avalanche;
+pub mod cli;
 pub mod hopper;
+mod output;
 mod run;
 
+pub use output::{check_output, is_run_file, prepare_output, run_files};
 pub use run::{RunConfig, RunSummary, Sample, run, stop_requested};

@@ -9,6 +9,8 @@ use std::time::Instant;
 use dem_runtime::{DemError, Result, Simulation, VtkSeries, Wall, write_atomically};
 use indicatif::{ProgressBar, ProgressStyle};
 
+use crate::scenarios::output::{prepare_output, remove_stale};
+
 /// How a scenario runs and what it writes.
 #[derive(Debug, Clone)]
 pub struct RunConfig {
@@ -37,8 +39,13 @@ pub struct RunConfig {
     /// (status 130) as the default action would.
     pub handle_signals: bool,
     /// Continue the series of an earlier run in `out` (after [`Simulation::from_checkpoint`]):
-    /// keep its CSV rows and ParaView frames before the simulation's time and append to them.
+    /// keep its CSV rows and ParaView frames before the simulation's time and append to them;
+    /// its later frames and its picture (`<name>.png`) are removed.
     pub resume: bool,
+    /// Replace an earlier run of the series in `out`: remove its files first (those of
+    /// [`is_run_file`](crate::scenarios::is_run_file), nothing else). Without it (or `resume`)
+    /// a folder holding such a run is refused ([`DemError::RunExists`]).
+    pub overwrite: bool,
 }
 
 /// The scenario's own measurements at an output time.
@@ -97,9 +104,14 @@ impl RunSummary {
 /// after the current step with a last frame and a checkpoint, from which
 /// [`Simulation::from_checkpoint`] and `resume` continue.
 ///
+/// The output folder is checked first ([`prepare_output`](crate::scenarios::prepare_output)): a
+/// file, or an earlier run of the series that the run neither continues (`resume`) nor replaces
+/// (`overwrite`), is refused before anything is written.
+///
 /// # Errors
-/// Device errors, guards raised (contact overflows, [`DemError::Unstable`]) and I/O errors; the
-/// output written until then stays valid.
+/// [`DemError::OutputIsFile`] and [`DemError::RunExists`] for the folder; device errors, guards
+/// raised (contact overflows, [`DemError::Unstable`]) and I/O errors; the output written until
+/// then stays valid.
 pub fn run(
     sim: &mut Simulation,
     walls: &[Wall],
@@ -107,6 +119,7 @@ pub fn run(
     mut sample: impl FnMut(&dem_runtime::ParticleStates, &[f64]) -> Sample,
 ) -> Result<RunSummary> {
     let total = ((config.end_time - sim.time()) / sim.dt()).ceil().max(0.0) as u64;
+    prepare_output(&config.out, &config.name, config.resume, config.overwrite)?;
     std::fs::create_dir_all(&config.out).map_err(|e| DemError::Io {
         path: config.out.display().to_string(),
         source: e,
@@ -118,6 +131,10 @@ pub fn run(
         (true, false) => Some(VtkSeries::new(&config.out, &config.name)?),
         (true, true) => Some(VtkSeries::resume(&config.out, &config.name, before)?),
     };
+    if config.resume {
+        let kept = series.as_ref().map_or(usize::MAX, VtkSeries::frames);
+        remove_stale(&config.out, &config.name, kept)?;
+    }
     let csv = config.out.join(format!("{}.csv", config.name));
     let checkpoint = config.out.join(format!("{}.ckpt", config.name));
     let bar = if config.quiet {

@@ -1,0 +1,284 @@
+//! The command line of the scenario examples (`examples/hopper.rs`, `examples/avalanche.rs`):
+//! its options ([`HopperCli`], [`AvalancheCli`], [`RunArgs`]), the checks that turn what a user
+//! typed into a [`Prepared`] run or a typed error naming the option, and the run.
+//!
+//! Everything a user can type is checked before anything large is allocated: numbers against
+//! their ranges, conflicting options against each other and against the checkpoint a run
+//! continues, the output folder, and the sizes against the host's memory
+//! ([`HostMemory`], at [`HopperCli::prepare`]) and the device's
+//! ([`Prepared::check_device`]) from the plan of the full scene, before that scene is built.
+//!
+//! ```no_run
+//! use clap::Parser;
+//! use dem::scenarios::cli::{self, HopperCli};
+//!
+//! let args = HopperCli::parse();
+//! std::process::exit(cli::main(|host| args.prepare(host)));
+//! ```
+
+mod execute;
+mod prepare;
+mod requests;
+mod search;
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use dem_runtime::{DemError, HostMemory};
+
+pub use execute::{Outcome, write_png};
+pub use prepare::{MAX_STEPS, OUTPUT_BYTES_PER_PARTICLE, Prepared};
+
+/// Contact-search method.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum MethodArg {
+    /// Infinite grid method: a hash table of cells (memory grows with the particles only).
+    Igm,
+    /// Uniform grid method: a dense grid over the whole domain (the baseline).
+    Ugm,
+}
+
+/// Cell hash function of the IGM.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum HashArg {
+    /// Linear index of the cell in a grid the size of the domain, wrapped.
+    Uniform,
+    /// Z-order interleaving of the cell's bits.
+    Morton,
+    /// Carter–Wegman universal hashing modulo 2^61 − 1.
+    UniversalCw,
+    /// Teschner et al.'s XOR of prime multiples.
+    UniversalTeschner,
+}
+
+impl HashArg {
+    /// All hash functions.
+    pub const ALL: [HashArg; 4] = [
+        HashArg::Uniform,
+        HashArg::Morton,
+        HashArg::UniversalCw,
+        HashArg::UniversalTeschner,
+    ];
+
+    /// The runtime's name of the function ([`dem_runtime::HashFunction::name`]).
+    pub fn runtime_name(self) -> &'static str {
+        match self {
+            HashArg::Uniform => "uniform",
+            HashArg::Morton => "morton",
+            HashArg::UniversalCw => "universal_cw",
+            HashArg::UniversalTeschner => "universal_teschner",
+        }
+    }
+
+    /// The value as typed on the command line.
+    pub fn typed(self) -> &'static str {
+        match self {
+            HashArg::Uniform => "uniform",
+            HashArg::Morton => "morton",
+            HashArg::UniversalCw => "universal-cw",
+            HashArg::UniversalTeschner => "universal-teschner",
+        }
+    }
+}
+
+/// Precision.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum PrecisionArg {
+    /// Single precision.
+    F32,
+    /// Double precision (needs cl_khr_fp64).
+    F64,
+}
+
+/// Options of every scenario run.
+#[derive(Debug, Clone, Args)]
+#[command(allow_negative_numbers = true)]
+pub struct RunArgs {
+    /// Contact-search method [default: igm; a continued run: the checkpoint's].
+    #[arg(long, value_enum)]
+    pub method: Option<MethodArg>,
+    /// Cell hash function, IGM only [default: morton; a continued run: the checkpoint's].
+    #[arg(long, value_enum)]
+    pub hash: Option<HashArg>,
+    /// Hash table size, IGM only: s1, s2, s5 (1, 2, 5 × particle count) or a number of buckets
+    /// [default: s5; a continued run: the checkpoint's].
+    #[arg(long, allow_hyphen_values = true)]
+    pub table: Option<String>,
+    /// Precision of the state and of the device arithmetic [default: f64; a continued run: the
+    /// checkpoint's].
+    #[arg(long, value_enum)]
+    pub precision: Option<PrecisionArg>,
+    /// Time step as a fraction of the smallest particle's Rayleigh time, at most 0.4 (default:
+    /// the scenario's, 0.2 for the hopper, 0.1 for the avalanche whose impacts are faster; a
+    /// continued run: the checkpoint's time step).
+    #[arg(long, allow_hyphen_values = true)]
+    pub dt_fraction: Option<f64>,
+    /// Simulated time between outputs (ParaView frame and CSV row), in s.
+    #[arg(long, default_value_t = 0.02, allow_hyphen_values = true)]
+    pub output_interval: f64,
+    /// Simulated time between checkpoints (`<out>/<name>.ckpt`, overwritten), in s; written at
+    /// the next output, only after the guards passed. 0: only at the end and on SIGINT/SIGTERM
+    /// (default: every output).
+    #[arg(long, allow_hyphen_values = true)]
+    pub checkpoint_interval: Option<f64>,
+    /// Continue an interrupted run from its checkpoint, appending to its series in `--out`. The
+    /// scene, contact search, precision and time step come from the checkpoint; options that
+    /// contradict it are refused (a new --dt-fraction is taken, and said).
+    #[arg(long, conflicts_with = "overwrite")]
+    pub resume: Option<PathBuf>,
+    /// Replace an earlier run of the same series in `--out`: remove its files first (its CSV,
+    /// checkpoint, ParaView series and picture; nothing else). Without it, or --resume, a
+    /// folder holding such a run is refused.
+    #[arg(long)]
+    pub overwrite: bool,
+    /// Output folder (ParaView series, CSV time series, checkpoint), created when missing.
+    #[arg(long, default_value = "out")]
+    pub out: PathBuf,
+    /// OpenCL device: `P:D` or a name substring (default: DEM_DEVICE, else the first GPU, else the CPU).
+    #[arg(long)]
+    pub device: Option<String>,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+    /// Do not write ParaView files (CSV and checkpoint only).
+    #[arg(long)]
+    pub no_vtk: bool,
+    /// Also render the final state to `<out>/<name>.png` (headless, no ParaView needed).
+    #[arg(long)]
+    pub png: bool,
+}
+
+/// What both examples' `--help` ends with.
+const AFTER_HELP: &str = "Everything typed is checked before the scene is built: a value out of \
+range, options that contradict each other or the checkpoint a run continues, an --out that \
+holds an earlier run of the series (see --overwrite, --resume) or is a file, and sizes beyond \
+the host's or the device's memory are errors naming the option. Exit status: 0; 1 after an \
+error; 2 for what the parser refuses; 130 when a signal stopped the run (its checkpoint \
+continues it).";
+
+/// Hopper fill and discharge.
+#[derive(Debug, Parser)]
+#[command(name = "hopper", version, after_help = AFTER_HELP)]
+pub struct HopperCli {
+    /// The part of the problem to run.
+    #[command(subcommand)]
+    pub command: HopperCommand,
+}
+
+/// The hopper's subcommands.
+#[derive(Debug, Subcommand)]
+pub enum HopperCommand {
+    /// Particles on a cubic lattice fall into the hopper with the orifice closed.
+    Fill(FillArgs),
+    /// The fill's final state with the orifice open, into an 8 m × 8 m box.
+    Discharge(DischargeArgs),
+}
+
+/// Options of `hopper fill`.
+#[derive(Debug, Clone, Args)]
+#[command(allow_negative_numbers = true)]
+pub struct FillArgs {
+    /// Paper size level 1–5: 117 649, 970 299, 1 906 624, 2 863 288 or 3 723 875 particles
+    /// (default 1).
+    #[arg(long, conflicts_with_all = ["radius", "count"])]
+    pub size: Option<usize>,
+    /// Custom radius in m, below 0.25 (as many particles as fit the lattice).
+    #[arg(long, conflicts_with = "count", allow_hyphen_values = true)]
+    pub radius: Option<f64>,
+    /// Custom particle count, at least 8 (rounded to a cube; the radius follows).
+    #[arg(long)]
+    pub count: Option<usize>,
+    /// End time in s.
+    #[arg(long, default_value_t = crate::scenarios::hopper::FILL_TIME, allow_hyphen_values = true)]
+    pub end_time: f64,
+    /// Options of every run.
+    #[command(flatten)]
+    pub run: RunArgs,
+}
+
+/// Options of `hopper discharge`.
+#[derive(Debug, Clone, Args)]
+#[command(allow_negative_numbers = true)]
+pub struct DischargeArgs {
+    /// The fill's checkpoint (a new discharge), or a discharge's (it continues, appending to its
+    /// series in --out; --resume is not used).
+    #[arg(long)]
+    pub from: PathBuf,
+    /// Simulated time to run, in s (from the checkpoint's time).
+    #[arg(long, default_value_t = 1.0, allow_hyphen_values = true)]
+    pub duration: f64,
+    /// Options of every run.
+    #[command(flatten)]
+    pub run: RunArgs,
+}
+
+/// An avalanche down a 35° chute onto a runout with braking mounds and a dam.
+#[derive(Debug, Clone, Parser)]
+#[command(
+    name = "avalanche",
+    version,
+    allow_negative_numbers = true,
+    after_help = AFTER_HELP
+)]
+pub struct AvalancheCli {
+    /// Paper size level 1–6: 108 640, 963 600, 1 649 520, 2 053 430, 3 237 300 or 4 241 517
+    /// particles.
+    #[arg(long, conflicts_with_all = ["radius", "count"])]
+    pub size: Option<usize>,
+    /// Custom particle count (with --radius; default 5000).
+    #[arg(long)]
+    pub count: Option<usize>,
+    /// Custom radius in m, below 1 (with --count; default 0.1).
+    #[arg(long, allow_hyphen_values = true)]
+    pub radius: Option<f64>,
+    /// End time in s.
+    #[arg(long, default_value_t = 12.0, allow_hyphen_values = true)]
+    pub end_time: f64,
+    /// Options of every run.
+    #[command(flatten)]
+    pub run: RunArgs,
+}
+
+impl HopperCli {
+    /// Checks everything typed and plans the run, allocating nothing large: see
+    /// [`Prepared`]. `host` is the host's memory ([`HostMemory::detect`]).
+    ///
+    /// # Errors
+    /// [`DemError::InvalidOption`] naming the option, [`DemError::HostMemory`] naming the size
+    /// option, [`DemError::OptionRefused`] wrapping the runtime's error of what an option asked
+    /// for, [`DemError::OutputIsFile`], [`DemError::RunExists`], and checkpoint errors.
+    pub fn prepare(&self, host: &HostMemory) -> Result<Prepared, DemError> {
+        match &self.command {
+            HopperCommand::Fill(a) => requests::fill(a, host),
+            HopperCommand::Discharge(a) => requests::discharge(a, host),
+        }
+    }
+}
+
+impl AvalancheCli {
+    /// Checks everything typed and plans the run, allocating nothing large (see
+    /// [`HopperCli::prepare`]).
+    ///
+    /// # Errors
+    /// As [`HopperCli::prepare`].
+    pub fn prepare(&self, host: &HostMemory) -> Result<Prepared, DemError> {
+        requests::avalanche(self, host)
+    }
+}
+
+/// What an example's `main` does: reads the host's memory, prepares the run with `prepare`
+/// ([`HopperCli::prepare`], [`AvalancheCli::prepare`]), runs it ([`Prepared::execute`]), and
+/// returns the exit status: 0, 1 after an error (printed to standard error), 130 after a signal
+/// stopped the run (its checkpoint continues it).
+pub fn main(prepare: impl FnOnce(&HostMemory) -> Result<Prepared, DemError>) -> i32 {
+    let host = HostMemory::detect();
+    match prepare(&host).and_then(Prepared::execute) {
+        Ok(outcome) if outcome.summary.interrupted => 130,
+        Ok(_) => 0,
+        Err(e) => {
+            use std::io::Write as _;
+            let _ = writeln!(std::io::stderr(), "error: {e}");
+            1
+        }
+    }
+}
