@@ -59,6 +59,8 @@ fn demo(args: &[String]) -> Result<(), String> {
             "0.025",
             "--out",
             "out/demo",
+            // The demo replaces its own earlier run.
+            "--overwrite",
             "--png",
         ]);
     } else {
