@@ -56,20 +56,17 @@ fn a_user_error_prints_its_message_and_causes_without_a_backtrace() {
         (
             "hopper",
             &["fill", "--count", "8", "--table", "foo"],
-            &[
-                "error: --table \"foo\": expected s1, s2, s5 or a bucket count\n",
-                "  caused by: invalid digit found in string\n",
-            ],
+            &["error: --table foo: expected s1, s2, s5 or a number of buckets (1 to 2147483647)\n"],
         ),
         (
             "hopper",
             &["fill", "--size", "9"],
-            &["error: --size 9: the paper's levels are 1 to 5\n"],
+            &["error: --size 9: the paper's levels are 1 to 5 ("],
         ),
         (
             "avalanche",
             &["--size", "9"],
-            &["error: --size 9: the paper's levels are 1 to 6\n"],
+            &["error: --size 9: the paper's levels are 1 to 6 ("],
         ),
     ];
     for (name, args, expected) in cases {

@@ -17,7 +17,7 @@ use dem::scenarios::{RunConfig, Sample, hopper, run};
 /// The hopper fill of 216 spheres at 20 % of the Rayleigh time.
 fn fill() -> (Scene, SimulationOptions) {
     let r = 0.08;
-    let scene = hopper::fill_scene(r, hopper::lattice_side(r));
+    let scene = hopper::fill_scene(r, hopper::lattice_side(r)).unwrap();
     let dt = 0.2 * rayleigh_time(&scene.materials[0], r);
     let mut options =
         SimulationOptions::new(SearchOptions::igm(HashFunction::Morton, TableSize::S2), dt);
@@ -37,6 +37,7 @@ fn config(out: PathBuf, name: &str, end_time: f64) -> RunConfig {
         checkpoint_every: 5,
         handle_signals: false,
         resume: false,
+        overwrite: false,
     }
 }
 

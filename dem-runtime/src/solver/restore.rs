@@ -6,7 +6,7 @@ use dem_codegen::Features;
 use crate::cl::device::Device;
 use crate::cl::real::Real4Buffer;
 use crate::error::{DemError, Result};
-use crate::io::checkpoint::{Checkpoint, RawState};
+use crate::io::checkpoint::{Checkpoint, RawState, SearchRecord};
 use crate::model::particles::Particle;
 use crate::solver::Simulation;
 use crate::solver::options::{SimulationOptions, default_speed_bound};
@@ -144,6 +144,7 @@ impl Simulation {
             saved_walls: scene.walls.clone(),
             saved_materials: scene.materials.clone(),
             wall_offsets: self.wall_offsets()?,
+            search: Some(SearchRecord::of(&self.spec.method)),
             scene,
             precision: self.spec.precision,
             features: Features {
