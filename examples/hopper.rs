@@ -9,7 +9,7 @@
 //!
 //! Output: a ParaView series (`<name>.pvd` with particle and wall `.vtp` files), a CSV time series
 //! (`<name>.csv`: time, kinetic energy, contacts, potential contacts, discharged mass, mass flow
-//! rate, max speed) and a checkpoint (`<name>.ckpt`), written at every output (see
+//! rate, front position, max speed) and a checkpoint (`<name>.ckpt`), written at every output (see
 //! `--checkpoint-interval`) and at the end. A folder holding an earlier run of the same series is
 //! refused unless `--overwrite` (remove that run's files first) or `--resume` (continue it) is
 //! given. Ctrl-C (SIGINT) or SIGTERM stops the run with a last frame and checkpoint; `--resume`

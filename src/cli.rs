@@ -1,4 +1,5 @@
-//! How the scenario programs (the examples) end: errors reported as messages, not backtraces.
+//! How the example programs end: errors reported as messages, not backtraces (the hopper and
+//! avalanche programs through `dem::scenarios::cli::main`, which uses [`report`]).
 //!
 //! A `main` that returns `Result<(), anyhow::Error>` prints its error's `Debug` form, which
 //! holds a stack backtrace whenever `RUST_BACKTRACE` is set, as it often is among Rust users: a

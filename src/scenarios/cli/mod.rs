@@ -162,8 +162,8 @@ const AFTER_HELP: &str = "Everything typed is checked before the scene is built:
 range, options that contradict each other or the checkpoint a run continues, an --out that \
 holds an earlier run of the series (see --overwrite, --resume) or is a file, and sizes beyond \
 the host's or the device's memory are errors naming the option. Exit status: 0; 1 after an \
-error; 2 for what the parser refuses; 130 when a signal stopped the run (its checkpoint \
-continues it).";
+error; 2 for what the parser refuses; after a signal stopped the run (its checkpoint \
+continues it), 128 + the signal's number: 130 for SIGINT, 143 for SIGTERM.";
 
 /// Hopper fill and discharge.
 #[derive(Debug, Parser)]
