@@ -70,7 +70,7 @@
                     if (j == i) continue;
                     ++tested;
                     const real4 q = pos_radius[j];
-                    if (dem_touching(p, q) && dem_cell_coord(q.x, cell_size) == cx + dx
+                    if (dem_within(p, q, skin) && dem_cell_coord(q.x, cell_size) == cx + dx
                         && dem_cell_coord(q.y, cell_size) == cy + dy
                         && dem_cell_coord(q.z, cell_size) == cz + dz) {
                         if (found < DEM_CONTACT_CAPACITY) list[found] = j;

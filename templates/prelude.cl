@@ -34,12 +34,13 @@ inline long dem_cell_coord(const real x, const real c) {
     return (long)q;
 }
 
-// Contact test of two spheres (xyz = centre, w = radius): strictly overlapping.
-inline bool dem_touching(const real4 a, const real4 b) {
+// Contact test of two spheres (xyz = centre, w = radius): closer than the sum of the radii plus
+// the skin, strictly (skin 0: strictly overlapping).
+inline bool dem_within(const real4 a, const real4 b, const real skin) {
     const real dx = b.x - a.x;
     const real dy = b.y - a.y;
     const real dz = b.z - a.z;
-    const real reach = a.w + b.w;
+    const real reach = a.w + b.w + skin;
     return dx * dx + dy * dy + dz * dz < reach * reach;
 }
 

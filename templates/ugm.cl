@@ -60,7 +60,7 @@ inline long ugm_cell_index(const long x, const long y, const long z) {
                     const uint j = cell_particles[(ulong)c * UGM_CAPACITY + s];
                     if (j == i) continue;
                     ++tested;
-                    if (dem_touching(p, pos_radius[j])) {
+                    if (dem_within(p, pos_radius[j], skin)) {
                         if (found < DEM_CONTACT_CAPACITY) list[found] = j;
                         ++found;
                     }

@@ -451,3 +451,17 @@ proptest! {
         }
     }
 }
+
+/// The solver does not keep skin lists yet: a skin in a simulation's search is refused, naming
+/// it (a standalone contact search takes one: tests/contact_search.rs).
+#[test]
+fn a_simulation_refuses_a_skin_for_now() {
+    let device = Device::from_env().unwrap();
+    let mut o = options();
+    o.search.skin = 1e-3;
+    expect_invalid(
+        Simulation::new(&device, &pair(1e-3, 1e-3), &o),
+        "search.skin",
+        "must be 0",
+    );
+}

@@ -523,3 +523,65 @@ fn ugm_bucket_overflow_and_outside_particles_are_reported() {
         other => panic!("expected an outside-grid error, got {other:?}"),
     }
 }
+
+/// With a skin the search lists the pairs closer than `r_i + r_j + skin` (the list the solver's
+/// skin lists will keep between rebuilds), equal to brute force for every method and precision,
+/// on the dense box and the polydisperse set; the cell edge grows by the skin.
+#[test]
+fn a_skin_lists_the_pairs_within_reach() {
+    let device = Device::from_env().unwrap();
+    for precision in [Precision::F32, Precision::F64] {
+        for (name, cloud) in scenes() {
+            if !matches!(name, "dense_box" | "polydisperse" | "negative_coordinates") {
+                continue;
+            }
+            let max_radius = cloud.radii.iter().copied().fold(0.0, f64::max);
+            let skin = 0.3 * max_radius;
+            let (min, max) = cloud.bounds();
+            for mut options in [
+                SearchOptions::igm(HashFunction::Morton, TableSize::S2),
+                SearchOptions::igm(HashFunction::UniversalTeschner, TableSize::S1),
+                SearchOptions {
+                    // Cells widened by the skin hold more particles.
+                    method: Method::Ugm {
+                        domain_min: min,
+                        domain_max: max,
+                        bucket_capacity: 32,
+                    },
+                    ..SearchOptions::ugm(min, max)
+                },
+            ] {
+                options.precision = precision;
+                options.skin = skin;
+                let positions =
+                    Positions::upload(&device, precision, &cloud.centres, &cloud.radii).unwrap();
+                let mut search = ContactSearch::new(&device, &options, &positions).unwrap();
+                assert!(search.cell_size() >= 2.0 * max_radius + skin);
+                search.run(&positions).unwrap();
+                let found = search.contacts().unwrap().pairs();
+                let expected = common::brute_force_pairs_within(&cloud, skin, precision);
+                let touching = brute_force_pairs(&cloud, precision);
+                assert!(
+                    expected.len() > touching.len(),
+                    "{name}: the skin must add pairs ({} within reach, {} touching)",
+                    expected.len(),
+                    touching.len()
+                );
+                assert_eq!(found, expected, "{name} {precision:?} {:?}", search.spec());
+            }
+        }
+    }
+    // A skin is a length: negative or not finite is refused, naming it.
+    let cloud = dense_box();
+    let positions =
+        Positions::upload(&device, Precision::F64, &cloud.centres, &cloud.radii).unwrap();
+    for bad in [-1e-3, f64::NAN, f64::INFINITY] {
+        let mut options = SearchOptions::igm(HashFunction::Morton, TableSize::S1);
+        options.skin = bad;
+        let err = ContactSearch::new(&device, &options, &positions).unwrap_err();
+        assert!(
+            matches!(&err, DemError::InvalidInput { field, .. } if field == "skin"),
+            "{err}"
+        );
+    }
+}

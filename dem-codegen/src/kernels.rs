@@ -220,6 +220,7 @@ use ParamKind::{Reads, Scalar, Writes};
 const POS_RADIUS: Param = param("pos_radius", Reads(Real4));
 const N: Param = param("n", Scalar(Uint));
 const CELL_SIZE: Param = param("cell_size", Scalar(Real));
+const SKIN: Param = param("skin", Scalar(Real));
 const GUARDS: Param = param("guards", Writes(Int));
 const CONTACT_N: Param = param("contact_n", Writes(Uint));
 const CONTACT_IDS: Param = param("contact_ids", Writes(Uint));
@@ -299,6 +300,7 @@ pub const IGM_NARROW_PHASE: KernelDecl = kernel(
         POS_RADIUS,
         N,
         CELL_SIZE,
+        SKIN,
         param("sorted_id", Reads(Uint)),
         param("bucket_start", Reads(Uint)),
         CONTACT_N,
@@ -335,6 +337,7 @@ pub const UGM_NARROW_PHASE: KernelDecl = kernel(
         POS_RADIUS,
         N,
         CELL_SIZE,
+        SKIN,
         ORIGIN_X,
         ORIGIN_Y,
         ORIGIN_Z,

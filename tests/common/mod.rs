@@ -76,20 +76,45 @@ pub fn join(mut cloud: Cloud, other: Cloud) -> Cloud {
 
 /// The contact test of the device (`dem_touching`), evaluated in `precision` in the same order.
 pub fn touching(a: [f64; 4], b: [f64; 4], precision: Precision) -> bool {
+    within(a, b, 0.0, precision)
+}
+
+/// Whether the spheres are closer than the sum of their radii plus `skin`, computed as the
+/// device computes it (`dem_within`) in `precision`.
+pub fn within(a: [f64; 4], b: [f64; 4], skin: f64, precision: Precision) -> bool {
     match precision {
         Precision::F32 => {
             let a = a.map(|v| v as f32);
             let b = b.map(|v| v as f32);
             let (dx, dy, dz) = (b[0] - a[0], b[1] - a[1], b[2] - a[2]);
-            let reach = a[3] + b[3];
+            let reach = a[3] + b[3] + skin as f32;
             dx * dx + dy * dy + dz * dz < reach * reach
         }
         Precision::F64 => {
             let (dx, dy, dz) = (b[0] - a[0], b[1] - a[1], b[2] - a[2]);
-            let reach = a[3] + b[3];
+            let reach = a[3] + b[3] + skin;
             dx * dx + dy * dy + dz * dz < reach * reach
         }
     }
+}
+
+/// Every pair closer than the sum of the radii plus `skin`: `(i, j)` with `i < j`, sorted.
+pub fn brute_force_pairs_within(cloud: &Cloud, skin: f64, precision: Precision) -> Vec<(u32, u32)> {
+    let p: Vec<[f64; 4]> = cloud
+        .centres
+        .iter()
+        .zip(&cloud.radii)
+        .map(|(c, &r)| [c[0], c[1], c[2], r])
+        .collect();
+    let mut pairs = Vec::new();
+    for i in 0..p.len() {
+        for j in i + 1..p.len() {
+            if within(p[i], p[j], skin, precision) {
+                pairs.push((i as u32, j as u32));
+            }
+        }
+    }
+    pairs
 }
 
 /// All contacts by testing every pair: `(i, j)` with `i < j`, sorted.

@@ -91,6 +91,7 @@ impl Igm {
                 "pos_radius" => input.positions,
                 "n" => Arg::U32(n),
                 "cell_size" => input.cell_size,
+                "skin" => input.skin,
                 "particle_bucket" => Arg::buf(&self.particle_bucket),
                 "bucket_slot" => Arg::buf(&self.bucket_slot),
                 "bucket_count" | "bucket_start" => Arg::buf(&self.bucket_start),

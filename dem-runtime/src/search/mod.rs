@@ -201,10 +201,11 @@ impl ContactSearch {
                 .into(),
             });
         }
-        if 2.0 * positions.max_radius() > self.plan.cell_size {
+        let skin = self.plan.skin;
+        if 2.0 * positions.max_radius() + skin > self.plan.cell_size {
             return Err(DemError::InvalidInput {
-                field: "largest particle diameter".into(),
-                value: (2.0 * positions.max_radius()).to_string(),
+                field: "largest particle diameter plus the skin".into(),
+                value: (2.0 * positions.max_radius() + skin).to_string(),
                 limit: format!("must not exceed the cell size {}", self.plan.cell_size).into(),
             });
         }
@@ -221,6 +222,7 @@ impl ContactSearch {
             positions: positions.arg(),
             n: self.n,
             cell_size: Arg::real(spec.precision, self.plan.cell_size),
+            skin: Arg::real(spec.precision, skin),
         };
         match &self.method {
             Method::Igm(igm) => igm.run(l, &input, &self.out),

@@ -46,8 +46,13 @@ pub struct SearchOptions {
     pub wall_contact_capacity: u32,
     /// Work-group size of every kernel.
     pub work_group_size: u32,
-    /// Cell edge; `None` takes the largest particle diameter. A larger edge than that is allowed.
+    /// Cell edge; `None` takes the largest particle diameter (plus the skin). A larger edge than
+    /// that is allowed.
     pub cell_size: Option<f64>,
+    /// Skin in m: the search lists the pairs closer than `r_i + r_j + skin` (0, the default:
+    /// the pairs in contact). The solver's skin lists (issue 14) will build on it; a simulation
+    /// refuses a skin for now.
+    pub skin: f64,
 }
 
 impl SearchOptions {
@@ -60,6 +65,7 @@ impl SearchOptions {
             wall_contact_capacity: DEFAULT_WALL_CONTACT_CAPACITY,
             work_group_size: DEFAULT_WORK_GROUP_SIZE,
             cell_size: None,
+            skin: 0.0,
         }
     }
 

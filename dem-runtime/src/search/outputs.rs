@@ -16,4 +16,5 @@ pub(crate) struct SearchInputs<'a> {
     pub(crate) positions: Arg<'a>,
     pub(crate) n: u32,
     pub(crate) cell_size: Arg<'static>,
+    pub(crate) skin: Arg<'static>,
 }

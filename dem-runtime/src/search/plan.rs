@@ -3,7 +3,7 @@
 use dem_codegen::{Features, GUARD_WORDS, Precision, SCAN_ITEMS, SearchMethod, Spec};
 
 use crate::cl::memory::{Category, MemoryPlan};
-use crate::error::{DemError, Result};
+use crate::error::{DemError, Limit, Result};
 use crate::search::options::{DEFAULT_WALL_CONTACT_CAPACITY, Method, SearchOptions};
 
 /// A UGM grid placed in the infinite cell lattice.
@@ -33,6 +33,8 @@ pub struct SearchPlan {
     pub cell_size: f64,
     /// Particles searched.
     pub particles: usize,
+    /// The skin (m): pairs closer than `r_i + r_j + skin` are listed.
+    pub skin: f64,
     /// Buffers the search allocates (positions included).
     pub memory: MemoryPlan,
     pub(crate) ugm: Option<UgmGrid>,
@@ -46,14 +48,30 @@ impl SearchPlan {
     /// whose size cannot even be addressed ([`DemError::GridTooLarge`]).
     pub fn new(options: &SearchOptions, particles: usize, max_radius: f64) -> Result<SearchPlan> {
         let n = particles as u64;
-        let cell_size = options.cell_size.unwrap_or(2.0 * max_radius);
-        if !(cell_size.is_finite() && cell_size > 0.0 && cell_size >= 2.0 * max_radius) {
+        let skin = options.skin;
+        if !(skin >= 0.0 && skin.is_finite()) {
+            return Err(DemError::InvalidInput {
+                field: "skin".into(),
+                value: skin.to_string(),
+                limit: Limit::NonNegative,
+            });
+        }
+        let reach = 2.0 * max_radius + skin;
+        // With a skin, the device's reach `r_i + r_j + skin` is rounded in its precision: the
+        // default edge keeps a relative margin of 2^-20 above it, so that every pair within reach
+        // is still at most one cell apart.
+        let default_cell = if skin > 0.0 {
+            reach * (1.0 + f64::powi(2.0, -20))
+        } else {
+            reach
+        };
+        let cell_size = options.cell_size.unwrap_or(default_cell);
+        if !(cell_size.is_finite() && cell_size > 0.0 && cell_size >= reach) {
             return Err(DemError::InvalidInput {
                 field: "cell_size".into(),
                 value: cell_size.to_string(),
                 limit: format!(
-                    "must be finite and at least the largest particle diameter {}",
-                    2.0 * max_radius
+                    "must be finite and at least the largest particle diameter plus the skin {reach}"
                 )
                 .into(),
             });
@@ -142,6 +160,7 @@ impl SearchPlan {
             spec,
             cell_size,
             particles,
+            skin,
             memory,
             ugm,
         })

@@ -56,6 +56,7 @@ impl Ugm {
                 "pos_radius" => input.positions,
                 "n" => Arg::U32(input.n),
                 "cell_size" => input.cell_size,
+                "skin" => input.skin,
                 "origin_x" => Arg::I64(ox),
                 "origin_y" => Arg::I64(oy),
                 "origin_z" => Arg::I64(oz),

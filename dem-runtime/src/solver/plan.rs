@@ -203,6 +203,15 @@ impl SimulationPlan {
                 limit: "a wall motion needs a scene with walls".into(),
             });
         }
+        if options.search.skin != 0.0 {
+            // The solver evaluates the listed pairs as contacts every step; skin lists, kept
+            // between rebuilds, are issue 14's (docs/design-v2.md).
+            return Err(DemError::InvalidInput {
+                field: "search.skin".into(),
+                value: options.search.skin.to_string(),
+                limit: "must be 0 in a simulation: the solver does not keep skin lists yet".into(),
+            });
+        }
         let n = particles as u64;
         let search = SearchPlan::new(&options.search, particles, scene.max_radius())?;
         let spec = Spec {
