@@ -5,24 +5,17 @@
 //!
 //! The faults belong to the thread that arms them, so these tests run beside the others.
 
+mod common;
+
 use std::path::PathBuf;
 
 use dem::runtime::fault::{self, CL_MEM_OBJECT_ALLOCATION_FAILURE};
-use dem::runtime::{
-    Checkpoint, DemError, Device, HashFunction, Scene, SearchOptions, Simulation,
-    SimulationOptions, TableSize, rayleigh_time,
-};
+use dem::runtime::{Checkpoint, DemError, Device, Simulation};
 use dem::scenarios::{RunConfig, Sample, hopper, run};
 
-/// The hopper fill of 216 spheres at 20 % of the Rayleigh time.
-fn fill() -> (Scene, SimulationOptions) {
-    let r = 0.08;
-    let scene = hopper::fill_scene(r, hopper::lattice_side(r)).unwrap();
-    let dt = 0.2 * rayleigh_time(&scene.materials[0], r);
-    let mut options =
-        SimulationOptions::new(SearchOptions::igm(HashFunction::Morton, TableSize::S2), dt);
-    options.impact_speed = Some(5.0);
-    (scene, options)
+/// The hopper fill of the tests: 216 spheres, 20 % of the Rayleigh time.
+fn fill() -> (dem::runtime::Scene, dem::runtime::SimulationOptions) {
+    common::small_fill()
 }
 
 fn config(out: PathBuf, name: &str, end_time: f64) -> RunConfig {

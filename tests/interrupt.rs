@@ -7,14 +7,13 @@
 //! test does not depend on timing. Its own test binary: the handlers are process-wide, and the
 //! tests here take turns ([`SERIAL`]), since a signal asks every armed run to stop.
 
+mod common;
+
 use std::path::PathBuf;
 use std::sync::{Mutex, MutexGuard, PoisonError};
 
-use dem::runtime::{
-    Checkpoint, Device, HashFunction, SearchOptions, Simulation, SimulationOptions, TableSize,
-    rayleigh_time,
-};
-use dem::scenarios::{RunConfig, Sample, hopper, run};
+use dem::runtime::{Checkpoint, Device, Simulation};
+use dem::scenarios::{RunConfig, Sample, run};
 
 /// One test at a time: signals reach every armed run of the process.
 static SERIAL: Mutex<()> = Mutex::new(());
@@ -24,14 +23,8 @@ fn serial() -> MutexGuard<'static, ()> {
 }
 
 /// The hopper fill of the tests: 216 spheres, 20 % of the Rayleigh time.
-fn fill() -> (dem::runtime::Scene, SimulationOptions) {
-    let r = 0.08;
-    let scene = hopper::fill_scene(r, hopper::lattice_side(r)).unwrap();
-    let dt = 0.2 * rayleigh_time(&scene.materials[0], r);
-    let mut options =
-        SimulationOptions::new(SearchOptions::igm(HashFunction::Morton, TableSize::S2), dt);
-    options.impact_speed = Some(5.0);
-    (scene, options)
+fn fill() -> (dem::runtime::Scene, dem::runtime::SimulationOptions) {
+    common::small_fill()
 }
 
 /// Raises `signal` and waits until the handler (on its own thread) has seen it.

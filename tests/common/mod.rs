@@ -119,21 +119,7 @@ pub fn brute_force_pairs_within(cloud: &Cloud, skin: f64, precision: Precision) 
 
 /// All contacts by testing every pair: `(i, j)` with `i < j`, sorted.
 pub fn brute_force_pairs(cloud: &Cloud, precision: Precision) -> Vec<(u32, u32)> {
-    let p: Vec<[f64; 4]> = cloud
-        .centres
-        .iter()
-        .zip(&cloud.radii)
-        .map(|(c, &r)| [c[0], c[1], c[2], r])
-        .collect();
-    let mut pairs = Vec::new();
-    for i in 0..p.len() {
-        for j in i + 1..p.len() {
-            if touching(p[i], p[j], precision) {
-                pairs.push((i as u32, j as u32));
-            }
-        }
-    }
-    pairs
+    brute_force_pairs_within(cloud, 0.0, precision)
 }
 
 /// Checks that every list is symmetric (j in i's list iff i in j's list) and sorted.
@@ -202,4 +188,18 @@ pub fn variant_snapshot(source: &str) -> String {
         "the shared prelude differs between programs"
     );
     format!("{head}// [the shared prelude: snapshot generated_opencl__prelude]\n{rest}")
+}
+
+/// The small hopper fill of the run-loop tests: 216 spheres of 8 cm, IGM Morton S2, 20 % of the
+/// Rayleigh time.
+pub fn small_fill() -> (dem::runtime::Scene, dem::runtime::SimulationOptions) {
+    use dem::runtime::{HashFunction, SearchOptions, SimulationOptions, TableSize, rayleigh_time};
+    use dem::scenarios::hopper;
+    let r = 0.08;
+    let scene = hopper::fill_scene(r, hopper::lattice_side(r)).expect("the fill scene");
+    let dt = 0.2 * rayleigh_time(&scene.materials[0], r);
+    let mut options =
+        SimulationOptions::new(SearchOptions::igm(HashFunction::Morton, TableSize::S2), dt);
+    options.impact_speed = Some(5.0);
+    (scene, options)
 }

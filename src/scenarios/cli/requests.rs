@@ -9,7 +9,7 @@ use dem_runtime::{Checkpoint, HostMemory, Result};
 use super::prepare::{
     Prepared, Request, Scenario, Source, invalid, num, plan, read_checkpoint, sig,
 };
-use super::{AvalancheCli, DischargeArgs, FillArgs};
+use super::{AvalancheCli, DischargeArgs, FillArgs, RunArgs};
 use crate::scenarios::{avalanche, check_output, hopper, run_files};
 
 /// Largest lattice side of the hopper fill: 1290³ is the largest cube of at most
@@ -171,6 +171,30 @@ fn check_folder(
 }
 
 /// `hopper fill`.
+impl<'a> Request<'a> {
+    /// A `--resume` of the checkpoint `c` read from `path`: it continues the checkpoint's run.
+    fn resumed(
+        scenario: Scenario,
+        run: &'a RunArgs,
+        c: Checkpoint,
+        path: &'a Path,
+        end: (f64, &'static str, f64),
+    ) -> Request<'a> {
+        Request {
+            scenario,
+            run,
+            particles: c.scene.particles.len(),
+            sized_by: format!("--resume {}", path.display()),
+            source: Source::Checkpoint(Box::new(c)),
+            from: Some(("--resume", path)),
+            continues: true,
+            end,
+            notes: Vec::new(),
+            asked: None,
+        }
+    }
+}
+
 pub(crate) fn fill(a: &FillArgs, host: &HostMemory) -> Result<Prepared> {
     let r = &a.run;
     let scenario = Scenario::Fill;
@@ -194,18 +218,7 @@ pub(crate) fn fill(a: &FillArgs, host: &HostMemory) -> Result<Prepared> {
                 let asked = hopper::lattice_count(side).unwrap_or(usize::MAX);
                 check_same_scene(typed, (asked, radius), path, &c)?;
             }
-            Request {
-                scenario,
-                run: r,
-                particles: c.scene.particles.len(),
-                sized_by: format!("--resume {}", path.display()),
-                source: Source::Checkpoint(Box::new(c)),
-                from: Some(("--resume", path)),
-                continues: true,
-                end,
-                notes: Vec::new(),
-                asked: None,
-            }
+            Request::resumed(scenario, r, c, path, end)
         }
         None => {
             let (radius, side, sized_by) = fill_lattice(a)?;
@@ -408,18 +421,7 @@ pub(crate) fn avalanche(a: &AvalancheCli, host: &HostMemory) -> Result<Prepared>
                 let asked = avalanche::block_count(count, radius).unwrap_or(usize::MAX);
                 check_same_scene(typed, (asked, radius), path, &c)?;
             }
-            Request {
-                scenario,
-                run: r,
-                particles: c.scene.particles.len(),
-                sized_by: format!("--resume {}", path.display()),
-                source: Source::Checkpoint(Box::new(c)),
-                from: Some(("--resume", path)),
-                continues: true,
-                end,
-                notes: Vec::new(),
-                asked: None,
-            }
+            Request::resumed(scenario, r, c, path, end)
         }
         None => {
             let (count, radius, sized_by) = avalanche_block(a)?;
