@@ -17,10 +17,7 @@
 use anyhow::Result;
 use clap::Parser;
 use dem::codegen::dsl::{Real, Real3};
-use dem::runtime::{
-    Device, HashFunction, Material, Particle, Scene, SearchOptions, Simulation, SimulationOptions,
-    TableSize, Wall,
-};
+use dem::runtime::prelude::*;
 
 /// Viscosity of the liquid in Pa·s.
 pub const VISCOSITY: f64 = 0.2;

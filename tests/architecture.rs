@@ -1,5 +1,6 @@
 //! The layout of the library crates: no import cycles among the files of a crate, and no source
-//! file over about 600 lines (620) unless its first lines say why ("Longer than 600 lines: ...").
+//! file (libraries, tests, examples, xtask) over about 600 lines (620) unless its first lines say
+//! why ("Longer than 600 lines: ...").
 //!
 //! A file imports another when it names a path into it: `use crate::a::b::..`, `crate::a::b::..`
 //! in code, `super::..`, or a `use` of one of its own child modules. Paths resolve to the longest
@@ -192,17 +193,19 @@ fn library_files_import_without_cycles() {
 fn long_files_say_why() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let mut long = Vec::new();
+    let others =
+        ["src", "tests", "examples", "xtask/src", "dem-macros/tests"].map(|d| root.join(d));
     for dir in CRATES
         .iter()
         .map(|c| root.join(c).join("src"))
-        .chain([root.join("src")])
+        .chain(others)
     {
         for path in modules(&dir).into_values() {
             let text = std::fs::read_to_string(&path).unwrap();
             let lines = text.lines().count();
             let says_why = text
                 .lines()
-                .take(12)
+                .take(25)
                 .any(|l| l.contains("Longer than 600 lines:"));
             if lines > MAX_LINES && !says_why {
                 long.push(format!("{} ({lines} lines)", path.display()));

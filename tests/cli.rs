@@ -12,6 +12,9 @@
 //!   `--hash`/`--table` with `--method ugm` are refused.
 //! * The interrupted row of a resumed CSV keeps its potential contacts.
 //! * Errors name the option typed, not the runtime's field (`--dt-fraction`, not `dt`).
+//!
+//! Longer than 600 lines: the sweep, the memory refusals, the folder rules and the resume rules
+//! share the run helpers at the top, and the sweep lists every option with its values.
 
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};

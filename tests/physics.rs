@@ -1,6 +1,9 @@
 //! The contact model against closed forms: Chung & Ooi (2011) tests 1–4 (`../shared/reference/
 //! verification.md`), energy and momentum of an elastic collision, and a pile coming to rest.
 //! f64 with tight tolerances; f32 with the looser ones stated at each test.
+//!
+//! Longer than 600 lines: the cases share the impact and scene helpers at the top (a split would
+//! need them in a shared module), and each names its tolerance beside its closed form.
 
 use dem::runtime::probe::{self, ImpactRecord};
 use dem::runtime::{

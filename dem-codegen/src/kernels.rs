@@ -172,7 +172,9 @@ impl KernelDecl {
             out.push_str("__attribute__((reqd_work_group_size(DEM_WG, 1, 1)))\n");
         }
         let head = format!("void {}(", self.name);
-        let indent = " ".repeat(head.len());
+        // Continuation lines line up under the first parameter, on whichever line it starts.
+        let line_start = out.rfind('\n').map_or(0, |i| i + 1);
+        let indent = " ".repeat(out.len() - line_start + head.len());
         out.push_str(&head);
         for (k, p) in self.params_for(features).enumerate() {
             if k > 0 {
@@ -490,6 +492,10 @@ pub const DEM_HASH_PROBE: KernelDecl = KernelDecl {
         ],
     )
 };
+
+/// The kernel of the DSL probe test program (`dem_dsl_probe(n, a0, a1, .., out)`): its
+/// parameters follow the DSL function it evaluates, so it has no fixed declaration.
+pub const DSL_PROBE_KERNEL: &str = "dem_dsl_probe";
 
 /// The kernels of the IGM contact-search program.
 pub const IGM_KERNELS: &[&KernelDecl] = &[

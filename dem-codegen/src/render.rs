@@ -9,7 +9,6 @@ use crate::guards::{
     render_guard_defines, render_minimum_words_test, render_unstable_kind_defines,
 };
 use crate::hash::HashFunction;
-#[allow(unused_imports)] // used by the templates
 use crate::kernels;
 use crate::kernels::KernelDecl;
 use crate::spec::{Features, SearchMethod, Spec};
@@ -276,6 +275,8 @@ pub fn render_hash_probe(spec: &Spec) -> Result<String, SpecError> {
 #[template(path = "dsl_probe.cl", escape = "none")]
 struct DslProbeSource {
     prelude: PreludeView,
+    /// The kernel's name ([`kernels::DSL_PROBE_KERNEL`]).
+    kernel: &'static str,
     function: &'static str,
     source: String,
     /// `(buffer type, load expression)` per parameter, loads of `a{k}[i]`.
@@ -298,7 +299,7 @@ fn probe_buffer(ty: DslType, k: usize) -> Result<(&'static str, String), SpecErr
         DslType::DVec3 => ("double4", format!("a{k}[i].xyz")),
         DslType::Unit | DslType::Bool => {
             return Err(SpecError::Dsl {
-                function: "dem_dsl_probe",
+                function: kernels::DSL_PROBE_KERNEL,
                 problem: format!("the probe has no buffers of {}", ty.rust_name()),
             });
         }
@@ -355,6 +356,7 @@ pub fn render_dsl_probe(
     let mut prelude = PreludeView::new(&spec);
     prelude.fp64_pragma |= f.uses_double();
     let source = DslProbeSource {
+        kernel: kernels::DSL_PROBE_KERNEL,
         prelude,
         function: f.name,
         source: f.render(spec_values)?,

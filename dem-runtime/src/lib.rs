@@ -1,8 +1,10 @@
 //! The OpenCL runtime of dem.
 //!
-//! The crate is layered; each layer uses only those above it in this list:
+//! The crate is layered; each layer uses only those above it in this list (`error` and
+//! `model::time_step`, the time-step report a refused time step carries, use nothing of the
+//! crate but each other):
 //!
-//! * `error`: [`DemError`], the typed errors of every layer.
+//! * `error`: [`DemError`] and [`Limit`], the typed errors of every layer.
 //! * `model` (host only): [`Particle`], [`Material`], [`Wall`], [`Scene`] and its time-step
 //!   report: what is simulated, validated, with the physics it needs.
 //! * `cl`: the OpenCL layer: [`Device`] (choice, queue, program cache), tracked buffers

@@ -1,5 +1,8 @@
 //! Contact-search time per step (paper Figs. 4–5), time per step and Cundall number over the
 //! sizes (Fig. 6), and the Warp peer's particle sets.
+//!
+//! Longer than 600 lines: `search`, `scaling` and `peer` share the variant list, the timing
+//! helpers and the stage breakdown.
 
 use std::collections::BTreeMap;
 use std::io::Write as _;
@@ -63,20 +66,33 @@ pub struct SearchArgs {
     repeat: u32,
 }
 
-/// Groups the kernels of a search into the paper's stages.
+/// Groups the kernels of a search into the paper's stages (by their declarations in
+/// `dem::codegen::kernels`, so a renamed kernel cannot fall into the wrong stage).
 fn stage(kernel: &str) -> &'static str {
-    match kernel {
-        "igm_hash_particles" => "hash",
-        "igm_scatter" => "sort",
-        "igm_clear_counts" | "scan_block_sums" | "scan_single_group" | "scan_blocks" => "buckets",
-        "ugm_clear_cells" | "ugm_insert" => "grid",
-        "igm_narrow_phase" | "ugm_narrow_phase" => "narrow",
-        "dem_reset_guards" => "guards",
-        k if k.starts_with("dem_forces") => "forces",
-        "dem_find_wall_contacts" => "walls",
-        "dem_remap_history" => "history",
-        _ => "integration",
-    }
+    use dem::codegen::kernels as k;
+    let stages: [(&[&k::KernelDecl], &'static str); 9] = [
+        (&[&k::IGM_HASH_PARTICLES], "hash"),
+        (&[&k::IGM_SCATTER], "sort"),
+        (
+            &[
+                &k::IGM_CLEAR_COUNTS,
+                &k::SCAN_BLOCK_SUMS,
+                &k::SCAN_SINGLE_GROUP,
+                &k::SCAN_BLOCKS,
+            ],
+            "buckets",
+        ),
+        (&[&k::UGM_CLEAR_CELLS, &k::UGM_INSERT], "grid"),
+        (&[&k::IGM_NARROW_PHASE, &k::UGM_NARROW_PHASE], "narrow"),
+        (&[&k::DEM_RESET_GUARDS], "guards"),
+        (&[&k::DEM_FORCES], "forces"),
+        (&[&k::DEM_FIND_WALL_CONTACTS], "walls"),
+        (&[&k::DEM_REMAP_HISTORY], "history"),
+    ];
+    stages
+        .iter()
+        .find(|(decls, _)| decls.iter().any(|d| d.name == kernel))
+        .map_or("integration", |(_, stage)| stage)
 }
 
 fn stage_ms(times: &KernelTimes, per: f64) -> BTreeMap<&'static str, f64> {

@@ -245,7 +245,7 @@ fn check_block(count: usize, radius: f64) -> Result<((usize, usize, usize), usiz
         return Err(DemError::InvalidInput {
             field: "radius".into(),
             value: radius.to_string(),
-            limit: "must be finite and > 0".into(),
+            limit: dem_runtime::Limit::Positive,
         });
     }
     let invalid = |limit: String| DemError::InvalidInput {

@@ -132,7 +132,7 @@ fn check_lattice(radius: f64, side: usize) -> Result<usize> {
         return Err(DemError::InvalidInput {
             field: "radius".into(),
             value: radius.to_string(),
-            limit: "must be finite and > 0".into(),
+            limit: dem_runtime::Limit::Positive,
         });
     }
     match lattice_count(side) {
@@ -140,7 +140,8 @@ fn check_lattice(radius: f64, side: usize) -> Result<usize> {
         _ => Err(DemError::InvalidInput {
             field: "side".into(),
             value: side.to_string(),
-            limit: format!("side³ particles must be between 1 and {MAX_PARTICLES}").into(),
+            // side³ particles.
+            limit: dem_runtime::Limit::closed(1.0, MAX_PARTICLES as f64),
         }),
     }
 }

@@ -122,7 +122,8 @@ pub fn evaluate_dsl(
     }
     let source = render_dsl_probe(precision, f, spec_values)?;
     let program = device.build_uncached(&spec, &source)?;
-    let kernel = Kernel::create(&program, "dem_dsl_probe").call("clCreateKernel")?;
+    let kernel =
+        Kernel::create(&program, dem_codegen::kernels::DSL_PROBE_KERNEL).call("clCreateKernel")?;
     let c = Category::Other;
     let mut buffers = Vec::new();
     for a in args {

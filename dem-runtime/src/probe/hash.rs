@@ -7,7 +7,7 @@ use crate::cl::device::Device;
 use crate::cl::launch::{Arg, DeclaredKernel, Launcher};
 use crate::cl::memory::Category;
 use crate::cl::programs::ProgramKey;
-use crate::error::{DemError, Result};
+use crate::error::{DemError, Limit, Result};
 
 /// The bucket of each cell under `hash` in a table of `table_size` buckets, computed by the
 /// device code the contact search uses.
@@ -38,7 +38,7 @@ pub fn device_buckets(
     let n = u32::try_from(cells.len()).map_err(|_| DemError::InvalidInput {
         field: "cells.len()".into(),
         value: cells.len().to_string(),
-        limit: format!("at most {} cells per call", u32::MAX).into(),
+        limit: Limit::AtMost(f64::from(u32::MAX)),
     })?;
     let args = kernel.args(|name| {
         Some(match name {

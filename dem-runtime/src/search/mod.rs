@@ -87,7 +87,8 @@ impl ContactSearch {
         device.check_spec(&plan.spec)?;
         // The positions are already allocated; check the rest of the plan.
         let mut rest = plan.memory.clone();
-        rest.buffers.retain(|b| b.name != "pos_radius");
+        rest.buffers
+            .retain(|b| b.name != positions::POSITIONS_BUFFER);
         device.check_plan(&rest, "contact search")?;
         ContactSearch::from_plan(device, plan, positions)
     }

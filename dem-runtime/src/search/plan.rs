@@ -5,6 +5,7 @@ use dem_codegen::{Features, GUARD_WORDS, Precision, SCAN_ITEMS, SearchMethod, Sp
 use crate::cl::memory::{Category, MemoryPlan};
 use crate::error::{DemError, Limit, Result};
 use crate::search::options::{DEFAULT_WALL_CONTACT_CAPACITY, Method, SearchOptions};
+use crate::search::positions::POSITIONS_BUFFER;
 
 /// A UGM grid placed in the infinite cell lattice.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -70,10 +71,8 @@ impl SearchPlan {
             return Err(DemError::InvalidInput {
                 field: "cell_size".into(),
                 value: cell_size.to_string(),
-                limit: format!(
-                    "must be finite and at least the largest particle diameter plus the skin {reach}"
-                )
-                .into(),
+                // The largest particle diameter plus the skin.
+                limit: Limit::AtLeast(reach),
             });
         }
         let (method, ugm) = match options.method {
@@ -114,7 +113,7 @@ impl SearchPlan {
 
         let mut memory = MemoryPlan::default();
         memory.add(
-            "pos_radius",
+            POSITIONS_BUFFER,
             Category::ParticleState,
             n,
             4 * options.precision.bytes(),

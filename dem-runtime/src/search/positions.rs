@@ -5,7 +5,7 @@ use dem_codegen::Precision;
 
 use crate::cl::device::Device;
 use crate::cl::launch::Arg;
-use crate::cl::memory::Category;
+use crate::cl::memory::{Category, MemoryPlan};
 use crate::cl::real::Real4Buffer;
 use crate::error::{DemError, Result};
 use crate::model::particles::validate_particles;
@@ -67,7 +67,36 @@ fn packed(centres: &[[f64; 3]], radii: &[f64]) -> Vec<[f64; 4]> {
         .collect()
 }
 
+/// The name of the positions' buffer in memory plans and reports.
+pub(crate) const POSITIONS_BUFFER: &str = "pos_radius";
+
 impl Positions {
+    /// Uploads the centres and radii of particles the caller has validated
+    /// ([`validate_particles`], whose largest radius is `max_radius`) into the planned buffer
+    /// [`POSITIONS_BUFFER`] of `plan`, converted to `precision`.
+    ///
+    /// # Errors
+    /// Values `precision` cannot hold, a buffer the plan does not list, or a device failure.
+    pub(crate) fn upload_planned(
+        device: &Device,
+        plan: &MemoryPlan,
+        precision: Precision,
+        centres: &[[f64; 3]],
+        radii: &[f64],
+        max_radius: f64,
+    ) -> Result<Positions> {
+        check_representable(centres, radii, precision, max_radius)?;
+        let (_, category) = plan.planned(POSITIONS_BUFFER, 4 * precision.bytes())?;
+        let buffer = Real4Buffer::upload(
+            device,
+            precision,
+            POSITIONS_BUFFER,
+            category,
+            &packed(centres, radii),
+        )?;
+        Ok(Positions { buffer, max_radius })
+    }
+
     /// Uploads centres and radii, converted to `precision`.
     ///
     /// # Errors
@@ -83,7 +112,7 @@ impl Positions {
         let buffer = Real4Buffer::upload(
             device,
             precision,
-            "pos_radius",
+            POSITIONS_BUFFER,
             Category::ParticleState,
             &packed(centres, radii),
         )?;

@@ -22,7 +22,7 @@ use crate::model::scene::Scene;
 use crate::model::walls::WallElements;
 use crate::search::lists::ContactListBuffers;
 use crate::search::plan::SearchPlan;
-use crate::search::positions::Positions;
+use crate::search::positions::{POSITIONS_BUFFER, Positions};
 use crate::solver::options::SimulationOptions;
 
 /// Every buffer a simulation of a scene allocates, and its spec.
@@ -36,13 +36,17 @@ pub struct SimulationPlan {
     spec: Spec,
     /// The walls laid out for the device (`None` without walls).
     walls: Option<WallElements>,
+    /// The contact constants of every particle-material pair, and of every particle-wall
+    /// material pair (empty without walls).
+    pairs: Vec<f64>,
+    wall_pairs: Vec<f64>,
     /// Particles planned for.
     particles: u64,
 }
 
 /// The buffers [`Simulation::checkpoint`](crate::Simulation::checkpoint) reads back.
 const CHECKPOINT_BUFFERS: [&str; 11] = [
-    "pos_radius",
+    POSITIONS_BUFFER,
     "vel_inv_mass",
     "omega_inv_inertia",
     "force",
@@ -236,14 +240,15 @@ impl SimulationPlan {
             memory.add("torque_next", ps, n, real4);
         }
         memory.add("material", ps, n, 4);
-        let pairs = materials::pair_table(&scene.materials, &scene.materials).len() as u64;
-        memory.add("pair_table", Category::Other, pairs, real);
+        let pairs = materials::pair_table(&scene.materials, &scene.materials);
+        memory.add("pair_table", Category::Other, pairs.len() as u64, real);
         memory.add("contact_prev_n", Category::Contacts, n, 4);
         memory.add("contact_prev_ids", Category::Contacts, n * capacity, 4);
         if features.friction {
             memory.add("history", Category::Contacts, n * capacity, real4);
             memory.add("history_prev", Category::Contacts, n * capacity, real4);
         }
+        let mut wall_pairs = Vec::new();
         let walls = if features.walls {
             let e = elements;
             let wc = Category::Walls;
@@ -263,9 +268,8 @@ impl SimulationPlan {
             memory.add("wall_info", wc, e.info.len() as u64, 16);
             memory.add("wall_offsets", wc, bodies, real4);
             memory.add("wall_velocities", wc, bodies, real4);
-            let wall_pairs =
-                materials::pair_table(&scene.materials, &scene.wall_materials).len() as u64;
-            memory.add("wall_pair_table", wc, wall_pairs, real);
+            wall_pairs = materials::pair_table(&scene.materials, &scene.wall_materials);
+            memory.add("wall_pair_table", wc, wall_pairs.len() as u64, real);
             memory.add("wall_contact_n", Category::Contacts, n, 4);
             memory.add("wall_contact_ids", Category::Contacts, n * wcap, 4);
             if features.friction {
@@ -281,6 +285,8 @@ impl SimulationPlan {
             memory,
             spec,
             walls,
+            pairs,
+            wall_pairs,
             particles: n,
         })
     }
@@ -377,7 +383,15 @@ impl SimulationPlan {
     pub(crate) fn allocate_positions(&self, device: &Device, scene: &Scene) -> Result<Positions> {
         let centres: Vec<[f64; 3]> = scene.particles.iter().map(|p| p.position).collect();
         let radii: Vec<f64> = scene.particles.iter().map(|p| p.radius).collect();
-        Positions::upload(device, self.spec.precision, &centres, &radii)
+        // The plan validated the particles (Scene::validate).
+        Positions::upload_planned(
+            device,
+            &self.memory,
+            self.spec.precision,
+            &centres,
+            &radii,
+            scene.max_radius(),
+        )
     }
 
     /// Allocates the solver's buffers of the plan (after the positions and the contact
@@ -433,8 +447,7 @@ impl SimulationPlan {
         };
         let material: Vec<u32> = scene.particles.iter().map(|p| p.material as u32).collect();
         let material = self.upload(device, "material", &material)?;
-        let pairs = materials::pair_table(&scene.materials, &scene.materials);
-        let pairs: Vec<[f64; 1]> = pairs.iter().map(|&v| [v]).collect();
+        let pairs: Vec<[f64; 1]> = self.pairs.iter().map(|&v| [v]).collect();
         let pair_table = self.reals(device, "pair_table", Some(&pairs))?;
         let previous_lists = self.lists(device, "contact_prev")?;
         let history = self.history(device, "history")?;
@@ -490,8 +503,7 @@ impl SimulationPlan {
         } else {
             None
         };
-        let wall_pairs = materials::pair_table(&scene.materials, &scene.wall_materials);
-        let wall_pairs: Vec<[f64; 1]> = wall_pairs.iter().map(|&v| [v]).collect();
+        let wall_pairs: Vec<[f64; 1]> = self.wall_pairs.iter().map(|&v| [v]).collect();
         Ok(WallBuffers {
             loose: e.loose,
             meshes,
@@ -537,7 +549,8 @@ fn check_options(options: &SimulationOptions) -> Result<()> {
         return Err(DemError::InvalidInput {
             field: "max_overlap".into(),
             value: options.max_overlap.to_string(),
-            limit: "must be finite and > 0 (a fraction of the radius)".into(),
+            // A fraction of the radius.
+            limit: Limit::Positive,
         });
     }
     if !(options.dt > 0.0 && options.dt.is_finite()) {

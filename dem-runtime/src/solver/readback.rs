@@ -1,6 +1,6 @@
 //! The state read back from the device, and the walls' velocities set from the host.
 
-use crate::error::{DemError, Result};
+use crate::error::{DemError, Limit, Result};
 use crate::model::particles::ParticleStates;
 use crate::solver::Simulation;
 
@@ -29,15 +29,21 @@ impl Simulation {
                 .into(),
             });
         }
-        if wall >= w.bodies || velocity.iter().any(|v| !v.is_finite()) {
+        if wall >= w.bodies {
+            return Err(DemError::InvalidInput {
+                field: "wall".into(),
+                value: wall.to_string(),
+                limit: Limit::Index {
+                    count: w.bodies,
+                    of: "walls",
+                },
+            });
+        }
+        if velocity.iter().any(|v| !v.is_finite()) {
             return Err(DemError::InvalidInput {
                 field: format!("walls[{wall}].velocity"),
                 value: format!("{velocity:?}"),
-                limit: format!(
-                    "the wall must be one of {} and the velocity finite",
-                    w.bodies
-                )
-                .into(),
+                limit: Limit::Finite,
             });
         }
         w.host_velocities[wall] = [velocity[0], velocity[1], velocity[2], 0.0];
