@@ -230,12 +230,15 @@ pub enum DemError {
         problem: String,
     },
     /// An STL file is malformed.
-    #[error("STL {file}: {problem}")]
+    #[error("STL {file}: {problem}{}", colon_then(.source))]
     Stl {
         /// The file (or other source).
         file: String,
         /// What is wrong.
         problem: String,
+        /// The STL reader's error, where it found the problem.
+        #[source]
+        source: Option<std::io::Error>,
     },
     /// A checkpoint file is not valid (bad magic, version, truncation, checksum).
     #[error("checkpoint {path}: {problem}")]
@@ -467,6 +470,11 @@ impl From<&str> for Limit {
     fn from(rule: &str) -> Limit {
         Limit::Rule(rule.to_string())
     }
+}
+
+/// `": {error}"` for an error, nothing without one.
+fn colon_then(error: &Option<std::io::Error>) -> String {
+    error.as_ref().map(|e| format!(": {e}")).unwrap_or_default()
 }
 
 impl DemError {

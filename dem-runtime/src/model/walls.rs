@@ -113,12 +113,19 @@ pub fn read_stl(bytes: &[u8], source: &str) -> Result<Vec<[[f64; 3]; 3]>> {
     let stl = |problem: String| DemError::Stl {
         file: source.to_string(),
         problem,
+        source: None,
+    };
+    let reader_error = |problem: String, e: std::io::Error| DemError::Stl {
+        file: source.to_string(),
+        problem,
+        source: Some(e),
     };
     let mut cursor = std::io::Cursor::new(bytes);
-    let reader = stl_io::create_stl_reader(&mut cursor).map_err(|e| stl(e.to_string()))?;
+    let reader = stl_io::create_stl_reader(&mut cursor)
+        .map_err(|e| reader_error("not a readable STL file".into(), e))?;
     let mut triangles = Vec::new();
     for (k, t) in reader.enumerate() {
-        let t = t.map_err(|e| stl(format!("triangle {k}: {e}")))?;
+        let t = t.map_err(|e| reader_error(format!("triangle {k}"), e))?;
         let v = t.vertices.map(|p| p.0.map(f64::from));
         if v.iter().flatten().any(|x| !x.is_finite()) {
             return Err(stl(format!("triangle {k} has a non-finite vertex: {v:?}")));
@@ -579,10 +586,12 @@ mod tests {
             assert!(matches!(err, DemError::Stl { .. }), "{cut}: {err}");
         }
         let garbage = b"solid x\nfacet normal 0 0 1\nouter loop\nvertex 0 0\n";
-        assert!(matches!(
-            read_stl(garbage, "g.stl"),
-            Err(DemError::Stl { .. })
-        ));
+        let err = read_stl(garbage, "g.stl").unwrap_err();
+        assert!(matches!(err, DemError::Stl { .. }), "{err}");
+        // The reader's error is kept as the source, and said in the message.
+        let source = std::error::Error::source(&err).map(ToString::to_string);
+        let source = source.expect("the STL reader's error as the source");
+        assert!(err.to_string().ends_with(&source), "{err}");
         let err = read_stl(b"", "empty.stl").unwrap_err().to_string();
         assert!(err.contains("empty.stl"), "{err}");
         let degenerate = vec![[[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [2.0, 0.0, 0.0]]];
