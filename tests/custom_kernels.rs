@@ -57,6 +57,9 @@ fn hashes() -> [HashFunction; 5] {
 #[test]
 fn emitted_opencl_snapshots() {
     for (name, f, values) in functions() {
+        // Each function's f64 probe is snapshotted whole, its f32 probe as what differs.
+        let reference =
+            render_dsl_probe(Precision::F64, f, &values).unwrap_or_else(|e| panic!("{name}: {e}"));
         for precision in PRECISIONS {
             let source =
                 render_dsl_probe(precision, f, &values).unwrap_or_else(|e| panic!("{name}: {e}"));
@@ -64,11 +67,18 @@ fn emitted_opencl_snapshots() {
                 source.contains(f.source),
                 "{name}: the probe lacks the function"
             );
+            let snapshot = match precision {
+                Precision::F64 => common::variant_snapshot(&source),
+                Precision::F32 => common::variant_diff(
+                    &source,
+                    &reference,
+                    &format!("custom_kernels__dsl_probe@{name}_f64"),
+                ),
+            };
             let mut settings = insta::Settings::clone_current();
             settings.set_snapshot_suffix(format!("{name}_{}", precision.name()));
             settings.set_omit_expression(true);
-            settings
-                .bind(|| insta::assert_snapshot!("dsl_probe", common::variant_snapshot(&source)));
+            settings.bind(|| insta::assert_snapshot!("dsl_probe", snapshot));
         }
     }
     // Spec parameters are rendered as literals around the function and nowhere else.
@@ -348,17 +358,35 @@ fn the_gate_moves_as_prescribed_and_the_grains_fall_through() {
         options.search = options.search.with_precision(p);
         let mut sim = Simulation::new(&device, &scene, &options).expect("simulation");
         // The programs of this simulation: snapshot them; they are built and running.
-        for (what, source) in [
-            ("solver", render_solver(sim.spec()).expect("solver source")),
+        // The f64 programs are snapshotted whole, the f32 ones as what differs from them.
+        let f64_spec = dem::codegen::Spec {
+            precision: Precision::F64,
+            ..*sim.spec()
+        };
+        for (what, source, reference) in [
+            (
+                "solver",
+                render_solver(sim.spec()).expect("solver source"),
+                render_solver(&f64_spec).expect("solver source"),
+            ),
             (
                 "contact_search",
                 render_contact_search(sim.spec()).expect("search source"),
+                render_contact_search(&f64_spec).expect("search source"),
             ),
         ] {
+            let snapshot = match p {
+                Precision::F64 => common::variant_snapshot(&source),
+                Precision::F32 => common::variant_diff(
+                    &source,
+                    &reference,
+                    &format!("custom_kernels__{what}@custom_f64"),
+                ),
+            };
             let mut settings = insta::Settings::clone_current();
             settings.set_snapshot_suffix(format!("custom_{}", p.name()));
             settings.set_omit_expression(true);
-            settings.bind(|| insta::assert_snapshot!(what, common::variant_snapshot(&source)));
+            settings.bind(|| insta::assert_snapshot!(what, snapshot));
         }
         let gate_index = example::GATE as usize;
         let host_offset = |steps: u64| -> f64 {

@@ -92,16 +92,42 @@ fn variant_names_are_unique() {
     assert_eq!(specs.len(), v.len(), "duplicate specs");
 }
 
+/// The reference variant of each family, snapshotted whole; the others are snapshotted as what
+/// differs from it (`common::variant_diff`), so a reviewer sees each variant.
+const IGM_REFERENCE: &str = "igm_morton_t3000_f64";
+const UGM_REFERENCE: &str = "ugm_f64";
+
 #[test]
 fn contact_search_snapshots() {
-    for (name, spec) in variants() {
-        let source = render(&spec);
+    let all = variants();
+    let source_of = |wanted: &str| {
+        let (_, spec) = all
+            .iter()
+            .find(|(n, _)| n == wanted)
+            .expect("the reference variant");
+        render(spec)
+    };
+    let (igm_reference, ugm_reference) = (source_of(IGM_REFERENCE), source_of(UGM_REFERENCE));
+    for (name, spec) in &all {
+        let source = render(spec);
+        let (reference, reference_name) = match spec.method {
+            SearchMethod::Igm { .. } => (&igm_reference, IGM_REFERENCE),
+            SearchMethod::Ugm { .. } => (&ugm_reference, UGM_REFERENCE),
+        };
+        let snapshot = if name == reference_name {
+            common::variant_snapshot(&source)
+        } else {
+            common::variant_diff(
+                &source,
+                reference,
+                &format!("generated_opencl__contact_search@{reference_name}"),
+            )
+        };
         let mut settings = insta::Settings::clone_current();
         settings.set_snapshot_suffix(name);
         settings.set_description(format!("render_contact_search(&{spec:?})"));
         settings.set_omit_expression(true);
-        settings
-            .bind(|| insta::assert_snapshot!("contact_search", common::variant_snapshot(&source)));
+        settings.bind(|| insta::assert_snapshot!("contact_search", snapshot));
     }
 }
 

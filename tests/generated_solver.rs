@@ -105,9 +105,20 @@ fn code(source: &str) -> String {
         .join("\n")
 }
 
+/// The feature set snapshotted whole; the others are snapshotted as what differs from it.
+const REFERENCE: &str = "everything";
+
 #[test]
 fn solver_programs_have_only_the_physics_the_scene_needs() {
     let device = Device::from_env().unwrap();
+    let reference = {
+        let (_, scene, _) = cases()
+            .into_iter()
+            .find(|(n, _, _)| *n == REFERENCE)
+            .expect("the reference case");
+        let sim = Simulation::new(&device, &scene, &options(Precision::F64)).unwrap();
+        render_solver(sim.spec()).unwrap()
+    };
     for precision in [Precision::F64, Precision::F32] {
         for (name, scene, features) in cases() {
             assert_eq!(scene.features(), features, "{name}");
@@ -115,10 +126,18 @@ fn solver_programs_have_only_the_physics_the_scene_needs() {
             assert_eq!(sim.features(), features);
             let source = render_solver(sim.spec()).unwrap();
             if precision == Precision::F64 {
+                let snapshot = if name == REFERENCE {
+                    common::variant_snapshot(&source)
+                } else {
+                    common::variant_diff(
+                        &source,
+                        &reference,
+                        &format!("generated_solver__solver@{REFERENCE}"),
+                    )
+                };
                 let mut settings = insta::Settings::clone_current();
                 settings.set_snapshot_suffix(name);
-                settings
-                    .bind(|| insta::assert_snapshot!("solver", common::variant_snapshot(&source)));
+                settings.bind(|| insta::assert_snapshot!("solver", snapshot));
             }
             let body = code(&source);
             assert_eq!(

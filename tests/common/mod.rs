@@ -177,6 +177,29 @@ pub fn split_program(source: &str) -> (&str, &str, &str) {
     )
 }
 
+/// What a variant's snapshot holds when it is compared with a reference variant of its family:
+/// its prelude head, then what follows its prelude as a unified diff against the reference's
+/// (`reference_name` names the reference's snapshot, which holds it whole). The shared prelude is
+/// checked equal to the reference's and left out, as in [`variant_snapshot`].
+pub fn variant_diff(source: &str, reference: &str, reference_name: &str) -> String {
+    let (head, shared, rest) = split_program(source);
+    assert_eq!(
+        shared,
+        shared_prelude(),
+        "the shared prelude differs between programs"
+    );
+    let (_, _, reference_rest) = split_program(reference);
+    let diff = similar::TextDiff::from_lines(reference_rest, rest)
+        .unified_diff()
+        .context_radius(2)
+        .header(reference_name, "this variant")
+        .to_string();
+    format!(
+        "{head}// [the shared prelude: snapshot generated_opencl__prelude]\n\
+         // [after the prelude: a diff against {reference_name}, which holds it whole]\n{diff}"
+    )
+}
+
 /// What a variant's snapshot holds: its prelude head and everything after the prelude, with
 /// the shared prelude (snapshotted once, as `generated_opencl__prelude`) checked equal to the
 /// reference's and left out.
