@@ -166,6 +166,18 @@ pub fn evaluate_dsl(
     let mut kernel_args = vec![Arg::U32(n32)];
     kernel_args.extend(buffers.iter().map(Buffer::arg));
     kernel_args.push(out.arg());
+    // The probe's parameters follow the function (no fixed declaration): its argument count is
+    // checked against the built kernel here, as `DeclaredKernel` does for the pipeline's.
+    let num_args = kernel.num_args().call("clGetKernelInfo")? as usize;
+    if num_args != kernel_args.len() {
+        return Err(DemError::KernelContract {
+            kernel: dem_codegen::kernels::DSL_PROBE_KERNEL,
+            problem: format!(
+                "the built kernel takes {num_args} arguments (CL_KERNEL_NUM_ARGS), {} given",
+                kernel_args.len()
+            ),
+        });
+    }
     enqueue(device.queue(), &kernel, &kernel_args, n, 64)?;
     Ok(match out {
         Buffer::Real(b) => DslColumn::Real(b.read(device)?.into_iter().map(|[x]| x).collect()),
