@@ -353,9 +353,14 @@ pub fn run_scaling(ctx: &Bench, args: &ScalingArgs) -> Result<()> {
                     Some(c) => states::describe(problem, c),
                     None => ("lattice at t = 0".to_string(), "lattice (ids as built)"),
                 };
+                // A restored state's scene is borrowed from its checkpoint, not copied.
+                let lattice;
                 let scene = match &restored {
-                    Some(c) => c.scene.clone(),
-                    None => problem.scene(count, radius)?,
+                    Some(c) => &c.scene,
+                    None => {
+                        lattice = problem.scene(count, radius)?;
+                        &lattice
+                    }
                 };
                 let skip = |status: String, table: &mut Table| {
                     eprintln!("{} {count} {}: {status}", problem.label(), variant.label());
@@ -379,7 +384,7 @@ pub fn run_scaling(ctx: &Bench, args: &ScalingArgs) -> Result<()> {
                 };
                 // Cases the device cannot hold (in total, or one buffer over the allocation
                 // limit) are listed as not run, with the reason, and the others go on.
-                let fits = SimulationPlan::new(&scene, &options)
+                let fits = SimulationPlan::new(scene, &options)
                     .and_then(|plan| ctx.device.check_plan(&plan.memory, "simulation"));
                 if let Err(e) = fits {
                     skip(format!("not run: {e}"), &mut table);
@@ -387,7 +392,7 @@ pub fn run_scaling(ctx: &Bench, args: &ScalingArgs) -> Result<()> {
                 }
                 let mut sim = match &restored {
                     Some(c) => Simulation::from_checkpoint(&ctx.device, c, &options)?,
-                    None => Simulation::new(&ctx.device, &scene, &options)?,
+                    None => Simulation::new(&ctx.device, scene, &options)?,
                 };
                 sim.run(args.warmup)?;
                 ctx.device.finish()?;

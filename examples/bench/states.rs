@@ -75,12 +75,7 @@ pub fn state_path(dir: &Path, problem: Problem, particles: usize) -> PathBuf {
 /// root-mean-square speed) and the particle order.
 pub fn describe(problem: Problem, checkpoint: &Checkpoint) -> (String, &'static str) {
     let time = checkpoint.steps as f64 * checkpoint.dt;
-    let particles = &checkpoint.scene.particles;
-    let sq: f64 = particles
-        .iter()
-        .map(|p| p.velocity.iter().map(|v| v * v).sum::<f64>())
-        .sum();
-    let rms = (sq / particles.len().max(1) as f64).sqrt();
+    let (_, rms) = speeds(checkpoint.scene.particles.iter().map(|p| p.velocity));
     let what = match problem {
         Problem::Fill => "fill settled",
         Problem::Discharge => "discharge flowing",
@@ -108,17 +103,16 @@ fn run_for(sim: &mut Simulation, seconds: f64) -> Result<()> {
     Ok(())
 }
 
-/// The largest and the root-mean-square particle speed.
-fn speeds(sim: &Simulation) -> Result<(f64, f64)> {
-    let s = sim.state()?;
-    let sq: Vec<f64> = s
-        .velocities
-        .iter()
-        .map(|v| v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-        .collect();
-    let max = sq.iter().copied().fold(0.0, f64::max).sqrt();
-    let rms = (sq.iter().sum::<f64>() / sq.len().max(1) as f64).sqrt();
-    Ok((max, rms))
+/// The largest and the root-mean-square speed of `velocities`.
+fn speeds(velocities: impl Iterator<Item = [f64; 3]>) -> (f64, f64) {
+    let (mut max, mut sum, mut n) = (0.0f64, 0.0, 0usize);
+    for v in velocities {
+        let sq = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+        max = max.max(sq);
+        sum += sq;
+        n += 1;
+    }
+    (max.sqrt(), (sum / n.max(1) as f64).sqrt())
 }
 
 /// The settled fill of `count` particles of `radius`.
@@ -135,7 +129,9 @@ fn settle_fill(ctx: &Bench, args: &Args, count: usize, radius: f64) -> Result<Si
     checkpoint.scene.gravity = gravity;
     let mut sim = Simulation::from_checkpoint(&ctx.device, &checkpoint, &options)?;
     let start = sim.time();
-    while speeds(&sim)?.1 > args.rest_speed && sim.time() - start < args.max_relax {
+    while speeds(sim.state()?.velocities.into_iter()).1 > args.rest_speed
+        && sim.time() - start < args.max_relax
+    {
         run_for(&mut sim, args.check_every)?;
     }
     Ok(sim)
@@ -202,7 +198,8 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
             let checkpoint = sim.checkpoint()?;
             let stats = sim.search_stats()?;
             let walls = sim.wall_contact_entries()?;
-            let (speed, rms) = speeds(&sim)?;
+            // From the checkpoint's particles: no second read of the state.
+            let (speed, rms) = speeds(checkpoint.scene.particles.iter().map(|p| p.velocity));
             let energy = sim.kinetic_energy()?;
             if stats.contact_entries == 0 || !energy.is_finite() {
                 bail!(
