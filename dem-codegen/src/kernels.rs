@@ -126,11 +126,6 @@ impl ParamKind {
             ParamKind::Scalar(t) | ParamKind::Reads(t) | ParamKind::Writes(t) => t,
         }
     }
-
-    /// Whether the parameter is a buffer.
-    pub fn is_buffer(self) -> bool {
-        !matches!(self, ParamKind::Scalar(_))
-    }
 }
 
 /// One kernel parameter.
