@@ -2,10 +2,13 @@
 // counting sort: the keys are bucket indices below the table size, so one count, one prefix sum
 // over the table and one scatter give both the sorted PARTICLE_ID (kernel 2) and the bucket
 // bounds (kernel 3): bucket b holds sorted_id[bucket_start[b] .. bucket_start[b + 1]).
+// Every kernel of the search returns at once while rebuild[0] is 0: in a simulation the skin
+// lists stand until a particle or a wall has moved half the skin (templates/solver.cl).
 
 // Zeroes the DEM_TABLE_SIZE + 1 bucket counters before kernel 1 counts into them, four per work
 // item (one 16-byte store; the buffer starts at an aligned address), the last few one by one.
 {{ self.signature(kernels::IGM_CLEAR_COUNTS) }} {
+    if (rebuild[0] == 0u) return;
     const uint g = get_global_id(0);
     const uint first = 4u * g;
     if (first > DEM_TABLE_SIZE) return;
@@ -19,6 +22,7 @@
 // Kernel 1: the bucket (hash of the cell) of every particle, counted into its bucket; the count
 // before this particle's is its slot within the bucket.
 {{ self.signature(kernels::IGM_HASH_PARTICLES) }} {
+    if (rebuild[0] == 0u) return;
     const uint i = get_global_id(0);
     if (i >= n) return;
     const real4 p = pos_radius[i];
@@ -32,6 +36,7 @@
 // goes to its bucket's range. The order within a bucket follows the atomic counts, so it may
 // differ between runs; the narrow phase's output does not depend on it.
 {{ self.signature(kernels::IGM_SCATTER) }} {
+    if (rebuild[0] == 0u) return;
     const uint i = get_global_id(0);
     if (i >= n) return;
     sorted_id[bucket_start[particle_bucket[i]] + bucket_slot[i]] = i;
@@ -43,6 +48,7 @@
 // only from the cell the partner is in (a touching partner is at most one cell away, so that
 // cell is among the 27): each contact is found once, without a list of visited buckets.
 {{ self.signature(kernels::IGM_NARROW_PHASE) }} {
+    if (rebuild[0] == 0u) return;
     const uint t = get_global_id(0);
     if (t >= n) return;
     const uint i = sorted_id[t];

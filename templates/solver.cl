@@ -79,7 +79,9 @@ inline dem_wrench dem_contact(const real3 n, const real delta, const real3 v_hal
 {% if friction %}
 // Carries each contact's tangential history from the previous list to the current one by matching
 // partner ids (both lists sorted); new contacts start from zero, ended contacts are dropped.
+// Runs only at a rebuild of the skin lists, after the search has written the new lists.
 {{ self.signature(kernels::DEM_REMAP_HISTORY) }} {
+    if (rebuild[0] == 0u) return;
     const uint i = get_global_id(0);
     if (i >= n) return;
     const ulong base = (ulong)i * capacity;
@@ -92,7 +94,48 @@ inline dem_wrench dem_contact(const real3 n, const real delta, const real3 v_hal
         cur_hist[base + c] = (p < np && prev_ids[base + p] == id) ? prev_hist[base + p] : (real4)(0);
     }
 }
-{% endif %}{% if walls %}
+
+// At a rebuild, before the search overwrites the lists: each particle's list and histories
+// kept as the previous ones, for the remap.
+{{ self.signature(kernels::DEM_SAVE_LIST) }} {
+    if (rebuild[0] == 0u) return;
+    const uint i = get_global_id(0);
+    if (i >= n) return;
+    const ulong base = (ulong)i * capacity;
+    const uint count = cur_n[i];
+    prev_n[i] = count;
+    for (uint k = 0; k < count; ++k) {
+        prev_ids[base + k] = cur_ids[base + k];
+        prev_hist[base + k] = cur_hist[base + k];
+    }
+}
+{% endif %}
+// Skin lists. The contact search lists the pairs closer than r_i + r_j + skin (and the wall
+// elements closer than r + skin); the lists stand while no particle has moved more than
+// `trigger` (a little under half the skin) and no wall body more than `trigger` since they were
+// built, so that every pair that touches is listed. The drift and the wall motion raise
+// rebuild[0] when one has; every kernel of a rebuild runs only then. rebuild[1] counts the
+// rebuilds. A skin of 0 rebuilds every step (`always`).
+
+// At a rebuild: the positions the lists were built from.
+{{ self.signature(kernels::DEM_MARK_BUILT) }} {
+    if (rebuild[0] == 0u) return;
+    const uint i = get_global_id(0);
+    if (i >= n) return;
+    reference[i] = pos_radius[i];
+}
+
+// One work item, after every kernel of the step's rebuild: the rebuild counted{% if walls %}, the wall
+// bodies' offsets the lists were built from kept{% endif %}, and the word cleared for the next step.
+{{ self.signature(kernels::DEM_END_REBUILD) }} {
+    if (get_global_id(0) != 0) return;
+    if (rebuild[0] != 0u) {
+        rebuild[1] += 1u;
+{% if walls %}        for (uint b = 0; b < n_bodies; ++b) body_reference[b] = body_offset[b];
+{% endif %}    }
+    rebuild[0] = always;
+}
+{% if walls %}
 // Wall elements: 6 real4 each. [0] = unit normal (xyz) and offset d (w) of the element's plane;
 // [1..4] = vertices (xyz); [5] unused. wall_info = (kind, vertex count, body, material);
 // kind 0 = half-space n.x >= d, 1 = bounded convex polygon (two-sided), 2 = triangle of a mesh.
@@ -163,7 +206,7 @@ inline bool dem_wall_overlap(const real3 p, const real r, __global const real4* 
     return true;
 }
 
-// Appends element e to particle i's wall list when they touch.
+// Appends element e to particle i's wall list when they touch (r: the radius plus the skin).
 inline void dem_wall_candidate(const uint e, const real3 p, const real r,
                                __global const real4* wall_geom, __global const uint4* wall_info,
                                __global uint* list, uint* found) {
@@ -176,17 +219,20 @@ inline void dem_wall_candidate(const uint e, const real3 p, const real r,
     }
 }
 
-// Wall contacts of every particle, in element order: the loose elements (planes, polygons) are
-// all tested;{% if meshes %} mesh triangles only from the particle's cell of the mesh's grid,
-// where every triangle is registered in the cells its box, widened by the largest radius, overlaps.{% else %} this scene has no meshes.{% endif %}
+// Wall candidates of every particle at a rebuild (the elements within its radius plus the skin),
+// in element order: the loose elements (planes, polygons) are all tested;{% if meshes %} mesh triangles only
+// from the particle's cell of the mesh's grid, where every triangle is registered in the cells its
+// box, widened by the largest radius plus the skin, overlaps.{% else %} this scene has no meshes.{% endif %}
 {{ self.signature(kernels::DEM_FIND_WALL_CONTACTS) }} {
+    if (rebuild[0] == 0u) return;
     const uint i = get_global_id(0);
     if (i >= n) return;
     const real4 pr = pos_radius[i];
+    const real reach = pr.w + skin;
     __global uint* list = wall_ids + (ulong)i * DEM_WALL_CAPACITY;
     uint found = 0;
     for (uint e = 0; e < n_loose; ++e) {
-        dem_wall_candidate(e, pr.xyz - body_offset[wall_info[e].z].xyz, pr.w, wall_geom, wall_info,
+        dem_wall_candidate(e, pr.xyz - body_offset[wall_info[e].z].xyz, reach, wall_geom, wall_info,
                            list, &found);
     }
 {% if meshes %}    for (uint m = 0; m < n_meshes; ++m) {
@@ -199,7 +245,7 @@ inline void dem_wall_candidate(const uint e, const real3 p, const real r,
         const ulong cell = dims.w + ((ulong)c.z * dims.y + (ulong)c.y) * dims.x + (ulong)c.x;
         const uint end = mesh_cell_start[cell + 1];
         for (uint s = mesh_cell_start[cell]; s < end; ++s) {
-            dem_wall_candidate(mesh_cell_items[s], p, pr.w, wall_geom, wall_info, list, &found);
+            dem_wall_candidate(mesh_cell_items[s], p, reach, wall_geom, wall_info, list, &found);
         }
     }
 {% endif %}    wall_n[i] = min(found, DEM_WALL_CAPACITY);
@@ -217,11 +263,15 @@ inline void dem_wall_candidate(const uint e, const real3 p, const real r,
     const real3 v = {{ motion }}(b, time);
     body_velocity[b] = (real4)(v, (real)0);
     body_offset[b].xyz += dt * v;
+    const real3 moved = body_offset[b].xyz - body_reference[b].xyz;
+    if (dot(moved, moved) > trigger * trigger) atomic_or(&rebuild[0], 1u);
 }{% else %}// Moves every wall body by its prescribed velocity.
 {{ self.signature(kernels::DEM_MOVE_WALLS) }} {
     const uint b = get_global_id(0);
     if (b >= n_bodies) return;
     body_offset[b].xyz += dt * body_velocity[b].xyz;
+    const real3 moved = body_offset[b].xyz - body_reference[b].xyz;
+    if (dot(moved, moved) > trigger * trigger) atomic_or(&rebuild[0], 1u);
 }{% endif %}
 {% endif %}
 // Force{% if rotation %} and torque{% endif %} on every particle: gravity plus its contacts (each particle sums its own
@@ -257,7 +307,12 @@ inline void dem_wall_candidate(const uint e, const real3 p, const real r,
         const real3 d = prj.xyz - x;
         const real dist = length(d);
         const real delta = r + prj.w - dist;
-        if (!(delta > (real)0) || !(dist > (real)0)) continue;
+        // A listed pair that does not touch (the search's exact test) carries no force, and its
+        // spring starts from zero when it touches again.
+        if (!dem_within(pr, prj, (real)0) || !(delta > (real)0) || !(dist > (real)0)) {
+{% if friction %}            history[base + k] = (real4)(0);
+{% endif %}            continue;
+        }
         const real3 nrm = d / dist;
         worst_overlap = fmax(worst_overlap, delta / fmin(r, prj.w));
         const real3 vj_full = vmj.xyz + (half_dt * vmj.w) * force_prev[j].xyz;
@@ -313,7 +368,10 @@ inline void dem_wall_candidate(const uint e, const real3 p, const real r,
         real delta;
         real3 nrm, point;
         bool on_face;
-        if (!dem_wall_overlap(p, r, wall_geom + 6 * e, info, &delta, &nrm, &point, &on_face)) continue;
+        if (!dem_wall_overlap(p, r, wall_geom + 6 * e, info, &delta, &nrm, &point, &on_face)) {
+{% if friction %}            wall_history[wbase + k] = (real4)(0);
+{% endif %}            continue;
+        }
         const real3 world = point + body_offset[info.z].xyz;
         bool skip = false;
         if (!on_face) {
@@ -376,7 +434,8 @@ inline void dem_wall_candidate(const uint e, const real3 p, const real r,
 {% if rotation %}    torque[i] = (real4)(t, (real)0);
 {% endif %}}
 
-// Velocity Verlet, first half: v += dt/2 a; x += dt v{% if rotation %}; w += dt/2 T/I{% endif %}.
+// Velocity Verlet, first half: v += dt/2 a; x += dt v{% if rotation %}; w += dt/2 T/I{% endif %}; the skin lists' rebuild
+// raised when the particle has moved more than `trigger` since they were built.
 {{ self.signature(kernels::DEM_KICK_DRIFT) }} {
     const uint i = get_global_id(0);
     if (i >= n) return;
@@ -386,6 +445,8 @@ inline void dem_wall_candidate(const uint e, const real3 p, const real r,
     real4 pr = pos_radius[i];
     pr.xyz += dt * vm.xyz;
     pos_radius[i] = pr;
+    const real3 moved = pr.xyz - reference[i].xyz;
+    if (dot(moved, moved) > trigger * trigger) atomic_or(&rebuild[0], 1u);
 {% if rotation %}    real4 wi = omega_inv_inertia[i];
     wi.xyz += ((real)0.5 * dt * wi.w) * torque[i].xyz;
     omega_inv_inertia[i] = wi;

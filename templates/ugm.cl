@@ -1,5 +1,6 @@
 // Uniform grid method (baseline): a dense {{ ugm_dims[0] }} x {{ ugm_dims[1] }} x {{ ugm_dims[2] }} grid with
-// {{ bucket_capacity }} slots per cell, filled with atomic insertion.
+// {{ bucket_capacity }} slots per cell, filled with atomic insertion. As the IGM's, every kernel
+// returns at once while rebuild[0] is 0 (the skin lists stand).
 #define UGM_NX {{ ugm_dims[0] }}L
 #define UGM_NY {{ ugm_dims[1] }}L
 #define UGM_NZ {{ ugm_dims[2] }}L
@@ -13,6 +14,7 @@ inline long ugm_cell_index(const long x, const long y, const long z) {
 }
 
 {{ self.signature(kernels::UGM_CLEAR_CELLS) }} {
+    if (rebuild[0] == 0u) return;
     const ulong c = get_global_id(0);
     if (c >= UGM_CELLS) return;
     cell_count[c] = 0;
@@ -20,6 +22,7 @@ inline long ugm_cell_index(const long x, const long y, const long z) {
 
 // Registers every particle in its cell; a full cell or a particle outside the grid raises a guard.
 {{ self.signature(kernels::UGM_INSERT) }} {
+    if (rebuild[0] == 0u) return;
     const uint i = get_global_id(0);
     if (i >= n) return;
     const real4 p = pos_radius[i];
@@ -41,6 +44,7 @@ inline long ugm_cell_index(const long x, const long y, const long z) {
 
 // Narrow phase over the 27 neighbour cells inside the grid.
 {{ self.signature(kernels::UGM_NARROW_PHASE) }} {
+    if (rebuild[0] == 0u) return;
     const uint i = get_global_id(0);
     if (i >= n) return;
     const real4 p = pos_radius[i];

@@ -452,16 +452,29 @@ proptest! {
     }
 }
 
-/// The solver does not keep skin lists yet: a skin in a simulation's search is refused, naming
-/// it (a standalone contact search takes one: tests/contact_search.rs).
+/// A simulation's skin is 0 (rebuild every step) or a finite length of at least
+/// MIN_SKIN_OVER_RADIUS × the smallest radius (thinner skins drown in the rounding of the
+/// positions); anything else is refused naming `search.skin` and the bound. The default and a
+/// valid skin build.
 #[test]
-fn a_simulation_refuses_a_skin_for_now() {
+fn a_simulation_checks_its_skin() {
     let device = Device::from_env().unwrap();
-    let mut o = options();
-    o.search.skin = 1e-3;
-    expect_invalid(
-        Simulation::new(&device, &pair(1e-3, 1e-3), &o),
-        "search.skin",
-        "must be 0",
-    );
+    let r = 0.01;
+    let least = dem::runtime::MIN_SKIN_OVER_RADIUS * r;
+    for bad in [-1e-3, f64::NAN, f64::INFINITY, 0.5 * least] {
+        let mut o = options();
+        o.search.skin = Some(bad);
+        expect_invalid(
+            Simulation::new(&device, &pair(1e-3, 1e-3), &o),
+            "search.skin",
+            "at least",
+        );
+    }
+    for good in [None, Some(0.0), Some(least), Some(2.0 * r)] {
+        let mut o = options();
+        o.search.skin = good;
+        let sim = Simulation::new(&device, &pair(1e-3, 1e-3), &o).expect("a valid skin");
+        let expected = good.unwrap_or(dem::runtime::DEFAULT_SKIN_OVER_RADIUS * r);
+        assert_eq!(sim.skin(), expected);
+    }
 }

@@ -1,7 +1,9 @@
 //! The contact set the forces see equals brute force after every step of a moving, colliding
 //! set of particles: polydisperse spheres with random velocities in a box, contacts forming and
-//! ending all the time. This is the check the solver's lists must pass however they are kept
-//! (today a full search every step; with skin lists, only at rebuilds).
+//! ending all the time. The solver keeps skin lists, rebuilt only when a particle has moved
+//! about half the skin: the pairs in contact must still be exactly brute force's in every step
+//! between rebuilds, and the lists must really stand for several steps (else this tests a
+//! search every step). With a skin of 0 the lists are rebuilt every step, as before skin lists.
 
 mod common;
 
@@ -84,6 +86,28 @@ fn check(search: SearchOptions, precision: Precision, steps: u64) {
         seen > 0 && changes > steps as usize / 4,
         "{seen} contacts, {changes} changes"
     );
+    // Rebuilds: the one at time 0 and one whenever a particle has moved about half the skin
+    // (these move up to 1.5 m/s · 7e-5 s = 0.1 mm per step against a trigger of 0.44 mm), so
+    // the lists stood for several steps between rebuilds; a skin of 0 rebuilds every step.
+    let rebuilds = sim.rebuilds().unwrap();
+    if sim.skin() > 0.0 {
+        assert!(
+            rebuilds > 5 && rebuilds < steps / 2,
+            "{rebuilds} rebuilds in {steps} steps with a skin of {} m",
+            sim.skin()
+        );
+        // The lists hold more pairs than touch.
+        assert!(sim.listed_pairs().unwrap().len() > last.len());
+    } else {
+        assert_eq!(rebuilds, steps + 1);
+    }
+}
+
+#[test]
+fn a_skin_of_zero_rebuilds_every_step() {
+    let mut search = SearchOptions::igm(HashFunction::Morton, TableSize::S2);
+    search.skin = Some(0.0);
+    check(search, Precision::F64, 40);
 }
 
 #[test]
@@ -107,4 +131,47 @@ fn igm_contacts_equal_brute_force_every_step_f32() {
 #[test]
 fn ugm_contacts_equal_brute_force_every_step() {
     check(SearchOptions::ugm([0.0; 3], [0.09; 3]), Precision::F64, 150);
+}
+
+/// Skin lists change nothing but the work: the same run with the default skin and with a skin of
+/// 0 (a search every step) ends in the same state bit for bit, in f64 and f32, with friction
+/// histories carried across rebuilds and a wall moving into the particles (its travel must
+/// trigger rebuilds of the wall candidates too: the particles near it barely move before it
+/// reaches them).
+#[test]
+fn skin_lists_give_the_same_run_bit_for_bit() {
+    let device = Device::from_env().expect("an OpenCL device (PoCL in CI)");
+    for precision in [Precision::F64, Precision::F32] {
+        let mut rng = Rng::new(0x5EED_0F5C_1A55);
+        let mut scene = scene(&mut rng);
+        // Slow particles, and the far z wall closing in at 2 m/s.
+        for p in &mut scene.particles {
+            p.velocity = p.velocity.map(|v| 0.05 * v);
+        }
+        let lid = scene.walls.len() - 1;
+        scene.walls[lid] = scene.walls[lid].clone().moving([0.0, 0.0, -2.0]);
+        let run = |skin: Option<f64>| {
+            let mut search = SearchOptions::igm(HashFunction::Morton, TableSize::S2);
+            search.skin = skin;
+            let mut options = SimulationOptions::new(search.with_precision(precision), 7e-5);
+            options.time_step_policy = TimeStepPolicy::Warn;
+            let mut sim = Simulation::new(&device, &scene, &options).unwrap();
+            sim.run(120).unwrap();
+            let rebuilds = sim.rebuilds().unwrap();
+            (sim.state().unwrap(), rebuilds)
+        };
+        let (every_step, rebuilt_every_step) = run(Some(0.0));
+        let (skin, rebuilt) = run(None);
+        assert_eq!(rebuilt_every_step, 121);
+        assert!(rebuilt < 60, "{rebuilt} rebuilds: the lists must stand between them");
+        // The wall moved 17 mm: it pushed the particles next to it.
+        let pushed = every_step.velocities.iter().filter(|v| v[2] < -0.2).count();
+        assert!(pushed > 10, "{pushed} particles pushed by the wall");
+        assert_eq!(skin.positions, every_step.positions, "{precision:?}");
+        assert_eq!(skin.velocities, every_step.velocities, "{precision:?}");
+        assert_eq!(
+            skin.angular_velocities, every_step.angular_velocities,
+            "{precision:?}"
+        );
+    }
 }

@@ -552,7 +552,7 @@ fn a_skin_lists_the_pairs_within_reach() {
                 },
             ] {
                 options.precision = precision;
-                options.skin = skin;
+                options.skin = Some(skin);
                 let positions =
                     Positions::upload(&device, precision, &cloud.centres, &cloud.radii).unwrap();
                 let mut search = ContactSearch::new(&device, &options, &positions).unwrap();
@@ -577,7 +577,7 @@ fn a_skin_lists_the_pairs_within_reach() {
         Positions::upload(&device, Precision::F64, &cloud.centres, &cloud.radii).unwrap();
     for bad in [-1e-3, f64::NAN, f64::INFINITY] {
         let mut options = SearchOptions::igm(HashFunction::Morton, TableSize::S1);
-        options.skin = bad;
+        options.skin = Some(bad);
         let err = ContactSearch::new(&device, &options, &positions).unwrap_err();
         assert!(
             matches!(&err, DemError::InvalidInput { field, .. } if field == "skin"),

@@ -487,7 +487,7 @@ fn options_for(spec: &Spec) -> SearchOptions {
         wall_contact_capacity: spec.wall_contact_capacity,
         work_group_size: spec.work_group_size,
         cell_size: None,
-        skin: 0.0,
+        skin: None,
     }
 }
 

@@ -228,6 +228,11 @@ const ORIGIN_Z: Param = param("origin_z", Scalar(Long));
 const DT: Param = param("dt", Scalar(Real));
 const ROTATION_OMEGA: Param = param_if("omega_inv_inertia", Writes(Real4), Needs::Has(Rotation));
 const ROTATION_TORQUE: Param = param_if("torque", Reads(Real4), Needs::Has(Rotation));
+/// The rebuild word of the skin lists (word 0: the lists are rebuilt in this step); the
+/// kernels of a rebuild return at once while it is 0. A contact search of its own keeps it at 1.
+const REBUILD: Param = param("rebuild", Reads(Uint));
+/// The rebuild word, raised (or, by `dem_end_rebuild`, cleared and counted).
+const REBUILD_RAISED: Param = param("rebuild", Writes(Uint));
 
 /// Resets the guard words (prelude; every program).
 pub const DEM_RESET_GUARDS: KernelDecl = KernelDecl {
@@ -236,8 +241,10 @@ pub const DEM_RESET_GUARDS: KernelDecl = KernelDecl {
 };
 
 /// IGM: zeroes the table size + 1 bucket counters, four per work item.
-pub const IGM_CLEAR_COUNTS: KernelDecl =
-    kernel("igm_clear_counts", &[param("bucket_start", Writes(Uint))]);
+pub const IGM_CLEAR_COUNTS: KernelDecl = kernel(
+    "igm_clear_counts",
+    &[param("bucket_start", Writes(Uint)), REBUILD],
+);
 
 /// IGM kernel 1: the bucket of every particle, counted into it.
 pub const IGM_HASH_PARTICLES: KernelDecl = kernel(
@@ -249,6 +256,7 @@ pub const IGM_HASH_PARTICLES: KernelDecl = kernel(
         param("particle_bucket", Writes(Uint)),
         param("bucket_slot", Writes(Uint)),
         param("bucket_count", Writes(Uint)),
+        REBUILD,
     ],
 );
 
@@ -259,6 +267,7 @@ pub const SCAN_BLOCK_SUMS: KernelDecl = kernel(
         param("values", Reads(Uint)),
         param("total", Scalar(Uint)),
         param("block_sums", Writes(Uint)),
+        REBUILD,
     ],
 );
 
@@ -269,13 +278,18 @@ pub const SCAN_BLOCKS: KernelDecl = kernel(
         param("values", Writes(Uint)),
         param("total", Scalar(Uint)),
         param("block_offsets", Reads(Uint)),
+        REBUILD,
     ],
 );
 
 /// Prefix sum of the block sums in one work group.
 pub const SCAN_SINGLE_GROUP: KernelDecl = kernel(
     "scan_single_group",
-    &[param("values", Writes(Uint)), param("total", Scalar(Uint))],
+    &[
+        param("values", Writes(Uint)),
+        param("total", Scalar(Uint)),
+        REBUILD,
+    ],
 );
 
 /// IGM kernel 2: the counting sort's scatter.
@@ -287,6 +301,7 @@ pub const IGM_SCATTER: KernelDecl = kernel(
         param("n", Scalar(Uint)),
         param("bucket_start", Reads(Uint)),
         param("sorted_id", Writes(Uint)),
+        REBUILD,
     ],
 );
 
@@ -304,12 +319,15 @@ pub const IGM_NARROW_PHASE: KernelDecl = kernel(
         CONTACT_IDS,
         POTENTIAL_N,
         GUARDS,
+        REBUILD,
     ],
 );
 
 /// UGM: empties every cell.
-pub const UGM_CLEAR_CELLS: KernelDecl =
-    kernel("ugm_clear_cells", &[param("cell_count", Writes(Uint))]);
+pub const UGM_CLEAR_CELLS: KernelDecl = kernel(
+    "ugm_clear_cells",
+    &[param("cell_count", Writes(Uint)), REBUILD],
+);
 
 /// UGM: registers every particle in its cell.
 pub const UGM_INSERT: KernelDecl = kernel(
@@ -324,6 +342,7 @@ pub const UGM_INSERT: KernelDecl = kernel(
         param("cell_count", Writes(Uint)),
         param("cell_particles", Writes(Uint)),
         GUARDS,
+        REBUILD,
     ],
 );
 
@@ -344,6 +363,7 @@ pub const UGM_NARROW_PHASE: KernelDecl = kernel(
         CONTACT_IDS,
         POTENTIAL_N,
         GUARDS,
+        REBUILD,
     ],
 );
 
@@ -361,6 +381,7 @@ pub const DEM_REMAP_HISTORY: KernelDecl = KernelDecl {
             param("cur_n", Reads(Uint)),
             param("cur_ids", Reads(Uint)),
             param("cur_hist", Writes(Real4)),
+            REBUILD,
         ],
     )
 };
@@ -386,6 +407,8 @@ pub const DEM_FIND_WALL_CONTACTS: KernelDecl = KernelDecl {
             param("wall_n", Writes(Uint)),
             param("wall_ids", Writes(Uint)),
             GUARDS,
+            SKIN,
+            REBUILD,
         ],
     )
 };
@@ -403,6 +426,9 @@ pub const DEM_MOVE_WALLS: KernelDecl = KernelDecl {
             param("n_bodies", Scalar(Uint)),
             param("dt", Scalar(Real)),
             param_if("time", Scalar(Real), Needs::Has(WallMotion)),
+            param("body_reference", Reads(Real4)),
+            param("trigger", Scalar(Real)),
+            REBUILD_RAISED,
         ],
     )
 };
@@ -459,6 +485,9 @@ pub const DEM_KICK_DRIFT: KernelDecl = kernel(
         ROTATION_TORQUE,
         N,
         DT,
+        param("reference", Reads(Real4)),
+        param("trigger", Scalar(Real)),
+        REBUILD_RAISED,
     ],
 );
 
@@ -474,6 +503,53 @@ pub const DEM_KICK: KernelDecl = kernel(
         DT,
     ],
 );
+
+/// Solver, at a rebuild: copies a contact list (counts, ids and histories) to the previous
+/// list, which the history remap reads after the search has written the new one.
+pub const DEM_SAVE_LIST: KernelDecl = KernelDecl {
+    needs: Needs::Has(Friction),
+    ..kernel(
+        "dem_save_list",
+        &[
+            N,
+            param("capacity", Scalar(Uint)),
+            param("cur_n", Reads(Uint)),
+            param("cur_ids", Reads(Uint)),
+            param("cur_hist", Reads(Real4)),
+            param("prev_n", Writes(Uint)),
+            param("prev_ids", Writes(Uint)),
+            param("prev_hist", Writes(Real4)),
+            REBUILD,
+        ],
+    )
+};
+
+/// Solver, at a rebuild: the positions the lists were built from.
+pub const DEM_MARK_BUILT: KernelDecl = kernel(
+    "dem_mark_built",
+    &[
+        POS_RADIUS,
+        N,
+        param("reference", Writes(Real4)),
+        REBUILD,
+    ],
+);
+
+/// Solver, one work item after every kernel of a rebuild: the wall bodies' offsets the lists
+/// were built from, the rebuild counted, and the word cleared (or kept raised: `always`).
+pub const DEM_END_REBUILD: KernelDecl = KernelDecl {
+    fixed_work_group: false,
+    ..kernel(
+        "dem_end_rebuild",
+        &[
+            param_if("body_offset", Reads(Real4), Needs::Has(Walls)),
+            param_if("body_reference", Writes(Real4), Needs::Has(Walls)),
+            param_if("n_bodies", Scalar(Uint), Needs::Has(Walls)),
+            param("always", Scalar(Uint)),
+            REBUILD_RAISED,
+        ],
+    )
+};
 
 /// Test program: the IGM hash of `n` cells.
 pub const DEM_HASH_PROBE: KernelDecl = KernelDecl {
@@ -515,6 +591,9 @@ pub const UGM_KERNELS: &[&KernelDecl] = &[
 /// The kernels of the solver program (each present when its [`KernelDecl::needs`] holds).
 pub const SOLVER_KERNELS: &[&KernelDecl] = &[
     &DEM_RESET_GUARDS,
+    &DEM_SAVE_LIST,
+    &DEM_MARK_BUILT,
+    &DEM_END_REBUILD,
     &DEM_REMAP_HISTORY,
     &DEM_FIND_WALL_CONTACTS,
     &DEM_MOVE_WALLS,

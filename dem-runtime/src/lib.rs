@@ -61,7 +61,10 @@ pub use model::materials::{
     rayleigh_time,
 };
 pub use model::particles::{MAX_PARTICLES, Particle, ParticleStates, validate_particles};
-pub use model::scene::{MIN_SPEED_BOUND, SPEED_BOUND_SAFETY, Scene, max_coordinate_over_radius};
+pub use model::scene::{
+    DEFAULT_SKIN_OVER_RADIUS, MIN_SKIN_OVER_RADIUS, MIN_SPEED_BOUND, SPEED_BOUND_SAFETY, Scene,
+    max_coordinate_over_radius,
+};
 pub use model::time_step::{TimeStepPolicy, TimeStepReport};
 pub use model::walls::{MAX_POLYGON_VERTICES, Wall, WallShape};
 pub use search::ContactSearch;

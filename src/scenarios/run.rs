@@ -111,7 +111,7 @@ pub fn exit_status(signal: i32) -> i32 {
 /// Runs `sim` to `config.end_time`, writing a CSV time series (and ParaView frames) every
 /// `output_every` steps and at the end, and the checkpoint every `checkpoint_every` steps and at
 /// the end, with a progress bar showing simulated time, steps per second, the Cundall number
-/// (particles × steps per second) and the time left. `walls` are the scene's walls (for
+/// (particles × steps per second), the skin lists' rebuilds per 1000 steps and the time left. `walls` are the scene's walls (for
 /// drawing); `sample` measures the scenario's quantities.
 ///
 /// Nothing computed is lost: every file is written atomically, output and checkpoints are
@@ -182,6 +182,7 @@ pub fn run(
     let mut output = |sim: &Simulation, summary: &mut RunSummary| -> Result<()> {
         let state = sim.state()?;
         let stats = sim.search_stats()?;
+        let contacts = sim.contact_pairs()?.len() as u64;
         let masses = sim.masses();
         let kinetic: f64 = state
             .velocities
@@ -198,7 +199,7 @@ pub fn run(
         summary.rows.push((
             sim.time(),
             kinetic,
-            stats.contact_entries / 2,
+            contacts,
             stats.potential_contacts,
             s,
             max_speed,
@@ -220,6 +221,7 @@ pub fn run(
         None
     };
     let start = Instant::now();
+    let rebuilds_before = sim.rebuilds()?;
     let mut stepped = 0;
     let result = (|| -> Result<()> {
         sim.check()?;
@@ -249,12 +251,14 @@ pub fn run(
                 // Measure what the device has done, not what was enqueued.
                 sim.device().finish()?;
                 let rate = step as f64 / start.elapsed().as_secs_f64().max(1e-9);
+                let rebuilds = sim.rebuilds()?.saturating_sub(rebuilds_before);
                 bar.set_position(step);
                 bar.set_message(format!(
-                    "t = {:.4} s, {:.0} steps/s, Cundall {:.3e}",
+                    "t = {:.4} s, {:.0} steps/s, Cundall {:.3e}, {:.0} rebuilds/1000 steps",
                     sim.time(),
                     rate,
-                    rate * sim.particle_count() as f64
+                    rate * sim.particle_count() as f64,
+                    1000.0 * rebuilds as f64 / step.max(1) as f64
                 ));
             }
             if stop {

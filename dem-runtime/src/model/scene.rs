@@ -31,14 +31,47 @@ impl Scene {
     /// # Errors
     /// [`DemError::InvalidInput`] naming the field and the limit.
     pub fn validate(&self) -> Result<()> {
-        self.validated_wall_elements().map(drop)
+        self.validated_wall_elements(Some(0.0)).map(drop)
     }
 
-    /// Validates the scene ([`Scene::validate`]) and lays its walls out for the device (which
-    /// validates them): what a simulation plan needs, computed once.
-    pub(crate) fn validated_wall_elements(&self) -> Result<WallElements> {
+    /// Validates the scene ([`Scene::validate`]) and the skin of its simulation (`None`: the
+    /// scene's [`Scene::default_skin`]), and lays its walls out for the device (which validates
+    /// them; mesh triangles are registered in the cells within the largest radius plus the
+    /// skin): what a simulation plan needs, computed once. Returns the skin too.
+    pub(crate) fn validated_wall_elements(
+        &self,
+        skin: Option<f64>,
+    ) -> Result<(WallElements, f64)> {
         self.check_materials_and_particles()?;
-        wall_elements(&self.walls, self.wall_materials.len(), self.max_radius())
+        let skin = skin.unwrap_or_else(|| self.default_skin());
+        let least = MIN_SKIN_OVER_RADIUS * self.min_radius();
+        if !(skin.is_finite() && (skin == 0.0 || skin >= least)) {
+            return Err(DemError::InvalidInput {
+                field: "search.skin".into(),
+                value: skin.to_string(),
+                limit: format!(
+                    "must be 0 (rebuild every step) or finite and at least {least:e} m \
+                     ({MIN_SKIN_OVER_RADIUS} x the smallest radius: a thinner skin is lost in \
+                     the rounding of the positions)"
+                )
+                .into(),
+            });
+        }
+        let elements = wall_elements(
+            &self.walls,
+            self.wall_materials.len(),
+            self.max_radius() + skin,
+        )?;
+        Ok((elements, skin))
+    }
+
+    /// The skin a simulation of this scene keeps by default: 0.2 × the smallest radius (a tenth
+    /// of the smallest diameter). The lists then hold the pairs closer than `r_i + r_j + skin`
+    /// and stand until a particle has moved about a tenth of the smallest radius; a settled bed
+    /// rebuilds rarely, a fast flow every few steps. Larger skins rebuild less often and list
+    /// more pairs (the bench reports both).
+    pub fn default_skin(&self) -> f64 {
+        DEFAULT_SKIN_OVER_RADIUS * self.min_radius()
     }
 
     fn check_materials_and_particles(&self) -> Result<()> {
@@ -143,6 +176,12 @@ impl Scene {
     /// Largest particle radius (0 without particles).
     pub fn max_radius(&self) -> f64 {
         self.particles.iter().map(|p| p.radius).fold(0.0, f64::max)
+    }
+
+    /// Smallest particle radius (0 without particles).
+    pub fn min_radius(&self) -> f64 {
+        let least = self.particles.iter().map(|p| p.radius).fold(f64::INFINITY, f64::min);
+        if least.is_finite() { least } else { 0.0 }
     }
 
     /// Height the scene spans along gravity: the extent, along the unit vector of `gravity`, of
@@ -260,6 +299,15 @@ impl Scene {
 /// Safety factor of the default speed bound ([`Scene::speed_bound`]): 3, i.e. 9 times the
 /// kinetic energy the scene can supply to a particle.
 pub const SPEED_BOUND_SAFETY: f64 = 3.0;
+
+/// The default skin of a simulation as a fraction of the smallest radius
+/// ([`Scene::default_skin`]).
+pub const DEFAULT_SKIN_OVER_RADIUS: f64 = 0.2;
+
+/// The thinnest skin a simulation accepts (other than 0), as a fraction of the smallest radius:
+/// the rebuild test keeps a margin of 2 % of the skin for the rounding of positions, which at
+/// f32's coordinate limit (500 radii) is about 6·10⁻⁵ radii.
+pub const MIN_SKIN_OVER_RADIUS: f64 = 0.01;
 
 /// Smallest default speed bound, m/s (scenes at rest without gravity).
 pub const MIN_SPEED_BOUND: f64 = 1.0;

@@ -92,6 +92,7 @@ impl Igm {
                 "n" => Arg::U32(n),
                 "cell_size" => input.cell_size,
                 "skin" => input.skin,
+                "rebuild" => input.rebuild,
                 "particle_bucket" => Arg::buf(&self.particle_bucket),
                 "bucket_slot" => Arg::buf(&self.bucket_slot),
                 "bucket_count" | "bucket_start" => Arg::buf(&self.bucket_start),
@@ -122,6 +123,7 @@ impl Igm {
             Some(match name {
                 "values" => Arg::buf(&self.bucket_start),
                 "total" => Arg::U32(starts as u32),
+                "rebuild" => input.rebuild,
                 "block_sums" | "block_offsets" => Arg::buf(&self.block_sums_buf),
                 _ => return None,
             })
@@ -130,6 +132,7 @@ impl Igm {
         let scan_sums = self.scan_single_group.args(|name| match name {
             "values" => Some(Arg::buf(&self.block_sums_buf)),
             "total" => Some(Arg::U32(blocks as u32)),
+            "rebuild" => Some(input.rebuild),
             _ => None,
         })?;
         l.launch(&self.scan_single_group, &scan_sums, wg)?;

@@ -49,6 +49,8 @@ pub struct ContactSearch {
     method: Method,
     reset_guards: DeclaredKernel,
     out: Outputs,
+    /// The rebuild word of a search run on its own (1: [`ContactSearch::run`] always searches).
+    always: DeviceBuffer<u32>,
     /// The guards were read by `check`: the next run resets them first.
     reset_pending: Cell<bool>,
     /// The solver's speed bound, for the message of a raised speed guard.
@@ -136,6 +138,8 @@ impl ContactSearch {
         let memory = &plan.memory;
         let mut guards = device.alloc_planned(memory, "guards")?;
         device.write(&mut guards, &cleared_guards())?;
+        let mut always = device.alloc_planned(memory, plan::SEARCH_REBUILD_BUFFER)?;
+        device.write(&mut always, &[1u32])?;
         let out = Outputs {
             lists: ContactListBuffers::planned(device, memory, "contact")?,
             potential_n: device.alloc_planned(memory, "potential_n")?,
@@ -153,6 +157,7 @@ impl ContactSearch {
             n,
             method,
             out,
+            always,
             reset_pending: Cell::new(true),
             speed_bound: f64::INFINITY,
             times: KernelTimes::new(),
@@ -185,6 +190,16 @@ impl ContactSearch {
     /// Positions of another count or precision, radii grown past the cell size, or an enqueue
     /// failure. Overflows are found later by [`ContactSearch::check`].
     pub fn run(&mut self, positions: &Positions) -> Result<()> {
+        self.run_gated(positions, None)
+    }
+
+    /// [`ContactSearch::run`] whose kernels return at once while word 0 of `rebuild` is 0 (a
+    /// simulation's skin lists between rebuilds); `None`: always.
+    pub(crate) fn run_gated(
+        &mut self,
+        positions: &Positions,
+        rebuild: Option<&DeviceBuffer<u32>>,
+    ) -> Result<()> {
         let spec = self.plan.spec;
         if positions.len() != self.n as usize || positions.precision() != spec.precision {
             return Err(DemError::InvalidInput {
@@ -224,6 +239,7 @@ impl ContactSearch {
             n: self.n,
             cell_size: Arg::real(spec.precision, self.plan.cell_size),
             skin: Arg::real(spec.precision, skin),
+            rebuild: Arg::buf(rebuild.unwrap_or(&self.always)),
         };
         match &self.method {
             Method::Igm(igm) => igm.run(l, &input, &self.out),
@@ -286,12 +302,6 @@ impl ContactSearch {
     /// The contact lists, for restoring them from a checkpoint.
     pub(crate) fn lists_mut(&mut self) -> &mut ContactListBuffers {
         &mut self.out.lists
-    }
-
-    /// Exchanges the search's lists with `other`: the next search writes into what was `other`,
-    /// and `other` keeps the lists of the last search (no copy).
-    pub(crate) fn swap_lists(&mut self, other: &mut ContactListBuffers) {
-        std::mem::swap(&mut self.out.lists, other);
     }
 
     /// The guard words (see [`dem_codegen::Guard`]), reset by every search.

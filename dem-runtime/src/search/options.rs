@@ -49,10 +49,13 @@ pub struct SearchOptions {
     /// Cell edge; `None` takes the largest particle diameter (plus the skin). A larger edge than
     /// that is allowed.
     pub cell_size: Option<f64>,
-    /// Skin in m: the search lists the pairs closer than `r_i + r_j + skin` (0, the default:
-    /// the pairs in contact). The solver's skin lists (issue 14) will build on it; a simulation
-    /// refuses a skin for now.
-    pub skin: f64,
+    /// Skin in m: the search lists the pairs closer than `r_i + r_j + skin`. `None`, the
+    /// default: a contact search of its own takes 0 (the pairs in contact); a simulation takes
+    /// its scene's [`Scene::default_skin`](crate::Scene::default_skin) and keeps skin (Verlet)
+    /// lists, rebuilt when a particle or a wall has moved about half the skin (`Some(0.0)`
+    /// rebuilds every step). In a simulation a skin is 0 or at least
+    /// [`MIN_SKIN_OVER_RADIUS`](crate::MIN_SKIN_OVER_RADIUS) times the smallest radius.
+    pub skin: Option<f64>,
 }
 
 impl SearchOptions {
@@ -65,7 +68,7 @@ impl SearchOptions {
             wall_contact_capacity: DEFAULT_WALL_CONTACT_CAPACITY,
             work_group_size: DEFAULT_WORK_GROUP_SIZE,
             cell_size: None,
-            skin: 0.0,
+            skin: None,
         }
     }
 

@@ -17,4 +17,6 @@ pub(crate) struct SearchInputs<'a> {
     pub(crate) n: u32,
     pub(crate) cell_size: Arg<'static>,
     pub(crate) skin: Arg<'static>,
+    /// The rebuild word: every kernel returns at once while it is 0.
+    pub(crate) rebuild: Arg<'a>,
 }

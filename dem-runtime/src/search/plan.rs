@@ -41,6 +41,9 @@ pub struct SearchPlan {
     pub(crate) ugm: Option<UgmGrid>,
 }
 
+/// The rebuild word of a contact search run on its own (held at 1: every run searches).
+pub(crate) const SEARCH_REBUILD_BUFFER: &str = "search_rebuild";
+
 impl SearchPlan {
     /// Plans a search of `particles` particles whose largest radius is `max_radius`.
     ///
@@ -49,7 +52,7 @@ impl SearchPlan {
     /// whose size cannot even be addressed ([`DemError::GridTooLarge`]).
     pub fn new(options: &SearchOptions, particles: usize, max_radius: f64) -> Result<SearchPlan> {
         let n = particles as u64;
-        let skin = options.skin;
+        let skin = options.skin.unwrap_or(0.0);
         if !(skin >= 0.0 && skin.is_finite()) {
             return Err(DemError::InvalidInput {
                 field: "skin".into(),
@@ -155,6 +158,8 @@ impl SearchPlan {
         );
         memory.add("potential_n", Category::Other, n, 4);
         memory.add("guards", Category::Other, GUARD_WORDS as u64, 4);
+        // The rebuild word of a search run on its own: always 1 (a simulation passes its own).
+        memory.add(SEARCH_REBUILD_BUFFER, Category::Other, 1, 4);
         Ok(SearchPlan {
             spec,
             cell_size,

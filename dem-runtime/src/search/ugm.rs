@@ -57,6 +57,7 @@ impl Ugm {
                 "n" => Arg::U32(input.n),
                 "cell_size" => input.cell_size,
                 "skin" => input.skin,
+                "rebuild" => input.rebuild,
                 "origin_x" => Arg::I64(ox),
                 "origin_y" => Arg::I64(oy),
                 "origin_z" => Arg::I64(oz),

@@ -2,8 +2,8 @@
 //! forces at time 0 with the initial overlaps measured.
 
 use dem_codegen::kernels::{
-    DEM_FIND_WALL_CONTACTS, DEM_FORCES, DEM_KICK, DEM_KICK_DRIFT, DEM_MOVE_WALLS,
-    DEM_REMAP_HISTORY, KernelDecl,
+    DEM_END_REBUILD, DEM_FIND_WALL_CONTACTS, DEM_FORCES, DEM_KICK, DEM_KICK_DRIFT,
+    DEM_MARK_BUILT, DEM_MOVE_WALLS, DEM_REMAP_HISTORY, DEM_SAVE_LIST, KernelDecl,
 };
 use dem_codegen::{Guard, UnstableKind, render_solver};
 
@@ -141,6 +141,7 @@ impl Simulation {
         let n = scene.particles.len();
         let plan = SimulationPlan::checked(scene, n, options, precision, step)?;
         let spec = *plan.spec();
+        let skin = plan.skin();
         device.check_spec(&spec)?;
         device.check_plan(&plan.memory, "simulation")?;
         HostMemory::detect().check(plan.host_bytes(), || {
@@ -169,6 +170,9 @@ impl Simulation {
             kick_drift: required(&DEM_KICK_DRIFT)?,
             kick: required(&DEM_KICK)?,
             remap: kernel(&DEM_REMAP_HISTORY)?,
+            save_list: kernel(&DEM_SAVE_LIST)?,
+            mark_built: required(&DEM_MARK_BUILT)?,
+            end_rebuild: required(&DEM_END_REBUILD)?,
             find_walls: kernel(&DEM_FIND_WALL_CONTACTS)?,
             move_walls: kernel(&DEM_MOVE_WALLS)?,
         };
@@ -181,6 +185,7 @@ impl Simulation {
             spec,
             n: scene.particles.len() as u32,
             dt: options.dt,
+            skin,
             max_overlap: options.max_overlap,
             max_speed: f64::INFINITY,
             time: 0.0,
@@ -244,10 +249,12 @@ mod tests {
         let sim = sim.expect("the simulation");
         assert!(sim.search_stats().expect("stats").contact_entries > 0);
         // The lists the evaluation read as the previous ones.
-        let counts = device.read(&sim.state.previous_lists.counts).unwrap();
+        let previous = sim.state.previous_lists.as_ref().expect("friction keeps previous lists");
+        let counts = device.read(&previous.counts).unwrap();
         assert!(counts.iter().all(|&c| c == 0), "{counts:x?}");
         let walls = sim.state.walls.as_ref().expect("walls");
-        let counts = device.read(&walls.previous_lists.counts).unwrap();
+        let previous = walls.previous_lists.as_ref().expect("previous wall lists");
+        let counts = device.read(&previous.counts).unwrap();
         assert!(counts.iter().all(|&c| c == 0), "{counts:x?}");
     }
 }

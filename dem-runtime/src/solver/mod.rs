@@ -35,6 +35,9 @@ struct Kernels {
     kick_drift: DeclaredKernel,
     kick: DeclaredKernel,
     remap: Option<DeclaredKernel>,
+    save_list: Option<DeclaredKernel>,
+    mark_built: DeclaredKernel,
+    end_rebuild: DeclaredKernel,
     find_walls: Option<DeclaredKernel>,
     move_walls: Option<DeclaredKernel>,
 }
@@ -49,6 +52,8 @@ pub struct Simulation {
     spec: Spec,
     n: u32,
     dt: f64,
+    /// The skin of the contact lists (m; 0: rebuilt every step).
+    skin: f64,
     max_overlap: f64,
     /// The speed guard's bound (m/s).
     max_speed: f64,

@@ -21,6 +21,7 @@ use crate::model::particles::{MAX_PARTICLES, Particle};
 use crate::model::scene::Scene;
 use crate::model::walls::WallElements;
 use crate::search::lists::ContactListBuffers;
+use crate::search::options::SearchOptions;
 use crate::search::plan::SearchPlan;
 use crate::search::positions::{POSITIONS_BUFFER, Positions};
 use crate::solver::options::SimulationOptions;
@@ -32,6 +33,8 @@ pub struct SimulationPlan {
     pub search: SearchPlan,
     /// All buffers: the search's, then the solver's.
     pub memory: MemoryPlan,
+    /// The skin of the contact lists (m): the options' or the scene's default.
+    skin: f64,
     /// The solver's spec: the search's with the scene's physics and the options' DSL functions.
     spec: Spec,
     /// The walls laid out for the device (`None` without walls).
@@ -103,8 +106,11 @@ pub(crate) struct WallBuffers {
     pub(crate) pair_table: RealBuffer<1>,
     pub(crate) materials: usize,
     pub(crate) lists: ContactListBuffers,
-    pub(crate) previous_lists: ContactListBuffers,
+    /// The lists before the last rebuild (with friction, for the remap).
+    pub(crate) previous_lists: Option<ContactListBuffers>,
     pub(crate) history: Option<History>,
+    /// The offsets the wall lists were built from.
+    pub(crate) reference: Real4Buffer,
 }
 
 /// The solver's state on the device, as the plan allocates it from a scene.
@@ -122,10 +128,18 @@ pub(crate) struct SolverBuffers {
     pub(crate) torques_next: Option<Real4Buffer>,
     pub(crate) material: DeviceBuffer<u32>,
     pub(crate) pair_table: RealBuffer<1>,
-    pub(crate) previous_lists: ContactListBuffers,
+    /// The lists before the last rebuild (with friction: the history remap reads them).
+    pub(crate) previous_lists: Option<ContactListBuffers>,
     pub(crate) history: Option<History>,
+    /// The positions the skin lists were built from.
+    pub(crate) reference: Real4Buffer,
+    /// Word 0: the skin lists are rebuilt in this step; word 1: rebuilds since the start.
+    pub(crate) skin_state: DeviceBuffer<u32>,
     pub(crate) walls: Option<WallBuffers>,
 }
+
+/// Words of the skin lists' state ([`SolverBuffers::skin_state`]).
+pub(crate) const SKIN_STATE_WORDS: u64 = 4;
 
 impl SimulationPlan {
     /// Plans the simulation of `scene` with `options`. Validates the scene and the options but
@@ -195,7 +209,7 @@ impl SimulationPlan {
         precision: impl FnOnce() -> Result<()>,
         time_step: impl FnOnce() -> Result<()>,
     ) -> Result<SimulationPlan> {
-        let elements = scene.validated_wall_elements()?;
+        let (elements, skin) = scene.validated_wall_elements(options.search.skin)?;
         precision()?;
         check_options(options)?;
         time_step()?;
@@ -207,17 +221,12 @@ impl SimulationPlan {
                 limit: "a wall motion needs a scene with walls".into(),
             });
         }
-        if options.search.skin != 0.0 {
-            // The solver evaluates the listed pairs as contacts every step; skin lists, kept
-            // between rebuilds, are issue 14's (docs/design-v2.md).
-            return Err(DemError::InvalidInput {
-                field: "search.skin".into(),
-                value: options.search.skin.to_string(),
-                limit: "must be 0 in a simulation: the solver does not keep skin lists yet".into(),
-            });
-        }
         let n = particles as u64;
-        let search = SearchPlan::new(&options.search, particles, scene.max_radius())?;
+        let search_options = SearchOptions {
+            skin: Some(skin),
+            ..options.search
+        };
+        let search = SearchPlan::new(&search_options, particles, scene.max_radius())?;
         let spec = Spec {
             features,
             ..search.spec
@@ -240,11 +249,14 @@ impl SimulationPlan {
             memory.add("torque_next", ps, n, real4);
         }
         memory.add("material", ps, n, 4);
+        memory.add("reference", Category::Contacts, n, real4);
+        memory.add("skin_state", Category::Other, SKIN_STATE_WORDS, 4);
         let pairs = materials::pair_table(&scene.materials, &scene.materials);
         memory.add("pair_table", Category::Other, pairs.len() as u64, real);
-        memory.add("contact_prev_n", Category::Contacts, n, 4);
-        memory.add("contact_prev_ids", Category::Contacts, n * capacity, 4);
         if features.friction {
+            // The previous lists serve the history remap at rebuilds.
+            memory.add("contact_prev_n", Category::Contacts, n, 4);
+            memory.add("contact_prev_ids", Category::Contacts, n * capacity, 4);
             memory.add("history", Category::Contacts, n * capacity, real4);
             memory.add("history_prev", Category::Contacts, n * capacity, real4);
         }
@@ -253,8 +265,10 @@ impl SimulationPlan {
             let e = elements;
             let wc = Category::Walls;
             let wcap = u64::from(spec.wall_contact_capacity);
-            memory.add("wall_contact_prev_n", Category::Contacts, n, 4);
-            memory.add("wall_contact_prev_ids", Category::Contacts, n * wcap, 4);
+            if features.friction {
+                memory.add("wall_contact_prev_n", Category::Contacts, n, 4);
+                memory.add("wall_contact_prev_ids", Category::Contacts, n * wcap, 4);
+            }
             if features.meshes {
                 let grids = e.grids.len() as u64;
                 memory.add("mesh_grid_origin", wc, grids, real4);
@@ -268,6 +282,7 @@ impl SimulationPlan {
             memory.add("wall_info", wc, e.info.len() as u64, 16);
             memory.add("wall_offsets", wc, bodies, real4);
             memory.add("wall_velocities", wc, bodies, real4);
+            memory.add("wall_reference", wc, bodies, real4);
             wall_pairs = materials::pair_table(&scene.materials, &scene.wall_materials);
             memory.add("wall_pair_table", wc, wall_pairs.len() as u64, real);
             memory.add("wall_contact_n", Category::Contacts, n, 4);
@@ -283,6 +298,7 @@ impl SimulationPlan {
         Ok(SimulationPlan {
             search,
             memory,
+            skin,
             spec,
             walls,
             pairs,
@@ -294,6 +310,12 @@ impl SimulationPlan {
     /// The solver program's spec (the contact search's spec with the physics).
     pub fn spec(&self) -> &Spec {
         &self.spec
+    }
+
+    /// The skin of the contact lists in m ([`SearchOptions::skin`], by default
+    /// [`Scene::default_skin`]).
+    pub fn skin(&self) -> f64 {
+        self.skin
     }
 
     /// Bytes of all buffers.
@@ -356,6 +378,14 @@ impl SimulationPlan {
     /// Planned contact lists `<prefix>_n` and `<prefix>_ids`, empty.
     fn lists(&self, device: &Device, prefix: &str) -> Result<ContactListBuffers> {
         ContactListBuffers::planned(device, &self.memory, prefix)
+    }
+
+    /// With friction, the planned previous lists `<prefix>_n` and `<prefix>_ids`, empty.
+    fn previous_lists(&self, device: &Device, prefix: &str) -> Result<Option<ContactListBuffers>> {
+        if !self.spec.features.friction {
+            return Ok(None);
+        }
+        self.lists(device, prefix).map(Some)
     }
 
     fn history(&self, device: &Device, prefix: &str) -> Result<Option<History>> {
@@ -449,8 +479,12 @@ impl SimulationPlan {
         let material = self.upload(device, "material", &material)?;
         let pairs: Vec<[f64; 1]> = self.pairs.iter().map(|&v| [v]).collect();
         let pair_table = self.reals(device, "pair_table", Some(&pairs))?;
-        let previous_lists = self.lists(device, "contact_prev")?;
+        let previous_lists = self.previous_lists(device, "contact_prev")?;
         let history = self.history(device, "history")?;
+        let reference = self.reals(device, "reference", None)?;
+        let mut skin_state = self.alloc(device, "skin_state")?;
+        // The first evaluation builds the lists.
+        device.write(&mut skin_state, &[1u32, 0, 0, 0])?;
         let walls = match &self.walls {
             Some(e) => Some(self.allocate_walls(device, scene, e)?),
             None => None,
@@ -469,6 +503,8 @@ impl SimulationPlan {
             pair_table,
             previous_lists,
             history,
+            reference,
+            skin_state,
             walls,
         })
     }
@@ -479,7 +515,7 @@ impl SimulationPlan {
         scene: &Scene,
         e: &WallElements,
     ) -> Result<WallBuffers> {
-        let previous_lists = self.lists(device, "wall_contact_prev")?;
+        let previous_lists = self.previous_lists(device, "wall_contact_prev")?;
         let meshes = if self.spec.features.meshes {
             let origin_cell: Vec<[f64; 4]> = e
                 .grids
@@ -518,6 +554,7 @@ impl SimulationPlan {
             lists: self.lists(device, "wall_contact")?,
             previous_lists,
             history: self.history(device, "wall_history")?,
+            reference: self.reals(device, "wall_reference", None)?,
         })
     }
 }

@@ -1,5 +1,7 @@
 //! The state read back from the device, and the walls' velocities set from the host.
 
+use dem_codegen::Precision;
+
 use crate::error::{DemError, Limit, Result};
 use crate::model::particles::ParticleStates;
 use crate::solver::Simulation;
@@ -50,14 +52,45 @@ impl Simulation {
         w.velocities.write(&self.device, &w.host_velocities)
     }
 
-    /// The particle pairs the last step's forces were computed for, `(i, j)` with `i < j`,
-    /// sorted (read back: a diagnostic, and the tests' check against brute force). Checks the
-    /// guards first.
+    /// The particle pairs in contact at the last step's forces, `(i, j)` with `i < j`, sorted
+    /// (read back: a diagnostic, and the tests' check against brute force): the pairs of the
+    /// skin lists that pass the search's exact contact test (closer than the sum of the radii,
+    /// computed in the simulation's precision as the device computes it), as the forces kernel
+    /// selects them. Checks the guards first.
     ///
     /// # Errors
     /// A raised guard or a transfer failure.
     pub fn contact_pairs(&self) -> Result<Vec<(u32, u32)>> {
+        let listed = self.search.contacts()?.pairs();
+        let p = self.state.positions.read(&self.device)?;
+        let precision = self.precision();
+        Ok(listed
+            .into_iter()
+            .filter(|&(i, j)| touching(p[i as usize], p[j as usize], precision))
+            .collect())
+    }
+
+    /// The pairs of the skin lists, `(i, j)` with `i < j`, sorted: those closer than the sum of
+    /// the radii plus the skin when the lists were last built (read back: a diagnostic).
+    ///
+    /// # Errors
+    /// A raised guard or a transfer failure.
+    pub fn listed_pairs(&self) -> Result<Vec<(u32, u32)>> {
         Ok(self.search.contacts()?.pairs())
+    }
+
+    /// Rebuilds of the skin lists since the simulation was built or restored (the evaluation
+    /// at time 0 or at the restart included; read back).
+    ///
+    /// # Errors
+    /// A transfer failure.
+    pub fn rebuilds(&self) -> Result<u64> {
+        Ok(u64::from(self.device.read(&self.state.skin_state)?[1]))
+    }
+
+    /// The skin of the contact lists in m (0: rebuilt every step).
+    pub fn skin(&self) -> f64 {
+        self.skin
     }
 
     /// Wall contacts of the last step, summed over the particles (0 without walls; read back:
@@ -160,5 +193,22 @@ impl Simulation {
             }
         }
         Ok(p)
+    }
+}
+
+/// The device's contact test (`dem_within` with no skin in templates/prelude.cl) in `precision`:
+/// the squared distance below the squared sum of the radii, each step rounded as there.
+fn touching(a: [f64; 4], b: [f64; 4], precision: Precision) -> bool {
+    match precision {
+        Precision::F32 => {
+            let d = |k: usize| b[k] as f32 - a[k] as f32;
+            let reach = a[3] as f32 + b[3] as f32;
+            d(0) * d(0) + d(1) * d(1) + d(2) * d(2) < reach * reach
+        }
+        Precision::F64 => {
+            let d = |k: usize| b[k] - a[k];
+            let reach = a[3] + b[3];
+            d(0) * d(0) + d(1) * d(1) + d(2) * d(2) < reach * reach
+        }
     }
 }

@@ -285,6 +285,9 @@ impl Simulation {
         if let Some(t) = &mut self.state.torques {
             t.write_bytes(&d, "checkpoint torques", &raw.torques)?;
         }
+        // The restored lists are rebuilt by the next evaluation (the checkpoint keeps no
+        // reference positions); their histories are carried over by the rebuild.
+        d.write(&mut self.state.skin_state, &[1u32, 0, 0, 0])?;
         let lists = self.search.lists_mut();
         d.write(&mut lists.counts, &raw.contact_counts)?;
         d.write(&mut lists.ids, &raw.contact_ids)?;

@@ -1,15 +1,75 @@
-//! One time step: half kick and drift, wall motion, contact search, wall contacts, history
-//! carried over, forces, half kick. Kernels only: nothing is read back.
+//! One time step: half kick and drift, wall motion, the skin lists rebuilt when needed (contact
+//! search, wall candidates, histories carried over), forces, half kick. Kernels only: nothing is
+//! read back, and whether the lists are rebuilt is decided on the device.
 
 use std::mem::swap;
 
+use crate::cl::buffer::DeviceBuffer;
 use crate::cl::launch::{Arg, DeclaredKernel};
 use crate::error::{DemError, Result};
+use crate::search::lists::ContactListBuffers;
 use crate::solver::Simulation;
+use crate::solver::plan::History;
+
+/// A contact list whose histories a rebuild carries over: the particles' or the walls'.
+struct ListSet<'a> {
+    capacity: u32,
+    current: &'a ContactListBuffers,
+    previous: &'a ContactListBuffers,
+    history: &'a History,
+}
+
+impl<'a> ListSet<'a> {
+    /// The arguments of the save and remap kernels for `n` particles.
+    fn arg(&self, name: &str, n: u32, rebuild: &'a DeviceBuffer<u32>) -> Option<Arg<'a>> {
+        Some(match name {
+            "n" => Arg::U32(n),
+            "capacity" => Arg::U32(self.capacity),
+            "prev_n" => Arg::buf(&self.previous.counts),
+            "prev_ids" => Arg::buf(&self.previous.ids),
+            "prev_hist" => self.history.previous.arg(),
+            "cur_n" => Arg::buf(&self.current.counts),
+            "cur_ids" => Arg::buf(&self.current.ids),
+            "cur_hist" => self.history.current.arg(),
+            "rebuild" => Arg::buf(rebuild),
+            _ => return None,
+        })
+    }
+}
+
+/// The displacement since the lists were built, as a fraction of the skin, past which they are
+/// rebuilt: half the skin less a margin of 2 % for the rounding of positions
+/// ([`crate::MIN_SKIN_OVER_RADIUS`]).
+pub(crate) const REBUILD_FRACTION: f64 = 0.49;
 
 impl Simulation {
     fn launch(&self, kernel: &DeclaredKernel, args: &[Arg<'_>], global: usize) -> Result<()> {
         self.launcher.launch(kernel, args, global as u64)
+    }
+
+    /// The lists with tangential histories (none without friction).
+    fn list_sets(&self) -> Vec<ListSet<'_>> {
+        let s = &self.state;
+        let mut sets = Vec::new();
+        if let (Some(previous), Some(history)) = (&s.previous_lists, &s.history) {
+            sets.push(ListSet {
+                capacity: self.spec.contact_capacity,
+                current: self.search.lists(),
+                previous,
+                history,
+            });
+        }
+        if let Some(w) = &s.walls
+            && let (Some(previous), Some(history)) = (&w.previous_lists, &w.history)
+        {
+            sets.push(ListSet {
+                capacity: self.spec.wall_contact_capacity,
+                current: &w.lists,
+                previous,
+                history,
+            });
+        }
+        sets
     }
 
     /// The buffers and values every solver kernel may take, by parameter name (those of the
@@ -64,6 +124,18 @@ impl Simulation {
             "n_meshes" => mesh.map(|m| Arg::U32(m.count as u32)),
             "mesh_cell_start" => mesh.map(|m| Arg::buf(&m.cell_start)),
             "mesh_cell_items" => mesh.map(|m| Arg::buf(&m.cell_items)),
+            "reference" => Some(s.reference.arg()),
+            "body_reference" => w.map(|w| w.reference.arg()),
+            "rebuild" => Some(Arg::buf(&s.skin_state)),
+            "skin" => real(self.skin),
+            // A little under half the skin, for the rounding of positions; with no skin the
+            // lists are rebuilt every step instead.
+            "trigger" => real(if self.skin > 0.0 {
+                REBUILD_FRACTION * self.skin
+            } else {
+                f64::INFINITY
+            }),
+            "always" => Some(Arg::U32(u32::from(self.skin == 0.0))),
             _ => None,
         }
     }
@@ -77,63 +149,38 @@ impl Simulation {
         }
     }
 
-    /// Contact search, wall contacts, history carried over, and forces at the current positions.
+    /// The skin lists, rebuilt on the device when a particle or a wall has moved far enough
+    /// (every kernel below returns at once otherwise): the lists and histories saved as the
+    /// previous ones, the contact search, the wall candidates, the histories carried over, the
+    /// reference positions; then the forces at the current positions over the lists.
     /// `spring`: whether this evaluation belongs to a step (the tangential springs move by
     /// dt × the half-step sliding velocity) or stands alone (time 0, restart: they do not move).
     pub(crate) fn contacts_and_forces(&mut self, spring: bool) -> Result<()> {
         let n = self.n as usize;
-        let s = &mut self.state;
-        self.search.swap_lists(&mut s.previous_lists);
-        self.search.run(&s.positions)?;
-        if let Some(h) = &mut s.history {
-            swap(&mut h.current, &mut h.previous);
-        }
-        if let Some(w) = &mut s.walls {
-            swap(&mut w.lists, &mut w.previous_lists);
-            if let Some(h) = &mut w.history {
-                swap(&mut h.current, &mut h.previous);
+        if let Some(save) = &self.kernels.save_list {
+            for set in self.list_sets() {
+                let args = save.args(|name| set.arg(name, self.n, &self.state.skin_state))?;
+                self.launch(save, &args, n)?;
             }
         }
+        // The search reads the rebuild word too; it writes the lists the forces read.
+        let state = &self.state;
+        self.search
+            .run_gated(&state.positions, Some(&state.skin_state))?;
         if let Some(k) = &self.kernels.find_walls {
             let args = k.args(|name| self.solver_arg(name, spring))?;
             self.launch(k, &args, n)?;
         }
         if let Some(remap) = &self.kernels.remap {
-            let s = &self.state;
-            let lists = self.search.lists();
-            // (capacity, previous lists, current lists, history) of the particles' and the
-            // walls' contacts.
-            let mut remaps = Vec::new();
-            if let Some(h) = &s.history {
-                remaps.push((self.spec.contact_capacity, &s.previous_lists, lists, h));
-            }
-            if let Some(w) = &s.walls
-                && let Some(h) = &w.history
-            {
-                remaps.push((
-                    self.spec.wall_contact_capacity,
-                    &w.previous_lists,
-                    &w.lists,
-                    h,
-                ));
-            }
-            for (capacity, previous, current, h) in remaps {
-                let args = remap.args(|name| {
-                    Some(match name {
-                        "n" => Arg::U32(self.n),
-                        "capacity" => Arg::U32(capacity),
-                        "prev_n" => Arg::buf(&previous.counts),
-                        "prev_ids" => Arg::buf(&previous.ids),
-                        "prev_hist" => h.previous.arg(),
-                        "cur_n" => Arg::buf(&current.counts),
-                        "cur_ids" => Arg::buf(&current.ids),
-                        "cur_hist" => h.current.arg(),
-                        _ => return None,
-                    })
-                })?;
+            for set in self.list_sets() {
+                let args = remap.args(|name| set.arg(name, self.n, &self.state.skin_state))?;
                 self.launch(remap, &args, n)?;
             }
         }
+        let k = &self.kernels.mark_built;
+        self.launch(k, &k.args(|name| self.solver_arg(name, spring))?, n)?;
+        let k = &self.kernels.end_rebuild;
+        self.launch(k, &k.args(|name| self.solver_arg(name, spring))?, 1)?;
         // The time of the positions these forces belong to (for a DSL body force).
         let time = if spring {
             self.time + self.dt
