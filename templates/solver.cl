@@ -125,8 +125,8 @@ inline dem_wrench dem_contact(const real3 n, const real delta, const real3 v_hal
     reference[i] = pos_radius[i];
 }
 
-// One work item, after every kernel of the step's rebuild: the rebuild counted{% if walls %}, the wall
-// bodies' offsets the lists were built from kept{% endif %}, and the word cleared for the next step.
+// One work item, after every kernel of the step's rebuild: the rebuild counted and the word
+// cleared for the next step{% if walls %}; the wall offsets the lists were built from kept{% endif %}.
 {{ self.signature(kernels::DEM_END_REBUILD) }} {
     if (get_global_id(0) != 0) return;
     if (rebuild[0] != 0u) {

@@ -6,6 +6,9 @@
 //! ([`KernelDecl::signature`]), and the runtime builds each launch's argument list from the same
 //! declaration (by parameter name, checked against the declared kind), so a parameter added in
 //! one place cannot be missing in the other.
+//!
+//! Longer than 600 lines: a table of declarations, one per kernel, kept whole so that the
+//! contract is read in one place.
 
 use crate::Precision;
 use crate::spec::Features;
