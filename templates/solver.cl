@@ -274,6 +274,33 @@ inline void dem_wall_candidate(const uint e, const real3 p, const real r,
     if (dot(moved, moved) > trigger * trigger) atomic_or(&rebuild[0], 1u);
 }{% endif %}
 {% endif %}
+// A diagnostic read back on request, not part of a step: per particle, the listed partners it
+// touches (the search's exact test, as the forces select them){% if walls %} and the listed wall elements it
+// overlaps{% endif %}.
+{{ self.signature(kernels::DEM_COUNT_CONTACTS) }} {
+    const uint i = get_global_id(0);
+    if (i >= n) return;
+    const real4 pr = pos_radius[i];
+    const ulong base = (ulong)i * DEM_CONTACT_CAPACITY;
+    uint touching = 0;
+    for (uint k = 0; k < contact_n[i]; ++k) {
+        if (dem_within(pr, pos_radius[contact_ids[base + k]], (real)0)) ++touching;
+    }
+    particle_contacts[i] = touching;
+{% if walls %}    const ulong wbase = (ulong)i * DEM_WALL_CAPACITY;
+    uint overlapping = 0;
+    for (uint k = 0; k < wall_n[i]; ++k) {
+        const uint e = wall_ids[wbase + k];
+        const uint4 info = wall_info[e];
+        real delta;
+        real3 nrm, point;
+        bool on_face;
+        if (dem_wall_overlap(pr.xyz - body_offset[info.z].xyz, pr.w, wall_geom + 6 * e, info, &delta,
+                             &nrm, &point, &on_face)) ++overlapping;
+    }
+    wall_contacts[i] = overlapping;
+{% endif %}}
+
 // Force{% if rotation %} and torque{% endif %} on every particle: gravity plus its contacts (each particle sums its own
 // list: no atomics, deterministic).
 {{ self.signature(kernels::DEM_FORCES) }} {

@@ -163,7 +163,10 @@ fn skin_lists_give_the_same_run_bit_for_bit() {
         let (every_step, rebuilt_every_step) = run(Some(0.0));
         let (skin, rebuilt) = run(None);
         assert_eq!(rebuilt_every_step, 121);
-        assert!(rebuilt < 60, "{rebuilt} rebuilds: the lists must stand between them");
+        assert!(
+            rebuilt < 60,
+            "{rebuilt} rebuilds: the lists must stand between them"
+        );
         // The wall moved 17 mm: it pushed the particles next to it.
         let pushed = every_step.velocities.iter().filter(|v| v[2] < -0.2).count();
         assert!(pushed > 10, "{pushed} particles pushed by the wall");

@@ -530,12 +530,7 @@ pub const DEM_SAVE_LIST: KernelDecl = KernelDecl {
 /// Solver, at a rebuild: the positions the lists were built from.
 pub const DEM_MARK_BUILT: KernelDecl = kernel(
     "dem_mark_built",
-    &[
-        POS_RADIUS,
-        N,
-        param("reference", Writes(Real4)),
-        REBUILD,
-    ],
+    &[POS_RADIUS, N, param("reference", Writes(Real4)), REBUILD],
 );
 
 /// Solver, one work item after every kernel of a rebuild: the wall bodies' offsets the lists
@@ -553,6 +548,25 @@ pub const DEM_END_REBUILD: KernelDecl = KernelDecl {
         ],
     )
 };
+
+/// Solver, on request (a diagnostic, not part of a step): the contacts the forces see, per
+/// particle: the listed partners it touches and the listed wall elements it overlaps.
+pub const DEM_COUNT_CONTACTS: KernelDecl = kernel(
+    "dem_count_contacts",
+    &[
+        POS_RADIUS,
+        N,
+        param("contact_n", Reads(Uint)),
+        param("contact_ids", Reads(Uint)),
+        param_if("wall_geom", Reads(Real4), Needs::Has(Walls)),
+        param_if("wall_info", Reads(Uint4), Needs::Has(Walls)),
+        param_if("body_offset", Reads(Real4), Needs::Has(Walls)),
+        param_if("wall_n", Reads(Uint), Needs::Has(Walls)),
+        param_if("wall_ids", Reads(Uint), Needs::Has(Walls)),
+        param("particle_contacts", Writes(Uint)),
+        param_if("wall_contacts", Writes(Uint), Needs::Has(Walls)),
+    ],
+);
 
 /// Test program: the IGM hash of `n` cells.
 pub const DEM_HASH_PROBE: KernelDecl = KernelDecl {
@@ -597,6 +611,7 @@ pub const SOLVER_KERNELS: &[&KernelDecl] = &[
     &DEM_SAVE_LIST,
     &DEM_MARK_BUILT,
     &DEM_END_REBUILD,
+    &DEM_COUNT_CONTACTS,
     &DEM_REMAP_HISTORY,
     &DEM_FIND_WALL_CONTACTS,
     &DEM_MOVE_WALLS,

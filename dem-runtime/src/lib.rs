@@ -79,3 +79,4 @@ pub use search::positions::Positions;
 pub use solver::Simulation;
 pub use solver::options::SimulationOptions;
 pub use solver::plan::SimulationPlan;
+pub use solver::readback::ContactCounts;

@@ -1,20 +1,35 @@
 #!/bin/bash
-# The benchmark states of issue 14 on the GPU in one call of the device tool: the settled fill,
-# the flowing discharge and the running avalanche produced on the device (`bench states`), then
-# timed with the IGM (Morton S5) and the UGM on those states and on the initial lattices
-# (`bench scaling --states`, `bench scaling`).
+# Issue 14 on the GPU in one call of the device tool: the states a user's run has (settled fill,
+# flowing discharge, running avalanche) produced on the device by the new code (`bench states`),
+# then timed on those same states by the baseline binary (the code before skin lists) and by the
+# new one (`bench scaling --states`, IGM Morton S5 and UGM), and the new one with a skin of 0
+# (a search every step) beside them. Last, the plan's bytes per particle (`bench memory`).
 #
 # Prepare here (git-ignored folder .device, see ../shared/device/README.md):
 #   mkdir -p .device/bin && cp ../shared/device/* .device/
-#   cargo build --release --example bench && cp target/release/examples/bench .device/bin/ && strip .device/bin/bench
-# Then call the device tool with carry [".device"] and command `bash examples/bench/gpu-states.sh [MAX_PARTICLES]`.
+#   .device/bin/bench: the baseline, built at the commit before issue 14's solver change
+#     (git worktree add /tmp/base 4c68848 && cd /tmp/base && cargo build --release --example bench)
+#   .device/bin/bench-new: this commit's (cargo build --release --example bench)
+#   strip .device/bin/*
+# Then call the device tool with carry [".device"] and command
+# `bash examples/bench/gpu-states.sh [MAX_PARTICLES] [STATE_SECONDS]`.
 # Results come back as $OUT/results.tgz (packed after every step; the checkpoints stay behind).
 . .device/opencl-env.sh
 export DEM_DEVICE=nvidia
 MAX=${1:-1000000}
-R=/tmp/results; mkdir -p "$R"; B=.device/bin/bench; T0=$(date +%s)
+STATE_SECONDS=${2:-300}
+R=/tmp/results; mkdir -p "$R"; OLD=.device/bin/bench; NEW=.device/bin/bench-new; T0=$(date +%s)
 pack() { echo "-- $(( $(date +%s) - T0 )) s"; tar czf "$OUT/results.tgz" -C "$R" --exclude='*.ckpt' . ; }
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader | tee "$R/gpu.txt"
-timeout 330 $B --out "$R" --scale paper --max-particles "$MAX" states 2>&1 | tee "$R/states.log" | grep -v "^ "; pack
-timeout 150 $B --out "$R" --scale paper --max-particles "$MAX" scaling --states --methods morton-s5,ugm --warmup 20 --steps 100 --profiled 10 2>&1 | tee "$R/scaling-states.log" | grep -v "^ "; pack
-timeout 60 $B --out "$R/lattice" --scale paper --max-particles "$MAX" scaling --methods morton-s5,ugm --warmup 20 --steps 100 --profiled 10 2>&1 | tee "$R/scaling-lattice.log" | grep -v "^ "; pack
+timeout "$STATE_SECONDS" $NEW --out "$R" --scale paper --max-particles "$MAX" states 2>&1 | tee "$R/states.log" | grep -v "^ "; pack
+TIMING="scaling --states --methods morton-s5,ugm --warmup 20 --steps 100 --profiled 10"
+for who in old new new-skin0; do
+  case $who in
+    old) B=$OLD; X="";;
+    new) B=$NEW; X="";;
+    new-skin0) B=$NEW; X="--skin-over-radius 0";;
+  esac
+  mkdir -p "$R/$who"; ln -sfn "$R/states" "$R/$who/states"
+  timeout 100 $B --out "$R/$who" --scale paper --max-particles "$MAX" $TIMING $X 2>&1 | tee "$R/scaling-$who.log" | grep -v "^ "; pack
+done
+timeout 30 $NEW --out "$R/memory" --scale paper memory 2>&1 | tail -2; pack

@@ -281,6 +281,11 @@ pub struct ScalingArgs {
     /// running avalanche) instead of the initial lattices.
     #[arg(long)]
     states: bool,
+    /// Skin of the contact lists as a fraction of the smallest radius (default: the scene's,
+    /// `dem::runtime::DEFAULT_SKIN_OVER_RADIUS`); 0 rebuilds them every step (a full contact
+    /// search per step, as before skin lists).
+    #[arg(long)]
+    skin_over_radius: Option<f64>,
 }
 
 fn parse_method(s: &str) -> Result<Variant> {
@@ -316,6 +321,9 @@ pub fn run_scaling(ctx: &Bench, args: &ScalingArgs) -> Result<()> {
         "other_ms",
         "contacts_per_particle",
         "wall_contacts_per_particle",
+        "listed_per_particle",
+        "skin_m",
+        "rebuilds_per_1000_steps",
         "state",
         "particle_order",
         "status",
@@ -339,7 +347,7 @@ pub fn run_scaling(ctx: &Bench, args: &ScalingArgs) -> Result<()> {
                 if count > ctx.max_particles {
                     continue;
                 }
-                let options = simulation_options(problem, variant, precision, radius);
+                let mut options = simulation_options(problem, variant, precision, radius);
                 let restored = if args.states {
                     let path = states::state_path(&states::states_dir(&ctx.out), problem, count);
                     let checkpoint = Checkpoint::read(&path).with_context(|| {
@@ -362,6 +370,9 @@ pub fn run_scaling(ctx: &Bench, args: &ScalingArgs) -> Result<()> {
                         &lattice
                     }
                 };
+                if let Some(f) = args.skin_over_radius {
+                    options.search.skin = Some(f * scene.min_radius());
+                }
                 let skip = |status: String, table: &mut Table| {
                     eprintln!("{} {count} {}: {status}", problem.label(), variant.label());
                     table.push(vec![
@@ -369,6 +380,9 @@ pub fn run_scaling(ctx: &Bench, args: &ScalingArgs) -> Result<()> {
                         count.into(),
                         variant.label().into(),
                         precision.name().into(),
+                        f64::NAN.into(),
+                        f64::NAN.into(),
+                        f64::NAN.into(),
                         f64::NAN.into(),
                         f64::NAN.into(),
                         f64::NAN.into(),
@@ -395,10 +409,11 @@ pub fn run_scaling(ctx: &Bench, args: &ScalingArgs) -> Result<()> {
                     None => Simulation::new(&ctx.device, scene, &options)?,
                 };
                 sim.run(args.warmup)?;
-                ctx.device.finish()?;
+                let rebuilds_before = sim.rebuilds()?; // a read: the queue is done
                 let t0 = Instant::now();
                 sim.run(args.steps)?; // ends with a guard check: a read, so the queue is done
                 let seconds = t0.elapsed().as_secs_f64();
+                let rebuilds = sim.rebuilds()? - rebuilds_before;
                 sim.set_profiling(true);
                 sim.run(args.profiled)?;
                 let times = sim.kernel_times()?;
@@ -415,15 +430,14 @@ pub fn run_scaling(ctx: &Bench, args: &ScalingArgs) -> Result<()> {
                         (t.nanoseconds as f64 * 1e-6 / args.profiled as f64).into(),
                     ]);
                 }
-                let stats = sim.search_stats()?;
-                let wall_contacts = sim.wall_contact_entries()?;
+                let counts = sim.contact_counts()?;
                 let energy = sim.kinetic_energy()?;
-                if stats.contact_entries == 0 || !energy.is_finite() {
+                if counts.particle_entries == 0 || !energy.is_finite() {
                     bail!(
                         "{} {count} {}: {} contacts, kinetic energy {energy}: not a valid run",
                         problem.label(),
                         variant.label(),
-                        stats.contact_entries
+                        counts.particle_entries
                     );
                 }
                 let ms = 1e3 * seconds / args.steps as f64;
@@ -452,8 +466,11 @@ pub fn run_scaling(ctx: &Bench, args: &ScalingArgs) -> Result<()> {
                     forces.into(),
                     walls.into(),
                     (all - search - forces - walls).into(),
-                    (stats.contact_entries as f64 / count as f64).into(),
-                    (wall_contacts as f64 / count as f64).into(),
+                    (counts.particle_entries as f64 / count as f64).into(),
+                    (counts.wall_contacts as f64 / count as f64).into(),
+                    (counts.listed_entries as f64 / count as f64).into(),
+                    sim.skin().into(),
+                    (1000.0 * rebuilds as f64 / args.steps as f64).into(),
                     state.clone().into(),
                     order.into(),
                     "ok".into(),
@@ -484,7 +501,9 @@ pub fn run_scaling(ctx: &Bench, args: &ScalingArgs) -> Result<()> {
         "Wall time per step over {} steps after {} steps of warm-up, from the problem's initial \
          lattice (a window at the start of the run, not the paper's whole-run average); the \
          per-stage columns are device time per step from profiling events over {} more steps. \
-         Cundall number = particles × steps per second. Paper, P100, f64, Morton S5: 6.11e7 \
+         Contacts and wall contacts per particle are those the forces see; `listed` counts the \
+         entries of the skin lists (pairs within the skin), and the rebuilds are those of the \
+         timed steps. Cundall number = particles × steps per second. Paper, P100, f64, Morton S5: 6.11e7 \
          (FIL), 3.05e7 (DIS), 4.61e7 (AVA).\n\n![scaling](scaling.png)\n\n",
         args.steps, args.warmup, args.profiled
     ));

@@ -196,16 +196,15 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
             };
             let seconds = t0.elapsed().as_secs_f64();
             let checkpoint = sim.checkpoint()?;
-            let stats = sim.search_stats()?;
-            let walls = sim.wall_contact_entries()?;
+            let counts = sim.contact_counts()?;
             // From the checkpoint's particles: no second read of the state.
             let (speed, rms) = speeds(checkpoint.scene.particles.iter().map(|p| p.velocity));
             let energy = sim.kinetic_energy()?;
-            if stats.contact_entries == 0 || !energy.is_finite() {
+            if counts.particle_entries == 0 || !energy.is_finite() {
                 bail!(
                     "{} {count}: {} contacts, kinetic energy {energy}: not a state to time",
                     problem.label(),
-                    stats.contact_entries
+                    counts.particle_entries
                 );
             }
             checkpoint.write(&state_path(&dir, problem, count))?;
@@ -215,8 +214,8 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
                 "{} {count:>8}: {state}, {:.2} contacts and {:.3} wall contacts per particle, \
                  fastest {speed:.3} m/s, rms {rms:.4} m/s, {:.1} s",
                 problem.label(),
-                stats.contact_entries as f64 / n,
-                walls as f64 / n,
+                counts.particle_entries as f64 / n,
+                counts.wall_contacts as f64 / n,
                 seconds
             );
             table.push(vec![
@@ -225,8 +224,8 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
                 Precision::from(args.precision).name().into(),
                 sim.time().into(),
                 (sim.steps() as f64).into(),
-                (stats.contact_entries as f64 / n).into(),
-                (walls as f64 / n).into(),
+                (counts.particle_entries as f64 / n).into(),
+                (counts.wall_contacts as f64 / n).into(),
                 speed.into(),
                 rms.into(),
                 energy.into(),

@@ -38,10 +38,7 @@ impl Scene {
     /// scene's [`Scene::default_skin`]), and lays its walls out for the device (which validates
     /// them; mesh triangles are registered in the cells within the largest radius plus the
     /// skin): what a simulation plan needs, computed once. Returns the skin too.
-    pub(crate) fn validated_wall_elements(
-        &self,
-        skin: Option<f64>,
-    ) -> Result<(WallElements, f64)> {
+    pub(crate) fn validated_wall_elements(&self, skin: Option<f64>) -> Result<(WallElements, f64)> {
         self.check_materials_and_particles()?;
         let skin = skin.unwrap_or_else(|| self.default_skin());
         let least = MIN_SKIN_OVER_RADIUS * self.min_radius();
@@ -180,7 +177,11 @@ impl Scene {
 
     /// Smallest particle radius (0 without particles).
     pub fn min_radius(&self) -> f64 {
-        let least = self.particles.iter().map(|p| p.radius).fold(f64::INFINITY, f64::min);
+        let least = self
+            .particles
+            .iter()
+            .map(|p| p.radius)
+            .fold(f64::INFINITY, f64::min);
         if least.is_finite() { least } else { 0.0 }
     }
 

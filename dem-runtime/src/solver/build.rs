@@ -2,8 +2,8 @@
 //! forces at time 0 with the initial overlaps measured.
 
 use dem_codegen::kernels::{
-    DEM_END_REBUILD, DEM_FIND_WALL_CONTACTS, DEM_FORCES, DEM_KICK, DEM_KICK_DRIFT,
-    DEM_MARK_BUILT, DEM_MOVE_WALLS, DEM_REMAP_HISTORY, DEM_SAVE_LIST, KernelDecl,
+    DEM_COUNT_CONTACTS, DEM_END_REBUILD, DEM_FIND_WALL_CONTACTS, DEM_FORCES, DEM_KICK,
+    DEM_KICK_DRIFT, DEM_MARK_BUILT, DEM_MOVE_WALLS, DEM_REMAP_HISTORY, DEM_SAVE_LIST, KernelDecl,
 };
 use dem_codegen::{Guard, UnstableKind, render_solver};
 
@@ -173,6 +173,7 @@ impl Simulation {
             save_list: kernel(&DEM_SAVE_LIST)?,
             mark_built: required(&DEM_MARK_BUILT)?,
             end_rebuild: required(&DEM_END_REBUILD)?,
+            count_contacts: required(&DEM_COUNT_CONTACTS)?,
             find_walls: kernel(&DEM_FIND_WALL_CONTACTS)?,
             move_walls: kernel(&DEM_MOVE_WALLS)?,
         };
@@ -249,7 +250,11 @@ mod tests {
         let sim = sim.expect("the simulation");
         assert!(sim.search_stats().expect("stats").contact_entries > 0);
         // The lists the evaluation read as the previous ones.
-        let previous = sim.state.previous_lists.as_ref().expect("friction keeps previous lists");
+        let previous = sim
+            .state
+            .previous_lists
+            .as_ref()
+            .expect("friction keeps previous lists");
         let counts = device.read(&previous.counts).unwrap();
         assert!(counts.iter().all(|&c| c == 0), "{counts:x?}");
         let walls = sim.state.walls.as_ref().expect("walls");

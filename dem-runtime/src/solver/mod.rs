@@ -38,6 +38,7 @@ struct Kernels {
     save_list: Option<DeclaredKernel>,
     mark_built: DeclaredKernel,
     end_rebuild: DeclaredKernel,
+    count_contacts: DeclaredKernel,
     find_walls: Option<DeclaredKernel>,
     move_walls: Option<DeclaredKernel>,
 }
@@ -178,7 +179,9 @@ impl Simulation {
         self.search.check()
     }
 
-    /// Contact totals of the last step (read back: a diagnostic).
+    /// The skin lists' totals of their last rebuild: list entries (pairs within the skin, both
+    /// sides) and candidates tested (read back: a diagnostic; the contacts themselves:
+    /// [`Simulation::contact_counts`]).
     ///
     /// # Errors
     /// A raised guard or a transfer failure.

@@ -2,9 +2,25 @@
 
 use dem_codegen::Precision;
 
+use crate::cl::buffer::DeviceBuffer;
+use crate::cl::launch::Arg;
 use crate::error::{DemError, Limit, Result};
 use crate::model::particles::ParticleStates;
 use crate::solver::Simulation;
+
+/// Contact totals of a state ([`Simulation::contact_counts`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ContactCounts {
+    /// Particle contacts the forces see, counted from both sides (twice the pairs).
+    pub particle_entries: u64,
+    /// Particle–wall-element contacts the forces see (a sphere touching two elements counts
+    /// twice; the forces merge contacts at a shared edge or vertex).
+    pub wall_contacts: u64,
+    /// Entries of the skin lists (pairs within the skin, both sides).
+    pub listed_entries: u64,
+    /// Wall candidates of the skin lists.
+    pub wall_candidates: u64,
+}
 
 impl Simulation {
     /// Sets the translation velocity of wall `wall` (takes effect from the next step).
@@ -79,6 +95,40 @@ impl Simulation {
         Ok(self.search.contacts()?.pairs())
     }
 
+    /// The contacts the forces see at the current state, and the lists' entries, counted on the
+    /// device (read back: a diagnostic; two transient buffers of one word per particle).
+    ///
+    /// # Errors
+    /// A raised guard, an allocation or a transfer failure.
+    pub fn contact_counts(&self) -> Result<ContactCounts> {
+        self.search.check()?;
+        let d = &self.device;
+        let n = self.n as usize;
+        let category = crate::cl::memory::Category::Other;
+        let particles: DeviceBuffer<u32> = d.alloc("particle_contacts", category, n)?;
+        let walls: Option<DeviceBuffer<u32>> = match &self.state.walls {
+            Some(_) => Some(d.alloc("wall_contacts", category, n)?),
+            None => None,
+        };
+        let k = &self.kernels.count_contacts;
+        let args = k.args(|name| match name {
+            "particle_contacts" => Some(Arg::buf(&particles)),
+            "wall_contacts" => walls.as_ref().map(Arg::buf),
+            _ => self.solver_arg(name, false),
+        })?;
+        self.launcher.launch(k, &args, n as u64)?;
+        let sum = |b: &DeviceBuffer<u32>| -> Result<u64> {
+            Ok(d.read(b)?.iter().map(|&c| u64::from(c)).sum())
+        };
+        let listed = self.search.stats()?;
+        Ok(ContactCounts {
+            particle_entries: sum(&particles)?,
+            wall_contacts: walls.as_ref().map_or(Ok(0), sum)?,
+            listed_entries: listed.contact_entries,
+            wall_candidates: self.wall_contact_entries()?,
+        })
+    }
+
     /// Rebuilds of the skin lists since the simulation was built or restored (the evaluation
     /// at time 0 or at the restart included; read back).
     ///
@@ -93,8 +143,9 @@ impl Simulation {
         self.skin
     }
 
-    /// Wall contacts of the last step, summed over the particles (0 without walls; read back:
-    /// a diagnostic).
+    /// Wall candidates of the lists (the elements within each particle's radius plus the skin
+    /// when the lists were built), summed over the particles (0 without walls; read back: a
+    /// diagnostic). The wall contacts themselves: [`Simulation::contact_counts`].
     ///
     /// # Errors
     /// A transfer failure.

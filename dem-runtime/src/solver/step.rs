@@ -74,7 +74,7 @@ impl Simulation {
 
     /// The buffers and values every solver kernel may take, by parameter name (those of the
     /// wall motion's and the body force's time, and the wall lists' history remap, aside).
-    fn solver_arg(&self, name: &str, spring: bool) -> Option<Arg<'_>> {
+    pub(crate) fn solver_arg(&self, name: &str, spring: bool) -> Option<Arg<'_>> {
         let s = &self.state;
         let p = self.precision();
         let real = |v: f64| Some(Arg::real(p, v));
