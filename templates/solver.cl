@@ -77,26 +77,12 @@ inline dem_wrench dem_contact(const real3 n, const real delta, const real3 v_hal
 {% endif %}    return w;
 }
 {% if friction %}
-// Carries each contact's tangential history from the previous list to the current one by matching
-// partner ids (both lists sorted); new contacts start from zero, ended contacts are dropped.
-// Runs only at a rebuild of the skin lists, after the search has written the new lists.
-{{ self.signature(kernels::DEM_REMAP_HISTORY) }} {
-    if (rebuild[0] == 0u) return;
-    const uint i = get_global_id(0);
-    if (i >= n) return;
-    const ulong base = (ulong)i * capacity;
-    const uint np = prev_n[i];
-    const uint nc = cur_n[i];
-    uint p = 0;
-    for (uint c = 0; c < nc; ++c) {
-        const uint id = cur_ids[base + c];
-        while (p < np && prev_ids[base + p] < id) ++p;
-        cur_hist[base + c] = (p < np && prev_ids[base + p] == id) ? prev_hist[base + p] : (real4)(0);
-    }
-}
-
-// At a rebuild, before the search overwrites the lists: each particle's list and histories
-// kept as the previous ones, for the remap.
+// Slots the history remap holds in private memory: the larger list's.
+{% if walls %}#define DEM_REMAP_SLOTS (DEM_CONTACT_CAPACITY > DEM_WALL_CAPACITY ? DEM_CONTACT_CAPACITY : DEM_WALL_CAPACITY)
+{% else %}#define DEM_REMAP_SLOTS DEM_CONTACT_CAPACITY
+{% endif %}
+// At a rebuild, before the search overwrites the lists: each particle's ids kept as the
+// previous list, for the remap.
 {{ self.signature(kernels::DEM_SAVE_LIST) }} {
     if (rebuild[0] == 0u) return;
     const uint i = get_global_id(0);
@@ -104,9 +90,27 @@ inline dem_wrench dem_contact(const real3 n, const real delta, const real3 v_hal
     const ulong base = (ulong)i * capacity;
     const uint count = cur_n[i];
     prev_n[i] = count;
-    for (uint k = 0; k < count; ++k) {
-        prev_ids[base + k] = cur_ids[base + k];
-        prev_hist[base + k] = cur_hist[base + k];
+    for (uint k = 0; k < count; ++k) prev_ids[base + k] = cur_ids[base + k];
+}
+
+// At a rebuild, after the search has written the new lists: carries each contact's tangential
+// history, in place, from its slot in the previous list to its slot in the new one by matching
+// partner ids (both lists sorted); new contacts start from zero, ended ones are dropped. The old
+// histories are held in private memory meanwhile (only at rebuilds).
+{{ self.signature(kernels::DEM_REMAP_HISTORY) }} {
+    if (rebuild[0] == 0u) return;
+    const uint i = get_global_id(0);
+    if (i >= n) return;
+    const ulong base = (ulong)i * capacity;
+    const uint np = min(prev_n[i], capacity);
+    const uint nc = cur_n[i];
+    real4 old[DEM_REMAP_SLOTS];
+    for (uint p = 0; p < np; ++p) old[p] = history[base + p];
+    uint p = 0;
+    for (uint c = 0; c < nc; ++c) {
+        const uint id = cur_ids[base + c];
+        while (p < np && prev_ids[base + p] < id) ++p;
+        history[base + c] = (p < np && prev_ids[base + p] == id) ? old[p] : (real4)(0);
     }
 }
 {% endif %}

@@ -370,7 +370,8 @@ pub const UGM_NARROW_PHASE: KernelDecl = kernel(
     ],
 );
 
-/// Solver: carries tangential histories from the previous contact lists to the current ones.
+/// Solver, at a rebuild: carries tangential histories, in place, from the previous contact
+/// lists' order to the current lists'.
 pub const DEM_REMAP_HISTORY: KernelDecl = KernelDecl {
     needs: Needs::Has(Friction),
     ..kernel(
@@ -380,10 +381,9 @@ pub const DEM_REMAP_HISTORY: KernelDecl = KernelDecl {
             param("capacity", Scalar(Uint)),
             param("prev_n", Reads(Uint)),
             param("prev_ids", Reads(Uint)),
-            param("prev_hist", Reads(Real4)),
             param("cur_n", Reads(Uint)),
             param("cur_ids", Reads(Uint)),
-            param("cur_hist", Writes(Real4)),
+            param("history", Writes(Real4)),
             REBUILD,
         ],
     )
@@ -507,8 +507,8 @@ pub const DEM_KICK: KernelDecl = kernel(
     ],
 );
 
-/// Solver, at a rebuild: copies a contact list (counts, ids and histories) to the previous
-/// list, which the history remap reads after the search has written the new one.
+/// Solver, at a rebuild: copies a contact list (counts and ids) to the previous list, which
+/// the history remap reads after the search has written the new one.
 pub const DEM_SAVE_LIST: KernelDecl = KernelDecl {
     needs: Needs::Has(Friction),
     ..kernel(
@@ -518,10 +518,8 @@ pub const DEM_SAVE_LIST: KernelDecl = KernelDecl {
             param("capacity", Scalar(Uint)),
             param("cur_n", Reads(Uint)),
             param("cur_ids", Reads(Uint)),
-            param("cur_hist", Reads(Real4)),
             param("prev_n", Writes(Uint)),
             param("prev_ids", Writes(Uint)),
-            param("prev_hist", Writes(Real4)),
             REBUILD,
         ],
     )

@@ -76,12 +76,6 @@ const BUILD_BYTES_PER_PARTICLE: u64 = 24 + 8 + 32 + 32 + 32 + 4 + 2 * 4;
 /// Host bytes per particle that a simulation keeps: its masses and inertias.
 const KEPT_BYTES_PER_PARTICLE: u64 = 2 * 8;
 
-/// Tangential history of one contact list, current and previous.
-pub(crate) struct History {
-    pub(crate) current: Real4Buffer,
-    pub(crate) previous: Real4Buffer,
-}
-
 /// The spatial grids of the mesh walls.
 pub(crate) struct MeshBuffers {
     pub(crate) count: usize,
@@ -108,7 +102,8 @@ pub(crate) struct WallBuffers {
     pub(crate) lists: ContactListBuffers,
     /// The lists before the last rebuild (with friction, for the remap).
     pub(crate) previous_lists: Option<ContactListBuffers>,
-    pub(crate) history: Option<History>,
+    /// Tangential history of each list slot (with friction).
+    pub(crate) history: Option<Real4Buffer>,
     /// The offsets the wall lists were built from.
     pub(crate) reference: Real4Buffer,
 }
@@ -130,7 +125,8 @@ pub(crate) struct SolverBuffers {
     pub(crate) pair_table: RealBuffer<1>,
     /// The lists before the last rebuild (with friction: the history remap reads them).
     pub(crate) previous_lists: Option<ContactListBuffers>,
-    pub(crate) history: Option<History>,
+    /// Tangential history of each list slot (with friction).
+    pub(crate) history: Option<Real4Buffer>,
     /// The positions the skin lists were built from.
     pub(crate) reference: Real4Buffer,
     /// Word 0: the skin lists are rebuilt in this step; word 1: rebuilds since the start.
@@ -258,7 +254,6 @@ impl SimulationPlan {
             memory.add("contact_prev_n", Category::Contacts, n, 4);
             memory.add("contact_prev_ids", Category::Contacts, n * capacity, 4);
             memory.add("history", Category::Contacts, n * capacity, real4);
-            memory.add("history_prev", Category::Contacts, n * capacity, real4);
         }
         let mut wall_pairs = Vec::new();
         let walls = if features.walls {
@@ -289,7 +284,6 @@ impl SimulationPlan {
             memory.add("wall_contact_ids", Category::Contacts, n * wcap, 4);
             if features.friction {
                 memory.add("wall_history", wc, n * wcap, real4);
-                memory.add("wall_history_prev", wc, n * wcap, real4);
             }
             Some(e)
         } else {
@@ -388,14 +382,11 @@ impl SimulationPlan {
         self.lists(device, prefix).map(Some)
     }
 
-    fn history(&self, device: &Device, prefix: &str) -> Result<Option<History>> {
+    fn history(&self, device: &Device, name: &str) -> Result<Option<Real4Buffer>> {
         if !self.spec.features.friction {
             return Ok(None);
         }
-        Ok(Some(History {
-            current: self.reals(device, prefix, None)?,
-            previous: self.reals(device, &format!("{prefix}_prev"), None)?,
-        }))
+        self.reals(device, name, None).map(Some)
     }
 
     fn check_len(&self, name: &str, planned: usize, given: usize) -> Result<()> {

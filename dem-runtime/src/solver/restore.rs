@@ -83,7 +83,7 @@ impl Simulation {
             .state
             .history
             .as_ref()
-            .map(|h| h.current.read_bytes(d))
+            .map(|h| h.read_bytes(d))
             .transpose()?;
         let (wall_counts, wall_ids, wall_history) = match &self.state.walls {
             Some(w) => (
@@ -91,7 +91,7 @@ impl Simulation {
                 d.read(&w.lists.ids)?,
                 w.history
                     .as_ref()
-                    .map(|h| h.current.read_bytes(d))
+                    .map(|h| h.read_bytes(d))
                     .transpose()?
                     .unwrap_or_default(),
             ),
@@ -292,8 +292,7 @@ impl Simulation {
         d.write(&mut lists.counts, &raw.contact_counts)?;
         d.write(&mut lists.ids, &raw.contact_ids)?;
         if let Some(h) = &mut self.state.history {
-            h.current
-                .write_bytes(&d, "checkpoint history", &raw.history)?;
+            h.write_bytes(&d, "checkpoint history", &raw.history)?;
         }
         if let Some(w) = &mut self.state.walls {
             // A wall kept at its index keeps its displacement; a new wall starts from its shape.
@@ -327,15 +326,14 @@ impl Simulation {
                 d.write(&mut w.lists.counts, &raw.wall_counts)?;
                 d.write(&mut w.lists.ids, &raw.wall_ids)?;
                 if let Some(h) = &mut w.history {
-                    h.current
-                        .write_bytes(&d, "checkpoint wall history", &raw.wall_history)?;
+                    h.write_bytes(&d, "checkpoint wall history", &raw.wall_history)?;
                 }
             } else {
                 // No wall contacts before the new walls' are found.
                 d.write(&mut w.lists.counts, &vec![0u32; n])?;
                 if let Some(h) = &mut w.history {
-                    let len = h.current.len();
-                    h.current.write(&d, &vec![[0.0; 4]; len])?;
+                    let len = h.len();
+                    h.write(&d, &vec![[0.0; 4]; len])?;
                 }
             }
         }

@@ -6,17 +6,17 @@ use std::mem::swap;
 
 use crate::cl::buffer::DeviceBuffer;
 use crate::cl::launch::{Arg, DeclaredKernel};
+use crate::cl::real::Real4Buffer;
 use crate::error::{DemError, Result};
 use crate::search::lists::ContactListBuffers;
 use crate::solver::Simulation;
-use crate::solver::plan::History;
 
 /// A contact list whose histories a rebuild carries over: the particles' or the walls'.
 struct ListSet<'a> {
     capacity: u32,
     current: &'a ContactListBuffers,
     previous: &'a ContactListBuffers,
-    history: &'a History,
+    history: &'a Real4Buffer,
 }
 
 impl<'a> ListSet<'a> {
@@ -27,10 +27,9 @@ impl<'a> ListSet<'a> {
             "capacity" => Arg::U32(self.capacity),
             "prev_n" => Arg::buf(&self.previous.counts),
             "prev_ids" => Arg::buf(&self.previous.ids),
-            "prev_hist" => self.history.previous.arg(),
             "cur_n" => Arg::buf(&self.current.counts),
             "cur_ids" => Arg::buf(&self.current.ids),
-            "cur_hist" => self.history.current.arg(),
+            "history" => self.history.arg(),
             "rebuild" => Arg::buf(rebuild),
             _ => return None,
         })
@@ -106,7 +105,7 @@ impl Simulation {
             "guards" => Some(Arg::buf(self.search.guards())),
             "contact_n" => Some(Arg::buf(&self.search.lists().counts)),
             "contact_ids" => Some(Arg::buf(&self.search.lists().ids)),
-            "history" => s.history.as_ref().map(|h| h.current.arg()),
+            "history" => s.history.as_ref().map(|h| h.arg()),
             "wall_geom" => w.map(|w| w.geometry.arg()),
             "wall_info" => w.map(|w| Arg::buf(&w.info)),
             "n_loose" => w.map(|w| Arg::U32(w.loose as u32)),
@@ -117,7 +116,7 @@ impl Simulation {
             "wall_pair_table" => w.map(|w| w.pair_table.arg()),
             "wall_n" => w.map(|w| Arg::buf(&w.lists.counts)),
             "wall_ids" => w.map(|w| Arg::buf(&w.lists.ids)),
-            "wall_history" => w.and_then(|w| w.history.as_ref()).map(|h| h.current.arg()),
+            "wall_history" => w.and_then(|w| w.history.as_ref()).map(|h| h.arg()),
             "mesh_origin_cell" => mesh.map(|m| m.origin_cell.arg()),
             "mesh_dims" => mesh.map(|m| Arg::buf(&m.dims)),
             "mesh_body" => mesh.map(|m| Arg::buf(&m.body)),
