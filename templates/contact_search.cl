@@ -1,8 +1,8 @@
 {% include "prelude.cl" %}
 
-{% if let Some(hash) = igm_hash %}{% include "hash.cl" %}
-
 {% include "prefix_sum.cl" %}
+
+{% if let Some(hash) = igm_hash %}{% include "hash.cl" %}
 
 {% include "igm.cl" %}
 {% else %}{% include "ugm.cl" %}

@@ -8,7 +8,7 @@
 // Zeroes the DEM_TABLE_SIZE + 1 bucket counters before kernel 1 counts into them, four per work
 // item (one 16-byte store; the buffer starts at an aligned address), the last few one by one.
 {{ self.signature(kernels::IGM_CLEAR_COUNTS) }} {
-    if (rebuild[0] == 0u) return;
+    if (!dem_rebuilding(rebuild)) return;
     const uint g = get_global_id(0);
     const uint first = 4u * g;
     if (first > DEM_TABLE_SIZE) return;
@@ -22,7 +22,7 @@
 // Kernel 1: the bucket (hash of the cell) of every particle, counted into its bucket; the count
 // before this particle's is its slot within the bucket.
 {{ self.signature(kernels::IGM_HASH_PARTICLES) }} {
-    if (rebuild[0] == 0u) return;
+    if (!dem_rebuilding(rebuild)) return;
     const uint i = get_global_id(0);
     if (i >= n) return;
     const real4 p = pos_radius[i];
@@ -36,7 +36,7 @@
 // goes to its bucket's range. The order within a bucket follows the atomic counts, so it may
 // differ between runs; the narrow phase's output does not depend on it.
 {{ self.signature(kernels::IGM_SCATTER) }} {
-    if (rebuild[0] == 0u) return;
+    if (!dem_rebuilding(rebuild)) return;
     const uint i = get_global_id(0);
     if (i >= n) return;
     sorted_id[bucket_start[particle_bucket[i]] + bucket_slot[i]] = i;
@@ -47,18 +47,19 @@
 // turn; when two cells share a bucket, its particles are tested twice, and a contact is kept
 // only from the cell the partner is in (a touching partner is at most one cell away, so that
 // cell is among the 27): each contact is found once, without a list of visited buckets.
-{{ self.signature(kernels::IGM_NARROW_PHASE) }} {
-    if (rebuild[0] == 0u) return;
-    const uint t = get_global_id(0);
-    if (t >= n) return;
-    const uint i = sorted_id[t];
+// It runs twice, as the lists are compact (CSR): a count pass, the prefix sum of the counts into
+// each particle's first entry, and a fill pass that writes the partners there. Returns the
+// partners found; the first `limit` go to `list` (none in the count pass); *tested counts the
+// candidates.
+inline uint igm_visit(const uint i, __global const real4* pos_radius, const real cell_size,
+                      const real skin, __global const uint* sorted_id,
+                      __global const uint* bucket_start, __global uint* list, const uint limit,
+                      uint* tested) {
     const real4 p = pos_radius[i];
     const long cx = dem_cell_coord(p.x, cell_size);
     const long cy = dem_cell_coord(p.y, cell_size);
     const long cz = dem_cell_coord(p.z, cell_size);
-    __global uint* list = contact_ids + (ulong)i * DEM_CONTACT_CAPACITY;
     uint found = 0;
-    uint tested = 0;
     // Not unrolled: NVIDIA's OpenCL compiler (driver 580) once produced a faulting kernel from
     // the unrolled 27-cell loop of an earlier version of this kernel, and with this version the
     // unrolled loop kept the contact-search tests from finishing within 40 s on an H200, where
@@ -74,17 +75,45 @@
                 for (uint s = bucket_start[b]; s < end; ++s) {
                     const uint j = sorted_id[s];
                     if (j == i) continue;
-                    ++tested;
+                    ++*tested;
                     const real4 q = pos_radius[j];
                     if (dem_within(p, q, skin) && dem_cell_coord(q.x, cell_size) == cx + dx
                         && dem_cell_coord(q.y, cell_size) == cy + dy
                         && dem_cell_coord(q.z, cell_size) == cz + dz) {
-                        if (found < DEM_CONTACT_CAPACITY) list[found] = j;
+                        if (found < limit) list[found] = j;
                         ++found;
                     }
                 }
             }
         }
     }
-    dem_finish_contact_list(i, found, tested, list, contact_n, potential_n, guards);
+    return found;
+}
+
+// Kernel 4, count pass: each particle's partners, into its entry of contact_start.
+{{ self.signature(kernels::IGM_NARROW_COUNT) }} {
+    if (!dem_rebuilding(rebuild)) return;
+    const uint t = get_global_id(0);
+    if (t >= n) return;
+    const uint i = sorted_id[t];
+    uint tested = 0;
+    const uint found = igm_visit(i, pos_radius, cell_size, skin, sorted_id, bucket_start,
+                                 (__global uint*)0, 0u, &tested);
+    dem_finish_count(i, n, found, tested, contact_start, potential_n, guards);
+}
+
+// Kernel 4, fill pass (after the prefix sum): each particle's partners at its first entry,
+// sorted; when the lists do not fit their storage, nothing is written and the run freezes.
+{{ self.signature(kernels::IGM_NARROW_FILL) }} {
+    if (!dem_rebuilding(rebuild)) return;
+    if (dem_storage_full(contact_start[n], storage, rebuild)) return;
+    const uint t = get_global_id(0);
+    if (t >= n) return;
+    const uint i = sorted_id[t];
+    const uint first = contact_start[i];
+    const uint count = contact_start[i + 1u] - first;
+    uint tested = 0;
+    igm_visit(i, pos_radius, cell_size, skin, sorted_id, bucket_start, contact_ids + first, count,
+              &tested);
+    dem_sort_list(contact_ids + first, count);
 }

@@ -21,7 +21,7 @@ inline uint dem_exclusive_scan_in_group(__local uint* sums, const uint lid, cons
 // Sum of each block of SCAN_BLOCK consecutive entries of values[0 .. total).
 {{ self.signature(kernels::SCAN_BLOCK_SUMS) }} {
     __local uint sums[DEM_WG];
-    if (rebuild[0] == 0u) return;
+    if (!dem_rebuilding(rebuild)) return;
     const uint lid = get_local_id(0);
     const uint base = get_group_id(0) * SCAN_BLOCK;
     uint own = 0;
@@ -49,7 +49,7 @@ inline uint dem_exclusive_scan_in_group(__local uint* sums, const uint lid, cons
 {{ self.signature(kernels::SCAN_BLOCKS) }} {
     __local uint tile[SCAN_PADDED(SCAN_BLOCK)];
     __local uint sums[DEM_WG];
-    if (rebuild[0] == 0u) return;
+    if (!dem_rebuilding(rebuild)) return;
     const uint lid = get_local_id(0);
     const uint group = get_group_id(0);
     const uint base = group * SCAN_BLOCK;
@@ -79,7 +79,7 @@ inline uint dem_exclusive_scan_in_group(__local uint* sums, const uint lid, cons
 // work groups of 128, so about 140 entries summed in sequence per work item).
 {{ self.signature(kernels::SCAN_SINGLE_GROUP) }} {
     __local uint sums[DEM_WG];
-    if (rebuild[0] == 0u) return;
+    if (!dem_rebuilding(rebuild)) return;
     const uint lid = get_local_id(0);
     const uint chunk = (total + DEM_WG - 1u) / DEM_WG;
     const uint begin = min(lid * chunk, total);

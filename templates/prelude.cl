@@ -44,13 +44,48 @@ inline bool dem_within(const real4 a, const real4 b, const real skin) {
     return dx * dx + dy * dy + dz * dz < reach * reach;
 }
 
-// Stores the final count of particle i, sorts its list by partner id (deterministic output for
-// every method) and raises the overflow guard when more contacts were found than fit.
-inline void dem_finish_contact_list(const uint i, const uint found, const uint tested,
-                                    __global uint* list, __global uint* contact_n,
-                                    __global uint* potential_n, __global int* guards) {
-    const uint stored = min(found, DEM_CONTACT_CAPACITY);
-    for (uint a = 1; a < stored; ++a) {
+// The count pass's end: particle i's entries (at most DEM_CONTACT_CAPACITY; more raise the
+// overflow guard) into contact_start[i], which the prefix sum then turns into its first entry
+// (contact_start[n], zeroed here, into the total), and the candidates tested.
+inline void dem_finish_count(const uint i, const uint n, const uint found, const uint tested,
+                             __global uint* contact_start, __global uint* potential_n,
+                             __global int* guards) {
+    contact_start[i] = min(found, DEM_CONTACT_CAPACITY);
+    if (i == 0u) contact_start[n] = 0u;
+    potential_n[i] = tested;
+    if (found > DEM_CONTACT_CAPACITY) {
+        atomic_min(&guards[GUARD_CONTACT_OVERFLOW_PARTICLE], (int)i);
+        atomic_max(&guards[GUARD_CONTACT_OVERFLOW_COUNT], (int)found);
+    }
+}
+
+// The rebuild word of the skin lists (templates/solver.cl): [0] the lists are rebuilt in this
+// step, [1] rebuilds counted, [2] frozen (the lists outgrew their storage; until the host has
+// grown it, no kernel runs), [3] the entries the frozen rebuild needed. A contact search of its
+// own passes [1, 0, 0, 0].
+inline bool dem_rebuilding(__global const uint* rebuild) {
+    return rebuild[0] != 0u && rebuild[2] == 0u;
+}
+
+inline bool dem_frozen(__global const uint* rebuild) {
+    return rebuild[2] != 0u;
+}
+
+// Whether the lists' `total` entries exceed their `storage`: then the fill pass writes nothing,
+// and (in a simulation) the run freezes until the host has grown the storage: rebuild[2] = 1,
+// rebuild[3] = the entries needed, and no kernel of the step after this one runs.
+inline bool dem_storage_full(const uint total, const uint storage, __global uint* rebuild) {
+    if (total <= storage) return false;
+    if (get_global_id(0) == 0) {
+        rebuild[3] = total;
+        rebuild[2] = 1u;
+    }
+    return true;
+}
+
+// Sorts a list by partner id (deterministic output for every method).
+inline void dem_sort_list(__global uint* list, const uint count) {
+    for (uint a = 1; a < count; ++a) {
         const uint v = list[a];
         uint b = a;
         while (b > 0 && list[b - 1] > v) {
@@ -58,11 +93,5 @@ inline void dem_finish_contact_list(const uint i, const uint found, const uint t
             --b;
         }
         list[b] = v;
-    }
-    contact_n[i] = stored;
-    potential_n[i] = tested;
-    if (found > DEM_CONTACT_CAPACITY) {
-        atomic_min(&guards[GUARD_CONTACT_OVERFLOW_PARTICLE], (int)i);
-        atomic_max(&guards[GUARD_CONTACT_OVERFLOW_COUNT], (int)found);
     }
 }

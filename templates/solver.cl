@@ -77,34 +77,59 @@ inline dem_wrench dem_contact(const real3 n, const real delta, const real3 v_hal
 {% endif %}    return w;
 }
 {% if friction %}
-// Slots the history remap holds in private memory: the larger list's.
-{% if walls %}#define DEM_REMAP_SLOTS (DEM_CONTACT_CAPACITY > DEM_WALL_CAPACITY ? DEM_CONTACT_CAPACITY : DEM_WALL_CAPACITY)
-{% else %}#define DEM_REMAP_SLOTS DEM_CONTACT_CAPACITY
-{% endif %}
-// At a rebuild, before the search overwrites the lists: each particle's ids kept as the
-// previous list, for the remap.
+// At a rebuild, before the search overwrites the lists: each particle's list (its first entry,
+// partners and histories) kept as the previous one, for the remap.
 {{ self.signature(kernels::DEM_SAVE_LIST) }} {
-    if (rebuild[0] == 0u) return;
+    if (!dem_rebuilding(rebuild)) return;
     const uint i = get_global_id(0);
     if (i >= n) return;
-    const ulong base = (ulong)i * capacity;
+    const uint first = cur_start[i];
+    const uint end = cur_start[i + 1u];
+    prev_start[i] = first;
+    if (i == 0u) prev_start[n] = cur_start[n];
+    for (uint k = first; k < end; ++k) {
+        prev_ids[k] = cur_ids[k];
+        prev_hist[k] = cur_hist[k];
+    }
+}
+
+// At a rebuild, after the search has written the new lists: carries each contact's tangential
+// history from the previous list to the new one by matching partner ids (both lists sorted); new
+// contacts start from zero, ended ones are dropped.
+{{ self.signature(kernels::DEM_REMAP_HISTORY) }} {
+    if (!dem_rebuilding(rebuild)) return;
+    const uint i = get_global_id(0);
+    if (i >= n) return;
+    uint p = prev_start[i];
+    const uint p_end = prev_start[i + 1u];
+    const uint end = cur_start[i + 1u];
+    for (uint c = cur_start[i]; c < end; ++c) {
+        const uint id = cur_ids[c];
+        while (p < p_end && prev_ids[p] < id) ++p;
+        history[c] = (p < p_end && prev_ids[p] == id) ? prev_hist[p] : (real4)(0);
+    }
+}
+{% if walls %}
+// The wall lists' counterparts: fixed slots per particle, the histories carried in place (the
+// old ones held in private memory meanwhile).
+{{ self.signature(kernels::DEM_SAVE_WALL_LIST) }} {
+    if (!dem_rebuilding(rebuild)) return;
+    const uint i = get_global_id(0);
+    if (i >= n) return;
+    const ulong base = (ulong)i * DEM_WALL_CAPACITY;
     const uint count = cur_n[i];
     prev_n[i] = count;
     for (uint k = 0; k < count; ++k) prev_ids[base + k] = cur_ids[base + k];
 }
 
-// At a rebuild, after the search has written the new lists: carries each contact's tangential
-// history, in place, from its slot in the previous list to its slot in the new one by matching
-// partner ids (both lists sorted); new contacts start from zero, ended ones are dropped. The old
-// histories are held in private memory meanwhile (only at rebuilds).
-{{ self.signature(kernels::DEM_REMAP_HISTORY) }} {
-    if (rebuild[0] == 0u) return;
+{{ self.signature(kernels::DEM_REMAP_WALL_HISTORY) }} {
+    if (!dem_rebuilding(rebuild)) return;
     const uint i = get_global_id(0);
     if (i >= n) return;
-    const ulong base = (ulong)i * capacity;
-    const uint np = min(prev_n[i], capacity);
+    const ulong base = (ulong)i * DEM_WALL_CAPACITY;
+    const uint np = min(prev_n[i], DEM_WALL_CAPACITY);
     const uint nc = cur_n[i];
-    real4 old[DEM_REMAP_SLOTS];
+    real4 old[DEM_WALL_CAPACITY];
     for (uint p = 0; p < np; ++p) old[p] = history[base + p];
     uint p = 0;
     for (uint c = 0; c < nc; ++c) {
@@ -113,7 +138,7 @@ inline dem_wrench dem_contact(const real3 n, const real delta, const real3 v_hal
         history[base + c] = (p < np && prev_ids[base + p] == id) ? old[p] : (real4)(0);
     }
 }
-{% endif %}
+{% endif %}{% endif %}
 // Skin lists. The contact search lists the pairs closer than r_i + r_j + skin (and the wall
 // elements closer than r + skin); the lists stand while no particle has moved more than
 // `trigger` (a little under half the skin) and no wall body more than `trigger` since they were
@@ -123,16 +148,17 @@ inline dem_wrench dem_contact(const real3 n, const real delta, const real3 v_hal
 
 // At a rebuild: the positions the lists were built from.
 {{ self.signature(kernels::DEM_MARK_BUILT) }} {
-    if (rebuild[0] == 0u) return;
+    if (!dem_rebuilding(rebuild)) return;
     const uint i = get_global_id(0);
     if (i >= n) return;
     reference[i] = pos_radius[i];
 }
 
-// One work item, after every kernel of the step's rebuild: the rebuild counted and the word
-// cleared for the next step{% if walls %}; the wall offsets the lists were built from kept{% endif %}.
+// One work item, after every kernel of the step's rebuild: the step counted (rebuild[4], the steps
+// whose lists were complete), the rebuild counted and the word cleared for the next step{% if walls %}; the wall offsets the lists were built from kept{% endif %}.
 {{ self.signature(kernels::DEM_END_REBUILD) }} {
-    if (get_global_id(0) != 0) return;
+    if (get_global_id(0) != 0 || dem_frozen(rebuild)) return;
+    rebuild[4] += stepping;
     if (rebuild[0] != 0u) {
         rebuild[1] += 1u;
 {% if walls %}        for (uint b = 0; b < n_bodies; ++b) body_reference[b] = body_offset[b];
@@ -228,7 +254,7 @@ inline void dem_wall_candidate(const uint e, const real3 p, const real r,
 // from the particle's cell of the mesh's grid, where every triangle is registered in the cells its
 // box, widened by the largest radius plus the skin, overlaps.{% else %} this scene has no meshes.{% endif %}
 {{ self.signature(kernels::DEM_FIND_WALL_CONTACTS) }} {
-    if (rebuild[0] == 0u) return;
+    if (!dem_rebuilding(rebuild)) return;
     const uint i = get_global_id(0);
     if (i >= n) return;
     const real4 pr = pos_radius[i];
@@ -263,7 +289,7 @@ inline void dem_wall_candidate(const uint e, const real3 p, const real r,
 // of the step) and stores that velocity, which the wall contacts of this step then see.
 {{ self.signature(kernels::DEM_MOVE_WALLS) }} {
     const uint b = get_global_id(0);
-    if (b >= n_bodies) return;
+    if (b >= n_bodies || dem_frozen(rebuild)) return;
     const real3 v = {{ motion }}(b, time);
     body_velocity[b] = (real4)(v, (real)0);
     body_offset[b].xyz += dt * v;
@@ -272,7 +298,7 @@ inline void dem_wall_candidate(const uint e, const real3 p, const real r,
 }{% else %}// Moves every wall body by its prescribed velocity.
 {{ self.signature(kernels::DEM_MOVE_WALLS) }} {
     const uint b = get_global_id(0);
-    if (b >= n_bodies) return;
+    if (b >= n_bodies || dem_frozen(rebuild)) return;
     body_offset[b].xyz += dt * body_velocity[b].xyz;
     const real3 moved = body_offset[b].xyz - body_reference[b].xyz;
     if (dot(moved, moved) > trigger * trigger) atomic_or(&rebuild[0], 1u);
@@ -285,10 +311,10 @@ inline void dem_wall_candidate(const uint e, const real3 p, const real r,
     const uint i = get_global_id(0);
     if (i >= n) return;
     const real4 pr = pos_radius[i];
-    const ulong base = (ulong)i * DEM_CONTACT_CAPACITY;
     uint touching = 0;
-    for (uint k = 0; k < contact_n[i]; ++k) {
-        if (dem_within(pr, pos_radius[contact_ids[base + k]], (real)0)) ++touching;
+    const uint end = contact_start[i + 1u];
+    for (uint k = contact_start[i]; k < end; ++k) {
+        if (dem_within(pr, pos_radius[contact_ids[k]], (real)0)) ++touching;
     }
     particle_contacts[i] = touching;
 {% if walls %}    const ulong wbase = (ulong)i * DEM_WALL_CAPACITY;
@@ -310,6 +336,13 @@ inline void dem_wall_candidate(const uint e, const real3 p, const real r,
 {{ self.signature(kernels::DEM_FORCES) }} {
     const uint i = get_global_id(0);
     if (i >= n) return;
+    if (dem_frozen(rebuild)) {
+        // The host exchanges the force buffers after every evaluation: while the run is frozen
+        // both keep the last forces.
+        force[i] = force_prev[i];
+{% if rotation %}        torque[i] = torque_prev[i];
+{% endif %}        return;
+    }
     const real4 pr = pos_radius[i];
     const real4 vm = vel_inv_mass[i];
     const real3 x = pr.xyz;
@@ -329,10 +362,9 @@ inline void dem_wall_candidate(const uint e, const real3 p, const real r,
     real worst_overlap = (real)0;{% if walls %}
     real worst_wall_overlap = (real)0;{% endif %}
 {% if rotation %}    real3 t = (real3)(0, 0, 0);
-{% endif %}    const ulong base = (ulong)i * DEM_CONTACT_CAPACITY;
-    const uint nc = contact_n[i];
-    for (uint k = 0; k < nc; ++k) {
-        const uint j = contact_ids[base + k];
+{% endif %}    const uint end = contact_start[i + 1u];
+    for (uint k = contact_start[i]; k < end; ++k) {
+        const uint j = contact_ids[k];
         const real4 prj = pos_radius[j];
         const real4 vmj = vel_inv_mass[j];
         const real3 d = prj.xyz - x;
@@ -341,7 +373,7 @@ inline void dem_wall_candidate(const uint e, const real3 p, const real r,
         // A listed pair that does not touch (the search's exact test) carries no force, and its
         // spring starts from zero when it touches again.
         if (!dem_within(pr, prj, (real)0) || !(delta > (real)0) || !(dist > (real)0)) {
-{% if friction %}            history[base + k] = (real4)(0);
+{% if friction %}            history[k] = (real4)(0);
 {% endif %}            continue;
         }
         const real3 nrm = d / dist;
@@ -363,7 +395,7 @@ inline void dem_wall_candidate(const uint e, const real3 p, const real r,
         const real r_star = r * prj.w / (r + prj.w);
         const dem_wrench c = dem_contact(nrm, delta, v_half, v_rel_full, r, r_star, m_star,
                                          pair_table + PAIR_STRIDE * (mat * n_materials + material[j]), spring_dt{% if friction %},
-                                         history + base + k{% endif %}{% if rolling %}, w_full - wj_full{% endif %});
+                                         history + k{% endif %}{% if rolling %}, w_full - wj_full{% endif %});
         f += c.force;
 {% if rotation %}        t += c.torque;
 {% endif %}    }
@@ -469,7 +501,7 @@ inline void dem_wall_candidate(const uint e, const real3 p, const real r,
 // raised when the particle has moved more than `trigger` since they were built.
 {{ self.signature(kernels::DEM_KICK_DRIFT) }} {
     const uint i = get_global_id(0);
-    if (i >= n) return;
+    if (i >= n || dem_frozen(rebuild)) return;
     real4 vm = vel_inv_mass[i];
     vm.xyz += ((real)0.5 * dt * vm.w) * force[i].xyz;
     vel_inv_mass[i] = vm;
@@ -486,7 +518,7 @@ inline void dem_wall_candidate(const uint e, const real3 p, const real r,
 // Velocity Verlet, second half: v += dt/2 a with the forces at the new positions.
 {{ self.signature(kernels::DEM_KICK) }} {
     const uint i = get_global_id(0);
-    if (i >= n) return;
+    if (i >= n || dem_frozen(rebuild)) return;
     real4 vm = vel_inv_mass[i];
     vm.xyz += ((real)0.5 * dt * vm.w) * force[i].xyz;
     vel_inv_mass[i] = vm;

@@ -14,7 +14,7 @@ inline long ugm_cell_index(const long x, const long y, const long z) {
 }
 
 {{ self.signature(kernels::UGM_CLEAR_CELLS) }} {
-    if (rebuild[0] == 0u) return;
+    if (!dem_rebuilding(rebuild)) return;
     const ulong c = get_global_id(0);
     if (c >= UGM_CELLS) return;
     cell_count[c] = 0;
@@ -22,7 +22,7 @@ inline long ugm_cell_index(const long x, const long y, const long z) {
 
 // Registers every particle in its cell; a full cell or a particle outside the grid raises a guard.
 {{ self.signature(kernels::UGM_INSERT) }} {
-    if (rebuild[0] == 0u) return;
+    if (!dem_rebuilding(rebuild)) return;
     const uint i = get_global_id(0);
     if (i >= n) return;
     const real4 p = pos_radius[i];
@@ -42,18 +42,18 @@ inline long ugm_cell_index(const long x, const long y, const long z) {
     }
 }
 
-// Narrow phase over the 27 neighbour cells inside the grid.
-{{ self.signature(kernels::UGM_NARROW_PHASE) }} {
-    if (rebuild[0] == 0u) return;
-    const uint i = get_global_id(0);
-    if (i >= n) return;
+// Narrow phase over the 27 neighbour cells inside the grid, in two passes as the IGM's (count,
+// prefix sum, fill): the partners found; the first `limit` go to `list`.
+inline uint ugm_visit(const uint i, __global const real4* pos_radius, const real cell_size,
+                      const real skin, const long origin_x, const long origin_y,
+                      const long origin_z, __global const uint* cell_count,
+                      __global const uint* cell_particles, __global uint* list, const uint limit,
+                      uint* tested) {
     const real4 p = pos_radius[i];
     const long cx = dem_cell_coord(p.x, cell_size) - origin_x;
     const long cy = dem_cell_coord(p.y, cell_size) - origin_y;
     const long cz = dem_cell_coord(p.z, cell_size) - origin_z;
-    __global uint* list = contact_ids + (ulong)i * DEM_CONTACT_CAPACITY;
     uint found = 0;
-    uint tested = 0;
     for (int dz = -1; dz <= 1; ++dz) {
         for (int dy = -1; dy <= 1; ++dy) {
             for (int dx = -1; dx <= 1; ++dx) {
@@ -63,14 +63,37 @@ inline long ugm_cell_index(const long x, const long y, const long z) {
                 for (uint s = 0; s < occupied; ++s) {
                     const uint j = cell_particles[(ulong)c * UGM_CAPACITY + s];
                     if (j == i) continue;
-                    ++tested;
+                    ++*tested;
                     if (dem_within(p, pos_radius[j], skin)) {
-                        if (found < DEM_CONTACT_CAPACITY) list[found] = j;
+                        if (found < limit) list[found] = j;
                         ++found;
                     }
                 }
             }
         }
     }
-    dem_finish_contact_list(i, found, tested, list, contact_n, potential_n, guards);
+    return found;
+}
+
+{{ self.signature(kernels::UGM_NARROW_COUNT) }} {
+    if (!dem_rebuilding(rebuild)) return;
+    const uint i = get_global_id(0);
+    if (i >= n) return;
+    uint tested = 0;
+    const uint found = ugm_visit(i, pos_radius, cell_size, skin, origin_x, origin_y, origin_z,
+                                 cell_count, cell_particles, (__global uint*)0, 0u, &tested);
+    dem_finish_count(i, n, found, tested, contact_start, potential_n, guards);
+}
+
+{{ self.signature(kernels::UGM_NARROW_FILL) }} {
+    if (!dem_rebuilding(rebuild)) return;
+    if (dem_storage_full(contact_start[n], storage, rebuild)) return;
+    const uint i = get_global_id(0);
+    if (i >= n) return;
+    const uint first = contact_start[i];
+    const uint count = contact_start[i + 1u] - first;
+    uint tested = 0;
+    ugm_visit(i, pos_radius, cell_size, skin, origin_x, origin_y, origin_z, cell_count,
+              cell_particles, contact_ids + first, count, &tested);
+    dem_sort_list(contact_ids + first, count);
 }

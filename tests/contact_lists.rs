@@ -178,3 +178,68 @@ fn skin_lists_give_the_same_run_bit_for_bit() {
         );
     }
 }
+
+/// The compact lists' storage grows when a rebuild needs more than it holds, and the run is the
+/// same bit for bit as one whose storage was large enough from the start: a cloud that contracts
+/// (every particle moving towards the centre) lists more pairs step by step. Started with
+/// storage for 0.2 entries per particle, its rebuilds outgrow it during the steps (the run
+/// freezes on the device, `check` grows the storage and runs the steps again); with a skin wider
+/// than the gaps, already the evaluation at time 0 outgrows it (grown at once).
+#[test]
+fn the_list_storage_grows_and_changes_nothing() {
+    let device = Device::from_env().expect("an OpenCL device (PoCL in CI)");
+    for (precision, skin) in [
+        (Precision::F64, None),
+        (Precision::F32, None),
+        (Precision::F64, Some(3e-3)),
+    ] {
+        let mut rng = Rng::new(0xC0_11A9_5E);
+        let mut scene = scene(&mut rng);
+        for p in &mut scene.particles {
+            let towards = p.position.map(|x| 0.045 - x);
+            p.velocity = towards.map(|d| 20.0 * d); // 0.9 m/s at the faces
+        }
+        let run = |entries: f64| {
+            let mut search = SearchOptions::igm(HashFunction::Morton, TableSize::S2);
+            search.skin = skin;
+            let mut options = SimulationOptions::new(search.with_precision(precision), 7e-5);
+            options.time_step_policy = TimeStepPolicy::Warn;
+            options.list_entries_per_particle = entries;
+            let mut sim = Simulation::new(&device, &scene, &options).unwrap();
+            let at_start = sim.list_storage();
+            for _ in 0..8 {
+                sim.run(20).unwrap();
+            }
+            let state = sim.state().unwrap();
+            let pairs = sim.contact_pairs().unwrap();
+            (state, sim.steps(), at_start, sim.list_storage(), pairs)
+        };
+        let (roomy, steps, roomy_start, roomy_end, roomy_pairs) = run(32.0);
+        assert_eq!(
+            roomy_start, roomy_end,
+            "a storage of the capacity never grows"
+        );
+        let (grown, grown_steps, start, end, pairs) = run(0.2);
+        assert_eq!((steps, grown_steps), (160, 160));
+        let planned = (0.2f64 * scene.particles.len() as f64).ceil() as usize;
+        if skin.is_some() {
+            assert!(
+                start > planned,
+                "{precision:?}: grown at time 0 ({start} entries)"
+            );
+        } else {
+            assert_eq!(start, planned);
+            assert!(
+                end > start,
+                "{precision:?}: grown in the steps ({start} -> {end})"
+            );
+        }
+        assert_eq!(pairs, roomy_pairs, "{precision:?}");
+        assert_eq!(grown.positions, roomy.positions, "{precision:?}");
+        assert_eq!(grown.velocities, roomy.velocities, "{precision:?}");
+        assert_eq!(
+            grown.angular_velocities, roomy.angular_velocities,
+            "{precision:?}"
+        );
+    }
+}

@@ -222,8 +222,11 @@ const N: Param = param("n", Scalar(Uint));
 const CELL_SIZE: Param = param("cell_size", Scalar(Real));
 const SKIN: Param = param("skin", Scalar(Real));
 const GUARDS: Param = param("guards", Writes(Int));
-const CONTACT_N: Param = param("contact_n", Writes(Uint));
+/// Each particle's first entry of the compact (CSR) lists, and the total as entry n.
+const CONTACT_START: Param = param("contact_start", Writes(Uint));
 const CONTACT_IDS: Param = param("contact_ids", Writes(Uint));
+/// Entries the lists' storage holds.
+const STORAGE: Param = param("storage", Scalar(Uint));
 const POTENTIAL_N: Param = param("potential_n", Writes(Uint));
 const ORIGIN_X: Param = param("origin_x", Scalar(Long));
 const ORIGIN_Y: Param = param("origin_y", Scalar(Long));
@@ -308,9 +311,9 @@ pub const IGM_SCATTER: KernelDecl = kernel(
     ],
 );
 
-/// IGM kernel 4: the narrow phase over the 27 neighbour cells' buckets.
-pub const IGM_NARROW_PHASE: KernelDecl = kernel(
-    "igm_narrow_phase",
+/// IGM kernel 4, count pass: each particle's partners within reach, counted.
+pub const IGM_NARROW_COUNT: KernelDecl = kernel(
+    "igm_narrow_count",
     &[
         POS_RADIUS,
         N,
@@ -318,11 +321,27 @@ pub const IGM_NARROW_PHASE: KernelDecl = kernel(
         SKIN,
         param("sorted_id", Reads(Uint)),
         param("bucket_start", Reads(Uint)),
-        CONTACT_N,
-        CONTACT_IDS,
+        CONTACT_START,
         POTENTIAL_N,
         GUARDS,
         REBUILD,
+    ],
+);
+
+/// IGM kernel 4, fill pass: the partners at each particle's first entry.
+pub const IGM_NARROW_FILL: KernelDecl = kernel(
+    "igm_narrow_fill",
+    &[
+        POS_RADIUS,
+        N,
+        CELL_SIZE,
+        SKIN,
+        param("sorted_id", Reads(Uint)),
+        param("bucket_start", Reads(Uint)),
+        param("contact_start", Reads(Uint)),
+        CONTACT_IDS,
+        STORAGE,
+        REBUILD_RAISED,
     ],
 );
 
@@ -349,9 +368,9 @@ pub const UGM_INSERT: KernelDecl = kernel(
     ],
 );
 
-/// UGM: the narrow phase over the 27 neighbour cells.
-pub const UGM_NARROW_PHASE: KernelDecl = kernel(
-    "ugm_narrow_phase",
+/// UGM: the narrow phase over the 27 neighbour cells, count pass.
+pub const UGM_NARROW_COUNT: KernelDecl = kernel(
+    "ugm_narrow_count",
     &[
         POS_RADIUS,
         N,
@@ -362,23 +381,60 @@ pub const UGM_NARROW_PHASE: KernelDecl = kernel(
         ORIGIN_Z,
         param("cell_count", Reads(Uint)),
         param("cell_particles", Reads(Uint)),
-        CONTACT_N,
-        CONTACT_IDS,
+        CONTACT_START,
         POTENTIAL_N,
         GUARDS,
         REBUILD,
     ],
 );
 
-/// Solver, at a rebuild: carries tangential histories, in place, from the previous contact
-/// lists' order to the current lists'.
+/// UGM: the narrow phase's fill pass.
+pub const UGM_NARROW_FILL: KernelDecl = kernel(
+    "ugm_narrow_fill",
+    &[
+        POS_RADIUS,
+        N,
+        CELL_SIZE,
+        SKIN,
+        ORIGIN_X,
+        ORIGIN_Y,
+        ORIGIN_Z,
+        param("cell_count", Reads(Uint)),
+        param("cell_particles", Reads(Uint)),
+        param("contact_start", Reads(Uint)),
+        CONTACT_IDS,
+        STORAGE,
+        REBUILD_RAISED,
+    ],
+);
+
+/// Solver, at a rebuild: carries tangential histories from the previous (saved) lists to the
+/// new ones.
 pub const DEM_REMAP_HISTORY: KernelDecl = KernelDecl {
     needs: Needs::Has(Friction),
     ..kernel(
         "dem_remap_history",
         &[
-            param("n", Scalar(Uint)),
-            param("capacity", Scalar(Uint)),
+            N,
+            param("prev_start", Reads(Uint)),
+            param("prev_ids", Reads(Uint)),
+            param("prev_hist", Reads(Real4)),
+            param("cur_start", Reads(Uint)),
+            param("cur_ids", Reads(Uint)),
+            param("history", Writes(Real4)),
+            REBUILD,
+        ],
+    )
+};
+
+/// Solver, at a rebuild: carries the wall contacts' histories, in place, from the previous wall
+/// lists' slots to the new ones'.
+pub const DEM_REMAP_WALL_HISTORY: KernelDecl = KernelDecl {
+    needs: Needs::Both(Walls, Friction),
+    ..kernel(
+        "dem_remap_wall_history",
+        &[
+            N,
             param("prev_n", Reads(Uint)),
             param("prev_ids", Reads(Uint)),
             param("cur_n", Reads(Uint)),
@@ -461,7 +517,7 @@ pub const DEM_FORCES: KernelDecl = kernel(
         param("max_overlap", Scalar(Real)),
         param("max_speed", Scalar(Real)),
         GUARDS,
-        param("contact_n", Reads(Uint)),
+        param("contact_start", Reads(Uint)),
         param("contact_ids", Reads(Uint)),
         param_if("history", Writes(Real4), Needs::Has(Friction)),
         param_if("wall_geom", Reads(Real4), Needs::Has(Walls)),
@@ -474,6 +530,7 @@ pub const DEM_FORCES: KernelDecl = kernel(
         param_if("wall_ids", Reads(Uint), Needs::Has(Walls)),
         param_if("wall_history", Writes(Real4), Needs::Both(Walls, Friction)),
         param_if("time", Scalar(Real), Needs::Has(BodyForce)),
+        REBUILD,
     ],
 );
 
@@ -504,18 +561,36 @@ pub const DEM_KICK: KernelDecl = kernel(
         ROTATION_TORQUE,
         N,
         DT,
+        REBUILD,
     ],
 );
 
-/// Solver, at a rebuild: copies a contact list (counts and ids) to the previous list, which
-/// the history remap reads after the search has written the new one.
+/// Solver, at a rebuild: copies the contact lists (first entries, partners, histories) to the
+/// previous lists, which the history remap reads after the search has written the new ones.
 pub const DEM_SAVE_LIST: KernelDecl = KernelDecl {
     needs: Needs::Has(Friction),
     ..kernel(
         "dem_save_list",
         &[
             N,
-            param("capacity", Scalar(Uint)),
+            param("cur_start", Reads(Uint)),
+            param("cur_ids", Reads(Uint)),
+            param("cur_hist", Reads(Real4)),
+            param("prev_start", Writes(Uint)),
+            param("prev_ids", Writes(Uint)),
+            param("prev_hist", Writes(Real4)),
+            REBUILD,
+        ],
+    )
+};
+
+/// Solver, at a rebuild: copies the wall lists (counts and ids) to the previous wall lists.
+pub const DEM_SAVE_WALL_LIST: KernelDecl = KernelDecl {
+    needs: Needs::Both(Walls, Friction),
+    ..kernel(
+        "dem_save_wall_list",
+        &[
+            N,
             param("cur_n", Reads(Uint)),
             param("cur_ids", Reads(Uint)),
             param("prev_n", Writes(Uint)),
@@ -542,6 +617,7 @@ pub const DEM_END_REBUILD: KernelDecl = KernelDecl {
             param_if("body_reference", Writes(Real4), Needs::Has(Walls)),
             param_if("n_bodies", Scalar(Uint), Needs::Has(Walls)),
             param("always", Scalar(Uint)),
+            param("stepping", Scalar(Uint)),
             REBUILD_RAISED,
         ],
     )
@@ -554,7 +630,7 @@ pub const DEM_COUNT_CONTACTS: KernelDecl = kernel(
     &[
         POS_RADIUS,
         N,
-        param("contact_n", Reads(Uint)),
+        param("contact_start", Reads(Uint)),
         param("contact_ids", Reads(Uint)),
         param_if("wall_geom", Reads(Real4), Needs::Has(Walls)),
         param_if("wall_info", Reads(Uint4), Needs::Has(Walls)),
@@ -592,7 +668,8 @@ pub const IGM_KERNELS: &[&KernelDecl] = &[
     &SCAN_BLOCKS,
     &SCAN_SINGLE_GROUP,
     &IGM_SCATTER,
-    &IGM_NARROW_PHASE,
+    &IGM_NARROW_COUNT,
+    &IGM_NARROW_FILL,
 ];
 
 /// The kernels of the UGM contact-search program.
@@ -600,17 +677,23 @@ pub const UGM_KERNELS: &[&KernelDecl] = &[
     &DEM_RESET_GUARDS,
     &UGM_CLEAR_CELLS,
     &UGM_INSERT,
-    &UGM_NARROW_PHASE,
+    &UGM_NARROW_COUNT,
+    &UGM_NARROW_FILL,
+    &SCAN_BLOCK_SUMS,
+    &SCAN_BLOCKS,
+    &SCAN_SINGLE_GROUP,
 ];
 
 /// The kernels of the solver program (each present when its [`KernelDecl::needs`] holds).
 pub const SOLVER_KERNELS: &[&KernelDecl] = &[
     &DEM_RESET_GUARDS,
     &DEM_SAVE_LIST,
+    &DEM_SAVE_WALL_LIST,
     &DEM_MARK_BUILT,
     &DEM_END_REBUILD,
     &DEM_COUNT_CONTACTS,
     &DEM_REMAP_HISTORY,
+    &DEM_REMAP_WALL_HISTORY,
     &DEM_FIND_WALL_CONTACTS,
     &DEM_MOVE_WALLS,
     &DEM_FORCES,

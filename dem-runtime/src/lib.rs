@@ -78,5 +78,5 @@ pub use search::plan::SearchPlan;
 pub use search::positions::Positions;
 pub use solver::Simulation;
 pub use solver::options::SimulationOptions;
-pub use solver::plan::SimulationPlan;
+pub use solver::plan::{PLANNED_ENTRIES_PER_PARTICLE, SimulationPlan};
 pub use solver::readback::ContactCounts;

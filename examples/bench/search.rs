@@ -83,11 +83,27 @@ fn stage(kernel: &str) -> &'static str {
             "buckets",
         ),
         (&[&k::UGM_CLEAR_CELLS, &k::UGM_INSERT], "grid"),
-        (&[&k::IGM_NARROW_PHASE, &k::UGM_NARROW_PHASE], "narrow"),
+        (
+            &[
+                &k::IGM_NARROW_COUNT,
+                &k::IGM_NARROW_FILL,
+                &k::UGM_NARROW_COUNT,
+                &k::UGM_NARROW_FILL,
+            ],
+            "narrow",
+        ),
         (&[&k::DEM_RESET_GUARDS], "guards"),
         (&[&k::DEM_FORCES], "forces"),
         (&[&k::DEM_FIND_WALL_CONTACTS], "walls"),
-        (&[&k::DEM_REMAP_HISTORY], "history"),
+        (
+            &[
+                &k::DEM_REMAP_HISTORY,
+                &k::DEM_REMAP_WALL_HISTORY,
+                &k::DEM_SAVE_LIST,
+                &k::DEM_SAVE_WALL_LIST,
+            ],
+            "history",
+        ),
     ];
     stages
         .iter()

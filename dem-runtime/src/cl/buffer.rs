@@ -124,6 +124,40 @@ impl<T: bytemuck::Pod> DeviceBuffer<T> {
         Ok(out)
     }
 
+    /// Enqueues a copy of this buffer's first `len` elements to the start of `dst` (ordered
+    /// with the queue's other commands; no wait).
+    pub(crate) fn copy_to(&self, queue: &CommandQueue, dst: &mut Self, len: usize) -> Result<()> {
+        if len > self.len || len > dst.len {
+            return Err(DemError::InvalidInput {
+                field: "copy length".into(),
+                value: len.to_string(),
+                limit: format!(
+                    "must not exceed the buffers' {} and {} elements",
+                    self.len, dst.len
+                )
+                .into(),
+            });
+        }
+        if len == 0 {
+            return Ok(());
+        }
+        // SAFETY: both buffers are valid OpenCL buffers of at least `len` elements of `T`
+        // (checked), so the copy stays within each; the queue orders it with the kernels that
+        // use them, and no host memory is involved.
+        unsafe {
+            queue.enqueue_copy_buffer(
+                &self.buffer,
+                &mut dst.buffer,
+                0,
+                0,
+                len * std::mem::size_of::<T>(),
+                &[],
+            )
+        }
+        .call("clEnqueueCopyBuffer")?;
+        Ok(())
+    }
+
     pub(crate) fn raw(&self) -> cl_mem {
         self.buffer.get()
     }

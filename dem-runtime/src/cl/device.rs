@@ -426,6 +426,19 @@ impl Device {
         buffer.write(&self.inner.queue, data)
     }
 
+    /// Enqueues a copy of the first `len` elements of `src` to the start of `dst`.
+    ///
+    /// # Errors
+    /// `len` beyond either buffer, or an enqueue failure.
+    pub(crate) fn copy<T: bytemuck::Pod>(
+        &self,
+        src: &DeviceBuffer<T>,
+        dst: &mut DeviceBuffer<T>,
+        len: usize,
+    ) -> Result<()> {
+        src.copy_to(self.queue(), dst, len)
+    }
+
     /// Reads a whole buffer back, after every queued command.
     ///
     /// # Errors

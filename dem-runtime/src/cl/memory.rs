@@ -75,6 +75,14 @@ impl MemoryPlan {
         });
     }
 
+    /// Sets the planned buffer `name` to `count` elements of `element_bytes` (no effect when it
+    /// is not planned).
+    pub fn resize(&mut self, name: &str, count: u64, element_bytes: u64) {
+        if let Some(b) = self.buffers.iter_mut().find(|b| b.name == name) {
+            b.bytes = count.saturating_mul(element_bytes);
+        }
+    }
+
     /// Elements and category of the planned buffer `name`, in elements of `element_bytes`.
     ///
     /// # Errors

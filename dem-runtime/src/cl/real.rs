@@ -61,6 +61,23 @@ where
         Self::upload(device, precision, name, category, &vec![[0.0; N]; len])
     }
 
+    /// Enqueues a copy of the first `len` elements to the start of `dst` (of the same
+    /// precision).
+    ///
+    /// # Errors
+    /// Buffers of different precisions, `len` beyond either, or an enqueue failure.
+    pub fn copy_to(&self, device: &Device, dst: &mut Self, len: usize) -> Result<()> {
+        match (self, dst) {
+            (RealBuffer::F32(a), RealBuffer::F32(b)) => device.copy(a, b, len),
+            (RealBuffer::F64(a), RealBuffer::F64(b)) => device.copy(a, b, len),
+            _ => Err(DemError::InvalidInput {
+                field: "copy destination".into(),
+                value: "another precision".into(),
+                limit: "must have the source's precision".into(),
+            }),
+        }
+    }
+
     /// Overwrites the start of the buffer with `data`.
     pub fn write(&mut self, device: &Device, data: &[[f64; N]]) -> Result<()> {
         match self {

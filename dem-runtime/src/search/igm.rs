@@ -2,8 +2,7 @@
 //! sort into it, and the narrow phase over the 27 neighbour cells' buckets.
 
 use dem_codegen::kernels::{
-    IGM_CLEAR_COUNTS, IGM_HASH_PARTICLES, IGM_NARROW_PHASE, IGM_SCATTER, SCAN_BLOCK_SUMS,
-    SCAN_BLOCKS, SCAN_SINGLE_GROUP,
+    IGM_CLEAR_COUNTS, IGM_HASH_PARTICLES, IGM_NARROW_COUNT, IGM_NARROW_FILL, IGM_SCATTER,
 };
 use dem_codegen::{Features, Precision};
 use opencl3::program::Program;
@@ -14,19 +13,17 @@ use crate::cl::launch::{Arg, DeclaredKernel, Launcher};
 use crate::cl::memory::MemoryPlan;
 use crate::error::Result;
 use crate::search::outputs::{Outputs, SearchInputs};
-use crate::search::plan::scan_blocks;
+use crate::search::scan::Scan;
 
 /// The kernels and tables of an IGM search.
 pub(crate) struct Igm {
     table_size: u32,
-    work_group_size: u32,
     clear_counts: DeclaredKernel,
     hash_particles: DeclaredKernel,
-    block_sums: DeclaredKernel,
-    scan_single_group: DeclaredKernel,
-    scan_blocks: DeclaredKernel,
+    scan: Scan,
     scatter: DeclaredKernel,
-    narrow: DeclaredKernel,
+    narrow_count: DeclaredKernel,
+    narrow_fill: DeclaredKernel,
     /// Bucket of each particle (the paper's `CELL_HASH`, unsorted).
     particle_bucket: DeviceBuffer<u32>,
     /// Place of each particle within its bucket.
@@ -37,7 +34,6 @@ pub(crate) struct Igm {
     /// as the last of its table size + 1 entries, the particle count (`BUCKET_START`; bucket b
     /// ends where b + 1 starts).
     bucket_start: DeviceBuffer<u32>,
-    block_sums_buf: DeviceBuffer<u32>,
 }
 
 /// The IGM tables of the last search, read back for inspection.
@@ -65,23 +61,21 @@ impl Igm {
         let kernel = |decl| DeclaredKernel::new(program, decl, Features::default(), precision);
         Ok(Igm {
             table_size,
-            work_group_size,
             clear_counts: kernel(&IGM_CLEAR_COUNTS)?,
             hash_particles: kernel(&IGM_HASH_PARTICLES)?,
-            block_sums: kernel(&SCAN_BLOCK_SUMS)?,
-            scan_single_group: kernel(&SCAN_SINGLE_GROUP)?,
-            scan_blocks: kernel(&SCAN_BLOCKS)?,
+            scan: Scan::new(device, program, plan, precision, work_group_size)?,
             scatter: kernel(&IGM_SCATTER)?,
-            narrow: kernel(&IGM_NARROW_PHASE)?,
+            narrow_count: kernel(&IGM_NARROW_COUNT)?,
+            narrow_fill: kernel(&IGM_NARROW_FILL)?,
             particle_bucket: device.alloc_planned(plan, "particle_bucket")?,
             bucket_slot: device.alloc_planned(plan, "bucket_slot")?,
             sorted_id: device.alloc_planned(plan, "sorted_id")?,
             bucket_start: device.alloc_planned(plan, "bucket_start")?,
-            block_sums_buf: device.alloc_planned(plan, "scan_block_sums")?,
         })
     }
 
-    /// Enqueues one search: clear, hash and count, prefix sum, scatter, narrow phase.
+    /// Enqueues one search: clear, hash and count, prefix sum, scatter, narrow phase (count,
+    /// prefix sum, fill).
     pub(crate) fn run(&self, l: &Launcher, input: &SearchInputs<'_>, out: &Outputs) -> Result<()> {
         let starts = u64::from(self.table_size) + 1;
         let n = input.n;
@@ -97,8 +91,9 @@ impl Igm {
                 "bucket_slot" => Arg::buf(&self.bucket_slot),
                 "bucket_count" | "bucket_start" => Arg::buf(&self.bucket_start),
                 "sorted_id" => Arg::buf(&self.sorted_id),
-                "contact_n" => Arg::buf(&out.lists.counts),
+                "contact_start" => Arg::buf(&out.lists.starts),
                 "contact_ids" => Arg::buf(&out.lists.ids),
+                "storage" => Arg::U32(out.lists.storage() as u32),
                 "potential_n" => Arg::buf(&out.potential_n),
                 "guards" => Arg::buf(&out.guards),
                 _ => return None,
@@ -117,33 +112,19 @@ impl Igm {
             n.into(),
         )?;
         // Kernel 3 by prefix sum: the counts become the bucket starts.
-        let wg = u64::from(self.work_group_size);
-        let blocks = scan_blocks(starts, self.work_group_size);
-        let scan = |name: &str| -> Option<Arg<'_>> {
-            Some(match name {
-                "values" => Arg::buf(&self.bucket_start),
-                "total" => Arg::U32(starts as u32),
-                "rebuild" => input.rebuild,
-                "block_sums" | "block_offsets" => Arg::buf(&self.block_sums_buf),
-                _ => return None,
-            })
-        };
-        l.launch(&self.block_sums, &self.block_sums.args(scan)?, blocks * wg)?;
-        let scan_sums = self.scan_single_group.args(|name| match name {
-            "values" => Some(Arg::buf(&self.block_sums_buf)),
-            "total" => Some(Arg::U32(blocks as u32)),
-            "rebuild" => Some(input.rebuild),
-            _ => None,
-        })?;
-        l.launch(&self.scan_single_group, &scan_sums, wg)?;
-        l.launch(
-            &self.scan_blocks,
-            &self.scan_blocks.args(scan)?,
-            blocks * wg,
-        )?;
+        self.scan
+            .run(l, &self.bucket_start, starts, input.rebuild)?;
         // Kernel 2: the counting sort's scatter.
         l.launch(&self.scatter, &self.scatter.args(common)?, n.into())?;
-        l.launch(&self.narrow, &self.narrow.args(common)?, n.into())
+        // Kernel 4: count, each particle's first entry by prefix sum, fill.
+        l.launch(
+            &self.narrow_count,
+            &self.narrow_count.args(common)?,
+            n.into(),
+        )?;
+        self.scan
+            .run(l, &out.lists.starts, u64::from(n) + 1, input.rebuild)?;
+        l.launch(&self.narrow_fill, &self.narrow_fill.args(common)?, n.into())
     }
 
     /// The buckets, the sorted ids and the bucket starts of the last search.

@@ -1,37 +1,42 @@
-//! Per-particle contact lists: on the device ([`ContactListBuffers`]) and read back
-//! ([`ContactLists`]), and the totals of a search ([`SearchStats`]).
+//! Contact lists: compact (CSR) per-particle lists on the device ([`ContactListBuffers`]) and
+//! read back ([`ContactLists`]), the fixed-slot wall lists ([`SlotListBuffers`]), and the totals
+//! of a search ([`SearchStats`]).
 
 use crate::cl::buffer::DeviceBuffer;
 use crate::cl::device::Device;
 use crate::cl::memory::MemoryPlan;
 use crate::error::Result;
 
-/// Contact lists read back from the device.
+/// Contact lists read back from the device (compact: each particle's partners follow the
+/// previous particle's).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct ContactLists {
-    /// Contacts of each particle (`CONTACT_N`).
-    pub counts: Vec<u32>,
-    /// `capacity` slots per particle (`CONTACT_IDS`); the first `counts[i]` are valid, sorted.
+    /// First entry of each particle's partners in `ids`, and the total as the last of its
+    /// `n + 1` entries (`CONTACT_START`).
+    pub starts: Vec<u32>,
+    /// Partner ids, each particle's sorted (`CONTACT_IDS`; entries past the total are unused).
     pub ids: Vec<u32>,
-    /// Slots per particle.
-    pub capacity: u32,
 }
 
 impl ContactLists {
     /// Partners of particle `i`, in increasing id order.
     pub fn of(&self, i: usize) -> &[u32] {
-        let start = i * self.capacity as usize;
-        &self.ids[start..start + self.counts[i] as usize]
+        &self.ids[self.starts[i] as usize..self.starts[i + 1] as usize]
     }
 
     /// Number of particles.
     pub fn len(&self) -> usize {
-        self.counts.len()
+        self.starts.len().saturating_sub(1)
     }
 
     /// Whether there are no particles.
     pub fn is_empty(&self) -> bool {
-        self.counts.is_empty()
+        self.len() == 0
+    }
+
+    /// Entries of the lists (each contact counted from both sides).
+    pub fn entries(&self) -> u64 {
+        self.starts.last().map_or(0, |&t| u64::from(t))
     }
 
     /// Every contact once, as `(i, j)` with `i < j`, sorted.
@@ -52,30 +57,56 @@ impl ContactLists {
 /// Totals of one search, read back on request.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct SearchStats {
-    /// Sum of `CONTACT_N` (each contact counted from both sides).
+    /// Entries of the lists (each contact counted from both sides).
     pub contact_entries: u64,
     /// Candidates tested by distance (hash collisions and neighbours that do not touch included).
     pub potential_contacts: u64,
-    /// Largest `CONTACT_N`.
+    /// Most entries of one particle.
     pub max_contacts_per_particle: u32,
 }
 
-/// Per-particle contact lists on the device: `CONTACT_N` and `CONTACT_IDS` (capacity slots per
-/// particle, partner ids sorted).
+/// Compact contact lists on the device: `CONTACT_START` (each particle's first entry, `n + 1`
+/// entries, the last the total) and `CONTACT_IDS` (the partners, each particle's sorted).
 #[derive(Debug)]
 pub struct ContactListBuffers {
-    pub(crate) counts: DeviceBuffer<u32>,
+    pub(crate) starts: DeviceBuffer<u32>,
     pub(crate) ids: DeviceBuffer<u32>,
 }
 
 impl ContactListBuffers {
-    /// Allocates the planned lists `<prefix>_n` and `<prefix>_ids` of `plan`, empty (every
-    /// count zero: a list is read as the previous one before anything has written it).
+    /// Allocates the planned lists `<prefix>_start` and `<prefix>_ids` of `plan`, empty (every
+    /// start zero: a list is read as the previous one before anything has written it).
+    pub(crate) fn planned(device: &Device, plan: &MemoryPlan, prefix: &str) -> Result<Self> {
+        let mut starts = device.alloc_planned(plan, &format!("{prefix}_start"))?;
+        let len = starts.len();
+        device.write(&mut starts, &vec![0u32; len])?;
+        Ok(ContactListBuffers {
+            starts,
+            ids: device.alloc_planned(plan, &format!("{prefix}_ids"))?,
+        })
+    }
+
+    /// Entries the storage holds.
+    pub(crate) fn storage(&self) -> usize {
+        self.ids.len()
+    }
+}
+
+/// Fixed-slot lists on the device (the wall contacts): `<prefix>_n` per particle and
+/// `<prefix>_ids` with a fixed number of slots per particle, the first `n` valid and sorted.
+#[derive(Debug)]
+pub struct SlotListBuffers {
+    pub(crate) counts: DeviceBuffer<u32>,
+    pub(crate) ids: DeviceBuffer<u32>,
+}
+
+impl SlotListBuffers {
+    /// Allocates the planned lists `<prefix>_n` and `<prefix>_ids` of `plan`, empty.
     pub(crate) fn planned(device: &Device, plan: &MemoryPlan, prefix: &str) -> Result<Self> {
         let mut counts = device.alloc_planned(plan, &format!("{prefix}_n"))?;
         let n = counts.len();
         device.write(&mut counts, &vec![0u32; n])?;
-        Ok(ContactListBuffers {
+        Ok(SlotListBuffers {
             counts,
             ids: device.alloc_planned(plan, &format!("{prefix}_ids"))?,
         })

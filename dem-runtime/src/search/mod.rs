@@ -1,5 +1,6 @@
 //! The contact-search pipeline on the device: IGM (paper Section 3, kernels 1–4, [`igm`]) or the
-//! UGM baseline ([`ugm`]), producing `CONTACT_N` and `CONTACT_IDS` ([`lists`]).
+//! UGM baseline ([`ugm`]), producing the compact lists `CONTACT_START` and `CONTACT_IDS`
+//! ([`lists`]); both use the prefix sum ([`scan`]).
 //!
 //! [`ContactSearch::run`] only enqueues kernels: nothing is read back until the caller asks for
 //! diagnostics ([`ContactSearch::check`], [`ContactSearch::contacts`], [`ContactSearch::stats`]).
@@ -13,6 +14,7 @@ pub(crate) mod options;
 pub(crate) mod outputs;
 pub(crate) mod plan;
 pub(crate) mod positions;
+pub(crate) mod scan;
 pub(crate) mod ugm;
 
 use std::cell::Cell;
@@ -132,6 +134,7 @@ impl ContactSearch {
                     precision,
                     grid,
                     bucket_capacity,
+                    spec.work_group_size,
                 )?))
             }
         };
@@ -139,7 +142,7 @@ impl ContactSearch {
         let mut guards = device.alloc_planned(memory, "guards")?;
         device.write(&mut guards, &cleared_guards())?;
         let mut always = device.alloc_planned(memory, plan::SEARCH_REBUILD_BUFFER)?;
-        device.write(&mut always, &[1u32])?;
+        device.write(&mut always, &[1u32, 0, 0, 0, 0, 0, 0, 0])?;
         let out = Outputs {
             lists: ContactListBuffers::planned(device, memory, "contact")?,
             potential_n: device.alloc_planned(memory, "potential_n")?,
@@ -320,7 +323,7 @@ impl ContactSearch {
         }
     }
 
-    /// Checks the guards, then reads `CONTACT_N` and `CONTACT_IDS` back.
+    /// Checks the guards, then reads `CONTACT_START` and `CONTACT_IDS` back.
     ///
     /// # Errors
     /// A raised guard ([`ContactSearch::check`]) or a transfer failure.
@@ -328,9 +331,8 @@ impl ContactSearch {
         self.check()?;
         let device = &self.launcher.device();
         Ok(ContactLists {
-            counts: device.read(&self.out.lists.counts)?,
+            starts: device.read(&self.out.lists.starts)?,
             ids: device.read(&self.out.lists.ids)?,
-            capacity: self.plan.spec.contact_capacity,
         })
     }
 
@@ -341,12 +343,12 @@ impl ContactSearch {
     pub fn stats(&self) -> Result<SearchStats> {
         self.check()?;
         let device = &self.launcher.device();
-        let counts = device.read(&self.out.lists.counts)?;
+        let starts = device.read(&self.out.lists.starts)?;
         let potential = device.read(&self.out.potential_n)?;
         Ok(SearchStats {
-            contact_entries: counts.iter().map(|&c| u64::from(c)).sum(),
+            contact_entries: starts.last().map_or(0, |&t| u64::from(t)),
             potential_contacts: potential.iter().map(|&c| u64::from(c)).sum(),
-            max_contacts_per_particle: counts.iter().copied().max().unwrap_or(0),
+            max_contacts_per_particle: starts.windows(2).map(|w| w[1] - w[0]).max().unwrap_or(0),
         })
     }
 

@@ -41,8 +41,13 @@ pub struct SearchPlan {
     pub(crate) ugm: Option<UgmGrid>,
 }
 
-/// The rebuild word of a contact search run on its own (held at 1: every run searches).
+/// The rebuild word of a contact search run on its own (held at [1, 0, 0, 0]: every run
+/// searches; see templates/prelude.cl).
 pub(crate) const SEARCH_REBUILD_BUFFER: &str = "search_rebuild";
+
+/// Words of a rebuild word buffer (templates/prelude.cl: rebuild, rebuilds, frozen, needed,
+/// steps).
+pub(crate) const REBUILD_WORDS: u64 = 8;
 
 impl SearchPlan {
     /// Plans a search of `particles` particles whose largest radius is `max_radius`.
@@ -128,10 +133,11 @@ impl SearchPlan {
                 memory.add("bucket_slot", Category::ContactSearch, n, 4);
                 memory.add("sorted_id", Category::ContactSearch, n, 4);
                 memory.add("bucket_start", Category::ContactSearch, starts, 4);
+                // The prefix sum scans the bucket counts and the contact counts.
                 memory.add(
                     "scan_block_sums",
                     Category::ContactSearch,
-                    scan_blocks(starts, spec.work_group_size),
+                    scan_blocks(starts.max(n + 1), spec.work_group_size),
                     4,
                 );
             }
@@ -147,9 +153,19 @@ impl SearchPlan {
                     cells.saturating_mul(bucket_capacity.into()),
                     4,
                 );
+                // The prefix sum of the contact counts.
+                memory.add(
+                    "scan_block_sums",
+                    Category::ContactSearch,
+                    scan_blocks(n + 1, spec.work_group_size),
+                    4,
+                );
             }
         }
-        memory.add("contact_n", Category::Contacts, n, 4);
+        // Compact lists: each particle's first entry (and the total), and the partners; a
+        // search of its own holds the most its guard allows (a simulation sizes them from its
+        // contacts, SimulationPlan).
+        memory.add("contact_start", Category::Contacts, n + 1, 4);
         memory.add(
             "contact_ids",
             Category::Contacts,
@@ -159,7 +175,7 @@ impl SearchPlan {
         memory.add("potential_n", Category::Other, n, 4);
         memory.add("guards", Category::Other, GUARD_WORDS as u64, 4);
         // The rebuild word of a search run on its own: always 1 (a simulation passes its own).
-        memory.add(SEARCH_REBUILD_BUFFER, Category::Other, 1, 4);
+        memory.add(SEARCH_REBUILD_BUFFER, Category::Other, REBUILD_WORDS, 4);
         Ok(SearchPlan {
             spec,
             cell_size,

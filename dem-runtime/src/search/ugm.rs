@@ -1,6 +1,6 @@
 //! The UGM baseline on the device: a dense grid over the domain with fixed-capacity buckets.
 
-use dem_codegen::kernels::{UGM_CLEAR_CELLS, UGM_INSERT, UGM_NARROW_PHASE};
+use dem_codegen::kernels::{UGM_CLEAR_CELLS, UGM_INSERT, UGM_NARROW_COUNT, UGM_NARROW_FILL};
 use dem_codegen::{Features, Precision};
 use opencl3::program::Program;
 
@@ -11,6 +11,7 @@ use crate::cl::memory::MemoryPlan;
 use crate::error::Result;
 use crate::search::outputs::{Outputs, SearchInputs};
 use crate::search::plan::UgmGrid;
+use crate::search::scan::Scan;
 
 /// The kernels and the grid of a UGM search.
 pub(crate) struct Ugm {
@@ -19,7 +20,9 @@ pub(crate) struct Ugm {
     cells: u64,
     clear: DeclaredKernel,
     insert: DeclaredKernel,
-    narrow: DeclaredKernel,
+    narrow_count: DeclaredKernel,
+    narrow_fill: DeclaredKernel,
+    scan: Scan,
     cell_count: DeviceBuffer<u32>,
     cell_particles: DeviceBuffer<u32>,
 }
@@ -33,6 +36,7 @@ impl Ugm {
         precision: Precision,
         grid: UgmGrid,
         bucket_capacity: u32,
+        work_group_size: u32,
     ) -> Result<Ugm> {
         let cells: u64 = grid.dims.iter().map(|&d| u64::from(d)).product();
         let kernel = |decl| DeclaredKernel::new(program, decl, Features::default(), precision);
@@ -42,13 +46,16 @@ impl Ugm {
             cells,
             clear: kernel(&UGM_CLEAR_CELLS)?,
             insert: kernel(&UGM_INSERT)?,
-            narrow: kernel(&UGM_NARROW_PHASE)?,
+            narrow_count: kernel(&UGM_NARROW_COUNT)?,
+            narrow_fill: kernel(&UGM_NARROW_FILL)?,
+            scan: Scan::new(device, program, plan, precision, work_group_size)?,
             cell_count: device.alloc_planned(plan, "ugm_cell_count")?,
             cell_particles: device.alloc_planned(plan, "ugm_cell_particles")?,
         })
     }
 
-    /// Enqueues one search: clear the cells, insert every particle, narrow phase.
+    /// Enqueues one search: clear the cells, insert every particle, narrow phase (count, prefix
+    /// sum, fill).
     pub(crate) fn run(&self, l: &Launcher, input: &SearchInputs<'_>, out: &Outputs) -> Result<()> {
         let [ox, oy, oz] = self.grid.origin;
         let args = |name: &str| -> Option<Arg<'_>> {
@@ -58,12 +65,13 @@ impl Ugm {
                 "cell_size" => input.cell_size,
                 "skin" => input.skin,
                 "rebuild" => input.rebuild,
+                "storage" => Arg::U32(out.lists.storage() as u32),
                 "origin_x" => Arg::I64(ox),
                 "origin_y" => Arg::I64(oy),
                 "origin_z" => Arg::I64(oz),
                 "cell_count" => Arg::buf(&self.cell_count),
                 "cell_particles" => Arg::buf(&self.cell_particles),
-                "contact_n" => Arg::buf(&out.lists.counts),
+                "contact_start" => Arg::buf(&out.lists.starts),
                 "contact_ids" => Arg::buf(&out.lists.ids),
                 "potential_n" => Arg::buf(&out.potential_n),
                 "guards" => Arg::buf(&out.guards),
@@ -72,6 +80,17 @@ impl Ugm {
         };
         l.launch(&self.clear, &self.clear.args(args)?, self.cells)?;
         l.launch(&self.insert, &self.insert.args(args)?, input.n.into())?;
-        l.launch(&self.narrow, &self.narrow.args(args)?, input.n.into())
+        l.launch(
+            &self.narrow_count,
+            &self.narrow_count.args(args)?,
+            input.n.into(),
+        )?;
+        self.scan
+            .run(l, &out.lists.starts, u64::from(input.n) + 1, input.rebuild)?;
+        l.launch(
+            &self.narrow_fill,
+            &self.narrow_fill.args(args)?,
+            input.n.into(),
+        )
     }
 }

@@ -3,7 +3,8 @@
 
 use dem_codegen::kernels::{
     DEM_COUNT_CONTACTS, DEM_END_REBUILD, DEM_FIND_WALL_CONTACTS, DEM_FORCES, DEM_KICK,
-    DEM_KICK_DRIFT, DEM_MARK_BUILT, DEM_MOVE_WALLS, DEM_REMAP_HISTORY, DEM_SAVE_LIST, KernelDecl,
+    DEM_KICK_DRIFT, DEM_MARK_BUILT, DEM_MOVE_WALLS, DEM_REMAP_HISTORY, DEM_REMAP_WALL_HISTORY,
+    DEM_SAVE_LIST, DEM_SAVE_WALL_LIST, KernelDecl,
 };
 use dem_codegen::{Guard, UnstableKind, render_solver};
 
@@ -170,7 +171,9 @@ impl Simulation {
             kick_drift: required(&DEM_KICK_DRIFT)?,
             kick: required(&DEM_KICK)?,
             remap: kernel(&DEM_REMAP_HISTORY)?,
+            remap_walls: kernel(&DEM_REMAP_WALL_HISTORY)?,
             save_list: kernel(&DEM_SAVE_LIST)?,
+            save_wall_list: kernel(&DEM_SAVE_WALL_LIST)?,
             mark_built: required(&DEM_MARK_BUILT)?,
             end_rebuild: required(&DEM_END_REBUILD)?,
             count_contacts: required(&DEM_COUNT_CONTACTS)?,
@@ -191,6 +194,7 @@ impl Simulation {
             max_speed: f64::INFINITY,
             time: 0.0,
             steps: 0,
+            step_base: 0,
             incomplete: None,
             time_origin: (0.0, 0),
             state,

@@ -15,6 +15,7 @@ pub(crate) mod plan;
 pub(crate) mod readback;
 pub(crate) mod restore;
 pub(crate) mod step;
+pub(crate) mod storage;
 
 use dem_codegen::{Features, Precision, Spec};
 
@@ -35,7 +36,9 @@ struct Kernels {
     kick_drift: DeclaredKernel,
     kick: DeclaredKernel,
     remap: Option<DeclaredKernel>,
+    remap_walls: Option<DeclaredKernel>,
     save_list: Option<DeclaredKernel>,
+    save_wall_list: Option<DeclaredKernel>,
     mark_built: DeclaredKernel,
     end_rebuild: DeclaredKernel,
     count_contacts: DeclaredKernel,
@@ -60,6 +63,8 @@ pub struct Simulation {
     max_speed: f64,
     time: f64,
     steps: u64,
+    /// The step count at which the device's step counter (rebuild word 4) was zero.
+    step_base: u64,
     /// The step that failed part-way, if one did ([`crate::DemError::IncompleteStep`]).
     incomplete: Option<u64>,
     /// The state on the device (and the masses and inertias on the host).
@@ -171,11 +176,14 @@ impl Simulation {
         Ok(all)
     }
 
-    /// Reads the guards of the last step: contact, wall-contact and bucket overflows.
+    /// Reads the guards of the last step: contact, wall-contact and bucket overflows. When the
+    /// compact lists outgrew their storage in a rebuild since the last check (the run froze on
+    /// the device), grows it and runs the steps from the frozen one again first.
     ///
     /// # Errors
-    /// The overflow's typed error.
-    pub fn check(&self) -> Result<()> {
+    /// The overflow's typed error; a storage that cannot grow on the device.
+    pub fn check(&mut self) -> Result<()> {
+        self.settle_frozen_steps()?;
         self.search.check()
     }
 

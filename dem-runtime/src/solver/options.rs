@@ -4,6 +4,7 @@ use dem_codegen::dsl::DeviceFunction;
 
 use crate::model::time_step::TimeStepPolicy;
 use crate::search::options::SearchOptions;
+use crate::solver::plan::PLANNED_ENTRIES_PER_PARTICLE;
 #[cfg(doc)]
 use crate::{error::DemError, model::scene::Scene, solver::Simulation};
 
@@ -52,6 +53,11 @@ pub struct SimulationOptions {
     /// [`crate::max_coordinate_over_radius`] (docs/stability.md). Farther out the precision
     /// cannot resolve the contacts and the scene is refused.
     pub max_coordinate_over_radius: Option<f64>,
+    /// List entries per particle the compact contact lists' storage starts with (default
+    /// [`PLANNED_ENTRIES_PER_PARTICLE`], about what a settled bed lists with the default skin,
+    /// with headroom). The storage grows when a rebuild needs more, so this only sets the
+    /// starting size (and the plan's estimate, [`crate::SimulationPlan::bytes_per_particle`]).
+    pub list_entries_per_particle: f64,
 }
 
 impl SimulationOptions {
@@ -71,6 +77,7 @@ impl SimulationOptions {
             max_speed: None,
             max_initial_overlap: 0.05,
             max_coordinate_over_radius: None,
+            list_entries_per_particle: PLANNED_ENTRIES_PER_PARTICLE,
         }
     }
 }

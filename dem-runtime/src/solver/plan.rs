@@ -20,7 +20,7 @@ use crate::model::materials;
 use crate::model::particles::{MAX_PARTICLES, Particle};
 use crate::model::scene::Scene;
 use crate::model::walls::WallElements;
-use crate::search::lists::ContactListBuffers;
+use crate::search::lists::{ContactListBuffers, SlotListBuffers};
 use crate::search::options::SearchOptions;
 use crate::search::plan::SearchPlan;
 use crate::search::positions::{POSITIONS_BUFFER, Positions};
@@ -54,7 +54,7 @@ const CHECKPOINT_BUFFERS: [&str; 11] = [
     "omega_inv_inertia",
     "force",
     "torque",
-    "contact_n",
+    "contact_start",
     "contact_ids",
     "history",
     "wall_contact_n",
@@ -99,9 +99,9 @@ pub(crate) struct WallBuffers {
     pub(crate) host_velocities: Vec<[f64; 4]>,
     pub(crate) pair_table: RealBuffer<1>,
     pub(crate) materials: usize,
-    pub(crate) lists: ContactListBuffers,
+    pub(crate) lists: SlotListBuffers,
     /// The lists before the last rebuild (with friction, for the remap).
-    pub(crate) previous_lists: Option<ContactListBuffers>,
+    pub(crate) previous_lists: Option<SlotListBuffers>,
     /// Tangential history of each list slot (with friction).
     pub(crate) history: Option<Real4Buffer>,
     /// The offsets the wall lists were built from.
@@ -123,9 +123,11 @@ pub(crate) struct SolverBuffers {
     pub(crate) torques_next: Option<Real4Buffer>,
     pub(crate) material: DeviceBuffer<u32>,
     pub(crate) pair_table: RealBuffer<1>,
-    /// The lists before the last rebuild (with friction: the history remap reads them).
+    /// The lists before the last rebuild and their histories (with friction: the history
+    /// remap reads them).
     pub(crate) previous_lists: Option<ContactListBuffers>,
-    /// Tangential history of each list slot (with friction).
+    pub(crate) history_prev: Option<Real4Buffer>,
+    /// Tangential history of each list entry (with friction).
     pub(crate) history: Option<Real4Buffer>,
     /// The positions the skin lists were built from.
     pub(crate) reference: Real4Buffer,
@@ -134,8 +136,20 @@ pub(crate) struct SolverBuffers {
     pub(crate) walls: Option<WallBuffers>,
 }
 
-/// Words of the skin lists' state ([`SolverBuffers::skin_state`]).
-pub(crate) const SKIN_STATE_WORDS: u64 = 4;
+/// Words of the skin lists' state ([`SolverBuffers::skin_state`]; templates/prelude.cl).
+pub(crate) const SKIN_STATE_WORDS: u64 = crate::search::plan::REBUILD_WORDS;
+
+/// List entries per particle a simulation's compact lists start with by default
+/// ([`SimulationOptions::list_entries_per_particle`]): about what a settled bed lists with the
+/// default skin (6 to 7 measured, docs/benchmarks.md) and a quarter more. The storage grows when
+/// the lists need more ([`crate::Simulation::list_storage`]).
+pub const PLANNED_ENTRIES_PER_PARTICLE: f64 = 8.0;
+
+/// The planned entries of `n` particles' lists: `per_particle` each (at most the capacity), at
+/// least 64.
+pub(crate) fn planned_entries(n: u64, capacity: u32, per_particle: f64) -> u64 {
+    ((n as f64 * per_particle.min(f64::from(capacity))).ceil() as u64).max(64)
+}
 
 impl SimulationPlan {
     /// Plans the simulation of `scene` with `options`. Validates the scene and the options but
@@ -222,7 +236,7 @@ impl SimulationPlan {
             skin: Some(skin),
             ..options.search
         };
-        let search = SearchPlan::new(&search_options, particles, scene.max_radius())?;
+        let mut search = SearchPlan::new(&search_options, particles, scene.max_radius())?;
         let spec = Spec {
             features,
             ..search.spec
@@ -230,8 +244,9 @@ impl SimulationPlan {
         spec.validate()?;
         let real4 = 4 * spec.precision.bytes();
         let real = spec.precision.bytes();
-        let capacity = u64::from(spec.contact_capacity);
-
+        // The compact lists' storage: planned for a settled bed, grown when the lists need more.
+        let entries = planned_entries(n, spec.contact_capacity, options.list_entries_per_particle);
+        search.memory.resize("contact_ids", entries, 4);
         let mut memory = search.memory.clone();
         let ps = Category::ParticleState;
         memory.add("vel_inv_mass", ps, n, real4);
@@ -251,9 +266,10 @@ impl SimulationPlan {
         memory.add("pair_table", Category::Other, pairs.len() as u64, real);
         if features.friction {
             // The previous lists serve the history remap at rebuilds.
-            memory.add("contact_prev_n", Category::Contacts, n, 4);
-            memory.add("contact_prev_ids", Category::Contacts, n * capacity, 4);
-            memory.add("history", Category::Contacts, n * capacity, real4);
+            memory.add("contact_prev_start", Category::Contacts, n + 1, 4);
+            memory.add("contact_prev_ids", Category::Contacts, entries, 4);
+            memory.add("history", Category::Contacts, entries, real4);
+            memory.add("history_prev", Category::Contacts, entries, real4);
         }
         let mut wall_pairs = Vec::new();
         let walls = if features.walls {
@@ -369,17 +385,24 @@ impl SimulationPlan {
         }
     }
 
-    /// Planned contact lists `<prefix>_n` and `<prefix>_ids`, empty.
-    fn lists(&self, device: &Device, prefix: &str) -> Result<ContactListBuffers> {
-        ContactListBuffers::planned(device, &self.memory, prefix)
-    }
-
-    /// With friction, the planned previous lists `<prefix>_n` and `<prefix>_ids`, empty.
+    /// With friction, the planned previous lists `<prefix>_start` and `<prefix>_ids`, empty.
     fn previous_lists(&self, device: &Device, prefix: &str) -> Result<Option<ContactListBuffers>> {
         if !self.spec.features.friction {
             return Ok(None);
         }
-        self.lists(device, prefix).map(Some)
+        ContactListBuffers::planned(device, &self.memory, prefix).map(Some)
+    }
+
+    /// With friction, the planned previous wall lists `<prefix>_n` and `<prefix>_ids`, empty.
+    fn previous_wall_lists(
+        &self,
+        device: &Device,
+        prefix: &str,
+    ) -> Result<Option<SlotListBuffers>> {
+        if !self.spec.features.friction {
+            return Ok(None);
+        }
+        SlotListBuffers::planned(device, &self.memory, prefix).map(Some)
     }
 
     fn history(&self, device: &Device, name: &str) -> Result<Option<Real4Buffer>> {
@@ -472,10 +495,11 @@ impl SimulationPlan {
         let pair_table = self.reals(device, "pair_table", Some(&pairs))?;
         let previous_lists = self.previous_lists(device, "contact_prev")?;
         let history = self.history(device, "history")?;
+        let history_prev = self.history(device, "history_prev")?;
         let reference = self.reals(device, "reference", None)?;
         let mut skin_state = self.alloc(device, "skin_state")?;
         // The first evaluation builds the lists.
-        device.write(&mut skin_state, &[1u32, 0, 0, 0])?;
+        device.write(&mut skin_state, &[1u32, 0, 0, 0, 0, 0, 0, 0])?;
         let walls = match &self.walls {
             Some(e) => Some(self.allocate_walls(device, scene, e)?),
             None => None,
@@ -493,6 +517,7 @@ impl SimulationPlan {
             material,
             pair_table,
             previous_lists,
+            history_prev,
             history,
             reference,
             skin_state,
@@ -506,7 +531,7 @@ impl SimulationPlan {
         scene: &Scene,
         e: &WallElements,
     ) -> Result<WallBuffers> {
-        let previous_lists = self.previous_lists(device, "wall_contact_prev")?;
+        let previous_lists = self.previous_wall_lists(device, "wall_contact_prev")?;
         let meshes = if self.spec.features.meshes {
             let origin_cell: Vec<[f64; 4]> = e
                 .grids
@@ -542,7 +567,7 @@ impl SimulationPlan {
             host_velocities: e.velocities.clone(),
             pair_table: self.reals(device, "wall_pair_table", Some(&wall_pairs))?,
             materials: scene.wall_materials.len(),
-            lists: self.lists(device, "wall_contact")?,
+            lists: SlotListBuffers::planned(device, &self.memory, "wall_contact")?,
             previous_lists,
             history: self.history(device, "wall_history")?,
             reference: self.reals(device, "wall_reference", None)?,
@@ -578,6 +603,13 @@ fn check_options(options: &SimulationOptions) -> Result<()> {
             field: "max_overlap".into(),
             value: options.max_overlap.to_string(),
             // A fraction of the radius.
+            limit: Limit::Positive,
+        });
+    }
+    if !(options.list_entries_per_particle > 0.0 && options.list_entries_per_particle.is_finite()) {
+        return Err(DemError::InvalidInput {
+            field: "list_entries_per_particle".into(),
+            value: options.list_entries_per_particle.to_string(),
             limit: Limit::Positive,
         });
     }

@@ -29,6 +29,62 @@ fn clear_unused_slots(
     }
 }
 
+/// The compact lists (`starts`: n + 1 entries, `ids` and `history` bytes of `slot_bytes` per
+/// entry, or none) as a checkpoint's slots: `capacity` per particle, zeros past each count.
+fn to_slots(
+    starts: &[u32],
+    ids: &[u32],
+    history: &[u8],
+    capacity: usize,
+    slot_bytes: usize,
+) -> (Vec<u32>, Vec<u32>, Vec<u8>) {
+    let n = starts.len().saturating_sub(1);
+    let mut counts = vec![0u32; n];
+    let mut slots = vec![0u32; n * capacity];
+    let mut hist = if history.is_empty() {
+        Vec::new()
+    } else {
+        vec![0u8; n * capacity * slot_bytes]
+    };
+    for i in 0..n {
+        let (first, end) = (starts[i] as usize, starts[i + 1] as usize);
+        let count = (end - first).min(capacity);
+        counts[i] = count as u32;
+        slots[i * capacity..i * capacity + count].copy_from_slice(&ids[first..first + count]);
+        if !hist.is_empty() {
+            hist[i * capacity * slot_bytes..(i * capacity + count) * slot_bytes]
+                .copy_from_slice(&history[first * slot_bytes..(first + count) * slot_bytes]);
+        }
+    }
+    (counts, slots, hist)
+}
+
+/// A checkpoint's slots as compact lists: each particle's first entry (n + 1, the last the
+/// total), the ids and the history bytes of the entries, in order.
+fn from_slots(
+    counts: &[u32],
+    slots: &[u32],
+    history: &[u8],
+    capacity: usize,
+    slot_bytes: usize,
+) -> (Vec<u32>, Vec<u32>, Vec<u8>) {
+    let mut starts = Vec::with_capacity(counts.len() + 1);
+    let mut ids = Vec::new();
+    let mut hist = Vec::new();
+    for (i, &count) in counts.iter().enumerate() {
+        starts.push(ids.len() as u32);
+        let count = (count as usize).min(capacity);
+        ids.extend_from_slice(&slots[i * capacity..i * capacity + count]);
+        if !history.is_empty() {
+            hist.extend_from_slice(
+                &history[i * capacity * slot_bytes..(i * capacity + count) * slot_bytes],
+            );
+        }
+    }
+    starts.push(ids.len() as u32);
+    (starts, ids, hist)
+}
+
 /// Checks restored contact lists: `n` particles of `capacity` slots, counts within the
 /// capacity, ids below `id_limit` and ascending (the history remap relies on it).
 fn check_lists(
@@ -98,13 +154,11 @@ impl Simulation {
             None => Default::default(),
         };
         let real4 = 4 * self.spec.precision.bytes() as usize;
-        let mut contact_counts = d.read(&lists.counts)?;
-        let mut contact_ids = d.read(&lists.ids)?;
-        let mut history = history.unwrap_or_default();
-        clear_unused_slots(
-            &mut contact_counts,
-            &mut contact_ids,
-            &mut history,
+        // The file keeps the lists in slots of the capacity (format 2), whatever the storage.
+        let (contact_counts, contact_ids, history) = to_slots(
+            &d.read(&lists.starts)?,
+            &d.read(&lists.ids)?,
+            &history.unwrap_or_default(),
             self.spec.contact_capacity as usize,
             real4,
         );
@@ -285,14 +339,29 @@ impl Simulation {
         if let Some(t) = &mut self.state.torques {
             t.write_bytes(&d, "checkpoint torques", &raw.torques)?;
         }
+        let real4 = 4 * self.spec.precision.bytes() as usize;
+        let (starts, ids, history) = from_slots(
+            &raw.contact_counts,
+            &raw.contact_ids,
+            &raw.history,
+            checkpoint.contact_capacity as usize,
+            real4,
+        );
+        if ids.len() > self.list_storage() {
+            self.grow_lists(ids.len() as u32)?;
+        }
         // The restored lists are rebuilt by the next evaluation (the checkpoint keeps no
-        // reference positions); their histories are carried over by the rebuild.
-        d.write(&mut self.state.skin_state, &[1u32, 0, 0, 0])?;
+        // reference positions); their histories are carried over by the rebuild. The device's
+        // step counter starts again from the checkpoint's step.
+        d.write(&mut self.state.skin_state, &[1u32, 0, 0, 0, 0, 0, 0, 0])?;
+        self.step_base = checkpoint.steps;
         let lists = self.search.lists_mut();
-        d.write(&mut lists.counts, &raw.contact_counts)?;
-        d.write(&mut lists.ids, &raw.contact_ids)?;
+        d.write(&mut lists.starts, &starts)?;
+        d.write(&mut lists.ids, &ids)?;
         if let Some(h) = &mut self.state.history {
-            h.write_bytes(&d, "checkpoint history", &raw.history)?;
+            let mut bytes = history;
+            bytes.resize(h.len() * real4, 0);
+            h.write_bytes(&d, "checkpoint history", &bytes)?;
         }
         if let Some(w) = &mut self.state.walls {
             // A wall kept at its index keeps its displacement; a new wall starts from its shape.

@@ -4,37 +4,9 @@
 
 use std::mem::swap;
 
-use crate::cl::buffer::DeviceBuffer;
 use crate::cl::launch::{Arg, DeclaredKernel};
-use crate::cl::real::Real4Buffer;
 use crate::error::{DemError, Result};
-use crate::search::lists::ContactListBuffers;
 use crate::solver::Simulation;
-
-/// A contact list whose histories a rebuild carries over: the particles' or the walls'.
-struct ListSet<'a> {
-    capacity: u32,
-    current: &'a ContactListBuffers,
-    previous: &'a ContactListBuffers,
-    history: &'a Real4Buffer,
-}
-
-impl<'a> ListSet<'a> {
-    /// The arguments of the save and remap kernels for `n` particles.
-    fn arg(&self, name: &str, n: u32, rebuild: &'a DeviceBuffer<u32>) -> Option<Arg<'a>> {
-        Some(match name {
-            "n" => Arg::U32(n),
-            "capacity" => Arg::U32(self.capacity),
-            "prev_n" => Arg::buf(&self.previous.counts),
-            "prev_ids" => Arg::buf(&self.previous.ids),
-            "cur_n" => Arg::buf(&self.current.counts),
-            "cur_ids" => Arg::buf(&self.current.ids),
-            "history" => self.history.arg(),
-            "rebuild" => Arg::buf(rebuild),
-            _ => return None,
-        })
-    }
-}
 
 /// The displacement since the lists were built, as a fraction of the skin, past which they are
 /// rebuilt: half the skin less a margin of 2 % for the rounding of positions
@@ -46,29 +18,34 @@ impl Simulation {
         self.launcher.launch(kernel, args, global as u64)
     }
 
-    /// The lists with tangential histories (none without friction).
-    fn list_sets(&self) -> Vec<ListSet<'_>> {
+    /// The arguments of the lists' save and remap kernels (with friction): the particles'
+    /// compact lists (`cur_*`: the search's, `prev_*`: the saved ones) and, for the `wall_`
+    /// kernels, the walls' slot lists.
+    fn list_arg(&self, name: &str, walls: bool) -> Option<Arg<'_>> {
         let s = &self.state;
-        let mut sets = Vec::new();
-        if let (Some(previous), Some(history)) = (&s.previous_lists, &s.history) {
-            sets.push(ListSet {
-                capacity: self.spec.contact_capacity,
-                current: self.search.lists(),
-                previous,
-                history,
+        if walls {
+            let w = s.walls.as_ref()?;
+            let previous = w.previous_lists.as_ref()?;
+            return Some(match name {
+                "prev_n" => Arg::buf(&previous.counts),
+                "prev_ids" => Arg::buf(&previous.ids),
+                "cur_n" => Arg::buf(&w.lists.counts),
+                "cur_ids" => Arg::buf(&w.lists.ids),
+                "history" => w.history.as_ref()?.arg(),
+                _ => return self.solver_arg(name, false),
             });
         }
-        if let Some(w) = &s.walls
-            && let (Some(previous), Some(history)) = (&w.previous_lists, &w.history)
-        {
-            sets.push(ListSet {
-                capacity: self.spec.wall_contact_capacity,
-                current: &w.lists,
-                previous,
-                history,
-            });
-        }
-        sets
+        let previous = s.previous_lists.as_ref()?;
+        let current = self.search.lists();
+        Some(match name {
+            "prev_start" => Arg::buf(&previous.starts),
+            "prev_ids" => Arg::buf(&previous.ids),
+            "prev_hist" => s.history_prev.as_ref()?.arg(),
+            "cur_start" => Arg::buf(&current.starts),
+            "cur_ids" => Arg::buf(&current.ids),
+            "cur_hist" | "history" => s.history.as_ref()?.arg(),
+            _ => return self.solver_arg(name, false),
+        })
     }
 
     /// The buffers and values every solver kernel may take, by parameter name (those of the
@@ -103,7 +80,7 @@ impl Simulation {
             "max_overlap" => real(self.max_overlap),
             "max_speed" => real(self.max_speed),
             "guards" => Some(Arg::buf(self.search.guards())),
-            "contact_n" => Some(Arg::buf(&self.search.lists().counts)),
+            "contact_start" => Some(Arg::buf(&self.search.lists().starts)),
             "contact_ids" => Some(Arg::buf(&self.search.lists().ids)),
             "history" => s.history.as_ref().map(|h| h.arg()),
             "wall_geom" => w.map(|w| w.geometry.arg()),
@@ -135,6 +112,7 @@ impl Simulation {
                 f64::INFINITY
             }),
             "always" => Some(Arg::U32(u32::from(self.skin == 0.0))),
+            "stepping" => Some(Arg::U32(u32::from(spring))),
             _ => None,
         }
     }
@@ -155,11 +133,28 @@ impl Simulation {
     /// `spring`: whether this evaluation belongs to a step (the tangential springs move by
     /// dt × the half-step sliding velocity) or stands alone (time 0, restart: they do not move).
     pub(crate) fn contacts_and_forces(&mut self, spring: bool) -> Result<()> {
+        self.contacts_and_forces_saving(spring, true)?;
+        if !spring {
+            // An evaluation of its own (time 0, a restart): lists that outgrew their storage
+            // are grown and the evaluation finished here (a step's, by `check`).
+            while let Some(needed) = self.frozen_entries()? {
+                self.grow_lists(needed)?;
+                self.contacts_and_forces_saving(false, false)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// [`Simulation::contacts_and_forces`]; `save`: whether a rebuild first saves the lists as
+    /// the previous ones (not when a frozen evaluation is finished: they were saved before it).
+    pub(crate) fn contacts_and_forces_saving(&mut self, spring: bool, save: bool) -> Result<()> {
         let n = self.n as usize;
-        if let Some(save) = &self.kernels.save_list {
-            for set in self.list_sets() {
-                let args = save.args(|name| set.arg(name, self.n, &self.state.skin_state))?;
-                self.launch(save, &args, n)?;
+        if save {
+            if let Some(k) = &self.kernels.save_list {
+                self.launch(k, &k.args(|name| self.list_arg(name, false))?, n)?;
+            }
+            if let Some(k) = &self.kernels.save_wall_list {
+                self.launch(k, &k.args(|name| self.list_arg(name, true))?, n)?;
             }
         }
         // The search reads the rebuild word too; it writes the lists the forces read.
@@ -170,11 +165,11 @@ impl Simulation {
             let args = k.args(|name| self.solver_arg(name, spring))?;
             self.launch(k, &args, n)?;
         }
-        if let Some(remap) = &self.kernels.remap {
-            for set in self.list_sets() {
-                let args = remap.args(|name| set.arg(name, self.n, &self.state.skin_state))?;
-                self.launch(remap, &args, n)?;
-            }
+        if let Some(k) = &self.kernels.remap {
+            self.launch(k, &k.args(|name| self.list_arg(name, false))?, n)?;
+        }
+        if let Some(k) = &self.kernels.remap_walls {
+            self.launch(k, &k.args(|name| self.list_arg(name, true))?, n)?;
         }
         let k = &self.kernels.mark_built;
         self.launch(k, &k.args(|name| self.solver_arg(name, spring))?, n)?;
@@ -250,12 +245,26 @@ impl Simulation {
         // Velocity at the middle of the step: the offset advances by the midpoint rule.
         self.move_walls(self.dt, self.time + 0.5 * self.dt)?;
         self.contacts_and_forces(true)?;
+        self.finish_step()
+    }
+
+    /// The step's last half kick, and the step counted.
+    pub(crate) fn finish_step(&mut self) -> Result<()> {
         let k = &self.kernels.kick;
-        self.launch(k, &k.args(|name| self.integration_arg(name))?, n)?;
+        self.launch(
+            k,
+            &k.args(|name| self.integration_arg(name))?,
+            self.n as usize,
+        )?;
         self.steps += 1;
-        let (t0, s0) = self.time_origin;
-        self.time = t0 + (self.steps - s0) as f64 * self.dt;
+        self.set_time_from_steps();
         Ok(())
+    }
+
+    /// The simulated time of the step count.
+    pub(crate) fn set_time_from_steps(&mut self) {
+        let (t0, s0) = self.time_origin;
+        self.time = t0 + (self.steps as f64 - s0 as f64) * self.dt;
     }
 
     /// Advances `count` steps, then checks the guards.
