@@ -193,7 +193,7 @@ fn the_list_storage_grows_and_changes_nothing() {
         (Precision::F32, None),
         (Precision::F64, Some(3e-3)),
     ] {
-        let mut rng = Rng::new(0xC0_11A9_5E);
+        let mut rng = Rng::new(0xC011_A95E);
         let mut scene = scene(&mut rng);
         for p in &mut scene.particles {
             let towards = p.position.map(|x| 0.045 - x);

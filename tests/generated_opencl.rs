@@ -251,13 +251,18 @@ fn generated_sources_have_the_expected_structure() {
         "igm_clear_counts",
         "igm_hash_particles",
         "igm_scatter",
-        "igm_narrow_phase",
+        "igm_narrow_count",
+        "igm_narrow_fill",
     ];
     let ugm_kernels = [
         "dem_reset_guards",
+        "scan_block_sums",
+        "scan_single_group",
+        "scan_blocks",
         "ugm_clear_cells",
         "ugm_insert",
-        "ugm_narrow_phase",
+        "ugm_narrow_count",
+        "ugm_narrow_fill",
     ];
     // Words of the hash kinds: no identifier of the code may contain one (a `hash_kind`
     // argument, a `DEM_HASH_MORTON` switch, ...), except the helpers of the one hash rendered.
@@ -443,13 +448,8 @@ fn generated_sources_have_the_expected_structure() {
                     code.contains(&format!("#define UGM_CAPACITY {bucket_capacity}u\n")),
                     "{name}: bucket capacity"
                 );
-                for banned in [
-                    "dem_hash_code",
-                    "dem_bucket",
-                    "DEM_TABLE_SIZE",
-                    "SCAN_BLOCK",
-                    "scan_blocks",
-                ] {
+                // (The prefix sum is in both: it gives each particle's first list entry.)
+                for banned in ["dem_hash_code", "dem_bucket", "DEM_TABLE_SIZE"] {
                     assert!(!ids.contains(&banned), "{name}: UGM code has {banned}");
                 }
                 for hash in HASHES {

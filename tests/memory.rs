@@ -77,7 +77,9 @@ fn ugm_memory_grows_with_the_domain() {
     assert_eq!(sorted_records(&live_large), sorted_records(&plan_large));
     let cs_small = live_small.category_bytes(Category::ContactSearch);
     let cs_large = live_large.category_bytes(Category::ContactSearch);
-    // Cells × (1 count + 8 slots) words.
+    // Cells × (1 count + 8 slots) words, and the block sums of the prefix sum of the N + 1
+    // contact counts (blocks of 128 × 8).
+    let scan = (N as u64 + 1).div_ceil(128 * 8) * 4;
     let cells = |c: &Cloud| {
         let (min, max) = c.bounds();
         (0..3)
@@ -87,8 +89,8 @@ fn ugm_memory_grows_with_the_domain() {
             })
             .product::<u64>()
     };
-    assert_eq!(cs_small, cells(&small) * 9 * 4);
-    assert_eq!(cs_large, cells(&large) * 9 * 4);
+    assert_eq!(cs_small, cells(&small) * 9 * 4 + scan);
+    assert_eq!(cs_large, cells(&large) * 9 * 4 + scan);
     assert!(cs_large > 500 * cs_small, "{cs_large} vs {cs_small}");
 }
 
@@ -103,9 +105,10 @@ fn plans_report_memory_without_a_device() {
     assert_eq!(dem::codegen::cell_coord(8.0, c), 1249);
     let cells = 1250u64 * 1250 * 235;
     let report = plan.memory.report();
+    let scan = (3_723_875u64 + 1).div_ceil(128 * 8) * 4;
     assert_eq!(
         report.category_bytes(Category::ContactSearch),
-        cells * 9 * 4
+        cells * 9 * 4 + scan
     );
     let igm = SearchPlan::new(
         &SearchOptions::igm(HashFunction::Morton, TableSize::S1),

@@ -714,13 +714,13 @@ mod tests {
             "__kernel __attribute__((reqd_work_group_size(DEM_WG, 1, 1)))\n\
              void dem_kick(__global real4* vel_inv_mass,\n              \
              __global const real4* force,\n              const uint n,\n              \
-             const real dt)"
+             const real dt,\n              __global const uint* rebuild)"
         );
         let rotating = Features {
             rotation: true,
             ..Features::default()
         };
-        assert_eq!(DEM_KICK.params_for(&rotating).count(), 6);
+        assert_eq!(DEM_KICK.params_for(&rotating).count(), 7);
         // The wall motion's variant writes the velocities and takes the time.
         let moving = DEM_MOVE_WALLS.signature(&none);
         assert!(

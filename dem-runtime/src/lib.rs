@@ -77,6 +77,6 @@ pub use search::options::{
 pub use search::plan::SearchPlan;
 pub use search::positions::Positions;
 pub use solver::Simulation;
-pub use solver::options::SimulationOptions;
-pub use solver::plan::{PLANNED_ENTRIES_PER_PARTICLE, SimulationPlan};
+pub use solver::options::{PLANNED_ENTRIES_PER_PARTICLE, SimulationOptions};
+pub use solver::plan::SimulationPlan;
 pub use solver::readback::ContactCounts;

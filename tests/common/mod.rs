@@ -160,15 +160,15 @@ pub fn shared_prelude() -> String {
 }
 
 /// A generated program as (prelude head, shared prelude, rest). The head ends with the line
-/// `#define DEM_CONTACT_CAPACITY ..`; the shared prelude with `dem_finish_contact_list`.
+/// `#define DEM_CONTACT_CAPACITY ..`; the shared prelude with `dem_sort_list`.
 pub fn split_program(source: &str) -> (&str, &str, &str) {
     let head_end = source
         .find("#define DEM_CONTACT_CAPACITY")
         .and_then(|i| source[i..].find('\n').map(|j| i + j + 1))
         .expect("the prelude defines DEM_CONTACT_CAPACITY");
     let last = source
-        .find("inline void dem_finish_contact_list(")
-        .expect("the prelude ends with dem_finish_contact_list");
+        .find("inline void dem_sort_list(")
+        .expect("the prelude ends with dem_sort_list");
     let body_end = last + source[last..].find("\n}\n").expect("its body ends") + 3;
     (
         &source[..head_end],

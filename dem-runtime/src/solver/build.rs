@@ -259,8 +259,8 @@ mod tests {
             .previous_lists
             .as_ref()
             .expect("friction keeps previous lists");
-        let counts = device.read(&previous.counts).unwrap();
-        assert!(counts.iter().all(|&c| c == 0), "{counts:x?}");
+        let starts = device.read(&previous.starts).unwrap();
+        assert!(starts.iter().all(|&c| c == 0), "{starts:x?}");
         let walls = sim.state.walls.as_ref().expect("walls");
         let previous = walls.previous_lists.as_ref().expect("previous wall lists");
         let counts = device.read(&previous.counts).unwrap();

@@ -2,11 +2,17 @@
 
 use dem_codegen::dsl::DeviceFunction;
 
+use crate::error::{DemError, Limit, Result};
 use crate::model::time_step::TimeStepPolicy;
 use crate::search::options::SearchOptions;
-use crate::solver::plan::PLANNED_ENTRIES_PER_PARTICLE;
 #[cfg(doc)]
-use crate::{error::DemError, model::scene::Scene, solver::Simulation};
+use crate::{model::scene::Scene, solver::Simulation};
+
+/// List entries per particle a simulation's compact lists start with by default
+/// ([`SimulationOptions::list_entries_per_particle`]): about what a settled bed lists with the
+/// default skin (6 to 7 measured, docs/benchmarks.md) and a quarter more. The storage grows when
+/// the lists need more ([`Simulation::list_storage`]).
+pub const PLANNED_ENTRIES_PER_PARTICLE: f64 = 8.0;
 
 /// How a simulation is built, besides its scene.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -79,6 +85,50 @@ impl SimulationOptions {
             max_coordinate_over_radius: None,
             list_entries_per_particle: PLANNED_ENTRIES_PER_PARTICLE,
         }
+    }
+}
+
+impl SimulationOptions {
+    /// The options' own limits (the time step's against the scene are checked by the simulation).
+    pub(crate) fn check_limits(&self) -> Result<()> {
+        let options = self;
+        for (field, value) in [
+            ("max_initial_overlap", options.max_initial_overlap),
+            ("max_speed", options.max_speed.unwrap_or(1.0)),
+        ] {
+            if value.is_nan() || value < 0.0 {
+                return Err(DemError::InvalidInput {
+                    field: field.into(),
+                    value: value.to_string(),
+                    limit: "must be >= 0 (infinite turns the guard off)".into(),
+                });
+            }
+        }
+        if !(options.max_overlap > 0.0 && options.max_overlap.is_finite()) {
+            return Err(DemError::InvalidInput {
+                field: "max_overlap".into(),
+                value: options.max_overlap.to_string(),
+                // A fraction of the radius.
+                limit: Limit::Positive,
+            });
+        }
+        if !(options.list_entries_per_particle > 0.0
+            && options.list_entries_per_particle.is_finite())
+        {
+            return Err(DemError::InvalidInput {
+                field: "list_entries_per_particle".into(),
+                value: options.list_entries_per_particle.to_string(),
+                limit: Limit::Positive,
+            });
+        }
+        if !(options.dt > 0.0 && options.dt.is_finite()) {
+            return Err(DemError::InvalidInput {
+                field: "dt".into(),
+                value: options.dt.to_string(),
+                limit: Limit::Positive,
+            });
+        }
+        Ok(())
     }
 }
 

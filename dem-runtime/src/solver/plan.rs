@@ -139,12 +139,6 @@ pub(crate) struct SolverBuffers {
 /// Words of the skin lists' state ([`SolverBuffers::skin_state`]; templates/prelude.cl).
 pub(crate) const SKIN_STATE_WORDS: u64 = crate::search::plan::REBUILD_WORDS;
 
-/// List entries per particle a simulation's compact lists start with by default
-/// ([`SimulationOptions::list_entries_per_particle`]): about what a settled bed lists with the
-/// default skin (6 to 7 measured, docs/benchmarks.md) and a quarter more. The storage grows when
-/// the lists need more ([`crate::Simulation::list_storage`]).
-pub const PLANNED_ENTRIES_PER_PARTICLE: f64 = 8.0;
-
 /// The planned entries of `n` particles' lists: `per_particle` each (at most the capacity), at
 /// least 64.
 pub(crate) fn planned_entries(n: u64, capacity: u32, per_particle: f64) -> u64 {
@@ -195,12 +189,21 @@ impl SimulationPlan {
     /// (frames, CSV rows) comes on top.
     pub fn host_bytes(&self) -> u64 {
         let n = self.particles;
+        // The file keeps the compact lists in slots of the capacity: ids and histories of
+        // `capacity` entries per particle, besides the storage read back.
+        let slots = n.saturating_mul(u64::from(self.spec.contact_capacity));
+        let history_slot = if self.spec.features.friction {
+            4 * self.spec.precision.bytes()
+        } else {
+            0
+        };
         let raw = self
             .memory
             .buffers
             .iter()
             .filter(|b| CHECKPOINT_BUFFERS.contains(&b.name.as_str()))
-            .fold(0u64, |sum, b| sum.saturating_add(b.bytes));
+            .fold(0u64, |sum, b| sum.saturating_add(b.bytes))
+            .saturating_add(slots.saturating_mul(4 + history_slot));
         let checkpoint = raw
             .saturating_mul(3)
             .saturating_add(n.saturating_mul(CHECKPOINT_BYTES_PER_PARTICLE));
@@ -221,7 +224,7 @@ impl SimulationPlan {
     ) -> Result<SimulationPlan> {
         let (elements, skin) = scene.validated_wall_elements(options.search.skin)?;
         precision()?;
-        check_options(options)?;
+        options.check_limits()?;
         time_step()?;
         let features = simulation_features(scene, options);
         if options.wall_motion.is_some() && !features.walls {
@@ -582,43 +585,4 @@ fn simulation_features(scene: &Scene, options: &SimulationOptions) -> Features {
         wall_motion: options.wall_motion,
         ..scene.features()
     }
-}
-
-/// The options' own limits (the time step's against the scene are checked by the simulation).
-fn check_options(options: &SimulationOptions) -> Result<()> {
-    for (field, value) in [
-        ("max_initial_overlap", options.max_initial_overlap),
-        ("max_speed", options.max_speed.unwrap_or(1.0)),
-    ] {
-        if value.is_nan() || value < 0.0 {
-            return Err(DemError::InvalidInput {
-                field: field.into(),
-                value: value.to_string(),
-                limit: "must be >= 0 (infinite turns the guard off)".into(),
-            });
-        }
-    }
-    if !(options.max_overlap > 0.0 && options.max_overlap.is_finite()) {
-        return Err(DemError::InvalidInput {
-            field: "max_overlap".into(),
-            value: options.max_overlap.to_string(),
-            // A fraction of the radius.
-            limit: Limit::Positive,
-        });
-    }
-    if !(options.list_entries_per_particle > 0.0 && options.list_entries_per_particle.is_finite()) {
-        return Err(DemError::InvalidInput {
-            field: "list_entries_per_particle".into(),
-            value: options.list_entries_per_particle.to_string(),
-            limit: Limit::Positive,
-        });
-    }
-    if !(options.dt > 0.0 && options.dt.is_finite()) {
-        return Err(DemError::InvalidInput {
-            field: "dt".into(),
-            value: options.dt.to_string(),
-            limit: Limit::Positive,
-        });
-    }
-    Ok(())
 }
