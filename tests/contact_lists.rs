@@ -184,7 +184,8 @@ fn skin_lists_give_the_same_run_bit_for_bit() {
 /// (every particle moving towards the centre) lists more pairs step by step. Started with
 /// storage for 0.2 entries per particle, its rebuilds outgrow it during the steps (the run
 /// freezes on the device, `check` grows the storage and runs the steps again); with a skin wider
-/// than the gaps, already the evaluation at time 0 outgrows it (grown at once).
+/// than the gaps, already the evaluation at time 0 outgrows it (grown at once). Half-way, both
+/// runs continue from a checkpoint, whose lists the restart's planned storage cannot hold.
 #[test]
 fn the_list_storage_grows_and_changes_nothing() {
     let device = Device::from_env().expect("an OpenCL device (PoCL in CI)");
@@ -207,7 +208,14 @@ fn the_list_storage_grows_and_changes_nothing() {
             options.list_entries_per_particle = entries;
             let mut sim = Simulation::new(&device, &scene, &options).unwrap();
             let at_start = sim.list_storage();
-            for _ in 0..8 {
+            for _ in 0..6 {
+                sim.run(20).unwrap();
+            }
+            // Continued from a checkpoint into the storage the options plan (which the restored
+            // lists outgrow with 0.2 entries per particle: grown when they are uploaded).
+            let checkpoint = sim.checkpoint().unwrap();
+            let mut sim = Simulation::from_checkpoint(&device, &checkpoint, &options).unwrap();
+            for _ in 0..2 {
                 sim.run(20).unwrap();
             }
             let state = sim.state().unwrap();
