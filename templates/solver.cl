@@ -41,7 +41,7 @@ inline real dem_normal_force(const real delta, const real vn, const real r_star,
 inline dem_wrench dem_contact(const real3 n, const real delta, const real3 v_half,
                               const real3 v_full, const real arm,
                               const real r_star, const real m_star, __global const real* pair,
-                              const real spring_dt{% if friction %}, __global real4* xi_slot{% endif %}{% if rolling %},
+                              const real spring_dt{% if friction %}, __global real* xi_slot{% endif %}{% if rolling %},
                               const real3 omega_rel{% endif %}) {
     const real vn = dot(v_full, n);
     const real fn = dem_normal_force(delta, vn, r_star, m_star, pair);
@@ -50,7 +50,7 @@ inline dem_wrench dem_contact(const real3 n, const real delta, const real3 v_hal
 {% if rotation %}    w.torque = (real3)(0, 0, 0);
 {% endif %}{% if friction %}    const real3 vt = v_full - vn * n;
     const real3 vt_half = v_half - dot(v_half, n) * n;
-    real3 xi = (*xi_slot).xyz;
+    real3 xi = vload3(0, xi_slot);
     // Rotate the stored displacement into the current tangent plane, keeping its length.
     const real xi_len = length(xi);
     xi -= dot(xi, n) * n;
@@ -67,7 +67,7 @@ inline dem_wrench dem_contact(const real3 n, const real delta, const real3 v_hal
         ft = ft_len > (real)0 ? ft * (cap / ft_len) : ft;
         xi = -ft / kt;
     }
-    *xi_slot = (real4)(xi, (real)0);
+    vstore3(xi, 0, xi_slot);
     w.force += ft;
 {% if rotation %}    w.torque = cross(arm * n, ft);
 {% endif %}{% endif %}{% if rolling %}    const real omega_len = length(omega_rel);
@@ -89,7 +89,7 @@ inline dem_wrench dem_contact(const real3 n, const real delta, const real3 v_hal
     if (i == 0u) prev_start[n] = cur_start[n];
     for (uint k = first; k < end; ++k) {
         prev_ids[k] = cur_ids[k];
-        prev_hist[k] = cur_hist[k];
+        vstore3(vload3(k, cur_hist), k, prev_hist);
     }
 }
 
@@ -106,7 +106,7 @@ inline dem_wrench dem_contact(const real3 n, const real delta, const real3 v_hal
     for (uint c = cur_start[i]; c < end; ++c) {
         const uint id = cur_ids[c];
         while (p < p_end && prev_ids[p] < id) ++p;
-        history[c] = (p < p_end && prev_ids[p] == id) ? prev_hist[p] : (real4)(0);
+        vstore3((p < p_end && prev_ids[p] == id) ? vload3(p, prev_hist) : (real3)(0), c, history);
     }
 }
 {% if walls %}
@@ -129,13 +129,13 @@ inline dem_wrench dem_contact(const real3 n, const real delta, const real3 v_hal
     const ulong base = (ulong)i * DEM_WALL_CAPACITY;
     const uint np = min(prev_n[i], DEM_WALL_CAPACITY);
     const uint nc = cur_n[i];
-    real4 old[DEM_WALL_CAPACITY];
-    for (uint p = 0; p < np; ++p) old[p] = history[base + p];
+    real3 old[DEM_WALL_CAPACITY];
+    for (uint p = 0; p < np; ++p) old[p] = vload3(base + p, history);
     uint p = 0;
     for (uint c = 0; c < nc; ++c) {
         const uint id = cur_ids[base + c];
         while (p < np && prev_ids[base + p] < id) ++p;
-        history[base + c] = (p < np && prev_ids[base + p] == id) ? old[p] : (real4)(0);
+        vstore3((p < np && prev_ids[base + p] == id) ? old[p] : (real3)(0), base + c, history);
     }
 }
 {% endif %}{% endif %}
@@ -373,7 +373,7 @@ inline void dem_wall_candidate(const uint e, const real3 p, const real r,
         // A listed pair that does not touch (the search's exact test) carries no force, and its
         // spring starts from zero when it touches again.
         if (!dem_within(pr, prj, (real)0) || !(delta > (real)0) || !(dist > (real)0)) {
-{% if friction %}            history[k] = (real4)(0);
+{% if friction %}            vstore3((real3)(0), k, history);
 {% endif %}            continue;
         }
         const real3 nrm = d / dist;
@@ -395,7 +395,7 @@ inline void dem_wall_candidate(const uint e, const real3 p, const real r,
         const real r_star = r * prj.w / (r + prj.w);
         const dem_wrench c = dem_contact(nrm, delta, v_half, v_rel_full, r, r_star, m_star,
                                          pair_table + PAIR_STRIDE * (mat * n_materials + material[j]), spring_dt{% if friction %},
-                                         history + k{% endif %}{% if rolling %}, w_full - wj_full{% endif %});
+                                         history + 3 * (ulong)k{% endif %}{% if rolling %}, w_full - wj_full{% endif %});
         f += c.force;
 {% if rotation %}        t += c.torque;
 {% endif %}    }
@@ -432,7 +432,7 @@ inline void dem_wall_candidate(const uint e, const real3 p, const real r,
         real3 nrm, point;
         bool on_face;
         if (!dem_wall_overlap(p, r, wall_geom + 6 * e, info, &delta, &nrm, &point, &on_face)) {
-{% if friction %}            wall_history[wbase + k] = (real4)(0);
+{% if friction %}            vstore3((real3)(0), wbase + k, wall_history);
 {% endif %}            continue;
         }
         const real3 world = point + body_offset[info.z].xyz;
@@ -460,7 +460,7 @@ inline void dem_wall_candidate(const uint e, const real3 p, const real r,
         const real3 v_rel_full = v_full - v_wall;
 {% endif %}        const dem_wrench c = dem_contact(nrm, delta, v_half, v_rel_full, r, r, m,
                                          wall_pair_table + PAIR_STRIDE * (mat * n_wall_materials + info.w), spring_dt{% if friction %},
-                                         wall_history + wbase + k{% endif %}{% if rolling %}, w_full{% endif %});
+                                         wall_history + 3 * (wbase + k){% endif %}{% if rolling %}, w_full{% endif %});
         f += c.force;
 {% if rotation %}        t += c.torque;
 {% endif %}    }

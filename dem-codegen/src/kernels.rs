@@ -76,6 +76,9 @@ pub enum CType {
     Real,
     /// `real4`.
     Real4,
+    /// Three packed reals per element (a `real3` without the padding lane), taken as `real*`
+    /// and read with `vload3`.
+    Real3Packed,
     /// `uint`.
     Uint,
     /// `uint4`.
@@ -90,7 +93,7 @@ impl CType {
     /// The name in OpenCL C (the prelude's typedefs for the reals).
     pub fn c_name(self) -> &'static str {
         match self {
-            CType::Real => "real",
+            CType::Real | CType::Real3Packed => "real",
             CType::Real4 => "real4",
             CType::Uint => "uint",
             CType::Uint4 => "uint4",
@@ -104,6 +107,7 @@ impl CType {
         match self {
             CType::Real => precision.bytes(),
             CType::Real4 => 4 * precision.bytes(),
+            CType::Real3Packed => 3 * precision.bytes(),
             CType::Uint | CType::Int => 4,
             CType::Uint4 => 16,
             CType::Long => 8,
@@ -212,7 +216,7 @@ const fn kernel(name: &'static str, params: &'static [Param]) -> KernelDecl {
     }
 }
 
-use CType::{Int, Long, Real, Real4, Uint, Uint4};
+use CType::{Int, Long, Real, Real3Packed, Real4, Uint, Uint4};
 use Feature::{BodyForce, Friction, Meshes, Rotation, WallMotion, Walls};
 use ParamKind::{Reads, Scalar, Writes};
 
@@ -418,10 +422,10 @@ pub const DEM_REMAP_HISTORY: KernelDecl = KernelDecl {
             N,
             param("prev_start", Reads(Uint)),
             param("prev_ids", Reads(Uint)),
-            param("prev_hist", Reads(Real4)),
+            param("prev_hist", Reads(Real3Packed)),
             param("cur_start", Reads(Uint)),
             param("cur_ids", Reads(Uint)),
-            param("history", Writes(Real4)),
+            param("history", Writes(Real3Packed)),
             REBUILD,
         ],
     )
@@ -439,7 +443,7 @@ pub const DEM_REMAP_WALL_HISTORY: KernelDecl = KernelDecl {
             param("prev_ids", Reads(Uint)),
             param("cur_n", Reads(Uint)),
             param("cur_ids", Reads(Uint)),
-            param("history", Writes(Real4)),
+            param("history", Writes(Real3Packed)),
             REBUILD,
         ],
     )
@@ -519,7 +523,7 @@ pub const DEM_FORCES: KernelDecl = kernel(
         GUARDS,
         param("contact_start", Reads(Uint)),
         param("contact_ids", Reads(Uint)),
-        param_if("history", Writes(Real4), Needs::Has(Friction)),
+        param_if("history", Writes(Real3Packed), Needs::Has(Friction)),
         param_if("wall_geom", Reads(Real4), Needs::Has(Walls)),
         param_if("wall_info", Reads(Uint4), Needs::Has(Walls)),
         param_if("body_offset", Reads(Real4), Needs::Has(Walls)),
@@ -528,7 +532,11 @@ pub const DEM_FORCES: KernelDecl = kernel(
         param_if("wall_pair_table", Reads(Real), Needs::Has(Walls)),
         param_if("wall_n", Reads(Uint), Needs::Has(Walls)),
         param_if("wall_ids", Reads(Uint), Needs::Has(Walls)),
-        param_if("wall_history", Writes(Real4), Needs::Both(Walls, Friction)),
+        param_if(
+            "wall_history",
+            Writes(Real3Packed),
+            Needs::Both(Walls, Friction),
+        ),
         param_if("time", Scalar(Real), Needs::Has(BodyForce)),
         REBUILD,
     ],
@@ -575,10 +583,10 @@ pub const DEM_SAVE_LIST: KernelDecl = KernelDecl {
             N,
             param("cur_start", Reads(Uint)),
             param("cur_ids", Reads(Uint)),
-            param("cur_hist", Reads(Real4)),
+            param("cur_hist", Reads(Real3Packed)),
             param("prev_start", Writes(Uint)),
             param("prev_ids", Writes(Uint)),
-            param("prev_hist", Writes(Real4)),
+            param("prev_hist", Writes(Real3Packed)),
             REBUILD,
         ],
     )

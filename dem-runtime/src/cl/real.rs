@@ -18,6 +18,9 @@ pub(crate) enum RealBuffer<const N: usize> {
 /// A buffer of `real4`.
 pub(crate) type Real4Buffer = RealBuffer<4>;
 
+/// A buffer of packed `real3` (three reals per element, no padding lane).
+pub(crate) type Real3Buffer = RealBuffer<3>;
+
 impl<const N: usize> RealBuffer<N>
 where
     [f32; N]: bytemuck::Pod,

@@ -14,7 +14,7 @@ use dem_codegen::{Features, Spec};
 use crate::cl::buffer::DeviceBuffer;
 use crate::cl::device::Device;
 use crate::cl::memory::{Category, MemoryPlan};
-use crate::cl::real::{Real4Buffer, RealBuffer};
+use crate::cl::real::{Real3Buffer, Real4Buffer, RealBuffer};
 use crate::error::{DemError, Limit, Result};
 use crate::model::materials;
 use crate::model::particles::{MAX_PARTICLES, Particle};
@@ -103,7 +103,7 @@ pub(crate) struct WallBuffers {
     /// The lists before the last rebuild (with friction, for the remap).
     pub(crate) previous_lists: Option<SlotListBuffers>,
     /// Tangential history of each list slot (with friction).
-    pub(crate) history: Option<Real4Buffer>,
+    pub(crate) history: Option<Real3Buffer>,
     /// The offsets the wall lists were built from.
     pub(crate) reference: Real4Buffer,
 }
@@ -126,9 +126,9 @@ pub(crate) struct SolverBuffers {
     /// The lists before the last rebuild and their histories (with friction: the history
     /// remap reads them).
     pub(crate) previous_lists: Option<ContactListBuffers>,
-    pub(crate) history_prev: Option<Real4Buffer>,
-    /// Tangential history of each list entry (with friction).
-    pub(crate) history: Option<Real4Buffer>,
+    pub(crate) history_prev: Option<Real3Buffer>,
+    /// Tangential history of each list entry (with friction; three packed reals each).
+    pub(crate) history: Option<Real3Buffer>,
     /// The positions the skin lists were built from.
     pub(crate) reference: Real4Buffer,
     /// Word 0: the skin lists are rebuilt in this step; word 1: rebuilds since the start.
@@ -246,6 +246,8 @@ impl SimulationPlan {
         };
         spec.validate()?;
         let real4 = 4 * spec.precision.bytes();
+        // Tangential springs: three packed reals.
+        let real3 = 3 * spec.precision.bytes();
         let real = spec.precision.bytes();
         // The compact lists' storage: planned for a settled bed, grown when the lists need more.
         let entries = planned_entries(n, spec.contact_capacity, options.list_entries_per_particle);
@@ -271,8 +273,8 @@ impl SimulationPlan {
             // The previous lists serve the history remap at rebuilds.
             memory.add("contact_prev_start", Category::Contacts, n + 1, 4);
             memory.add("contact_prev_ids", Category::Contacts, entries, 4);
-            memory.add("history", Category::Contacts, entries, real4);
-            memory.add("history_prev", Category::Contacts, entries, real4);
+            memory.add("history", Category::Contacts, entries, real3);
+            memory.add("history_prev", Category::Contacts, entries, real3);
         }
         let mut wall_pairs = Vec::new();
         let walls = if features.walls {
@@ -302,7 +304,7 @@ impl SimulationPlan {
             memory.add("wall_contact_n", Category::Contacts, n, 4);
             memory.add("wall_contact_ids", Category::Contacts, n * wcap, 4);
             if features.friction {
-                memory.add("wall_history", wc, n * wcap, real4);
+                memory.add("wall_history", wc, n * wcap, real3);
             }
             Some(e)
         } else {
@@ -408,7 +410,7 @@ impl SimulationPlan {
         SlotListBuffers::planned(device, &self.memory, prefix).map(Some)
     }
 
-    fn history(&self, device: &Device, name: &str) -> Result<Option<Real4Buffer>> {
+    fn history(&self, device: &Device, name: &str) -> Result<Option<Real3Buffer>> {
         if !self.spec.features.friction {
             return Ok(None);
         }

@@ -29,6 +29,25 @@ fn clear_unused_slots(
     }
 }
 
+/// Packed springs (three reals of `real` bytes each) as the checkpoint's `real4` slots (the
+/// fourth lane zero).
+fn widen(packed: &[u8], real: usize) -> Vec<u8> {
+    let mut out = Vec::with_capacity(packed.len() / 3 * 4);
+    for spring in packed.chunks_exact(3 * real) {
+        out.extend_from_slice(spring);
+        out.extend(std::iter::repeat_n(0u8, real));
+    }
+    out
+}
+
+/// The checkpoint's `real4` slots as packed springs (the fourth lane dropped).
+fn narrow(slots: &[u8], real: usize) -> Vec<u8> {
+    slots
+        .chunks_exact(4 * real)
+        .flat_map(|slot| slot[..3 * real].iter().copied())
+        .collect()
+}
+
 /// The compact lists (`starts`: n + 1 entries, `ids` and `history` bytes of `slot_bytes` per
 /// entry, or none) as a checkpoint's slots: `capacity` per particle, zeros past each count.
 fn to_slots(
@@ -135,11 +154,13 @@ impl Simulation {
         let lists = self.search.lists();
         let bytes =
             |b: &Option<Real4Buffer>| b.as_ref().map_or(Ok(Vec::new()), |b| b.read_bytes(d));
+        let real = self.spec.precision.bytes() as usize;
+        // The file keeps the springs as `real4` slots (format 2).
         let history = self
             .state
             .history
             .as_ref()
-            .map(|h| h.read_bytes(d))
+            .map(|h| h.read_bytes(d).map(|b| widen(&b, real)))
             .transpose()?;
         let (wall_counts, wall_ids, wall_history) = match &self.state.walls {
             Some(w) => (
@@ -147,7 +168,7 @@ impl Simulation {
                 d.read(&w.lists.ids)?,
                 w.history
                     .as_ref()
-                    .map(|h| h.read_bytes(d))
+                    .map(|h| h.read_bytes(d).map(|b| widen(&b, real)))
                     .transpose()?
                     .unwrap_or_default(),
             ),
@@ -358,9 +379,10 @@ impl Simulation {
         let lists = self.search.lists_mut();
         d.write(&mut lists.starts, &starts)?;
         d.write(&mut lists.ids, &ids)?;
+        let real = real4 / 4;
         if let Some(h) = &mut self.state.history {
-            let mut bytes = history;
-            bytes.resize(h.len() * real4, 0);
+            let mut bytes = narrow(&history, real);
+            bytes.resize(h.len() * 3 * real, 0);
             h.write_bytes(&d, "checkpoint history", &bytes)?;
         }
         if let Some(w) = &mut self.state.walls {
@@ -395,14 +417,18 @@ impl Simulation {
                 d.write(&mut w.lists.counts, &raw.wall_counts)?;
                 d.write(&mut w.lists.ids, &raw.wall_ids)?;
                 if let Some(h) = &mut w.history {
-                    h.write_bytes(&d, "checkpoint wall history", &raw.wall_history)?;
+                    h.write_bytes(
+                        &d,
+                        "checkpoint wall history",
+                        &narrow(&raw.wall_history, real),
+                    )?;
                 }
             } else {
                 // No wall contacts before the new walls' are found.
                 d.write(&mut w.lists.counts, &vec![0u32; n])?;
                 if let Some(h) = &mut w.history {
                     let len = h.len();
-                    h.write(&d, &vec![[0.0; 4]; len])?;
+                    h.write(&d, &vec![[0.0; 3]; len])?;
                 }
             }
         }

@@ -8,7 +8,7 @@
 //! step runs on truncated lists, and the run continues as if the storage had been large enough.
 
 use crate::cl::memory::Category;
-use crate::cl::real::Real4Buffer;
+use crate::cl::real::Real3Buffer;
 use crate::error::Result;
 use crate::solver::Simulation;
 
@@ -43,7 +43,7 @@ impl Simulation {
         // queue finished before the old buffers go).
         let ids = d.alloc("contact_ids", category, entries)?;
         let history = match &self.state.history {
-            Some(_) => Some(Real4Buffer::alloc(
+            Some(_) => Some(Real3Buffer::alloc(
                 &d, precision, "history", category, entries,
             )?),
             None => None,
@@ -59,7 +59,7 @@ impl Simulation {
         let history_prev = match &self.state.history_prev {
             Some(h) => {
                 let mut grown =
-                    Real4Buffer::alloc(&d, precision, "history_prev", category, entries)?;
+                    Real3Buffer::alloc(&d, precision, "history_prev", category, entries)?;
                 h.copy_to(&d, &mut grown, h.len())?;
                 Some(grown)
             }
