@@ -177,8 +177,10 @@ pub fn run_search(ctx: &Bench, args: &SearchArgs) -> Result<()> {
                 if sample > 0 {
                     sim.run(args.every)?;
                 }
-                let reference = sim.search_stats()?;
-                if reference.contact_entries == 0 {
+                // The contacts the simulation's forces see (its lists hold the pairs within its
+                // skin; these searches list the pairs in contact).
+                let reference = sim.contact_counts()?.particle_entries;
+                if reference == 0 {
                     bail!(
                         "{} {count}: no contacts at sample {sample}",
                         problem.label()
@@ -189,13 +191,13 @@ pub fn run_search(ctx: &Bench, args: &SearchArgs) -> Result<()> {
                         s.run(sim.positions())?;
                     }
                     let stats = s.stats()?;
-                    if stats.contact_entries != reference.contact_entries {
+                    if stats.contact_entries != reference {
                         bail!(
-                            "{} {count} {}: {} contact entries, the simulation's search found {}",
+                            "{} {count} {}: {} contact entries, the simulation's forces see {}",
                             problem.label(),
                             variant.label(),
                             stats.contact_entries,
-                            reference.contact_entries
+                            reference
                         );
                     }
                     *contacts += stats.contact_entries;
