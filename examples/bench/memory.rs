@@ -7,7 +7,7 @@
 //! ("allocated"); the others are planned only and marked so.
 
 use anyhow::{Result, bail};
-use dem::runtime::{Category, MemoryReport, Precision, Simulation, SimulationPlan};
+use dem::runtime::{Category, MAX_PARTICLES, MemoryReport, Precision, Simulation, SimulationPlan};
 
 use crate::Bench;
 use crate::plot::{Plot, Series};
@@ -196,6 +196,8 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
         .iter()
         .filter_map(|v| v.number())
         .fold(0.0, f64::max);
+    let largest = largest_systems(ctx, precision)?;
+    largest.write(&ctx.out, "memory_largest", &meta)?;
     let mut md = ctx.section_header("Memory (paper Fig. 3)");
     md.push_str(&format!(
         "Total device memory of the simulation and of its contact search, from the allocation \
@@ -206,6 +208,76 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
     md.push_str(&ratios.markdown());
     md.push('\n');
     md.push_str(&table.markdown());
+    md.push_str(
+        "\nThe largest system of each problem whose plan fits this device (every buffer within \
+         `CL_DEVICE_MAX_MEM_ALLOC_SIZE`, the total within its global memory; the compact lists \
+         planned at their default entries per particle, as for a settled bed), found by \
+         bisection of the particle count:\n\n",
+    );
+    md.push_str(&largest.markdown());
     ctx.write_section("memory", &md)?;
     Ok(())
+}
+
+/// The largest particle count of each problem (IGM Morton S1 and S5, the largest paper size's
+/// particles) whose plan the device accepts, by bisection, with what stops the next size.
+fn largest_systems(ctx: &Bench, precision: Precision) -> Result<Table> {
+    let mut table = Table::new(&[
+        "problem",
+        "method",
+        "precision",
+        "largest_particles",
+        "bytes_per_particle",
+        "limit",
+    ]);
+    for problem in Problem::ALL {
+        let Some(&(count, radius)) = problem.sizes(ctx.scale).last() else {
+            continue;
+        };
+        let scene = problem.scene(count, radius)?;
+        for variant in [Variant::Igm(Hash::Morton, 1), Variant::Igm(Hash::Morton, 5)] {
+            let options = simulation_options(problem, variant, precision, radius);
+            // Why `n` particles do not fit (a plan refused or over the device), or None.
+            let fits = |n: usize| -> Result<Option<String>> {
+                Ok(SimulationPlan::for_particle_count(&scene, n, &options)
+                    .and_then(|plan| ctx.device.check_plan(&plan.memory, "simulation"))
+                    .err()
+                    .map(|e| e.to_string()))
+            };
+            let (mut lo, mut hi) = (1usize, MAX_PARTICLES);
+            let mut limit = "every count up to MAX_PARTICLES fits".to_string();
+            if let Some(reason) = fits(hi)? {
+                limit = reason;
+                while hi - lo > 1 {
+                    let mid = lo + (hi - lo) / 2;
+                    match fits(mid)? {
+                        None => lo = mid,
+                        Some(reason) => {
+                            hi = mid;
+                            limit = reason;
+                        }
+                    }
+                }
+            } else {
+                lo = hi;
+            }
+            let plan = SimulationPlan::for_particle_count(&scene, lo, &options)?;
+            let (_, per_particle) = plan.bytes_per_particle();
+            eprintln!(
+                "{} {:<16} {}: at most {lo} particles ({per_particle:.0} B each): {limit}",
+                problem.label(),
+                variant.label(),
+                precision.name()
+            );
+            table.push(vec![
+                problem.label().into(),
+                variant.label().into(),
+                precision.name().into(),
+                lo.into(),
+                per_particle.into(),
+                limit.into(),
+            ]);
+        }
+    }
+    Ok(table)
 }
