@@ -77,20 +77,16 @@ inline dem_wrench dem_contact(const real3 n, const real delta, const real3 v_hal
 {% endif %}    return w;
 }
 {% if friction %}
-// At a rebuild, before the search overwrites the lists: each particle's list (its first entry,
-// partners and histories) kept as the previous one, for the remap.
+// At a rebuild, before the search overwrites the lists: the lists (first entries, partners and
+// histories) kept as the previous ones, for the remap. One work item per entry of the storage
+// (and per first entry), so that the copy is coalesced.
 {{ self.signature(kernels::DEM_SAVE_LIST) }} {
     if (!dem_rebuilding(rebuild)) return;
-    const uint i = get_global_id(0);
-    if (i >= n) return;
-    const uint first = cur_start[i];
-    const uint end = cur_start[i + 1u];
-    prev_start[i] = first;
-    if (i == 0u) prev_start[n] = cur_start[n];
-    for (uint k = first; k < end; ++k) {
-        prev_ids[k] = cur_ids[k];
-        vstore3(vload3(k, cur_hist), k, prev_hist);
-    }
+    const uint g = get_global_id(0);
+    if (g <= n) prev_start[g] = cur_start[g];
+    if (g >= cur_start[n]) return;
+    prev_ids[g] = cur_ids[g];
+    vstore3(vload3(g, cur_hist), g, prev_hist);
 }
 
 // At a rebuild, after the search has written the new lists: carries each contact's tangential
@@ -367,12 +363,13 @@ inline void dem_wall_candidate(const uint e, const real3 p, const real r,
         const uint j = contact_ids[k];
         const real4 prj = pos_radius[j];
         const real4 vmj = vel_inv_mass[j];
-        const real3 d = prj.xyz - x;
-        const real dist = length(d);
-        const real delta = r + prj.w - dist;
         // A listed pair that does not touch (the search's exact test) carries no force, and its
         // spring starts from zero when it touches again.
-        if (!dem_within(pr, prj, (real)0) || !(delta > (real)0) || !(dist > (real)0)) {
+        const bool touching = dem_within(pr, prj, (real)0);
+        const real3 d = prj.xyz - x;
+        const real dist = touching ? length(d) : (real)0;
+        const real delta = r + prj.w - dist;
+        if (!touching || !(delta > (real)0) || !(dist > (real)0)) {
 {% if friction %}            vstore3((real3)(0), k, history);
 {% endif %}            continue;
         }

@@ -151,7 +151,9 @@ impl Simulation {
         let n = self.n as usize;
         if save {
             if let Some(k) = &self.kernels.save_list {
-                self.launch(k, &k.args(|name| self.list_arg(name, false))?, n)?;
+                // One work item per entry of the storage and per first entry.
+                let items = self.list_storage().max(n + 1);
+                self.launch(k, &k.args(|name| self.list_arg(name, false))?, items)?;
             }
             if let Some(k) = &self.kernels.save_wall_list {
                 self.launch(k, &k.args(|name| self.list_arg(name, true))?, n)?;
