@@ -42,6 +42,9 @@ struct Cli {
     /// Skip sizes with more particles than this.
     #[arg(long, global = true)]
     max_particles: Option<usize>,
+    /// Skip sizes with fewer particles than this (`states` and `scaling`).
+    #[arg(long, global = true, default_value_t = 0)]
+    min_particles: usize,
     /// Device: `P:D` or a name substring (default: DEM_DEVICE, else the first GPU, else the CPU).
     #[arg(long, global = true)]
     device: Option<String>,
@@ -88,6 +91,8 @@ pub struct Bench {
     pub scale: Scale,
     /// Upper bound on particles.
     pub max_particles: usize,
+    /// Lower bound on particles (`states` and `scaling`).
+    pub min_particles: usize,
 }
 
 impl Bench {
@@ -177,6 +182,7 @@ fn program() -> Result<()> {
         out: cli.out.clone(),
         scale: cli.scale,
         max_particles: cli.max_particles.unwrap_or(usize::MAX),
+        min_particles: cli.min_particles,
     };
     match &cli.command {
         Command::Memory(a) => memory::run(&ctx, a),

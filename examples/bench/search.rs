@@ -362,7 +362,7 @@ pub fn run_scaling(ctx: &Bench, args: &ScalingArgs) -> Result<()> {
         for &variant in &variants {
             let mut points = Vec::new();
             for (count, radius) in problem.sizes(ctx.scale) {
-                if count > ctx.max_particles {
+                if count > ctx.max_particles || count < ctx.min_particles {
                     continue;
                 }
                 let mut options = simulation_options(problem, variant, precision, radius);

@@ -179,7 +179,7 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
     ]);
     for &problem in &args.problems {
         for (count, radius) in problem.sizes(ctx.scale) {
-            if count > ctx.max_particles {
+            if count > ctx.max_particles || count < ctx.min_particles {
                 continue;
             }
             let t0 = Instant::now();
