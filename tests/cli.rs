@@ -239,6 +239,10 @@ fn every_numeric_option_at_extreme_values_is_a_clean_error_naming_it() {
         });
         // At most 0.4 of the Rayleigh time, and a time step that is not 0.
         cases += sweep(base, "--dt-fraction", &FLOATS, |v| v != "1e-9");
+        // 0 (a rebuild every step) or 0.01 to 10.
+        cases += sweep(base, "--skin-over-radius", &FLOATS, |v| {
+            !matches!(v, "0" | "-0")
+        });
         cases += sweep(base, "--table", &INTEGERS, |v| {
             !matches!(v, "1000000000" | "5000000000")
         });
@@ -289,6 +293,7 @@ fn the_sweep_covers_every_option_that_takes_a_number() {
     let run = [
         "--table",
         "--dt-fraction",
+        "--skin-over-radius",
         "--output-interval",
         "--checkpoint-interval",
         "--device",

@@ -122,6 +122,13 @@ pub struct RunArgs {
     /// within 0.6 %, and the restitution within 4.7 % at 10 steps and 0.08 % at 20.
     #[arg(long, allow_hyphen_values = true)]
     pub dt_fraction: Option<f64>,
+    /// Skin of the contact lists as a fraction of the smallest radius (default 0.2,
+    /// `DEFAULT_SKIN_OVER_RADIUS`): the lists hold the pairs closer than r_i + r_j + skin and are
+    /// rebuilt when a particle has moved about half the skin. 0 rebuilds them every step;
+    /// otherwise 0.01 to 10. A larger skin rebuilds less often and lists more pairs (the
+    /// progress bar shows the rebuilds per 1000 steps); the results are the same bit for bit.
+    #[arg(long, allow_hyphen_values = true)]
+    pub skin_over_radius: Option<f64>,
     /// Simulated time between outputs (ParaView frame and CSV row), in s.
     #[arg(long, default_value_t = 0.02, allow_hyphen_values = true)]
     pub output_interval: f64,

@@ -223,6 +223,9 @@ pub(crate) fn sig(v: f64) -> String {
     }
 }
 
+/// The largest `--skin-over-radius`: beyond it the lists hold more pairs than any run needs.
+const MAX_SKIN_OVER_RADIUS: f64 = 10.0;
+
 pub(crate) fn refused(option: impl Into<String>, error: DemError) -> DemError {
     DemError::OptionRefused {
         option: option.into(),
@@ -240,6 +243,20 @@ impl RunArgs {
                 "--dt-fraction",
                 num(f),
                 "must be a positive fraction of the Rayleigh time (at most 0.4)",
+            ));
+        }
+        if let Some(f) = self.skin_over_radius
+            && !(f == 0.0
+                || (dem_runtime::MIN_SKIN_OVER_RADIUS..=MAX_SKIN_OVER_RADIUS).contains(&f))
+        {
+            return Err(invalid(
+                "--skin-over-radius",
+                num(f),
+                &format!(
+                    "must be 0 (rebuild every step) or from {} to {MAX_SKIN_OVER_RADIUS} (a \
+                     fraction of the smallest radius)",
+                    dem_runtime::MIN_SKIN_OVER_RADIUS
+                ),
             ));
         }
         if !(self.output_interval > 0.0 && self.output_interval.is_finite()) {
@@ -427,6 +444,10 @@ pub(crate) fn plan(host: &HostMemory, req: Request<'_>) -> Result<Prepared> {
         &sized_by,
         &mut notes,
     )?;
+    let mut search = search;
+    if let Some(f) = r.skin_over_radius {
+        search.skin = Some(f * scene.min_radius());
+    }
     let rayleigh = TimeStepReport::new(scene, 1.0, None).rayleigh_time;
     let dt = match (checkpoint, r.dt_fraction) {
         (Some(c), None) => c.dt,
