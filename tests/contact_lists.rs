@@ -251,3 +251,47 @@ fn the_list_storage_grows_and_changes_nothing() {
         );
     }
 }
+
+/// Steps without a check whose lists outgrew their storage leave the run waiting on the device:
+/// reading the state or a checkpoint then is a typed error naming the step, not a state from
+/// the middle of one, and `check` grows the storage and finishes the steps.
+#[test]
+fn outgrown_lists_are_settled_before_the_state_is_read() {
+    let device = Device::from_env().expect("an OpenCL device (PoCL in CI)");
+    let mut rng = Rng::new(0xC011_A95E);
+    let mut scene = scene(&mut rng);
+    for p in &mut scene.particles {
+        p.velocity = p.position.map(|x| 20.0 * (0.045 - x));
+    }
+    let mut options = SimulationOptions::new(
+        SearchOptions::igm(HashFunction::Morton, TableSize::S2),
+        7e-5,
+    );
+    options.time_step_policy = TimeStepPolicy::Warn;
+    options.list_entries_per_particle = 0.2;
+    let mut sim = Simulation::new(&device, &scene, &options).unwrap();
+    let mut waited = None;
+    for _ in 0..160 {
+        sim.step().unwrap();
+        if let Err(e) = sim.state() {
+            waited = Some(e);
+            break;
+        }
+    }
+    let Some(dem::runtime::DemError::ListsOutgrown { step }) = waited else {
+        panic!("the lists never outgrew their storage: {waited:?}");
+    };
+    assert_eq!(
+        step,
+        sim.steps(),
+        "the frozen step is the one just enqueued"
+    );
+    assert!(matches!(
+        sim.checkpoint(),
+        Err(dem::runtime::DemError::ListsOutgrown { .. })
+    ));
+    sim.check().unwrap();
+    assert_eq!(sim.steps(), step);
+    sim.state().expect("settled");
+    sim.checkpoint().expect("settled");
+}

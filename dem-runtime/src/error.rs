@@ -271,6 +271,18 @@ pub enum DemError {
         /// The step that failed (the steps before it completed).
         step: u64,
     },
+    /// The state was read while the contact lists' storage was too small for a rebuild and the
+    /// run waited on the device for it to grow (steps enqueued by [`crate::Simulation::step`]
+    /// without a [`crate::Simulation::check`] since); nothing is lost: `check` grows the storage
+    /// and finishes the steps.
+    #[error(
+        "the contact lists outgrew their storage in step {step} and the run waits for it to \
+         grow: call Simulation::check (or run) before reading the state"
+    )]
+    ListsOutgrown {
+        /// The step whose rebuild did not fit (the steps before it completed).
+        step: u64,
+    },
     /// An invalid spec.
     #[error(transparent)]
     Spec(#[from] SpecError),

@@ -77,6 +77,7 @@ impl Simulation {
     /// # Errors
     /// A raised guard or a transfer failure.
     pub fn contact_pairs(&self) -> Result<Vec<(u32, u32)>> {
+        self.require_settled()?;
         let listed = self.search.contacts()?.pairs();
         let p = self.state.positions.read(&self.device)?;
         let precision = self.precision();
@@ -101,6 +102,7 @@ impl Simulation {
     /// # Errors
     /// A raised guard, an allocation or a transfer failure.
     pub fn contact_counts(&self) -> Result<ContactCounts> {
+        self.require_settled()?;
         self.search.check()?;
         let d = &self.device;
         let n = self.n as usize;
@@ -180,8 +182,10 @@ impl Simulation {
     /// Reads positions, radii, velocities and angular velocities back.
     ///
     /// # Errors
-    /// A transfer failure.
+    /// A transfer failure; [`crate::DemError::ListsOutgrown`] after [`Simulation::step`]s whose
+    /// lists outgrew their storage, until [`Simulation::check`].
     pub fn state(&self) -> Result<ParticleStates> {
+        self.require_settled()?;
         let pr = self.state.positions.read(&self.device)?;
         let v = self.state.velocities.read(&self.device)?;
         let w = match &self.state.omegas {

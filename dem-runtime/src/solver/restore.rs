@@ -147,9 +147,11 @@ impl Simulation {
     ///
     /// # Errors
     /// A transfer failure; [`DemError::IncompleteStep`] after a step that failed part-way (its
-    /// state is no state of the run).
+    /// state is no state of the run); [`DemError::ListsOutgrown`] while the lists wait for their
+    /// storage to grow (until [`Simulation::check`]).
     pub fn checkpoint(&self) -> Result<Checkpoint> {
         self.require_whole_step()?;
+        self.require_settled()?;
         let d = &self.device;
         let lists = self.search.lists();
         let bytes =

@@ -9,7 +9,7 @@
 
 use crate::cl::memory::Category;
 use crate::cl::real::Real3Buffer;
-use crate::error::Result;
+use crate::error::{DemError, Result};
 use crate::solver::Simulation;
 
 impl Simulation {
@@ -22,6 +22,17 @@ impl Simulation {
     pub(crate) fn frozen_entries(&self) -> Result<Option<u32>> {
         let word = self.device.read(&self.state.skin_state)?;
         Ok((word[2] != 0).then_some(word[3]))
+    }
+
+    /// [`DemError::ListsOutgrown`] while the run waits for its storage to grow (read from the
+    /// device): the state is then that of a step in the middle.
+    pub(crate) fn require_settled(&self) -> Result<()> {
+        if self.frozen_entries()?.is_some() {
+            return Err(DemError::ListsOutgrown {
+                step: self.device_steps()? + 1,
+            });
+        }
+        Ok(())
     }
 
     /// Steps whose lists were complete, read from the device.
