@@ -252,7 +252,7 @@ impl RunArgs {
             return Err(invalid(
                 "--skin-over-radius",
                 num(f),
-                &format!(
+                format!(
                     "must be 0 (rebuild every step) or from {} to {MAX_SKIN_OVER_RADIUS} (a \
                      fraction of the smallest radius)",
                     dem_runtime::MIN_SKIN_OVER_RADIUS
