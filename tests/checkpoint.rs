@@ -120,10 +120,18 @@ fn restart_continues_bit_for_bit() {
         let mut second =
             Simulation::from_checkpoint(&device, &restored, &options(precision)).unwrap();
         assert_eq!(second.steps(), n);
-        // The contact search's counters are those of the stopped run (potential contacts
-        // included, which the checkpoint does not hold).
+        // The restored lists are those of the stopped run (the candidates tested are not: they
+        // belong to the last rebuild, which the checkpoint does not record).
         assert!(stats.potential_contacts > 0);
-        assert_eq!(second.search_stats().unwrap(), stats, "{precision:?}");
+        let restored_stats = second.search_stats().unwrap();
+        assert_eq!(
+            (
+                restored_stats.contact_entries,
+                restored_stats.max_contacts_per_particle
+            ),
+            (stats.contact_entries, stats.max_contacts_per_particle),
+            "{precision:?}"
+        );
         // The record of the run's contact search.
         let record = dem::runtime::SearchRecord::of(&second.spec().method);
         assert!(

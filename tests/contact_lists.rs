@@ -286,12 +286,18 @@ fn outgrown_lists_are_settled_before_the_state_is_read() {
         sim.steps(),
         "the frozen step is the one just enqueued"
     );
-    assert!(matches!(
-        sim.checkpoint(),
-        Err(dem::runtime::DemError::ListsOutgrown { .. })
-    ));
-    sim.check().unwrap();
+    let outgrown =
+        |e: dem::runtime::DemError| matches!(e, dem::runtime::DemError::ListsOutgrown { .. });
+    assert!(sim.checkpoint().map(drop).is_err_and(outgrown));
+    assert!(sim.listed_pairs().map(drop).is_err_and(outgrown));
+    assert!(sim.contact_pairs().map(drop).is_err_and(outgrown));
+    assert!(sim.search_stats().map(drop).is_err_and(outgrown));
+    assert!(sim.forces().map(drop).is_err_and(outgrown));
+    // Setting a wall's velocity first finishes the waiting steps (with the velocity they were
+    // enqueued with), as `check` does.
+    sim.set_wall_velocity(0, [0.0; 3]).unwrap();
     assert_eq!(sim.steps(), step);
     sim.state().expect("settled");
     sim.checkpoint().expect("settled");
+    sim.check().unwrap();
 }

@@ -199,3 +199,19 @@ fn simulation_plan_lists_every_buffer_the_simulation_allocates() {
         assert!(live.total_bytes() > 0, "{name}");
     }
 }
+
+/// The compact lists are indexed with 32-bit words: a plan whose particles × contact capacity
+/// (the most entries the lists can reach) exceed them is refused, naming both; a smaller
+/// capacity admits the same particles.
+#[test]
+fn list_entries_stay_within_32_bit_indices() {
+    let mut options = SearchOptions::igm(HashFunction::Morton, TableSize::S1);
+    let err = SearchPlan::new(&options, 200_000_000, 0.001).unwrap_err();
+    assert!(
+        matches!(&err, dem::runtime::DemError::InvalidInput { field, .. }
+            if field == "particles × contact_capacity"),
+        "{err}"
+    );
+    options.contact_capacity = 16;
+    SearchPlan::new(&options, 200_000_000, 0.001).expect("16 entries each fit");
+}

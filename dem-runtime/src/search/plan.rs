@@ -119,6 +119,17 @@ impl SearchPlan {
         };
         spec.validate()?;
 
+        // The lists' entries are indexed with 32-bit words (their prefix sum included), and no
+        // particle lists more than the capacity: their product bounds the entries. (A smaller
+        // capacity admits more particles.)
+        let most_entries = n.saturating_mul(u64::from(spec.contact_capacity));
+        if most_entries > u64::from(u32::MAX) {
+            return Err(DemError::InvalidInput {
+                field: "particles × contact_capacity".into(),
+                value: most_entries.to_string(),
+                limit: Limit::AtMost(f64::from(u32::MAX)),
+            });
+        }
         let mut memory = MemoryPlan::default();
         memory.add(
             POSITIONS_BUFFER,

@@ -184,7 +184,15 @@ impl Simulation {
     /// The overflow's typed error; a storage that cannot grow on the device.
     pub fn check(&mut self) -> Result<()> {
         self.settle_frozen_steps()?;
-        self.search.check()
+        let checked = self.search.check();
+        if checked.is_err() {
+            // The guards are raised at rebuilds: the next step rebuilds, so that a run continued
+            // after the error meets it again rather than stepping on truncated lists.
+            let mut word = self.device.read(&self.state.skin_state)?;
+            word[0] = 1;
+            self.device.write(&mut self.state.skin_state, &word)?;
+        }
+        checked
     }
 
     /// The skin lists' totals of their last rebuild: list entries (pairs within the skin, both
@@ -194,6 +202,7 @@ impl Simulation {
     /// # Errors
     /// A raised guard or a transfer failure.
     pub fn search_stats(&self) -> Result<SearchStats> {
+        self.require_settled()?;
         self.search.stats()
     }
 }

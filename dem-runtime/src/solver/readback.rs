@@ -29,6 +29,8 @@ impl Simulation {
     /// An unknown wall, a non-finite velocity, a simulation whose wall velocities come from a
     /// [`SimulationOptions::wall_motion`](crate::SimulationOptions::wall_motion), or a transfer failure.
     pub fn set_wall_velocity(&mut self, wall: usize, velocity: [f64; 3]) -> Result<()> {
+        // Steps waiting for the lists' storage run with the velocity they were enqueued with.
+        self.settle_frozen_steps()?;
         let Some(w) = &mut self.state.walls else {
             return Err(DemError::InvalidInput {
                 field: "wall".into(),
@@ -93,6 +95,7 @@ impl Simulation {
     /// # Errors
     /// A raised guard or a transfer failure.
     pub fn listed_pairs(&self) -> Result<Vec<(u32, u32)>> {
+        self.require_settled()?;
         Ok(self.search.contacts()?.pairs())
     }
 
@@ -168,6 +171,7 @@ impl Simulation {
     /// # Errors
     /// A transfer failure.
     pub fn wall_offsets(&self) -> Result<Vec<[f64; 3]>> {
+        self.require_settled()?;
         match &self.state.walls {
             Some(w) => Ok(w
                 .offsets
@@ -206,6 +210,7 @@ impl Simulation {
     /// # Errors
     /// A transfer failure.
     pub fn forces(&self) -> Result<Vec<[f64; 3]>> {
+        self.require_settled()?;
         Ok(self
             .state
             .forces

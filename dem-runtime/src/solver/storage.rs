@@ -44,7 +44,12 @@ impl Simulation {
     /// Grows the lists' storage to hold `needed` entries and a quarter more, keeping the saved
     /// (previous) lists the remap reads, and unfreezes the run with the rebuild still due.
     pub(crate) fn grow_lists(&mut self, needed: u32) -> Result<()> {
-        let entries = (needed as usize + needed as usize / 4 + 64).max(self.list_storage());
+        // Never more than the lists can hold at their per-particle guard (which the plan keeps
+        // within 32-bit indices).
+        let most = self.n as usize * self.spec.contact_capacity as usize;
+        let entries = (needed as usize + needed as usize / 4 + 64)
+            .max(self.list_storage())
+            .min(most);
         let d = self.device.clone();
         let category = Category::Contacts;
         let precision = self.spec.precision;
