@@ -106,7 +106,7 @@ inline uint igm_visit(const uint i, __global const real4* pos_radius, const real
 // sorted; when the lists do not fit their storage, nothing is written and the run freezes.
 {{ self.signature(kernels::IGM_NARROW_FILL) }} {
     if (!dem_rebuilding(rebuild)) return;
-    if (dem_storage_full(contact_start[n], storage, rebuild)) return;
+    if (dem_storage_full(contact_start[n], storage, rebuild, 3u)) return;
     const uint t = get_global_id(0);
     if (t >= n) return;
     const uint i = sorted_id[t];

@@ -61,8 +61,8 @@ inline void dem_finish_count(const uint i, const uint n, const uint found, const
 
 // The rebuild word of the skin lists (templates/solver.cl): [0] the lists are rebuilt in this
 // step, [1] rebuilds counted, [2] frozen (the lists outgrew their storage; until the host has
-// grown it, no kernel runs), [3] the entries the frozen rebuild needed. A contact search of its
-// own passes [1, 0, 0, 0].
+// grown it, no kernel runs), [3] the contact entries the frozen rebuild needed, [4] steps
+// completed, [5] the wall entries it needed. A contact search of its own passes [1, 0, ...].
 inline bool dem_rebuilding(__global const uint* rebuild) {
     return rebuild[0] != 0u && rebuild[2] == 0u;
 }
@@ -73,11 +73,13 @@ inline bool dem_frozen(__global const uint* rebuild) {
 
 // Whether the lists' `total` entries exceed their `storage`: then the fill pass writes nothing,
 // and (in a simulation) the run freezes until the host has grown the storage: rebuild[2] = 1,
-// rebuild[3] = the entries needed, and no kernel of the step after this one runs.
-inline bool dem_storage_full(const uint total, const uint storage, __global uint* rebuild) {
+// rebuild[need] = the entries needed (3: the contact lists, 5: the wall lists), and no kernel of
+// the step after this one runs.
+inline bool dem_storage_full(const uint total, const uint storage, __global uint* rebuild,
+                             const uint need) {
     if (total <= storage) return false;
     if (get_global_id(0) == 0) {
-        rebuild[3] = total;
+        rebuild[need] = total;
         rebuild[2] = 1u;
     }
     return true;

@@ -105,36 +105,7 @@ inline dem_wrench dem_contact(const real3 n, const real delta, const real3 v_hal
         vstore3((p < p_end && prev_ids[p] == id) ? vload3(p, prev_hist) : (real3)(0), c, history);
     }
 }
-{% if walls %}
-// The wall lists' counterparts: fixed slots per particle, the histories carried in place (the
-// old ones held in private memory meanwhile).
-{{ self.signature(kernels::DEM_SAVE_WALL_LIST) }} {
-    if (!dem_rebuilding(rebuild)) return;
-    const uint i = get_global_id(0);
-    if (i >= n) return;
-    const ulong base = (ulong)i * DEM_WALL_CAPACITY;
-    const uint count = cur_n[i];
-    prev_n[i] = count;
-    for (uint k = 0; k < count; ++k) prev_ids[base + k] = cur_ids[base + k];
-}
-
-{{ self.signature(kernels::DEM_REMAP_WALL_HISTORY) }} {
-    if (!dem_rebuilding(rebuild)) return;
-    const uint i = get_global_id(0);
-    if (i >= n) return;
-    const ulong base = (ulong)i * DEM_WALL_CAPACITY;
-    const uint np = min(prev_n[i], DEM_WALL_CAPACITY);
-    const uint nc = cur_n[i];
-    real3 old[DEM_WALL_CAPACITY];
-    for (uint p = 0; p < np; ++p) old[p] = vload3(base + p, history);
-    uint p = 0;
-    for (uint c = 0; c < nc; ++c) {
-        const uint id = cur_ids[base + c];
-        while (p < np && prev_ids[base + p] < id) ++p;
-        vstore3((p < np && prev_ids[base + p] == id) ? old[p] : (real3)(0), base + c, history);
-    }
-}
-{% endif %}{% endif %}
+{% endif %}
 // Skin lists. The contact search lists the pairs closer than r_i + r_j + skin (and the wall
 // elements closer than r + skin); the lists stand while no particle has moved more than
 // `trigger` (a little under half the skin) and no wall body more than `trigger` since they were
@@ -232,34 +203,39 @@ inline bool dem_wall_overlap(const real3 p, const real r, __global const real4* 
     return true;
 }
 
-// Appends element e to particle i's wall list when they touch (r: the radius plus the skin).
+// Counts element e as a wall candidate when the sphere reaches it (r: the radius plus the skin);
+// the first `limit` go to `list`.
 inline void dem_wall_candidate(const uint e, const real3 p, const real r,
                                __global const real4* wall_geom, __global const uint4* wall_info,
-                               __global uint* list, uint* found) {
+                               __global uint* list, const uint limit, uint* found) {
     real delta;
     real3 normal, point;
     bool on_face;
     if (dem_wall_overlap(p, r, wall_geom + 6 * e, wall_info[e], &delta, &normal, &point, &on_face)) {
-        if (*found < DEM_WALL_CAPACITY) list[*found] = e;
+        if (*found < limit) list[*found] = e;
         ++*found;
     }
 }
 
-// Wall candidates of every particle at a rebuild (the elements within its radius plus the skin),
-// in element order: the loose elements (planes, polygons) are all tested;{% if meshes %} mesh triangles only
+// Wall candidates of a particle at a rebuild (the elements within its radius plus the skin), in
+// element order: the loose elements (planes, polygons) are all tested;{% if meshes %} mesh triangles only
 // from the particle's cell of the mesh's grid, where every triangle is registered in the cells its
-// box, widened by the largest radius plus the skin, overlaps.{% else %} this scene has no meshes.{% endif %}
-{{ self.signature(kernels::DEM_FIND_WALL_CONTACTS) }} {
-    if (!dem_rebuilding(rebuild)) return;
-    const uint i = get_global_id(0);
-    if (i >= n) return;
-    const real4 pr = pos_radius[i];
+// box, widened by the largest radius plus the skin, overlaps.{% else %} this scene has no meshes.{% endif %} Returns how many; the
+// first `limit` go to `list`. The wall lists are compact like the particles': a count pass, the
+// prefix sum of the counts (the contact search's kernels), a fill pass.
+inline uint dem_wall_visit(const real4 pr, const real skin, __global const real4* wall_geom,
+                           __global const uint4* wall_info, const uint n_loose,
+                           __global const real4* body_offset{% if meshes %},
+                           __global const real4* mesh_origin_cell, __global const uint4* mesh_dims,
+                           __global const uint* mesh_body, const uint n_meshes,
+                           __global const uint* mesh_cell_start,
+                           __global const uint* mesh_cell_items{% endif %},
+                           __global uint* list, const uint limit) {
     const real reach = pr.w + skin;
-    __global uint* list = wall_ids + (ulong)i * DEM_WALL_CAPACITY;
     uint found = 0;
     for (uint e = 0; e < n_loose; ++e) {
         dem_wall_candidate(e, pr.xyz - body_offset[wall_info[e].z].xyz, reach, wall_geom, wall_info,
-                           list, &found);
+                           list, limit, &found);
     }
 {% if meshes %}    for (uint m = 0; m < n_meshes; ++m) {
         const real3 p = pr.xyz - body_offset[mesh_body[m]].xyz;
@@ -271,14 +247,42 @@ inline void dem_wall_candidate(const uint e, const real3 p, const real r,
         const ulong cell = dims.w + ((ulong)c.z * dims.y + (ulong)c.y) * dims.x + (ulong)c.x;
         const uint end = mesh_cell_start[cell + 1];
         for (uint s = mesh_cell_start[cell]; s < end; ++s) {
-            dem_wall_candidate(mesh_cell_items[s], p, reach, wall_geom, wall_info, list, &found);
+            dem_wall_candidate(mesh_cell_items[s], p, reach, wall_geom, wall_info, list, limit,
+                               &found);
         }
     }
-{% endif %}    wall_n[i] = min(found, DEM_WALL_CAPACITY);
+{% endif %}    return found;
+}
+
+// Count pass: each particle's wall candidates (at most DEM_WALL_CAPACITY; more raise the guard).
+{{ self.signature(kernels::DEM_COUNT_WALL_CONTACTS) }} {
+    if (!dem_rebuilding(rebuild)) return;
+    const uint i = get_global_id(0);
+    if (i >= n) return;
+    const uint found = dem_wall_visit(pos_radius[i], skin, wall_geom, wall_info, n_loose,
+                                      body_offset{% if meshes %}, mesh_origin_cell, mesh_dims, mesh_body,
+                                      n_meshes, mesh_cell_start, mesh_cell_items{% endif %},
+                                      (__global uint*)0, 0u);
+    wall_start[i] = min(found, DEM_WALL_CAPACITY);
+    if (i == 0u) wall_start[n] = 0u;
     if (found > DEM_WALL_CAPACITY) {
         atomic_min(&guards[GUARD_WALL_OVERFLOW_PARTICLE], (int)i);
         atomic_max(&guards[GUARD_WALL_OVERFLOW_COUNT], (int)found);
     }
+}
+
+// Fill pass (after the prefix sum): each particle's candidates at its first entry; when they do
+// not fit their storage, nothing is written and the run freezes (rebuild[5]: the entries needed).
+{{ self.signature(kernels::DEM_FILL_WALL_CONTACTS) }} {
+    if (!dem_rebuilding(rebuild)) return;
+    if (dem_storage_full(wall_start[n], storage, rebuild, 5u)) return;
+    const uint i = get_global_id(0);
+    if (i >= n) return;
+    const uint first = wall_start[i];
+    dem_wall_visit(pos_radius[i], skin, wall_geom, wall_info, n_loose,
+                   body_offset{% if meshes %}, mesh_origin_cell, mesh_dims, mesh_body, n_meshes,
+                   mesh_cell_start, mesh_cell_items{% endif %}, wall_ids + first,
+                   wall_start[i + 1u] - first);
 }
 
 {% if let Some(motion) = wall_motion %}// Moves every wall body by the velocity of the DSL wall motion {{ motion }} at `time` (the middle
@@ -313,9 +317,10 @@ inline void dem_wall_candidate(const uint e, const real3 p, const real r,
         if (dem_within(pr, pos_radius[contact_ids[k]], (real)0)) ++touching;
     }
     particle_contacts[i] = touching;
-{% if walls %}    const ulong wbase = (ulong)i * DEM_WALL_CAPACITY;
+{% if walls %}    const ulong wbase = wall_start[i];
+    const uint nw = wall_start[i + 1u] - wall_start[i];
     uint overlapping = 0;
-    for (uint k = 0; k < wall_n[i]; ++k) {
+    for (uint k = 0; k < nw; ++k) {
         const uint e = wall_ids[wbase + k];
         const uint4 info = wall_info[e];
         real delta;
@@ -396,8 +401,8 @@ inline void dem_wall_candidate(const uint e, const real3 p, const real r,
         f += c.force;
 {% if rotation %}        t += c.torque;
 {% endif %}    }
-{% if walls %}    const ulong wbase = (ulong)i * DEM_WALL_CAPACITY;
-    const uint nw = wall_n[i];
+{% if walls %}    const ulong wbase = wall_start[i];
+    const uint nw = wall_start[i + 1u] - wall_start[i];
     // Where walls meet (triangles of a mesh, polygons side by side), a sphere touches several
     // elements at one place. An edge or vertex contact whose point lies on an element the sphere
     // touches with its face is dropped (a seam of a flat or concave surface), and contacts at the

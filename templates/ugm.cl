@@ -87,7 +87,7 @@ inline uint ugm_visit(const uint i, __global const real4* pos_radius, const real
 
 {{ self.signature(kernels::UGM_NARROW_FILL) }} {
     if (!dem_rebuilding(rebuild)) return;
-    if (dem_storage_full(contact_start[n], storage, rebuild)) return;
+    if (dem_storage_full(contact_start[n], storage, rebuild, 3u)) return;
     const uint i = get_global_id(0);
     if (i >= n) return;
     const uint first = contact_start[i];

@@ -331,3 +331,46 @@ fn fresh_buffer_contents_change_nothing() {
         );
     }
 }
+
+/// The compact wall lists grow as the contact lists do: the falling spheres of `scene()` land on
+/// a meshed floor (several triangles per sphere) with wall storage for 0.05 candidates per
+/// particle, and end bit for bit where a run with ample wall storage does, in f64 and f32.
+#[test]
+fn the_wall_list_storage_grows_and_changes_nothing() {
+    let device = Device::from_env().unwrap();
+    for precision in [Precision::F64, Precision::F32] {
+        let run = |wall_entries: f64| {
+            let mut o = options(precision);
+            o.wall_entries_per_particle = wall_entries;
+            let mut sim = Simulation::new(&device, &scene(), &o).unwrap();
+            let at_start = sim.wall_list_storage();
+            for _ in 0..6 {
+                sim.run(50).unwrap();
+            }
+            let state = sim.state().unwrap();
+            let walls = sim.wall_contact_entries().unwrap();
+            (
+                (
+                    state.positions,
+                    state.velocities,
+                    state.angular_velocities,
+                    walls,
+                ),
+                at_start,
+                sim.wall_list_storage(),
+            )
+        };
+        let (roomy, roomy_start, roomy_end) = run(8.0);
+        assert_eq!(
+            roomy_start, roomy_end,
+            "{precision:?}: ample storage never grows"
+        );
+        let (grown, start, end) = run(0.05);
+        assert!(
+            end > start,
+            "{precision:?}: the wall storage grew ({start} -> {end})"
+        );
+        assert!(roomy.3 > 64, "{precision:?}: {} wall candidates", roomy.3);
+        assert_eq!(grown, roomy, "{precision:?}: the states differ");
+    }
+}

@@ -431,47 +431,72 @@ pub const DEM_REMAP_HISTORY: KernelDecl = KernelDecl {
     )
 };
 
-/// Solver, at a rebuild: carries the wall contacts' histories, in place, from the previous wall
-/// lists' slots to the new ones'.
-pub const DEM_REMAP_WALL_HISTORY: KernelDecl = KernelDecl {
-    needs: Needs::Both(Walls, Friction),
+/// The wall candidate search's parameters (both passes).
+const WALL_SEARCH: [Param; 12] = [
+    param("pos_radius", Reads(Real4)),
+    param("n", Scalar(Uint)),
+    param("wall_geom", Reads(Real4)),
+    param("wall_info", Reads(Uint4)),
+    param("n_loose", Scalar(Uint)),
+    param("body_offset", Reads(Real4)),
+    param_if("mesh_origin_cell", Reads(Real4), Needs::Has(Meshes)),
+    param_if("mesh_dims", Reads(Uint4), Needs::Has(Meshes)),
+    param_if("mesh_body", Reads(Uint), Needs::Has(Meshes)),
+    param_if("n_meshes", Scalar(Uint), Needs::Has(Meshes)),
+    param_if("mesh_cell_start", Reads(Uint), Needs::Has(Meshes)),
+    param_if("mesh_cell_items", Reads(Uint), Needs::Has(Meshes)),
+];
+
+/// Solver, at a rebuild: the wall candidates of each particle, counted.
+pub const DEM_COUNT_WALL_CONTACTS: KernelDecl = KernelDecl {
+    needs: Needs::Has(Walls),
     ..kernel(
-        "dem_remap_wall_history",
+        "dem_count_wall_contacts",
         &[
-            N,
-            param("prev_n", Reads(Uint)),
-            param("prev_ids", Reads(Uint)),
-            param("cur_n", Reads(Uint)),
-            param("cur_ids", Reads(Uint)),
-            param("history", Writes(Real3Packed)),
+            WALL_SEARCH[0],
+            WALL_SEARCH[1],
+            WALL_SEARCH[2],
+            WALL_SEARCH[3],
+            WALL_SEARCH[4],
+            WALL_SEARCH[5],
+            WALL_SEARCH[6],
+            WALL_SEARCH[7],
+            WALL_SEARCH[8],
+            WALL_SEARCH[9],
+            WALL_SEARCH[10],
+            WALL_SEARCH[11],
+            param("wall_start", Writes(Uint)),
+            GUARDS,
+            SKIN,
             REBUILD,
         ],
     )
 };
 
-/// Solver: the wall elements each particle touches.
-pub const DEM_FIND_WALL_CONTACTS: KernelDecl = KernelDecl {
+/// Solver, at a rebuild (after the prefix sum): the wall candidates at each particle's first
+/// entry.
+pub const DEM_FILL_WALL_CONTACTS: KernelDecl = KernelDecl {
     needs: Needs::Has(Walls),
     ..kernel(
-        "dem_find_wall_contacts",
+        "dem_fill_wall_contacts",
         &[
-            param("pos_radius", Reads(Real4)),
-            param("n", Scalar(Uint)),
-            param("wall_geom", Reads(Real4)),
-            param("wall_info", Reads(Uint4)),
-            param("n_loose", Scalar(Uint)),
-            param("body_offset", Reads(Real4)),
-            param_if("mesh_origin_cell", Reads(Real4), Needs::Has(Meshes)),
-            param_if("mesh_dims", Reads(Uint4), Needs::Has(Meshes)),
-            param_if("mesh_body", Reads(Uint), Needs::Has(Meshes)),
-            param_if("n_meshes", Scalar(Uint), Needs::Has(Meshes)),
-            param_if("mesh_cell_start", Reads(Uint), Needs::Has(Meshes)),
-            param_if("mesh_cell_items", Reads(Uint), Needs::Has(Meshes)),
-            param("wall_n", Writes(Uint)),
+            WALL_SEARCH[0],
+            WALL_SEARCH[1],
+            WALL_SEARCH[2],
+            WALL_SEARCH[3],
+            WALL_SEARCH[4],
+            WALL_SEARCH[5],
+            WALL_SEARCH[6],
+            WALL_SEARCH[7],
+            WALL_SEARCH[8],
+            WALL_SEARCH[9],
+            WALL_SEARCH[10],
+            WALL_SEARCH[11],
+            param("wall_start", Reads(Uint)),
             param("wall_ids", Writes(Uint)),
-            GUARDS,
+            STORAGE,
             SKIN,
-            REBUILD,
+            REBUILD_RAISED,
         ],
     )
 };
@@ -530,7 +555,7 @@ pub const DEM_FORCES: KernelDecl = kernel(
         param_if("body_velocity", Reads(Real4), Needs::Has(Walls)),
         param_if("n_wall_materials", Scalar(Uint), Needs::Has(Walls)),
         param_if("wall_pair_table", Reads(Real), Needs::Has(Walls)),
-        param_if("wall_n", Reads(Uint), Needs::Has(Walls)),
+        param_if("wall_start", Reads(Uint), Needs::Has(Walls)),
         param_if("wall_ids", Reads(Uint), Needs::Has(Walls)),
         param_if(
             "wall_history",
@@ -592,22 +617,6 @@ pub const DEM_SAVE_LIST: KernelDecl = KernelDecl {
     )
 };
 
-/// Solver, at a rebuild: copies the wall lists (counts and ids) to the previous wall lists.
-pub const DEM_SAVE_WALL_LIST: KernelDecl = KernelDecl {
-    needs: Needs::Both(Walls, Friction),
-    ..kernel(
-        "dem_save_wall_list",
-        &[
-            N,
-            param("cur_n", Reads(Uint)),
-            param("cur_ids", Reads(Uint)),
-            param("prev_n", Writes(Uint)),
-            param("prev_ids", Writes(Uint)),
-            REBUILD,
-        ],
-    )
-};
-
 /// Solver, at a rebuild: the positions the lists were built from.
 pub const DEM_MARK_BUILT: KernelDecl = kernel(
     "dem_mark_built",
@@ -643,7 +652,7 @@ pub const DEM_COUNT_CONTACTS: KernelDecl = kernel(
         param_if("wall_geom", Reads(Real4), Needs::Has(Walls)),
         param_if("wall_info", Reads(Uint4), Needs::Has(Walls)),
         param_if("body_offset", Reads(Real4), Needs::Has(Walls)),
-        param_if("wall_n", Reads(Uint), Needs::Has(Walls)),
+        param_if("wall_start", Reads(Uint), Needs::Has(Walls)),
         param_if("wall_ids", Reads(Uint), Needs::Has(Walls)),
         param("particle_contacts", Writes(Uint)),
         param_if("wall_contacts", Writes(Uint), Needs::Has(Walls)),
@@ -696,13 +705,12 @@ pub const UGM_KERNELS: &[&KernelDecl] = &[
 pub const SOLVER_KERNELS: &[&KernelDecl] = &[
     &DEM_RESET_GUARDS,
     &DEM_SAVE_LIST,
-    &DEM_SAVE_WALL_LIST,
     &DEM_MARK_BUILT,
     &DEM_END_REBUILD,
     &DEM_COUNT_CONTACTS,
     &DEM_REMAP_HISTORY,
-    &DEM_REMAP_WALL_HISTORY,
-    &DEM_FIND_WALL_CONTACTS,
+    &DEM_COUNT_WALL_CONTACTS,
+    &DEM_FILL_WALL_CONTACTS,
     &DEM_MOVE_WALLS,
     &DEM_FORCES,
     &DEM_KICK_DRIFT,

@@ -94,16 +94,11 @@ fn stage(kernel: &str) -> &'static str {
         ),
         (&[&k::DEM_RESET_GUARDS], "guards"),
         (&[&k::DEM_FORCES], "forces"),
-        (&[&k::DEM_FIND_WALL_CONTACTS], "walls"),
         (
-            &[
-                &k::DEM_REMAP_HISTORY,
-                &k::DEM_REMAP_WALL_HISTORY,
-                &k::DEM_SAVE_LIST,
-                &k::DEM_SAVE_WALL_LIST,
-            ],
-            "history",
+            &[&k::DEM_COUNT_WALL_CONTACTS, &k::DEM_FILL_WALL_CONTACTS],
+            "walls",
         ),
+        (&[&k::DEM_REMAP_HISTORY, &k::DEM_SAVE_LIST], "history"),
     ];
     stages
         .iter()

@@ -49,6 +49,11 @@ pub struct IgmTables {
 }
 
 impl Igm {
+    /// The prefix sum's kernels and block sums.
+    pub(crate) fn scan(&self) -> &Scan {
+        &self.scan
+    }
+
     /// Creates the kernels of `program` and allocates the tables for `n` particles.
     pub(crate) fn new(
         device: &Device,

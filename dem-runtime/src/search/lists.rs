@@ -1,6 +1,6 @@
-//! Contact lists: compact (CSR) per-particle lists on the device ([`ContactListBuffers`]) and
-//! read back ([`ContactLists`]), the fixed-slot wall lists ([`SlotListBuffers`]), and the totals
-//! of a search ([`SearchStats`]).
+//! Contact lists: compact (CSR) per-particle lists on the device ([`ContactListBuffers`]: the
+//! contact search's, and the solver's wall candidates) and read back ([`ContactLists`]), and the
+//! totals of a search ([`SearchStats`]).
 
 use crate::cl::buffer::DeviceBuffer;
 use crate::cl::device::Device;
@@ -89,26 +89,5 @@ impl ContactListBuffers {
     /// Entries the storage holds.
     pub(crate) fn storage(&self) -> usize {
         self.ids.len()
-    }
-}
-
-/// Fixed-slot lists on the device (the wall contacts): `<prefix>_n` per particle and
-/// `<prefix>_ids` with a fixed number of slots per particle, the first `n` valid and sorted.
-#[derive(Debug)]
-pub struct SlotListBuffers {
-    pub(crate) counts: DeviceBuffer<u32>,
-    pub(crate) ids: DeviceBuffer<u32>,
-}
-
-impl SlotListBuffers {
-    /// Allocates the planned lists `<prefix>_n` and `<prefix>_ids` of `plan`, empty.
-    pub(crate) fn planned(device: &Device, plan: &MemoryPlan, prefix: &str) -> Result<Self> {
-        let mut counts = device.alloc_planned(plan, &format!("{prefix}_n"))?;
-        let n = counts.len();
-        device.write(&mut counts, &vec![0u32; n])?;
-        Ok(SlotListBuffers {
-            counts,
-            ids: device.alloc_planned(plan, &format!("{prefix}_ids"))?,
-        })
     }
 }

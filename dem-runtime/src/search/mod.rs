@@ -196,6 +196,21 @@ impl ContactSearch {
         self.run_gated(positions, None)
     }
 
+    /// Enqueues the prefix sum of `values[0 .. total)` with this search's kernels (for the
+    /// solver's compact wall lists), gated by `rebuild` as the search is.
+    pub(crate) fn scan_gated(
+        &self,
+        values: &DeviceBuffer<u32>,
+        total: u64,
+        rebuild: &DeviceBuffer<u32>,
+    ) -> Result<()> {
+        let scan = match &self.method {
+            Method::Igm(igm) => igm.scan(),
+            Method::Ugm(ugm) => ugm.scan(),
+        };
+        scan.run(&self.launcher, values, total, Arg::buf(rebuild))
+    }
+
     /// [`ContactSearch::run`] whose kernels return at once while word 0 of `rebuild` is 0 (a
     /// simulation's skin lists between rebuilds); `None`: always.
     pub(crate) fn run_gated(

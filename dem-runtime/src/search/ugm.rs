@@ -28,6 +28,11 @@ pub(crate) struct Ugm {
 }
 
 impl Ugm {
+    /// The prefix sum's kernels and block sums.
+    pub(crate) fn scan(&self) -> &Scan {
+        &self.scan
+    }
+
     /// Creates the kernels of `program` and allocates the grid.
     pub(crate) fn new(
         device: &Device,

@@ -2,9 +2,9 @@
 //! forces at time 0 with the initial overlaps measured.
 
 use dem_codegen::kernels::{
-    DEM_COUNT_CONTACTS, DEM_END_REBUILD, DEM_FIND_WALL_CONTACTS, DEM_FORCES, DEM_KICK,
-    DEM_KICK_DRIFT, DEM_MARK_BUILT, DEM_MOVE_WALLS, DEM_REMAP_HISTORY, DEM_REMAP_WALL_HISTORY,
-    DEM_SAVE_LIST, DEM_SAVE_WALL_LIST, KernelDecl,
+    DEM_COUNT_CONTACTS, DEM_COUNT_WALL_CONTACTS, DEM_END_REBUILD, DEM_FILL_WALL_CONTACTS,
+    DEM_FORCES, DEM_KICK, DEM_KICK_DRIFT, DEM_MARK_BUILT, DEM_MOVE_WALLS, DEM_REMAP_HISTORY,
+    DEM_SAVE_LIST, KernelDecl,
 };
 use dem_codegen::{Guard, UnstableKind, render_solver};
 
@@ -171,13 +171,12 @@ impl Simulation {
             kick_drift: required(&DEM_KICK_DRIFT)?,
             kick: required(&DEM_KICK)?,
             remap: kernel(&DEM_REMAP_HISTORY)?,
-            remap_walls: kernel(&DEM_REMAP_WALL_HISTORY)?,
             save_list: kernel(&DEM_SAVE_LIST)?,
-            save_wall_list: kernel(&DEM_SAVE_WALL_LIST)?,
             mark_built: required(&DEM_MARK_BUILT)?,
             end_rebuild: required(&DEM_END_REBUILD)?,
             count_contacts: required(&DEM_COUNT_CONTACTS)?,
-            find_walls: kernel(&DEM_FIND_WALL_CONTACTS)?,
+            count_walls: kernel(&DEM_COUNT_WALL_CONTACTS)?,
+            fill_walls: kernel(&DEM_FILL_WALL_CONTACTS)?,
             move_walls: kernel(&DEM_MOVE_WALLS)?,
         };
         Ok(Simulation {
@@ -263,7 +262,7 @@ mod tests {
         assert!(starts.iter().all(|&c| c == 0), "{starts:x?}");
         let walls = sim.state.walls.as_ref().expect("walls");
         let previous = walls.previous_lists.as_ref().expect("previous wall lists");
-        let counts = device.read(&previous.counts).unwrap();
-        assert!(counts.iter().all(|&c| c == 0), "{counts:x?}");
+        let starts = device.read(&previous.starts).unwrap();
+        assert!(starts.iter().all(|&c| c == 0), "{starts:x?}");
     }
 }

@@ -36,13 +36,12 @@ struct Kernels {
     kick_drift: DeclaredKernel,
     kick: DeclaredKernel,
     remap: Option<DeclaredKernel>,
-    remap_walls: Option<DeclaredKernel>,
     save_list: Option<DeclaredKernel>,
-    save_wall_list: Option<DeclaredKernel>,
     mark_built: DeclaredKernel,
     end_rebuild: DeclaredKernel,
     count_contacts: DeclaredKernel,
-    find_walls: Option<DeclaredKernel>,
+    count_walls: Option<DeclaredKernel>,
+    fill_walls: Option<DeclaredKernel>,
     move_walls: Option<DeclaredKernel>,
 }
 

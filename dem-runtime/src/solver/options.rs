@@ -14,6 +14,11 @@ use crate::{model::scene::Scene, solver::Simulation};
 /// the lists need more ([`Simulation::list_storage`]).
 pub const PLANNED_ENTRIES_PER_PARTICLE: f64 = 8.0;
 
+/// Wall candidates per particle a simulation's compact wall lists start with by default
+/// ([`SimulationOptions::wall_entries_per_particle`]): a settled hopper fill has 0.02 to 0.4
+/// wall contacts per particle (docs/benchmarks.md); the storage grows when a rebuild needs more.
+pub const PLANNED_WALL_ENTRIES_PER_PARTICLE: f64 = 1.0;
+
 /// How a simulation is built, besides its scene.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SimulationOptions {
@@ -64,6 +69,9 @@ pub struct SimulationOptions {
     /// with headroom). The storage grows when a rebuild needs more, so this only sets the
     /// starting size (and the plan's estimate, [`crate::SimulationPlan::bytes_per_particle`]).
     pub list_entries_per_particle: f64,
+    /// Wall candidates per particle the compact wall lists' storage starts with (default
+    /// [`PLANNED_WALL_ENTRIES_PER_PARTICLE`]); grown as the contact lists' is.
+    pub wall_entries_per_particle: f64,
 }
 
 impl SimulationOptions {
@@ -84,6 +92,7 @@ impl SimulationOptions {
             max_initial_overlap: 0.05,
             max_coordinate_over_radius: None,
             list_entries_per_particle: PLANNED_ENTRIES_PER_PARTICLE,
+            wall_entries_per_particle: PLANNED_WALL_ENTRIES_PER_PARTICLE,
         }
     }
 }
@@ -112,14 +121,23 @@ impl SimulationOptions {
                 limit: Limit::Positive,
             });
         }
-        if !(options.list_entries_per_particle > 0.0
-            && options.list_entries_per_particle.is_finite())
-        {
-            return Err(DemError::InvalidInput {
-                field: "list_entries_per_particle".into(),
-                value: options.list_entries_per_particle.to_string(),
-                limit: Limit::Positive,
-            });
+        for (field, value) in [
+            (
+                "list_entries_per_particle",
+                options.list_entries_per_particle,
+            ),
+            (
+                "wall_entries_per_particle",
+                options.wall_entries_per_particle,
+            ),
+        ] {
+            if !(value > 0.0 && value.is_finite()) {
+                return Err(DemError::InvalidInput {
+                    field: field.into(),
+                    value: value.to_string(),
+                    limit: Limit::Positive,
+                });
+            }
         }
         if !(options.dt > 0.0 && options.dt.is_finite()) {
             return Err(DemError::InvalidInput {

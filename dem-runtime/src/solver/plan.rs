@@ -20,7 +20,7 @@ use crate::model::materials;
 use crate::model::particles::{MAX_PARTICLES, Particle};
 use crate::model::scene::Scene;
 use crate::model::walls::WallElements;
-use crate::search::lists::{ContactListBuffers, SlotListBuffers};
+use crate::search::lists::ContactListBuffers;
 use crate::search::options::SearchOptions;
 use crate::search::plan::SearchPlan;
 use crate::search::positions::{POSITIONS_BUFFER, Positions};
@@ -57,7 +57,7 @@ const CHECKPOINT_BUFFERS: [&str; 11] = [
     "contact_start",
     "contact_ids",
     "history",
-    "wall_contact_n",
+    "wall_contact_start",
     "wall_contact_ids",
     "wall_history",
 ];
@@ -99,10 +99,12 @@ pub(crate) struct WallBuffers {
     pub(crate) host_velocities: Vec<[f64; 4]>,
     pub(crate) pair_table: RealBuffer<1>,
     pub(crate) materials: usize,
-    pub(crate) lists: SlotListBuffers,
-    /// The lists before the last rebuild (with friction, for the remap).
-    pub(crate) previous_lists: Option<SlotListBuffers>,
-    /// Tangential history of each list slot (with friction).
+    /// The wall candidates (compact, as the contact lists).
+    pub(crate) lists: ContactListBuffers,
+    /// The lists before the last rebuild and their springs (with friction, for the remap).
+    pub(crate) previous_lists: Option<ContactListBuffers>,
+    pub(crate) history_prev: Option<Real3Buffer>,
+    /// Tangential history of each list entry (with friction).
     pub(crate) history: Option<Real3Buffer>,
     /// The offsets the wall lists were built from.
     pub(crate) reference: Real4Buffer,
@@ -280,10 +282,16 @@ impl SimulationPlan {
         let walls = if features.walls {
             let e = elements;
             let wc = Category::Walls;
-            let wcap = u64::from(spec.wall_contact_capacity);
+            // Compact wall lists, planned for the options' candidates per particle (grown on
+            // demand, as the contact lists).
+            let wall_entries = planned_entries(
+                n,
+                spec.contact_capacity.min(spec.wall_contact_capacity),
+                options.wall_entries_per_particle,
+            );
             if features.friction {
-                memory.add("wall_contact_prev_n", Category::Contacts, n, 4);
-                memory.add("wall_contact_prev_ids", Category::Contacts, n * wcap, 4);
+                memory.add("wall_contact_prev_start", Category::Contacts, n + 1, 4);
+                memory.add("wall_contact_prev_ids", Category::Contacts, wall_entries, 4);
             }
             if features.meshes {
                 let grids = e.grids.len() as u64;
@@ -301,10 +309,11 @@ impl SimulationPlan {
             memory.add("wall_reference", wc, bodies, real4);
             wall_pairs = materials::pair_table(&scene.materials, &scene.wall_materials);
             memory.add("wall_pair_table", wc, wall_pairs.len() as u64, real);
-            memory.add("wall_contact_n", Category::Contacts, n, 4);
-            memory.add("wall_contact_ids", Category::Contacts, n * wcap, 4);
+            memory.add("wall_contact_start", Category::Contacts, n + 1, 4);
+            memory.add("wall_contact_ids", Category::Contacts, wall_entries, 4);
             if features.friction {
-                memory.add("wall_history", wc, n * wcap, real3);
+                memory.add("wall_history", wc, wall_entries, real3);
+                memory.add("wall_history_prev", wc, wall_entries, real3);
             }
             Some(e)
         } else {
@@ -396,18 +405,6 @@ impl SimulationPlan {
             return Ok(None);
         }
         ContactListBuffers::planned(device, &self.memory, prefix).map(Some)
-    }
-
-    /// With friction, the planned previous wall lists `<prefix>_n` and `<prefix>_ids`, empty.
-    fn previous_wall_lists(
-        &self,
-        device: &Device,
-        prefix: &str,
-    ) -> Result<Option<SlotListBuffers>> {
-        if !self.spec.features.friction {
-            return Ok(None);
-        }
-        SlotListBuffers::planned(device, &self.memory, prefix).map(Some)
     }
 
     fn history(&self, device: &Device, name: &str) -> Result<Option<Real3Buffer>> {
@@ -536,7 +533,7 @@ impl SimulationPlan {
         scene: &Scene,
         e: &WallElements,
     ) -> Result<WallBuffers> {
-        let previous_lists = self.previous_wall_lists(device, "wall_contact_prev")?;
+        let previous_lists = self.previous_lists(device, "wall_contact_prev")?;
         let meshes = if self.spec.features.meshes {
             let origin_cell: Vec<[f64; 4]> = e
                 .grids
@@ -572,8 +569,9 @@ impl SimulationPlan {
             host_velocities: e.velocities.clone(),
             pair_table: self.reals(device, "wall_pair_table", Some(&wall_pairs))?,
             materials: scene.wall_materials.len(),
-            lists: SlotListBuffers::planned(device, &self.memory, "wall_contact")?,
+            lists: ContactListBuffers::planned(device, &self.memory, "wall_contact")?,
             previous_lists,
+            history_prev: self.history(device, "wall_history_prev")?,
             history: self.history(device, "wall_history")?,
             reference: self.reals(device, "wall_reference", None)?,
         })

@@ -158,10 +158,9 @@ impl Simulation {
         match &self.state.walls {
             Some(w) => Ok(self
                 .device
-                .read(&w.lists.counts)?
-                .iter()
-                .map(|&c| u64::from(c))
-                .sum()),
+                .read(&w.lists.starts)?
+                .last()
+                .map_or(0, |&t| u64::from(t))),
             None => Ok(0),
         }
     }

@@ -11,24 +11,6 @@ use crate::model::particles::Particle;
 use crate::solver::Simulation;
 use crate::solver::options::{SimulationOptions, default_speed_bound};
 
-/// Zeroes the slots past each particle's count (stale data of earlier steps), so that equal
-/// states give equal checkpoints.
-fn clear_unused_slots(
-    counts: &mut [u32],
-    ids: &mut [u32],
-    history: &mut [u8],
-    capacity: usize,
-    slot_bytes: usize,
-) {
-    for (i, &count) in counts.iter().enumerate() {
-        let used = (count as usize).min(capacity);
-        ids[i * capacity + used..(i + 1) * capacity].fill(0);
-        if !history.is_empty() {
-            history[(i * capacity + used) * slot_bytes..(i + 1) * capacity * slot_bytes].fill(0);
-        }
-    }
-}
-
 /// Packed springs (three reals of `real` bytes each) as the checkpoint's `real4` slots (the
 /// fourth lane zero).
 fn widen(packed: &[u8], real: usize) -> Vec<u8> {
@@ -164,18 +146,6 @@ impl Simulation {
             .as_ref()
             .map(|h| h.read_bytes(d).map(|b| widen(&b, real)))
             .transpose()?;
-        let (wall_counts, wall_ids, wall_history) = match &self.state.walls {
-            Some(w) => (
-                d.read(&w.lists.counts)?,
-                d.read(&w.lists.ids)?,
-                w.history
-                    .as_ref()
-                    .map(|h| h.read_bytes(d).map(|b| widen(&b, real)))
-                    .transpose()?
-                    .unwrap_or_default(),
-            ),
-            None => Default::default(),
-        };
         let real4 = 4 * self.spec.precision.bytes() as usize;
         // The file keeps the lists in slots of the capacity (format 2), whatever the storage.
         let (contact_counts, contact_ids, history) = to_slots(
@@ -185,15 +155,20 @@ impl Simulation {
             self.spec.contact_capacity as usize,
             real4,
         );
-        let (mut wall_counts, mut wall_ids, mut wall_history) =
-            (wall_counts, wall_ids, wall_history);
-        clear_unused_slots(
-            &mut wall_counts,
-            &mut wall_ids,
-            &mut wall_history,
-            self.spec.wall_contact_capacity as usize,
-            real4,
-        );
+        let (wall_counts, wall_ids, wall_history) = match &self.state.walls {
+            Some(w) => to_slots(
+                &d.read(&w.lists.starts)?,
+                &d.read(&w.lists.ids)?,
+                &w.history
+                    .as_ref()
+                    .map(|h| h.read_bytes(d).map(|b| widen(&b, real)))
+                    .transpose()?
+                    .unwrap_or_default(),
+                self.spec.wall_contact_capacity as usize,
+                real4,
+            ),
+            None => Default::default(),
+        };
         let state = self.state()?;
         let materials = d.read(&self.state.material)?;
         let mut scene = self.frame.clone();
@@ -370,8 +345,18 @@ impl Simulation {
             checkpoint.contact_capacity as usize,
             real4,
         );
-        if ids.len() > self.list_storage() {
-            self.grow_lists(ids.len() as u32)?;
+        let real = real4 / 4;
+        let wall_capacity = checkpoint.wall_contact_capacity as usize;
+        let (wall_starts, wall_ids, wall_history) = from_slots(
+            &raw.wall_counts,
+            &raw.wall_ids,
+            &raw.wall_history,
+            wall_capacity,
+            real4,
+        );
+        let wall_needed = if same_walls { wall_ids.len() } else { 0 };
+        if ids.len() > self.list_storage() || wall_needed > self.storage_of(true) {
+            self.grow_lists([ids.len() as u32, wall_needed as u32])?;
         }
         // The restored lists are rebuilt by the next evaluation (the checkpoint keeps no
         // reference positions); their histories are carried over by the rebuild. The device's
@@ -381,7 +366,6 @@ impl Simulation {
         let lists = self.search.lists_mut();
         d.write(&mut lists.starts, &starts)?;
         d.write(&mut lists.ids, &ids)?;
-        let real = real4 / 4;
         if let Some(h) = &mut self.state.history {
             let mut bytes = narrow(&history, real);
             bytes.resize(h.len() * 3 * real, 0);
@@ -416,18 +400,16 @@ impl Simulation {
                     n,
                     w.info.len(),
                 )?;
-                d.write(&mut w.lists.counts, &raw.wall_counts)?;
-                d.write(&mut w.lists.ids, &raw.wall_ids)?;
+                d.write(&mut w.lists.starts, &wall_starts)?;
+                d.write(&mut w.lists.ids, &wall_ids)?;
                 if let Some(h) = &mut w.history {
-                    h.write_bytes(
-                        &d,
-                        "checkpoint wall history",
-                        &narrow(&raw.wall_history, real),
-                    )?;
+                    let mut bytes = narrow(&wall_history, real);
+                    bytes.resize(h.len() * 3 * real, 0);
+                    h.write_bytes(&d, "checkpoint wall history", &bytes)?;
                 }
             } else {
                 // No wall contacts before the new walls' are found.
-                d.write(&mut w.lists.counts, &vec![0u32; n])?;
+                d.write(&mut w.lists.starts, &vec![0u32; n + 1])?;
                 if let Some(h) = &mut w.history {
                     let len = h.len();
                     h.write(&d, &vec![[0.0; 3]; len])?;

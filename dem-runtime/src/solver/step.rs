@@ -19,31 +19,33 @@ impl Simulation {
     }
 
     /// The arguments of the lists' save and remap kernels (with friction): the particles'
-    /// compact lists (`cur_*`: the search's, `prev_*`: the saved ones) and, for the `wall_`
-    /// kernels, the walls' slot lists.
+    /// compact lists (`cur_*`: the search's, `prev_*`: the saved ones) or, with `walls`, the
+    /// walls' (the same kernels serve both).
     fn list_arg(&self, name: &str, walls: bool) -> Option<Arg<'_>> {
         let s = &self.state;
-        if walls {
+        let (current, previous, history, history_prev) = if walls {
             let w = s.walls.as_ref()?;
-            let previous = w.previous_lists.as_ref()?;
-            return Some(match name {
-                "prev_n" => Arg::buf(&previous.counts),
-                "prev_ids" => Arg::buf(&previous.ids),
-                "cur_n" => Arg::buf(&w.lists.counts),
-                "cur_ids" => Arg::buf(&w.lists.ids),
-                "history" => w.history.as_ref()?.arg(),
-                _ => return self.solver_arg(name, false),
-            });
-        }
-        let previous = s.previous_lists.as_ref()?;
-        let current = self.search.lists();
+            (
+                &w.lists,
+                w.previous_lists.as_ref()?,
+                w.history.as_ref()?,
+                w.history_prev.as_ref()?,
+            )
+        } else {
+            (
+                self.search.lists(),
+                s.previous_lists.as_ref()?,
+                s.history.as_ref()?,
+                s.history_prev.as_ref()?,
+            )
+        };
         Some(match name {
             "prev_start" => Arg::buf(&previous.starts),
             "prev_ids" => Arg::buf(&previous.ids),
-            "prev_hist" => s.history_prev.as_ref()?.arg(),
+            "prev_hist" => history_prev.arg(),
             "cur_start" => Arg::buf(&current.starts),
             "cur_ids" => Arg::buf(&current.ids),
-            "cur_hist" | "history" => s.history.as_ref()?.arg(),
+            "cur_hist" | "history" => history.arg(),
             _ => return self.solver_arg(name, false),
         })
     }
@@ -91,7 +93,7 @@ impl Simulation {
             "n_bodies" => w.map(|w| Arg::U32(w.bodies as u32)),
             "n_wall_materials" => w.map(|w| Arg::U32(w.materials as u32)),
             "wall_pair_table" => w.map(|w| w.pair_table.arg()),
-            "wall_n" => w.map(|w| Arg::buf(&w.lists.counts)),
+            "wall_start" => w.map(|w| Arg::buf(&w.lists.starts)),
             "wall_ids" => w.map(|w| Arg::buf(&w.lists.ids)),
             "wall_history" => w.and_then(|w| w.history.as_ref()).map(|h| h.arg()),
             "mesh_origin_cell" => mesh.map(|m| m.origin_cell.arg()),
@@ -149,29 +151,42 @@ impl Simulation {
     /// the previous ones (not when a frozen evaluation is finished: they were saved before it).
     pub(crate) fn contacts_and_forces_saving(&mut self, spring: bool, save: bool) -> Result<()> {
         let n = self.n as usize;
-        if save {
-            if let Some(k) = &self.kernels.save_list {
+        // The save and remap kernels serve the particles' and the walls' lists.
+        let lists: &[bool] = if self.state.walls.is_some() {
+            &[false, true]
+        } else {
+            &[false]
+        };
+        if save && let Some(k) = &self.kernels.save_list {
+            for &walls in lists {
                 // One work item per entry of the storage and per first entry.
-                let items = self.list_storage().max(n + 1);
-                self.launch(k, &k.args(|name| self.list_arg(name, false))?, items)?;
-            }
-            if let Some(k) = &self.kernels.save_wall_list {
-                self.launch(k, &k.args(|name| self.list_arg(name, true))?, n)?;
+                let items = self.storage_of(walls).max(n + 1);
+                self.launch(k, &k.args(|name| self.list_arg(name, walls))?, items)?;
             }
         }
         // The search reads the rebuild word too; it writes the lists the forces read.
         let state = &self.state;
         self.search
             .run_gated(&state.positions, Some(&state.skin_state))?;
-        if let Some(k) = &self.kernels.find_walls {
-            let args = k.args(|name| self.solver_arg(name, spring))?;
-            self.launch(k, &args, n)?;
+        if let (Some(count), Some(fill), Some(w)) = (
+            &self.kernels.count_walls,
+            &self.kernels.fill_walls,
+            &self.state.walls,
+        ) {
+            self.launch(count, &count.args(|name| self.solver_arg(name, spring))?, n)?;
+            // Each particle's first entry, by the contact search's prefix sum.
+            self.search
+                .scan_gated(&w.lists.starts, n as u64 + 1, &self.state.skin_state)?;
+            let args = fill.args(|name| match name {
+                "storage" => Some(Arg::U32(w.lists.storage() as u32)),
+                _ => self.solver_arg(name, spring),
+            })?;
+            self.launch(fill, &args, n)?;
         }
         if let Some(k) = &self.kernels.remap {
-            self.launch(k, &k.args(|name| self.list_arg(name, false))?, n)?;
-        }
-        if let Some(k) = &self.kernels.remap_walls {
-            self.launch(k, &k.args(|name| self.list_arg(name, true))?, n)?;
+            for &walls in lists {
+                self.launch(k, &k.args(|name| self.list_arg(name, walls))?, n)?;
+            }
         }
         let k = &self.kernels.mark_built;
         self.launch(k, &k.args(|name| self.solver_arg(name, spring))?, n)?;

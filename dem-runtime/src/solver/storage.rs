@@ -7,10 +7,84 @@
 //! stopped (its drift and wall motion had run) and runs the steps enqueued after it again. So no
 //! step runs on truncated lists, and the run continues as if the storage had been large enough.
 
+use dem_codegen::Precision;
+
+use crate::cl::buffer::DeviceBuffer;
+use crate::cl::device::Device;
 use crate::cl::memory::Category;
 use crate::cl::real::Real3Buffer;
 use crate::error::{DemError, Result};
 use crate::solver::Simulation;
+
+/// The entries a frozen rebuild needed: of the contact lists and of the wall lists (0 where
+/// that list fitted).
+pub(crate) type Needed = [u32; 2];
+
+/// One list's buffers that grow with its storage: the ids, and with friction the springs, the
+/// saved ids and the saved springs (the saved ones copied over).
+struct Growing<'a> {
+    ids: &'a mut DeviceBuffer<u32>,
+    history: Option<&'a mut Real3Buffer>,
+    previous_ids: Option<&'a mut DeviceBuffer<u32>>,
+    history_prev: Option<&'a mut Real3Buffer>,
+    /// Buffer names, for the memory report: ids, springs, saved ids, saved springs.
+    names: [&'static str; 4],
+}
+
+impl Growing<'_> {
+    /// Reallocates every buffer at `entries` (the queue finished: nothing uses the old ones).
+    fn grow(self, device: &Device, precision: Precision, entries: usize) -> Result<()> {
+        let category = Category::Contacts;
+        let ids = device.alloc(self.names[0], category, entries)?;
+        let history = match &self.history {
+            Some(_) => Some(Real3Buffer::alloc(
+                device,
+                precision,
+                self.names[1],
+                category,
+                entries,
+            )?),
+            None => None,
+        };
+        let previous_ids = match &self.previous_ids {
+            Some(old) => {
+                let mut grown = device.alloc(self.names[2], category, entries)?;
+                device.copy(old, &mut grown, old.len())?;
+                Some(grown)
+            }
+            None => None,
+        };
+        let history_prev = match &self.history_prev {
+            Some(old) => {
+                let mut grown =
+                    Real3Buffer::alloc(device, precision, self.names[3], category, entries)?;
+                old.copy_to(device, &mut grown, old.len())?;
+                Some(grown)
+            }
+            None => None,
+        };
+        device.finish()?;
+        *self.ids = ids;
+        if let (Some(h), Some(grown)) = (self.history, history) {
+            *h = grown;
+        }
+        if let (Some(p), Some(grown)) = (self.previous_ids, previous_ids) {
+            *p = grown;
+        }
+        if let (Some(h), Some(grown)) = (self.history_prev, history_prev) {
+            *h = grown;
+        }
+        Ok(())
+    }
+}
+
+/// The new storage for `needed` entries: a quarter more, never less than `now`, never more
+/// than `most` (the per-particle guard's bound, which the plan keeps within 32-bit indices).
+fn grown_size(needed: u32, now: usize, most: usize) -> usize {
+    (needed as usize + needed as usize / 4 + 64)
+        .max(now)
+        .min(most)
+}
 
 impl Simulation {
     /// Entries the compact contact lists' storage holds now.
@@ -18,10 +92,23 @@ impl Simulation {
         self.search.lists().storage()
     }
 
+    /// Entries the compact wall lists' storage holds now (0 without walls).
+    pub fn wall_list_storage(&self) -> usize {
+        self.state.walls.as_ref().map_or(0, |w| w.lists.storage())
+    }
+
+    /// Entries of the contact lists' (`walls` false) or the wall lists' storage.
+    pub(crate) fn storage_of(&self, walls: bool) -> usize {
+        match (&self.state.walls, walls) {
+            (Some(w), true) => w.lists.storage(),
+            _ => self.list_storage(),
+        }
+    }
+
     /// The entries a frozen rebuild needed, when the run is frozen (reads the rebuild word).
-    pub(crate) fn frozen_entries(&self) -> Result<Option<u32>> {
+    pub(crate) fn frozen_entries(&self) -> Result<Option<Needed>> {
         let word = self.device.read(&self.state.skin_state)?;
-        Ok((word[2] != 0).then_some(word[3]))
+        Ok((word[2] != 0).then_some([word[3], word[5]]))
     }
 
     /// [`DemError::ListsOutgrown`] while the run waits for its storage to grow (read from the
@@ -41,57 +128,58 @@ impl Simulation {
         Ok(self.step_base + u64::from(word[4]))
     }
 
-    /// Grows the lists' storage to hold `needed` entries and a quarter more, keeping the saved
-    /// (previous) lists the remap reads, and unfreezes the run with the rebuild still due.
-    pub(crate) fn grow_lists(&mut self, needed: u32) -> Result<()> {
-        // Never more than the lists can hold at their per-particle guard (which the plan keeps
-        // within 32-bit indices).
-        let most = self.n as usize * self.spec.contact_capacity as usize;
-        let entries = (needed as usize + needed as usize / 4 + 64)
-            .max(self.list_storage())
-            .min(most);
+    /// Grows the storage of the lists that needed more (`needed`: contact and wall entries) to
+    /// hold them and a quarter more, keeping the saved (previous) lists the remap reads, and
+    /// unfreezes the run with the rebuild still due.
+    pub(crate) fn grow_lists(&mut self, needed: Needed) -> Result<()> {
         let d = self.device.clone();
-        let category = Category::Contacts;
         let precision = self.spec.precision;
+        let n = self.n as usize;
         // Nothing queued may still use the buffers replaced below.
         d.finish()?;
-        // The new lists are written by the rebuild; the saved ones are copied over (and the
-        // queue finished before the old buffers go).
-        let ids = d.alloc("contact_ids", category, entries)?;
-        let history = match &self.state.history {
-            Some(_) => Some(Real3Buffer::alloc(
-                &d, precision, "history", category, entries,
-            )?),
-            None => None,
-        };
-        let previous_ids = match &self.state.previous_lists {
-            Some(previous) => {
-                let mut grown = d.alloc("contact_prev_ids", category, entries)?;
-                d.copy(&previous.ids, &mut grown, previous.ids.len())?;
-                Some(grown)
+        if needed[0] as usize > self.list_storage() {
+            let entries = grown_size(
+                needed[0],
+                self.list_storage(),
+                n * self.spec.contact_capacity as usize,
+            );
+            let s = &mut self.state;
+            Growing {
+                ids: &mut self.search.lists_mut().ids,
+                history: s.history.as_mut(),
+                previous_ids: s.previous_lists.as_mut().map(|p| &mut p.ids),
+                history_prev: s.history_prev.as_mut(),
+                names: ["contact_ids", "history", "contact_prev_ids", "history_prev"],
             }
-            None => None,
-        };
-        let history_prev = match &self.state.history_prev {
-            Some(h) => {
-                let mut grown =
-                    Real3Buffer::alloc(&d, precision, "history_prev", category, entries)?;
-                h.copy_to(&d, &mut grown, h.len())?;
-                Some(grown)
-            }
-            None => None,
-        };
-        d.finish()?;
-        self.search.lists_mut().ids = ids;
-        self.state.history = history;
-        if let (Some(previous), Some(grown)) = (&mut self.state.previous_lists, previous_ids) {
-            previous.ids = grown;
+            .grow(&d, precision, entries)?;
         }
-        self.state.history_prev = history_prev;
+        if let Some(w) = &mut self.state.walls
+            && needed[1] as usize > w.lists.storage()
+        {
+            let entries = grown_size(
+                needed[1],
+                w.lists.storage(),
+                n * self.spec.wall_contact_capacity as usize,
+            );
+            Growing {
+                ids: &mut w.lists.ids,
+                history: w.history.as_mut(),
+                previous_ids: w.previous_lists.as_mut().map(|p| &mut p.ids),
+                history_prev: w.history_prev.as_mut(),
+                names: [
+                    "wall_contact_ids",
+                    "wall_history",
+                    "wall_contact_prev_ids",
+                    "wall_history_prev",
+                ],
+            }
+            .grow(&d, precision, entries)?;
+        }
         let mut word = d.read(&self.state.skin_state)?;
         word[0] = 1;
         word[2] = 0;
         word[3] = 0;
+        word[5] = 0;
         d.write(&mut self.state.skin_state, &word)?;
         Ok(())
     }
