@@ -142,7 +142,7 @@ impl ContactSearch {
         let mut guards = device.alloc_planned(memory, "guards")?;
         device.write(&mut guards, &cleared_guards())?;
         let mut always = device.alloc_planned(memory, plan::SEARCH_REBUILD_BUFFER)?;
-        device.write(&mut always, &[1u32, 0, 0, 0, 0, 0, 0, 0])?;
+        device.write(&mut always, &plan::REBUILD_START)?;
         let out = Outputs {
             lists: ContactListBuffers::planned(device, memory, "contact")?,
             potential_n: device.alloc_planned(memory, "potential_n")?,

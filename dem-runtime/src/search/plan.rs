@@ -41,13 +41,35 @@ pub struct SearchPlan {
     pub(crate) ugm: Option<UgmGrid>,
 }
 
-/// The rebuild word of a contact search run on its own (held at [1, 0, 0, 0]: every run
+/// The rebuild word of a contact search run on its own (held at [`REBUILD_START`]: every run
 /// searches; see templates/prelude.cl).
 pub(crate) const SEARCH_REBUILD_BUFFER: &str = "search_rebuild";
 
-/// Words of a rebuild word buffer (templates/prelude.cl: rebuild, rebuilds, frozen, needed,
-/// steps).
+/// Words of a rebuild word buffer, by index (templates/prelude.cl, which uses the same indices).
+pub(crate) mod rebuild_word {
+    /// The lists are rebuilt in this step.
+    pub(crate) const DUE: usize = 0;
+    /// Rebuilds counted.
+    pub(crate) const REBUILDS: usize = 1;
+    /// The lists outgrew their storage: no kernel runs until the host has grown it.
+    pub(crate) const FROZEN: usize = 2;
+    /// The contact-list entries the frozen rebuild needed.
+    pub(crate) const CONTACTS_NEEDED: usize = 3;
+    /// Steps whose lists were complete.
+    pub(crate) const STEPS: usize = 4;
+    /// The wall-list entries the frozen rebuild needed.
+    pub(crate) const WALLS_NEEDED: usize = 5;
+}
+
+/// Words of a rebuild word buffer.
 pub(crate) const REBUILD_WORDS: u64 = 8;
+
+/// A rebuild word at the start (and after a restore): a rebuild due, nothing counted.
+pub(crate) const REBUILD_START: [u32; REBUILD_WORDS as usize] = {
+    let mut word = [0; REBUILD_WORDS as usize];
+    word[rebuild_word::DUE] = 1;
+    word
+};
 
 impl SearchPlan {
     /// Plans a search of `particles` particles whose largest radius is `max_radius`.

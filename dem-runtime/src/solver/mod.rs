@@ -188,7 +188,7 @@ impl Simulation {
             // The guards are raised at rebuilds: the next step rebuilds, so that a run continued
             // after the error meets it again rather than stepping on truncated lists.
             let mut word = self.device.read(&self.state.skin_state)?;
-            word[0] = 1;
+            word[crate::search::plan::rebuild_word::DUE] = 1;
             self.device.write(&mut self.state.skin_state, &word)?;
         }
         checked

@@ -22,7 +22,7 @@ use crate::model::scene::Scene;
 use crate::model::walls::WallElements;
 use crate::search::lists::ContactListBuffers;
 use crate::search::options::SearchOptions;
-use crate::search::plan::SearchPlan;
+use crate::search::plan::{REBUILD_START, REBUILD_WORDS, SearchPlan};
 use crate::search::positions::{POSITIONS_BUFFER, Positions};
 use crate::solver::options::SimulationOptions;
 
@@ -137,9 +137,6 @@ pub(crate) struct SolverBuffers {
     pub(crate) skin_state: DeviceBuffer<u32>,
     pub(crate) walls: Option<WallBuffers>,
 }
-
-/// Words of the skin lists' state ([`SolverBuffers::skin_state`]; templates/prelude.cl).
-pub(crate) const SKIN_STATE_WORDS: u64 = crate::search::plan::REBUILD_WORDS;
 
 /// The planned entries of `n` particles' lists: `per_particle` each (at most the capacity), at
 /// least 64.
@@ -268,7 +265,7 @@ impl SimulationPlan {
         }
         memory.add("material", ps, n, 4);
         memory.add("reference", Category::Contacts, n, real4);
-        memory.add("skin_state", Category::Other, SKIN_STATE_WORDS, 4);
+        memory.add("skin_state", Category::Other, REBUILD_WORDS, 4);
         let pairs = materials::pair_table(&scene.materials, &scene.materials);
         memory.add("pair_table", Category::Other, pairs.len() as u64, real);
         if features.friction {
@@ -501,7 +498,7 @@ impl SimulationPlan {
         let reference = self.reals(device, "reference", None)?;
         let mut skin_state = self.alloc(device, "skin_state")?;
         // The first evaluation builds the lists.
-        device.write(&mut skin_state, &[1u32, 0, 0, 0, 0, 0, 0, 0])?;
+        device.write(&mut skin_state, &REBUILD_START)?;
         let walls = match &self.walls {
             Some(e) => Some(self.allocate_walls(device, scene, e)?),
             None => None,

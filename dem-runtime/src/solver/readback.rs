@@ -6,6 +6,7 @@ use crate::cl::buffer::DeviceBuffer;
 use crate::cl::launch::Arg;
 use crate::error::{DemError, Limit, Result};
 use crate::model::particles::ParticleStates;
+use crate::search::plan::rebuild_word;
 use crate::solver::Simulation;
 
 /// Contact totals of a state ([`Simulation::contact_counts`]).
@@ -140,7 +141,9 @@ impl Simulation {
     /// # Errors
     /// A transfer failure.
     pub fn rebuilds(&self) -> Result<u64> {
-        Ok(u64::from(self.device.read(&self.state.skin_state)?[1]))
+        Ok(u64::from(
+            self.device.read(&self.state.skin_state)?[rebuild_word::REBUILDS],
+        ))
     }
 
     /// The skin of the contact lists in m (0: rebuilt every step).

@@ -8,6 +8,7 @@ use crate::cl::real::Real4Buffer;
 use crate::error::{DemError, Result};
 use crate::io::checkpoint::{Checkpoint, RawState, SearchRecord};
 use crate::model::particles::Particle;
+use crate::search::plan::REBUILD_START;
 use crate::solver::Simulation;
 use crate::solver::options::{SimulationOptions, default_speed_bound};
 
@@ -361,7 +362,7 @@ impl Simulation {
         // The restored lists are rebuilt by the next evaluation (the checkpoint keeps no
         // reference positions); their histories are carried over by the rebuild. The device's
         // step counter starts again from the checkpoint's step.
-        d.write(&mut self.state.skin_state, &[1u32, 0, 0, 0, 0, 0, 0, 0])?;
+        d.write(&mut self.state.skin_state, &REBUILD_START)?;
         self.step_base = checkpoint.steps;
         let lists = self.search.lists_mut();
         d.write(&mut lists.starts, &starts)?;

@@ -14,6 +14,7 @@ use crate::cl::device::Device;
 use crate::cl::memory::Category;
 use crate::cl::real::Real3Buffer;
 use crate::error::{DemError, Result};
+use crate::search::plan::rebuild_word::{CONTACTS_NEEDED, DUE, FROZEN, STEPS, WALLS_NEEDED};
 use crate::solver::Simulation;
 
 /// The entries a frozen rebuild needed: of the contact lists and of the wall lists (0 where
@@ -108,7 +109,7 @@ impl Simulation {
     /// The entries a frozen rebuild needed, when the run is frozen (reads the rebuild word).
     pub(crate) fn frozen_entries(&self) -> Result<Option<Needed>> {
         let word = self.device.read(&self.state.skin_state)?;
-        Ok((word[2] != 0).then_some([word[3], word[5]]))
+        Ok((word[FROZEN] != 0).then_some([word[CONTACTS_NEEDED], word[WALLS_NEEDED]]))
     }
 
     /// [`DemError::ListsOutgrown`] while the run waits for its storage to grow (read from the
@@ -125,7 +126,7 @@ impl Simulation {
     /// Steps whose lists were complete, read from the device.
     fn device_steps(&self) -> Result<u64> {
         let word = self.device.read(&self.state.skin_state)?;
-        Ok(self.step_base + u64::from(word[4]))
+        Ok(self.step_base + u64::from(word[STEPS]))
     }
 
     /// Grows the storage of the lists that needed more (`needed`: contact and wall entries) to
@@ -176,10 +177,10 @@ impl Simulation {
             .grow(&d, precision, entries)?;
         }
         let mut word = d.read(&self.state.skin_state)?;
-        word[0] = 1;
-        word[2] = 0;
-        word[3] = 0;
-        word[5] = 0;
+        word[DUE] = 1;
+        word[FROZEN] = 0;
+        word[CONTACTS_NEEDED] = 0;
+        word[WALLS_NEEDED] = 0;
         d.write(&mut self.state.skin_state, &word)?;
         Ok(())
     }
