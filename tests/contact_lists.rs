@@ -9,8 +9,8 @@ mod common;
 
 use common::{Cloud, Rng, brute_force_pairs};
 use dem::runtime::{
-    Device, HashFunction, Material, Particle, Precision, Scene, SearchOptions, Simulation,
-    SimulationOptions, TableSize, TimeStepPolicy, Wall,
+    Device, HashFunction, Material, Particle, ParticleStates, Precision, Scene, SearchOptions,
+    Simulation, SimulationOptions, TableSize, TimeStepPolicy, Wall,
 };
 
 /// 343 spheres of radius 4.5 to 5.5 mm on a jittered lattice of 12 mm in a 9 cm box, moving at
@@ -50,6 +50,27 @@ fn scene(rng: &mut Rng) -> Scene {
         walls,
         gravity: [0.0; 3],
     }
+}
+
+/// The two runs' states are the same bit for bit: positions, velocities, angular velocities.
+fn assert_same_state(got: &ParticleStates, expected: &ParticleStates, what: &str) {
+    assert_eq!(got.positions, expected.positions, "{what}");
+    assert_eq!(got.velocities, expected.velocities, "{what}");
+    assert_eq!(
+        got.angular_velocities, expected.angular_velocities,
+        "{what}"
+    );
+}
+
+/// The cloud of `scene` contracting: every particle moving towards the centre (0.9 m/s at the
+/// faces), so that the lists hold more pairs step by step.
+fn contracting_cloud() -> Scene {
+    let mut rng = Rng::new(0xC011_A95E);
+    let mut scene = scene(&mut rng);
+    for p in &mut scene.particles {
+        p.velocity = p.position.map(|x| 20.0 * (0.045 - x));
+    }
+    scene
 }
 
 fn check(search: SearchOptions, precision: Precision, steps: u64) {
@@ -170,12 +191,7 @@ fn skin_lists_give_the_same_run_bit_for_bit() {
         // The wall moved 17 mm: it pushed the particles next to it.
         let pushed = every_step.velocities.iter().filter(|v| v[2] < -0.2).count();
         assert!(pushed > 10, "{pushed} particles pushed by the wall");
-        assert_eq!(skin.positions, every_step.positions, "{precision:?}");
-        assert_eq!(skin.velocities, every_step.velocities, "{precision:?}");
-        assert_eq!(
-            skin.angular_velocities, every_step.angular_velocities,
-            "{precision:?}"
-        );
+        assert_same_state(&skin, &every_step, &format!("{precision:?}"));
     }
 }
 
@@ -194,12 +210,7 @@ fn the_list_storage_grows_and_changes_nothing() {
         (Precision::F32, None),
         (Precision::F64, Some(3e-3)),
     ] {
-        let mut rng = Rng::new(0xC011_A95E);
-        let mut scene = scene(&mut rng);
-        for p in &mut scene.particles {
-            let towards = p.position.map(|x| 0.045 - x);
-            p.velocity = towards.map(|d| 20.0 * d); // 0.9 m/s at the faces
-        }
+        let scene = contracting_cloud();
         let run = |entries: f64| {
             let mut search = SearchOptions::igm(HashFunction::Morton, TableSize::S2);
             search.skin = skin;
@@ -243,12 +254,7 @@ fn the_list_storage_grows_and_changes_nothing() {
             );
         }
         assert_eq!(pairs, roomy_pairs, "{precision:?}");
-        assert_eq!(grown.positions, roomy.positions, "{precision:?}");
-        assert_eq!(grown.velocities, roomy.velocities, "{precision:?}");
-        assert_eq!(
-            grown.angular_velocities, roomy.angular_velocities,
-            "{precision:?}"
-        );
+        assert_same_state(&grown, &roomy, &format!("{precision:?}"));
     }
 }
 
@@ -258,11 +264,7 @@ fn the_list_storage_grows_and_changes_nothing() {
 #[test]
 fn outgrown_lists_are_settled_before_the_state_is_read() {
     let device = Device::from_env().expect("an OpenCL device (PoCL in CI)");
-    let mut rng = Rng::new(0xC011_A95E);
-    let mut scene = scene(&mut rng);
-    for p in &mut scene.particles {
-        p.velocity = p.position.map(|x| 20.0 * (0.045 - x));
-    }
+    let scene = contracting_cloud();
     let mut options = SimulationOptions::new(
         SearchOptions::igm(HashFunction::Morton, TableSize::S2),
         7e-5,
