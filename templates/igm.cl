@@ -2,7 +2,7 @@
 // counting sort: the keys are bucket indices below the table size, so one count, one prefix sum
 // over the table and one scatter give both the sorted PARTICLE_ID (kernel 2) and the bucket
 // bounds (kernel 3): bucket b holds sorted_id[bucket_start[b] .. bucket_start[b + 1]).
-// Every kernel of the search returns at once while rebuild[0] is 0: in a simulation the skin
+// Every kernel of the search returns at once while rebuild[REBUILD_DUE] is 0: in a simulation the skin
 // lists stand until a particle or a wall has moved half the skin (templates/solver.cl).
 
 // Zeroes the DEM_TABLE_SIZE + 1 bucket counters before kernel 1 counts into them, four per work
@@ -106,7 +106,7 @@ inline uint igm_visit(const uint i, __global const real4* pos_radius, const real
 // sorted; when the lists do not fit their storage, nothing is written and the run freezes.
 {{ self.signature(kernels::IGM_NARROW_FILL) }} {
     if (!dem_rebuilding(rebuild)) return;
-    if (dem_storage_full(contact_start[n], storage, rebuild, 3u)) return;
+    if (dem_storage_full(contact_start[n], storage, rebuild, REBUILD_CONTACTS_NEEDED)) return;
     const uint t = get_global_id(0);
     if (t >= n) return;
     const uint i = sorted_id[t];

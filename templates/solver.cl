@@ -3,6 +3,13 @@
 // rolling resistance,{% endif %}{% if walls %} walls,{% endif %} gravity, velocity Verlet.
 // Absent physics is not generated: this program has {% if !friction %}no tangential history, {% endif %}{% if !rotation %}no angular update, {% endif %}{% if !walls %}no wall code, {% endif %}as the scene needs.
 
+// The solver's arithmetic may contract a*b+c into fma (fewer instructions, as deterministic);
+// the contact tests keep the exact arithmetic of the contact search and of the host twins: the
+// prelude's dem_within, and the wall geometry below (closest point, overlap, candidates), where
+// contraction is off again. The seam tolerance of dem_wall_accept is contracted: it has no
+// host twin, and the forces and the diagnostic count share it.
+#pragma OPENCL FP_CONTRACT ON
+
 // Pair table: PAIR_STRIDE reals per (material, material) pair, see dem-runtime/src/materials.rs.
 #define PAIR_STRIDE 8
 #define PAIR_E_STAR 0
@@ -23,10 +30,12 @@ typedef struct {
 // Hertz normal force magnitude (positive = repulsive) with damping alpha * sqrt(m* k) * delta^1/4 * vn,
 // k = 4/3 E* sqrt(R*). The total is not clipped at zero: a brief pull at the end of a contact is what
 // makes the realised restitution equal the input (see the README).
-inline real dem_normal_force(const real delta, const real vn, const real r_star, const real m_star,
+// sqrt_r_star and sqrt_delta are the square roots of R* and delta (the tangential stiffness
+// needs them too).
+inline real dem_normal_force(const real delta, const real sqrt_delta, const real vn,
+                             const real sqrt_r_star, const real m_star,
                              __global const real* pair) {
-    const real k = (real)(4.0 / 3.0) * pair[PAIR_E_STAR] * sqrt(r_star);
-    const real sqrt_delta = sqrt(delta);
+    const real k = (real)(4.0 / 3.0) * pair[PAIR_E_STAR] * sqrt_r_star;
     return k * delta * sqrt_delta + pair[PAIR_ALPHA_N] * sqrt(m_star * k) * sqrt(sqrt_delta) * vn;
 }
 
@@ -44,7 +53,9 @@ inline dem_wrench dem_contact(const real3 n, const real delta, const real3 v_hal
                               const real spring_dt{% if friction %}, __global real* xi_slot{% endif %}{% if rolling %},
                               const real3 omega_rel{% endif %}) {
     const real vn = dot(v_full, n);
-    const real fn = dem_normal_force(delta, vn, r_star, m_star, pair);
+    const real sqrt_delta = sqrt(delta);
+    const real sqrt_r_star = sqrt(r_star);
+    const real fn = dem_normal_force(delta, sqrt_delta, vn, sqrt_r_star, m_star, pair);
     dem_wrench w;
     w.force = -fn * n;
 {% if rotation %}    w.torque = (real3)(0, 0, 0);
@@ -52,20 +63,20 @@ inline dem_wrench dem_contact(const real3 n, const real delta, const real3 v_hal
     const real3 vt_half = v_half - dot(v_half, n) * n;
     real3 xi = vload3(0, xi_slot);
     // Rotate the stored displacement into the current tangent plane, keeping its length.
-    const real xi_len = length(xi);
+    const real xi_len2 = dot(xi, xi);
     xi -= dot(xi, n) * n;
-    const real xi_proj = length(xi);
-    if (xi_proj > (real)0) xi *= xi_len / xi_proj;
+    const real xi_proj2 = dot(xi, xi);
+    if (xi_proj2 > (real)0) xi *= sqrt(xi_len2 / xi_proj2);
     xi += vt_half * spring_dt;
-    const real kt = (real)8 * pair[PAIR_G_STAR] * sqrt(r_star * delta);
+    const real kt = (real)8 * pair[PAIR_G_STAR] * sqrt_r_star * sqrt_delta;
     const real gamma_t = pair[PAIR_GAMMA_T] * sqrt(kt * m_star);
     real3 ft = -kt * xi - gamma_t * vt;
-    const real ft_len = length(ft);
+    const real ft_len2 = dot(ft, ft);
     const real cap = pair[PAIR_MU] * fmax(fn, (real)0);
-    if (ft_len > cap) {
+    if (ft_len2 > cap * cap) {
         // Gross sliding: cap at mu |Fn| and scale the spring back to carry exactly the capped force.
-        ft = ft_len > (real)0 ? ft * (cap / ft_len) : ft;
-        xi = -ft / kt;
+        ft *= cap / sqrt(ft_len2);
+        xi = ft * ((real)-1 / kt);
     }
     vstore3(xi, 0, xi_slot);
     w.force += ft;
@@ -110,28 +121,31 @@ inline dem_wrench dem_contact(const real3 n, const real delta, const real3 v_hal
 // elements closer than r + skin); the lists stand while no particle has moved more than
 // `trigger` (a little under half the skin) and no wall body more than `trigger` since they were
 // built, so that every pair that touches is listed. The drift and the wall motion raise
-// rebuild[0] when one has; every kernel of a rebuild runs only then. rebuild[1] counts the
+// the word REBUILD_DUE when one has; every kernel of a rebuild runs only then. REBUILD_COUNT counts the
 // rebuilds. A skin of 0 rebuilds every step (`always`).
 
-// At a rebuild: the positions the lists were built from.
+// At a rebuild: the positions the lists were built from{% if friction %}, and every entry's spring marked as
+// possibly non-zero (the forces clear the marks of listed pairs that do not touch){% endif %}.
 {{ self.signature(kernels::DEM_MARK_BUILT) }} {
     if (!dem_rebuilding(rebuild)) return;
     const uint i = get_global_id(0);
     if (i >= n) return;
     reference[i] = pos_radius[i];
-}
+{% if friction %}    touched[i] = 0xffffffffu;
+{% endif %}}
 
-// One work item, after every kernel of the step's rebuild: the step counted (rebuild[4], the steps
+// One work item, after every kernel of the step's rebuild: the step counted (STEPS, the steps
 // whose lists were complete), the rebuild counted and the word cleared for the next step{% if walls %}; the wall offsets the lists were built from kept{% endif %}.
 {{ self.signature(kernels::DEM_END_REBUILD) }} {
     if (get_global_id(0) != 0 || dem_frozen(rebuild)) return;
-    rebuild[4] += stepping;
-    if (rebuild[0] != 0u) {
-        rebuild[1] += 1u;
+    rebuild[REBUILD_STEPS] += stepping;
+    if (rebuild[REBUILD_DUE] != 0u) {
+        rebuild[REBUILD_COUNT] += 1u;
 {% if walls %}        for (uint b = 0; b < n_bodies; ++b) body_reference[b] = body_offset[b];
 {% endif %}    }
-    rebuild[0] = always;
+    rebuild[REBUILD_DUE] = always;
 }
+#pragma OPENCL FP_CONTRACT OFF
 {% if walls %}
 // Wall elements: 6 real4 each. [0] = unit normal (xyz) and offset d (w) of the element's plane;
 // [1..4] = vertices (xyz); [5] unused. wall_info = (kind, vertex count, body, material);
@@ -272,10 +286,10 @@ inline uint dem_wall_visit(const real4 pr, const real skin, __global const real4
 }
 
 // Fill pass (after the prefix sum): each particle's candidates at its first entry; when they do
-// not fit their storage, nothing is written and the run freezes (rebuild[5]: the entries needed).
+// not fit their storage, nothing is written and the run freezes (WALLS_NEEDED: the entries needed).
 {{ self.signature(kernels::DEM_FILL_WALL_CONTACTS) }} {
     if (!dem_rebuilding(rebuild)) return;
-    if (dem_storage_full(wall_start[n], storage, rebuild, 5u)) return;
+    if (dem_storage_full(wall_start[n], storage, rebuild, REBUILD_WALLS_NEEDED)) return;
     const uint i = get_global_id(0);
     if (i >= n) return;
     const uint first = wall_start[i];
@@ -294,19 +308,98 @@ inline uint dem_wall_visit(const real4 pr, const real skin, __global const real4
     body_velocity[b] = (real4)(v, (real)0);
     body_offset[b].xyz += dt * v;
     const real3 moved = body_offset[b].xyz - body_reference[b].xyz;
-    if (dot(moved, moved) > trigger * trigger) atomic_or(&rebuild[0], 1u);
+    if (dot(moved, moved) > trigger * trigger) atomic_or(&rebuild[REBUILD_DUE], 1u);
 }{% else %}// Moves every wall body by its prescribed velocity.
 {{ self.signature(kernels::DEM_MOVE_WALLS) }} {
     const uint b = get_global_id(0);
     if (b >= n_bodies || dem_frozen(rebuild)) return;
     body_offset[b].xyz += dt * body_velocity[b].xyz;
     const real3 moved = body_offset[b].xyz - body_reference[b].xyz;
-    if (dot(moved, moved) > trigger * trigger) atomic_or(&rebuild[0], 1u);
+    if (dot(moved, moved) > trigger * trigger) atomic_or(&rebuild[REBUILD_DUE], 1u);
 }{% endif %}
 {% endif %}
+#pragma OPENCL FP_CONTRACT ON
+{% if walls %}
+// Overlap of a sphere (centre x, radius r) with the element of its wall-list entry wbase + k
+// (dem_wall_overlap with the element's body displacement removed); the element's info too.
+inline bool dem_wall_entry_overlap(const real3 x, const real r, const ulong wbase, const uint k,
+                                   __global const uint* wall_ids, __global const real4* wall_geom,
+                                   __global const uint4* wall_info,
+                                   __global const real4* body_offset, uint4* info, real* delta,
+                                   real3* normal, real3* point, bool* on_face) {
+    const uint e = wall_ids[wbase + k];
+    *info = wall_info[e];
+    return dem_wall_overlap(x - body_offset[info->z].xyz, r, wall_geom + 6 * e, *info, delta,
+                            normal, point, on_face);
+}
+
+// The wall contacts of a sphere (centre x, radius r) among its listed elements (wall_ids from
+// wbase, nw of them): the entries k it overlaps, into `accepted` in list order, with their
+// overlaps and unit normals (into `deltas` and `normals`); returns how many.{% if friction %} The springs of the listed elements it does not overlap are zeroed (when `wall_history`
+// is not null: the forces, not the diagnostic count).{% endif %} Where walls meet (triangles of a mesh, polygons side by side), a
+// sphere touches several elements at one place. An edge or vertex contact whose point lies on an
+// element the sphere touches with its face is dropped (a seam of a flat or concave surface), and
+// contacts at the same point (an edge or vertex shared by elements) count once; a convex edge
+// elsewhere stays a contact. Points are compared in world coordinates within a tolerance of the
+// radius and the precision.
+inline uint dem_wall_accept(const real3 x, const real r, const ulong wbase, const uint nw,
+                            __global const uint* wall_ids, __global const real4* wall_geom,
+                            __global const uint4* wall_info, __global const real4* body_offset{% if friction %},
+                            __global real* wall_history{% endif %}, uint* accepted, real* deltas,
+                            real3* normals) {
+    uint faces[DEM_WALL_CAPACITY];
+    uint n_faces = 0;
+    for (uint k = 0; k < nw; ++k) {
+        uint4 info;
+        real delta;
+        real3 nrm, point;
+        bool on_face;
+        if (dem_wall_entry_overlap(x, r, wbase, k, wall_ids, wall_geom, wall_info, body_offset,
+                                   &info, &delta, &nrm, &point, &on_face) && on_face) {
+            faces[n_faces++] = wall_ids[wbase + k];
+        }
+    }
+    const real scale = fmax(fabs(x.x), fmax(fabs(x.y), fabs(x.z))) + r;
+    const real tol = (real)1e-6 * r + (real)16 * REAL_EPSILON * scale;
+    real3 points[DEM_WALL_CAPACITY];
+    uint n_points = 0;
+    for (uint k = 0; k < nw; ++k) {
+        uint4 info;
+        real delta;
+        real3 nrm, point;
+        bool on_face;
+        if (!dem_wall_entry_overlap(x, r, wbase, k, wall_ids, wall_geom, wall_info, body_offset,
+                                    &info, &delta, &nrm, &point, &on_face)) {
+{% if friction %}            if (wall_history) vstore3((real3)(0), wbase + k, wall_history);
+{% endif %}            continue;
+        }
+        const real3 world = point + body_offset[info.z].xyz;
+        bool skip = false;
+        if (!on_face) {
+            for (uint b = 0; b < n_faces && !skip; ++b) {
+                const uint4 fi = wall_info[faces[b]];
+                const real3 q = world - body_offset[fi.z].xyz;
+                bool face_flag;
+                const real3 d = dem_wall_closest(q, wall_geom + 6 * faces[b], fi, &face_flag) - q;
+                skip = dot(d, d) < tol * tol;
+            }
+        }
+        for (uint b = 0; b < n_points && !skip; ++b) {
+            const real3 d = points[b] - world;
+            skip = dot(d, d) < tol * tol;
+        }
+        if (skip) continue;
+        accepted[n_points] = k;
+        deltas[n_points] = delta;
+        normals[n_points] = nrm;
+        points[n_points++] = world;
+    }
+    return n_points;
+}
+{% endif %}
 // A diagnostic read back on request, not part of a step: per particle, the listed partners it
-// touches (the search's exact test, as the forces select them){% if walls %} and the listed wall elements it
-// overlaps{% endif %}.
+// touches (the search's exact test, as the forces select them){% if walls %} and its wall contacts (as the
+// forces count them: seams and shared points once){% endif %}.
 {{ self.signature(kernels::DEM_COUNT_CONTACTS) }} {
     const uint i = get_global_id(0);
     if (i >= n) return;
@@ -317,19 +410,12 @@ inline uint dem_wall_visit(const real4 pr, const real skin, __global const real4
         if (dem_within(pr, pos_radius[contact_ids[k]], (real)0)) ++touching;
     }
     particle_contacts[i] = touching;
-{% if walls %}    const ulong wbase = wall_start[i];
-    const uint nw = wall_start[i + 1u] - wall_start[i];
-    uint overlapping = 0;
-    for (uint k = 0; k < nw; ++k) {
-        const uint e = wall_ids[wbase + k];
-        const uint4 info = wall_info[e];
-        real delta;
-        real3 nrm, point;
-        bool on_face;
-        if (dem_wall_overlap(pr.xyz - body_offset[info.z].xyz, pr.w, wall_geom + 6 * e, info, &delta,
-                             &nrm, &point, &on_face)) ++overlapping;
-    }
-    wall_contacts[i] = overlapping;
+{% if walls %}    uint accepted[DEM_WALL_CAPACITY];
+    real deltas[DEM_WALL_CAPACITY];
+    real3 normals[DEM_WALL_CAPACITY];
+    wall_contacts[i] = dem_wall_accept(pr.xyz, pr.w, wall_start[i], wall_start[i + 1u] - wall_start[i],
+                                       wall_ids, wall_geom, wall_info, body_offset{% if friction %},
+                                       (__global real*)0{% endif %}, accepted, deltas, normals);
 {% endif %}}
 
 // Force{% if rotation %} and torque{% endif %} on every particle: gravity plus its contacts (each particle sums its own
@@ -363,22 +449,31 @@ inline uint dem_wall_visit(const real4 pr, const real skin, __global const real4
     real worst_overlap = (real)0;{% if walls %}
     real worst_wall_overlap = (real)0;{% endif %}
 {% if rotation %}    real3 t = (real3)(0, 0, 0);
-{% endif %}    const uint end = contact_start[i + 1u];
-    for (uint k = contact_start[i]; k < end; ++k) {
+{% endif %}    const uint first = contact_start[i];
+    const uint end = contact_start[i + 1u];
+{% if friction %}    // Bit k - first: entry k's spring may be non-zero (entries past the 32nd have no bit and
+    // are zeroed whenever they do not touch).
+    uint marks = touched[i];
+{% endif %}    for (uint k = first; k < end; ++k) {
         const uint j = contact_ids[k];
         const real4 prj = pos_radius[j];
-        const real4 vmj = vel_inv_mass[j];
         // A listed pair that does not touch (the search's exact test) carries no force, and its
         // spring starts from zero when it touches again.
         const bool touching = dem_within(pr, prj, (real)0);
         const real3 d = prj.xyz - x;
         const real dist = touching ? length(d) : (real)0;
         const real delta = r + prj.w - dist;
-        if (!touching || !(delta > (real)0) || !(dist > (real)0)) {
-{% if friction %}            vstore3((real3)(0), k, history);
+{% if friction %}        const uint bit = k - first < 32u ? 1u << (k - first) : 0u;
+{% endif %}        if (!touching || !(delta > (real)0) || !(dist > (real)0)) {
+{% if friction %}            // Written only while it may be non-zero: a pair apart stays zero without a store.
+            if (bit == 0u || (marks & bit) != 0u) vstore3((real3)(0), k, history);
+            marks &= ~bit;
 {% endif %}            continue;
         }
-        const real3 nrm = d / dist;
+{% if friction %}        marks |= bit;
+{% endif %}        // The partner's state is gathered only for a contact.
+        const real4 vmj = vel_inv_mass[j];
+        const real3 nrm = d * ((real)1 / dist);
         worst_overlap = fmax(worst_overlap, delta / fmin(r, prj.w));
         const real3 vj_full = vmj.xyz + (half_dt * vmj.w) * force_prev[j].xyz;
 {% if rotation %}        const real4 wmj = omega_inv_inertia[j];
@@ -392,8 +487,7 @@ inline uint dem_wall_visit(const real4 pr, const real skin, __global const real4
 {% else %}        const real3 v_half = v - vmj.xyz;
         const real3 v_rel_full = v_full - vj_full;
 {% endif %}
-        const real mj = (real)1 / vmj.w;
-        const real m_star = m * mj / (m + mj);
+        const real m_star = (real)1 / (vm.w + vmj.w);
         const real r_star = r * prj.w / (r + prj.w);
         const dem_wrench c = dem_contact(nrm, delta, v_half, v_rel_full, r, r_star, m_star,
                                          pair_table + PAIR_STRIDE * (mat * n_materials + material[j]), spring_dt{% if friction %},
@@ -403,57 +497,17 @@ inline uint dem_wall_visit(const real4 pr, const real skin, __global const real4
 {% endif %}    }
 {% if walls %}    const ulong wbase = wall_start[i];
     const uint nw = wall_start[i + 1u] - wall_start[i];
-    // Where walls meet (triangles of a mesh, polygons side by side), a sphere touches several
-    // elements at one place. An edge or vertex contact whose point lies on an element the sphere
-    // touches with its face is dropped (a seam of a flat or concave surface), and contacts at the
-    // same point (an edge or vertex shared by elements) count once; a convex edge elsewhere
-    // stays a contact. Points are compared in world coordinates within a tolerance of the radius
-    // and the precision.
-    uint faces[DEM_WALL_CAPACITY];
-    uint n_faces = 0;
-    for (uint k = 0; k < nw; ++k) {
-        const uint e = wall_ids[wbase + k];
-        const uint4 info = wall_info[e];
-        real delta;
-        real3 nrm, point;
-        bool on_face;
-        if (dem_wall_overlap(x - body_offset[info.z].xyz, r, wall_geom + 6 * e, info, &delta, &nrm,
-                             &point, &on_face) && on_face) {
-            faces[n_faces++] = e;
-        }
-    }
-    const real scale = fmax(fabs(x.x), fmax(fabs(x.y), fabs(x.z))) + r;
-    const real tol = (real)1e-6 * r + (real)16 * REAL_EPSILON * scale;
-    real3 points[DEM_WALL_CAPACITY];
-    uint n_points = 0;
-    for (uint k = 0; k < nw; ++k) {
-        const uint e = wall_ids[wbase + k];
-        const uint4 info = wall_info[e];
-        const real3 p = x - body_offset[info.z].xyz;
-        real delta;
-        real3 nrm, point;
-        bool on_face;
-        if (!dem_wall_overlap(p, r, wall_geom + 6 * e, info, &delta, &nrm, &point, &on_face)) {
-{% if friction %}            vstore3((real3)(0), wbase + k, wall_history);
-{% endif %}            continue;
-        }
-        const real3 world = point + body_offset[info.z].xyz;
-        bool skip = false;
-        if (!on_face) {
-            for (uint b = 0; b < n_faces && !skip; ++b) {
-                const uint4 fi = wall_info[faces[b]];
-                const real3 q = world - body_offset[fi.z].xyz;
-                bool face_flag;
-                const real3 d = dem_wall_closest(q, wall_geom + 6 * faces[b], fi, &face_flag) - q;
-                skip = dot(d, d) < tol * tol;
-            }
-        }
-        for (uint b = 0; b < n_points && !skip; ++b) {
-            const real3 d = points[b] - world;
-            skip = dot(d, d) < tol * tol;
-        }
-        if (skip) continue;
-        points[n_points++] = world;
+    uint accepted[DEM_WALL_CAPACITY];
+    real deltas[DEM_WALL_CAPACITY];
+    real3 normals[DEM_WALL_CAPACITY];
+    const uint n_accepted = dem_wall_accept(x, r, wbase, nw, wall_ids, wall_geom, wall_info,
+                                            body_offset{% if friction %}, wall_history{% endif %}, accepted,
+                                            deltas, normals);
+    for (uint a = 0; a < n_accepted; ++a) {
+        const uint k = accepted[a];
+        const uint4 info = wall_info[wall_ids[wbase + k]];
+        const real delta = deltas[a];
+        const real3 nrm = normals[a];
         worst_wall_overlap = fmax(worst_wall_overlap, delta / r);
         const real3 v_wall = body_velocity[info.z].xyz;
 {% if rotation %}        const real3 v_half = (v + cross(w, r * nrm)) - v_wall;
@@ -497,34 +551,54 @@ inline uint dem_wall_visit(const real4 pr, const real skin, __global const real4
     }
     force[i] = (real4)(f, (real)0);
 {% if rotation %}    torque[i] = (real4)(t, (real)0);
+{% endif %}{% if friction %}    touched[i] = marks;
 {% endif %}}
 
-// Velocity Verlet, first half: v += dt/2 a; x += dt v{% if rotation %}; w += dt/2 T/I{% endif %}; the skin lists' rebuild
-// raised when the particle has moved more than `trigger` since they were built.
-{{ self.signature(kernels::DEM_KICK_DRIFT) }} {
-    const uint i = get_global_id(0);
-    if (i >= n || dem_frozen(rebuild)) return;
+// Velocity Verlet's half kick of particle i: v += dt/2 a{% if rotation %}, w += dt/2 T/I{% endif %}, with the forces at its positions.
+inline void dem_half_kick(const uint i, const real dt, __global real4* vel_inv_mass,
+                          __global const real4* force{% if rotation %},
+                          __global real4* omega_inv_inertia, __global const real4* torque{% endif %}) {
     real4 vm = vel_inv_mass[i];
     vm.xyz += ((real)0.5 * dt * vm.w) * force[i].xyz;
     vel_inv_mass[i] = vm;
-    real4 pr = pos_radius[i];
-    pr.xyz += dt * vm.xyz;
-    pos_radius[i] = pr;
-    const real3 moved = pr.xyz - reference[i].xyz;
-    if (dot(moved, moved) > trigger * trigger) atomic_or(&rebuild[0], 1u);
 {% if rotation %}    real4 wi = omega_inv_inertia[i];
     wi.xyz += ((real)0.5 * dt * wi.w) * torque[i].xyz;
     omega_inv_inertia[i] = wi;
 {% endif %}}
+
+// Velocity Verlet's drift of particle i: x += dt v; the skin lists' rebuild raised when the
+// particle has moved more than `trigger` since they were built.
+inline void dem_drift(const uint i, const real dt, __global real4* pos_radius,
+                      __global const real4* vel_inv_mass, __global const real4* reference,
+                      const real trigger, __global uint* rebuild) {
+    real4 pr = pos_radius[i];
+    pr.xyz += dt * vel_inv_mass[i].xyz;
+    pos_radius[i] = pr;
+    const real3 moved = pr.xyz - reference[i].xyz;
+    if (dot(moved, moved) > trigger * trigger) atomic_or(&rebuild[REBUILD_DUE], 1u);
+}
+
+// Velocity Verlet, first half: the half kick and the drift.
+{{ self.signature(kernels::DEM_KICK_DRIFT) }} {
+    const uint i = get_global_id(0);
+    if (i >= n || dem_frozen(rebuild)) return;
+    dem_half_kick(i, dt, vel_inv_mass, force{% if rotation %}, omega_inv_inertia, torque{% endif %});
+    dem_drift(i, dt, pos_radius, vel_inv_mass, reference, trigger, rebuild);
+}
+
+// Between two steps that `run` enqueues: the last half kick of the first and the half kick and
+// drift of the second in one pass, with the same arithmetic as dem_kick then dem_kick_drift.
+{{ self.signature(kernels::DEM_KICK_KICK_DRIFT) }} {
+    const uint i = get_global_id(0);
+    if (i >= n || dem_frozen(rebuild)) return;
+    dem_half_kick(i, dt, vel_inv_mass, force{% if rotation %}, omega_inv_inertia, torque{% endif %});
+    dem_half_kick(i, dt, vel_inv_mass, force{% if rotation %}, omega_inv_inertia, torque{% endif %});
+    dem_drift(i, dt, pos_radius, vel_inv_mass, reference, trigger, rebuild);
+}
 
 // Velocity Verlet, second half: v += dt/2 a with the forces at the new positions.
 {{ self.signature(kernels::DEM_KICK) }} {
     const uint i = get_global_id(0);
     if (i >= n || dem_frozen(rebuild)) return;
-    real4 vm = vel_inv_mass[i];
-    vm.xyz += ((real)0.5 * dt * vm.w) * force[i].xyz;
-    vel_inv_mass[i] = vm;
-{% if rotation %}    real4 wi = omega_inv_inertia[i];
-    wi.xyz += ((real)0.5 * dt * wi.w) * torque[i].xyz;
-    omega_inv_inertia[i] = wi;
-{% endif %}}
+    dem_half_kick(i, dt, vel_inv_mass, force{% if rotation %}, omega_inv_inertia, torque{% endif %});
+}

@@ -1,6 +1,6 @@
 // Uniform grid method (baseline): a dense {{ ugm_dims[0] }} x {{ ugm_dims[1] }} x {{ ugm_dims[2] }} grid with
 // {{ bucket_capacity }} slots per cell, filled with atomic insertion. As the IGM's, every kernel
-// returns at once while rebuild[0] is 0 (the skin lists stand).
+// returns at once while rebuild[REBUILD_DUE] is 0 (the skin lists stand).
 #define UGM_NX {{ ugm_dims[0] }}L
 #define UGM_NY {{ ugm_dims[1] }}L
 #define UGM_NZ {{ ugm_dims[2] }}L
@@ -87,7 +87,7 @@ inline uint ugm_visit(const uint i, __global const real4* pos_radius, const real
 
 {{ self.signature(kernels::UGM_NARROW_FILL) }} {
     if (!dem_rebuilding(rebuild)) return;
-    if (dem_storage_full(contact_start[n], storage, rebuild, 3u)) return;
+    if (dem_storage_full(contact_start[n], storage, rebuild, REBUILD_CONTACTS_NEEDED)) return;
     const uint i = get_global_id(0);
     if (i >= n) return;
     const uint first = contact_start[i];

@@ -195,6 +195,48 @@ fn skin_lists_give_the_same_run_bit_for_bit() {
     }
 }
 
+/// `run` enqueues the last half kick of a step and the half kick and drift of the next as one
+/// kernel; its states equal those of single steps bit for bit (every buffer of the checkpoint:
+/// positions, velocities, spins, forces, lists and springs), in f64 and f32, with friction,
+/// rotation, rebuilds and a wall moving into the particles.
+#[test]
+fn run_fuses_the_kicks_and_equals_single_steps_bit_for_bit() {
+    let device = Device::from_env().expect("an OpenCL device (PoCL in CI)");
+    for precision in [Precision::F64, Precision::F32] {
+        let mut rng = Rng::new(0x00F0_5ED0_C1C5);
+        let mut scene = scene(&mut rng);
+        let lid = scene.walls.len() - 1;
+        scene.walls[lid] = scene.walls[lid].clone().moving([0.0, 0.0, -2.0]);
+        let search = SearchOptions::igm(HashFunction::Morton, TableSize::S2);
+        let mut options = SimulationOptions::new(search.with_precision(precision), 7e-5);
+        options.time_step_policy = TimeStepPolicy::Warn;
+        let mut fused = Simulation::new(&device, &scene, &options).unwrap();
+        let mut single = Simulation::new(&device, &scene, &options).unwrap();
+        for _ in 0..3 {
+            fused.run(40).unwrap();
+            for _ in 0..40 {
+                single.step().unwrap();
+            }
+            single.check().unwrap();
+            let (a, b) = (fused.checkpoint().unwrap(), single.checkpoint().unwrap());
+            assert_eq!(a.steps, b.steps);
+            assert!(
+                a == b,
+                "{precision:?}: run and single steps differ at step {}",
+                a.steps
+            );
+        }
+        assert!(fused.rebuilds().unwrap() > 3, "the lists were rebuilt");
+        let moved = fused.state().unwrap().positions
+            != scene
+                .particles
+                .iter()
+                .map(|p| p.position)
+                .collect::<Vec<_>>();
+        assert!(moved);
+    }
+}
+
 /// The compact lists' storage grows when a rebuild needs more than it holds, and the run is the
 /// same bit for bit as one whose storage was large enough from the start: a cloud that contracts
 /// (every particle moving towards the centre) lists more pairs step by step. Started with

@@ -5,6 +5,9 @@
 //! Longer than 600 lines: the cases share the impact and scene helpers at the top (a split would
 //! need them in a shared module), and each names its tolerance beside its closed form.
 
+mod common;
+
+use common::Rng;
 use dem::runtime::probe::{self, ImpactRecord};
 use dem::runtime::{
     Device, HashFunction, HertzImpact, Material, PairConstants, Particle, Precision, Scene,
@@ -373,6 +376,66 @@ fn elastic_collision_conserves_energy_and_momentum() {
     }
 }
 
+/// The solver contracts a*b+c into fma and evaluates each pair from both sides: the two sides
+/// must still be exact negations, so that a pair's forces cancel to the last bit. Pairs of
+/// frictional, spinning spheres of different sizes and masses, in contact at random angles with
+/// random velocities (no gravity): after every one of 60 steps the force on one is the
+/// negation of the force on the other, bit for bit, in f64 and f32.
+#[test]
+fn pair_forces_cancel_to_the_last_bit() {
+    let device = Device::from_env().unwrap();
+    let mut rng = Rng::new(0x0DD5_1DE5);
+    let mut unit = move || rng.unit();
+    let grain = Material {
+        friction: 0.5,
+        restitution: 0.6,
+        ..Material::elastic(5e7, 0.3, 2500.0)
+    };
+    let heavy = Material {
+        density: 7800.0,
+        ..grain
+    };
+    for precision in [Precision::F64, Precision::F32] {
+        for case in 0..4 {
+            let (r0, r1) = (0.004 + 0.004 * unit(), 0.004 + 0.004 * unit());
+            let dir = [unit() - 0.5, unit() - 0.5, unit() - 0.5];
+            let len = dir.iter().map(|d| d * d).sum::<f64>().sqrt();
+            let gap = (r0 + r1) * (1.0 - 0.002);
+            let centre = [0.01 * unit(), 0.01 * unit(), 0.01 * unit()];
+            let other = [0, 1, 2].map(|a| centre[a] + gap * dir[a] / len);
+            let v = |unit: &mut dyn FnMut() -> f64| [0; 3].map(|_| unit() - 0.5);
+            let mut a = Particle::at(centre, r0, 0).with_velocity(v(&mut unit));
+            let mut b = Particle::at(other, r1, 1).with_velocity(v(&mut unit));
+            a.angular_velocity = v(&mut unit).map(|w| 200.0 * w);
+            b.angular_velocity = v(&mut unit).map(|w| 200.0 * w);
+            let scene = Scene {
+                materials: vec![grain, heavy],
+                particles: vec![a, b],
+                gravity: [0.0; 3],
+                ..Scene::default()
+            };
+            let mut sim = Simulation::new(&device, &scene, &options(2e-7, precision)).unwrap();
+            let mut touching = 0;
+            for step in 0..60 {
+                sim.step().unwrap();
+                let f = sim.forces().unwrap();
+                if f[0] != [0.0; 3] {
+                    touching += 1;
+                }
+                assert_eq!(
+                    f[0].map(|x| -x),
+                    f[1],
+                    "{precision:?}, case {case}, step {step}: the pair's forces do not cancel"
+                );
+            }
+            assert!(
+                touching > 10,
+                "{precision:?}, case {case}: in contact {touching} steps"
+            );
+        }
+    }
+}
+
 /// 125 frictional spheres poured into a box of five planes come to rest, all inside.
 #[test]
 fn pile_in_a_box_comes_to_rest() {
@@ -672,14 +735,15 @@ fn rolling_resistance_slows_a_rolling_sphere() {
     assert!(relative(s.angular_velocities[0][1] * r, v) < 1e-2);
 }
 
-/// Forces at time 0 of one resting sphere (no gravity, e = 1) against `walls`, in `precision`.
+/// Forces at time 0 of one resting sphere (no gravity, e = 1) against `walls`, in `precision`,
+/// and its wall contacts as `contact_counts` reports them.
 fn static_force(
     device: &Device,
     walls: Vec<Wall>,
     centre: [f64; 3],
     r: f64,
     precision: Precision,
-) -> [f64; 3] {
+) -> ([f64; 3], u64) {
     let ball = Material::elastic(1e8, 0.3, 2000.0);
     let scene = Scene {
         materials: vec![ball],
@@ -696,7 +760,10 @@ fn static_force(
     // in f32, at the limit that runs accept.
     o.max_coordinate_over_radius = Some(1e3);
     let sim = Simulation::new(device, &scene, &o).unwrap();
-    sim.forces().unwrap()[0]
+    (
+        sim.forces().unwrap()[0],
+        sim.contact_counts().unwrap().wall_contacts,
+    )
 }
 
 /// Hertz force on a sphere of radius `r` pressed `delta` into a rigid wall.
@@ -707,7 +774,8 @@ fn hertz(r: f64, delta: f64) -> f64 {
 
 /// A step of height h on a floor (x ≥ 0 raised): a sphere touching the floor and the step's
 /// convex edge feels both; a sphere over the seam of a flat floor feels one face. The same for a
-/// mesh and for separate polygons, in f64 and f32.
+/// mesh and for separate polygons, in f64 and f32; `contact_counts` reports the contacts the
+/// forces count (two at the step, one over the seam), not the elements touched.
 #[test]
 fn shared_edges_count_once_and_convex_edges_count() {
     let device = Device::from_env().unwrap();
@@ -760,7 +828,8 @@ fn shared_edges_count_once_and_convex_edges_count() {
             ("mesh", vec![Wall::mesh(mesh.clone(), 0)]),
             ("polygons", polygons.clone()),
         ] {
-            let f = static_force(&device, walls, centre, r, precision);
+            let (f, contacts) = static_force(&device, walls, centre, r, precision);
+            assert_eq!(contacts, 2, "{what} {precision:?}: floor and edge");
             for a in [0, 2] {
                 assert!(
                     (f[a] - expected[a]).abs() < tolerance * expected[2].abs(),
@@ -797,13 +866,14 @@ fn shared_edges_count_once_and_convex_edges_count() {
             ("seam mesh", vec![Wall::mesh(seam_mesh, 0)]),
         ] {
             for x in [0.0, 1e-3, -2e-4] {
-                let f = static_force(
+                let (f, contacts) = static_force(
                     &device,
                     walls.clone(),
                     [o[0] + x, o[1] + 0.002, o[2] + r - 1e-4],
                     r,
                     precision,
                 );
+                assert_eq!(contacts, 1, "{what} {precision:?} at {x}: one face");
                 let tolerance = if precision == Precision::F64 {
                     1e-6
                 } else {

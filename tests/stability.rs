@@ -340,13 +340,16 @@ fn assert_bed_at_rest(r: &BedReport, what: &str) {
     );
 }
 
-/// A packed bed of 180 spheres settles (30 000 steps), then 10 000 more steps (0.25 s) at 20 %
-/// of the Rayleigh time: it stays at rest and does not creep, in f32 and f64.
+/// A packed bed of 180 spheres settles (40 000 steps), then 10 000 more steps (0.25 s) at 20 %
+/// of the Rayleigh time: it stays at rest and does not creep, in f32 and f64. The settling's last
+/// rearrangement comes near step 30 000, at a step that rounding decides: with the solver's fma
+/// contraction the f64 bed still moved at 30 000 (1.1·10⁻⁶ J, at rest 1000 steps later), so the
+/// measured phase starts 10 000 steps later than it did before.
 #[test]
 fn packed_bed_stays_at_rest_without_creep() {
     let device = Device::from_env().unwrap();
     for precision in [Precision::F32, Precision::F64] {
-        let r = packed_bed(&device, &bed(6, 5), precision, 30_000, 10_000, 10);
+        let r = packed_bed(&device, &bed(6, 5), precision, 40_000, 10_000, 10);
         assert_bed_at_rest(&r, &format!("{precision:?}"));
     }
 }

@@ -243,6 +243,10 @@ const ROTATION_TORQUE: Param = param_if("torque", Reads(Real4), Needs::Has(Rotat
 const REBUILD: Param = param("rebuild", Reads(Uint));
 /// The rebuild word, raised (or, by `dem_end_rebuild`, cleared and counted).
 const REBUILD_RAISED: Param = param("rebuild", Writes(Uint));
+/// Per particle, a bit for each of its first 32 list entries whose spring may be non-zero (set
+/// for all at a rebuild): the forces zero the spring of a listed pair that does not touch only
+/// while its bit is set.
+const TOUCHED: Param = param_if("touched", Writes(Uint), Needs::Has(Friction));
 
 /// Resets the guard words (prelude; every program).
 pub const DEM_RESET_GUARDS: KernelDecl = KernelDecl {
@@ -549,6 +553,7 @@ pub const DEM_FORCES: KernelDecl = kernel(
         param("contact_start", Reads(Uint)),
         param("contact_ids", Reads(Uint)),
         param_if("history", Writes(Real3Packed), Needs::Has(Friction)),
+        TOUCHED,
         param_if("wall_geom", Reads(Real4), Needs::Has(Walls)),
         param_if("wall_info", Reads(Uint4), Needs::Has(Walls)),
         param_if("body_offset", Reads(Real4), Needs::Has(Walls)),
@@ -570,6 +575,24 @@ pub const DEM_FORCES: KernelDecl = kernel(
 /// Solver: the first half of velocity Verlet (half kick, drift).
 pub const DEM_KICK_DRIFT: KernelDecl = kernel(
     "dem_kick_drift",
+    &[
+        param("pos_radius", Writes(Real4)),
+        param("vel_inv_mass", Writes(Real4)),
+        param("force", Reads(Real4)),
+        ROTATION_OMEGA,
+        ROTATION_TORQUE,
+        N,
+        DT,
+        param("reference", Reads(Real4)),
+        param("trigger", Scalar(Real)),
+        REBUILD_RAISED,
+    ],
+);
+
+/// Solver: the second half kick of one step and the first half kick and drift of the next, in
+/// one pass (the arithmetic of [`DEM_KICK`] then [`DEM_KICK_DRIFT`]).
+pub const DEM_KICK_KICK_DRIFT: KernelDecl = kernel(
+    "dem_kick_kick_drift",
     &[
         param("pos_radius", Writes(Real4)),
         param("vel_inv_mass", Writes(Real4)),
@@ -620,7 +643,13 @@ pub const DEM_SAVE_LIST: KernelDecl = KernelDecl {
 /// Solver, at a rebuild: the positions the lists were built from.
 pub const DEM_MARK_BUILT: KernelDecl = kernel(
     "dem_mark_built",
-    &[POS_RADIUS, N, param("reference", Writes(Real4)), REBUILD],
+    &[
+        POS_RADIUS,
+        N,
+        param("reference", Writes(Real4)),
+        TOUCHED,
+        REBUILD,
+    ],
 );
 
 /// Solver, one work item after every kernel of a rebuild: the wall bodies' offsets the lists
@@ -714,6 +743,7 @@ pub const SOLVER_KERNELS: &[&KernelDecl] = &[
     &DEM_MOVE_WALLS,
     &DEM_FORCES,
     &DEM_KICK_DRIFT,
+    &DEM_KICK_KICK_DRIFT,
     &DEM_KICK,
 ];
 

@@ -38,6 +38,7 @@ mod error;
 mod guards;
 mod hash;
 pub mod kernels;
+pub mod rebuild_word;
 mod render;
 mod spec;
 

@@ -99,6 +99,8 @@ struct PreludeView {
     guard_defines: String,
     /// The reset kernel's test for the guard words that keep a minimum.
     guard_minimum_words: String,
+    /// The `REBUILD_*` word indices, from [`crate::rebuild_word`].
+    rebuild_defines: String,
     real: &'static str,
     fp64: bool,
     /// `cl_khr_fp64` enabled: f64, or DSL functions computing in `double`.
@@ -113,6 +115,7 @@ impl PreludeView {
             summary: format!("{spec:?}"),
             guard_defines: render_guard_defines(),
             guard_minimum_words: render_minimum_words_test(),
+            rebuild_defines: crate::rebuild_word::render_rebuild_defines(),
             real: spec.precision.scalar(),
             fp64: spec.precision == crate::Precision::F64,
             fp64_pragma: spec.needs_fp64(),

@@ -299,6 +299,66 @@ pub struct ScalingArgs {
     /// search per step, as before skin lists).
     #[arg(long)]
     skin_over_radius: Option<f64>,
+    /// Particle order of the timed state: `as-run` keeps the ids the run (or the lattice) left;
+    /// `morton` renumbers the particles along the Morton curve of cells one largest diameter
+    /// wide, `shuffled` at random (seed 1). A renumbered state is built afresh from its
+    /// positions and velocities, so its tangential springs start from zero.
+    #[arg(long, value_enum, default_value_t = Order::AsRun)]
+    order: Order,
+}
+
+/// Particle orders of `scaling --order`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Order {
+    /// The ids the run or the lattice left.
+    AsRun,
+    /// Along the Morton curve of cells one largest diameter wide.
+    Morton,
+    /// At random (seed 1).
+    Shuffled,
+}
+
+/// Spreads the low 21 bits of `v` to every third bit.
+fn spread_bits(v: u64) -> u64 {
+    let mut x = v & 0x1f_ffff;
+    x = (x | (x << 32)) & 0x001f_0000_0000_ffff;
+    x = (x | (x << 16)) & 0x001f_0000_ff00_00ff;
+    x = (x | (x << 8)) & 0x100f_00f0_0f00_f00f;
+    x = (x | (x << 4)) & 0x10c3_0c30_c30c_30c3;
+    x = (x | (x << 2)) & 0x1249_2492_4924_9249;
+    x
+}
+
+/// `scene` with its particles renumbered in `order` (`None` for [`Order::AsRun`]).
+fn reordered(scene: &dem::runtime::Scene, order: Order) -> Option<dem::runtime::Scene> {
+    let particles = &scene.particles;
+    let mut ids: Vec<usize> = (0..particles.len()).collect();
+    match order {
+        Order::AsRun => return None,
+        Order::Morton => {
+            let cell = 2.0 * scene.max_radius();
+            let mut low = [f64::INFINITY; 3];
+            for p in particles {
+                (0..3).for_each(|a| low[a] = low[a].min(p.position[a]));
+            }
+            let key = |i: usize| {
+                let c = |a: usize| ((particles[i].position[a] - low[a]) / cell) as u64;
+                spread_bits(c(0)) | spread_bits(c(1)) << 1 | spread_bits(c(2)) << 2
+            };
+            ids.sort_by_key(|&i| (key(i), i));
+        }
+        Order::Shuffled => {
+            let mut rng = Rng(1);
+            for i in (1..ids.len()).rev() {
+                let j = ((rng.unit() * (i + 1) as f64) as usize).min(i);
+                ids.swap(i, j);
+            }
+        }
+    }
+    Some(dem::runtime::Scene {
+        particles: ids.iter().map(|&i| particles[i]).collect(),
+        ..scene.clone()
+    })
 }
 
 fn parse_method(s: &str) -> Result<Variant> {
@@ -370,19 +430,33 @@ pub fn run_scaling(ctx: &Bench, args: &ScalingArgs) -> Result<()> {
                 } else {
                     None
                 };
-                let (state, order) = match &restored {
+                let (state, mut order) = match &restored {
                     Some(c) => states::describe(problem, c),
                     None => ("lattice at t = 0".to_string(), "lattice (ids as built)"),
                 };
                 // A restored state's scene is borrowed from its checkpoint, not copied.
                 let lattice;
-                let scene = match &restored {
+                let mut scene = match &restored {
                     Some(c) => &c.scene,
                     None => {
                         lattice = problem.scene(count, radius)?;
                         &lattice
                     }
                 };
+                let renumbered = reordered(scene, args.order);
+                if let Some(r) = &renumbered {
+                    scene = r;
+                    order = match args.order {
+                        Order::Morton => "Morton order of cells 2 r_max wide (springs reset)",
+                        _ => "shuffled (springs reset)",
+                    };
+                }
+                // A state made in the other precision is built afresh from its scene.
+                let fresh = renumbered.is_some()
+                    || restored.as_ref().is_some_and(|c| c.precision != precision);
+                if fresh && renumbered.is_none() {
+                    order = "as the run left them (springs reset: state of the other precision)";
+                }
                 if let Some(f) = args.skin_over_radius {
                     options.search.skin = Some(f * scene.min_radius());
                 }
@@ -418,8 +492,8 @@ pub fn run_scaling(ctx: &Bench, args: &ScalingArgs) -> Result<()> {
                     continue;
                 }
                 let mut sim = match &restored {
-                    Some(c) => Simulation::from_checkpoint(&ctx.device, c, &options)?,
-                    None => Simulation::new(&ctx.device, scene, &options)?,
+                    Some(c) if !fresh => Simulation::from_checkpoint(&ctx.device, c, &options)?,
+                    _ => Simulation::new(&ctx.device, scene, &options)?,
                 };
                 sim.run(args.warmup)?;
                 let rebuilds_before = sim.rebuilds()?; // a read: the queue is done

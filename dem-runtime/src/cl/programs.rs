@@ -64,13 +64,32 @@ impl ProgramCache {
     }
 }
 
-/// Builds `source`, naming `spec` in a failure.
+/// A profiling aid, not for production runs: extra options for every program build (for
+/// example NVIDIA's `-cl-nv-verbose`, which reports each kernel's registers and spills).
+pub(crate) const BUILD_OPTIONS_VARIABLE: &str = "DEM_BUILD_OPTIONS";
+
+/// Set (to anything) to print every built program's log to standard error, with the spec.
+pub(crate) const BUILD_LOG_VARIABLE: &str = "DEM_BUILD_LOG";
+
+/// Builds `source`, naming `spec` in a failure. The options are empty unless
+/// [`BUILD_OPTIONS_VARIABLE`] is set.
 ///
 /// # Errors
 /// [`DemError::Build`] with the driver's log.
 pub(crate) fn build(context: &Context, spec: &Spec, source: &str) -> Result<Program> {
-    Program::create_and_build_from_source(context, source, "").map_err(|log| DemError::Build {
-        spec: format!("{spec:?}"),
-        log,
-    })
+    let options = std::env::var(BUILD_OPTIONS_VARIABLE).unwrap_or_default();
+    let program =
+        Program::create_and_build_from_source(context, source, &options).map_err(|log| {
+            DemError::Build {
+                spec: format!("{spec:?}"),
+                log,
+            }
+        })?;
+    if std::env::var_os(BUILD_LOG_VARIABLE).is_some() {
+        for &device in context.devices() {
+            let log = program.get_build_log(device).unwrap_or_default();
+            eprintln!("build log of {spec:?} (options {options:?}):\n{log}");
+        }
+    }
+    Ok(program)
 }

@@ -45,24 +45,12 @@ pub struct SearchPlan {
 /// searches; see templates/prelude.cl).
 pub(crate) const SEARCH_REBUILD_BUFFER: &str = "search_rebuild";
 
-/// Words of a rebuild word buffer, by index (templates/prelude.cl, which uses the same indices).
-pub(crate) mod rebuild_word {
-    /// The lists are rebuilt in this step.
-    pub(crate) const DUE: usize = 0;
-    /// Rebuilds counted.
-    pub(crate) const REBUILDS: usize = 1;
-    /// The lists outgrew their storage: no kernel runs until the host has grown it.
-    pub(crate) const FROZEN: usize = 2;
-    /// The contact-list entries the frozen rebuild needed.
-    pub(crate) const CONTACTS_NEEDED: usize = 3;
-    /// Steps whose lists were complete.
-    pub(crate) const STEPS: usize = 4;
-    /// The wall-list entries the frozen rebuild needed.
-    pub(crate) const WALLS_NEEDED: usize = 5;
-}
+/// Words of a rebuild word buffer, by index (dem-codegen's table, which the templates get as
+/// `REBUILD_*` defines).
+pub(crate) use dem_codegen::rebuild_word;
 
 /// Words of a rebuild word buffer.
-pub(crate) const REBUILD_WORDS: u64 = 8;
+pub(crate) const REBUILD_WORDS: u64 = rebuild_word::WORDS as u64;
 
 /// A rebuild word at the start (and after a restore): a rebuild due, nothing counted.
 pub(crate) const REBUILD_START: [u32; REBUILD_WORDS as usize] = {

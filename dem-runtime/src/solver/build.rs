@@ -3,8 +3,8 @@
 
 use dem_codegen::kernels::{
     DEM_COUNT_CONTACTS, DEM_COUNT_WALL_CONTACTS, DEM_END_REBUILD, DEM_FILL_WALL_CONTACTS,
-    DEM_FORCES, DEM_KICK, DEM_KICK_DRIFT, DEM_MARK_BUILT, DEM_MOVE_WALLS, DEM_REMAP_HISTORY,
-    DEM_SAVE_LIST, KernelDecl,
+    DEM_FORCES, DEM_KICK, DEM_KICK_DRIFT, DEM_KICK_KICK_DRIFT, DEM_MARK_BUILT, DEM_MOVE_WALLS,
+    DEM_REMAP_HISTORY, DEM_SAVE_LIST, KernelDecl,
 };
 use dem_codegen::{Guard, UnstableKind, render_solver};
 
@@ -169,6 +169,7 @@ impl Simulation {
         let kernels = Kernels {
             forces: required(&DEM_FORCES)?,
             kick_drift: required(&DEM_KICK_DRIFT)?,
+            kick_kick_drift: required(&DEM_KICK_KICK_DRIFT)?,
             kick: required(&DEM_KICK)?,
             remap: kernel(&DEM_REMAP_HISTORY)?,
             save_list: kernel(&DEM_SAVE_LIST)?,

@@ -34,6 +34,8 @@ use plan::SolverBuffers;
 struct Kernels {
     forces: DeclaredKernel,
     kick_drift: DeclaredKernel,
+    /// The last half kick of a step and the first half kick and drift of the next, fused.
+    kick_kick_drift: DeclaredKernel,
     kick: DeclaredKernel,
     remap: Option<DeclaredKernel>,
     save_list: Option<DeclaredKernel>,

@@ -131,6 +131,9 @@ pub(crate) struct SolverBuffers {
     pub(crate) history_prev: Option<Real3Buffer>,
     /// Tangential history of each list entry (with friction; three packed reals each).
     pub(crate) history: Option<Real3Buffer>,
+    /// Per particle, the bits of its first 32 entries whose springs may be non-zero (with
+    /// friction; all set at a rebuild).
+    pub(crate) touched: Option<DeviceBuffer<u32>>,
     /// The positions the skin lists were built from.
     pub(crate) reference: Real4Buffer,
     /// Word 0: the skin lists are rebuilt in this step; word 1: rebuilds since the start.
@@ -274,6 +277,7 @@ impl SimulationPlan {
             memory.add("contact_prev_ids", Category::Contacts, entries, 4);
             memory.add("history", Category::Contacts, entries, real3);
             memory.add("history_prev", Category::Contacts, entries, real3);
+            memory.add("touched", Category::Contacts, n, 4);
         }
         let mut wall_pairs = Vec::new();
         let walls = if features.walls {
@@ -496,6 +500,10 @@ impl SimulationPlan {
         let history = self.history(device, "history")?;
         let history_prev = self.history(device, "history_prev")?;
         let reference = self.reals(device, "reference", None)?;
+        let touched = match features.friction {
+            true => Some(self.alloc(device, "touched")?),
+            false => None,
+        };
         let mut skin_state = self.alloc(device, "skin_state")?;
         // The first evaluation builds the lists.
         device.write(&mut skin_state, &REBUILD_START)?;
@@ -518,6 +526,7 @@ impl SimulationPlan {
             previous_lists,
             history_prev,
             history,
+            touched,
             reference,
             skin_state,
             walls,

@@ -14,8 +14,9 @@ use crate::solver::Simulation;
 pub struct ContactCounts {
     /// Particle contacts the forces see, counted from both sides (twice the pairs).
     pub particle_entries: u64,
-    /// Particle–wall-element contacts the forces see (a sphere touching two elements counts
-    /// twice; the forces merge contacts at a shared edge or vertex).
+    /// Particle–wall contacts the forces see, decided as they decide them: a contact at a seam
+    /// of a flat or concave surface, or at an edge or vertex shared by elements, counts once
+    /// (before session 7 this counted every element a sphere overlapped).
     pub wall_contacts: u64,
     /// Entries of the skin lists (pairs within the skin, both sides).
     pub listed_entries: u64,

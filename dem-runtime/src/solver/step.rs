@@ -85,6 +85,7 @@ impl Simulation {
             "contact_start" => Some(Arg::buf(&self.search.lists().starts)),
             "contact_ids" => Some(Arg::buf(&self.search.lists().ids)),
             "history" => s.history.as_ref().map(|h| h.arg()),
+            "touched" => s.touched.as_ref().map(Arg::buf),
             "wall_geom" => w.map(|w| w.geometry.arg()),
             "wall_info" => w.map(|w| Arg::buf(&w.info)),
             "n_loose" => w.map(|w| Arg::U32(w.loose as u32)),
@@ -256,26 +257,34 @@ impl Simulation {
     }
 
     fn enqueue_step(&mut self) -> Result<()> {
-        let n = self.n as usize;
-        let k = &self.kernels.kick_drift;
-        self.launch(k, &k.args(|name| self.integration_arg(name))?, n)?;
+        self.launch_integration(&self.kernels.kick_drift)?;
+        self.enqueue_step_after_drift()?;
+        self.finish_step()
+    }
+
+    /// A step's wall motion and forces, after its half kick and drift.
+    fn enqueue_step_after_drift(&mut self) -> Result<()> {
         // Velocity at the middle of the step: the offset advances by the midpoint rule.
         self.move_walls(self.dt, self.time + 0.5 * self.dt)?;
-        self.contacts_and_forces(true)?;
-        self.finish_step()
+        self.contacts_and_forces(true)
+    }
+
+    /// Launches an integration kernel over the particles.
+    fn launch_integration(&self, kernel: &DeclaredKernel) -> Result<()> {
+        let args = kernel.args(|name| self.integration_arg(name))?;
+        self.launch(kernel, &args, self.n as usize)
     }
 
     /// The step's last half kick, and the step counted.
     pub(crate) fn finish_step(&mut self) -> Result<()> {
-        let k = &self.kernels.kick;
-        self.launch(
-            k,
-            &k.args(|name| self.integration_arg(name))?,
-            self.n as usize,
-        )?;
+        self.launch_integration(&self.kernels.kick)?;
+        self.count_step();
+        Ok(())
+    }
+
+    fn count_step(&mut self) {
         self.steps += 1;
         self.set_time_from_steps();
-        Ok(())
     }
 
     /// The simulated time of the step count.
@@ -284,13 +293,32 @@ impl Simulation {
         self.time = t0 + (self.steps as f64 - s0 as f64) * self.dt;
     }
 
-    /// Advances `count` steps, then checks the guards.
+    /// Advances `count` steps, then checks the guards. Between two of its steps the last half
+    /// kick of the first and the half kick and drift of the second are one kernel, with the
+    /// arithmetic of the two: the states are those of `count` calls of [`Simulation::step`],
+    /// bit for bit.
     ///
     /// # Errors
     /// As [`Simulation::step`] and [`Simulation::check`].
     pub fn run(&mut self, count: u64) -> Result<()> {
-        for _ in 0..count {
-            self.step()?;
+        self.require_whole_step()?;
+        if count > 0 {
+            // Marked until every kernel is enqueued: between the steps the state is in the
+            // middle of the next one.
+            self.incomplete = Some(self.steps + 1);
+            self.launch_integration(&self.kernels.kick_drift)?;
+            for step in 1..=count {
+                self.incomplete = Some(self.steps + 1);
+                self.enqueue_step_after_drift()?;
+                let k = if step == count {
+                    &self.kernels.kick
+                } else {
+                    &self.kernels.kick_kick_drift
+                };
+                self.launch_integration(k)?;
+                self.count_step();
+            }
+            self.incomplete = None;
         }
         self.check()
     }

@@ -1,0 +1,53 @@
+//! The rebuild word of the skin lists: a small `uint` buffer that the device kernels and the
+//! host share. Its word indices are named once here; the prelude gets them as `REBUILD_*`
+//! defines ([`render_rebuild_defines`]), the runtime reads and writes the buffer with the same
+//! constants.
+
+/// The lists are rebuilt in this step (raised by the drift and the wall motion).
+pub const DUE: usize = 0;
+/// Rebuilds counted.
+pub const REBUILDS: usize = 1;
+/// The lists outgrew their storage: no kernel runs until the host has grown it.
+pub const FROZEN: usize = 2;
+/// The contact-list entries the frozen rebuild needed.
+pub const CONTACTS_NEEDED: usize = 3;
+/// Steps whose lists were complete.
+pub const STEPS: usize = 4;
+/// The wall-list entries the frozen rebuild needed.
+pub const WALLS_NEEDED: usize = 5;
+/// Words of the buffer (the last two are spare).
+pub const WORDS: usize = 8;
+
+/// Each word's define name and index, in index order.
+const DEFINES: [(&str, usize); 6] = [
+    ("REBUILD_DUE", DUE),
+    ("REBUILD_COUNT", REBUILDS),
+    ("REBUILD_FROZEN", FROZEN),
+    ("REBUILD_CONTACTS_NEEDED", CONTACTS_NEEDED),
+    ("REBUILD_STEPS", STEPS),
+    ("REBUILD_WALLS_NEEDED", WALLS_NEEDED),
+];
+
+/// The prelude's `#define REBUILD_* <index>u` lines.
+pub(crate) fn render_rebuild_defines() -> String {
+    DEFINES
+        .iter()
+        .map(|(name, index)| format!("#define {name} {index}u"))
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_word_has_one_define_within_the_buffer() {
+        let text = render_rebuild_defines();
+        assert!(text.contains("#define REBUILD_FROZEN 2u"));
+        let mut indices: Vec<usize> = DEFINES.iter().map(|d| d.1).collect();
+        indices.dedup();
+        assert_eq!(indices, (0..DEFINES.len()).collect::<Vec<_>>());
+        assert!(DEFINES.len() <= WORDS);
+    }
+}
