@@ -44,13 +44,14 @@ inline real dem_normal_force(const real delta, const real sqrt_delta, const real
 // step (it moves the tangential spring: dt v_half is exactly the step's displacement); v_full is
 // its estimate at the full step, v_half + dt/2 a of the last forces, which the dampers use, so
 // that damping is second order in dt.
-// arm is the distance from 1's centre to the contact point.{% if friction %} xi is the stored tangential
-// displacement, updated in place by spring_dt v_half (spring_dt = 0 when forces are evaluated
-// without a step: at time 0 and after a restart with changed walls).{% endif %}
+// arm is the distance from 1's centre to the contact point.{% if friction %} xi is the tangential
+// displacement (the spring) of 1's side, updated by spring_dt v_half (spring_dt = 0 when forces
+// are evaluated without a step: at time 0 and after a restart with changed walls). Odd in
+// (n, v_half, v_full, xi): the partner's side computes the exact negation.{% endif %}
 inline dem_wrench dem_contact(const real3 n, const real delta, const real3 v_half,
                               const real3 v_full, const real arm,
                               const real r_star, const real m_star, __global const real* pair,
-                              const real spring_dt{% if friction %}, __global real* xi_slot{% endif %}{% if rolling %},
+                              const real spring_dt{% if friction %}, real3* spring{% endif %}{% if rolling %},
                               const real3 omega_rel{% endif %}) {
     const real vn = dot(v_full, n);
     const real sqrt_delta = sqrt(delta);
@@ -61,7 +62,7 @@ inline dem_wrench dem_contact(const real3 n, const real delta, const real3 v_hal
 {% if rotation %}    w.torque = (real3)(0, 0, 0);
 {% endif %}{% if friction %}    const real3 vt = v_full - vn * n;
     const real3 vt_half = v_half - dot(v_half, n) * n;
-    real3 xi = vload3(0, xi_slot);
+    real3 xi = *spring;
     // Rotate the stored displacement into the current tangent plane, keeping its length.
     const real xi_len2 = dot(xi, xi);
     xi -= dot(xi, n) * n;
@@ -78,7 +79,7 @@ inline dem_wrench dem_contact(const real3 n, const real delta, const real3 v_hal
         ft *= cap / sqrt(ft_len2);
         xi = ft * ((real)-1 / kt);
     }
-    vstore3(xi, 0, xi_slot);
+    *spring = xi;
     w.force += ft;
 {% if rotation %}    w.torque = cross(arm * n, ft);
 {% endif %}{% endif %}{% if rolling %}    const real omega_len = length(omega_rel);
@@ -88,8 +89,91 @@ inline dem_wrench dem_contact(const real3 n, const real delta, const real3 v_hal
 {% endif %}    return w;
 }
 {% if friction %}
-// At a rebuild, before the search overwrites the lists: the lists (first entries, partners and
-// histories) kept as the previous ones, for the remap. One work item per entry of the storage
+// Tangential springs. Each pair's spring is stored once, for its lower id (the owner), whose
+// list entries with higher partner ids (the tail of its sorted list) own consecutive slots from
+// spring_start[i]; every entry's slot is in spring_slot, the partner's entry naming its
+// owner's. The partner's side of a pair is the exact negation of the owner's (dem_contact is
+// odd), so the partner reads the owner's spring negated and writes nothing. Two buffers: the
+// forces read the current springs (the rebuild word's SPRINGS names the buffer) and the owners
+// write the next ones into the other; dem_end_rebuild exchanges them.
+
+// At a rebuild, before the search overwrites the lists: the lists and the first springs kept as
+// the previous ones, for the remap. One work item per entry of the storage (and per first
+// entry), so that the copy is coalesced.
+{{ self.signature(kernels::DEM_SAVE_CONTACTS) }} {
+    if (!dem_rebuilding(rebuild)) return;
+    const uint g = get_global_id(0);
+    if (g <= n) {
+        contact_prev_start[g] = contact_start[g];
+        spring_prev_start[g] = spring_start[g];
+    }
+    if (g >= contact_start[n]) return;
+    contact_prev_ids[g] = contact_ids[g];
+}
+
+// The first entry of particle i's list (from `first`, before `end`) whose partner is not below
+// i: its owned entries start there (a binary search of the sorted list).
+inline uint dem_first_above(__global const uint* contact_ids, uint first, uint end, const uint i) {
+    while (first < end) {
+        const uint mid = first + (end - first) / 2u;
+        if (contact_ids[mid] < i) first = mid + 1u;
+        else end = mid;
+    }
+    return first;
+}
+
+// At a rebuild, after the search: each particle's owned springs counted, for the prefix sum that
+// makes them first springs.
+{{ self.signature(kernels::DEM_COUNT_SPRINGS) }} {
+    if (!dem_rebuilding(rebuild)) return;
+    const uint i = get_global_id(0);
+    if (i >= n) return;
+    const uint end = contact_start[i + 1u];
+    spring_start[i] = end - dem_first_above(contact_ids, contact_start[i], end, i);
+    if (i == 0u) spring_start[n] = 0u;
+}
+
+// At a rebuild, after the springs' prefix sum: every entry's spring slot, and each owned pair's
+// spring carried from the previous lists (matching partner ids, both sorted) into the buffer the
+// forces read next; new pairs start from zero, ended ones are dropped. When the springs do not
+// fit their storage (half the lists', for symmetric lists), nothing is written and the run
+// freezes as for the lists (CONTACTS_NEEDED: the list entries that would hold them).
+{{ self.signature(kernels::DEM_REMAP_SPRINGS) }} {
+    if (!dem_rebuilding(rebuild)) return;
+    if (dem_storage_full(2u * spring_start[n], 2u * spring_storage, rebuild,
+                         REBUILD_CONTACTS_NEEDED)) return;
+    const uint i = get_global_id(0);
+    if (i >= n) return;
+    const uint last = rebuild[REBUILD_SPRINGS];
+    __global const real* springs_last = last != 0u ? springs_b : springs_a;
+    __global real* springs_next = last != 0u ? springs_a : springs_b;
+    const uint first = contact_start[i];
+    const uint end = contact_start[i + 1u];
+    const uint owned_first = spring_start[i];
+    const uint own = end - (spring_start[i + 1u] - owned_first);
+    // Entries whose partner j owns the pair: j's slot for i, found in j's owned entries.
+    for (uint k = first; k < own; ++k) {
+        const uint j = contact_ids[k];
+        const uint j_end = contact_start[j + 1u];
+        const uint j_own = j_end - (spring_start[j + 1u] - spring_start[j]);
+        spring_slot[k] = spring_start[j] + (dem_first_above(contact_ids, j_own, j_end, i) - j_own);
+    }
+    const uint p_end = contact_prev_start[i + 1u];
+    const uint p_own = p_end - (spring_prev_start[i + 1u] - spring_prev_start[i]);
+    uint p = p_own;
+    for (uint k = own; k < end; ++k) {
+        const uint j = contact_ids[k];
+        const uint slot = owned_first + (k - own);
+        spring_slot[k] = slot;
+        while (p < p_end && contact_prev_ids[p] < j) ++p;
+        const bool kept = p < p_end && contact_prev_ids[p] == j;
+        vstore3(kept ? vload3(spring_prev_start[i] + (p - p_own), springs_last) : (real3)(0), slot,
+                springs_next);
+    }
+}
+{% if walls %}
+// At a rebuild, before the search overwrites the wall lists: the lists (first entries, elements
+// and springs) kept as the previous ones, for the remap. One work item per entry of the storage
 // (and per first entry), so that the copy is coalesced.
 {{ self.signature(kernels::DEM_SAVE_LIST) }} {
     if (!dem_rebuilding(rebuild)) return;
@@ -100,9 +184,9 @@ inline dem_wrench dem_contact(const real3 n, const real delta, const real3 v_hal
     vstore3(vload3(g, cur_hist), g, prev_hist);
 }
 
-// At a rebuild, after the search has written the new lists: carries each contact's tangential
-// history from the previous list to the new one by matching partner ids (both lists sorted); new
-// contacts start from zero, ended ones are dropped.
+// At a rebuild, after the wall candidates are written: carries each wall contact's spring from
+// the previous list to the new one by matching element ids (both lists sorted); new contacts
+// start from zero, ended ones are dropped.
 {{ self.signature(kernels::DEM_REMAP_HISTORY) }} {
     if (!dem_rebuilding(rebuild)) return;
     const uint i = get_global_id(0);
@@ -116,7 +200,7 @@ inline dem_wrench dem_contact(const real3 n, const real delta, const real3 v_hal
         vstore3((p < p_end && prev_ids[p] == id) ? vload3(p, prev_hist) : (real3)(0), c, history);
     }
 }
-{% endif %}
+{% endif %}{% endif %}
 // Skin lists. The contact search lists the pairs closer than r_i + r_j + skin (and the wall
 // elements closer than r + skin); the lists stand while no particle has moved more than
 // `trigger` (a little under half the skin) and no wall body more than `trigger` since they were
@@ -134,12 +218,16 @@ inline dem_wrench dem_contact(const real3 n, const real delta, const real3 v_hal
 {% if friction %}    touched[i] = 0xffffffffu;
 {% endif %}}
 
-// One work item, after every kernel of the step's rebuild: the step counted (STEPS, the steps
-// whose lists were complete), the rebuild counted and the word cleared for the next step{% if walls %}; the wall offsets the lists were built from kept{% endif %}.
+// One work item, after the forces: the step counted (STEPS, the steps whose lists were
+// complete){% if friction %}, the spring buffers exchanged (the owners wrote the next springs into the
+// buffer the current ones were not in; after a rebuild the remap had moved the current ones
+// there, so the buffers stay){% endif %}, and after a rebuild the rebuild counted{% if walls %} and the wall offsets the lists were
+// built from kept{% endif %}; the word cleared for the next step.
 {{ self.signature(kernels::DEM_END_REBUILD) }} {
     if (get_global_id(0) != 0 || dem_frozen(rebuild)) return;
     rebuild[REBUILD_STEPS] += stepping;
-    if (rebuild[REBUILD_DUE] != 0u) {
+{% if friction %}    if (rebuild[REBUILD_DUE] == 0u) rebuild[REBUILD_SPRINGS] ^= 1u;
+{% endif %}    if (rebuild[REBUILD_DUE] != 0u) {
         rebuild[REBUILD_COUNT] += 1u;
 {% if walls %}        for (uint b = 0; b < n_bodies; ++b) body_reference[b] = body_offset[b];
 {% endif %}    }
@@ -451,9 +539,15 @@ inline uint dem_wall_accept(const real3 x, const real r, const ulong wbase, cons
 {% if rotation %}    real3 t = (real3)(0, 0, 0);
 {% endif %}    const uint first = contact_start[i];
     const uint end = contact_start[i + 1u];
-{% if friction %}    // Bit k - first: entry k's spring may be non-zero (entries past the 32nd have no bit and
-    // are zeroed whenever they do not touch).
+{% if friction %}    // The current springs, and the buffer the owners write the next ones to: after a rebuild
+    // the remap has put the current ones in the other buffer.
+    const uint springs_in = rebuild[REBUILD_SPRINGS] ^ (rebuild[REBUILD_DUE] != 0u ? 1u : 0u);
+    __global const real* springs_last = springs_in != 0u ? springs_b : springs_a;
+    __global real* springs_next = springs_in != 0u ? springs_a : springs_b;
+    // Bit 2o + b: owned spring o's in buffer b may be non-zero (springs past the 16th have no
+    // bits and are zeroed whenever they do not touch).
     uint marks = touched[i];
+    uint owned = 0u;
 {% endif %}    for (uint k = first; k < end; ++k) {
         const uint j = contact_ids[k];
         const real4 prj = pos_radius[j];
@@ -463,14 +557,22 @@ inline uint dem_wall_accept(const real3 x, const real r, const ulong wbase, cons
         const real3 d = prj.xyz - x;
         const real dist = touching ? length(d) : (real)0;
         const real delta = r + prj.w - dist;
-{% if friction %}        const uint bit = k - first < 32u ? 1u << (k - first) : 0u;
+{% if friction %}        const bool owner = j > i;
+        const uint bit = owner && owned < 16u ? 1u << (2u * owned + (springs_in ^ 1u)) : 0u;
+        owned += owner ? 1u : 0u;
 {% endif %}        if (!touching || !(delta > (real)0) || !(dist > (real)0)) {
 {% if friction %}            // Written only while it may be non-zero: a pair apart stays zero without a store.
-            if (bit == 0u || (marks & bit) != 0u) vstore3((real3)(0), k, history);
+            if (owner && (bit == 0u || (marks & bit) != 0u)) {
+                vstore3((real3)(0), spring_slot[k], springs_next);
+            }
             marks &= ~bit;
 {% endif %}            continue;
         }
 {% if friction %}        marks |= bit;
+        const uint slot = spring_slot[k];
+        // The partner's side of the owner's spring: its exact negation.
+        real3 spring = vload3(slot, springs_last);
+        if (!owner) spring = -spring;
 {% endif %}        // The partner's state is gathered only for a contact.
         const real4 vmj = vel_inv_mass[j];
         const real3 nrm = d * ((real)1 / dist);
@@ -491,8 +593,9 @@ inline uint dem_wall_accept(const real3 x, const real r, const ulong wbase, cons
         const real r_star = r * prj.w / (r + prj.w);
         const dem_wrench c = dem_contact(nrm, delta, v_half, v_rel_full, r, r_star, m_star,
                                          pair_table + PAIR_STRIDE * (mat * n_materials + material[j]), spring_dt{% if friction %},
-                                         history + 3 * (ulong)k{% endif %}{% if rolling %}, w_full - wj_full{% endif %});
-        f += c.force;
+                                         &spring{% endif %}{% if rolling %}, w_full - wj_full{% endif %});
+{% if friction %}        if (owner) vstore3(spring, slot, springs_next);
+{% endif %}        f += c.force;
 {% if rotation %}        t += c.torque;
 {% endif %}    }
 {% if walls %}    const ulong wbase = wall_start[i];
@@ -509,6 +612,8 @@ inline uint dem_wall_accept(const real3 x, const real r, const ulong wbase, cons
         const real delta = deltas[a];
         const real3 nrm = normals[a];
         worst_wall_overlap = fmax(worst_wall_overlap, delta / r);
+{% if friction %}        real3 spring = vload3(wbase + k, wall_history);
+{% endif %}
         const real3 v_wall = body_velocity[info.z].xyz;
 {% if rotation %}        const real3 v_half = (v + cross(w, r * nrm)) - v_wall;
         const real3 v_rel_full = (v_full + cross(w_full, r * nrm)) - v_wall;
@@ -516,8 +621,9 @@ inline uint dem_wall_accept(const real3 x, const real r, const ulong wbase, cons
         const real3 v_rel_full = v_full - v_wall;
 {% endif %}        const dem_wrench c = dem_contact(nrm, delta, v_half, v_rel_full, r, r, m,
                                          wall_pair_table + PAIR_STRIDE * (mat * n_wall_materials + info.w), spring_dt{% if friction %},
-                                         wall_history + 3 * (wbase + k){% endif %}{% if rolling %}, w_full{% endif %});
-        f += c.force;
+                                         &spring{% endif %}{% if rolling %}, w_full{% endif %});
+{% if friction %}        vstore3(spring, wbase + k, wall_history);
+{% endif %}        f += c.force;
 {% if rotation %}        t += c.torque;
 {% endif %}    }
 {% endif %}    // Stability guards: a non-finite state, an overlap beyond max_overlap or a speed beyond

@@ -345,3 +345,59 @@ fn outgrown_lists_are_settled_before_the_state_is_read() {
     sim.checkpoint().expect("settled");
     sim.check().unwrap();
 }
+
+/// A pair that parts and touches again while its lists stand starts with a zero spring, as it
+/// does when every step rebuilds (the parted pair is then not listed): a spinning sphere bounces
+/// on a sphere resting on the floor, several times between two rebuilds of wide lists. The
+/// restitution is 1 (no damper pulling at the end of a touch, which would cap the spring to
+/// zero), so the pair parts with a spring: it must not come back at the next touch. The owner
+/// zeroes it, in each of its two buffers, while the pair is listed apart (mutation-checked:
+/// without the touched marks set, this test fails).
+#[test]
+fn a_pair_that_parts_between_rebuilds_touches_again_without_its_old_spring() {
+    let device = Device::from_env().expect("an OpenCL device (PoCL in CI)");
+    let grain = Material {
+        friction: 0.5,
+        restitution: 1.0,
+        ..Material::elastic(1e7, 0.3, 2500.0)
+    };
+    let r = 0.005;
+    let mut spinning = Particle::at([0.0005, 0.0, 3.0 * r + 5e-5], r, 0);
+    spinning.angular_velocity = [0.0, 40.0, 0.0];
+    let scene = Scene {
+        materials: vec![grain],
+        wall_materials: vec![grain],
+        particles: vec![Particle::at([0.0, 0.0, r], r, 0), spinning],
+        walls: vec![Wall::plane([0.0; 3], [0.0, 0.0, 1.0], 0)],
+        gravity: [0.0, 0.0, -9.81],
+    };
+    for precision in [Precision::F64, Precision::F32] {
+        let run = |skin: f64| {
+            let mut search = SearchOptions::igm(HashFunction::Morton, TableSize::S2);
+            search.skin = Some(skin);
+            let options = SimulationOptions::new(search.with_precision(precision), 1e-5);
+            let mut sim = Simulation::new(&device, &scene, &options).unwrap();
+            let (mut touches, mut touching) = (0, false);
+            // Checked every 20 steps: a touch lasts about 180.
+            for _ in 0..400 {
+                sim.run(20).unwrap();
+                let now = !sim.contact_pairs().unwrap().is_empty();
+                touches += usize::from(now && !touching);
+                touching = now;
+            }
+            (sim.state().unwrap(), touches, sim.rebuilds().unwrap())
+        };
+        let (every_step, touches, _) = run(0.0);
+        let (wide, wide_touches, rebuilds) = run(2.0 * r);
+        assert!(touches >= 3, "{precision:?}: {touches} touches");
+        assert_eq!(wide_touches, touches, "{precision:?}");
+        // The first rebuild is at time 0: between the others, three touches in a row at least
+        // (the rebuilds mark every spring as possibly non-zero, so the second parting after
+        // one is what tests the marks).
+        assert!(
+            touches as u64 > 2 * rebuilds,
+            "{precision:?}: {rebuilds} rebuilds for {touches} touches: the lists must stand"
+        );
+        assert_same_state(&wide, &every_step, &format!("{precision:?}"));
+    }
+}

@@ -141,11 +141,16 @@ fn solver_programs_have_only_the_physics_the_scene_needs() {
             }
             let body = code(&source);
             assert_eq!(
-                body.contains("dem_remap_history"),
+                body.contains("dem_remap_springs"),
                 features.friction,
                 "{name}"
             );
-            assert_eq!(body.contains("history"), features.friction, "{name}");
+            assert_eq!(body.contains("springs_"), features.friction, "{name}");
+            assert_eq!(
+                body.contains("dem_remap_history"),
+                features.friction && features.walls,
+                "{name}"
+            );
             assert_eq!(body.contains("omega"), features.rotation, "{name}");
             assert_eq!(body.contains("torque"), features.rotation, "{name}");
             assert_eq!(body.contains("wall"), features.walls, "{name}");
@@ -161,7 +166,7 @@ fn solver_programs_have_only_the_physics_the_scene_needs() {
             );
             // The buffers follow the code.
             let report = sim.memory_report();
-            assert_eq!(report.contains("history"), features.friction, "{name}");
+            assert_eq!(report.contains("springs_a"), features.friction, "{name}");
             assert_eq!(
                 report.contains("wall_history"),
                 features.friction && features.walls,

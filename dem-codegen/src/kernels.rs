@@ -243,9 +243,9 @@ const ROTATION_TORQUE: Param = param_if("torque", Reads(Real4), Needs::Has(Rotat
 const REBUILD: Param = param("rebuild", Reads(Uint));
 /// The rebuild word, raised (or, by `dem_end_rebuild`, cleared and counted).
 const REBUILD_RAISED: Param = param("rebuild", Writes(Uint));
-/// Per particle, a bit for each of its first 32 list entries whose spring may be non-zero (set
-/// for all at a rebuild): the forces zero the spring of a listed pair that does not touch only
-/// while its bit is set.
+/// Per particle, two bits for each of its first 16 owned springs (bit 2o + b: the spring in
+/// buffer b may be non-zero; all set at a rebuild): the owner zeroes the spring of a listed pair
+/// that does not touch only while the bit of the buffer it writes is set.
 const TOUCHED: Param = param_if("touched", Writes(Uint), Needs::Has(Friction));
 
 /// Resets the guard words (prelude; every program).
@@ -416,10 +416,10 @@ pub const UGM_NARROW_FILL: KernelDecl = kernel(
     ],
 );
 
-/// Solver, at a rebuild: carries tangential histories from the previous (saved) lists to the
-/// new ones.
+/// Solver, at a rebuild (walls with friction): carries the wall springs from the previous
+/// (saved) wall lists to the new ones.
 pub const DEM_REMAP_HISTORY: KernelDecl = KernelDecl {
-    needs: Needs::Has(Friction),
+    needs: Needs::Both(Walls, Friction),
     ..kernel(
         "dem_remap_history",
         &[
@@ -431,6 +431,71 @@ pub const DEM_REMAP_HISTORY: KernelDecl = KernelDecl {
             param("cur_ids", Reads(Uint)),
             param("history", Writes(Real3Packed)),
             REBUILD,
+        ],
+    )
+};
+
+/// The spring of each pair, stored once for its lower id (the owner) in two buffers: the
+/// rebuild word's `REBUILD_SPRINGS` names the one with the current springs.
+const SPRINGS_A: Param = param("springs_a", Writes(Real3Packed));
+const SPRINGS_B: Param = param("springs_b", Writes(Real3Packed));
+/// Each particle's first owned spring (n + 1 entries, the last the total).
+const SPRING_START: Param = param("spring_start", Writes(Uint));
+
+/// Solver, at a rebuild before the search (friction): the contact lists and the first springs
+/// kept as the previous ones, for the spring remap.
+pub const DEM_SAVE_CONTACTS: KernelDecl = KernelDecl {
+    needs: Needs::Has(Friction),
+    ..kernel(
+        "dem_save_contacts",
+        &[
+            N,
+            param("contact_start", Reads(Uint)),
+            param("contact_ids", Reads(Uint)),
+            param("spring_start", Reads(Uint)),
+            param("contact_prev_start", Writes(Uint)),
+            param("contact_prev_ids", Writes(Uint)),
+            param("spring_prev_start", Writes(Uint)),
+            REBUILD,
+        ],
+    )
+};
+
+/// Solver, at a rebuild after the search (friction): each particle's owned springs counted
+/// (its entries with a higher partner id), for the prefix sum.
+pub const DEM_COUNT_SPRINGS: KernelDecl = KernelDecl {
+    needs: Needs::Has(Friction),
+    ..kernel(
+        "dem_count_springs",
+        &[
+            N,
+            param("contact_start", Reads(Uint)),
+            param("contact_ids", Reads(Uint)),
+            SPRING_START,
+            REBUILD,
+        ],
+    )
+};
+
+/// Solver, at a rebuild after the springs' prefix sum (friction): each entry's spring slot,
+/// and the owners' springs carried from the previous lists into the buffer the forces read.
+pub const DEM_REMAP_SPRINGS: KernelDecl = KernelDecl {
+    needs: Needs::Has(Friction),
+    ..kernel(
+        "dem_remap_springs",
+        &[
+            N,
+            param("contact_prev_start", Reads(Uint)),
+            param("contact_prev_ids", Reads(Uint)),
+            param("spring_prev_start", Reads(Uint)),
+            param("contact_start", Reads(Uint)),
+            param("contact_ids", Reads(Uint)),
+            param("spring_start", Reads(Uint)),
+            param("spring_slot", Writes(Uint)),
+            SPRINGS_A,
+            SPRINGS_B,
+            param("spring_storage", Scalar(Uint)),
+            REBUILD_RAISED,
         ],
     )
 };
@@ -552,7 +617,9 @@ pub const DEM_FORCES: KernelDecl = kernel(
         GUARDS,
         param("contact_start", Reads(Uint)),
         param("contact_ids", Reads(Uint)),
-        param_if("history", Writes(Real3Packed), Needs::Has(Friction)),
+        param_if("spring_slot", Reads(Uint), Needs::Has(Friction)),
+        param_if("springs_a", Writes(Real3Packed), Needs::Has(Friction)),
+        param_if("springs_b", Writes(Real3Packed), Needs::Has(Friction)),
         TOUCHED,
         param_if("wall_geom", Reads(Real4), Needs::Has(Walls)),
         param_if("wall_info", Reads(Uint4), Needs::Has(Walls)),
@@ -621,10 +688,10 @@ pub const DEM_KICK: KernelDecl = kernel(
     ],
 );
 
-/// Solver, at a rebuild: copies the contact lists (first entries, partners, histories) to the
-/// previous lists, which the history remap reads after the search has written the new ones.
+/// Solver, at a rebuild (walls with friction): copies the wall lists (first entries, elements,
+/// springs) to the previous lists, which the remap reads after the new ones are written.
 pub const DEM_SAVE_LIST: KernelDecl = KernelDecl {
-    needs: Needs::Has(Friction),
+    needs: Needs::Both(Walls, Friction),
     ..kernel(
         "dem_save_list",
         &[
@@ -652,8 +719,9 @@ pub const DEM_MARK_BUILT: KernelDecl = kernel(
     ],
 );
 
-/// Solver, one work item after every kernel of a rebuild: the wall bodies' offsets the lists
-/// were built from, the rebuild counted, and the word cleared (or kept raised: `always`).
+/// Solver, one work item after the forces: the step counted, the spring buffers exchanged, and
+/// after a rebuild the wall bodies' offsets the lists were built from kept, the rebuild counted;
+/// the word cleared (or kept raised: `always`).
 pub const DEM_END_REBUILD: KernelDecl = KernelDecl {
     fixed_work_group: false,
     ..kernel(
@@ -734,6 +802,9 @@ pub const UGM_KERNELS: &[&KernelDecl] = &[
 pub const SOLVER_KERNELS: &[&KernelDecl] = &[
     &DEM_RESET_GUARDS,
     &DEM_SAVE_LIST,
+    &DEM_SAVE_CONTACTS,
+    &DEM_COUNT_SPRINGS,
+    &DEM_REMAP_SPRINGS,
     &DEM_MARK_BUILT,
     &DEM_END_REBUILD,
     &DEM_COUNT_CONTACTS,
@@ -775,11 +846,11 @@ mod tests {
         );
         assert!(moving.contains("__global const real4* body_velocity"));
         assert!(!moving.contains("time"));
-        assert!(DEM_REMAP_HISTORY.needs.holds(&Features {
+        assert!(DEM_REMAP_SPRINGS.needs.holds(&Features {
             friction: true,
             ..none
         }));
-        assert!(!DEM_REMAP_HISTORY.needs.holds(&none));
+        assert!(!DEM_REMAP_SPRINGS.needs.holds(&none));
     }
 
     #[test]

@@ -15,17 +15,21 @@ pub const CONTACTS_NEEDED: usize = 3;
 pub const STEPS: usize = 4;
 /// The wall-list entries the frozen rebuild needed.
 pub const WALLS_NEEDED: usize = 5;
-/// Words of the buffer (the last two are spare).
+/// Which of the two spring buffers (0: `springs_a`, 1: `springs_b`) holds the current
+/// tangential springs; the other receives the next ones (flipped by `dem_end_rebuild`).
+pub const SPRINGS: usize = 6;
+/// Words of the buffer (the last is spare).
 pub const WORDS: usize = 8;
 
 /// Each word's define name and index, in index order.
-const DEFINES: [(&str, usize); 6] = [
+const DEFINES: [(&str, usize); 7] = [
     ("REBUILD_DUE", DUE),
     ("REBUILD_COUNT", REBUILDS),
     ("REBUILD_FROZEN", FROZEN),
     ("REBUILD_CONTACTS_NEEDED", CONTACTS_NEEDED),
     ("REBUILD_STEPS", STEPS),
     ("REBUILD_WALLS_NEEDED", WALLS_NEEDED),
+    ("REBUILD_SPRINGS", SPRINGS),
 ];
 
 /// The prelude's `#define REBUILD_* <index>u` lines.

@@ -2,9 +2,10 @@
 //! forces at time 0 with the initial overlaps measured.
 
 use dem_codegen::kernels::{
-    DEM_COUNT_CONTACTS, DEM_COUNT_WALL_CONTACTS, DEM_END_REBUILD, DEM_FILL_WALL_CONTACTS,
-    DEM_FORCES, DEM_KICK, DEM_KICK_DRIFT, DEM_KICK_KICK_DRIFT, DEM_MARK_BUILT, DEM_MOVE_WALLS,
-    DEM_REMAP_HISTORY, DEM_SAVE_LIST, KernelDecl,
+    DEM_COUNT_CONTACTS, DEM_COUNT_SPRINGS, DEM_COUNT_WALL_CONTACTS, DEM_END_REBUILD,
+    DEM_FILL_WALL_CONTACTS, DEM_FORCES, DEM_KICK, DEM_KICK_DRIFT, DEM_KICK_KICK_DRIFT,
+    DEM_MARK_BUILT, DEM_MOVE_WALLS, DEM_REMAP_HISTORY, DEM_REMAP_SPRINGS, DEM_SAVE_CONTACTS,
+    DEM_SAVE_LIST, KernelDecl,
 };
 use dem_codegen::{Guard, UnstableKind, render_solver};
 
@@ -171,8 +172,11 @@ impl Simulation {
             kick_drift: required(&DEM_KICK_DRIFT)?,
             kick_kick_drift: required(&DEM_KICK_KICK_DRIFT)?,
             kick: required(&DEM_KICK)?,
-            remap: kernel(&DEM_REMAP_HISTORY)?,
-            save_list: kernel(&DEM_SAVE_LIST)?,
+            remap_walls: kernel(&DEM_REMAP_HISTORY)?,
+            save_walls: kernel(&DEM_SAVE_LIST)?,
+            save_contacts: kernel(&DEM_SAVE_CONTACTS)?,
+            count_springs: kernel(&DEM_COUNT_SPRINGS)?,
+            remap_springs: kernel(&DEM_REMAP_SPRINGS)?,
             mark_built: required(&DEM_MARK_BUILT)?,
             end_rebuild: required(&DEM_END_REBUILD)?,
             count_contacts: required(&DEM_COUNT_CONTACTS)?,

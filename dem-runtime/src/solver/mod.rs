@@ -14,6 +14,7 @@ pub(crate) mod options;
 pub(crate) mod plan;
 pub(crate) mod readback;
 pub(crate) mod restore;
+pub(crate) mod springs;
 pub(crate) mod step;
 pub(crate) mod storage;
 
@@ -37,8 +38,13 @@ struct Kernels {
     /// The last half kick of a step and the first half kick and drift of the next, fused.
     kick_kick_drift: DeclaredKernel,
     kick: DeclaredKernel,
-    remap: Option<DeclaredKernel>,
-    save_list: Option<DeclaredKernel>,
+    /// The wall lists' save and spring remap (walls with friction).
+    remap_walls: Option<DeclaredKernel>,
+    save_walls: Option<DeclaredKernel>,
+    /// The contact lists' save, springs counted and remap (friction; solver::springs).
+    save_contacts: Option<DeclaredKernel>,
+    count_springs: Option<DeclaredKernel>,
+    remap_springs: Option<DeclaredKernel>,
     mark_built: DeclaredKernel,
     end_rebuild: DeclaredKernel,
     count_contacts: DeclaredKernel,

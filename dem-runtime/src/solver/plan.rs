@@ -25,6 +25,7 @@ use crate::search::options::SearchOptions;
 use crate::search::plan::{REBUILD_START, REBUILD_WORDS, SearchPlan};
 use crate::search::positions::{POSITIONS_BUFFER, Positions};
 use crate::solver::options::SimulationOptions;
+use crate::solver::springs::{SpringBuffers, spring_storage};
 
 /// Every buffer a simulation of a scene allocates, and its spec.
 #[derive(Debug, Clone, PartialEq)]
@@ -48,7 +49,7 @@ pub struct SimulationPlan {
 }
 
 /// The buffers [`Simulation::checkpoint`](crate::Simulation::checkpoint) reads back.
-const CHECKPOINT_BUFFERS: [&str; 11] = [
+const CHECKPOINT_BUFFERS: [&str; 12] = [
     POSITIONS_BUFFER,
     "vel_inv_mass",
     "omega_inv_inertia",
@@ -56,7 +57,8 @@ const CHECKPOINT_BUFFERS: [&str; 11] = [
     "torque",
     "contact_start",
     "contact_ids",
-    "history",
+    "spring_start",
+    "springs_a",
     "wall_contact_start",
     "wall_contact_ids",
     "wall_history",
@@ -125,14 +127,12 @@ pub(crate) struct SolverBuffers {
     pub(crate) torques_next: Option<Real4Buffer>,
     pub(crate) material: DeviceBuffer<u32>,
     pub(crate) pair_table: RealBuffer<1>,
-    /// The lists before the last rebuild and their histories (with friction: the history
-    /// remap reads them).
+    /// The lists before the last rebuild (with friction: the spring remap reads them).
     pub(crate) previous_lists: Option<ContactListBuffers>,
-    pub(crate) history_prev: Option<Real3Buffer>,
-    /// Tangential history of each list entry (with friction; three packed reals each).
-    pub(crate) history: Option<Real3Buffer>,
-    /// Per particle, the bits of its first 32 entries whose springs may be non-zero (with
-    /// friction; all set at a rebuild).
+    /// The tangential springs, each pair's once (with friction).
+    pub(crate) springs: Option<SpringBuffers>,
+    /// Per particle, two bits for each of its first 16 owned springs: the spring in buffer a or
+    /// b may be non-zero (with friction; all set at a rebuild).
     pub(crate) touched: Option<DeviceBuffer<u32>>,
     /// The positions the skin lists were built from.
     pub(crate) reference: Real4Buffer,
@@ -272,12 +272,17 @@ impl SimulationPlan {
         let pairs = materials::pair_table(&scene.materials, &scene.materials);
         memory.add("pair_table", Category::Other, pairs.len() as u64, real);
         if features.friction {
-            // The previous lists serve the history remap at rebuilds.
-            memory.add("contact_prev_start", Category::Contacts, n + 1, 4);
-            memory.add("contact_prev_ids", Category::Contacts, entries, 4);
-            memory.add("history", Category::Contacts, entries, real3);
-            memory.add("history_prev", Category::Contacts, entries, real3);
-            memory.add("touched", Category::Contacts, n, 4);
+            // The previous lists serve the spring remap at rebuilds; each pair's spring is
+            // stored once (solver::springs), in two buffers.
+            let c = Category::Contacts;
+            memory.add("contact_prev_start", c, n + 1, 4);
+            memory.add("contact_prev_ids", c, entries, 4);
+            memory.add("spring_start", c, n + 1, 4);
+            memory.add("spring_prev_start", c, n + 1, 4);
+            memory.add("spring_slot", c, entries, 4);
+            memory.add("springs_a", c, spring_storage(entries), real3);
+            memory.add("springs_b", c, spring_storage(entries), real3);
+            memory.add("touched", c, n, 4);
         }
         let mut wall_pairs = Vec::new();
         let walls = if features.walls {
@@ -408,6 +413,22 @@ impl SimulationPlan {
         ContactListBuffers::planned(device, &self.memory, prefix).map(Some)
     }
 
+    /// With friction, the planned springs: no lists yet (every first slot zero), the springs
+    /// zero.
+    fn springs(&self, device: &Device) -> Result<Option<SpringBuffers>> {
+        if !self.spec.features.friction {
+            return Ok(None);
+        }
+        let zeros = vec![0u32; self.particles as usize + 1];
+        Ok(Some(SpringBuffers {
+            start: self.upload(device, "spring_start", &zeros)?,
+            prev_start: self.upload(device, "spring_prev_start", &zeros)?,
+            slot: self.alloc(device, "spring_slot")?,
+            a: self.reals(device, "springs_a", None)?,
+            b: self.reals(device, "springs_b", None)?,
+        }))
+    }
+
     fn history(&self, device: &Device, name: &str) -> Result<Option<Real3Buffer>> {
         if !self.spec.features.friction {
             return Ok(None);
@@ -497,8 +518,7 @@ impl SimulationPlan {
         let pairs: Vec<[f64; 1]> = self.pairs.iter().map(|&v| [v]).collect();
         let pair_table = self.reals(device, "pair_table", Some(&pairs))?;
         let previous_lists = self.previous_lists(device, "contact_prev")?;
-        let history = self.history(device, "history")?;
-        let history_prev = self.history(device, "history_prev")?;
+        let springs = self.springs(device)?;
         let reference = self.reals(device, "reference", None)?;
         let touched = match features.friction {
             true => Some(self.alloc(device, "touched")?),
@@ -524,8 +544,7 @@ impl SimulationPlan {
             material,
             pair_table,
             previous_lists,
-            history_prev,
-            history,
+            springs,
             touched,
             reference,
             skin_state,

@@ -8,9 +8,10 @@ use crate::cl::real::Real4Buffer;
 use crate::error::{DemError, Result};
 use crate::io::checkpoint::{Checkpoint, RawState, SearchRecord};
 use crate::model::particles::Particle;
-use crate::search::plan::REBUILD_START;
+use crate::search::plan::{REBUILD_START, rebuild_word};
 use crate::solver::Simulation;
 use crate::solver::options::{SimulationOptions, default_speed_bound};
+use crate::solver::springs::{entry_springs, owned_springs};
 
 /// Packed springs (three reals of `real` bytes each) as the checkpoint's `real4` slots (the
 /// fourth lane zero).
@@ -125,6 +126,27 @@ fn check_lists(
     Ok(())
 }
 
+/// Checks that restored contact lists (checked by [`check_lists`]) are symmetric: `j` in `i`'s
+/// list exactly when `i` is in `j`'s, as the search writes them (each pair's spring is stored
+/// once, for its lower id).
+fn check_symmetric(counts: &[u32], ids: &[u32], capacity: usize) -> Result<()> {
+    let list = |i: usize| &ids[i * capacity..i * capacity + counts[i] as usize];
+    for i in 0..counts.len() {
+        if let Some(&j) = list(i)
+            .iter()
+            .find(|&&j| list(j as usize).binary_search(&(i as u32)).is_err())
+        {
+            return Err(DemError::Checkpoint {
+                path: "<restored state>".into(),
+                problem: format!(
+                    "contact lists: particle {i} lists {j}, but {j} does not list {i}"
+                ),
+            });
+        }
+    }
+    Ok(())
+}
+
 impl Simulation {
     /// The complete state now, for [`Checkpoint::write`] and [`Simulation::from_checkpoint`].
     ///
@@ -140,19 +162,29 @@ impl Simulation {
         let bytes =
             |b: &Option<Real4Buffer>| b.as_ref().map_or(Ok(Vec::new()), |b| b.read_bytes(d));
         let real = self.spec.precision.bytes() as usize;
-        // The file keeps the springs as `real4` slots (format 2).
-        let history = self
-            .state
-            .history
-            .as_ref()
-            .map(|h| h.read_bytes(d).map(|b| widen(&b, real)))
-            .transpose()?;
+        let (starts, ids) = (d.read(&lists.starts)?, d.read(&lists.ids)?);
+        // The file keeps a spring per list entry as `real4` slots (format 2).
+        let history = match &self.state.springs {
+            Some(springs) => {
+                let word = d.read(&self.state.skin_state)?;
+                let current = springs.current(word[rebuild_word::SPRINGS]);
+                let per_entry = entry_springs(
+                    &starts,
+                    &ids,
+                    &d.read(&springs.start)?,
+                    &current.read_bytes(d)?,
+                    real,
+                );
+                widen(&per_entry, real)
+            }
+            None => Vec::new(),
+        };
         let real4 = 4 * self.spec.precision.bytes() as usize;
         // The file keeps the lists in slots of the capacity (format 2), whatever the storage.
         let (contact_counts, contact_ids, history) = to_slots(
-            &d.read(&lists.starts)?,
-            &d.read(&lists.ids)?,
-            &history.unwrap_or_default(),
+            &starts,
+            &ids,
+            &history,
             self.spec.contact_capacity as usize,
             real4,
         );
@@ -287,6 +319,11 @@ impl Simulation {
             n,
             n,
         )?;
+        check_symmetric(
+            &raw.contact_counts,
+            &raw.contact_ids,
+            checkpoint.contact_capacity as usize,
+        )?;
         let mut sim = Simulation::build(
             device,
             &checkpoint.scene,
@@ -367,10 +404,15 @@ impl Simulation {
         let lists = self.search.lists_mut();
         d.write(&mut lists.starts, &starts)?;
         d.write(&mut lists.ids, &ids)?;
-        if let Some(h) = &mut self.state.history {
-            let mut bytes = narrow(&history, real);
-            bytes.resize(h.len() * 3 * real, 0);
-            h.write_bytes(&d, "checkpoint history", &bytes)?;
+        if let Some(springs) = &mut self.state.springs {
+            // Each pair's spring once, from its owner's entry (the rebuild word's start names
+            // buffer a as the current one).
+            let (spring_start, owned) = owned_springs(&starts, &ids, &narrow(&history, real), real);
+            let mut bytes = owned;
+            let current = springs.current_mut(REBUILD_START[rebuild_word::SPRINGS]);
+            bytes.resize(current.len() * 3 * real, 0);
+            current.write_bytes(&d, "checkpoint springs", &bytes)?;
+            d.write(&mut springs.start, &spring_start)?;
         }
         if let Some(w) = &mut self.state.walls {
             // A wall kept at its index keeps its displacement; a new wall starts from its shape.
@@ -424,6 +466,19 @@ impl Simulation {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn restored_contact_lists_must_be_symmetric() {
+        // Two slots each: 0 lists 1, 1 lists 0 and 2, 2 lists 1.
+        assert!(check_symmetric(&[1, 2, 1], &[1, 0, 0, 2, 1, 0], 2).is_ok());
+        let err = check_symmetric(&[1, 1, 1], &[1, 0, 0, 0, 1, 0], 2)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("particle 2 lists 1, but 1 does not list 2"),
+            "{err}"
+        );
+    }
 
     #[test]
     fn restored_lists_are_checked() {

@@ -18,34 +18,18 @@ impl Simulation {
         self.launcher.launch(kernel, args, global as u64)
     }
 
-    /// The arguments of the lists' save and remap kernels (with friction): the particles'
-    /// compact lists (`cur_*`: the search's, `prev_*`: the saved ones) or, with `walls`, the
-    /// walls' (the same kernels serve both).
-    fn list_arg(&self, name: &str, walls: bool) -> Option<Arg<'_>> {
-        let s = &self.state;
-        let (current, previous, history, history_prev) = if walls {
-            let w = s.walls.as_ref()?;
-            (
-                &w.lists,
-                w.previous_lists.as_ref()?,
-                w.history.as_ref()?,
-                w.history_prev.as_ref()?,
-            )
-        } else {
-            (
-                self.search.lists(),
-                s.previous_lists.as_ref()?,
-                s.history.as_ref()?,
-                s.history_prev.as_ref()?,
-            )
-        };
+    /// The arguments of the wall lists' save and remap kernels (walls with friction): the
+    /// compact wall lists (`cur_*`) and the saved ones (`prev_*`).
+    fn wall_list_arg(&self, name: &str) -> Option<Arg<'_>> {
+        let w = self.state.walls.as_ref()?;
+        let previous = w.previous_lists.as_ref()?;
         Some(match name {
             "prev_start" => Arg::buf(&previous.starts),
             "prev_ids" => Arg::buf(&previous.ids),
-            "prev_hist" => history_prev.arg(),
-            "cur_start" => Arg::buf(&current.starts),
-            "cur_ids" => Arg::buf(&current.ids),
-            "cur_hist" | "history" => history.arg(),
+            "prev_hist" => w.history_prev.as_ref()?.arg(),
+            "cur_start" => Arg::buf(&w.lists.starts),
+            "cur_ids" => Arg::buf(&w.lists.ids),
+            "cur_hist" | "history" => w.history.as_ref()?.arg(),
             _ => return self.solver_arg(name, false),
         })
     }
@@ -84,7 +68,14 @@ impl Simulation {
             "guards" => Some(Arg::buf(self.search.guards())),
             "contact_start" => Some(Arg::buf(&self.search.lists().starts)),
             "contact_ids" => Some(Arg::buf(&self.search.lists().ids)),
-            "history" => s.history.as_ref().map(|h| h.arg()),
+            "contact_prev_start" => s.previous_lists.as_ref().map(|p| Arg::buf(&p.starts)),
+            "contact_prev_ids" => s.previous_lists.as_ref().map(|p| Arg::buf(&p.ids)),
+            "spring_start" => s.springs.as_ref().map(|p| Arg::buf(&p.start)),
+            "spring_prev_start" => s.springs.as_ref().map(|p| Arg::buf(&p.prev_start)),
+            "spring_slot" => s.springs.as_ref().map(|p| Arg::buf(&p.slot)),
+            "springs_a" => s.springs.as_ref().map(|p| p.a.arg()),
+            "springs_b" => s.springs.as_ref().map(|p| p.b.arg()),
+            "spring_storage" => s.springs.as_ref().map(|p| Arg::U32(p.a.len() as u32)),
             "touched" => s.touched.as_ref().map(Arg::buf),
             "wall_geom" => w.map(|w| w.geometry.arg()),
             "wall_info" => w.map(|w| Arg::buf(&w.info)),
@@ -130,9 +121,10 @@ impl Simulation {
     }
 
     /// The skin lists, rebuilt on the device when a particle or a wall has moved far enough
-    /// (every kernel below returns at once otherwise): the lists and histories saved as the
-    /// previous ones, the contact search, the wall candidates, the histories carried over, the
-    /// reference positions; then the forces at the current positions over the lists.
+    /// (every kernel of a rebuild returns at once otherwise): the lists saved as the previous
+    /// ones, the contact search, the wall candidates, the springs carried over, the reference
+    /// positions; then the forces at the current positions over the lists, and the rebuild
+    /// word's end of the evaluation (the spring buffers exchanged).
     /// `spring`: whether this evaluation belongs to a step (the tangential springs move by
     /// dt × the half-step sliding velocity) or stands alone (time 0, restart: they do not move).
     pub(crate) fn contacts_and_forces(&mut self, spring: bool) -> Result<()> {
@@ -152,59 +144,65 @@ impl Simulation {
     /// the previous ones (not when a frozen evaluation is finished: they were saved before it).
     pub(crate) fn contacts_and_forces_saving(&mut self, spring: bool, save: bool) -> Result<()> {
         let n = self.n as usize;
-        // The save and remap kernels serve the particles' and the walls' lists.
-        let lists: &[bool] = if self.state.walls.is_some() {
-            &[false, true]
-        } else {
-            &[false]
-        };
-        if save && let Some(k) = &self.kernels.save_list {
-            for &walls in lists {
+        let k = &self.kernels;
+        if save {
+            if let Some(save) = &k.save_contacts {
                 // One work item per entry of the storage and per first entry.
-                let items = self.storage_of(walls).max(n + 1);
-                self.launch(k, &k.args(|name| self.list_arg(name, walls))?, items)?;
+                let items = self.storage_of(false).max(n + 1);
+                self.launch(
+                    save,
+                    &save.args(|name| self.solver_arg(name, spring))?,
+                    items,
+                )?;
+            }
+            if let Some(save) = &k.save_walls {
+                let items = self.storage_of(true).max(n + 1);
+                self.launch(save, &save.args(|name| self.wall_list_arg(name))?, items)?;
             }
         }
         // The search reads the rebuild word too; it writes the lists the forces read.
         let state = &self.state;
         self.search
             .run_gated(&state.positions, Some(&state.skin_state))?;
-        if let (Some(count), Some(fill), Some(w)) = (
-            &self.kernels.count_walls,
-            &self.kernels.fill_walls,
-            &self.state.walls,
-        ) {
+        if let (Some(count), Some(fill), Some(w)) = (&k.count_walls, &k.fill_walls, &state.walls) {
             self.launch(count, &count.args(|name| self.solver_arg(name, spring))?, n)?;
             // Each particle's first entry, by the contact search's prefix sum.
             self.search
-                .scan_gated(&w.lists.starts, n as u64 + 1, &self.state.skin_state)?;
+                .scan_gated(&w.lists.starts, n as u64 + 1, &state.skin_state)?;
             let args = fill.args(|name| match name {
                 "storage" => Some(Arg::U32(w.lists.storage() as u32)),
                 _ => self.solver_arg(name, spring),
             })?;
             self.launch(fill, &args, n)?;
         }
-        if let Some(k) = &self.kernels.remap {
-            for &walls in lists {
-                self.launch(k, &k.args(|name| self.list_arg(name, walls))?, n)?;
-            }
+        if let (Some(count), Some(remap), Some(springs)) =
+            (&k.count_springs, &k.remap_springs, &state.springs)
+        {
+            self.launch(count, &count.args(|name| self.solver_arg(name, spring))?, n)?;
+            // Each particle's first owned spring, by the contact search's prefix sum.
+            self.search
+                .scan_gated(&springs.start, n as u64 + 1, &state.skin_state)?;
+            self.launch(remap, &remap.args(|name| self.solver_arg(name, spring))?, n)?;
         }
-        let k = &self.kernels.mark_built;
-        self.launch(k, &k.args(|name| self.solver_arg(name, spring))?, n)?;
-        let k = &self.kernels.end_rebuild;
-        self.launch(k, &k.args(|name| self.solver_arg(name, spring))?, 1)?;
+        if let Some(remap) = &k.remap_walls {
+            self.launch(remap, &remap.args(|name| self.wall_list_arg(name))?, n)?;
+        }
+        let mark = &k.mark_built;
+        self.launch(mark, &mark.args(|name| self.solver_arg(name, spring))?, n)?;
         // The time of the positions these forces belong to (for a DSL body force).
         let time = if spring {
             self.time + self.dt
         } else {
             self.time
         };
-        let k = &self.kernels.forces;
-        let args = k.args(|name| match name {
+        let forces = &k.forces;
+        let args = forces.args(|name| match name {
             "time" => Some(Arg::real(self.precision(), time)),
             _ => self.solver_arg(name, spring),
         })?;
-        self.launch(k, &args, n)?;
+        self.launch(forces, &args, n)?;
+        let end = &k.end_rebuild;
+        self.launch(end, &end.args(|name| self.solver_arg(name, spring))?, 1)?;
         let s = &mut self.state;
         swap(&mut s.forces, &mut s.forces_next);
         swap(&mut s.torques, &mut s.torques_next);

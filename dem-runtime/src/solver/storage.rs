@@ -21,8 +21,9 @@ use crate::solver::Simulation;
 /// that list fitted).
 pub(crate) type Needed = [u32; 2];
 
-/// One list's buffers that grow with its storage: the ids, and with friction the springs, the
-/// saved ids and the saved springs (the saved ones copied over).
+/// One list's buffers that grow with its storage: the ids, and with friction the saved ids and,
+/// for the wall lists, the springs and the saved springs (the saved ones copied over; the
+/// contact lists' springs grow with `SpringBuffers::grown`).
 struct Growing<'a> {
     ids: &'a mut DeviceBuffer<u32>,
     history: Option<&'a mut Real3Buffer>,
@@ -145,14 +146,25 @@ impl Simulation {
                 n * self.spec.contact_capacity as usize,
             );
             let s = &mut self.state;
+            // The springs keep theirs (the remap reads the current ones); the slots are
+            // written by the rebuild.
+            let springs = match &s.springs {
+                Some(springs) => Some(springs.grown(&d, precision, entries)?),
+                None => None,
+            };
             Growing {
                 ids: &mut self.search.lists_mut().ids,
-                history: s.history.as_mut(),
+                history: None,
                 previous_ids: s.previous_lists.as_mut().map(|p| &mut p.ids),
-                history_prev: s.history_prev.as_mut(),
-                names: ["contact_ids", "history", "contact_prev_ids", "history_prev"],
+                history_prev: None,
+                names: ["contact_ids", "", "contact_prev_ids", ""],
             }
             .grow(&d, precision, entries)?;
+            if let (Some(buffers), Some((slot, a, b))) = (&mut s.springs, springs) {
+                buffers.slot = slot;
+                buffers.a = a;
+                buffers.b = b;
+            }
         }
         if let Some(w) = &mut self.state.walls
             && needed[1] as usize > w.lists.storage()
