@@ -2,13 +2,14 @@
 # Issue 14 in one call of the device tool, when device time allows only one: NVIDIA's build
 # report of the solver kernels, the paper's largest settled fill (3 723 875 particles, made by
 # the new code as in gpu-paper.sh) timed by the baseline and the new code in f64, the test
-# binaries on the GPU, then a variant in f64, the new code in f32, and the new code with the
-# particles renumbered (Morton, shuffled). IGM Morton S5 throughout.
+# binaries on the GPU, then the code before a change in f64 (`prev`), the new code in f32, and
+# the new code with the particles renumbered (Morton, shuffled). IGM Morton S5 throughout.
 #
 # Prepare (git-ignored .device, see gpu-states.sh for the OpenCL files):
 #   .device/bin/bench: the baseline (4c68848 with the bench's --min-particles, see gpu-paper.sh)
 #   .device/bin/bench-main: this commit's `cargo build --release --example bench`
-#   .device/bin/bench-2phase: the variant to compare (a build of another commit)
+#   .device/bin/bench-prev: the code before the change to measure (session 8: cdbe16f, a
+#     spring per list entry, against this code's spring per pair)
 #   .device/bin/physics-tests, contact-lists-tests: `cargo test --release --test physics
 #     --no-run` (and contact_lists) from this commit, copied from target/release/deps
 # Then call the device tool with carry [".device"] and command
@@ -35,7 +36,7 @@ SIZE=${SIZE:-"--scale paper --min-particles 3000000 --max-particles 4000000"}
 timeout "$STATE_SECONDS" $B/bench-main --out "$R" $SIZE states --problems fill --max-relax "$MAX_RELAX" 2>&1 \
   | tee "$R/states.log" | grep -v "^ "; pack
 TIMING="scaling --states --problems fill --methods morton-s5 --warmup 20 --steps 100 --profiled 10"
-for run in ${RUNS:-old main tests 2phase main-f32 main-morton main-shuffled}; do
+for run in ${RUNS:-old main tests prev main-f32 main-morton main-shuffled}; do
   if [ $run = tests ]; then
     for t in physics contact-lists; do
       timeout 60 $B/$t-tests --test-threads 4 > "$R/tests-$t.log" 2>&1; echo "$t tests: rc $?"
@@ -45,7 +46,7 @@ for run in ${RUNS:-old main tests 2phase main-f32 main-morton main-shuffled}; do
   case $run in
     old) X=bench; A="";;
     main) X=bench-main; A="";;
-    2phase) X=bench-2phase; A="";;
+    prev) X=bench-prev; A="";;
     main-f32) X=bench-main; A="--precision f32";;
     main-morton) X=bench-main; A="--order morton";;
     main-shuffled) X=bench-main; A="--order shuffled";;
