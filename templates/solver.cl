@@ -97,18 +97,19 @@ inline dem_wrench dem_contact(const real3 n, const real delta, const real3 v_hal
 // forces read the current springs (the rebuild word's SPRINGS names the buffer) and the owners
 // write the next ones into the other; dem_end_rebuild exchanges them.
 
-// At a rebuild, before the search overwrites the lists: the lists and the first springs kept as
-// the previous ones, for the remap. One work item per entry of the storage (and per first
-// entry), so that the copy is coalesced.
+// At a rebuild, before the search overwrites the lists: each particle's first spring and the
+// partner of each owned spring (in slot order) kept, for the remap. One work item per particle
+// (and one for the total).
 {{ self.signature(kernels::DEM_SAVE_CONTACTS) }} {
     if (!dem_rebuilding(rebuild)) return;
-    const uint g = get_global_id(0);
-    if (g <= n) {
-        contact_prev_start[g] = contact_start[g];
-        spring_prev_start[g] = spring_start[g];
-    }
-    if (g >= contact_start[n]) return;
-    contact_prev_ids[g] = contact_ids[g];
+    const uint i = get_global_id(0);
+    if (i > n) return;
+    spring_prev_start[i] = spring_start[i];
+    if (i == n) return;
+    const uint end = contact_start[i + 1u];
+    const uint owned_first = spring_start[i];
+    const uint own = end - (spring_start[i + 1u] - owned_first);
+    for (uint k = own; k < end; ++k) spring_prev_partner[owned_first + (k - own)] = contact_ids[k];
 }
 
 // The first entry of particle i's list (from `first`, before `end`) whose partner is not below
@@ -134,8 +135,8 @@ inline uint dem_first_above(__global const uint* contact_ids, uint first, uint e
 }
 
 // At a rebuild, after the springs' prefix sum: every entry's spring slot, and each owned pair's
-// spring carried from the previous lists (matching partner ids, both sorted) into the buffer the
-// forces read next; new pairs start from zero, ended ones are dropped. When the springs do not
+// spring carried from the previous owned springs (matching partner ids, both sorted) into the
+// buffer the forces read next; new pairs start from zero, ended ones are dropped. When the springs do not
 // fit their storage (half the lists', for symmetric lists), nothing is written and the run
 // freezes as for the lists (CONTACTS_NEEDED: the list entries that would hold them).
 {{ self.signature(kernels::DEM_REMAP_SPRINGS) }} {
@@ -158,17 +159,15 @@ inline uint dem_first_above(__global const uint* contact_ids, uint first, uint e
         const uint j_own = j_end - (spring_start[j + 1u] - spring_start[j]);
         spring_slot[k] = spring_start[j] + (dem_first_above(contact_ids, j_own, j_end, i) - j_own);
     }
-    const uint p_end = contact_prev_start[i + 1u];
-    const uint p_own = p_end - (spring_prev_start[i + 1u] - spring_prev_start[i]);
-    uint p = p_own;
+    uint p = spring_prev_start[i];
+    const uint p_end = spring_prev_start[i + 1u];
     for (uint k = own; k < end; ++k) {
         const uint j = contact_ids[k];
         const uint slot = owned_first + (k - own);
         spring_slot[k] = slot;
-        while (p < p_end && contact_prev_ids[p] < j) ++p;
-        const bool kept = p < p_end && contact_prev_ids[p] == j;
-        vstore3(kept ? vload3(spring_prev_start[i] + (p - p_own), springs_last) : (real3)(0), slot,
-                springs_next);
+        while (p < p_end && spring_prev_partner[p] < j) ++p;
+        const bool kept = p < p_end && spring_prev_partner[p] == j;
+        vstore3(kept ? vload3(p, springs_last) : (real3)(0), slot, springs_next);
     }
 }
 {% if walls %}

@@ -442,8 +442,8 @@ const SPRINGS_B: Param = param("springs_b", Writes(Real3Packed));
 /// Each particle's first owned spring (n + 1 entries, the last the total).
 const SPRING_START: Param = param("spring_start", Writes(Uint));
 
-/// Solver, at a rebuild before the search (friction): the contact lists and the first springs
-/// kept as the previous ones, for the spring remap.
+/// Solver, at a rebuild before the search (friction): each owned spring's partner and each
+/// particle's first spring kept, for the spring remap.
 pub const DEM_SAVE_CONTACTS: KernelDecl = KernelDecl {
     needs: Needs::Has(Friction),
     ..kernel(
@@ -453,9 +453,8 @@ pub const DEM_SAVE_CONTACTS: KernelDecl = KernelDecl {
             param("contact_start", Reads(Uint)),
             param("contact_ids", Reads(Uint)),
             param("spring_start", Reads(Uint)),
-            param("contact_prev_start", Writes(Uint)),
-            param("contact_prev_ids", Writes(Uint)),
             param("spring_prev_start", Writes(Uint)),
+            param("spring_prev_partner", Writes(Uint)),
             REBUILD,
         ],
     )
@@ -485,9 +484,8 @@ pub const DEM_REMAP_SPRINGS: KernelDecl = KernelDecl {
         "dem_remap_springs",
         &[
             N,
-            param("contact_prev_start", Reads(Uint)),
-            param("contact_prev_ids", Reads(Uint)),
             param("spring_prev_start", Reads(Uint)),
+            param("spring_prev_partner", Reads(Uint)),
             param("contact_start", Reads(Uint)),
             param("contact_ids", Reads(Uint)),
             param("spring_start", Reads(Uint)),

@@ -241,10 +241,11 @@ mod tests {
         }
     }
 
-    /// The evaluation at time 0 carries the tangential histories over from the lists the
-    /// search held before (its previous lists): they must be empty, not the fresh buffers'
-    /// contents (which PoCL leaves as its heap had them; the remap then read ids and histories
-    /// past the lists' ends). Fresh buffers are poisoned here, so stale contents would show.
+    /// The evaluation at time 0 carries the tangential springs over from the lists the search
+    /// held before (the saved first springs and wall lists): they must be empty, not the fresh
+    /// buffers' contents (which PoCL leaves as its heap had them; the remap then read ids and
+    /// springs past the lists' ends). Fresh buffers are poisoned here, so stale contents would
+    /// show.
     #[test]
     fn time_zero_carries_nothing_over_from_fresh_buffers() {
         let device = Device::from_env().expect("an OpenCL device (PoCL in CI)");
@@ -257,13 +258,9 @@ mod tests {
         fault::clear();
         let sim = sim.expect("the simulation");
         assert!(sim.search_stats().expect("stats").contact_entries > 0);
-        // The lists the evaluation read as the previous ones.
-        let previous = sim
-            .state
-            .previous_lists
-            .as_ref()
-            .expect("friction keeps previous lists");
-        let starts = device.read(&previous.starts).unwrap();
+        // The first springs the evaluation read as the previous ones: no owned springs.
+        let springs = sim.state.springs.as_ref().expect("friction keeps springs");
+        let starts = device.read(&springs.prev_start).unwrap();
         assert!(starts.iter().all(|&c| c == 0), "{starts:x?}");
         let walls = sim.state.walls.as_ref().expect("walls");
         let previous = walls.previous_lists.as_ref().expect("previous wall lists");

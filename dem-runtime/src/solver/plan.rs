@@ -127,8 +127,6 @@ pub(crate) struct SolverBuffers {
     pub(crate) torques_next: Option<Real4Buffer>,
     pub(crate) material: DeviceBuffer<u32>,
     pub(crate) pair_table: RealBuffer<1>,
-    /// The lists before the last rebuild (with friction: the spring remap reads them).
-    pub(crate) previous_lists: Option<ContactListBuffers>,
     /// The tangential springs, each pair's once (with friction).
     pub(crate) springs: Option<SpringBuffers>,
     /// Per particle, two bits for each of its first 16 owned springs: the spring in buffer a or
@@ -272,13 +270,12 @@ impl SimulationPlan {
         let pairs = materials::pair_table(&scene.materials, &scene.materials);
         memory.add("pair_table", Category::Other, pairs.len() as u64, real);
         if features.friction {
-            // The previous lists serve the spring remap at rebuilds; each pair's spring is
-            // stored once (solver::springs), in two buffers.
+            // Each pair's spring is stored once (solver::springs), in two buffers; the owned
+            // springs' partners and first slots before a rebuild serve its remap.
             let c = Category::Contacts;
-            memory.add("contact_prev_start", c, n + 1, 4);
-            memory.add("contact_prev_ids", c, entries, 4);
             memory.add("spring_start", c, n + 1, 4);
             memory.add("spring_prev_start", c, n + 1, 4);
+            memory.add("spring_prev_partner", c, spring_storage(entries), 4);
             memory.add("spring_slot", c, entries, 4);
             memory.add("springs_a", c, spring_storage(entries), real3);
             memory.add("springs_b", c, spring_storage(entries), real3);
@@ -423,6 +420,7 @@ impl SimulationPlan {
         Ok(Some(SpringBuffers {
             start: self.upload(device, "spring_start", &zeros)?,
             prev_start: self.upload(device, "spring_prev_start", &zeros)?,
+            prev_partner: self.alloc(device, "spring_prev_partner")?,
             slot: self.alloc(device, "spring_slot")?,
             a: self.reals(device, "springs_a", None)?,
             b: self.reals(device, "springs_b", None)?,
@@ -517,7 +515,6 @@ impl SimulationPlan {
         let material = self.upload(device, "material", &material)?;
         let pairs: Vec<[f64; 1]> = self.pairs.iter().map(|&v| [v]).collect();
         let pair_table = self.reals(device, "pair_table", Some(&pairs))?;
-        let previous_lists = self.previous_lists(device, "contact_prev")?;
         let springs = self.springs(device)?;
         let reference = self.reals(device, "reference", None)?;
         let touched = match features.friction {
@@ -543,7 +540,6 @@ impl SimulationPlan {
             torques_next,
             material,
             pair_table,
-            previous_lists,
             springs,
             touched,
             reference,

@@ -27,8 +27,10 @@ pub(crate) fn spring_storage(entries: u64) -> u64 {
 pub(crate) struct SpringBuffers {
     /// Each particle's first owned slot, `n + 1` entries (the last the total).
     pub(crate) start: DeviceBuffer<u32>,
-    /// [`SpringBuffers::start`] of the lists before the last rebuild (the remap reads it).
+    /// [`SpringBuffers::start`] of the lists before the last rebuild, and the partner of each
+    /// of their owned springs, by slot (the remap reads them).
     pub(crate) prev_start: DeviceBuffer<u32>,
+    pub(crate) prev_partner: DeviceBuffer<u32>,
     /// Each list entry's slot of its pair's spring.
     pub(crate) slot: DeviceBuffer<u32>,
     /// The two buffers of springs (three packed reals each).
@@ -51,27 +53,33 @@ impl SpringBuffers {
         }
     }
 
-    /// Reallocates the slots and both spring buffers for a list storage of `entries`, keeping
-    /// the springs (the slots are written by the next rebuild). Enqueued only: the caller
-    /// finishes the queue before the old buffers go.
-    pub(crate) fn grown(
-        &self,
+    /// Grows the slots, the saved partners and both spring buffers to a list storage of
+    /// `entries`, keeping the springs and the saved partners (the remap reads them; the slots
+    /// are written by the next rebuild). The old buffers go when the queue has finished.
+    pub(crate) fn grow(
+        &mut self,
         device: &Device,
         precision: Precision,
         entries: usize,
-    ) -> Result<(DeviceBuffer<u32>, Real3Buffer, Real3Buffer)> {
-        let slot = device.alloc("spring_slot", Category::Contacts, entries)?;
+    ) -> Result<()> {
+        let c = Category::Contacts;
+        let slot = device.alloc("spring_slot", c, entries)?;
         let len = spring_storage(entries as u64) as usize;
+        let mut prev_partner = device.alloc("spring_prev_partner", c, len)?;
+        device.copy(
+            &self.prev_partner,
+            &mut prev_partner,
+            self.prev_partner.len().min(len),
+        )?;
         let copy = |old: &Real3Buffer, name: &str| -> Result<Real3Buffer> {
-            let mut grown = Real3Buffer::alloc(device, precision, name, Category::Contacts, len)?;
+            let mut grown = Real3Buffer::alloc(device, precision, name, c, len)?;
             old.copy_to(device, &mut grown, old.len().min(len))?;
             Ok(grown)
         };
-        Ok((
-            slot,
-            copy(&self.a, "springs_a")?,
-            copy(&self.b, "springs_b")?,
-        ))
+        let (a, b) = (copy(&self.a, "springs_a")?, copy(&self.b, "springs_b")?);
+        device.finish()?;
+        (self.slot, self.prev_partner, self.a, self.b) = (slot, prev_partner, a, b);
+        Ok(())
     }
 }
 

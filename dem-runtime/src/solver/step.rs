@@ -68,10 +68,9 @@ impl Simulation {
             "guards" => Some(Arg::buf(self.search.guards())),
             "contact_start" => Some(Arg::buf(&self.search.lists().starts)),
             "contact_ids" => Some(Arg::buf(&self.search.lists().ids)),
-            "contact_prev_start" => s.previous_lists.as_ref().map(|p| Arg::buf(&p.starts)),
-            "contact_prev_ids" => s.previous_lists.as_ref().map(|p| Arg::buf(&p.ids)),
             "spring_start" => s.springs.as_ref().map(|p| Arg::buf(&p.start)),
             "spring_prev_start" => s.springs.as_ref().map(|p| Arg::buf(&p.prev_start)),
+            "spring_prev_partner" => s.springs.as_ref().map(|p| Arg::buf(&p.prev_partner)),
             "spring_slot" => s.springs.as_ref().map(|p| Arg::buf(&p.slot)),
             "springs_a" => s.springs.as_ref().map(|p| p.a.arg()),
             "springs_b" => s.springs.as_ref().map(|p| p.b.arg()),
@@ -147,12 +146,11 @@ impl Simulation {
         let k = &self.kernels;
         if save {
             if let Some(save) = &k.save_contacts {
-                // One work item per entry of the storage and per first entry.
-                let items = self.storage_of(false).max(n + 1);
+                // One work item per particle and one for the total.
                 self.launch(
                     save,
                     &save.args(|name| self.solver_arg(name, spring))?,
-                    items,
+                    n + 1,
                 )?;
             }
             if let Some(save) = &k.save_walls {

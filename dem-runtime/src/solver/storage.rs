@@ -145,26 +145,18 @@ impl Simulation {
                 self.list_storage(),
                 n * self.spec.contact_capacity as usize,
             );
-            let s = &mut self.state;
-            // The springs keep theirs (the remap reads the current ones); the slots are
-            // written by the rebuild.
-            let springs = match &s.springs {
-                Some(springs) => Some(springs.grown(&d, precision, entries)?),
-                None => None,
-            };
+            // The springs keep theirs and the saved partners (the remap reads them).
+            if let Some(springs) = &mut self.state.springs {
+                springs.grow(&d, precision, entries)?;
+            }
             Growing {
                 ids: &mut self.search.lists_mut().ids,
                 history: None,
-                previous_ids: s.previous_lists.as_mut().map(|p| &mut p.ids),
+                previous_ids: None,
                 history_prev: None,
-                names: ["contact_ids", "", "contact_prev_ids", ""],
+                names: ["contact_ids", "", "", ""],
             }
             .grow(&d, precision, entries)?;
-            if let (Some(buffers), Some((slot, a, b))) = (&mut s.springs, springs) {
-                buffers.slot = slot;
-                buffers.a = a;
-                buffers.b = b;
-            }
         }
         if let Some(w) = &mut self.state.walls
             && needed[1] as usize > w.lists.storage()
