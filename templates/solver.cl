@@ -213,7 +213,7 @@ inline uint dem_first_above(__global const uint* contact_ids, uint first, uint e
     if (!dem_rebuilding(rebuild)) return;
     const uint i = get_global_id(0);
     if (i >= n) return;
-    reference[i] = pos_radius[i];
+    vstore3(pos_radius[i].xyz, i, reference);
 {% if friction %}    touched[i] = 0xffffffffu;
 {% endif %}}
 
@@ -674,12 +674,12 @@ inline void dem_half_kick(const uint i, const real dt, __global real4* vel_inv_m
 // Velocity Verlet's drift of particle i: x += dt v; the skin lists' rebuild raised when the
 // particle has moved more than `trigger` since they were built.
 inline void dem_drift(const uint i, const real dt, __global real4* pos_radius,
-                      __global const real4* vel_inv_mass, __global const real4* reference,
+                      __global const real4* vel_inv_mass, __global const real* reference,
                       const real trigger, __global uint* rebuild) {
     real4 pr = pos_radius[i];
     pr.xyz += dt * vel_inv_mass[i].xyz;
     pos_radius[i] = pr;
-    const real3 moved = pr.xyz - reference[i].xyz;
+    const real3 moved = pr.xyz - vload3(i, reference);
     if (dot(moved, moved) > trigger * trigger) atomic_or(&rebuild[REBUILD_DUE], 1u);
 }
 

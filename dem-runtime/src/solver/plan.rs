@@ -132,8 +132,8 @@ pub(crate) struct SolverBuffers {
     /// Per particle, two bits for each of its first 16 owned springs: the spring in buffer a or
     /// b may be non-zero (with friction; all set at a rebuild).
     pub(crate) touched: Option<DeviceBuffer<u32>>,
-    /// The positions the skin lists were built from.
-    pub(crate) reference: Real4Buffer,
+    /// The positions the skin lists were built from (three packed reals each).
+    pub(crate) reference: Real3Buffer,
     /// Word 0: the skin lists are rebuilt in this step; word 1: rebuilds since the start.
     pub(crate) skin_state: DeviceBuffer<u32>,
     pub(crate) walls: Option<WallBuffers>,
@@ -265,7 +265,7 @@ impl SimulationPlan {
             memory.add("torque_next", ps, n, real4);
         }
         memory.add("material", ps, n, 4);
-        memory.add("reference", Category::Contacts, n, real4);
+        memory.add("reference", Category::Contacts, n, real3);
         memory.add("skin_state", Category::Other, REBUILD_WORDS, 4);
         let pairs = materials::pair_table(&scene.materials, &scene.materials);
         memory.add("pair_table", Category::Other, pairs.len() as u64, real);
