@@ -63,8 +63,9 @@ inline void dem_finish_count(const uint i, const uint n, const uint found, const
 // The rebuild word of the skin lists (templates/solver.cl; indices from dem-codegen's
 // rebuild_word): DUE the lists are rebuilt in this step, COUNT rebuilds counted, FROZEN the
 // lists outgrew their storage (until the host has grown it, no kernel runs), CONTACTS_NEEDED
-// and WALLS_NEEDED the entries the frozen rebuild needed, STEPS steps completed. A contact
-// search of its own passes DUE = 1 and zeros.
+// and WALLS_NEEDED the entries the frozen rebuild needed, STEPS steps completed, SPRINGS which
+// of the two spring buffers holds the current tangential springs. A contact search of its own
+// passes DUE = 1 and zeros.
 {{ prelude.rebuild_defines }}
 
 inline bool dem_rebuilding(__global const uint* rebuild) {

@@ -134,15 +134,26 @@ inline uint dem_first_above(__global const uint* contact_ids, uint first, uint e
     if (i == 0u) spring_start[n] = 0u;
 }
 
+// The slot of an entry whose partner does not list it back (lists truncated by a contact
+// overflow, which the guards report): no spring, read as zero.
+#define DEM_NO_SPRING 0xffffffffu
+
 // At a rebuild, after the springs' prefix sum: every entry's spring slot, and each owned pair's
 // spring carried from the previous owned springs (matching partner ids, both sorted) into the
 // buffer the forces read next; new pairs start from zero, ended ones are dropped. When the springs do not
 // fit their storage (half the lists', for symmetric lists), nothing is written and the run
-// freezes as for the lists (CONTACTS_NEEDED: the list entries that would hold them).
+// freezes as for the lists (CONTACTS_NEEDED: the list entries that would hold them, saturated).
 {{ self.signature(kernels::DEM_REMAP_SPRINGS) }} {
     if (!dem_rebuilding(rebuild)) return;
-    if (dem_storage_full(2u * spring_start[n], 2u * spring_storage, rebuild,
-                         REBUILD_CONTACTS_NEEDED)) return;
+    const uint owned_total = spring_start[n];
+    if (owned_total > spring_storage) {
+        if (get_global_id(0) == 0) {
+            rebuild[REBUILD_CONTACTS_NEEDED] =
+                owned_total > 0x7fffffffu ? 0xffffffffu : 2u * owned_total;
+            rebuild[REBUILD_FROZEN] = 1u;
+        }
+        return;
+    }
     const uint i = get_global_id(0);
     if (i >= n) return;
     const uint last = rebuild[REBUILD_SPRINGS];
@@ -157,7 +168,9 @@ inline uint dem_first_above(__global const uint* contact_ids, uint first, uint e
         const uint j = contact_ids[k];
         const uint j_end = contact_start[j + 1u];
         const uint j_own = j_end - (spring_start[j + 1u] - spring_start[j]);
-        spring_slot[k] = spring_start[j] + (dem_first_above(contact_ids, j_own, j_end, i) - j_own);
+        const uint at = dem_first_above(contact_ids, j_own, j_end, i);
+        spring_slot[k] = at < j_end && contact_ids[at] == i ? spring_start[j] + (at - j_own)
+                                                            : DEM_NO_SPRING;
     }
     uint p = spring_prev_start[i];
     const uint p_end = spring_prev_start[i + 1u];
@@ -570,7 +583,7 @@ inline uint dem_wall_accept(const real3 x, const real r, const ulong wbase, cons
 {% if friction %}        marks |= bit;
         const uint slot = spring_slot[k];
         // The partner's side of the owner's spring: its exact negation.
-        real3 spring = vload3(slot, springs_last);
+        real3 spring = slot != DEM_NO_SPRING ? vload3(slot, springs_last) : (real3)(0);
         if (!owner) spring = -spring;
 {% endif %}        // The partner's state is gathered only for a contact.
         const real4 vmj = vel_inv_mass[j];

@@ -98,7 +98,8 @@ pub enum DemError {
     /// A particle has more contacts than the per-particle capacity.
     #[error(
         "particle {particle} has {count} contacts, more than contact_capacity = {capacity}; \
-         raise the capacity (the contact lists were not used)"
+         raise the capacity (the lists were truncated: a simulation's steps since its last \
+         check ran on them, so continue from a checkpoint)"
     )]
     ContactOverflow {
         /// The lowest-numbered overflowing particle.

@@ -98,7 +98,18 @@ fn stage(kernel: &str) -> &'static str {
             &[&k::DEM_COUNT_WALL_CONTACTS, &k::DEM_FILL_WALL_CONTACTS],
             "walls",
         ),
-        (&[&k::DEM_REMAP_HISTORY, &k::DEM_SAVE_LIST], "history"),
+        // (The prefix sums of the wall lists and of the springs at a rebuild run the search's
+        // scan kernels: their time is in "buckets".)
+        (
+            &[
+                &k::DEM_REMAP_HISTORY,
+                &k::DEM_SAVE_LIST,
+                &k::DEM_SAVE_CONTACTS,
+                &k::DEM_COUNT_SPRINGS,
+                &k::DEM_REMAP_SPRINGS,
+            ],
+            "history",
+        ),
     ];
     stages
         .iter()

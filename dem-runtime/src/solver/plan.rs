@@ -197,13 +197,27 @@ impl SimulationPlan {
         } else {
             0
         };
+        // With friction, the owned springs read back become a spring per list entry, then
+        // `real4` slots: seven reals per entry of the storage besides the buffer read.
+        let entry_springs = if self.spec.features.friction {
+            let entries = self
+                .memory
+                .buffers
+                .iter()
+                .find(|b| b.name == "contact_ids")
+                .map_or(0, |b| b.bytes / 4);
+            entries.saturating_mul(7 * self.spec.precision.bytes())
+        } else {
+            0
+        };
         let raw = self
             .memory
             .buffers
             .iter()
             .filter(|b| CHECKPOINT_BUFFERS.contains(&b.name.as_str()))
             .fold(0u64, |sum, b| sum.saturating_add(b.bytes))
-            .saturating_add(slots.saturating_mul(4 + history_slot));
+            .saturating_add(slots.saturating_mul(4 + history_slot))
+            .saturating_add(entry_springs);
         let checkpoint = raw
             .saturating_mul(3)
             .saturating_add(n.saturating_mul(CHECKPOINT_BYTES_PER_PARTICLE));

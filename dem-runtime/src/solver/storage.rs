@@ -21,9 +21,9 @@ use crate::solver::Simulation;
 /// that list fitted).
 pub(crate) type Needed = [u32; 2];
 
-/// One list's buffers that grow with its storage: the ids, and with friction the saved ids and,
-/// for the wall lists, the springs and the saved springs (the saved ones copied over; the
-/// contact lists' springs grow with `SpringBuffers::grown`).
+/// One list's buffers that grow with its storage: the ids and, for the wall lists with
+/// friction, the saved ids, the springs and the saved springs (the saved ones copied over; the
+/// contact lists' springs and saved partners grow with `SpringBuffers::grow`).
 struct Growing<'a> {
     ids: &'a mut DeviceBuffer<u32>,
     history: Option<&'a mut Real3Buffer>,
@@ -140,11 +140,23 @@ impl Simulation {
         // Nothing queued may still use the buffers replaced below.
         d.finish()?;
         if needed[0] as usize > self.list_storage() {
-            let entries = grown_size(
-                needed[0],
-                self.list_storage(),
-                n * self.spec.contact_capacity as usize,
-            );
+            let most = n * self.spec.contact_capacity as usize;
+            let entries = grown_size(needed[0], self.list_storage(), most);
+            if entries < needed[0] as usize {
+                // More than every particle's capacity: only lists truncated by a contact
+                // overflow (not symmetric, so their owned springs are more than half) ask for
+                // that; the guards name the particle.
+                self.search.check()?;
+                return Err(DemError::InvalidInput {
+                    field: "contact_capacity".into(),
+                    value: self.spec.contact_capacity.to_string(),
+                    limit: format!(
+                        "the contact lists need {} entries, more than particles × capacity",
+                        needed[0]
+                    )
+                    .into(),
+                });
+            }
             // The springs keep theirs and the saved partners (the remap reads them).
             if let Some(springs) = &mut self.state.springs {
                 springs.grow(&d, precision, entries)?;
