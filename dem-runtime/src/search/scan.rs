@@ -13,6 +13,14 @@ use crate::cl::memory::MemoryPlan;
 use crate::error::Result;
 use crate::search::plan::scan_blocks;
 
+/// Scans of at most this many blocks run as one launch of the single-group kernel over the
+/// values themselves, instead of three (block sums, their scan, the blocks). Between rebuilds
+/// every scan kernel returns at once, so the two launches saved are all such a scan costs then
+/// (a few per cent of a step of the 22 k-particle PoCL demo); at a rebuild one work group sums
+/// at most this many × `SCAN_ITEMS` entries per work item in sequence, which only small systems
+/// take.
+pub(crate) const SINGLE_LAUNCH_BLOCKS: u64 = 32;
+
 /// The prefix sum's kernels and its block sums (sized for the longest buffer it scans).
 pub(crate) struct Scan {
     work_group_size: u32,
@@ -42,7 +50,8 @@ impl Scan {
     }
 
     /// Enqueues the exclusive prefix sum of `values[0 .. total)` in place (every kernel returns
-    /// at once unless `rebuild` says the lists are being rebuilt).
+    /// at once unless `rebuild` says the lists are being rebuilt): one launch for up to
+    /// [`SINGLE_LAUNCH_BLOCKS`] blocks, three beyond.
     pub(crate) fn run(
         &self,
         l: &Launcher,
@@ -52,6 +61,15 @@ impl Scan {
     ) -> Result<()> {
         let wg = u64::from(self.work_group_size);
         let blocks = scan_blocks(total, self.work_group_size);
+        if blocks <= SINGLE_LAUNCH_BLOCKS {
+            let all = self.single_group.args(|name| match name {
+                "values" => Some(Arg::buf(values)),
+                "total" => Some(Arg::U32(total as u32)),
+                "rebuild" => Some(rebuild),
+                _ => None,
+            })?;
+            return l.launch(&self.single_group, &all, wg);
+        }
         let args = |name: &str| -> Option<Arg<'_>> {
             Some(match name {
                 "values" => Arg::buf(values),
@@ -70,5 +88,62 @@ impl Scan {
         })?;
         l.launch(&self.single_group, &sums, wg)?;
         l.launch(&self.blocks, &self.blocks.args(args)?, blocks * wg)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cl::memory::Category;
+    use crate::search::ContactSearch;
+    use crate::search::options::SearchOptions;
+    use crate::search::plan::REBUILD_START;
+    use crate::search::positions::Positions;
+    use dem_codegen::{HashFunction, TableSize};
+
+    /// The prefix sum is exact on both paths: one launch for few blocks, three for more (the
+    /// block sums sized by an IGM S5 search of 20 000 particles: 100 001 buckets).
+    #[test]
+    fn both_paths_of_the_prefix_sum_are_exact() {
+        let device = Device::from_env().expect("an OpenCL device (PoCL in CI)");
+        let n = 20_000;
+        let centres: Vec<[f64; 3]> = (0..n).map(|i| [i as f64 * 0.1, 0.0, 0.0]).collect();
+        let positions =
+            Positions::upload(&device, Precision::F64, &centres, &vec![0.01; n]).unwrap();
+        let options = SearchOptions::igm(HashFunction::Morton, TableSize::S5);
+        let search = ContactSearch::new(&device, &options, &positions).unwrap();
+        let mut rebuild = device
+            .alloc::<u32>("rebuild", Category::Other, REBUILD_START.len())
+            .unwrap();
+        device.write(&mut rebuild, &REBUILD_START).unwrap();
+        let block = u64::from(options.work_group_size * dem_codegen::SCAN_ITEMS);
+        let mut seed = 0x5CA9_u64;
+        for total in [
+            1,
+            777,
+            SINGLE_LAUNCH_BLOCKS * block,
+            SINGLE_LAUNCH_BLOCKS * block + 1,
+            5 * n as u64 + 1,
+        ] {
+            let counts: Vec<u32> = (0..total)
+                .map(|_| {
+                    seed = seed.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1);
+                    (seed >> 59) as u32
+                })
+                .collect();
+            let values = device.upload("values", Category::Other, &counts).unwrap();
+            search.scan_gated(&values, total, &rebuild).unwrap();
+            let got = device.read(&values).unwrap();
+            let mut running = 0u32;
+            let expected: Vec<u32> = counts
+                .iter()
+                .map(|&c| {
+                    let start = running;
+                    running += c;
+                    start
+                })
+                .collect();
+            assert_eq!(got, expected, "{total} values");
+        }
     }
 }
