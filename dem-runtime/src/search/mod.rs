@@ -377,3 +377,58 @@ impl ContactSearch {
         Ok(&self.times)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cl::memory::Category;
+    use crate::search::plan::REBUILD_START;
+    use crate::search::scan::SINGLE_LAUNCH_BLOCKS;
+    use dem_codegen::{HashFunction, Precision, TableSize};
+
+    /// The prefix sum is exact on both paths: one launch for few blocks, three for more (the
+    /// block sums sized by an IGM S5 search of 20 000 particles: 100 001 buckets).
+    #[test]
+    fn both_paths_of_the_prefix_sum_are_exact() {
+        let device = Device::from_env().expect("an OpenCL device (PoCL in CI)");
+        let n = 20_000;
+        let centres: Vec<[f64; 3]> = (0..n).map(|i| [i as f64 * 0.1, 0.0, 0.0]).collect();
+        let positions =
+            Positions::upload(&device, Precision::F64, &centres, &vec![0.01; n]).unwrap();
+        let options = SearchOptions::igm(HashFunction::Morton, TableSize::S5);
+        let search = ContactSearch::new(&device, &options, &positions).unwrap();
+        let mut rebuild = device
+            .alloc::<u32>("rebuild", Category::Other, REBUILD_START.len())
+            .unwrap();
+        device.write(&mut rebuild, &REBUILD_START).unwrap();
+        let block = u64::from(options.work_group_size * dem_codegen::SCAN_ITEMS);
+        let mut seed = 0x5CA9_u64;
+        for total in [
+            1,
+            777,
+            SINGLE_LAUNCH_BLOCKS * block,
+            SINGLE_LAUNCH_BLOCKS * block + 1,
+            5 * n as u64 + 1,
+        ] {
+            let counts: Vec<u32> = (0..total)
+                .map(|_| {
+                    seed = seed.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1);
+                    (seed >> 59) as u32
+                })
+                .collect();
+            let values = device.upload("values", Category::Other, &counts).unwrap();
+            search.scan_gated(&values, total, &rebuild).unwrap();
+            let got = device.read(&values).unwrap();
+            let mut running = 0u32;
+            let expected: Vec<u32> = counts
+                .iter()
+                .map(|&c| {
+                    let start = running;
+                    running += c;
+                    start
+                })
+                .collect();
+            assert_eq!(got, expected, "{total} values");
+        }
+    }
+}

@@ -25,7 +25,7 @@ use crate::search::options::SearchOptions;
 use crate::search::plan::{REBUILD_START, REBUILD_WORDS, SearchPlan};
 use crate::search::positions::{POSITIONS_BUFFER, Positions};
 use crate::solver::options::SimulationOptions;
-use crate::solver::springs::{SpringBuffers, spring_storage};
+use crate::solver::springs::{SpringBuffers, plan_springs};
 
 /// Every buffer a simulation of a scene allocates, and its spec.
 #[derive(Debug, Clone, PartialEq)]
@@ -284,16 +284,8 @@ impl SimulationPlan {
         let pairs = materials::pair_table(&scene.materials, &scene.materials);
         memory.add("pair_table", Category::Other, pairs.len() as u64, real);
         if features.friction {
-            // Each pair's spring is stored once (solver::springs), in two buffers; the owned
-            // springs' partners and first slots before a rebuild serve its remap.
-            let c = Category::Contacts;
-            memory.add("spring_start", c, n + 1, 4);
-            memory.add("spring_prev_start", c, n + 1, 4);
-            memory.add("spring_prev_partner", c, spring_storage(entries), 4);
-            memory.add("spring_slot", c, entries, 4);
-            memory.add("springs_a", c, spring_storage(entries), real3);
-            memory.add("springs_b", c, spring_storage(entries), real3);
-            memory.add("touched", c, n, 4);
+            plan_springs(&mut memory, n, entries, real3);
+            memory.add("touched", Category::Contacts, n, 4);
         }
         let mut wall_pairs = Vec::new();
         let walls = if features.walls {
@@ -424,23 +416,6 @@ impl SimulationPlan {
         ContactListBuffers::planned(device, &self.memory, prefix).map(Some)
     }
 
-    /// With friction, the planned springs: no lists yet (every first slot zero), the springs
-    /// zero.
-    fn springs(&self, device: &Device) -> Result<Option<SpringBuffers>> {
-        if !self.spec.features.friction {
-            return Ok(None);
-        }
-        let zeros = vec![0u32; self.particles as usize + 1];
-        Ok(Some(SpringBuffers {
-            start: self.upload(device, "spring_start", &zeros)?,
-            prev_start: self.upload(device, "spring_prev_start", &zeros)?,
-            prev_partner: self.alloc(device, "spring_prev_partner")?,
-            slot: self.alloc(device, "spring_slot")?,
-            a: self.reals(device, "springs_a", None)?,
-            b: self.reals(device, "springs_b", None)?,
-        }))
-    }
-
     fn history(&self, device: &Device, name: &str) -> Result<Option<Real3Buffer>> {
         if !self.spec.features.friction {
             return Ok(None);
@@ -529,7 +504,14 @@ impl SimulationPlan {
         let material = self.upload(device, "material", &material)?;
         let pairs: Vec<[f64; 1]> = self.pairs.iter().map(|&v| [v]).collect();
         let pair_table = self.reals(device, "pair_table", Some(&pairs))?;
-        let springs = self.springs(device)?;
+        let springs = match features.friction {
+            true => Some(SpringBuffers::planned(
+                device,
+                &self.memory,
+                self.spec.precision,
+            )?),
+            false => None,
+        };
         let reference = self.reals(device, "reference", None)?;
         let touched = match features.friction {
             true => Some(self.alloc(device, "touched")?),

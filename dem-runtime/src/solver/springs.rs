@@ -13,7 +13,7 @@ use dem_codegen::Precision;
 
 use crate::cl::buffer::DeviceBuffer;
 use crate::cl::device::Device;
-use crate::cl::memory::Category;
+use crate::cl::memory::{Category, MemoryPlan};
 use crate::cl::real::Real3Buffer;
 use crate::error::Result;
 
@@ -21,6 +21,19 @@ use crate::error::Result;
 /// symmetric: the narrow phase's test is), one of them its owner's.
 pub(crate) fn spring_storage(entries: u64) -> u64 {
     entries.div_ceil(2).max(1)
+}
+
+/// Adds the springs' buffers to `memory`, for `n` particles and a list storage of `entries`
+/// (`real3`: bytes of three reals): each pair's spring once, in two buffers; the owned springs'
+/// partners and first slots before a rebuild serve its remap.
+pub(crate) fn plan_springs(memory: &mut MemoryPlan, n: u64, entries: u64, real3: u64) {
+    let c = Category::Contacts;
+    memory.add("spring_start", c, n + 1, 4);
+    memory.add("spring_prev_start", c, n + 1, 4);
+    memory.add("spring_prev_partner", c, spring_storage(entries), 4);
+    memory.add("spring_slot", c, entries, 4);
+    memory.add("springs_a", c, spring_storage(entries), real3);
+    memory.add("springs_b", c, spring_storage(entries), real3);
 }
 
 /// The springs on the device (with friction).
@@ -39,6 +52,33 @@ pub(crate) struct SpringBuffers {
 }
 
 impl SpringBuffers {
+    /// The planned springs of `memory` ([`plan_springs`]): no lists yet (every first slot
+    /// zero), the springs zero.
+    pub(crate) fn planned(
+        device: &Device,
+        memory: &MemoryPlan,
+        precision: Precision,
+    ) -> Result<SpringBuffers> {
+        let mut start: DeviceBuffer<u32> = device.alloc_planned(memory, "spring_start")?;
+        let zeros = vec![0u32; start.len()];
+        device.write(&mut start, &zeros)?;
+        let mut prev_start: DeviceBuffer<u32> =
+            device.alloc_planned(memory, "spring_prev_start")?;
+        device.write(&mut prev_start, &zeros)?;
+        let springs = |name: &str| -> Result<Real3Buffer> {
+            let (len, category) = memory.planned(name, 3 * precision.bytes())?;
+            Real3Buffer::zeros(device, precision, name, category, len)
+        };
+        Ok(SpringBuffers {
+            start,
+            prev_start,
+            prev_partner: device.alloc_planned(memory, "spring_prev_partner")?,
+            slot: device.alloc_planned(memory, "spring_slot")?,
+            a: springs("springs_a")?,
+            b: springs("springs_b")?,
+        })
+    }
+
     /// The buffer with the current springs (`springs` the rebuild word's `SPRINGS`).
     pub(crate) fn current(&self, springs: u32) -> &Real3Buffer {
         if springs == 0 { &self.a } else { &self.b }
