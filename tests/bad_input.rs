@@ -210,6 +210,40 @@ fn table_size_zero_and_contact_overflow_are_typed_errors() {
     }
 }
 
+/// A contact overflow that arises during steps: two spheres with spin and sideways speed close
+/// in on a third, whose list (capacity 1) then holds one of them while both list it. The steps
+/// up to the next check run on these truncated, asymmetric lists (an entry whose owner does not
+/// list it back has no spring: `DEM_NO_SPRING` in templates/solver.cl), and the check names the
+/// particle.
+#[test]
+fn a_contact_overflow_during_steps_is_a_typed_error() {
+    let device = Device::from_env().unwrap();
+    let r = 0.01;
+    let mut particles: Vec<Particle> = [-1.0, 0.0, 1.0]
+        .iter()
+        .map(|&k| Particle::at([k * 2.3 * r, 0.0, 0.0], r, 0))
+        .collect();
+    particles[0].velocity = [1.0, 0.2, 0.0];
+    particles[0].angular_velocity = [0.0, 0.0, 50.0];
+    particles[2].velocity = [-1.0, -0.2, 0.0];
+    let scene = Scene {
+        materials: vec![grain()],
+        particles,
+        ..Scene::default()
+    };
+    let mut o = options();
+    o.search.contact_capacity = 1;
+    let mut sim = Simulation::new(&device, &scene, &o).expect("no overflow at time 0");
+    match sim.run(4000) {
+        Err(DemError::ContactOverflow {
+            particle,
+            count,
+            capacity,
+        }) => assert_eq!((particle, count, capacity), (1, 2, 1)),
+        other => panic!("{other:?}"),
+    }
+}
+
 #[test]
 fn buffers_beyond_the_device_are_refused_with_the_bytes_needed() {
     let device = Device::from_env().unwrap();
