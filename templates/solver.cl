@@ -91,8 +91,9 @@ inline dem_wrench dem_contact(const real3 n, const real delta, const real3 v_hal
 {% if friction %}
 // Tangential springs. Each pair's spring is stored once, for its lower id (the owner), whose
 // list entries with higher partner ids (the tail of its sorted list) own consecutive slots from
-// spring_start[i]; every entry's slot is in spring_slot, the partner's entry naming its
-// owner's. The partner's side of a pair is the exact negation of the owner's (dem_contact is
+// spring_start[i]; the entries before them, whose partners own the pairs, find their owner's
+// slot in partner_slot, from contact_start[i] - spring_start[i] on (the partner entries of the
+// particles before i). The partner's side of a pair is the exact negation of the owner's (dem_contact is
 // odd), so the partner reads the owner's spring negated and writes nothing. Two buffers: the
 // forces read the current springs (the rebuild word's SPRINGS names the buffer) and the owners
 // write the next ones into the other; dem_end_rebuild exchanges them.
@@ -138,18 +139,20 @@ inline uint dem_first_above(__global const uint* contact_ids, uint first, uint e
 // overflow, which the guards report): no spring, read as zero.
 #define DEM_NO_SPRING 0xffffffffu
 
-// At a rebuild, after the springs' prefix sum: every entry's spring slot, and each owned pair's
-// spring carried from the previous owned springs (matching partner ids, both sorted) into the
+// At a rebuild, after the springs' prefix sum: the owner's slot of every partner entry, and each
+// owned pair's spring carried from the previous owned springs (matching partner ids, both sorted) into the
 // buffer the forces read next; new pairs start from zero, ended ones are dropped. When the springs do not
-// fit their storage (half the lists', for symmetric lists), nothing is written and the run
-// freezes as for the lists (CONTACTS_NEEDED: the list entries that would hold them, saturated).
+// fit their storage (half the lists', for symmetric lists), or the partner entries do not fit
+// theirs (as large), nothing is written and the run freezes as for the lists (CONTACTS_NEEDED:
+// the list entries that would hold them, saturated).
 {{ self.signature(kernels::DEM_REMAP_SPRINGS) }} {
     if (!dem_rebuilding(rebuild)) return;
     const uint owned_total = spring_start[n];
-    if (owned_total > spring_storage) {
+    const uint larger_half = max(owned_total, contact_start[n] - owned_total);
+    if (larger_half > spring_storage) {
         if (get_global_id(0) == 0) {
             rebuild[REBUILD_CONTACTS_NEEDED] =
-                owned_total > 0x7fffffffu ? 0xffffffffu : 2u * owned_total;
+                larger_half > 0x7fffffffu ? 0xffffffffu : 2u * larger_half;
             rebuild[REBUILD_FROZEN] = 1u;
         }
         return;
@@ -169,15 +172,14 @@ inline uint dem_first_above(__global const uint* contact_ids, uint first, uint e
         const uint j_end = contact_start[j + 1u];
         const uint j_own = j_end - (spring_start[j + 1u] - spring_start[j]);
         const uint at = dem_first_above(contact_ids, j_own, j_end, i);
-        spring_slot[k] = at < j_end && contact_ids[at] == i ? spring_start[j] + (at - j_own)
-                                                            : DEM_NO_SPRING;
+        partner_slot[k - owned_first] =
+            at < j_end && contact_ids[at] == i ? spring_start[j] + (at - j_own) : DEM_NO_SPRING;
     }
     uint p = spring_prev_start[i];
     const uint p_end = spring_prev_start[i + 1u];
     for (uint k = own; k < end; ++k) {
         const uint j = contact_ids[k];
         const uint slot = owned_first + (k - own);
-        spring_slot[k] = slot;
         while (p < p_end && spring_prev_partner[p] < j) ++p;
         const bool kept = p < p_end && spring_prev_partner[p] == j;
         vstore3(kept ? vload3(p, springs_last) : (real3)(0), slot, springs_next);
@@ -560,6 +562,10 @@ inline uint dem_wall_accept(const real3 x, const real r, const ulong wbase, cons
     // bits and are zeroed whenever they do not touch).
     uint marks = touched[i];
     uint owned = 0u;
+    // Owned entries from `own` on take consecutive slots from owned_first; the entries before
+    // find theirs in partner_slot, from k - owned_first.
+    const uint owned_first = spring_start[i];
+    const uint own = end - (spring_start[i + 1u] - owned_first);
 {% endif %}    for (uint k = first; k < end; ++k) {
         const uint j = contact_ids[k];
         const real4 prj = pos_radius[j];
@@ -569,19 +575,19 @@ inline uint dem_wall_accept(const real3 x, const real r, const ulong wbase, cons
         const real3 d = prj.xyz - x;
         const real dist = touching ? length(d) : (real)0;
         const real delta = r + prj.w - dist;
-{% if friction %}        const bool owner = j > i;
+{% if friction %}        const bool owner = k >= own;
         const uint bit = owner && owned < 16u ? 1u << (2u * owned + (springs_in ^ 1u)) : 0u;
         owned += owner ? 1u : 0u;
 {% endif %}        if (!touching || !(delta > (real)0) || !(dist > (real)0)) {
 {% if friction %}            // Written only while it may be non-zero: a pair apart stays zero without a store.
             if (owner && (bit == 0u || (marks & bit) != 0u)) {
-                vstore3((real3)(0), spring_slot[k], springs_next);
+                vstore3((real3)(0), owned_first + (k - own), springs_next);
             }
             marks &= ~bit;
 {% endif %}            continue;
         }
 {% if friction %}        marks |= bit;
-        const uint slot = spring_slot[k];
+        const uint slot = owner ? owned_first + (k - own) : partner_slot[k - owned_first];
         // The partner's side of the owner's spring: its exact negation.
         real3 spring = slot != DEM_NO_SPRING ? vload3(slot, springs_last) : (real3)(0);
         if (!owner) spring = -spring;

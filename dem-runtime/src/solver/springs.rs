@@ -2,7 +2,8 @@
 //!
 //! A pair's spring belongs to its lower id, the owner: the owner's list entries with higher
 //! partner ids (the tail of its sorted list) own consecutive slots from `spring_start[i]`, and
-//! `spring_slot` gives every entry its pair's slot (the partner's entry its owner's). The
+//! `partner_slot` gives each of the other entries (whose partner owns the pair) its owner's
+//! slot, from `contact_start[i] - spring_start[i]` on. The
 //! partner's side is the exact negation of the owner's (templates/solver.cl, `dem_contact`), so
 //! the forces read it negated. Two buffers, `springs_a` and `springs_b`: the forces read the
 //! current springs and the owners write the next ones into the other; the rebuild word's
@@ -31,7 +32,7 @@ pub(crate) fn plan_springs(memory: &mut MemoryPlan, n: u64, entries: u64, real3:
     memory.add("spring_start", c, n + 1, 4);
     memory.add("spring_prev_start", c, n + 1, 4);
     memory.add("spring_prev_partner", c, spring_storage(entries), 4);
-    memory.add("spring_slot", c, entries, 4);
+    memory.add("partner_slot", c, spring_storage(entries), 4);
     memory.add("springs_a", c, spring_storage(entries), real3);
     memory.add("springs_b", c, spring_storage(entries), real3);
 }
@@ -44,8 +45,9 @@ pub(crate) struct SpringBuffers {
     /// of their owned springs, by slot (the remap reads them).
     pub(crate) prev_start: DeviceBuffer<u32>,
     pub(crate) prev_partner: DeviceBuffer<u32>,
-    /// Each list entry's slot of its pair's spring.
-    pub(crate) slot: DeviceBuffer<u32>,
+    /// The slot of the owner's spring for each entry whose partner owns the pair (each
+    /// particle's from `contact_start[i] - spring_start[i]`: its entries before its owned ones).
+    pub(crate) partner_slot: DeviceBuffer<u32>,
     /// The two buffers of springs (three packed reals each).
     pub(crate) a: Real3Buffer,
     pub(crate) b: Real3Buffer,
@@ -73,7 +75,7 @@ impl SpringBuffers {
             start,
             prev_start,
             prev_partner: device.alloc_planned(memory, "spring_prev_partner")?,
-            slot: device.alloc_planned(memory, "spring_slot")?,
+            partner_slot: device.alloc_planned(memory, "partner_slot")?,
             a: springs("springs_a")?,
             b: springs("springs_b")?,
         })
@@ -103,8 +105,8 @@ impl SpringBuffers {
         entries: usize,
     ) -> Result<()> {
         let c = Category::Contacts;
-        let slot = device.alloc("spring_slot", c, entries)?;
         let len = spring_storage(entries as u64) as usize;
+        let partner_slot = device.alloc("partner_slot", c, len)?;
         let mut prev_partner = device.alloc("spring_prev_partner", c, len)?;
         device.copy(
             &self.prev_partner,
@@ -118,7 +120,7 @@ impl SpringBuffers {
         };
         let (a, b) = (copy(&self.a, "springs_a")?, copy(&self.b, "springs_b")?);
         device.finish()?;
-        (self.slot, self.prev_partner, self.a, self.b) = (slot, prev_partner, a, b);
+        (self.partner_slot, self.prev_partner, self.a, self.b) = (partner_slot, prev_partner, a, b);
         Ok(())
     }
 }

@@ -71,7 +71,7 @@ impl Simulation {
             "spring_start" => s.springs.as_ref().map(|p| Arg::buf(&p.start)),
             "spring_prev_start" => s.springs.as_ref().map(|p| Arg::buf(&p.prev_start)),
             "spring_prev_partner" => s.springs.as_ref().map(|p| Arg::buf(&p.prev_partner)),
-            "spring_slot" => s.springs.as_ref().map(|p| Arg::buf(&p.slot)),
+            "partner_slot" => s.springs.as_ref().map(|p| Arg::buf(&p.partner_slot)),
             "springs_a" => s.springs.as_ref().map(|p| p.a.arg()),
             "springs_b" => s.springs.as_ref().map(|p| p.b.arg()),
             "spring_storage" => s.springs.as_ref().map(|p| Arg::U32(p.a.len() as u32)),
