@@ -561,7 +561,6 @@ inline uint dem_wall_accept(const real3 x, const real r, const ulong wbase, cons
     // Bit 2o + b: owned spring o's in buffer b may be non-zero (springs past the 16th have no
     // bits and are zeroed whenever they do not touch).
     uint marks = touched[i];
-    uint owned = 0u;
     // Owned entries from `own` on take consecutive slots from owned_first; the entries before
     // find theirs in partner_slot, from k - owned_first.
     const uint owned_first = spring_start[i];
@@ -575,19 +574,20 @@ inline uint dem_wall_accept(const real3 x, const real r, const ulong wbase, cons
         const real3 d = prj.xyz - x;
         const real dist = touching ? length(d) : (real)0;
         const real delta = r + prj.w - dist;
-{% if friction %}        const bool owner = k >= own;
-        const uint bit = owner && owned < 16u ? 1u << (2u * owned + (springs_in ^ 1u)) : 0u;
-        owned += owner ? 1u : 0u;
+{% if friction %}        // The rank of an owned entry among the owned ones: its slot's offset and its marks.
+        const bool owner = k >= own;
+        const uint rank = k - own;
+        const uint bit = owner && rank < 16u ? 1u << (2u * rank + (springs_in ^ 1u)) : 0u;
 {% endif %}        if (!touching || !(delta > (real)0) || !(dist > (real)0)) {
 {% if friction %}            // Written only while it may be non-zero: a pair apart stays zero without a store.
             if (owner && (bit == 0u || (marks & bit) != 0u)) {
-                vstore3((real3)(0), owned_first + (k - own), springs_next);
+                vstore3((real3)(0), owned_first + rank, springs_next);
             }
             marks &= ~bit;
 {% endif %}            continue;
         }
 {% if friction %}        marks |= bit;
-        const uint slot = owner ? owned_first + (k - own) : partner_slot[k - owned_first];
+        const uint slot = owner ? owned_first + rank : partner_slot[k - owned_first];
         // The partner's side of the owner's spring: its exact negation.
         real3 spring = slot != DEM_NO_SPRING ? vload3(slot, springs_last) : (real3)(0);
         if (!owner) spring = -spring;

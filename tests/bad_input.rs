@@ -190,17 +190,36 @@ fn table_size_zero_and_contact_overflow_are_typed_errors() {
         other => panic!("{other:?}"),
     }
     // Three touching spheres in a row, capacity 1: the middle one has two contacts.
+    let scene = row_of_three(1.99, |_| {});
+    expect_middle_overflow(Simulation::new(&device, &scene, &capacity_one()));
+}
+
+/// Three spheres of 1 cm in a row along x, `spacing` radii between centres, the middle one at
+/// the origin; `set` adjusts them.
+fn row_of_three(spacing: f64, set: impl FnOnce(&mut [Particle])) -> Scene {
     let r = 0.01;
-    let scene = Scene {
+    let mut particles: Vec<Particle> = [-1.0, 0.0, 1.0]
+        .iter()
+        .map(|&k| Particle::at([k * spacing * r, 0.0, 0.0], r, 0))
+        .collect();
+    set(&mut particles);
+    Scene {
         materials: vec![grain()],
-        particles: (0..3)
-            .map(|i| Particle::at([f64::from(i) * 1.99 * r, 0.0, 0.0], r, 0))
-            .collect(),
+        particles,
         ..Scene::default()
-    };
+    }
+}
+
+/// The options with `contact_capacity` 1.
+fn capacity_one() -> SimulationOptions {
     let mut o = options();
     o.search.contact_capacity = 1;
-    match Simulation::new(&device, &scene, &o) {
+    o
+}
+
+/// The overflow of the middle sphere of [`row_of_three`]: two contacts, capacity 1.
+fn expect_middle_overflow<T: std::fmt::Debug>(result: Result<T, DemError>) {
+    match result {
         Err(DemError::ContactOverflow {
             particle,
             count,
@@ -218,30 +237,13 @@ fn table_size_zero_and_contact_overflow_are_typed_errors() {
 #[test]
 fn a_contact_overflow_during_steps_is_a_typed_error() {
     let device = Device::from_env().unwrap();
-    let r = 0.01;
-    let mut particles: Vec<Particle> = [-1.0, 0.0, 1.0]
-        .iter()
-        .map(|&k| Particle::at([k * 2.3 * r, 0.0, 0.0], r, 0))
-        .collect();
-    particles[0].velocity = [1.0, 0.2, 0.0];
-    particles[0].angular_velocity = [0.0, 0.0, 50.0];
-    particles[2].velocity = [-1.0, -0.2, 0.0];
-    let scene = Scene {
-        materials: vec![grain()],
-        particles,
-        ..Scene::default()
-    };
-    let mut o = options();
-    o.search.contact_capacity = 1;
-    let mut sim = Simulation::new(&device, &scene, &o).expect("no overflow at time 0");
-    match sim.run(4000) {
-        Err(DemError::ContactOverflow {
-            particle,
-            count,
-            capacity,
-        }) => assert_eq!((particle, count, capacity), (1, 2, 1)),
-        other => panic!("{other:?}"),
-    }
+    let scene = row_of_three(2.3, |p| {
+        p[0].velocity = [1.0, 0.2, 0.0];
+        p[0].angular_velocity = [0.0, 0.0, 50.0];
+        p[2].velocity = [-1.0, -0.2, 0.0];
+    });
+    let mut sim = Simulation::new(&device, &scene, &capacity_one()).expect("no overflow at time 0");
+    expect_middle_overflow(sim.run(4000));
 }
 
 #[test]

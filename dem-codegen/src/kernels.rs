@@ -638,40 +638,27 @@ pub const DEM_FORCES: KernelDecl = kernel(
     ],
 );
 
+/// The parameters of the kernels that end with a drift: the same buffers, because the host
+/// passes them the same arguments.
+const KICK_DRIFT_PARAMS: [Param; 10] = [
+    param("pos_radius", Writes(Real4)),
+    param("vel_inv_mass", Writes(Real4)),
+    param("force", Reads(Real4)),
+    ROTATION_OMEGA,
+    ROTATION_TORQUE,
+    N,
+    DT,
+    param("reference", Reads(Real3Packed)),
+    param("trigger", Scalar(Real)),
+    REBUILD_RAISED,
+];
+
 /// Solver: the first half of velocity Verlet (half kick, drift).
-pub const DEM_KICK_DRIFT: KernelDecl = kernel(
-    "dem_kick_drift",
-    &[
-        param("pos_radius", Writes(Real4)),
-        param("vel_inv_mass", Writes(Real4)),
-        param("force", Reads(Real4)),
-        ROTATION_OMEGA,
-        ROTATION_TORQUE,
-        N,
-        DT,
-        param("reference", Reads(Real3Packed)),
-        param("trigger", Scalar(Real)),
-        REBUILD_RAISED,
-    ],
-);
+pub const DEM_KICK_DRIFT: KernelDecl = kernel("dem_kick_drift", &KICK_DRIFT_PARAMS);
 
 /// Solver: the second half kick of one step and the first half kick and drift of the next, in
 /// one pass (the arithmetic of [`DEM_KICK`] then [`DEM_KICK_DRIFT`]).
-pub const DEM_KICK_KICK_DRIFT: KernelDecl = kernel(
-    "dem_kick_kick_drift",
-    &[
-        param("pos_radius", Writes(Real4)),
-        param("vel_inv_mass", Writes(Real4)),
-        param("force", Reads(Real4)),
-        ROTATION_OMEGA,
-        ROTATION_TORQUE,
-        N,
-        DT,
-        param("reference", Reads(Real3Packed)),
-        param("trigger", Scalar(Real)),
-        REBUILD_RAISED,
-    ],
-);
+pub const DEM_KICK_KICK_DRIFT: KernelDecl = kernel("dem_kick_kick_drift", &KICK_DRIFT_PARAMS);
 
 /// Solver: the second half kick of velocity Verlet.
 pub const DEM_KICK: KernelDecl = kernel(

@@ -21,36 +21,39 @@ use crate::solver::Simulation;
 /// that list fitted).
 pub(crate) type Needed = [u32; 2];
 
-/// One list's buffers that grow with its storage: the ids and, for the wall lists with
-/// friction, the saved ids, the springs and the saved springs (the saved ones copied over; the
-/// contact lists' springs and saved partners grow with `SpringBuffers::grow`).
-struct Growing<'a> {
+/// The wall lists' buffers that grow with their storage: the ids and, with friction, the
+/// springs, the saved ids and the saved springs (the saved ones copied over). (The contact
+/// lists' springs and saved partners grow with `SpringBuffers::grow`.)
+struct GrowingWalls<'a> {
     ids: &'a mut DeviceBuffer<u32>,
     history: Option<&'a mut Real3Buffer>,
     previous_ids: Option<&'a mut DeviceBuffer<u32>>,
     history_prev: Option<&'a mut Real3Buffer>,
-    /// Buffer names, for the memory report: ids, springs, saved ids, saved springs.
-    names: [&'static str; 4],
 }
 
-impl Growing<'_> {
+impl GrowingWalls<'_> {
+    /// Buffer names, for the memory report: ids, springs, saved ids, saved springs.
+    const NAMES: [&'static str; 4] = [
+        "wall_contact_ids",
+        "wall_history",
+        "wall_contact_prev_ids",
+        "wall_history_prev",
+    ];
+
     /// Reallocates every buffer at `entries` (the queue finished: nothing uses the old ones).
     fn grow(self, device: &Device, precision: Precision, entries: usize) -> Result<()> {
         let category = Category::Contacts;
-        let ids = device.alloc(self.names[0], category, entries)?;
+        let names = Self::NAMES;
+        let ids = device.alloc(names[0], category, entries)?;
         let history = match &self.history {
             Some(_) => Some(Real3Buffer::alloc(
-                device,
-                precision,
-                self.names[1],
-                category,
-                entries,
+                device, precision, names[1], category, entries,
             )?),
             None => None,
         };
         let previous_ids = match &self.previous_ids {
             Some(old) => {
-                let mut grown = device.alloc(self.names[2], category, entries)?;
+                let mut grown = device.alloc(names[2], category, entries)?;
                 device.copy(old, &mut grown, old.len())?;
                 Some(grown)
             }
@@ -58,8 +61,7 @@ impl Growing<'_> {
         };
         let history_prev = match &self.history_prev {
             Some(old) => {
-                let mut grown =
-                    Real3Buffer::alloc(device, precision, self.names[3], category, entries)?;
+                let mut grown = Real3Buffer::alloc(device, precision, names[3], category, entries)?;
                 old.copy_to(device, &mut grown, old.len())?;
                 Some(grown)
             }
@@ -157,18 +159,12 @@ impl Simulation {
                     .into(),
                 });
             }
-            // The springs keep theirs and the saved partners (the remap reads them).
+            // The springs keep theirs and the saved partners (the remap reads them); the ids are
+            // written by the rebuild.
             if let Some(springs) = &mut self.state.springs {
                 springs.grow(&d, precision, entries)?;
             }
-            Growing {
-                ids: &mut self.search.lists_mut().ids,
-                history: None,
-                previous_ids: None,
-                history_prev: None,
-                names: ["contact_ids", "", "", ""],
-            }
-            .grow(&d, precision, entries)?;
+            self.search.lists_mut().ids = d.alloc("contact_ids", Category::Contacts, entries)?;
         }
         if let Some(w) = &mut self.state.walls
             && needed[1] as usize > w.lists.storage()
@@ -178,17 +174,11 @@ impl Simulation {
                 w.lists.storage(),
                 n * self.spec.wall_contact_capacity as usize,
             );
-            Growing {
+            GrowingWalls {
                 ids: &mut w.lists.ids,
                 history: w.history.as_mut(),
                 previous_ids: w.previous_lists.as_mut().map(|p| &mut p.ids),
                 history_prev: w.history_prev.as_mut(),
-                names: [
-                    "wall_contact_ids",
-                    "wall_history",
-                    "wall_contact_prev_ids",
-                    "wall_history_prev",
-                ],
             }
             .grow(&d, precision, entries)?;
         }
