@@ -175,14 +175,22 @@ inline uint dem_first_above(__global const uint* contact_ids, uint first, uint e
         partner_slot[k - owned_first] =
             at < j_end && contact_ids[at] == i ? spring_start[j] + (at - j_own) : DEM_NO_SPRING;
     }
-    uint p = spring_prev_start[i];
-    const uint p_end = spring_prev_start[i + 1u];
+    // The saved lists are in the numbering of the last rebuild: the slots before a renumbering
+    // (templates/reorder.cl), when this rebuild follows one.
+    const bool renumbered = rebuild[REBUILD_REORDERED] != 0u;
+    const uint i_then = renumbered ? reorder[i] : i;
     for (uint k = own; k < end; ++k) {
         const uint j = contact_ids[k];
-        const uint slot = owned_first + (k - own);
-        while (p < p_end && spring_prev_partner[p] < j) ++p;
-        const bool kept = p < p_end && spring_prev_partner[p] == j;
-        vstore3(kept ? vload3(p, springs_last) : (real3)(0), slot, springs_next);
+        const uint j_then = renumbered ? reorder[j] : j;
+        // The pair's owner then (the lower slot then) and its partner; the spring is the owner's
+        // orientation, so it changes sign when the renumbering changed the owner.
+        const uint owner = min(i_then, j_then);
+        const uint partner = max(i_then, j_then);
+        const uint p_end = spring_prev_start[owner + 1u];
+        const uint p = dem_first_above(spring_prev_partner, spring_prev_start[owner], p_end, partner);
+        const bool kept = p < p_end && spring_prev_partner[p] == partner;
+        const real3 spring = kept ? vload3(p, springs_last) : (real3)(0);
+        vstore3(i_then < j_then ? spring : -spring, owned_first + (k - own), springs_next);
     }
 }
 {% if walls %}
@@ -205,8 +213,10 @@ inline uint dem_first_above(__global const uint* contact_ids, uint first, uint e
     if (!dem_rebuilding(rebuild)) return;
     const uint i = get_global_id(0);
     if (i >= n) return;
-    uint p = prev_start[i];
-    const uint p_end = prev_start[i + 1u];
+    // The saved lists are in the numbering of the last rebuild (templates/reorder.cl).
+    const uint i_then = rebuild[REBUILD_REORDERED] != 0u ? reorder[i] : i;
+    uint p = prev_start[i_then];
+    const uint p_end = prev_start[i_then + 1u];
     const uint end = cur_start[i + 1u];
     for (uint c = cur_start[i]; c < end; ++c) {
         const uint id = cur_ids[c];
@@ -243,6 +253,7 @@ inline uint dem_first_above(__global const uint* contact_ids, uint first, uint e
 {% if friction %}    if (rebuild[REBUILD_DUE] == 0u) rebuild[REBUILD_SPRINGS] ^= 1u;
 {% endif %}    if (rebuild[REBUILD_DUE] != 0u) {
         rebuild[REBUILD_COUNT] += 1u;
+        rebuild[REBUILD_REORDERED] = 0u;
 {% if walls %}        for (uint b = 0; b < n_bodies; ++b) body_reference[b] = body_offset[b];
 {% endif %}    }
     rebuild[REBUILD_DUE] = always;

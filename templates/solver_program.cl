@@ -3,3 +3,4 @@
 {% if !dsl_source.is_empty() %}// Kernel-DSL functions of the scenario (dem-macros), callees first.
 {{ dsl_source }}
 {% endif %}{% include "solver.cl" %}
+{% include "reorder.cl" %}

@@ -375,7 +375,9 @@ fn a_pair_that_parts_between_rebuilds_touches_again_without_its_old_spring() {
         let run = |skin: f64| {
             let mut search = SearchOptions::igm(HashFunction::Morton, TableSize::S2);
             search.skin = Some(skin);
-            let options = SimulationOptions::new(search.with_precision(precision), 1e-5);
+            let mut options = SimulationOptions::new(search.with_precision(precision), 1e-5);
+            // Renumbering rebuilds the lists: here they must stand for the whole run.
+            options.reorder_interval = 0;
             let mut sim = Simulation::new(&device, &scene, &options).unwrap();
             let (mut touches, mut touching) = (0, false);
             // Checked every 20 steps: a touch lasts about 180.

@@ -430,6 +430,7 @@ pub const DEM_REMAP_HISTORY: KernelDecl = KernelDecl {
             param("cur_start", Reads(Uint)),
             param("cur_ids", Reads(Uint)),
             param("history", Writes(Real3Packed)),
+            param("reorder", Reads(Uint)),
             REBUILD,
         ],
     )
@@ -493,6 +494,7 @@ pub const DEM_REMAP_SPRINGS: KernelDecl = KernelDecl {
             SPRINGS_A,
             SPRINGS_B,
             param("spring_storage", Scalar(Uint)),
+            param("reorder", Reads(Uint)),
             REBUILD_RAISED,
         ],
     )
@@ -723,6 +725,106 @@ pub const DEM_END_REBUILD: KernelDecl = KernelDecl {
     )
 };
 
+/// The particles' renumbering into cell order (templates/reorder.cl): the buckets of the order's
+/// counting sort, each particle's bucket, its slot within the bucket, and the new order (slot k
+/// of the renumbered arrays takes the particle now in slot `reorder[k]`).
+const REORDER_START: Param = param("reorder_start", Writes(Uint));
+const REORDER: Param = param("reorder", Writes(Uint));
+const N_BUCKETS: Param = param("n_buckets", Scalar(Uint));
+/// The particles' lowest and highest cells of the order (`int` x, y, z, spare; twice).
+const REORDER_BOUNDS: Param = param("reorder_bounds", Writes(Int));
+const ORDER_CELL: Param = param("order_cell", Scalar(Real));
+
+/// Solver, at a step the host renumbers the particles: raises the rebuild and the renumbering
+/// (unless the run is frozen or a guard names a particle, whose slot must keep its meaning) and
+/// zeroes the order's bucket counters.
+pub const DEM_REORDER_BEGIN: KernelDecl = kernel(
+    "dem_reorder_begin",
+    &[
+        REORDER_START,
+        N_BUCKETS,
+        REORDER_BOUNDS,
+        param("guards", Reads(Int)),
+        REBUILD_RAISED,
+    ],
+);
+
+/// Solver, renumbering: the particles' lowest and highest cells.
+pub const DEM_REORDER_BOUNDS: KernelDecl = kernel(
+    "dem_reorder_bounds",
+    &[POS_RADIUS, N, ORDER_CELL, REORDER_BOUNDS, REBUILD],
+);
+
+/// Solver, renumbering: each particle's bucket (a range of consecutive Morton codes of the
+/// cells, relative to the lowest), counted into it.
+pub const DEM_REORDER_COUNT: KernelDecl = kernel(
+    "dem_reorder_count",
+    &[
+        POS_RADIUS,
+        N,
+        ORDER_CELL,
+        N_BUCKETS,
+        param("reorder_bounds", Reads(Int)),
+        param("reorder_bucket", Writes(Uint)),
+        param("reorder_slot", Writes(Uint)),
+        REORDER_START,
+        REBUILD,
+    ],
+);
+
+/// Solver, renumbering (after the prefix sum of the counts): each particle's slot in the order.
+pub const DEM_REORDER_SCATTER: KernelDecl = kernel(
+    "dem_reorder_scatter",
+    &[
+        N,
+        param("reorder_bucket", Reads(Uint)),
+        param("reorder_slot", Reads(Uint)),
+        param("reorder_start", Reads(Uint)),
+        REORDER,
+        REBUILD,
+    ],
+);
+
+/// Solver, renumbering: each bucket's particles sorted by their cells' codes and their slots
+/// now, so that the order does not depend on the atomics' order.
+pub const DEM_REORDER_SORT: KernelDecl = kernel(
+    "dem_reorder_sort",
+    &[
+        POS_RADIUS,
+        ORDER_CELL,
+        param("reorder_bounds", Reads(Int)),
+        N_BUCKETS,
+        param("reorder_start", Reads(Uint)),
+        REORDER,
+        REBUILD,
+    ],
+);
+
+/// Solver, renumbering: `dst[k] = src[reorder[k]]` for a `real4` array (a copy when the
+/// renumbering was not raised, so that the host may exchange the buffers either way).
+pub const DEM_GATHER_REAL4: KernelDecl = kernel(
+    "dem_gather_real4",
+    &[
+        N,
+        param("reorder", Reads(Uint)),
+        param("src", Reads(Real4)),
+        param("dst", Writes(Real4)),
+        REBUILD,
+    ],
+);
+
+/// Solver, renumbering: as [`DEM_GATHER_REAL4`] for a `uint` array.
+pub const DEM_GATHER_UINT: KernelDecl = kernel(
+    "dem_gather_uint",
+    &[
+        N,
+        param("reorder", Reads(Uint)),
+        param("src", Reads(Uint)),
+        param("dst", Writes(Uint)),
+        REBUILD,
+    ],
+);
+
 /// Solver, on request (a diagnostic, not part of a step): the contacts the forces see, per
 /// particle: the listed partners it touches and the listed wall elements it overlaps.
 pub const DEM_COUNT_CONTACTS: KernelDecl = kernel(
@@ -802,6 +904,13 @@ pub const SOLVER_KERNELS: &[&KernelDecl] = &[
     &DEM_KICK_DRIFT,
     &DEM_KICK_KICK_DRIFT,
     &DEM_KICK,
+    &DEM_REORDER_BEGIN,
+    &DEM_REORDER_BOUNDS,
+    &DEM_REORDER_COUNT,
+    &DEM_REORDER_SCATTER,
+    &DEM_REORDER_SORT,
+    &DEM_GATHER_REAL4,
+    &DEM_GATHER_UINT,
 ];
 
 #[cfg(test)]

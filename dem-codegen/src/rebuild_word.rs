@@ -18,11 +18,14 @@ pub const WALLS_NEEDED: usize = 5;
 /// Which of the two spring buffers (0: `springs_a`, 1: `springs_b`) holds the current
 /// tangential springs; the other receives the next ones (flipped by `dem_end_rebuild`).
 pub const SPRINGS: usize = 6;
-/// Words of the buffer (the last is spare).
+/// The particles were renumbered into cell order in this step (set by `dem_reorder_begin`,
+/// cleared by `dem_end_rebuild`): the remaps read the saved lists through the new order.
+pub const REORDERED: usize = 7;
+/// Words of the buffer.
 pub const WORDS: usize = 8;
 
 /// Each word's define name and index, in index order.
-const DEFINES: [(&str, usize); 7] = [
+const DEFINES: [(&str, usize); 8] = [
     ("REBUILD_DUE", DUE),
     ("REBUILD_COUNT", REBUILDS),
     ("REBUILD_FROZEN", FROZEN),
@@ -30,6 +33,7 @@ const DEFINES: [(&str, usize); 7] = [
     ("REBUILD_STEPS", STEPS),
     ("REBUILD_WALLS_NEEDED", WALLS_NEEDED),
     ("REBUILD_SPRINGS", SPRINGS),
+    ("REBUILD_REORDERED", REORDERED),
 ];
 
 /// The prelude's `#define REBUILD_* <index>u` lines.

@@ -6,7 +6,10 @@
 //! velocities and displacements), particle materials, and the raw device bytes of positions,
 //! velocities, angular velocities, forces, torques, contact lists, tangential histories and wall
 //! contacts, so a restored run continues bit for bit; from version 2 on, it ends with the run's
-//! contact search ([`SearchRecord`]). Version 1 files (without it) are still read. Files are
+//! contact search ([`SearchRecord`]), and from version 3 on with each device slot's particle id
+//! (the solver renumbers its particles into cell order: the raw buffers and the lists are in the
+//! order of the slots, the scene's particles in id order). Versions 1 and 2 (slots in id order)
+//! are still read. Files are
 //! written to a temporary name and renamed, so a crash never leaves a half-written checkpoint
 //! under the final name.
 
@@ -22,8 +25,8 @@ use crate::model::walls::{Wall, WallShape};
 
 /// The file's first bytes.
 pub const CHECKPOINT_MAGIC: &[u8; 8] = b"DEMCKPT\0";
-/// The format version this build writes; it reads this one and version 1.
-pub const CHECKPOINT_VERSION: u32 = 2;
+/// The format version this build writes; it reads this one and versions 1 and 2.
+pub const CHECKPOINT_VERSION: u32 = 3;
 
 /// The contact search of the run that wrote a checkpoint (recorded from format version 2 on):
 /// what a continued run compares its own options with. The search holds no state between steps,
@@ -98,6 +101,8 @@ pub struct RawState {
     pub(crate) wall_counts: Vec<u32>,
     pub(crate) wall_ids: Vec<u32>,
     pub(crate) wall_history: Vec<u8>,
+    /// The particle id of each slot (format 3; empty: the slots are in id order).
+    pub(crate) particle_ids: Vec<u32>,
 }
 
 /// A checkpoint in memory: the scene as it is at the checkpoint's time (particles at their
@@ -341,6 +346,7 @@ impl Checkpoint {
                 w.u32(*bucket_capacity);
             }
         }
+        w.u32s(&r.particle_ids);
         w.0
     }
 
@@ -381,7 +387,7 @@ impl Checkpoint {
             return Err(corrupt(path, "not a dem checkpoint (bad magic)"));
         }
         let version = u32::from_le_bytes([data[8], data[9], data[10], data[11]]);
-        if version != CHECKPOINT_VERSION && version != 1 {
+        if !(1..=CHECKPOINT_VERSION).contains(&version) {
             return Err(corrupt(
                 path,
                 format!(
@@ -487,7 +493,7 @@ impl Checkpoint {
             });
         }
         let particle_materials = r.u32s("particle materials")?;
-        let raw = RawState {
+        let mut raw = RawState {
             pos_radius: r.bytes("positions")?,
             velocities: r.bytes("velocities")?,
             omegas: r.bytes("angular velocities")?,
@@ -499,6 +505,7 @@ impl Checkpoint {
             wall_counts: r.u32s("wall contact counts")?,
             wall_ids: r.u32s("wall contact ids")?,
             wall_history: r.bytes("wall history")?,
+            particle_ids: Vec::new(),
         };
         let search = if version == 1 {
             None
@@ -521,6 +528,9 @@ impl Checkpoint {
                 other => return Err(corrupt(path, format!("unknown search tag {other}"))),
             }
         };
+        if version >= 3 {
+            raw.particle_ids = r.u32s("particle ids")?;
+        }
         if r.at != body.len() {
             return Err(corrupt(
                 path,
@@ -547,13 +557,36 @@ impl Checkpoint {
                     .collect(),
             }
         };
+        // Each id's slot (the slots in id order without a record of them).
+        let mut slot_of: Vec<usize> = (0..n).collect();
+        if !raw.particle_ids.is_empty() {
+            let mut seen = vec![false; n];
+            if raw.particle_ids.len() != n {
+                return Err(corrupt(
+                    path,
+                    "particle ids do not match the particle count",
+                ));
+            }
+            for (slot, &id) in raw.particle_ids.iter().enumerate() {
+                let id = id as usize;
+                if id >= n || seen[id] {
+                    return Err(corrupt(
+                        path,
+                        format!("particle ids: slot {slot} holds {id}, out of range or repeated"),
+                    ));
+                }
+                seen[id] = true;
+                slot_of[id] = slot;
+            }
+        }
         let pr = reals(&raw.pos_radius);
         let vel = reals(&raw.velocities);
         let om = reals(&raw.omegas);
         let walls_copy = walls.clone();
         let saved_materials = materials.clone();
         let particles = (0..n)
-            .map(|i| Particle {
+            .map(|id| (id, slot_of[id]))
+            .map(|(id, i)| Particle {
                 position: [pr[4 * i], pr[4 * i + 1], pr[4 * i + 2]],
                 radius: pr[4 * i + 3],
                 velocity: [vel[4 * i], vel[4 * i + 1], vel[4 * i + 2]],
@@ -562,7 +595,7 @@ impl Checkpoint {
                 } else {
                     [0.0; 3]
                 },
-                material: particle_materials[i] as usize,
+                material: particle_materials[id] as usize,
             })
             .collect();
         Ok(Checkpoint {

@@ -20,6 +20,7 @@ use crate::search::ContactSearch;
 use crate::search::guards::GuardWords;
 use crate::solver::options::{SimulationOptions, default_speed_bound};
 use crate::solver::plan::SimulationPlan;
+use crate::solver::reorder::ReorderKernels;
 use crate::solver::{Kernels, Simulation};
 
 impl Simulation {
@@ -99,7 +100,7 @@ impl Simulation {
         if !UnstableKind::NonFinite.is_in(g.unstable_kind()) {
             g.clear_unstable();
         }
-        self.search.raise(&g)?;
+        self.search.raise(&g).map_err(|e| self.named_by_id(e))?;
         self.search.clear_guards()
     }
 
@@ -183,6 +184,10 @@ impl Simulation {
             count_walls: kernel(&DEM_COUNT_WALL_CONTACTS)?,
             fill_walls: kernel(&DEM_FILL_WALL_CONTACTS)?,
             move_walls: kernel(&DEM_MOVE_WALLS)?,
+            reorder: match options.reorder_interval {
+                0 => None,
+                _ => Some(ReorderKernels::new(&program, features, spec.precision)?),
+            },
         };
         Ok(Simulation {
             frame: Scene {

@@ -13,6 +13,7 @@ pub(crate) mod build;
 pub(crate) mod options;
 pub(crate) mod plan;
 pub(crate) mod readback;
+pub(crate) mod reorder;
 pub(crate) mod restore;
 pub(crate) mod springs;
 pub(crate) mod step;
@@ -51,6 +52,8 @@ struct Kernels {
     count_walls: Option<DeclaredKernel>,
     fill_walls: Option<DeclaredKernel>,
     move_walls: Option<DeclaredKernel>,
+    /// The renumbering into cell order (a reorder interval above 0).
+    reorder: Option<reorder::ReorderKernels>,
 }
 
 /// A scene on the device, advanced step by step.
@@ -191,7 +194,7 @@ impl Simulation {
     /// The overflow's typed error; a storage that cannot grow on the device.
     pub fn check(&mut self) -> Result<()> {
         self.settle_frozen_steps()?;
-        let checked = self.search.check();
+        let checked = self.check_guards();
         if checked.is_err() {
             // The guards are raised at rebuilds: the next step rebuilds, so that a run continued
             // after the error meets it again rather than stepping on truncated lists.

@@ -19,6 +19,13 @@ pub const PLANNED_ENTRIES_PER_PARTICLE: f64 = 8.0;
 /// wall contacts per particle (docs/benchmarks.md); the storage grows when a rebuild needs more.
 pub const PLANNED_WALL_ENTRIES_PER_PARTICLE: f64 = 1.0;
 
+/// Steps between two renumberings of the particles into cell order by default
+/// ([`SimulationOptions::reorder_interval`]). A renumbering costs about a step with a rebuild
+/// (a counting sort and a gather of every per-particle array), so every 1000 steps it adds about
+/// 0.1 % while the order it makes lasts: in that time the fastest paper scene, the avalanche,
+/// moves its grains a few diameters.
+pub const DEFAULT_REORDER_INTERVAL: u64 = 1000;
+
 /// How a simulation is built, besides its scene.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SimulationOptions {
@@ -72,6 +79,12 @@ pub struct SimulationOptions {
     /// Wall candidates per particle the compact wall lists' storage starts with (default
     /// [`PLANNED_WALL_ENTRIES_PER_PARTICLE`]); grown as the contact lists' is.
     pub wall_entries_per_particle: f64,
+    /// Renumber the particles into cell order (spatial order, for coalesced gathers of the
+    /// partners' state on a GPU) at every step whose number is a multiple of this (default
+    /// [`DEFAULT_REORDER_INTERVAL`]); 0: never, and no buffers for it (20 bytes per particle).
+    /// The ids users see stay those of the scene; sums over a particle's contacts run in the
+    /// order of the slots, so runs with different intervals agree to rounding, not bit for bit.
+    pub reorder_interval: u64,
 }
 
 impl SimulationOptions {
@@ -93,6 +106,7 @@ impl SimulationOptions {
             max_coordinate_over_radius: None,
             list_entries_per_particle: PLANNED_ENTRIES_PER_PARTICLE,
             wall_entries_per_particle: PLANNED_WALL_ENTRIES_PER_PARTICLE,
+            reorder_interval: DEFAULT_REORDER_INTERVAL,
         }
     }
 }

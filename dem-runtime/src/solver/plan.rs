@@ -25,6 +25,7 @@ use crate::search::options::SearchOptions;
 use crate::search::plan::{REBUILD_START, REBUILD_WORDS, SearchPlan};
 use crate::search::positions::{POSITIONS_BUFFER, Positions};
 use crate::solver::options::SimulationOptions;
+use crate::solver::reorder::{ReorderBuffers, plan_reorder};
 use crate::solver::springs::{SpringBuffers, plan_springs};
 
 /// Every buffer a simulation of a scene allocates, and its spec.
@@ -46,6 +47,8 @@ pub struct SimulationPlan {
     wall_pairs: Vec<f64>,
     /// Particles planned for.
     particles: u64,
+    /// Steps between renumberings (0: none, and no buffers for them).
+    reorder_interval: u64,
 }
 
 /// The buffers [`Simulation::checkpoint`](crate::Simulation::checkpoint) reads back.
@@ -137,6 +140,10 @@ pub(crate) struct SolverBuffers {
     /// Word 0: the skin lists are rebuilt in this step; word 1: rebuilds since the start.
     pub(crate) skin_state: DeviceBuffer<u32>,
     pub(crate) walls: Option<WallBuffers>,
+    /// The renumbering into cell order (a reorder interval above 0).
+    pub(crate) reorder: Option<ReorderBuffers>,
+    /// The particle id of each slot (the scene's order until a renumbering).
+    pub(crate) particle_id: DeviceBuffer<u32>,
 }
 
 /// The planned entries of `n` particles' lists: `per_particle` each (at most the capacity), at
@@ -279,10 +286,14 @@ impl SimulationPlan {
             memory.add("torque_next", ps, n, real4);
         }
         memory.add("material", ps, n, 4);
+        memory.add("particle_id", ps, n, 4);
         memory.add("reference", Category::Contacts, n, real3);
         memory.add("skin_state", Category::Other, REBUILD_WORDS, 4);
         let pairs = materials::pair_table(&scene.materials, &scene.materials);
         memory.add("pair_table", Category::Other, pairs.len() as u64, real);
+        if options.reorder_interval > 0 {
+            plan_reorder(&mut memory, n);
+        }
         if features.friction {
             plan_springs(&mut memory, n, entries, real3);
             memory.add("touched", Category::Contacts, n, 4);
@@ -337,6 +348,7 @@ impl SimulationPlan {
             pairs,
             wall_pairs,
             particles: n,
+            reorder_interval: options.reorder_interval,
         })
     }
 
@@ -524,6 +536,12 @@ impl SimulationPlan {
             Some(e) => Some(self.allocate_walls(device, scene, e)?),
             None => None,
         };
+        let identity: Vec<u32> = (0..scene.particles.len() as u32).collect();
+        let particle_id = self.upload(device, "particle_id", &identity)?;
+        let reorder = match self.reorder_interval {
+            0 => None,
+            interval => Some(ReorderBuffers::planned(device, &self.memory, interval)?),
+        };
         Ok(SolverBuffers {
             masses,
             inertias,
@@ -541,6 +559,8 @@ impl SimulationPlan {
             reference,
             skin_state,
             walls,
+            reorder,
+            particle_id,
         })
     }
 

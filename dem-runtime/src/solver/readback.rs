@@ -8,6 +8,7 @@ use crate::error::{DemError, Limit, Result};
 use crate::model::particles::ParticleStates;
 use crate::search::plan::rebuild_word;
 use crate::solver::Simulation;
+use crate::solver::reorder::by_id;
 
 /// Contact totals of a state ([`Simulation::contact_counts`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -85,10 +86,25 @@ impl Simulation {
         let listed = self.search.contacts()?.pairs();
         let p = self.state.positions.read(&self.device)?;
         let precision = self.precision();
-        Ok(listed
+        let touching = listed
             .into_iter()
             .filter(|&(i, j)| touching(p[i as usize], p[j as usize], precision))
-            .collect())
+            .collect();
+        self.pairs_by_id(touching)
+    }
+
+    /// Pairs of slots as pairs of particle ids, `(i, j)` with `i < j`, sorted.
+    fn pairs_by_id(&self, pairs: Vec<(u32, u32)>) -> Result<Vec<(u32, u32)>> {
+        let ids = self.particle_ids()?;
+        let mut out: Vec<(u32, u32)> = pairs
+            .into_iter()
+            .map(|(a, b)| {
+                let (a, b) = (ids[a as usize], ids[b as usize]);
+                (a.min(b), a.max(b))
+            })
+            .collect();
+        out.sort_unstable();
+        Ok(out)
     }
 
     /// The pairs of the skin lists, `(i, j)` with `i < j`, sorted: those closer than the sum of
@@ -98,7 +114,7 @@ impl Simulation {
     /// A raised guard or a transfer failure.
     pub fn listed_pairs(&self) -> Result<Vec<(u32, u32)>> {
         self.require_settled()?;
-        Ok(self.search.contacts()?.pairs())
+        self.pairs_by_id(self.search.contacts()?.pairs())
     }
 
     /// The contacts the forces see at the current state, and the lists' entries, counted on the
@@ -108,7 +124,7 @@ impl Simulation {
     /// A raised guard, an allocation or a transfer failure.
     pub fn contact_counts(&self) -> Result<ContactCounts> {
         self.require_settled()?;
-        self.search.check()?;
+        self.check_guards()?;
         let d = &self.device;
         let n = self.n as usize;
         let category = crate::cl::memory::Category::Other;
@@ -200,6 +216,8 @@ impl Simulation {
             None => vec![[0.0; 4]; pr.len()],
         };
         let xyz = |a: &[f64; 4]| [a[0], a[1], a[2]];
+        let ids = self.particle_ids()?;
+        let (pr, v, w) = (by_id(pr, &ids), by_id(v, &ids), by_id(w, &ids));
         Ok(ParticleStates {
             positions: pr.iter().map(xyz).collect(),
             radii: pr.iter().map(|a| a[3]).collect(),
@@ -214,10 +232,8 @@ impl Simulation {
     /// A transfer failure.
     pub fn forces(&self) -> Result<Vec<[f64; 3]>> {
         self.require_settled()?;
-        Ok(self
-            .state
-            .forces
-            .read(&self.device)?
+        let forces = self.state.forces.read(&self.device)?;
+        Ok(by_id(forces, &self.particle_ids()?)
             .into_iter()
             .map(|f| [f[0], f[1], f[2]])
             .collect())

@@ -11,6 +11,7 @@ use crate::model::particles::Particle;
 use crate::search::plan::{REBUILD_START, rebuild_word};
 use crate::solver::Simulation;
 use crate::solver::options::{SimulationOptions, default_speed_bound};
+use crate::solver::reorder::{by_id, by_slot};
 use crate::solver::springs::{entry_springs, owned_springs};
 
 /// Packed springs (three reals of `real` bytes each) as the checkpoint's `real4` slots (the
@@ -203,7 +204,8 @@ impl Simulation {
             None => Default::default(),
         };
         let state = self.state()?;
-        let materials = d.read(&self.state.material)?;
+        let particle_ids = self.particle_ids()?;
+        let materials = by_id(d.read(&self.state.material)?, &particle_ids);
         let mut scene = self.frame.clone();
         if let Some(w) = &self.state.walls {
             // With a wall motion the device holds the velocities of the last step.
@@ -253,6 +255,15 @@ impl Simulation {
                 wall_counts,
                 wall_ids,
                 wall_history,
+                // None recorded while the slots are in id order (as versions 1 and 2 keep them).
+                particle_ids: match particle_ids
+                    .iter()
+                    .enumerate()
+                    .all(|(k, &id)| id == k as u32)
+                {
+                    true => Vec::new(),
+                    false => particle_ids,
+                },
             },
         })
     }
@@ -346,7 +357,7 @@ impl Simulation {
             // Wall contacts afresh; the restored forces serve the dampers' velocity estimate and
             // the springs do not move in this evaluation.
             sim.contacts_and_forces(false)?;
-            sim.search.check()?;
+            sim.check_guards()?;
         }
         sim.steps = checkpoint.steps;
         sim.time_origin = (sim.time, sim.steps);
@@ -362,6 +373,20 @@ impl Simulation {
         let n = checkpoint.scene.particles.len();
         let raw = &checkpoint.raw;
         let d = self.device.clone();
+        // The slots as the run left them (its sums over contacts ran in their order), and the
+        // materials by slot.
+        let ids: Vec<u32> = match raw.particle_ids.is_empty() {
+            true => (0..n as u32).collect(),
+            false => raw.particle_ids.clone(),
+        };
+        let materials: Vec<u32> = checkpoint
+            .scene
+            .particles
+            .iter()
+            .map(|p| p.material as u32)
+            .collect();
+        d.write(&mut self.state.material, &by_slot(&materials, &ids))?;
+        d.write(&mut self.state.particle_id, &ids)?;
         self.state.positions.write_bytes(&d, &raw.pos_radius)?;
         self.state
             .velocities

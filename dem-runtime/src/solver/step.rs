@@ -76,6 +76,11 @@ impl Simulation {
             "springs_b" => s.springs.as_ref().map(|p| p.b.arg()),
             "spring_storage" => s.springs.as_ref().map(|p| Arg::U32(p.a.len() as u32)),
             "touched" => s.touched.as_ref().map(Arg::buf),
+            // Without renumbering the remaps never read the order (REORDERED stays 0): any
+            // buffer stands in.
+            "reorder" => Some(Arg::buf(
+                s.reorder.as_ref().map_or(&s.skin_state, |r| r.order()),
+            )),
             "wall_geom" => w.map(|w| w.geometry.arg()),
             "wall_info" => w.map(|w| Arg::buf(&w.info)),
             "n_loose" => w.map(|w| Arg::U32(w.loose as u32)),
@@ -142,6 +147,9 @@ impl Simulation {
     /// [`Simulation::contacts_and_forces`]; `save`: whether a rebuild first saves the lists as
     /// the previous ones (not when a frozen evaluation is finished: they were saved before it).
     pub(crate) fn contacts_and_forces_saving(&mut self, spring: bool, save: bool) -> Result<()> {
+        if save && spring {
+            self.renumber_if_due()?;
+        }
         let n = self.n as usize;
         let k = &self.kernels;
         if save {

@@ -148,7 +148,7 @@ impl Simulation {
                 // More than every particle's capacity: only lists truncated by a contact
                 // overflow (not symmetric, so their owned springs are more than half) ask for
                 // that; the guards name the particle.
-                self.search.check()?;
+                self.check_guards()?;
                 return Err(DemError::InvalidInput {
                     field: "contact_capacity".into(),
                     value: self.spec.contact_capacity.to_string(),
