@@ -316,6 +316,11 @@ pub struct ScalingArgs {
     /// positions and velocities, so its tangential springs start from zero.
     #[arg(long, value_enum, default_value_t = Order::AsRun)]
     order: Order,
+    /// Renumber the particles into cell order on the device (`Simulation::renumber`, springs
+    /// kept) at the first warm-up step. Without it the timed runs do not renumber at all
+    /// (`reorder_interval` 0), so each times one particle order.
+    #[arg(long)]
+    renumber: bool,
 }
 
 /// Particle orders of `scaling --order`.
@@ -471,6 +476,14 @@ pub fn run_scaling(ctx: &Bench, args: &ScalingArgs) -> Result<()> {
                 if let Some(f) = args.skin_over_radius {
                     options.search.skin = Some(f * scene.min_radius());
                 }
+                // With --renumber, buffers for the renumbering but no step of the schedule
+                // (the step count never reaches a multiple of u64::MAX).
+                options.reorder_interval = if args.renumber { u64::MAX } else { 0 };
+                let order = if args.renumber {
+                    format!("{order}, then renumbered on the device (springs kept)")
+                } else {
+                    order.to_string()
+                };
                 let skip = |status: String, table: &mut Table| {
                     eprintln!("{} {count} {}: {status}", problem.label(), variant.label());
                     table.push(vec![
@@ -490,7 +503,7 @@ pub fn run_scaling(ctx: &Bench, args: &ScalingArgs) -> Result<()> {
                         f64::NAN.into(),
                         f64::NAN.into(),
                         state.clone().into(),
-                        order.into(),
+                        order.clone().into(),
                         status.into(),
                     ]);
                 };
@@ -506,6 +519,9 @@ pub fn run_scaling(ctx: &Bench, args: &ScalingArgs) -> Result<()> {
                     Some(c) if !fresh => Simulation::from_checkpoint(&ctx.device, c, &options)?,
                     _ => Simulation::new(&ctx.device, scene, &options)?,
                 };
+                if args.renumber {
+                    sim.renumber()?;
+                }
                 sim.run(args.warmup)?;
                 let rebuilds_before = sim.rebuilds()?; // a read: the queue is done
                 let t0 = Instant::now();

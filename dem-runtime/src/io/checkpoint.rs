@@ -559,25 +559,18 @@ impl Checkpoint {
         };
         // Each id's slot (the slots in id order without a record of them).
         let mut slot_of: Vec<usize> = (0..n).collect();
-        if !raw.particle_ids.is_empty() {
-            let mut seen = vec![false; n];
-            if raw.particle_ids.len() != n {
+        let mut seen = vec![false; n];
+        for (slot, &id) in raw.particle_ids.iter().enumerate() {
+            let id = id as usize;
+            if id >= n || seen[id] || raw.particle_ids.len() != n {
+                let problem = format!("particle ids: slot {slot} holds {id} of {n} particles");
                 return Err(corrupt(
                     path,
-                    "particle ids do not match the particle count",
+                    format!("{problem}, out of range or repeated"),
                 ));
             }
-            for (slot, &id) in raw.particle_ids.iter().enumerate() {
-                let id = id as usize;
-                if id >= n || seen[id] {
-                    return Err(corrupt(
-                        path,
-                        format!("particle ids: slot {slot} holds {id}, out of range or repeated"),
-                    ));
-                }
-                seen[id] = true;
-                slot_of[id] = slot;
-            }
+            seen[id] = true;
+            slot_of[id] = slot;
         }
         let pr = reals(&raw.pos_radius);
         let vel = reals(&raw.velocities);

@@ -13,6 +13,7 @@ pub(crate) mod build;
 pub(crate) mod options;
 pub(crate) mod plan;
 pub(crate) mod readback;
+pub(crate) mod renumber;
 pub(crate) mod reorder;
 pub(crate) mod restore;
 pub(crate) mod springs;

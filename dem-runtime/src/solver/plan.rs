@@ -291,9 +291,7 @@ impl SimulationPlan {
         memory.add("skin_state", Category::Other, REBUILD_WORDS, 4);
         let pairs = materials::pair_table(&scene.materials, &scene.materials);
         memory.add("pair_table", Category::Other, pairs.len() as u64, real);
-        if options.reorder_interval > 0 {
-            plan_reorder(&mut memory, n);
-        }
+        plan_reorder(&mut memory, n, options.reorder_interval);
         if features.friction {
             plan_springs(&mut memory, n, entries, real3);
             memory.add("touched", Category::Contacts, n, 4);
@@ -536,12 +534,9 @@ impl SimulationPlan {
             Some(e) => Some(self.allocate_walls(device, scene, e)?),
             None => None,
         };
-        let identity: Vec<u32> = (0..scene.particles.len() as u32).collect();
-        let particle_id = self.upload(device, "particle_id", &identity)?;
-        let reorder = match self.reorder_interval {
-            0 => None,
-            interval => Some(ReorderBuffers::planned(device, &self.memory, interval)?),
-        };
+        let ids: Vec<u32> = (0..scene.particles.len() as u32).collect();
+        let particle_id = self.upload(device, "particle_id", &ids)?;
+        let reorder = ReorderBuffers::planned(device, &self.memory, self.reorder_interval)?;
         Ok(SolverBuffers {
             masses,
             inertias,

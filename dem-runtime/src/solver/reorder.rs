@@ -12,14 +12,12 @@
 //! particle ids into the order's bucket buffer (free after the scatter). The saved lists (the
 //! springs' and the wall contacts', kept in the old numbering) are read through the order by the
 //! remaps. `particle_id` holds each slot's particle: everything the host reads back
-//! ([`Simulation::state`], forces, pairs, guards, checkpoints) comes in id order, so users never
+//! ([`crate::solver::Simulation::state`], forces, pairs, guards, checkpoints) comes in id order, so users never
 //! see the slots.
 //!
 //! The steps that renumber are those whose number is a multiple of the interval, plus the one
-//! [`Simulation::renumber`] asks for, so reruns and runs continued from a checkpoint renumber at
+//! [`crate::solver::Simulation::renumber`] asks for, so reruns and runs continued from a checkpoint renumber at
 //! the same steps and stay bit for bit the same.
-
-use std::mem::swap;
 
 use dem_codegen::kernels::{
     DEM_GATHER_REAL4, DEM_GATHER_UINT, DEM_REORDER_BEGIN, DEM_REORDER_BOUNDS, DEM_REORDER_COUNT,
@@ -30,11 +28,9 @@ use opencl3::program::Program;
 
 use crate::cl::buffer::DeviceBuffer;
 use crate::cl::device::Device;
-use crate::cl::launch::{Arg, DeclaredKernel};
+use crate::cl::launch::DeclaredKernel;
 use crate::cl::memory::{Category, MemoryPlan};
-use crate::cl::real::Real4Buffer;
-use crate::error::{DemError, Result};
-use crate::solver::Simulation;
+use crate::error::Result;
 #[cfg(doc)]
 use crate::solver::options::SimulationOptions;
 
@@ -43,10 +39,14 @@ fn buckets(n: u64) -> u64 {
     n.max(1)
 }
 
-/// Adds the renumbering's buffers to `memory` for `n` particles: the order, and the counting
-/// sort's buckets, bucket per particle and slot within the bucket. (Each slot's particle id,
-/// `particle_id`, is planned with the particle state: a restored run may hold renumbered slots.)
-pub(crate) fn plan_reorder(memory: &mut MemoryPlan, n: u64) {
+/// Adds the renumbering's buffers to `memory` for `n` particles renumbered every `interval`
+/// steps (none for 0): the order, and the counting sort's buckets, bucket per particle and slot
+/// within the bucket. (Each slot's particle id, `particle_id`, is planned with the particle
+/// state: a restored run may hold renumbered slots.)
+pub(crate) fn plan_reorder(memory: &mut MemoryPlan, n: u64, interval: u64) {
+    if interval == 0 {
+        return;
+    }
     let c = Category::Other;
     memory.add("reorder", c, n, 4);
     memory.add("reorder_bucket", c, n, 4);
@@ -57,25 +57,28 @@ pub(crate) fn plan_reorder(memory: &mut MemoryPlan, n: u64) {
 
 /// The renumbering's buffers (with a reorder interval above 0).
 pub(crate) struct ReorderBuffers {
-    order: DeviceBuffer<u32>,
-    bucket: DeviceBuffer<u32>,
-    slot: DeviceBuffer<u32>,
-    start: DeviceBuffer<u32>,
-    bounds: DeviceBuffer<i32>,
+    pub(crate) order: DeviceBuffer<u32>,
+    pub(crate) bucket: DeviceBuffer<u32>,
+    pub(crate) slot: DeviceBuffer<u32>,
+    pub(crate) start: DeviceBuffer<u32>,
+    pub(crate) bounds: DeviceBuffer<i32>,
     /// Renumber every this many steps.
     pub(crate) interval: u64,
-    /// The step [`Simulation::renumber`] asked for.
+    /// The step [`crate::solver::Simulation::renumber`] asked for.
     pub(crate) requested: Option<u64>,
 }
 
 impl ReorderBuffers {
-    /// The planned buffers of `memory` ([`plan_reorder`]).
+    /// The planned buffers of `memory` ([`plan_reorder`]; `None` for an interval of 0).
     pub(crate) fn planned(
         device: &Device,
         memory: &MemoryPlan,
         interval: u64,
-    ) -> Result<ReorderBuffers> {
-        Ok(ReorderBuffers {
+    ) -> Result<Option<ReorderBuffers>> {
+        if interval == 0 {
+            return Ok(None);
+        }
+        Ok(Some(ReorderBuffers {
             order: device.alloc_planned(memory, "reorder")?,
             bucket: device.alloc_planned(memory, "reorder_bucket")?,
             slot: device.alloc_planned(memory, "reorder_slot")?,
@@ -83,7 +86,7 @@ impl ReorderBuffers {
             bounds: device.alloc_planned(memory, "reorder_bounds")?,
             interval,
             requested: None,
-        })
+        }))
     }
 
     /// The order of the last renumbering (the remaps read the saved lists through it).
@@ -91,20 +94,21 @@ impl ReorderBuffers {
         &self.order
     }
 
-    fn buckets(&self) -> u32 {
+    /// Buckets of the order's counting sort.
+    pub(crate) fn buckets(&self) -> u32 {
         (self.start.len() - 1) as u32
     }
 }
 
 /// The renumbering's kernels.
 pub(crate) struct ReorderKernels {
-    begin: DeclaredKernel,
-    bounds: DeclaredKernel,
-    count: DeclaredKernel,
-    scatter: DeclaredKernel,
-    sort: DeclaredKernel,
-    gather_real4: DeclaredKernel,
-    gather_uint: DeclaredKernel,
+    pub(crate) begin: DeclaredKernel,
+    pub(crate) bounds: DeclaredKernel,
+    pub(crate) count: DeclaredKernel,
+    pub(crate) scatter: DeclaredKernel,
+    pub(crate) sort: DeclaredKernel,
+    pub(crate) gather_real4: DeclaredKernel,
+    pub(crate) gather_uint: DeclaredKernel,
 }
 
 impl ReorderKernels {
@@ -139,184 +143,4 @@ pub(crate) fn by_id<T: Copy>(values: Vec<T>, ids: &[u32]) -> Vec<T> {
 /// `values` by slot, from `values` by particle id and each slot's id.
 pub(crate) fn by_slot<T: Copy>(values: &[T], ids: &[u32]) -> Vec<T> {
     ids.iter().map(|&id| values[id as usize]).collect()
-}
-
-impl Simulation {
-    /// Renumbers the particles into cell order at the next step, besides every
-    /// [`SimulationOptions::reorder_interval`] steps (for a state that has just been made, or a
-    /// benchmark). The ids users see do not change; the run's arithmetic does (sums over a
-    /// particle's contacts run in the new order), so a rerun must ask at the same step.
-    ///
-    /// # Errors
-    /// [`DemError::InvalidInput`] for a simulation built with a reorder interval of 0 (it has
-    /// no buffers for the renumbering).
-    pub fn renumber(&mut self) -> Result<()> {
-        let next = self.steps + 1;
-        match &mut self.state.reorder {
-            Some(r) => {
-                r.requested = Some(next);
-                Ok(())
-            }
-            None => Err(DemError::InvalidInput {
-                field: "reorder_interval".into(),
-                value: "0".into(),
-                limit: "renumbering needs a simulation built with an interval above 0".into(),
-            }),
-        }
-    }
-
-    /// Each slot's particle id, read back.
-    pub(crate) fn particle_ids(&self) -> Result<Vec<u32>> {
-        self.device.read(&self.state.particle_id)
-    }
-
-    /// The guards' typed error with the particle it names (a slot on the device) as its id.
-    /// The renumbering stops while a guard names a particle, so the slot is still that
-    /// particle's when the host reads it.
-    pub(crate) fn named_by_id(&self, error: DemError) -> DemError {
-        let Ok(ids) = self.particle_ids() else {
-            return error;
-        };
-        let id = |slot: u32| ids.get(slot as usize).copied().unwrap_or(slot);
-        match error {
-            DemError::ContactOverflow {
-                particle,
-                count,
-                capacity,
-            } => DemError::ContactOverflow {
-                particle: id(particle),
-                count,
-                capacity,
-            },
-            DemError::WallContactOverflow {
-                particle,
-                count,
-                capacity,
-            } => DemError::WallContactOverflow {
-                particle: id(particle),
-                count,
-                capacity,
-            },
-            DemError::Unstable {
-                particle,
-                step,
-                quantity,
-            } => DemError::Unstable {
-                particle: id(particle),
-                step,
-                quantity,
-            },
-            DemError::BucketOverflow {
-                particle,
-                occupancy,
-                capacity,
-            } => DemError::BucketOverflow {
-                particle: id(particle),
-                occupancy,
-                capacity,
-            },
-            DemError::OutsideGrid { particle, min, max } => DemError::OutsideGrid {
-                particle: id(particle),
-                min,
-                max,
-            },
-            other => other,
-        }
-    }
-
-    /// The search's guards ([`crate::search::ContactSearch::check`]), their particles named by
-    /// id.
-    pub(crate) fn check_guards(&self) -> Result<()> {
-        self.search.check().map_err(|e| self.named_by_id(e))
-    }
-
-    /// Whether the step being enqueued (`self.steps + 1`) renumbers the particles.
-    fn renumbers_now(&self) -> bool {
-        let step = self.steps + 1;
-        self.state.reorder.as_ref().is_some_and(|r| {
-            (r.interval > 0 && step.is_multiple_of(r.interval)) || r.requested == Some(step)
-        })
-    }
-
-    /// At a step that renumbers: the order computed and every per-particle array gathered
-    /// through it (each kernel does nothing, and each gather copies, when the device refuses the
-    /// renumbering: a frozen run, or a guard naming a particle), before the step's lists are
-    /// saved and rebuilt.
-    pub(crate) fn renumber_if_due(&mut self) -> Result<()> {
-        if !self.renumbers_now() {
-            return Ok(());
-        }
-        let (Some(r), Some(k)) = (&self.state.reorder, &self.kernels.reorder) else {
-            return Ok(());
-        };
-        let n = self.n as usize;
-        let buckets = r.buckets();
-        let arg = |name: &str| -> Option<Arg<'_>> {
-            Some(match name {
-                "reorder_start" => Arg::buf(&r.start),
-                "reorder" => Arg::buf(&r.order),
-                "reorder_bucket" => Arg::buf(&r.bucket),
-                "reorder_slot" => Arg::buf(&r.slot),
-                "reorder_bounds" => Arg::buf(&r.bounds),
-                "n_buckets" => Arg::U32(buckets),
-                "order_cell" => Arg::real(self.precision(), self.search.cell_size()),
-                _ => return self.solver_arg(name, true),
-            })
-        };
-        let l = &self.launcher;
-        // At least the eight bounds.
-        l.launch(&k.begin, &k.begin.args(arg)?, u64::from(buckets.max(7)) + 1)?;
-        l.launch(&k.bounds, &k.bounds.args(arg)?, n as u64)?;
-        l.launch(&k.count, &k.count.args(arg)?, n as u64)?;
-        self.search
-            .scan_gated(&r.start, u64::from(buckets) + 1, &self.state.skin_state)?;
-        l.launch(&k.scatter, &k.scatter.args(arg)?, n as u64)?;
-        l.launch(&k.sort, &k.sort.args(arg)?, u64::from(buckets))?;
-        // The gathers, each into the spare buffer of its kind, exchanged on the host.
-        let s = &mut self.state;
-        let real4 = |src: &Real4Buffer, dst: &Real4Buffer| -> Result<()> {
-            let args = k.gather_real4.args(|name| match name {
-                "src" => Some(src.arg()),
-                "dst" => Some(dst.arg()),
-                "reorder" => s.reorder.as_ref().map(|r| Arg::buf(&r.order)),
-                "n" => Some(Arg::U32(n as u32)),
-                "rebuild" => Some(Arg::buf(&s.skin_state)),
-                _ => None,
-            })?;
-            l.launch(&k.gather_real4, &args, n as u64)
-        };
-        real4(s.positions.buffer(), &s.forces_next)?;
-        swap(s.positions.buffer_mut(), &mut s.forces_next);
-        real4(&s.velocities, &s.forces_next)?;
-        swap(&mut s.velocities, &mut s.forces_next);
-        if let Some(o) = &mut s.omegas {
-            real4(o, &s.forces_next)?;
-            swap(o, &mut s.forces_next);
-        }
-        real4(&s.forces, &s.forces_next)?;
-        swap(&mut s.forces, &mut s.forces_next);
-        if let (Some(t), Some(next)) = (&mut s.torques, &mut s.torques_next) {
-            real4(t, next)?;
-            swap(t, next);
-        }
-        let Some(r) = &mut s.reorder else {
-            return Ok(());
-        };
-        let uint = |src: &DeviceBuffer<u32>, dst: &DeviceBuffer<u32>, order: &DeviceBuffer<u32>| {
-            let args = k.gather_uint.args(|name| match name {
-                "src" => Some(Arg::buf(src)),
-                "dst" => Some(Arg::buf(dst)),
-                "reorder" => Some(Arg::buf(order)),
-                "n" => Some(Arg::U32(n as u32)),
-                "rebuild" => Some(Arg::buf(&s.skin_state)),
-                _ => None,
-            })?;
-            l.launch(&k.gather_uint, &args, n as u64)
-        };
-        uint(&s.material, &r.bucket, &r.order)?;
-        swap(&mut s.material, &mut r.bucket);
-        uint(&s.particle_id, &r.bucket, &r.order)?;
-        swap(&mut s.particle_id, &mut r.bucket);
-        Ok(())
-    }
 }

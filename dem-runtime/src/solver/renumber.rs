@@ -1,0 +1,193 @@
+//! The renumbering into cell order on the host's side ([`crate::solver::reorder`]): when a step
+//! renumbers, the kernels it enqueues and the buffers it exchanges; each slot's particle id; the
+//! guards' particles named by id.
+
+use std::mem::swap;
+
+use crate::cl::buffer::DeviceBuffer;
+use crate::cl::launch::Arg;
+use crate::cl::real::Real4Buffer;
+use crate::error::{DemError, Result};
+use crate::solver::Simulation;
+#[cfg(doc)]
+use crate::solver::options::SimulationOptions;
+
+impl Simulation {
+    /// Renumbers the particles into cell order at the next step, besides every
+    /// [`SimulationOptions::reorder_interval`] steps (for a state that has just been made, or a
+    /// benchmark). The ids users see do not change; the run's arithmetic does (sums over a
+    /// particle's contacts run in the new order), so a rerun must ask at the same step.
+    ///
+    /// # Errors
+    /// [`DemError::InvalidInput`] for a simulation built with a reorder interval of 0 (it has
+    /// no buffers for the renumbering).
+    pub fn renumber(&mut self) -> Result<()> {
+        let next = self.steps + 1;
+        match &mut self.state.reorder {
+            Some(r) => {
+                r.requested = Some(next);
+                Ok(())
+            }
+            None => Err(DemError::InvalidInput {
+                field: "reorder_interval".into(),
+                value: "0".into(),
+                limit: "renumbering needs a simulation built with an interval above 0".into(),
+            }),
+        }
+    }
+
+    /// Each slot's particle id, read back.
+    pub(crate) fn particle_ids(&self) -> Result<Vec<u32>> {
+        self.device.read(&self.state.particle_id)
+    }
+
+    /// The guards' typed error with the particle it names (a slot on the device) as its id.
+    /// The renumbering stops while a guard names a particle, so the slot is still that
+    /// particle's when the host reads it.
+    pub(crate) fn named_by_id(&self, error: DemError) -> DemError {
+        let Ok(ids) = self.particle_ids() else {
+            return error;
+        };
+        let id = |slot: u32| ids.get(slot as usize).copied().unwrap_or(slot);
+        match error {
+            DemError::ContactOverflow {
+                particle,
+                count,
+                capacity,
+            } => DemError::ContactOverflow {
+                particle: id(particle),
+                count,
+                capacity,
+            },
+            DemError::WallContactOverflow {
+                particle,
+                count,
+                capacity,
+            } => DemError::WallContactOverflow {
+                particle: id(particle),
+                count,
+                capacity,
+            },
+            DemError::Unstable {
+                particle,
+                step,
+                quantity,
+            } => DemError::Unstable {
+                particle: id(particle),
+                step,
+                quantity,
+            },
+            DemError::BucketOverflow {
+                particle,
+                occupancy,
+                capacity,
+            } => DemError::BucketOverflow {
+                particle: id(particle),
+                occupancy,
+                capacity,
+            },
+            DemError::OutsideGrid { particle, min, max } => DemError::OutsideGrid {
+                particle: id(particle),
+                min,
+                max,
+            },
+            other => other,
+        }
+    }
+
+    /// The search's guards ([`crate::search::ContactSearch::check`]), their particles named by
+    /// id.
+    pub(crate) fn check_guards(&self) -> Result<()> {
+        self.search.check().map_err(|e| self.named_by_id(e))
+    }
+
+    /// Whether the step being enqueued (`self.steps + 1`) renumbers the particles.
+    fn renumbers_now(&self) -> bool {
+        let step = self.steps + 1;
+        self.state.reorder.as_ref().is_some_and(|r| {
+            (r.interval > 0 && step.is_multiple_of(r.interval)) || r.requested == Some(step)
+        })
+    }
+
+    /// At a step that renumbers: the order computed and every per-particle array gathered
+    /// through it (each kernel does nothing, and each gather copies, when the device refuses the
+    /// renumbering: a frozen run, or a guard naming a particle), before the step's lists are
+    /// saved and rebuilt.
+    pub(crate) fn renumber_if_due(&mut self) -> Result<()> {
+        if !self.renumbers_now() {
+            return Ok(());
+        }
+        let (Some(r), Some(k)) = (&self.state.reorder, &self.kernels.reorder) else {
+            return Ok(());
+        };
+        let n = self.n as usize;
+        let buckets = r.buckets();
+        let arg = |name: &str| -> Option<Arg<'_>> {
+            Some(match name {
+                "reorder_start" => Arg::buf(&r.start),
+                "reorder" => Arg::buf(&r.order),
+                "reorder_bucket" => Arg::buf(&r.bucket),
+                "reorder_slot" => Arg::buf(&r.slot),
+                "reorder_bounds" => Arg::buf(&r.bounds),
+                "n_buckets" => Arg::U32(buckets),
+                "order_cell" => Arg::real(self.precision(), self.search.cell_size()),
+                _ => return self.solver_arg(name, true),
+            })
+        };
+        let l = &self.launcher;
+        // At least the eight bounds.
+        l.launch(&k.begin, &k.begin.args(arg)?, u64::from(buckets.max(7)) + 1)?;
+        l.launch(&k.bounds, &k.bounds.args(arg)?, n as u64)?;
+        l.launch(&k.count, &k.count.args(arg)?, n as u64)?;
+        self.search
+            .scan_gated(&r.start, u64::from(buckets) + 1, &self.state.skin_state)?;
+        l.launch(&k.scatter, &k.scatter.args(arg)?, n as u64)?;
+        l.launch(&k.sort, &k.sort.args(arg)?, u64::from(buckets))?;
+        // The gathers, each into the spare buffer of its kind, exchanged on the host.
+        let s = &mut self.state;
+        let real4 = |src: &Real4Buffer, dst: &Real4Buffer| -> Result<()> {
+            let args = k.gather_real4.args(|name| match name {
+                "src" => Some(src.arg()),
+                "dst" => Some(dst.arg()),
+                "reorder" => s.reorder.as_ref().map(|r| Arg::buf(&r.order)),
+                "n" => Some(Arg::U32(n as u32)),
+                "rebuild" => Some(Arg::buf(&s.skin_state)),
+                _ => None,
+            })?;
+            l.launch(&k.gather_real4, &args, n as u64)
+        };
+        real4(s.positions.buffer(), &s.forces_next)?;
+        swap(s.positions.buffer_mut(), &mut s.forces_next);
+        real4(&s.velocities, &s.forces_next)?;
+        swap(&mut s.velocities, &mut s.forces_next);
+        if let Some(o) = &mut s.omegas {
+            real4(o, &s.forces_next)?;
+            swap(o, &mut s.forces_next);
+        }
+        real4(&s.forces, &s.forces_next)?;
+        swap(&mut s.forces, &mut s.forces_next);
+        if let (Some(t), Some(next)) = (&mut s.torques, &mut s.torques_next) {
+            real4(t, next)?;
+            swap(t, next);
+        }
+        let Some(r) = &mut s.reorder else {
+            return Ok(());
+        };
+        let uint = |src: &DeviceBuffer<u32>, dst: &DeviceBuffer<u32>, order: &DeviceBuffer<u32>| {
+            let args = k.gather_uint.args(|name| match name {
+                "src" => Some(Arg::buf(src)),
+                "dst" => Some(Arg::buf(dst)),
+                "reorder" => Some(Arg::buf(order)),
+                "n" => Some(Arg::U32(n as u32)),
+                "rebuild" => Some(Arg::buf(&s.skin_state)),
+                _ => None,
+            })?;
+            l.launch(&k.gather_uint, &args, n as u64)
+        };
+        uint(&s.material, &r.bucket, &r.order)?;
+        swap(&mut s.material, &mut r.bucket);
+        uint(&s.particle_id, &r.bucket, &r.order)?;
+        swap(&mut s.particle_id, &mut r.bucket);
+        Ok(())
+    }
+}
