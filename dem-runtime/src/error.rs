@@ -102,7 +102,7 @@ pub enum DemError {
          check ran on them, so continue from a checkpoint)"
     )]
     ContactOverflow {
-        /// The lowest-numbered overflowing particle.
+        /// An overflowing particle's id (the lowest in slot order on the device).
         particle: u32,
         /// The largest contact count among overflowing particles.
         count: u32,
@@ -114,7 +114,7 @@ pub enum DemError {
         "particle {particle} touches {count} wall elements, more than wall_contact_capacity = {capacity}"
     )]
     WallContactOverflow {
-        /// The lowest-numbered overflowing particle.
+        /// An overflowing particle's id (the lowest in slot order on the device).
         particle: u32,
         /// The largest count among overflowing particles.
         count: u32,
@@ -128,7 +128,7 @@ pub enum DemError {
         "unstable at step {step}: particle {particle} has {quantity} (reduce the time step, see the README)"
     )]
     Unstable {
-        /// The lowest-numbered particle concerned.
+        /// A particle concerned, by id (the lowest in slot order on the device).
         particle: u32,
         /// The first step at which it was seen (within the steps since the last check).
         step: u64,
@@ -185,7 +185,7 @@ pub enum DemError {
         "UGM cell of particle {particle} holds {occupancy} particles, more than bucket_capacity = {capacity}"
     )]
     BucketOverflow {
-        /// The lowest-numbered particle that found its cell full.
+        /// A particle that found its cell full, by id (the lowest in slot order).
         particle: u32,
         /// The largest occupancy seen.
         occupancy: u32,
@@ -195,7 +195,7 @@ pub enum DemError {
     /// A particle left the UGM grid's domain.
     #[error("particle {particle} is outside the UGM grid's domain {min:?} .. {max:?}")]
     OutsideGrid {
-        /// The lowest-numbered particle outside.
+        /// A particle outside, by id (the lowest in slot order).
         particle: u32,
         /// Domain minimum corner.
         min: [f64; 3],

@@ -159,7 +159,10 @@ impl Simulation {
         self.device.memory_report()
     }
 
-    /// Positions and radii on the device (for running other contact searches on the same state).
+    /// Positions and radii on the device (for running other contact searches on the same state),
+    /// in the order of the device's slots: the particles are renumbered into cell order every
+    /// [`options::SimulationOptions::reorder_interval`] steps ([`Simulation::state`] is in id
+    /// order).
     pub fn positions(&self) -> &Positions {
         &self.state.positions
     }

@@ -202,7 +202,8 @@ impl Simulation {
         }
     }
 
-    /// Reads positions, radii, velocities and angular velocities back.
+    /// Reads positions, radii, velocities and angular velocities back, in particle id order
+    /// (the scene's, whatever the slots the particles were renumbered into).
     ///
     /// # Errors
     /// A transfer failure; [`crate::DemError::ListsOutgrown`] after [`Simulation::step`]s whose
@@ -226,7 +227,7 @@ impl Simulation {
         })
     }
 
-    /// The total force on each particle (gravity included) of the last step.
+    /// The total force on each particle (gravity included) of the last step, in id order.
     ///
     /// # Errors
     /// A transfer failure.
