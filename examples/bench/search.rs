@@ -70,7 +70,7 @@ pub struct SearchArgs {
 /// `dem::codegen::kernels`, so a renamed kernel cannot fall into the wrong stage).
 fn stage(kernel: &str) -> &'static str {
     use dem::codegen::kernels as k;
-    let stages: [(&[&k::KernelDecl], &'static str); 9] = [
+    let stages: [(&[&k::KernelDecl], &'static str); 10] = [
         (&[&k::IGM_HASH_PARTICLES], "hash"),
         (&[&k::IGM_SCATTER], "sort"),
         (
@@ -109,6 +109,18 @@ fn stage(kernel: &str) -> &'static str {
                 &k::DEM_REMAP_SPRINGS,
             ],
             "history",
+        ),
+        (
+            &[
+                &k::DEM_REORDER_BEGIN,
+                &k::DEM_REORDER_BOUNDS,
+                &k::DEM_REORDER_COUNT,
+                &k::DEM_REORDER_SCATTER,
+                &k::DEM_REORDER_SORT,
+                &k::DEM_GATHER_REAL4,
+                &k::DEM_GATHER_UINT,
+            ],
+            "renumber",
         ),
     ];
     stages
@@ -317,8 +329,9 @@ pub struct ScalingArgs {
     #[arg(long, value_enum, default_value_t = Order::AsRun)]
     order: Order,
     /// Renumber the particles into cell order on the device (`Simulation::renumber`, springs
-    /// kept) at the first warm-up step. Without it the timed runs do not renumber at all
-    /// (`reorder_interval` 0), so each times one particle order.
+    /// kept) at the first warm-up step, and once more at the first profiled step (so the
+    /// renumbering's kernels and its rebuild show in the profile). Without it the runs do not
+    /// renumber at all (`reorder_interval` 0), so each times one particle order.
     #[arg(long)]
     renumber: bool,
 }
@@ -529,6 +542,10 @@ pub fn run_scaling(ctx: &Bench, args: &ScalingArgs) -> Result<()> {
                 let seconds = t0.elapsed().as_secs_f64();
                 let rebuilds = sim.rebuilds()? - rebuilds_before;
                 sim.set_profiling(true);
+                if args.renumber {
+                    // One renumbering among the profiled steps, so its kernels show.
+                    sim.renumber()?;
+                }
                 sim.run(args.profiled)?;
                 let times = sim.kernel_times()?;
                 let stages = stage_ms(&times, args.profiled as f64);
