@@ -1,11 +1,12 @@
 // Spatial order. Every `reorder_interval` steps (SimulationOptions) the host renumbers the
 // particles into cell order before the step's search: the Morton codes of their cells relative
-// to the lowest cell, a counting sort into `n_buckets` buckets of consecutive codes, each bucket
-// then sorted by code and slot (so the order is the Morton curve's, whatever the atomics did),
-// and every per-particle array gathered through the order. Partners in the lists are then nearby in memory, so the forces' gathers of their state
-// coalesce. The rebuild word's REORDERED tells the remaps to read the saved lists (kept in the
-// old numbering) through the order; the host keeps each slot's particle id (`particle_id`),
-// gathered as the other arrays, and reads every state back in id order.
+// to the lowest cell, a bitonic sort of the (code, slot) pairs (no atomics in the order, so it is
+// the same in every run, and no pass whose work grows with the domain), and every per-particle
+// array gathered through the order. Partners in the lists are then nearby in memory, so the
+// forces' gathers of their state coalesce. The rebuild word's REORDERED tells the remaps to read
+// the saved lists (kept in the old numbering) through the order; the host keeps each slot's
+// particle id (`particle_id`), gathered as the other arrays, and reads every state back in id
+// order.
 
 // Whether this step renumbers (raised by dem_reorder_begin; a frozen run renumbers nothing).
 inline bool dem_reordering(__global const uint* rebuild) {
@@ -37,22 +38,9 @@ inline ulong dem_order_code(const real4 p, const real c, __global const int* bou
     return dem_spread_bits3(x) | dem_spread_bits3(y) << 1 | dem_spread_bits3(z) << 2;
 }
 
-// The shift that takes the codes of the particles' bounding box below n_buckets: the buckets are
-// then consecutive ranges of the Morton curve.
-inline uint dem_order_shift(__global const int* bounds, const uint n_buckets) {
-    const ulong x = (ulong)min(bounds[4] - bounds[0], 0x1fffff);
-    const ulong y = (ulong)min(bounds[5] - bounds[1], 0x1fffff);
-    const ulong z = (ulong)min(bounds[6] - bounds[2], 0x1fffff);
-    const ulong largest = dem_spread_bits3(x) | dem_spread_bits3(y) << 1 | dem_spread_bits3(z) << 2;
-    uint shift = 0u;
-    while ((largest >> shift) >= (ulong)n_buckets) ++shift;
-    return shift;
-}
-
-// One work item per bucket counter (n_buckets + 1): the renumbering raised, with a rebuild, unless
-// the run is frozen (the steps after a frozen one do nothing) or a guard names a particle (its
-// slot must name the same particle when the host reads the guards); the counters zeroed, the
-// bounds emptied.
+// One work item per bound (eight): the renumbering raised, with a rebuild, unless the run is
+// frozen (the steps after a frozen one do nothing) or a guard names a particle (its slot must
+// name the same particle when the host reads the guards); the bounds emptied.
 {{ self.signature(kernels::DEM_REORDER_BEGIN) }} {
     if (dem_frozen(rebuild)) return;
     const bool holds_particle = guards[GUARD_CONTACT_OVERFLOW_PARTICLE] != INT_MAX
@@ -62,9 +50,8 @@ inline uint dem_order_shift(__global const int* bounds, const uint n_buckets) {
         || guards[GUARD_UNSTABLE_PARTICLE] != INT_MAX;
     if (holds_particle) return;
     const uint b = get_global_id(0);
-    if (b < 8u) reorder_bounds[b] = b < 4u ? INT_MAX : INT_MIN;
-    if (b > n_buckets) return;
-    reorder_start[b] = 0u;
+    if (b >= 8u) return;
+    reorder_bounds[b] = b < 4u ? INT_MAX : INT_MIN;
     if (b == 0u) {
         rebuild[REBUILD_REORDERED] = 1u;
         rebuild[REBUILD_DUE] = 1u;
@@ -85,44 +72,37 @@ inline uint dem_order_shift(__global const int* bounds, const uint n_buckets) {
     }
 }
 
-// Each particle's bucket: its code's range of the curve, counted.
-{{ self.signature(kernels::DEM_REORDER_COUNT) }} {
+// Each slot's key and value; the padding up to n_sorted gets the largest key (no cell's code
+// reaches it: 63 bits at most), so it sorts after every particle.
+{{ self.signature(kernels::DEM_REORDER_KEYS) }} {
     if (!dem_reordering(rebuild)) return;
-    const uint i = get_global_id(0);
-    if (i >= n) return;
-    const uint shift = dem_order_shift(reorder_bounds, n_buckets);
-    const uint b = (uint)(dem_order_code(pos_radius[i], order_cell, reorder_bounds) >> shift);
-    reorder_bucket[i] = b;
-    reorder_slot[i] = atomic_inc(&reorder_start[b]);
+    const uint k = get_global_id(0);
+    if (k >= n_sorted) return;
+    reorder_keys[k] = k < n ? dem_order_code(pos_radius[k], order_cell, reorder_bounds) : ULONG_MAX;
+    reorder[k] = k;
 }
 
-{{ self.signature(kernels::DEM_REORDER_SCATTER) }} {
+// One pass of the bitonic sort, ascending by (key, slot): work item g compares the pair
+// (a, a + stride) of its sequence of `block`, which ascends where a & block is 0 and descends
+// elsewhere. After every pass of every block size (host: block = 2, 4, .. n_sorted, stride =
+// block / 2 .. 1) the pairs ascend.
+{{ self.signature(kernels::DEM_REORDER_BITONIC) }} {
     if (!dem_reordering(rebuild)) return;
-    const uint i = get_global_id(0);
-    if (i >= n) return;
-    reorder[reorder_start[reorder_bucket[i]] + reorder_slot[i]] = i;
-}
-
-// One work item per bucket (a few particles on average): insertion sort by code, then by slot,
-// so the order is the Morton curve's whatever order the atomics counted in.
-{{ self.signature(kernels::DEM_REORDER_SORT) }} {
-    if (!dem_reordering(rebuild)) return;
-    const uint b = get_global_id(0);
-    if (b >= n_buckets) return;
-    __global uint* list = reorder + reorder_start[b];
-    const uint count = reorder_start[b + 1u] - reorder_start[b];
-    for (uint a = 1; a < count; ++a) {
-        const uint v = list[a];
-        const ulong key = dem_order_code(pos_radius[v], order_cell, reorder_bounds);
-        uint k = a;
-        while (k > 0) {
-            const uint u = list[k - 1u];
-            const ulong other = dem_order_code(pos_radius[u], order_cell, reorder_bounds);
-            if (other < key || (other == key && u < v)) break;
-            list[k] = u;
-            --k;
-        }
-        list[k] = v;
+    const uint g = get_global_id(0);
+    if (g >= n_sorted / 2u) return;
+    const uint a = (g / stride) * 2u * stride + g % stride;
+    const uint b = a + stride;
+    const ulong key_a = reorder_keys[a];
+    const ulong key_b = reorder_keys[b];
+    const uint slot_a = reorder[a];
+    const uint slot_b = reorder[b];
+    const bool a_after_b = key_a > key_b || (key_a == key_b && slot_a > slot_b);
+    const bool ascending = (a & block) == 0u;
+    if (a_after_b == ascending) {
+        reorder_keys[a] = key_b;
+        reorder_keys[b] = key_a;
+        reorder[a] = slot_b;
+        reorder[b] = slot_a;
     }
 }
 

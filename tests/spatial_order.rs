@@ -309,3 +309,121 @@ fn guards_name_renumbered_particles_by_id() {
         other => panic!("{other:?}"),
     }
 }
+
+/// Two clouds 10⁵ cells apart: the bounding box holds far more cells than particles, so the
+/// buckets take the codes modulo their count (no bucket spans the gap); the renumbering still
+/// keeps the ids and the contacts, and each cloud's slots stay together.
+#[test]
+fn far_apart_clouds_are_renumbered_too() {
+    let device = Device::from_env().expect("an OpenCL device (PoCL in CI)");
+    let mut rng = Rng::new(0xFA12);
+    let near = cloud(&mut rng);
+    let far: Vec<Particle> = cloud(&mut rng)
+        .particles
+        .into_iter()
+        .map(|mut p| {
+            p.position[0] += 1000.0;
+            p
+        })
+        .collect();
+    let scene = Scene {
+        particles: shuffled(
+            near.particles.iter().copied().chain(far).collect(),
+            &mut rng,
+        ),
+        walls: Vec::new(),
+        ..near
+    };
+    let mut sim = Simulation::new(&device, &scene, &options(Precision::F64, 10)).unwrap();
+    sim.run(30).unwrap();
+    let state = sim.state().unwrap();
+    let radii: Vec<f64> = scene.particles.iter().map(|p| p.radius).collect();
+    assert_eq!(state.radii, radii);
+    let expected = brute_force_pairs(
+        &Cloud {
+            centres: state.positions,
+            radii: state.radii,
+        },
+        Precision::F64,
+    );
+    assert_eq!(sim.contact_pairs().unwrap(), expected);
+    // Slots alternate between the clouds once at most (a shuffled order does ~343 times).
+    let slots = sim.positions().read(&device).unwrap();
+    let switches = slots
+        .windows(2)
+        .filter(|w| (w[0][0] > 500.0) != (w[1][0] > 500.0))
+        .count();
+    assert_eq!(switches, 1, "the clouds' slots interleave");
+}
+
+/// A checkpoint of a renumbered run restores into a simulation that never renumbers
+/// (`reorder_interval` 0: no buffers for it, but the slots' ids are kept) and continues bit for
+/// bit where the run that renumbered once and never stopped ends.
+#[test]
+fn a_renumbered_checkpoint_restores_without_renumbering() {
+    let device = Device::from_env().expect("an OpenCL device (PoCL in CI)");
+    let mut rng = Rng::new(0xAB);
+    let scene = cloud(&mut rng);
+    // Buffers for renumbering, but only on request.
+    let on_request = options(Precision::F64, u64::MAX);
+    let run_to = |sim: &mut Simulation, steps: u64| {
+        sim.run(9).unwrap();
+        sim.renumber().unwrap();
+        sim.run(steps - 9).unwrap();
+    };
+    let mut whole = Simulation::new(&device, &scene, &on_request).unwrap();
+    run_to(&mut whole, 70);
+    let mut first = Simulation::new(&device, &scene, &on_request).unwrap();
+    run_to(&mut first, 29);
+    let checkpoint = first.checkpoint().unwrap();
+    let never = options(Precision::F64, 0);
+    let mut continued = Simulation::from_checkpoint(&device, &checkpoint, &never).unwrap();
+    continued.run(41).unwrap();
+    assert_same_state(
+        &continued.state().unwrap(),
+        &whole.state().unwrap(),
+        "restored",
+    );
+    assert_eq!(
+        continued.contact_pairs().unwrap(),
+        whole.contact_pairs().unwrap()
+    );
+}
+
+/// Lists that outgrow their storage in steps that renumber: the run freezes, the storage grows
+/// and the frozen steps run again (renumbering again where they do), ending bit for bit where
+/// the same run with roomy storage ends, by `run` and by single steps.
+#[test]
+fn storage_growth_during_renumbering_changes_nothing() {
+    let device = Device::from_env().expect("an OpenCL device (PoCL in CI)");
+    let mut rng = Rng::new(0xC011_A95E);
+    let mut scene = cloud(&mut rng);
+    // Contracting: the lists hold more pairs step by step.
+    for p in &mut scene.particles {
+        p.velocity = p.position.map(|x| 20.0 * (0.045 - x));
+    }
+    let run = |entries: f64, single: bool| {
+        let mut options = options(Precision::F64, 3);
+        options.list_entries_per_particle = entries;
+        let mut sim = Simulation::new(&device, &scene, &options).unwrap();
+        let storage = sim.list_storage();
+        for _ in 0..6 {
+            if single {
+                (0..10).for_each(|_| sim.step().unwrap());
+                sim.check().unwrap();
+            } else {
+                sim.run(10).unwrap();
+            }
+        }
+        let grown = sim.list_storage() > storage;
+        (sim.state().unwrap(), sim.forces().unwrap(), grown)
+    };
+    let (roomy, roomy_forces, roomy_grew) = run(32.0, false);
+    assert!(!roomy_grew, "32 entries per particle hold the lists");
+    for single in [false, true] {
+        let (tight, tight_forces, grew) = run(0.2, single);
+        assert!(grew, "the storage must have grown");
+        assert_same_state(&tight, &roomy, &format!("single steps: {single}"));
+        assert_eq!(tight_forces, roomy_forces);
+    }
+}

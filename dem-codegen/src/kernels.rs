@@ -87,6 +87,8 @@ pub enum CType {
     Int,
     /// `long`.
     Long,
+    /// `ulong`.
+    Ulong,
 }
 
 impl CType {
@@ -99,6 +101,7 @@ impl CType {
             CType::Uint4 => "uint4",
             CType::Int => "int",
             CType::Long => "long",
+            CType::Ulong => "ulong",
         }
     }
 
@@ -110,7 +113,7 @@ impl CType {
             CType::Real3Packed => 3 * precision.bytes(),
             CType::Uint | CType::Int => 4,
             CType::Uint4 => 16,
-            CType::Long => 8,
+            CType::Long | CType::Ulong => 8,
         }
     }
 }
@@ -216,7 +219,7 @@ const fn kernel(name: &'static str, params: &'static [Param]) -> KernelDecl {
     }
 }
 
-use CType::{Int, Long, Real, Real3Packed, Real4, Uint, Uint4};
+use CType::{Int, Long, Real, Real3Packed, Real4, Uint, Uint4, Ulong};
 use Feature::{BodyForce, Friction, Meshes, Rotation, WallMotion, Walls};
 use ParamKind::{Reads, Scalar, Writes};
 
@@ -725,28 +728,22 @@ pub const DEM_END_REBUILD: KernelDecl = KernelDecl {
     )
 };
 
-/// The particles' renumbering into cell order (templates/reorder.cl): the buckets of the order's
-/// counting sort, each particle's bucket, its slot within the bucket, and the new order (slot k
-/// of the renumbered arrays takes the particle now in slot `reorder[k]`).
-const REORDER_START: Param = param("reorder_start", Writes(Uint));
+/// The particles' renumbering into cell order (templates/reorder.cl): the sort's keys (each
+/// particle's cell code) and values (its slot now), `n_sorted` of each (the particle count
+/// rounded up to a power of two); after the sort, slot k of the renumbered arrays takes the
+/// particle now in slot `reorder[k]`.
 const REORDER: Param = param("reorder", Writes(Uint));
-const N_BUCKETS: Param = param("n_buckets", Scalar(Uint));
+const REORDER_KEYS: Param = param("reorder_keys", Writes(Ulong));
 /// The particles' lowest and highest cells of the order (`int` x, y, z, spare; twice).
 const REORDER_BOUNDS: Param = param("reorder_bounds", Writes(Int));
 const ORDER_CELL: Param = param("order_cell", Scalar(Real));
 
-/// Solver, at a step the host renumbers the particles: raises the rebuild and the renumbering
-/// (unless the run is frozen or a guard names a particle, whose slot must keep its meaning) and
-/// zeroes the order's bucket counters.
+/// Solver, at a step the host renumbers the particles (eight work items): raises the
+/// renumbering and a rebuild (unless the run is frozen or a guard names a particle, whose slot
+/// must keep its meaning) and empties the bounds.
 pub const DEM_REORDER_BEGIN: KernelDecl = kernel(
     "dem_reorder_begin",
-    &[
-        REORDER_START,
-        N_BUCKETS,
-        REORDER_BOUNDS,
-        param("guards", Reads(Int)),
-        REBUILD_RAISED,
-    ],
+    &[REORDER_BOUNDS, param("guards", Reads(Int)), REBUILD_RAISED],
 );
 
 /// Solver, renumbering: the particles' lowest and highest cells.
@@ -755,47 +752,33 @@ pub const DEM_REORDER_BOUNDS: KernelDecl = kernel(
     &[POS_RADIUS, N, ORDER_CELL, REORDER_BOUNDS, REBUILD],
 );
 
-/// Solver, renumbering: each particle's bucket (a range of consecutive Morton codes of the
-/// cells, relative to the lowest), counted into it.
-pub const DEM_REORDER_COUNT: KernelDecl = kernel(
-    "dem_reorder_count",
+/// Solver, renumbering: each particle's key (the Morton code of its cell relative to the
+/// lowest) and value (its slot), the padding past `n` sorting last.
+pub const DEM_REORDER_KEYS: KernelDecl = kernel(
+    "dem_reorder_keys",
     &[
         POS_RADIUS,
         N,
+        param("n_sorted", Scalar(Uint)),
         ORDER_CELL,
-        N_BUCKETS,
         param("reorder_bounds", Reads(Int)),
-        param("reorder_bucket", Writes(Uint)),
-        param("reorder_slot", Writes(Uint)),
-        REORDER_START,
-        REBUILD,
-    ],
-);
-
-/// Solver, renumbering (after the prefix sum of the counts): each particle's slot in the order.
-pub const DEM_REORDER_SCATTER: KernelDecl = kernel(
-    "dem_reorder_scatter",
-    &[
-        N,
-        param("reorder_bucket", Reads(Uint)),
-        param("reorder_slot", Reads(Uint)),
-        param("reorder_start", Reads(Uint)),
+        REORDER_KEYS,
         REORDER,
         REBUILD,
     ],
 );
 
-/// Solver, renumbering: each bucket's particles sorted by their cells' codes and their slots
-/// now, so that the order does not depend on the atomics' order.
-pub const DEM_REORDER_SORT: KernelDecl = kernel(
-    "dem_reorder_sort",
+/// Solver, renumbering: one compare-exchange pass of the bitonic sort of the (key, slot) pairs
+/// (`block` the size of the sequences being merged, `stride` the pairs' distance), one work item
+/// per pair.
+pub const DEM_REORDER_BITONIC: KernelDecl = kernel(
+    "dem_reorder_bitonic",
     &[
-        POS_RADIUS,
-        ORDER_CELL,
-        param("reorder_bounds", Reads(Int)),
-        N_BUCKETS,
-        param("reorder_start", Reads(Uint)),
+        REORDER_KEYS,
         REORDER,
+        param("n_sorted", Scalar(Uint)),
+        param("block", Scalar(Uint)),
+        param("stride", Scalar(Uint)),
         REBUILD,
     ],
 );
@@ -906,9 +889,8 @@ pub const SOLVER_KERNELS: &[&KernelDecl] = &[
     &DEM_KICK,
     &DEM_REORDER_BEGIN,
     &DEM_REORDER_BOUNDS,
-    &DEM_REORDER_COUNT,
-    &DEM_REORDER_SCATTER,
-    &DEM_REORDER_SORT,
+    &DEM_REORDER_KEYS,
+    &DEM_REORDER_BITONIC,
     &DEM_GATHER_REAL4,
     &DEM_GATHER_UINT,
 ];

@@ -114,9 +114,8 @@ fn stage(kernel: &str) -> &'static str {
             &[
                 &k::DEM_REORDER_BEGIN,
                 &k::DEM_REORDER_BOUNDS,
-                &k::DEM_REORDER_COUNT,
-                &k::DEM_REORDER_SCATTER,
-                &k::DEM_REORDER_SORT,
+                &k::DEM_REORDER_KEYS,
+                &k::DEM_REORDER_BITONIC,
                 &k::DEM_GATHER_REAL4,
                 &k::DEM_GATHER_UINT,
             ],

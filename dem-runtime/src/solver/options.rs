@@ -81,7 +81,8 @@ pub struct SimulationOptions {
     pub wall_entries_per_particle: f64,
     /// Renumber the particles into cell order (spatial order, for coalesced gathers of the
     /// partners' state on a GPU) at every step whose number is a multiple of this (default
-    /// [`DEFAULT_REORDER_INTERVAL`]); 0: never, and no buffers for it (20 bytes per particle).
+    /// [`DEFAULT_REORDER_INTERVAL`]); 0: never, and no buffers for it (about 17.5 bytes per
+    /// particle; each slot's particle id, 4 bytes, stays).
     /// The ids users see stay those of the scene; sums over a particle's contacts run in the
     /// order of the slots, so runs with different intervals agree to rounding, not bit for bit.
     pub reorder_interval: u64,

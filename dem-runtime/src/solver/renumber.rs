@@ -11,12 +11,15 @@ use crate::error::{DemError, Result};
 use crate::solver::Simulation;
 #[cfg(doc)]
 use crate::solver::options::SimulationOptions;
+use crate::solver::reorder::sorted_len;
 
 impl Simulation {
     /// Renumbers the particles into cell order at the next step, besides every
     /// [`SimulationOptions::reorder_interval`] steps (for a state that has just been made, or a
     /// benchmark). The ids users see do not change; the run's arithmetic does (sums over a
     /// particle's contacts run in the new order), so a rerun must ask at the same step.
+    ///
+    /// The request is for the next step only: a checkpoint written before it does not keep it.
     ///
     /// # Errors
     /// [`DemError::InvalidInput`] for a simulation built with a reorder interval of 0 (it has
@@ -121,28 +124,36 @@ impl Simulation {
             return Ok(());
         };
         let n = self.n as usize;
-        let buckets = r.buckets();
+        let sorted = sorted_len(n as u64);
         let arg = |name: &str| -> Option<Arg<'_>> {
             Some(match name {
-                "reorder_start" => Arg::buf(&r.start),
+                "reorder_keys" => Arg::buf(&r.keys),
                 "reorder" => Arg::buf(&r.order),
-                "reorder_bucket" => Arg::buf(&r.bucket),
-                "reorder_slot" => Arg::buf(&r.slot),
                 "reorder_bounds" => Arg::buf(&r.bounds),
-                "n_buckets" => Arg::U32(buckets),
+                "n_sorted" => Arg::U32(sorted as u32),
                 "order_cell" => Arg::real(self.precision(), self.search.cell_size()),
                 _ => return self.solver_arg(name, true),
             })
         };
         let l = &self.launcher;
-        // At least the eight bounds.
-        l.launch(&k.begin, &k.begin.args(arg)?, u64::from(buckets.max(7)) + 1)?;
+        l.launch(&k.begin, &k.begin.args(arg)?, 8)?;
         l.launch(&k.bounds, &k.bounds.args(arg)?, n as u64)?;
-        l.launch(&k.count, &k.count.args(arg)?, n as u64)?;
-        self.search
-            .scan_gated(&r.start, u64::from(buckets) + 1, &self.state.skin_state)?;
-        l.launch(&k.scatter, &k.scatter.args(arg)?, n as u64)?;
-        l.launch(&k.sort, &k.sort.args(arg)?, u64::from(buckets))?;
+        l.launch(&k.keys, &k.keys.args(arg)?, sorted)?;
+        // The bitonic sort: blocks of 2, 4, .. `sorted`, each merged in passes of halving stride.
+        let mut block = 2;
+        while block <= sorted {
+            let mut stride = block / 2;
+            while stride > 0 {
+                let args = k.bitonic.args(|name| match name {
+                    "block" => Some(Arg::U32(block as u32)),
+                    "stride" => Some(Arg::U32(stride as u32)),
+                    _ => arg(name),
+                })?;
+                l.launch(&k.bitonic, &args, sorted / 2)?;
+                stride /= 2;
+            }
+            block *= 2;
+        }
         // The gathers, each into the spare buffer of its kind, exchanged on the host.
         let s = &mut self.state;
         let real4 = |src: &Real4Buffer, dst: &Real4Buffer| -> Result<()> {
@@ -184,10 +195,10 @@ impl Simulation {
             })?;
             l.launch(&k.gather_uint, &args, n as u64)
         };
-        uint(&s.material, &r.bucket, &r.order)?;
-        swap(&mut s.material, &mut r.bucket);
-        uint(&s.particle_id, &r.bucket, &r.order)?;
-        swap(&mut s.particle_id, &mut r.bucket);
+        uint(&s.material, &r.spare, &r.order)?;
+        swap(&mut s.material, &mut r.spare);
+        uint(&s.particle_id, &r.spare, &r.order)?;
+        swap(&mut s.particle_id, &mut r.spare);
         Ok(())
     }
 }

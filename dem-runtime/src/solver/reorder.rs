@@ -4,12 +4,13 @@
 //! their state coalesce.
 //!
 //! The order is the Morton curve of the cells (of the contact search's edge) relative to the
-//! particles' lowest cell: a counting sort into one bucket per particle, each a range of
-//! consecutive codes, then each bucket sorted by code and slot, so it is the same in every run. Every per-particle array is gathered
+//! particles' lowest cell, ties by slot: a bitonic sort of the (code, slot) pairs, the same in
+//! every run and as fast for particles spread over a huge box as for a compact bed (a counting
+//! sort into ranges of the curve, tried first, put a whole cluster into one bucket there). Every per-particle array is gathered
 //! through it into a spare buffer of its kind, and the host exchanges the two: positions,
 //! velocities, angular velocities and the last forces and torques into `force_next` and
 //! `torque_next` (which the forces rewrite before anything reads them), the materials and the
-//! particle ids into the order's bucket buffer (free after the scatter). The saved lists (the
+//! particle ids into a spare `uint` buffer. The saved lists (the
 //! springs' and the wall contacts', kept in the old numbering) are read through the order by the
 //! remaps. `particle_id` holds each slot's particle: everything the host reads back
 //! ([`crate::solver::Simulation::state`], forces, pairs, guards, checkpoints) comes in id order, so users never
@@ -20,8 +21,8 @@
 //! the same steps and stay bit for bit the same.
 
 use dem_codegen::kernels::{
-    DEM_GATHER_REAL4, DEM_GATHER_UINT, DEM_REORDER_BEGIN, DEM_REORDER_BOUNDS, DEM_REORDER_COUNT,
-    DEM_REORDER_SCATTER, DEM_REORDER_SORT,
+    DEM_GATHER_REAL4, DEM_GATHER_UINT, DEM_REORDER_BEGIN, DEM_REORDER_BITONIC, DEM_REORDER_BOUNDS,
+    DEM_REORDER_KEYS,
 };
 use dem_codegen::{Features, Precision};
 use opencl3::program::Program;
@@ -34,33 +35,33 @@ use crate::error::Result;
 #[cfg(doc)]
 use crate::solver::options::SimulationOptions;
 
-/// Buckets of the order's counting sort for `n` particles: one per particle.
-fn buckets(n: u64) -> u64 {
-    n.max(1)
+/// Pairs the bitonic sort orders for `n` particles: `n` rounded up to a power of two (at least
+/// two).
+pub(crate) fn sorted_len(n: u64) -> u64 {
+    n.max(2).next_power_of_two()
 }
 
 /// Adds the renumbering's buffers to `memory` for `n` particles renumbered every `interval`
-/// steps (none for 0): the order, and the counting sort's buckets, bucket per particle and slot
-/// within the bucket. (Each slot's particle id, `particle_id`, is planned with the particle
-/// state: a restored run may hold renumbered slots.)
+/// steps (none for 0): the sort's keys and values (the order), a spare `uint` per particle for
+/// the gathers, and the bounds. (Each slot's particle id, `particle_id`, is planned with the
+/// particle state: a restored run may hold renumbered slots.)
 pub(crate) fn plan_reorder(memory: &mut MemoryPlan, n: u64, interval: u64) {
     if interval == 0 {
         return;
     }
     let c = Category::Other;
-    memory.add("reorder", c, n, 4);
-    memory.add("reorder_bucket", c, n, 4);
-    memory.add("reorder_slot", c, n, 4);
-    memory.add("reorder_start", c, buckets(n) + 1, 4);
+    memory.add("reorder_keys", c, sorted_len(n), 8);
+    memory.add("reorder", c, sorted_len(n), 4);
+    memory.add("reorder_spare", c, n, 4);
     memory.add("reorder_bounds", c, 8, 4);
 }
 
 /// The renumbering's buffers (with a reorder interval above 0).
 pub(crate) struct ReorderBuffers {
+    pub(crate) keys: DeviceBuffer<u64>,
     pub(crate) order: DeviceBuffer<u32>,
-    pub(crate) bucket: DeviceBuffer<u32>,
-    pub(crate) slot: DeviceBuffer<u32>,
-    pub(crate) start: DeviceBuffer<u32>,
+    /// The spare buffer the materials and the ids are gathered into.
+    pub(crate) spare: DeviceBuffer<u32>,
     pub(crate) bounds: DeviceBuffer<i32>,
     /// Renumber every this many steps.
     pub(crate) interval: u64,
@@ -79,10 +80,9 @@ impl ReorderBuffers {
             return Ok(None);
         }
         Ok(Some(ReorderBuffers {
+            keys: device.alloc_planned(memory, "reorder_keys")?,
             order: device.alloc_planned(memory, "reorder")?,
-            bucket: device.alloc_planned(memory, "reorder_bucket")?,
-            slot: device.alloc_planned(memory, "reorder_slot")?,
-            start: device.alloc_planned(memory, "reorder_start")?,
+            spare: device.alloc_planned(memory, "reorder_spare")?,
             bounds: device.alloc_planned(memory, "reorder_bounds")?,
             interval,
             requested: None,
@@ -93,20 +93,14 @@ impl ReorderBuffers {
     pub(crate) fn order(&self) -> &DeviceBuffer<u32> {
         &self.order
     }
-
-    /// Buckets of the order's counting sort.
-    pub(crate) fn buckets(&self) -> u32 {
-        (self.start.len() - 1) as u32
-    }
 }
 
 /// The renumbering's kernels.
 pub(crate) struct ReorderKernels {
     pub(crate) begin: DeclaredKernel,
     pub(crate) bounds: DeclaredKernel,
-    pub(crate) count: DeclaredKernel,
-    pub(crate) scatter: DeclaredKernel,
-    pub(crate) sort: DeclaredKernel,
+    pub(crate) keys: DeclaredKernel,
+    pub(crate) bitonic: DeclaredKernel,
     pub(crate) gather_real4: DeclaredKernel,
     pub(crate) gather_uint: DeclaredKernel,
 }
@@ -122,9 +116,8 @@ impl ReorderKernels {
         Ok(ReorderKernels {
             begin: k(&DEM_REORDER_BEGIN)?,
             bounds: k(&DEM_REORDER_BOUNDS)?,
-            count: k(&DEM_REORDER_COUNT)?,
-            scatter: k(&DEM_REORDER_SCATTER)?,
-            sort: k(&DEM_REORDER_SORT)?,
+            keys: k(&DEM_REORDER_KEYS)?,
+            bitonic: k(&DEM_REORDER_BITONIC)?,
             gather_real4: k(&DEM_GATHER_REAL4)?,
             gather_uint: k(&DEM_GATHER_UINT)?,
         })
