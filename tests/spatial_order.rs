@@ -92,14 +92,23 @@ fn assert_same_state(got: &ParticleStates, expected: &ParticleStates, what: &str
 
 /// The particles really are renumbered (the slots' neighbours become spatial neighbours), the
 /// state read back is in the scene's id order (each id keeps its radius, which differs from
-/// particle to particle), and the forces see brute force's contacts in ids after every step.
+/// particle to particle), and the forces see brute force's contacts in ids after every step:
+/// the IGM in f64 and f32, and the UGM.
 #[test]
 fn renumbered_particles_keep_their_ids_and_brute_force_contacts() {
     let device = Device::from_env().expect("an OpenCL device (PoCL in CI)");
-    for precision in [Precision::F64, Precision::F32] {
+    for (precision, ugm) in [
+        (Precision::F64, false),
+        (Precision::F32, false),
+        (Precision::F64, true),
+    ] {
         let mut rng = Rng::new(0x0DE5_0F0D);
         let scene = cloud(&mut rng);
-        let mut sim = Simulation::new(&device, &scene, &options(precision, 9)).unwrap();
+        let mut options = options(precision, 9);
+        if ugm {
+            options.search = SearchOptions::ugm([0.0; 3], [0.09; 3]).with_precision(precision);
+        }
+        let mut sim = Simulation::new(&device, &scene, &options).unwrap();
         let before = mean_slot_gap(&sim, &device);
         let mut changes = 0;
         let mut last = Vec::new();
