@@ -1,0 +1,34 @@
+#!/bin/bash
+# Issue 14 on the GPU in one call of the device tool, at about 10^6 particles: the three states a
+# user's run has (settled fill, flowing discharge, running avalanche; made by bench-prev, whose
+# checkpoints every binary reads), timed with the IGM Morton S5 by the baseline, by this code as
+# the run left the ids and renumbered on the device, by this code renumbered with NVIDIA's
+# register cap (-cl-nv-maxrregcount: the f64 forces kernel uses 168 registers, which limits the
+# warps per multiprocessor), and in f32 renumbered.
+# Prepare as for gpu-fill.sh (.device/bin/bench, bench-main, bench-prev); call the device tool
+# with carry [".device"] and command `bash examples/bench/gpu-flows.sh [STATE_SECONDS]`.
+# Results come back as $OUT/results.tgz (packed after every step; the checkpoints stay behind).
+. .device/opencl-env.sh
+export DEM_DEVICE=nvidia
+STATE_SECONDS=${1:-200}
+R=/tmp/results; mkdir -p "$R"; B=.device/bin; T0=$(date +%s)
+pack() { echo "-- $(( $(date +%s) - T0 )) s"; tar czf "$OUT/results.tgz" -C "$R" --exclude='*.ckpt' . ; }
+nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader | tee "$R/gpu.txt"
+SIZE=${SIZE:-"--scale paper --min-particles 900000 --max-particles 1000000"}
+timeout "$STATE_SECONDS" $B/bench-prev --out "$R" $SIZE states --problems fill,discharge,avalanche \
+  --max-relax 0.3 2>&1 | tee "$R/states.log" | grep -v "^ "; pack
+TIMING="scaling --states --problems fill,discharge,avalanche --methods morton-s5 --warmup 20 --steps 100 --profiled 10"
+for run in ${RUNS:-old main main-renumbered regs128 regs96 regs64 main-f32-renumbered}; do
+  O=""
+  case $run in
+    old) X=bench; A="";;
+    main) X=bench-main; A="";;
+    main-renumbered) X=bench-main; A="--renumber";;
+    regs128) X=bench-main; A="--renumber"; O="-cl-nv-maxrregcount=128";;
+    regs96) X=bench-main; A="--renumber"; O="-cl-nv-maxrregcount=96";;
+    regs64) X=bench-main; A="--renumber"; O="-cl-nv-maxrregcount=64";;
+    main-f32-renumbered) X=bench-main; A="--precision f32 --renumber";;
+  esac
+  mkdir -p "$R/$run"; ln -sfn "$R/states" "$R/$run/states"
+  DEM_BUILD_OPTIONS="$O" timeout 60 $B/$X --out "$R/$run" $SIZE $TIMING $A 2>&1 | tee "$R/scaling-$run.log" | grep -v "^ "; pack
+done
