@@ -9,27 +9,27 @@
 // item (one 16-byte store; the buffer starts at an aligned address), the last few one by one.
 {{ self.signature(kernels::IGM_CLEAR_COUNTS) }} {
     if (!dem_rebuilding(rebuild)) return;
-    const uint g = get_global_id(0);
-    const uint first = 4u * g;
-    if (first > DEM_TABLE_SIZE) return;
-    if (DEM_TABLE_SIZE - first >= 3u) {
-        ((__global uint4*)bucket_start)[g] = (uint4)(0u);
-        return;
+    DEM_FOR_EACH(g, DEM_TABLE_SIZE / 4u + 1u) {
+        const uint first = 4u * g;
+        if (DEM_TABLE_SIZE - first >= 3u) {
+            ((__global uint4*)bucket_start)[g] = (uint4)(0u);
+            continue;
+        }
+        for (uint b = first; b <= DEM_TABLE_SIZE; ++b) bucket_start[b] = 0u;
     }
-    for (uint b = first; b <= DEM_TABLE_SIZE; ++b) bucket_start[b] = 0u;
 }
 
 // Kernel 1: the bucket (hash of the cell) of every particle, counted into its bucket; the count
 // before this particle's is its slot within the bucket.
 {{ self.signature(kernels::IGM_HASH_PARTICLES) }} {
     if (!dem_rebuilding(rebuild)) return;
-    const uint i = get_global_id(0);
-    if (i >= n) return;
-    const real4 p = pos_radius[i];
-    const uint b = dem_bucket(dem_cell_coord(p.x, cell_size), dem_cell_coord(p.y, cell_size),
-                              dem_cell_coord(p.z, cell_size));
-    particle_bucket[i] = b;
-    bucket_slot[i] = atomic_inc(&bucket_count[b]);
+    DEM_FOR_EACH(i, n) {
+        const real4 p = pos_radius[i];
+        const uint b = dem_bucket(dem_cell_coord(p.x, cell_size), dem_cell_coord(p.y, cell_size),
+                                  dem_cell_coord(p.z, cell_size));
+        particle_bucket[i] = b;
+        bucket_slot[i] = atomic_inc(&bucket_count[b]);
+    }
 }
 
 // Kernel 2 (after the prefix sum has turned the counts into bucket starts): every particle id
@@ -37,9 +37,7 @@
 // differ between runs; the narrow phase's output does not depend on it.
 {{ self.signature(kernels::IGM_SCATTER) }} {
     if (!dem_rebuilding(rebuild)) return;
-    const uint i = get_global_id(0);
-    if (i >= n) return;
-    sorted_id[bucket_start[particle_bucket[i]] + bucket_slot[i]] = i;
+    DEM_FOR_EACH(i, n) sorted_id[bucket_start[particle_bucket[i]] + bucket_slot[i]] = i;
 }
 
 // Kernel 4 (narrow phase), one work item per sorted slot, so that neighbouring work items hold
@@ -93,13 +91,13 @@ inline uint igm_visit(const uint i, __global const real4* pos_radius, const real
 // Kernel 4, count pass: each particle's partners, into its entry of contact_start.
 {{ self.signature(kernels::IGM_NARROW_COUNT) }} {
     if (!dem_rebuilding(rebuild)) return;
-    const uint t = get_global_id(0);
-    if (t >= n) return;
-    const uint i = sorted_id[t];
-    uint tested = 0;
-    const uint found = igm_visit(i, pos_radius, cell_size, skin, sorted_id, bucket_start,
-                                 (__global uint*)0, 0u, &tested);
-    dem_finish_count(i, n, found, tested, contact_start, potential_n, guards);
+    DEM_FOR_EACH(t, n) {
+        const uint i = sorted_id[t];
+        uint tested = 0;
+        const uint found = igm_visit(i, pos_radius, cell_size, skin, sorted_id, bucket_start,
+                                     (__global uint*)0, 0u, &tested);
+        dem_finish_count(i, n, found, tested, contact_start, potential_n, guards);
+    }
 }
 
 // Kernel 4, fill pass (after the prefix sum): each particle's partners at its first entry,
@@ -107,13 +105,13 @@ inline uint igm_visit(const uint i, __global const real4* pos_radius, const real
 {{ self.signature(kernels::IGM_NARROW_FILL) }} {
     if (!dem_rebuilding(rebuild)) return;
     if (dem_storage_full(contact_start[n], storage, rebuild, REBUILD_CONTACTS_NEEDED)) return;
-    const uint t = get_global_id(0);
-    if (t >= n) return;
-    const uint i = sorted_id[t];
-    const uint first = contact_start[i];
-    const uint count = contact_start[i + 1u] - first;
-    uint tested = 0;
-    igm_visit(i, pos_radius, cell_size, skin, sorted_id, bucket_start, contact_ids + first, count,
-              &tested);
-    dem_sort_list(contact_ids + first, count);
+    DEM_FOR_EACH(t, n) {
+        const uint i = sorted_id[t];
+        const uint first = contact_start[i];
+        const uint count = contact_start[i + 1u] - first;
+        uint tested = 0;
+        igm_visit(i, pos_radius, cell_size, skin, sorted_id, bucket_start, contact_ids + first,
+                  count, &tested);
+        dem_sort_list(contact_ids + first, count);
+    }
 }

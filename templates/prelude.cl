@@ -68,6 +68,13 @@ inline void dem_finish_count(const uint i, const uint n, const uint found, const
 // passes DUE = 1 and zeros.
 {{ prelude.rebuild_defines }}
 
+// The items of a grid-stride kernel (dem-codegen's KernelDecl::grid_stride): work item g takes
+// g, g + G, g + 2G, .. below `count`, G the global size. The kernels of a rebuild are written so,
+// because they are launched every step and return at once between rebuilds: the runtime launches
+// at most DEM_GATED_ITEMS work items (default 2^18) instead of one per particle, and each of those
+// costs even when it returns at once.
+#define DEM_FOR_EACH(i, count) for (uint i = get_global_id(0); i < (count); i += get_global_size(0))
+
 inline bool dem_rebuilding(__global const uint* rebuild) {
     return rebuild[REBUILD_DUE] != 0u && rebuild[REBUILD_FROZEN] == 0u;
 }

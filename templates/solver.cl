@@ -103,14 +103,16 @@ inline dem_wrench dem_contact(const real3 n, const real delta, const real3 v_hal
 // (and one for the total).
 {{ self.signature(kernels::DEM_SAVE_CONTACTS) }} {
     if (!dem_rebuilding(rebuild)) return;
-    const uint i = get_global_id(0);
-    if (i > n) return;
-    spring_prev_start[i] = spring_start[i];
-    if (i == n) return;
-    const uint end = contact_start[i + 1u];
-    const uint owned_first = spring_start[i];
-    const uint own = end - (spring_start[i + 1u] - owned_first);
-    for (uint k = own; k < end; ++k) spring_prev_partner[owned_first + (k - own)] = contact_ids[k];
+    DEM_FOR_EACH(i, n + 1u) {
+        spring_prev_start[i] = spring_start[i];
+        if (i == n) continue;
+        const uint end = contact_start[i + 1u];
+        const uint owned_first = spring_start[i];
+        const uint own = end - (spring_start[i + 1u] - owned_first);
+        for (uint k = own; k < end; ++k) {
+            spring_prev_partner[owned_first + (k - own)] = contact_ids[k];
+        }
+    }
 }
 
 // The first entry of particle i's list (from `first`, before `end`) whose partner is not below
@@ -128,11 +130,11 @@ inline uint dem_first_above(__global const uint* contact_ids, uint first, uint e
 // makes them first springs.
 {{ self.signature(kernels::DEM_COUNT_SPRINGS) }} {
     if (!dem_rebuilding(rebuild)) return;
-    const uint i = get_global_id(0);
-    if (i >= n) return;
-    const uint end = contact_start[i + 1u];
-    spring_start[i] = end - dem_first_above(contact_ids, contact_start[i], end, i);
-    if (i == 0u) spring_start[n] = 0u;
+    DEM_FOR_EACH(i, n) {
+        const uint end = contact_start[i + 1u];
+        spring_start[i] = end - dem_first_above(contact_ids, contact_start[i], end, i);
+        if (i == 0u) spring_start[n] = 0u;
+    }
 }
 
 // The slot of an entry whose partner does not list it back (lists truncated by a contact
@@ -157,40 +159,41 @@ inline uint dem_first_above(__global const uint* contact_ids, uint first, uint e
         }
         return;
     }
-    const uint i = get_global_id(0);
-    if (i >= n) return;
     const uint last = rebuild[REBUILD_SPRINGS];
     __global const real* springs_last = last != 0u ? springs_b : springs_a;
     __global real* springs_next = last != 0u ? springs_a : springs_b;
-    const uint first = contact_start[i];
-    const uint end = contact_start[i + 1u];
-    const uint owned_first = spring_start[i];
-    const uint own = end - (spring_start[i + 1u] - owned_first);
-    // Entries whose partner j owns the pair: j's slot for i, found in j's owned entries.
-    for (uint k = first; k < own; ++k) {
-        const uint j = contact_ids[k];
-        const uint j_end = contact_start[j + 1u];
-        const uint j_own = j_end - (spring_start[j + 1u] - spring_start[j]);
-        const uint at = dem_first_above(contact_ids, j_own, j_end, i);
-        partner_slot[k - owned_first] =
-            at < j_end && contact_ids[at] == i ? spring_start[j] + (at - j_own) : DEM_NO_SPRING;
-    }
     // The saved lists are in the numbering of the last rebuild: the slots before a renumbering
     // (templates/reorder.cl), when this rebuild follows one.
     const bool renumbered = rebuild[REBUILD_REORDERED] != 0u;
-    const uint i_then = renumbered ? reorder[i] : i;
-    for (uint k = own; k < end; ++k) {
-        const uint j = contact_ids[k];
-        const uint j_then = renumbered ? reorder[j] : j;
-        // The pair's owner then (the lower slot then) and its partner; the spring is the owner's
-        // orientation, so it changes sign when the renumbering changed the owner.
-        const uint owner = min(i_then, j_then);
-        const uint partner = max(i_then, j_then);
-        const uint p_end = spring_prev_start[owner + 1u];
-        const uint p = dem_first_above(spring_prev_partner, spring_prev_start[owner], p_end, partner);
-        const bool kept = p < p_end && spring_prev_partner[p] == partner;
-        const real3 spring = kept ? vload3(p, springs_last) : (real3)(0);
-        vstore3(i_then < j_then ? spring : -spring, owned_first + (k - own), springs_next);
+    DEM_FOR_EACH(i, n) {
+        const uint first = contact_start[i];
+        const uint end = contact_start[i + 1u];
+        const uint owned_first = spring_start[i];
+        const uint own = end - (spring_start[i + 1u] - owned_first);
+        // Entries whose partner j owns the pair: j's slot for i, found in j's owned entries.
+        for (uint k = first; k < own; ++k) {
+            const uint j = contact_ids[k];
+            const uint j_end = contact_start[j + 1u];
+            const uint j_own = j_end - (spring_start[j + 1u] - spring_start[j]);
+            const uint at = dem_first_above(contact_ids, j_own, j_end, i);
+            const bool listed = at < j_end && contact_ids[at] == i;
+            partner_slot[k - owned_first] = listed ? spring_start[j] + (at - j_own) : DEM_NO_SPRING;
+        }
+        const uint i_then = renumbered ? reorder[i] : i;
+        for (uint k = own; k < end; ++k) {
+            const uint j = contact_ids[k];
+            const uint j_then = renumbered ? reorder[j] : j;
+            // The pair's owner then (the lower slot then) and its partner; the spring is the
+            // owner's orientation, so it changes sign when the renumbering changed the owner.
+            const uint owner = min(i_then, j_then);
+            const uint partner = max(i_then, j_then);
+            const uint p_end = spring_prev_start[owner + 1u];
+            const uint p =
+                dem_first_above(spring_prev_partner, spring_prev_start[owner], p_end, partner);
+            const bool kept = p < p_end && spring_prev_partner[p] == partner;
+            const real3 spring = kept ? vload3(p, springs_last) : (real3)(0);
+            vstore3(i_then < j_then ? spring : -spring, owned_first + (k - own), springs_next);
+        }
     }
 }
 {% if walls %}
@@ -199,11 +202,13 @@ inline uint dem_first_above(__global const uint* contact_ids, uint first, uint e
 // (and per first entry), so that the copy is coalesced.
 {{ self.signature(kernels::DEM_SAVE_LIST) }} {
     if (!dem_rebuilding(rebuild)) return;
-    const uint g = get_global_id(0);
-    if (g <= n) prev_start[g] = cur_start[g];
-    if (g >= cur_start[n]) return;
-    prev_ids[g] = cur_ids[g];
-    vstore3(vload3(g, cur_hist), g, prev_hist);
+    const uint entries = cur_start[n];
+    DEM_FOR_EACH(g, max(n + 1u, entries)) {
+        if (g <= n) prev_start[g] = cur_start[g];
+        if (g >= entries) continue;
+        prev_ids[g] = cur_ids[g];
+        vstore3(vload3(g, cur_hist), g, prev_hist);
+    }
 }
 
 // At a rebuild, after the wall candidates are written: carries each wall contact's spring from
@@ -211,17 +216,19 @@ inline uint dem_first_above(__global const uint* contact_ids, uint first, uint e
 // start from zero, ended ones are dropped.
 {{ self.signature(kernels::DEM_REMAP_HISTORY) }} {
     if (!dem_rebuilding(rebuild)) return;
-    const uint i = get_global_id(0);
-    if (i >= n) return;
     // The saved lists are in the numbering of the last rebuild (templates/reorder.cl).
-    const uint i_then = rebuild[REBUILD_REORDERED] != 0u ? reorder[i] : i;
-    uint p = prev_start[i_then];
-    const uint p_end = prev_start[i_then + 1u];
-    const uint end = cur_start[i + 1u];
-    for (uint c = cur_start[i]; c < end; ++c) {
-        const uint id = cur_ids[c];
-        while (p < p_end && prev_ids[p] < id) ++p;
-        vstore3((p < p_end && prev_ids[p] == id) ? vload3(p, prev_hist) : (real3)(0), c, history);
+    const bool renumbered = rebuild[REBUILD_REORDERED] != 0u;
+    DEM_FOR_EACH(i, n) {
+        const uint i_then = renumbered ? reorder[i] : i;
+        uint p = prev_start[i_then];
+        const uint p_end = prev_start[i_then + 1u];
+        const uint end = cur_start[i + 1u];
+        for (uint c = cur_start[i]; c < end; ++c) {
+            const uint id = cur_ids[c];
+            while (p < p_end && prev_ids[p] < id) ++p;
+            const bool kept = p < p_end && prev_ids[p] == id;
+            vstore3(kept ? vload3(p, prev_hist) : (real3)(0), c, history);
+        }
     }
 }
 {% endif %}{% endif %}
@@ -236,11 +243,11 @@ inline uint dem_first_above(__global const uint* contact_ids, uint first, uint e
 // possibly non-zero (the forces clear the marks of listed pairs that do not touch){% endif %}.
 {{ self.signature(kernels::DEM_MARK_BUILT) }} {
     if (!dem_rebuilding(rebuild)) return;
-    const uint i = get_global_id(0);
-    if (i >= n) return;
-    vstore3(pos_radius[i].xyz, i, reference);
-{% if friction %}    touched[i] = 0xffffffffu;
-{% endif %}}
+    DEM_FOR_EACH(i, n) {
+        vstore3(pos_radius[i].xyz, i, reference);
+{% if friction %}        touched[i] = 0xffffffffu;
+{% endif %}    }
+}
 
 // One work item, after the forces: the step counted (STEPS, the steps whose lists were
 // complete){% if friction %}, the spring buffers exchanged (the owners wrote the next springs into the
@@ -384,17 +391,17 @@ inline uint dem_wall_visit(const real4 pr, const real skin, __global const real4
 // Count pass: each particle's wall candidates (at most DEM_WALL_CAPACITY; more raise the guard).
 {{ self.signature(kernels::DEM_COUNT_WALL_CONTACTS) }} {
     if (!dem_rebuilding(rebuild)) return;
-    const uint i = get_global_id(0);
-    if (i >= n) return;
-    const uint found = dem_wall_visit(pos_radius[i], skin, wall_geom, wall_info, n_loose,
-                                      body_offset{% if meshes %}, mesh_origin_cell, mesh_dims, mesh_body,
-                                      n_meshes, mesh_cell_start, mesh_cell_items{% endif %},
-                                      (__global uint*)0, 0u);
-    wall_start[i] = min(found, DEM_WALL_CAPACITY);
-    if (i == 0u) wall_start[n] = 0u;
-    if (found > DEM_WALL_CAPACITY) {
-        atomic_min(&guards[GUARD_WALL_OVERFLOW_PARTICLE], (int)i);
-        atomic_max(&guards[GUARD_WALL_OVERFLOW_COUNT], (int)found);
+    DEM_FOR_EACH(i, n) {
+        const uint found = dem_wall_visit(pos_radius[i], skin, wall_geom, wall_info, n_loose,
+                                          body_offset{% if meshes %}, mesh_origin_cell, mesh_dims,
+                                          mesh_body, n_meshes, mesh_cell_start,
+                                          mesh_cell_items{% endif %}, (__global uint*)0, 0u);
+        wall_start[i] = min(found, DEM_WALL_CAPACITY);
+        if (i == 0u) wall_start[n] = 0u;
+        if (found > DEM_WALL_CAPACITY) {
+            atomic_min(&guards[GUARD_WALL_OVERFLOW_PARTICLE], (int)i);
+            atomic_max(&guards[GUARD_WALL_OVERFLOW_COUNT], (int)found);
+        }
     }
 }
 
@@ -403,13 +410,13 @@ inline uint dem_wall_visit(const real4 pr, const real skin, __global const real4
 {{ self.signature(kernels::DEM_FILL_WALL_CONTACTS) }} {
     if (!dem_rebuilding(rebuild)) return;
     if (dem_storage_full(wall_start[n], storage, rebuild, REBUILD_WALLS_NEEDED)) return;
-    const uint i = get_global_id(0);
-    if (i >= n) return;
-    const uint first = wall_start[i];
-    dem_wall_visit(pos_radius[i], skin, wall_geom, wall_info, n_loose,
-                   body_offset{% if meshes %}, mesh_origin_cell, mesh_dims, mesh_body, n_meshes,
-                   mesh_cell_start, mesh_cell_items{% endif %}, wall_ids + first,
-                   wall_start[i + 1u] - first);
+    DEM_FOR_EACH(i, n) {
+        const uint first = wall_start[i];
+        dem_wall_visit(pos_radius[i], skin, wall_geom, wall_info, n_loose,
+                       body_offset{% if meshes %}, mesh_origin_cell, mesh_dims, mesh_body, n_meshes,
+                       mesh_cell_start, mesh_cell_items{% endif %}, wall_ids + first,
+                       wall_start[i + 1u] - first);
+    }
 }
 
 {% if let Some(motion) = wall_motion %}// Moves every wall body by the velocity of the DSL wall motion {{ motion }} at `time` (the middle

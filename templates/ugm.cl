@@ -15,30 +15,29 @@ inline long ugm_cell_index(const long x, const long y, const long z) {
 
 {{ self.signature(kernels::UGM_CLEAR_CELLS) }} {
     if (!dem_rebuilding(rebuild)) return;
-    const ulong c = get_global_id(0);
-    if (c >= UGM_CELLS) return;
-    cell_count[c] = 0;
+    // The cells may pass 2^32: a 64-bit stride loop (DEM_FOR_EACH's, with ulong).
+    for (ulong c = get_global_id(0); c < UGM_CELLS; c += get_global_size(0)) cell_count[c] = 0;
 }
 
 // Registers every particle in its cell; a full cell or a particle outside the grid raises a guard.
 {{ self.signature(kernels::UGM_INSERT) }} {
     if (!dem_rebuilding(rebuild)) return;
-    const uint i = get_global_id(0);
-    if (i >= n) return;
-    const real4 p = pos_radius[i];
-    const long c = ugm_cell_index(dem_cell_coord(p.x, cell_size) - origin_x,
-                                  dem_cell_coord(p.y, cell_size) - origin_y,
-                                  dem_cell_coord(p.z, cell_size) - origin_z);
-    if (c < 0) {
-        atomic_min(&guards[GUARD_OUT_OF_GRID_PARTICLE], (int)i);
-        return;
-    }
-    const uint slot = atomic_inc(&cell_count[c]);
-    if (slot < UGM_CAPACITY) {
-        cell_particles[(ulong)c * UGM_CAPACITY + slot] = i;
-    } else {
-        atomic_min(&guards[GUARD_BUCKET_OVERFLOW_PARTICLE], (int)i);
-        atomic_max(&guards[GUARD_BUCKET_OVERFLOW_COUNT], (int)(slot + 1u));
+    DEM_FOR_EACH(i, n) {
+        const real4 p = pos_radius[i];
+        const long c = ugm_cell_index(dem_cell_coord(p.x, cell_size) - origin_x,
+                                      dem_cell_coord(p.y, cell_size) - origin_y,
+                                      dem_cell_coord(p.z, cell_size) - origin_z);
+        if (c < 0) {
+            atomic_min(&guards[GUARD_OUT_OF_GRID_PARTICLE], (int)i);
+            continue;
+        }
+        const uint slot = atomic_inc(&cell_count[c]);
+        if (slot < UGM_CAPACITY) {
+            cell_particles[(ulong)c * UGM_CAPACITY + slot] = i;
+        } else {
+            atomic_min(&guards[GUARD_BUCKET_OVERFLOW_PARTICLE], (int)i);
+            atomic_max(&guards[GUARD_BUCKET_OVERFLOW_COUNT], (int)(slot + 1u));
+        }
     }
 }
 
@@ -77,23 +76,24 @@ inline uint ugm_visit(const uint i, __global const real4* pos_radius, const real
 
 {{ self.signature(kernels::UGM_NARROW_COUNT) }} {
     if (!dem_rebuilding(rebuild)) return;
-    const uint i = get_global_id(0);
-    if (i >= n) return;
-    uint tested = 0;
-    const uint found = ugm_visit(i, pos_radius, cell_size, skin, origin_x, origin_y, origin_z,
-                                 cell_count, cell_particles, (__global uint*)0, 0u, &tested);
-    dem_finish_count(i, n, found, tested, contact_start, potential_n, guards);
+    DEM_FOR_EACH(i, n) {
+        uint tested = 0;
+        const uint found = ugm_visit(i, pos_radius, cell_size, skin, origin_x, origin_y,
+                                     origin_z, cell_count, cell_particles, (__global uint*)0, 0u,
+                                     &tested);
+        dem_finish_count(i, n, found, tested, contact_start, potential_n, guards);
+    }
 }
 
 {{ self.signature(kernels::UGM_NARROW_FILL) }} {
     if (!dem_rebuilding(rebuild)) return;
     if (dem_storage_full(contact_start[n], storage, rebuild, REBUILD_CONTACTS_NEEDED)) return;
-    const uint i = get_global_id(0);
-    if (i >= n) return;
-    const uint first = contact_start[i];
-    const uint count = contact_start[i + 1u] - first;
-    uint tested = 0;
-    ugm_visit(i, pos_radius, cell_size, skin, origin_x, origin_y, origin_z, cell_count,
-              cell_particles, contact_ids + first, count, &tested);
-    dem_sort_list(contact_ids + first, count);
+    DEM_FOR_EACH(i, n) {
+        const uint first = contact_start[i];
+        const uint count = contact_start[i + 1u] - first;
+        uint tested = 0;
+        ugm_visit(i, pos_radius, cell_size, skin, origin_x, origin_y, origin_z, cell_count,
+                  cell_particles, contact_ids + first, count, &tested);
+        dem_sort_list(contact_ids + first, count);
+    }
 }

@@ -157,6 +157,10 @@ pub struct KernelDecl {
     /// Declared with `reqd_work_group_size(DEM_WG, 1, 1)`: launched in work groups of the spec's
     /// size.
     pub fixed_work_group: bool,
+    /// Each work item loops over the items `g, g + G, ..` (G the global size: `DEM_FOR_EACH`
+    /// in the prelude), so the runtime may launch fewer work items than items: a kernel of a
+    /// rebuild, which returns at once between rebuilds, where every work item launched costs.
+    pub grid_stride: bool,
     /// When the kernel is in its program.
     pub needs: Needs,
     /// Every parameter, in order.
@@ -214,8 +218,17 @@ const fn kernel(name: &'static str, params: &'static [Param]) -> KernelDecl {
     KernelDecl {
         name,
         fixed_work_group: true,
+        grid_stride: false,
         needs: Needs::Always,
         params,
+    }
+}
+
+/// A kernel of a rebuild whose work items loop over its items ([`KernelDecl::grid_stride`]).
+const fn strided(decl: KernelDecl) -> KernelDecl {
+    KernelDecl {
+        grid_stride: true,
+        ..decl
     }
 }
 
@@ -258,13 +271,13 @@ pub const DEM_RESET_GUARDS: KernelDecl = KernelDecl {
 };
 
 /// IGM: zeroes the table size + 1 bucket counters, four per work item.
-pub const IGM_CLEAR_COUNTS: KernelDecl = kernel(
+pub const IGM_CLEAR_COUNTS: KernelDecl = strided(kernel(
     "igm_clear_counts",
     &[param("bucket_start", Writes(Uint)), REBUILD],
-);
+));
 
 /// IGM kernel 1: the bucket of every particle, counted into it.
-pub const IGM_HASH_PARTICLES: KernelDecl = kernel(
+pub const IGM_HASH_PARTICLES: KernelDecl = strided(kernel(
     "igm_hash_particles",
     &[
         POS_RADIUS,
@@ -275,7 +288,7 @@ pub const IGM_HASH_PARTICLES: KernelDecl = kernel(
         param("bucket_count", Writes(Uint)),
         REBUILD,
     ],
-);
+));
 
 /// Prefix sum, first pass: the sum of each block.
 pub const SCAN_BLOCK_SUMS: KernelDecl = kernel(
@@ -310,7 +323,7 @@ pub const SCAN_SINGLE_GROUP: KernelDecl = kernel(
 );
 
 /// IGM kernel 2: the counting sort's scatter.
-pub const IGM_SCATTER: KernelDecl = kernel(
+pub const IGM_SCATTER: KernelDecl = strided(kernel(
     "igm_scatter",
     &[
         param("particle_bucket", Reads(Uint)),
@@ -320,10 +333,10 @@ pub const IGM_SCATTER: KernelDecl = kernel(
         param("sorted_id", Writes(Uint)),
         REBUILD,
     ],
-);
+));
 
 /// IGM kernel 4, count pass: each particle's partners within reach, counted.
-pub const IGM_NARROW_COUNT: KernelDecl = kernel(
+pub const IGM_NARROW_COUNT: KernelDecl = strided(kernel(
     "igm_narrow_count",
     &[
         POS_RADIUS,
@@ -337,10 +350,10 @@ pub const IGM_NARROW_COUNT: KernelDecl = kernel(
         GUARDS,
         REBUILD,
     ],
-);
+));
 
 /// IGM kernel 4, fill pass: the partners at each particle's first entry.
-pub const IGM_NARROW_FILL: KernelDecl = kernel(
+pub const IGM_NARROW_FILL: KernelDecl = strided(kernel(
     "igm_narrow_fill",
     &[
         POS_RADIUS,
@@ -354,16 +367,16 @@ pub const IGM_NARROW_FILL: KernelDecl = kernel(
         STORAGE,
         REBUILD_RAISED,
     ],
-);
+));
 
 /// UGM: empties every cell.
-pub const UGM_CLEAR_CELLS: KernelDecl = kernel(
+pub const UGM_CLEAR_CELLS: KernelDecl = strided(kernel(
     "ugm_clear_cells",
     &[param("cell_count", Writes(Uint)), REBUILD],
-);
+));
 
 /// UGM: registers every particle in its cell.
-pub const UGM_INSERT: KernelDecl = kernel(
+pub const UGM_INSERT: KernelDecl = strided(kernel(
     "ugm_insert",
     &[
         POS_RADIUS,
@@ -377,10 +390,10 @@ pub const UGM_INSERT: KernelDecl = kernel(
         GUARDS,
         REBUILD,
     ],
-);
+));
 
 /// UGM: the narrow phase over the 27 neighbour cells, count pass.
-pub const UGM_NARROW_COUNT: KernelDecl = kernel(
+pub const UGM_NARROW_COUNT: KernelDecl = strided(kernel(
     "ugm_narrow_count",
     &[
         POS_RADIUS,
@@ -397,10 +410,10 @@ pub const UGM_NARROW_COUNT: KernelDecl = kernel(
         GUARDS,
         REBUILD,
     ],
-);
+));
 
 /// UGM: the narrow phase's fill pass.
-pub const UGM_NARROW_FILL: KernelDecl = kernel(
+pub const UGM_NARROW_FILL: KernelDecl = strided(kernel(
     "ugm_narrow_fill",
     &[
         POS_RADIUS,
@@ -417,11 +430,11 @@ pub const UGM_NARROW_FILL: KernelDecl = kernel(
         STORAGE,
         REBUILD_RAISED,
     ],
-);
+));
 
 /// Solver, at a rebuild (walls with friction): carries the wall springs from the previous
 /// (saved) wall lists to the new ones.
-pub const DEM_REMAP_HISTORY: KernelDecl = KernelDecl {
+pub const DEM_REMAP_HISTORY: KernelDecl = strided(KernelDecl {
     needs: Needs::Both(Walls, Friction),
     ..kernel(
         "dem_remap_history",
@@ -437,7 +450,7 @@ pub const DEM_REMAP_HISTORY: KernelDecl = KernelDecl {
             REBUILD,
         ],
     )
-};
+});
 
 /// The spring of each pair, stored once for its lower id (the owner) in two buffers: the
 /// rebuild word's `REBUILD_SPRINGS` names the one with the current springs.
@@ -448,7 +461,7 @@ const SPRING_START: Param = param("spring_start", Writes(Uint));
 
 /// Solver, at a rebuild before the search (friction): each owned spring's partner and each
 /// particle's first spring kept, for the spring remap.
-pub const DEM_SAVE_CONTACTS: KernelDecl = KernelDecl {
+pub const DEM_SAVE_CONTACTS: KernelDecl = strided(KernelDecl {
     needs: Needs::Has(Friction),
     ..kernel(
         "dem_save_contacts",
@@ -462,11 +475,11 @@ pub const DEM_SAVE_CONTACTS: KernelDecl = KernelDecl {
             REBUILD,
         ],
     )
-};
+});
 
 /// Solver, at a rebuild after the search (friction): each particle's owned springs counted
 /// (its entries with a higher partner id), for the prefix sum.
-pub const DEM_COUNT_SPRINGS: KernelDecl = KernelDecl {
+pub const DEM_COUNT_SPRINGS: KernelDecl = strided(KernelDecl {
     needs: Needs::Has(Friction),
     ..kernel(
         "dem_count_springs",
@@ -478,11 +491,11 @@ pub const DEM_COUNT_SPRINGS: KernelDecl = KernelDecl {
             REBUILD,
         ],
     )
-};
+});
 
 /// Solver, at a rebuild after the springs' prefix sum (friction): each entry's spring slot,
 /// and the owners' springs carried from the previous lists into the buffer the forces read.
-pub const DEM_REMAP_SPRINGS: KernelDecl = KernelDecl {
+pub const DEM_REMAP_SPRINGS: KernelDecl = strided(KernelDecl {
     needs: Needs::Has(Friction),
     ..kernel(
         "dem_remap_springs",
@@ -501,7 +514,7 @@ pub const DEM_REMAP_SPRINGS: KernelDecl = KernelDecl {
             REBUILD_RAISED,
         ],
     )
-};
+});
 
 /// The wall candidate search's parameters (both passes).
 const WALL_SEARCH: [Param; 12] = [
@@ -520,7 +533,7 @@ const WALL_SEARCH: [Param; 12] = [
 ];
 
 /// Solver, at a rebuild: the wall candidates of each particle, counted.
-pub const DEM_COUNT_WALL_CONTACTS: KernelDecl = KernelDecl {
+pub const DEM_COUNT_WALL_CONTACTS: KernelDecl = strided(KernelDecl {
     needs: Needs::Has(Walls),
     ..kernel(
         "dem_count_wall_contacts",
@@ -543,11 +556,11 @@ pub const DEM_COUNT_WALL_CONTACTS: KernelDecl = KernelDecl {
             REBUILD,
         ],
     )
-};
+});
 
 /// Solver, at a rebuild (after the prefix sum): the wall candidates at each particle's first
 /// entry.
-pub const DEM_FILL_WALL_CONTACTS: KernelDecl = KernelDecl {
+pub const DEM_FILL_WALL_CONTACTS: KernelDecl = strided(KernelDecl {
     needs: Needs::Has(Walls),
     ..kernel(
         "dem_fill_wall_contacts",
@@ -571,7 +584,7 @@ pub const DEM_FILL_WALL_CONTACTS: KernelDecl = KernelDecl {
             REBUILD_RAISED,
         ],
     )
-};
+});
 
 /// Solver: moves the wall bodies (with a DSL wall motion: by its velocity at `time`, stored).
 pub const DEM_MOVE_WALLS: KernelDecl = KernelDecl {
@@ -681,7 +694,7 @@ pub const DEM_KICK: KernelDecl = kernel(
 
 /// Solver, at a rebuild (walls with friction): copies the wall lists (first entries, elements,
 /// springs) to the previous lists, which the remap reads after the new ones are written.
-pub const DEM_SAVE_LIST: KernelDecl = KernelDecl {
+pub const DEM_SAVE_LIST: KernelDecl = strided(KernelDecl {
     needs: Needs::Both(Walls, Friction),
     ..kernel(
         "dem_save_list",
@@ -696,10 +709,10 @@ pub const DEM_SAVE_LIST: KernelDecl = KernelDecl {
             REBUILD,
         ],
     )
-};
+});
 
 /// Solver, at a rebuild: the positions the lists were built from.
-pub const DEM_MARK_BUILT: KernelDecl = kernel(
+pub const DEM_MARK_BUILT: KernelDecl = strided(kernel(
     "dem_mark_built",
     &[
         POS_RADIUS,
@@ -708,7 +721,7 @@ pub const DEM_MARK_BUILT: KernelDecl = kernel(
         TOUCHED,
         REBUILD,
     ],
-);
+));
 
 /// Solver, one work item after the forces: the step counted, the spring buffers exchanged, and
 /// after a rebuild the wall bodies' offsets the lists were built from kept, the rebuild counted;

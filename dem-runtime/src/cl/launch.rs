@@ -224,6 +224,16 @@ pub(crate) fn enqueue(
 /// named in the error (slow; for debugging).
 pub const SYNC_LAUNCH_ENV: &str = "DEM_SYNC_LAUNCH";
 
+/// The most work items a grid-stride kernel ([`dem_codegen::KernelDecl::grid_stride`]: the
+/// kernels of a rebuild, launched every step and returning at once between rebuilds) is launched
+/// with, by default: 2^18, about one wave of work groups on an H100 (132 multiprocessors × 2048
+/// threads), which the kernels' loops share the items among. Launching one per particle cost
+/// 21 µs per kernel at 3.72 M particles even when they returned at once (docs/benchmarks.md).
+pub(crate) const GATED_ITEMS: usize = 1 << 18;
+
+/// Overrides [`GATED_ITEMS`] (a positive count; for tests of the loops and for measurements).
+pub(crate) const GATED_ITEMS_ENV: &str = "DEM_GATED_ITEMS";
+
 /// Enqueues the kernels of one pipeline on the device's queue, and keeps their profiling events
 /// while profiling is on.
 pub(crate) struct Launcher {
@@ -232,6 +242,8 @@ pub(crate) struct Launcher {
     profiling: Cell<bool>,
     /// `DEM_SYNC_LAUNCH` set: wait after every kernel, so a failure names its kernel.
     synchronous: bool,
+    /// The most work items of a grid-stride kernel ([`GATED_ITEMS`], or `DEM_GATED_ITEMS`).
+    gated_items: usize,
     events: RefCell<Vec<(&'static str, Event)>>,
 }
 
@@ -243,6 +255,11 @@ impl Launcher {
             local: work_group_size as usize,
             profiling: Cell::new(false),
             synchronous: std::env::var_os(SYNC_LAUNCH_ENV).is_some(),
+            gated_items: std::env::var(GATED_ITEMS_ENV)
+                .ok()
+                .and_then(|v| v.parse::<usize>().ok())
+                .filter(|&v| v > 0)
+                .unwrap_or(GATED_ITEMS),
             events: RefCell::new(Vec::new()),
         }
     }
@@ -279,11 +296,15 @@ impl Launcher {
                 ),
             });
         }
+        let global = match kernel.decl.grid_stride {
+            true => (global as usize).min(self.gated_items),
+            false => global as usize,
+        };
         let event = enqueue(
             self.device.queue(),
             &kernel.kernel,
             args,
-            global as usize,
+            global,
             self.local,
         )?;
         if self.synchronous {

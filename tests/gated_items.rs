@@ -1,0 +1,94 @@
+//! The kernels of a rebuild loop over their items (grid stride) and are launched with at most
+//! `DEM_GATED_ITEMS` work items (2^18 by default), because between rebuilds they only return,
+//! and every work item launched costs. Launched with one work group (the variable at 1) on a
+//! thousand particles, each work item takes eight or more particles: the run must be the same,
+//! bit for bit, as with a work item per particle. One test in this file, since it sets the
+//! process's environment.
+
+mod common;
+
+use common::Rng;
+use dem::runtime::{
+    Device, HashFunction, Material, Particle, Scene, SearchOptions, Simulation, SimulationOptions,
+    TableSize, TimeStepPolicy, Wall,
+};
+
+/// A thousand frictional spheres of 4.5 to 5.5 mm with random velocities in a 13 cm box of six
+/// walls, without gravity.
+fn scene() -> Scene {
+    let mut rng = Rng::new(0x6A7E);
+    let side = 10;
+    let grain = Material {
+        friction: 0.4,
+        restitution: 0.9,
+        ..Material::elastic(1e7, 0.3, 2500.0)
+    };
+    let particles = (0..side * side * side)
+        .map(|k| {
+            let c = [k % side, (k / side) % side, k / (side * side)];
+            let position = c.map(|i| 0.007 + 0.012 * i as f64 + (rng.unit() - 0.5) * 0.4e-3);
+            let radius = 0.0045 + 0.001 * rng.unit();
+            let velocity = [0; 3].map(|_| (rng.unit() - 0.5) * 3.0);
+            Particle::at(position, radius, 0).with_velocity(velocity)
+        })
+        .collect();
+    let edge = 0.007 + 0.012 * (side - 1) as f64 + 0.007;
+    let walls = (0..3)
+        .flat_map(|a| {
+            let mut n = [0.0; 3];
+            n[a] = 1.0;
+            let mut far = [0.0; 3];
+            far[a] = edge;
+            [
+                Wall::plane([0.0; 3], n, 0),
+                Wall::plane(far, n.map(|x: f64| -x), 0),
+            ]
+        })
+        .collect();
+    Scene {
+        materials: vec![grain],
+        wall_materials: vec![grain],
+        particles,
+        walls,
+        gravity: [0.0; 3],
+    }
+}
+
+#[test]
+fn rebuild_kernels_over_few_work_items_give_the_same_run() {
+    let device = Device::from_env().expect("an OpenCL device (PoCL in CI)");
+    let scene = scene();
+    for ugm in [false, true] {
+        let run = |gated: Option<&str>| {
+            // SAFETY (of the test): the only test of this binary, so no other thread reads the
+            // environment meanwhile.
+            match gated {
+                Some(v) => unsafe { std::env::set_var("DEM_GATED_ITEMS", v) },
+                None => unsafe { std::env::remove_var("DEM_GATED_ITEMS") },
+            }
+            let search = match ugm {
+                false => SearchOptions::igm(HashFunction::Morton, TableSize::S2),
+                true => SearchOptions::ugm([0.0; 3], [0.13; 3]),
+            };
+            let mut options = SimulationOptions::new(search, 7e-5);
+            options.time_step_policy = TimeStepPolicy::Warn;
+            options.reorder_interval = 7;
+            // Small storage: the lists grow on the way (the frozen steps run again).
+            options.list_entries_per_particle = 1.0;
+            options.wall_entries_per_particle = 0.05;
+            let mut sim = Simulation::new(&device, &scene, &options).unwrap();
+            sim.run(80).unwrap();
+            let rebuilds = sim.rebuilds().unwrap();
+            (sim.state().unwrap(), sim.contact_pairs().unwrap(), sim.forces().unwrap(), rebuilds)
+        };
+        let (few, few_pairs, few_forces, rebuilds) = run(Some("1"));
+        let (all, all_pairs, all_forces, _) = run(None);
+        assert!(rebuilds > 10, "{rebuilds} rebuilds");
+        assert!(!all_pairs.is_empty());
+        assert_eq!(few.positions, all.positions, "ugm {ugm}");
+        assert_eq!(few.velocities, all.velocities, "ugm {ugm}");
+        assert_eq!(few.angular_velocities, all.angular_velocities, "ugm {ugm}");
+        assert_eq!(few_pairs, all_pairs, "ugm {ugm}");
+        assert_eq!(few_forces, all_forces, "ugm {ugm}");
+    }
+}
