@@ -1,7 +1,9 @@
 #!/bin/bash
 # A short call for little device time (about 5 minutes): the fill settled and the discharge
 # flowing at about 10^6 particles (made by bench-prev, whose checkpoints every binary reads),
-# timed with the IGM Morton S5 by the session-8 build (bench-prev) and by this code renumbered on
+# timed with the IGM Morton S5 by the session-8 build (bench-prev), by this code as the run left
+# the ids (its rebuild kernels over at most 2^18 work items: against bench-prev, what that
+# gains) and renumbered on
 # the device (its rebuild kernels over at most 2^18 work items), with NVIDIA's register cap at
 # 128 and 96 (-cl-nv-maxrregcount), and in f32 renumbered.
 # Prepare as for gpu-fill.sh; call the device tool with carry [".device"] and command
@@ -15,10 +17,11 @@ SIZE="--scale paper --min-particles 900000 --max-particles 1000000"
 timeout 150 $B/bench-prev --out "$R" $SIZE states --problems fill,discharge --max-relax 0.3 2>&1 \
   | tee "$R/states.log" | grep -v "^ "; pack
 TIMING="scaling --states --problems fill,discharge --methods morton-s5 --warmup 20 --steps 100 --profiled 10"
-for run in ${RUNS:-prev main-renumbered regs128 regs96 main-f32-renumbered}; do
+for run in ${RUNS:-prev main main-renumbered regs128 regs96 main-f32-renumbered}; do
   O=""
   case $run in
     prev) X=bench-prev; A="";;
+    main) X=bench-main; A="";;
     main-renumbered) X=bench-main; A="--renumber";;
     regs128) X=bench-main; A="--renumber"; O="-cl-nv-maxrregcount=128";;
     regs96) X=bench-main; A="--renumber"; O="-cl-nv-maxrregcount=96";;
