@@ -3,9 +3,8 @@
 # flowing at about 10^6 particles (made by bench-prev, whose checkpoints every binary reads),
 # timed with the IGM Morton S5 by the session-8 build (bench-prev), by this code as the run left
 # the ids (its rebuild kernels over at most 2^18 work items: against bench-prev, what that
-# gains) and renumbered on
-# the device (its rebuild kernels over at most 2^18 work items), with NVIDIA's register cap at
-# 128 and 96 (-cl-nv-maxrregcount), and in f32 renumbered.
+# gains), renumbered on the device, renumbered with NVIDIA's register cap at 128 and 96
+# (-cl-nv-maxrregcount), and in f32 renumbered.
 # Prepare as for gpu-fill.sh; call the device tool with carry [".device"] and command
 # `bash examples/bench/gpu-last.sh`. Results come back as $OUT/results.tgz.
 . .device/opencl-env.sh
