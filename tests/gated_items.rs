@@ -79,7 +79,12 @@ fn rebuild_kernels_over_few_work_items_give_the_same_run() {
             let mut sim = Simulation::new(&device, &scene, &options).unwrap();
             sim.run(80).unwrap();
             let rebuilds = sim.rebuilds().unwrap();
-            (sim.state().unwrap(), sim.contact_pairs().unwrap(), sim.forces().unwrap(), rebuilds)
+            (
+                sim.state().unwrap(),
+                sim.contact_pairs().unwrap(),
+                sim.forces().unwrap(),
+                rebuilds,
+            )
         };
         let (few, few_pairs, few_forces, rebuilds) = run(Some("1"));
         let (all, all_pairs, all_forces, _) = run(None);
