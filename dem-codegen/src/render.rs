@@ -419,4 +419,50 @@ mod tests {
         assert!(!without.contains("dsl_"));
         assert!(!without.contains("const real time"));
     }
+
+    /// The runtime launches a grid-stride kernel with fewer work items than items, so its body
+    /// must loop over them: every kernel declared `grid_stride`, in every program it is in,
+    /// strides by the global size, and no other kernel does.
+    #[test]
+    fn grid_stride_kernels_loop_over_their_items() {
+        use crate::kernels::{IGM_KERNELS, SOLVER_KERNELS, UGM_KERNELS};
+        let all = Features {
+            friction: true,
+            rotation: true,
+            walls: true,
+            meshes: true,
+            ..Features::default()
+        };
+        let ugm = Spec {
+            method: SearchMethod::Ugm {
+                dims: [4, 4, 4],
+                bucket_capacity: 4,
+            },
+            ..spec(all)
+        };
+        let programs = [
+            (render_solver(&spec(all)).unwrap(), SOLVER_KERNELS),
+            (render_contact_search(&spec(all)).unwrap(), IGM_KERNELS),
+            (render_contact_search(&ugm).unwrap(), UGM_KERNELS),
+        ];
+        let mut strided = 0;
+        for (source, kernels) in programs {
+            for k in kernels.iter().filter(|k| k.needs.holds(&all)) {
+                let head = format!("void {}(", k.name);
+                let start = source
+                    .find(&head)
+                    .unwrap_or_else(|| panic!("{} missing", k.name));
+                let body = &source[start..];
+                let body = &body[..body.find("\n}\n").map_or(body.len(), |e| e + 3)];
+                let loops = body.contains("DEM_FOR_EACH(") || body.contains("get_global_size(0)");
+                assert_eq!(
+                    loops, k.grid_stride,
+                    "{}: grid_stride {}",
+                    k.name, k.grid_stride
+                );
+                strided += usize::from(k.grid_stride);
+            }
+        }
+        assert!(strided >= 17, "{strided} grid-stride kernels");
+    }
 }

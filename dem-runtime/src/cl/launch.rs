@@ -351,6 +351,7 @@ mod tests {
     const TWO: KernelDecl = KernelDecl {
         name: "dem_contract_probe",
         fixed_work_group: false,
+        grid_stride: false,
         needs: Needs::Always,
         params: &[
             Param {
