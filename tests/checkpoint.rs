@@ -386,3 +386,48 @@ fn the_wall_list_storage_grows_and_changes_nothing() {
         assert_eq!(grown, roomy, "{precision:?}: the states differ");
     }
 }
+
+/// A renumbered run's checkpoint records each slot's particle id (format 3); ids that repeat or
+/// pass the particle count are a typed error naming the slot, not a scrambled state.
+#[test]
+fn bad_particle_ids_are_typed_errors() {
+    let device = Device::from_env().unwrap();
+    let mut sim = Simulation::new(&device, &scene(), &options(Precision::F64)).unwrap();
+    sim.renumber().unwrap();
+    sim.run(3).unwrap();
+    let path = temp("ids.ckpt");
+    sim.checkpoint().unwrap().write(&path).unwrap();
+    let good = std::fs::read(&path).unwrap();
+    std::fs::remove_file(&path).unwrap();
+    let n = sim.particle_count();
+    // The body ends with the ids: their count (u64), then n u32s; the CRC follows the body.
+    let body_end = good.len() - 4;
+    let ids_at = body_end - 4 * n;
+    let count = u64::from_le_bytes(good[ids_at - 8..ids_at].try_into().unwrap());
+    assert_eq!(count as usize, n, "the renumbered slots' ids are recorded");
+    let ids: Vec<u32> = good[ids_at..body_end]
+        .chunks_exact(4)
+        .map(|c| u32::from_le_bytes(c.try_into().unwrap()))
+        .collect();
+    assert!(
+        ids.iter().enumerate().any(|(k, &id)| id != k as u32),
+        "renumbered"
+    );
+    let with = |slot: usize, id: u32| {
+        let mut bad = good.clone();
+        bad[ids_at + 4 * slot..ids_at + 4 * slot + 4].copy_from_slice(&id.to_le_bytes());
+        let crc = crc32fast_hash(&bad[20..body_end]);
+        bad[body_end..].copy_from_slice(&crc.to_le_bytes());
+        Checkpoint::decode(&bad, &path)
+    };
+    for (slot, id) in [(3, ids[4]), (5, n as u32)] {
+        match with(slot, id) {
+            Err(DemError::Checkpoint { problem, .. }) => {
+                assert!(problem.contains("particle ids"), "{problem}")
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+    // Unchanged, the file restores.
+    assert!(with(3, ids[3]).is_ok());
+}
