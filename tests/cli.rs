@@ -247,6 +247,10 @@ fn every_numeric_option_at_extreme_values_is_a_clean_error_naming_it() {
             !matches!(v, "1000000000" | "5000000000")
         });
         cases += sweep(base, "--table", &["s0", "abc", "", "-5"], always);
+        // Any step count (0: never); not a negative or a fraction.
+        cases += sweep(base, "--reorder-interval", &INTEGERS, |v| {
+            v.parse::<u64>().is_err()
+        });
         cases += sweep(base, "--device", &["99:99", "no such device", ""], |v| {
             !v.is_empty()
         });
@@ -294,6 +298,7 @@ fn the_sweep_covers_every_option_that_takes_a_number() {
         "--table",
         "--dt-fraction",
         "--skin-over-radius",
+        "--reorder-interval",
         "--output-interval",
         "--checkpoint-interval",
         "--device",

@@ -129,6 +129,11 @@ pub struct RunArgs {
     /// progress bar shows the rebuilds per 1000 steps); the results are the same bit for bit.
     #[arg(long, allow_hyphen_values = true)]
     pub skin_over_radius: Option<f64>,
+    /// Steps between renumberings of the particles into cell order on the device (spatial
+    /// order, for coalesced memory access on a GPU; default 1000, `DEFAULT_REORDER_INTERVAL`);
+    /// 0 never. Output keeps the scene's particle ids; the results agree to rounding.
+    #[arg(long)]
+    pub reorder_interval: Option<u64>,
     /// Simulated time between outputs (ParaView frame and CSV row), in s.
     #[arg(long, default_value_t = 0.02, allow_hyphen_values = true)]
     pub output_interval: f64,

@@ -465,6 +465,9 @@ pub(crate) fn plan(host: &HostMemory, req: Request<'_>) -> Result<Prepared> {
     }
     let mut options = SimulationOptions::new(search, dt);
     options.impact_speed = Some(scenario.impact_speed());
+    if let Some(interval) = r.reorder_interval {
+        options.reorder_interval = interval;
+    }
     if let Some(c) = checkpoint {
         options.search.contact_capacity = c.contact_capacity;
     }
