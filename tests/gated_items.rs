@@ -9,49 +9,14 @@ mod common;
 
 use common::Rng;
 use dem::runtime::{
-    Device, HashFunction, Material, Particle, Scene, SearchOptions, Simulation, SimulationOptions,
-    TableSize, TimeStepPolicy, Wall,
+    Device, HashFunction, Scene, SearchOptions, Simulation, SimulationOptions, TableSize,
+    TimeStepPolicy,
 };
 
-/// A thousand frictional spheres of 4.5 to 5.5 mm with random velocities in a 13 cm box of six
-/// walls, without gravity.
+/// A thousand frictional spheres of 4.5 to 5.5 mm with random velocities in a 12.2 cm box of
+/// six walls, without gravity.
 fn scene() -> Scene {
-    let mut rng = Rng::new(0x6A7E);
-    let side = 10;
-    let grain = Material {
-        friction: 0.4,
-        restitution: 0.9,
-        ..Material::elastic(1e7, 0.3, 2500.0)
-    };
-    let particles = (0..side * side * side)
-        .map(|k| {
-            let c = [k % side, (k / side) % side, k / (side * side)];
-            let position = c.map(|i| 0.007 + 0.012 * i as f64 + (rng.unit() - 0.5) * 0.4e-3);
-            let radius = 0.0045 + 0.001 * rng.unit();
-            let velocity = [0; 3].map(|_| (rng.unit() - 0.5) * 3.0);
-            Particle::at(position, radius, 0).with_velocity(velocity)
-        })
-        .collect();
-    let edge = 0.007 + 0.012 * (side - 1) as f64 + 0.007;
-    let walls = (0..3)
-        .flat_map(|a| {
-            let mut n = [0.0; 3];
-            n[a] = 1.0;
-            let mut far = [0.0; 3];
-            far[a] = edge;
-            [
-                Wall::plane([0.0; 3], n, 0),
-                Wall::plane(far, n.map(|x: f64| -x), 0),
-            ]
-        })
-        .collect();
-    Scene {
-        materials: vec![grain],
-        wall_materials: vec![grain],
-        particles,
-        walls,
-        gravity: [0.0; 3],
-    }
+    common::colliding_cloud(&mut Rng::new(0x6A7E), 10, 0.007 + 0.012 * 9.0 + 0.007)
 }
 
 #[test]

@@ -33,33 +33,10 @@ fn grain() -> Material {
 /// 343 polydisperse spheres (radii 4.5 to 5.5 mm) moving at up to 1.5 m/s in random directions
 /// in a 9 cm box without gravity, in random id order: contacts form and end all the time.
 fn cloud(rng: &mut Rng) -> Scene {
-    let side = 7;
-    let mut particles = Vec::new();
-    for k in 0..side * side * side {
-        let c = [k % side, (k / side) % side, k / (side * side)];
-        let position = c.map(|i| 0.007 + 0.012 * i as f64 + (rng.unit() - 0.5) * 0.4e-3);
-        let radius = 0.0045 + 0.001 * rng.unit();
-        let velocity = [0; 3].map(|_| (rng.unit() - 0.5) * 3.0);
-        particles.push(Particle::at(position, radius, 0).with_velocity(velocity));
-    }
-    let walls = (0..3)
-        .flat_map(|a| {
-            let mut n = [0.0; 3];
-            n[a] = 1.0;
-            let mut far = [0.0; 3];
-            far[a] = 0.09;
-            [
-                Wall::plane([0.0; 3], n, 0),
-                Wall::plane(far, n.map(|x: f64| -x), 0),
-            ]
-        })
-        .collect();
+    let scene = common::colliding_cloud(rng, 7, 0.09);
     Scene {
-        materials: vec![grain()],
-        wall_materials: vec![grain()],
-        particles: shuffled(particles, rng),
-        walls,
-        gravity: [0.0; 3],
+        particles: shuffled(scene.particles, rng),
+        ..scene
     }
 }
 

@@ -226,3 +226,43 @@ pub fn small_fill() -> (dem::runtime::Scene, dem::runtime::SimulationOptions) {
     options.impact_speed = Some(5.0);
     (scene, options)
 }
+
+/// `side`³ frictional spheres of radius 4.5 to 5.5 mm on a 12 mm lattice jittered by ±0.2 mm,
+/// moving at up to 1.5 m/s per axis in random directions, inside a box of six plane walls from 0
+/// to `edge` on each axis, without gravity: contacts form and end all the time.
+pub fn colliding_cloud(rng: &mut Rng, side: usize, edge: f64) -> dem::runtime::Scene {
+    use dem::runtime::{Material, Particle, Scene, Wall};
+    let mut particles = Vec::new();
+    for k in 0..side * side * side {
+        let c = [k % side, (k / side) % side, k / (side * side)];
+        let jitter = |rng: &mut Rng| (rng.unit() - 0.5) * 0.4e-3;
+        let position = c.map(|i| 0.007 + 0.012 * i as f64 + jitter(rng));
+        let radius = 0.0045 + 0.001 * rng.unit();
+        let velocity = [0; 3].map(|_| (rng.unit() - 0.5) * 3.0);
+        particles.push(Particle::at(position, radius, 0).with_velocity(velocity));
+    }
+    let grain = Material {
+        friction: 0.4,
+        restitution: 0.9,
+        ..Material::elastic(1e7, 0.3, 2500.0)
+    };
+    let walls = (0..3)
+        .flat_map(|a| {
+            let mut n = [0.0; 3];
+            n[a] = 1.0;
+            let mut far = [0.0; 3];
+            far[a] = edge;
+            [
+                Wall::plane([0.0; 3], n, 0),
+                Wall::plane(far, n.map(|x: f64| -x), 0),
+            ]
+        })
+        .collect();
+    Scene {
+        materials: vec![grain],
+        wall_materials: vec![grain],
+        particles,
+        walls,
+        gravity: [0.0; 3],
+    }
+}
