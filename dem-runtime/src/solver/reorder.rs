@@ -59,6 +59,7 @@ pub(crate) fn plan_reorder(memory: &mut MemoryPlan, n: u64, interval: u64) {
 /// The renumbering's buffers (with a reorder interval above 0).
 pub(crate) struct ReorderBuffers {
     pub(crate) keys: DeviceBuffer<u64>,
+    /// The order of the last renumbering (the remaps read the saved lists through it).
     pub(crate) order: DeviceBuffer<u32>,
     /// The spare buffer the materials and the ids are gathered into.
     pub(crate) spare: DeviceBuffer<u32>,
@@ -87,11 +88,6 @@ impl ReorderBuffers {
             interval,
             requested: None,
         }))
-    }
-
-    /// The order of the last renumbering (the remaps read the saved lists through it).
-    pub(crate) fn order(&self) -> &DeviceBuffer<u32> {
-        &self.order
     }
 }
 

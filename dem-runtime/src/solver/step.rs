@@ -79,7 +79,7 @@ impl Simulation {
             // Without renumbering the remaps never read the order (REORDERED stays 0): any
             // buffer stands in.
             "reorder" => Some(Arg::buf(
-                s.reorder.as_ref().map_or(&s.skin_state, |r| r.order()),
+                s.reorder.as_ref().map_or(&s.skin_state, |r| &r.order),
             )),
             "wall_geom" => w.map(|w| w.geometry.arg()),
             "wall_info" => w.map(|w| Arg::buf(&w.info)),
