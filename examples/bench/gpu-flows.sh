@@ -7,6 +7,8 @@
 # warps per multiprocessor), and in f32 renumbered.
 # Prepare as for gpu-fill.sh (.device/bin/bench, bench-main, bench-prev); call the device tool
 # with carry [".device"] and command `bash examples/bench/gpu-flows.sh [STATE_SECONDS]`.
+# PROBLEMS, RUNS and RUN_SECONDS (per timed run, default 60) override the defaults; `prev` times
+# bench-prev (gpu-last.sh is this script with a short selection).
 # Results come back as $OUT/results.tgz (packed after every step; the checkpoints stay behind).
 . .device/opencl-env.sh
 export DEM_DEVICE=nvidia
@@ -15,13 +17,15 @@ R=/tmp/results; mkdir -p "$R"; B=.device/bin; T0=$(date +%s)
 pack() { echo "-- $(( $(date +%s) - T0 )) s"; tar czf "$OUT/results.tgz" -C "$R" --exclude='*.ckpt' . ; }
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader | tee "$R/gpu.txt"
 SIZE=${SIZE:-"--scale paper --min-particles 900000 --max-particles 1000000"}
-timeout "$STATE_SECONDS" $B/bench-prev --out "$R" $SIZE states --problems fill,discharge,avalanche \
+PROBLEMS=${PROBLEMS:-fill,discharge,avalanche}
+timeout "$STATE_SECONDS" $B/bench-prev --out "$R" $SIZE states --problems $PROBLEMS \
   --max-relax 0.3 2>&1 | tee "$R/states.log" | grep -v "^ "; pack
-TIMING="scaling --states --problems fill,discharge,avalanche --methods morton-s5 --warmup 20 --steps 100 --profiled 10"
+TIMING="scaling --states --problems $PROBLEMS --methods morton-s5 --warmup 20 --steps 100 --profiled 10"
 for run in ${RUNS:-old main main-renumbered regs128 regs96 regs64 main-f32-renumbered}; do
   O=""
   case $run in
     old) X=bench; A="";;
+    prev) X=bench-prev; A="";;
     main) X=bench-main; A="";;
     main-renumbered) X=bench-main; A="--renumber";;
     regs128) X=bench-main; A="--renumber"; O="-cl-nv-maxrregcount=128";;
@@ -30,5 +34,5 @@ for run in ${RUNS:-old main main-renumbered regs128 regs96 regs64 main-f32-renum
     main-f32-renumbered) X=bench-main; A="--precision f32 --renumber";;
   esac
   mkdir -p "$R/$run"; ln -sfn "$R/states" "$R/$run/states"
-  DEM_BUILD_OPTIONS="$O" timeout 60 $B/$X --out "$R/$run" $SIZE $TIMING $A 2>&1 | tee "$R/scaling-$run.log" | grep -v "^ "; pack
+  DEM_BUILD_OPTIONS="$O" timeout "${RUN_SECONDS:-60}" $B/$X --out "$R/$run" $SIZE $TIMING $A 2>&1 | tee "$R/scaling-$run.log" | grep -v "^ "; pack
 done
