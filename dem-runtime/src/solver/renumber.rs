@@ -5,13 +5,13 @@
 use std::mem::swap;
 
 use crate::cl::buffer::DeviceBuffer;
-use crate::cl::launch::Arg;
+use crate::cl::launch::{Arg, DeclaredKernel};
 use crate::cl::real::Real4Buffer;
 use crate::error::{DemError, Result};
 use crate::solver::Simulation;
 #[cfg(doc)]
 use crate::solver::options::SimulationOptions;
-use crate::solver::reorder::sorted_len;
+use crate::solver::reorder::{ReorderBuffers, sorted_len};
 
 impl Simulation {
     /// Renumbers the particles into cell order at the next step, besides every
@@ -156,17 +156,23 @@ impl Simulation {
         }
         // The gathers, each into the spare buffer of its kind, exchanged on the host.
         let s = &mut self.state;
-        let real4 = |src: &Real4Buffer, dst: &Real4Buffer| -> Result<()> {
-            let args = k.gather_real4.args(|name| match name {
-                "src" => Some(src.arg()),
-                "dst" => Some(dst.arg()),
-                "reorder" => s.reorder.as_ref().map(|r| Arg::buf(&r.order)),
+        let Some(ReorderBuffers { order, spare, .. }) = &mut s.reorder else {
+            return Ok(());
+        };
+        let (order, rebuild) = (&*order, &s.skin_state);
+        let gather = |kernel: &DeclaredKernel, src: Arg<'_>, dst: Arg<'_>| -> Result<()> {
+            let args = kernel.args(|name| match name {
+                "src" => Some(src),
+                "dst" => Some(dst),
+                "reorder" => Some(Arg::buf(order)),
                 "n" => Some(Arg::U32(n as u32)),
-                "rebuild" => Some(Arg::buf(&s.skin_state)),
+                "rebuild" => Some(Arg::buf(rebuild)),
                 _ => None,
             })?;
-            l.launch(&k.gather_real4, &args, n as u64)
+            l.launch(kernel, &args, n as u64)
         };
+        let real4 =
+            |src: &Real4Buffer, dst: &Real4Buffer| gather(&k.gather_real4, src.arg(), dst.arg());
         real4(s.positions.buffer(), &s.forces_next)?;
         swap(s.positions.buffer_mut(), &mut s.forces_next);
         real4(&s.velocities, &s.forces_next)?;
@@ -181,24 +187,13 @@ impl Simulation {
             real4(t, next)?;
             swap(t, next);
         }
-        let Some(r) = &mut s.reorder else {
-            return Ok(());
+        let uint = |src: &DeviceBuffer<u32>, dst: &DeviceBuffer<u32>| {
+            gather(&k.gather_uint, Arg::buf(src), Arg::buf(dst))
         };
-        let uint = |src: &DeviceBuffer<u32>, dst: &DeviceBuffer<u32>, order: &DeviceBuffer<u32>| {
-            let args = k.gather_uint.args(|name| match name {
-                "src" => Some(Arg::buf(src)),
-                "dst" => Some(Arg::buf(dst)),
-                "reorder" => Some(Arg::buf(order)),
-                "n" => Some(Arg::U32(n as u32)),
-                "rebuild" => Some(Arg::buf(&s.skin_state)),
-                _ => None,
-            })?;
-            l.launch(&k.gather_uint, &args, n as u64)
-        };
-        uint(&s.material, &r.spare, &r.order)?;
-        swap(&mut s.material, &mut r.spare);
-        uint(&s.particle_id, &r.spare, &r.order)?;
-        swap(&mut s.particle_id, &mut r.spare);
+        uint(&s.material, spare)?;
+        swap(&mut s.material, spare);
+        uint(&s.particle_id, spare)?;
+        swap(&mut s.particle_id, spare);
         Ok(())
     }
 }
