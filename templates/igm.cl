@@ -24,7 +24,7 @@
 {{ self.signature(kernels::IGM_HASH_PARTICLES) }} {
     if (!dem_rebuilding(rebuild)) return;
     DEM_FOR_EACH(i, n) {
-        const real4 p = pos_radius[i];
+        const pos4 p = pos_radius[i];
         const uint b = dem_bucket(dem_cell_coord(p.x, cell_size), dem_cell_coord(p.y, cell_size),
                                   dem_cell_coord(p.z, cell_size));
         particle_bucket[i] = b;
@@ -49,11 +49,11 @@
 // each particle's first entry, and a fill pass that writes the partners there. Returns the
 // partners found; the first `limit` go to `list` (none in the count pass); *tested counts the
 // candidates.
-inline uint igm_visit(const uint i, __global const real4* pos_radius, const real cell_size,
-                      const real skin, __global const uint* sorted_id,
+inline uint igm_visit(const uint i, __global const pos4* pos_radius, const pos cell_size,
+                      const pos skin, __global const uint* sorted_id,
                       __global const uint* bucket_start, __global uint* list, const uint limit,
                       uint* tested) {
-    const real4 p = pos_radius[i];
+    const pos4 p = pos_radius[i];
     const long cx = dem_cell_coord(p.x, cell_size);
     const long cy = dem_cell_coord(p.y, cell_size);
     const long cz = dem_cell_coord(p.z, cell_size);
@@ -74,7 +74,7 @@ inline uint igm_visit(const uint i, __global const real4* pos_radius, const real
                     const uint j = sorted_id[s];
                     if (j == i) continue;
                     ++*tested;
-                    const real4 q = pos_radius[j];
+                    const pos4 q = pos_radius[j];
                     if (dem_within(p, q, skin) && dem_cell_coord(q.x, cell_size) == cx + dx
                         && dem_cell_coord(q.y, cell_size) == cy + dy
                         && dem_cell_coord(q.z, cell_size) == cz + dz) {

@@ -9,6 +9,17 @@ typedef {{ prelude.real }} real;
 typedef {{ prelude.real }}3 real3;
 #define REAL_EPSILON {% if prelude.fp64 %}DBL_EPSILON{% else %}FLT_EPSILON{% endif %}
 typedef {{ prelude.real }}4 real4;
+// Positions (and lengths compared with them): `real`, except in mixed mode, whose positions are
+// 64-bit and whose arithmetic is 32-bit.
+typedef {{ prelude.pos }} pos;
+typedef {{ prelude.pos }}3 pos3;
+typedef {{ prelude.pos }}4 pos4;
+#define POS_EPSILON {% if prelude.pos_fp64 %}DBL_EPSILON{% else %}FLT_EPSILON{% endif %}
+// Conversions between the two (the identity unless in mixed mode). A position difference enters
+// the arithmetic as dem_rel(b, a): formed in `pos` (exact for nearby points), rounded once.
+#define dem_to_real3(v) convert_{{ prelude.real }}3(v)
+#define dem_to_pos3(v) convert_{{ prelude.pos }}3(v)
+#define dem_rel(b, a) dem_to_real3((b) - (a))
 
 #define DEM_WG {{ prelude.wg }}
 #define DEM_CONTACT_CAPACITY {{ prelude.contact_capacity }}u
@@ -25,23 +36,23 @@ typedef {{ prelude.real }}4 real4;
 
 // floor(x / c) of the stored x and c, exactly: the quotient's estimate is corrected with fused
 // multiply-adds, whose sign is exact, so a particle on a cell face gets the cell the face starts.
-inline long dem_cell_coord(const real x, const real c) {
-    real q = floor(x / c);
-    if (fma(-q, c, x) < (real)0) {
-        q -= (real)1;
-    } else if (fma(-(q + (real)1), c, x) >= (real)0) {
-        q += (real)1;
+inline long dem_cell_coord(const pos x, const pos c) {
+    pos q = floor(x / c);
+    if (fma(-q, c, x) < (pos)0) {
+        q -= (pos)1;
+    } else if (fma(-(q + (pos)1), c, x) >= (pos)0) {
+        q += (pos)1;
     }
     return (long)q;
 }
 
 // Contact test of two spheres (xyz = centre, w = radius): closer than the sum of the radii plus
 // the skin, strictly (skin 0: strictly overlapping).
-inline bool dem_within(const real4 a, const real4 b, const real skin) {
-    const real dx = b.x - a.x;
-    const real dy = b.y - a.y;
-    const real dz = b.z - a.z;
-    const real reach = a.w + b.w + skin;
+inline bool dem_within(const pos4 a, const pos4 b, const pos skin) {
+    const pos dx = b.x - a.x;
+    const pos dy = b.y - a.y;
+    const pos dz = b.z - a.z;
+    const pos reach = a.w + b.w + skin;
     return dx * dx + dy * dy + dz * dz < reach * reach;
 }
 

@@ -25,13 +25,13 @@ inline ulong dem_spread_bits3(ulong v) {
 }
 
 // A cell coordinate of edge c, clamped to the range the bounds' 32-bit atomics hold.
-inline int dem_order_coord(const real x, const real c) {
+inline int dem_order_coord(const pos x, const pos c) {
     return (int)clamp(dem_cell_coord(x, c), (long)(INT_MIN / 2), (long)(INT_MAX / 2));
 }
 
 // The Morton code of p's cell of edge c relative to the particles' lowest cell (bounds[0..2]);
 // each axis keeps 21 bits (a box of 2^21 cells a side is exact).
-inline ulong dem_order_code(const real4 p, const real c, __global const int* bounds) {
+inline ulong dem_order_code(const pos4 p, const pos c, __global const int* bounds) {
     const ulong x = (ulong)min(dem_order_coord(p.x, c) - bounds[0], 0x1fffff);
     const ulong y = (ulong)min(dem_order_coord(p.y, c) - bounds[1], 0x1fffff);
     const ulong z = (ulong)min(dem_order_coord(p.z, c) - bounds[2], 0x1fffff);
@@ -63,7 +63,7 @@ inline ulong dem_order_code(const real4 p, const real c, __global const int* bou
     if (!dem_reordering(rebuild)) return;
     const uint i = get_global_id(0);
     if (i >= n) return;
-    const real4 p = pos_radius[i];
+    const pos4 p = pos_radius[i];
     const int c[3] = {dem_order_coord(p.x, order_cell), dem_order_coord(p.y, order_cell),
                       dem_order_coord(p.z, order_cell)};
     for (uint a = 0; a < 3u; ++a) {
@@ -107,6 +107,12 @@ inline ulong dem_order_code(const real4 p, const real c, __global const int* bou
 }
 
 {{ self.signature(kernels::DEM_GATHER_REAL4) }} {
+    const uint k = get_global_id(0);
+    if (k >= n) return;
+    dst[k] = src[dem_reordering(rebuild) ? reorder[k] : k];
+}
+
+{{ self.signature(kernels::DEM_GATHER_POS4) }} {
     const uint k = get_global_id(0);
     if (k >= n) return;
     dst[k] = src[dem_reordering(rebuild) ? reorder[k] : k];

@@ -276,34 +276,34 @@ inline uint dem_first_above(__global const uint* contact_ids, uint first, uint e
 
 // Closest point of the element to p (body displacement already removed from p); on_face tells
 // whether it lies inside the face rather than on an edge or a vertex.
-inline real3 dem_wall_closest(const real3 p, __global const real4* geom, const uint4 info,
-                              bool* on_face) {
-    const real3 nrm = geom[0].xyz;
-    const real dist = dot(nrm, p) - geom[0].w;
-    const real3 on_plane = p - dist * nrm;
+inline pos3 dem_wall_closest(const pos3 p, __global const pos4* geom, const uint4 info,
+                             bool* on_face) {
+    const pos3 nrm = geom[0].xyz;
+    const pos dist = dot(nrm, p) - geom[0].w;
+    const pos3 on_plane = p - dist * nrm;
     *on_face = true;
     if (info.x == WALL_PLANE) return on_plane;
     // Inside every edge: the face itself.
     const uint nv = info.y;
     bool inside = true;
     for (uint e = 0; e < nv; ++e) {
-        const real3 a = geom[1 + e].xyz;
-        const real3 b = geom[1 + (e + 1) % nv].xyz;
-        if (dot(cross(b - a, on_plane - a), nrm) < (real)0) inside = false;
+        const pos3 a = geom[1 + e].xyz;
+        const pos3 b = geom[1 + (e + 1) % nv].xyz;
+        if (dot(cross(b - a, on_plane - a), nrm) < (pos)0) inside = false;
     }
     if (inside) return on_plane;
     // Otherwise the closest point of the boundary: an edge or a vertex.
     *on_face = false;
-    real3 best = geom[1].xyz;
-    real best_d2 = INFINITY;
+    pos3 best = geom[1].xyz;
+    pos best_d2 = INFINITY;
     for (uint e = 0; e < nv; ++e) {
-        const real3 a = geom[1 + e].xyz;
-        const real3 b = geom[1 + (e + 1) % nv].xyz;
-        const real3 ab = b - a;
-        const real t = clamp(dot(p - a, ab) / dot(ab, ab), (real)0, (real)1);
-        const real3 q = a + t * ab;
-        const real3 d = p - q;
-        const real d2 = dot(d, d);
+        const pos3 a = geom[1 + e].xyz;
+        const pos3 b = geom[1 + (e + 1) % nv].xyz;
+        const pos3 ab = b - a;
+        const pos t = clamp(dot(p - a, ab) / dot(ab, ab), (pos)0, (pos)1);
+        const pos3 q = a + t * ab;
+        const pos3 d = p - q;
+        const pos d2 = dot(d, d);
         if (d2 < best_d2) {
             best_d2 = d2;
             best = q;
@@ -314,24 +314,24 @@ inline real3 dem_wall_closest(const real3 p, __global const real4* geom, const u
 
 // Overlap of a sphere (centre p, radius r) with an element, the unit normal from the sphere's
 // centre towards the contact, and the contact point; false when they do not touch.
-inline bool dem_wall_overlap(const real3 p, const real r, __global const real4* geom,
-                             const uint4 info, real* delta, real3* normal, real3* point,
+inline bool dem_wall_overlap(const pos3 p, const pos r, __global const pos4* geom,
+                             const uint4 info, pos* delta, pos3* normal, pos3* point,
                              bool* on_face) {
     if (info.x == WALL_PLANE) {
-        const real dist = dot(geom[0].xyz, p) - geom[0].w;
+        const pos dist = dot(geom[0].xyz, p) - geom[0].w;
         *delta = r - dist;
         *normal = -geom[0].xyz;
         *point = p - dist * geom[0].xyz;
         *on_face = true;
-        return *delta > (real)0;
+        return *delta > (pos)0;
     }
     // Farther from the element's plane than the radius: no contact (the cheap test first).
     if (!(fabs(dot(geom[0].xyz, p) - geom[0].w) < r)) return false;
     *point = dem_wall_closest(p, geom, info, on_face);
-    const real3 d = *point - p;
-    const real dist2 = dot(d, d);
-    if (!(dist2 < r * r) || !(dist2 > (real)0)) return false;
-    const real dist = sqrt(dist2);
+    const pos3 d = *point - p;
+    const pos dist2 = dot(d, d);
+    if (!(dist2 < r * r) || !(dist2 > (pos)0)) return false;
+    const pos dist = sqrt(dist2);
     *delta = r - dist;
     *normal = d / dist;
     return true;
@@ -339,11 +339,11 @@ inline bool dem_wall_overlap(const real3 p, const real r, __global const real4* 
 
 // Counts element e as a wall candidate when the sphere reaches it (r: the radius plus the skin);
 // the first `limit` go to `list`.
-inline void dem_wall_candidate(const uint e, const real3 p, const real r,
-                               __global const real4* wall_geom, __global const uint4* wall_info,
+inline void dem_wall_candidate(const uint e, const pos3 p, const pos r,
+                               __global const pos4* wall_geom, __global const uint4* wall_info,
                                __global uint* list, const uint limit, uint* found) {
-    real delta;
-    real3 normal, point;
+    pos delta;
+    pos3 normal, point;
     bool on_face;
     if (dem_wall_overlap(p, r, wall_geom + 6 * e, wall_info[e], &delta, &normal, &point, &on_face)) {
         if (*found < limit) list[*found] = e;
@@ -357,27 +357,27 @@ inline void dem_wall_candidate(const uint e, const real3 p, const real r,
 // box, widened by the largest radius plus the skin, overlaps.{% else %} this scene has no meshes.{% endif %} Returns how many; the
 // first `limit` go to `list`. The wall lists are compact like the particles': a count pass, the
 // prefix sum of the counts (the contact search's kernels), a fill pass.
-inline uint dem_wall_visit(const real4 pr, const real skin, __global const real4* wall_geom,
+inline uint dem_wall_visit(const pos4 pr, const pos skin, __global const pos4* wall_geom,
                            __global const uint4* wall_info, const uint n_loose,
-                           __global const real4* body_offset{% if meshes %},
-                           __global const real4* mesh_origin_cell, __global const uint4* mesh_dims,
+                           __global const pos4* body_offset{% if meshes %},
+                           __global const pos4* mesh_origin_cell, __global const uint4* mesh_dims,
                            __global const uint* mesh_body, const uint n_meshes,
                            __global const uint* mesh_cell_start,
                            __global const uint* mesh_cell_items{% endif %},
                            __global uint* list, const uint limit) {
-    const real reach = pr.w + skin;
+    const pos reach = pr.w + skin;
     uint found = 0;
     for (uint e = 0; e < n_loose; ++e) {
         dem_wall_candidate(e, pr.xyz - body_offset[wall_info[e].z].xyz, reach, wall_geom, wall_info,
                            list, limit, &found);
     }
 {% if meshes %}    for (uint m = 0; m < n_meshes; ++m) {
-        const real3 p = pr.xyz - body_offset[mesh_body[m]].xyz;
-        const real4 oc = mesh_origin_cell[m];
+        const pos3 p = pr.xyz - body_offset[mesh_body[m]].xyz;
+        const pos4 oc = mesh_origin_cell[m];
         const uint4 dims = mesh_dims[m];
-        const real3 c = floor((p - oc.xyz) / oc.w);
-        if (c.x < (real)0 || c.y < (real)0 || c.z < (real)0 || c.x >= (real)dims.x
-            || c.y >= (real)dims.y || c.z >= (real)dims.z) continue;
+        const pos3 c = floor((p - oc.xyz) / oc.w);
+        if (c.x < (pos)0 || c.y < (pos)0 || c.z < (pos)0 || c.x >= (pos)dims.x
+            || c.y >= (pos)dims.y || c.z >= (pos)dims.z) continue;
         const ulong cell = dims.w + ((ulong)c.z * dims.y + (ulong)c.y) * dims.x + (ulong)c.x;
         const uint end = mesh_cell_start[cell + 1];
         for (uint s = mesh_cell_start[cell]; s < end; ++s) {
@@ -426,15 +426,15 @@ inline uint dem_wall_visit(const real4 pr, const real skin, __global const real4
     if (b >= n_bodies || dem_frozen(rebuild)) return;
     const real3 v = {{ motion }}(b, time);
     body_velocity[b] = (real4)(v, (real)0);
-    body_offset[b].xyz += dt * v;
-    const real3 moved = body_offset[b].xyz - body_reference[b].xyz;
+    body_offset[b].xyz += (pos)dt * dem_to_pos3(v);
+    const pos3 moved = body_offset[b].xyz - body_reference[b].xyz;
     if (dot(moved, moved) > trigger * trigger) atomic_or(&rebuild[REBUILD_DUE], 1u);
 }{% else %}// Moves every wall body by its prescribed velocity.
 {{ self.signature(kernels::DEM_MOVE_WALLS) }} {
     const uint b = get_global_id(0);
     if (b >= n_bodies || dem_frozen(rebuild)) return;
-    body_offset[b].xyz += dt * body_velocity[b].xyz;
-    const real3 moved = body_offset[b].xyz - body_reference[b].xyz;
+    body_offset[b].xyz += (pos)dt * dem_to_pos3(body_velocity[b].xyz);
+    const pos3 moved = body_offset[b].xyz - body_reference[b].xyz;
     if (dot(moved, moved) > trigger * trigger) atomic_or(&rebuild[REBUILD_DUE], 1u);
 }{% endif %}
 {% endif %}
@@ -442,11 +442,11 @@ inline uint dem_wall_visit(const real4 pr, const real skin, __global const real4
 {% if walls %}
 // Overlap of a sphere (centre x, radius r) with the element of its wall-list entry wbase + k
 // (dem_wall_overlap with the element's body displacement removed); the element's info too.
-inline bool dem_wall_entry_overlap(const real3 x, const real r, const ulong wbase, const uint k,
-                                   __global const uint* wall_ids, __global const real4* wall_geom,
+inline bool dem_wall_entry_overlap(const pos3 x, const pos r, const ulong wbase, const uint k,
+                                   __global const uint* wall_ids, __global const pos4* wall_geom,
                                    __global const uint4* wall_info,
-                                   __global const real4* body_offset, uint4* info, real* delta,
-                                   real3* normal, real3* point, bool* on_face) {
+                                   __global const pos4* body_offset, uint4* info, pos* delta,
+                                   pos3* normal, pos3* point, bool* on_face) {
     const uint e = wall_ids[wbase + k];
     *info = wall_info[e];
     return dem_wall_overlap(x - body_offset[info->z].xyz, r, wall_geom + 6 * e, *info, delta,
@@ -462,56 +462,56 @@ inline bool dem_wall_entry_overlap(const real3 x, const real r, const ulong wbas
 // contacts at the same point (an edge or vertex shared by elements) count once; a convex edge
 // elsewhere stays a contact. Points are compared in world coordinates within a tolerance of the
 // radius and the precision.
-inline uint dem_wall_accept(const real3 x, const real r, const ulong wbase, const uint nw,
-                            __global const uint* wall_ids, __global const real4* wall_geom,
-                            __global const uint4* wall_info, __global const real4* body_offset{% if friction %},
+inline uint dem_wall_accept(const pos3 x, const pos r, const ulong wbase, const uint nw,
+                            __global const uint* wall_ids, __global const pos4* wall_geom,
+                            __global const uint4* wall_info, __global const pos4* body_offset{% if friction %},
                             __global real* wall_history{% endif %}, uint* accepted, real* deltas,
                             real3* normals) {
     uint faces[DEM_WALL_CAPACITY];
     uint n_faces = 0;
     for (uint k = 0; k < nw; ++k) {
         uint4 info;
-        real delta;
-        real3 nrm, point;
+        pos delta;
+        pos3 nrm, point;
         bool on_face;
         if (dem_wall_entry_overlap(x, r, wbase, k, wall_ids, wall_geom, wall_info, body_offset,
                                    &info, &delta, &nrm, &point, &on_face) && on_face) {
             faces[n_faces++] = wall_ids[wbase + k];
         }
     }
-    const real scale = fmax(fabs(x.x), fmax(fabs(x.y), fabs(x.z))) + r;
-    const real tol = (real)1e-6 * r + (real)16 * REAL_EPSILON * scale;
-    real3 points[DEM_WALL_CAPACITY];
+    const pos scale = fmax(fabs(x.x), fmax(fabs(x.y), fabs(x.z))) + r;
+    const pos tol = (pos)1e-6 * r + (pos)16 * POS_EPSILON * scale;
+    pos3 points[DEM_WALL_CAPACITY];
     uint n_points = 0;
     for (uint k = 0; k < nw; ++k) {
         uint4 info;
-        real delta;
-        real3 nrm, point;
+        pos delta;
+        pos3 nrm, point;
         bool on_face;
         if (!dem_wall_entry_overlap(x, r, wbase, k, wall_ids, wall_geom, wall_info, body_offset,
                                     &info, &delta, &nrm, &point, &on_face)) {
 {% if friction %}            if (wall_history) vstore3((real3)(0), wbase + k, wall_history);
 {% endif %}            continue;
         }
-        const real3 world = point + body_offset[info.z].xyz;
+        const pos3 world = point + body_offset[info.z].xyz;
         bool skip = false;
         if (!on_face) {
             for (uint b = 0; b < n_faces && !skip; ++b) {
                 const uint4 fi = wall_info[faces[b]];
-                const real3 q = world - body_offset[fi.z].xyz;
+                const pos3 q = world - body_offset[fi.z].xyz;
                 bool face_flag;
-                const real3 d = dem_wall_closest(q, wall_geom + 6 * faces[b], fi, &face_flag) - q;
+                const pos3 d = dem_wall_closest(q, wall_geom + 6 * faces[b], fi, &face_flag) - q;
                 skip = dot(d, d) < tol * tol;
             }
         }
         for (uint b = 0; b < n_points && !skip; ++b) {
-            const real3 d = points[b] - world;
+            const pos3 d = points[b] - world;
             skip = dot(d, d) < tol * tol;
         }
         if (skip) continue;
         accepted[n_points] = k;
-        deltas[n_points] = delta;
-        normals[n_points] = nrm;
+        deltas[n_points] = (real)delta;
+        normals[n_points] = dem_to_real3(nrm);
         points[n_points++] = world;
     }
     return n_points;
@@ -523,11 +523,11 @@ inline uint dem_wall_accept(const real3 x, const real r, const ulong wbase, cons
 {{ self.signature(kernels::DEM_COUNT_CONTACTS) }} {
     const uint i = get_global_id(0);
     if (i >= n) return;
-    const real4 pr = pos_radius[i];
+    const pos4 pr = pos_radius[i];
     uint touching = 0;
     const uint end = contact_start[i + 1u];
     for (uint k = contact_start[i]; k < end; ++k) {
-        if (dem_within(pr, pos_radius[contact_ids[k]], (real)0)) ++touching;
+        if (dem_within(pr, pos_radius[contact_ids[k]], (pos)0)) ++touching;
     }
     particle_contacts[i] = touching;
 {% if walls %}    uint accepted[DEM_WALL_CAPACITY];
@@ -550,10 +550,10 @@ inline uint dem_wall_accept(const real3 x, const real r, const ulong wbase, cons
 {% if rotation %}        torque[i] = torque_prev[i];
 {% endif %}        return;
     }
-    const real4 pr = pos_radius[i];
+    const pos4 pr = pos_radius[i];
     const real4 vm = vel_inv_mass[i];
-    const real3 x = pr.xyz;
-    const real r = pr.w;
+    const pos3 x = pr.xyz;
+    const real r = (real)pr.w;
     const real3 v = vm.xyz;
     const real m = (real)1 / vm.w;
     const real half_dt = (real)0.5 * dt;
@@ -564,7 +564,7 @@ inline uint dem_wall_accept(const real3 x, const real r, const ulong wbase, cons
 {% endif %}    const uint mat = material[i];
     real3 f = m * (real3)(gx, gy, gz);
 {% if let Some(force) = body_force %}    // The DSL body force at the full-step velocity estimate and the time of these positions.
-    f += {{ force }}(x, v_full, m, r, time);
+    f += {{ force }}(dem_to_real3(x), v_full, m, r, time);
 {% endif %}    // Largest overlap of this particle as a fraction of the smaller radius of each contact.
     real worst_overlap = (real)0;{% if walls %}
     real worst_wall_overlap = (real)0;{% endif %}
@@ -585,13 +585,14 @@ inline uint dem_wall_accept(const real3 x, const real r, const ulong wbase, cons
     const uint own = end - (spring_start[i + 1u] - owned_first);
 {% endif %}    for (uint k = first; k < end; ++k) {
         const uint j = contact_ids[k];
-        const real4 prj = pos_radius[j];
+        const pos4 prj = pos_radius[j];
         // A listed pair that does not touch (the search's exact test) carries no force, and its
         // spring starts from zero when it touches again.
-        const bool touching = dem_within(pr, prj, (real)0);
-        const real3 d = prj.xyz - x;
+        const bool touching = dem_within(pr, prj, (pos)0);
+        const real3 d = dem_rel(prj.xyz, x);
+        const real rj = (real)prj.w;
         const real dist = touching ? length(d) : (real)0;
-        const real delta = r + prj.w - dist;
+        const real delta = r + rj - dist;
 {% if friction %}        // The rank of an owned entry among the owned ones: its slot's offset and its marks.
         const bool owner = k >= own;
         const uint rank = k - own;
@@ -612,21 +613,21 @@ inline uint dem_wall_accept(const real3 x, const real r, const ulong wbase, cons
 {% endif %}        // The partner's state is gathered only for a contact.
         const real4 vmj = vel_inv_mass[j];
         const real3 nrm = d * ((real)1 / dist);
-        worst_overlap = fmax(worst_overlap, delta / fmin(r, prj.w));
+        worst_overlap = fmax(worst_overlap, delta / fmin(r, rj));
         const real3 vj_full = vmj.xyz + (half_dt * vmj.w) * force_prev[j].xyz;
 {% if rotation %}        const real4 wmj = omega_inv_inertia[j];
         const real3 wj = wmj.xyz;
         const real3 wj_full = wj + (half_dt * wmj.w) * torque_prev[j].xyz;
         // Contact-point velocities: i's at +r n, j's at -r_j n. Written so that j's thread computes
         // exactly the negated value: the pair's forces cancel to the last bit.
-        const real3 v_half = (v + cross(w, r * nrm)) - (vmj.xyz - cross(wj, prj.w * nrm));
+        const real3 v_half = (v + cross(w, r * nrm)) - (vmj.xyz - cross(wj, rj * nrm));
         const real3 v_rel_full =
-            (v_full + cross(w_full, r * nrm)) - (vj_full - cross(wj_full, prj.w * nrm));
+            (v_full + cross(w_full, r * nrm)) - (vj_full - cross(wj_full, rj * nrm));
 {% else %}        const real3 v_half = v - vmj.xyz;
         const real3 v_rel_full = v_full - vj_full;
 {% endif %}
         const real m_star = (real)1 / (vm.w + vmj.w);
-        const real r_star = r * prj.w / (r + prj.w);
+        const real r_star = r * rj / (r + rj);
         const dem_wrench c = dem_contact(nrm, delta, v_half, v_rel_full, r, r_star, m_star,
                                          pair_table + PAIR_STRIDE * (mat * n_materials + material[j]), spring_dt{% if friction %},
                                          &spring{% endif %}{% if rolling %}, w_full - wj_full{% endif %});
@@ -639,7 +640,7 @@ inline uint dem_wall_accept(const real3 x, const real r, const ulong wbase, cons
     uint accepted[DEM_WALL_CAPACITY];
     real deltas[DEM_WALL_CAPACITY];
     real3 normals[DEM_WALL_CAPACITY];
-    const uint n_accepted = dem_wall_accept(x, r, wbase, nw, wall_ids, wall_geom, wall_info,
+    const uint n_accepted = dem_wall_accept(x, pr.w, wbase, nw, wall_ids, wall_geom, wall_info,
                                             body_offset{% if friction %}, wall_history{% endif %}, accepted,
                                             deltas, normals);
     for (uint a = 0; a < n_accepted; ++a) {
@@ -710,13 +711,13 @@ inline void dem_half_kick(const uint i, const real dt, __global real4* vel_inv_m
 
 // Velocity Verlet's drift of particle i: x += dt v; the skin lists' rebuild raised when the
 // particle has moved more than `trigger` since they were built.
-inline void dem_drift(const uint i, const real dt, __global real4* pos_radius,
-                      __global const real4* vel_inv_mass, __global const real* reference,
-                      const real trigger, __global uint* rebuild) {
-    real4 pr = pos_radius[i];
-    pr.xyz += dt * vel_inv_mass[i].xyz;
+inline void dem_drift(const uint i, const real dt, __global pos4* pos_radius,
+                      __global const real4* vel_inv_mass, __global const pos* reference,
+                      const pos trigger, __global uint* rebuild) {
+    pos4 pr = pos_radius[i];
+    pr.xyz += (pos)dt * dem_to_pos3(vel_inv_mass[i].xyz);
     pos_radius[i] = pr;
-    const real3 moved = pr.xyz - vload3(i, reference);
+    const pos3 moved = pr.xyz - vload3(i, reference);
     if (dot(moved, moved) > trigger * trigger) atomic_or(&rebuild[REBUILD_DUE], 1u);
 }
 

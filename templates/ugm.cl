@@ -23,7 +23,7 @@ inline long ugm_cell_index(const long x, const long y, const long z) {
 {{ self.signature(kernels::UGM_INSERT) }} {
     if (!dem_rebuilding(rebuild)) return;
     DEM_FOR_EACH(i, n) {
-        const real4 p = pos_radius[i];
+        const pos4 p = pos_radius[i];
         const long c = ugm_cell_index(dem_cell_coord(p.x, cell_size) - origin_x,
                                       dem_cell_coord(p.y, cell_size) - origin_y,
                                       dem_cell_coord(p.z, cell_size) - origin_z);
@@ -43,12 +43,12 @@ inline long ugm_cell_index(const long x, const long y, const long z) {
 
 // Narrow phase over the 27 neighbour cells inside the grid, in two passes as the IGM's (count,
 // prefix sum, fill): the partners found; the first `limit` go to `list`.
-inline uint ugm_visit(const uint i, __global const real4* pos_radius, const real cell_size,
-                      const real skin, const long origin_x, const long origin_y,
+inline uint ugm_visit(const uint i, __global const pos4* pos_radius, const pos cell_size,
+                      const pos skin, const long origin_x, const long origin_y,
                       const long origin_z, __global const uint* cell_count,
                       __global const uint* cell_particles, __global uint* list, const uint limit,
                       uint* tested) {
-    const real4 p = pos_radius[i];
+    const pos4 p = pos_radius[i];
     const long cx = dem_cell_coord(p.x, cell_size) - origin_x;
     const long cy = dem_cell_coord(p.y, cell_size) - origin_y;
     const long cz = dem_cell_coord(p.z, cell_size) - origin_z;

@@ -69,7 +69,7 @@ fn emitted_opencl_snapshots() {
             );
             let snapshot = match precision {
                 Precision::F64 => common::variant_snapshot(&source),
-                Precision::F32 => common::variant_diff(
+                Precision::F32 | Precision::Mixed => common::variant_diff(
                     &source,
                     &reference,
                     &format!("custom_kernels__dsl_probe@{name}_f64"),
@@ -151,16 +151,16 @@ fn hash_host_twins_equal_the_device_on_a_million_cells() {
 
 /// `v` rounded to the device's precision (the host twin then sees what the device sees).
 fn rounded(v: f64, p: Precision) -> f64 {
-    match p {
+    match p.real() {
         Precision::F32 => f64::from(v as f32),
-        Precision::F64 => v,
+        _ => v,
     }
 }
 
 fn epsilon(p: Precision) -> f64 {
-    match p {
+    match p.real() {
         Precision::F32 => f64::from(f32::EPSILON),
-        Precision::F64 => f64::EPSILON,
+        _ => f64::EPSILON,
     }
 }
 
@@ -377,7 +377,7 @@ fn the_gate_moves_as_prescribed_and_the_grains_fall_through() {
         ] {
             let snapshot = match p {
                 Precision::F64 => common::variant_snapshot(&source),
-                Precision::F32 => common::variant_diff(
+                Precision::F32 | Precision::Mixed => common::variant_diff(
                     &source,
                     &reference,
                     &format!("custom_kernels__{what}@custom_f64"),

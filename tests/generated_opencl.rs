@@ -363,6 +363,7 @@ fn generated_sources_have_the_expected_structure() {
                 );
                 assert!(!ids.contains(&"float"), "{name}: f64 code uses float");
             }
+            Precision::Mixed => unreachable!("{name}: a mixed search renders f64's (tested below)"),
         }
 
         // The kernels the runtime creates, each defined once, and nothing of the other method.
@@ -547,4 +548,22 @@ fn every_snapshotted_variant_builds_and_runs_on_the_device() {
         built >= variants().len() / 2,
         "fewer than half the variants ran"
     );
+}
+
+/// A mixed-precision spec's contact search is the f64 program (the search reads only positions,
+/// which are f64 in mixed mode): the same source but for the summary line naming the spec.
+#[test]
+fn mixed_search_program_is_f64s() {
+    for (name, f64_spec) in variants()
+        .into_iter()
+        .filter(|(_, s)| s.precision == Precision::F64)
+    {
+        let mixed = Spec {
+            precision: Precision::Mixed,
+            ..f64_spec
+        };
+        let a = render_contact_search(&f64_spec).unwrap();
+        let b = render_contact_search(&mixed).unwrap();
+        assert_eq!(a, b, "{name}");
+    }
 }

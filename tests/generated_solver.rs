@@ -119,13 +119,28 @@ fn solver_programs_have_only_the_physics_the_scene_needs() {
         let sim = Simulation::new(&device, &scene, &options(Precision::F64)).unwrap();
         render_solver(sim.spec()).unwrap()
     };
-    for precision in [Precision::F64, Precision::F32] {
+    // Each feature set's f64 program, which its mixed program is snapshotted against.
+    let mut f64_sources: std::collections::HashMap<&str, String> = Default::default();
+    for precision in [Precision::F64, Precision::F32, Precision::Mixed] {
         for (name, scene, features) in cases() {
             assert_eq!(scene.features(), features, "{name}");
             let mut sim = Simulation::new(&device, &scene, &options(precision)).unwrap();
             assert_eq!(sim.features(), features);
             let source = render_solver(sim.spec()).unwrap();
+            if precision == Precision::Mixed {
+                // What mixed mode changes: positions and wall geometry in `pos`, relative
+                // vectors rounded into `real`.
+                let snapshot = common::variant_diff(
+                    &source,
+                    &f64_sources[name],
+                    &format!("generated_solver__solver@{name} (the f64 program)"),
+                );
+                let mut settings = insta::Settings::clone_current();
+                settings.set_snapshot_suffix(format!("{name}_mixed"));
+                settings.bind(|| insta::assert_snapshot!("solver", snapshot));
+            }
             if precision == Precision::F64 {
+                f64_sources.insert(name, source.to_string());
                 let snapshot = if name == REFERENCE {
                     common::variant_snapshot(&source)
                 } else {

@@ -76,6 +76,13 @@ pub enum CType {
     Real,
     /// `real4`.
     Real4,
+    /// `pos`: a position's scalar (a length compared with positions), `real` except in mixed
+    /// mode, where it is `double`.
+    Pos,
+    /// `pos4`: a position (xyz) and a length (w).
+    Pos4,
+    /// Three packed `pos` per element, taken as `pos*` and read with `vload3`.
+    Pos3Packed,
     /// Three packed reals per element (a `real3` without the padding lane), taken as `real*`
     /// and read with `vload3`.
     Real3Packed,
@@ -97,6 +104,8 @@ impl CType {
         match self {
             CType::Real | CType::Real3Packed => "real",
             CType::Real4 => "real4",
+            CType::Pos | CType::Pos3Packed => "pos",
+            CType::Pos4 => "pos4",
             CType::Uint => "uint",
             CType::Uint4 => "uint4",
             CType::Int => "int",
@@ -111,6 +120,9 @@ impl CType {
             CType::Real => precision.bytes(),
             CType::Real4 => 4 * precision.bytes(),
             CType::Real3Packed => 3 * precision.bytes(),
+            CType::Pos => precision.position().bytes(),
+            CType::Pos4 => 4 * precision.position().bytes(),
+            CType::Pos3Packed => 3 * precision.position().bytes(),
             CType::Uint | CType::Int => 4,
             CType::Uint4 => 16,
             CType::Long | CType::Ulong => 8,
@@ -232,15 +244,15 @@ const fn strided(decl: KernelDecl) -> KernelDecl {
     }
 }
 
-use CType::{Int, Long, Real, Real3Packed, Real4, Uint, Uint4, Ulong};
+use CType::{Int, Long, Pos, Pos3Packed, Pos4, Real, Real3Packed, Real4, Uint, Uint4, Ulong};
 use Feature::{BodyForce, Friction, Meshes, Rotation, WallMotion, Walls};
 use ParamKind::{Reads, Scalar, Writes};
 
 /// Parameters several kernels share, under the same name and type.
-const POS_RADIUS: Param = param("pos_radius", Reads(Real4));
+const POS_RADIUS: Param = param("pos_radius", Reads(Pos4));
 const N: Param = param("n", Scalar(Uint));
-const CELL_SIZE: Param = param("cell_size", Scalar(Real));
-const SKIN: Param = param("skin", Scalar(Real));
+const CELL_SIZE: Param = param("cell_size", Scalar(Pos));
+const SKIN: Param = param("skin", Scalar(Pos));
 const GUARDS: Param = param("guards", Writes(Int));
 /// Each particle's first entry of the compact (CSR) lists, and the total as entry n.
 const CONTACT_START: Param = param("contact_start", Writes(Uint));
@@ -518,13 +530,13 @@ pub const DEM_REMAP_SPRINGS: KernelDecl = strided(KernelDecl {
 
 /// The wall candidate search's parameters (both passes).
 const WALL_SEARCH: [Param; 12] = [
-    param("pos_radius", Reads(Real4)),
+    param("pos_radius", Reads(Pos4)),
     param("n", Scalar(Uint)),
-    param("wall_geom", Reads(Real4)),
+    param("wall_geom", Reads(Pos4)),
     param("wall_info", Reads(Uint4)),
     param("n_loose", Scalar(Uint)),
-    param("body_offset", Reads(Real4)),
-    param_if("mesh_origin_cell", Reads(Real4), Needs::Has(Meshes)),
+    param("body_offset", Reads(Pos4)),
+    param_if("mesh_origin_cell", Reads(Pos4), Needs::Has(Meshes)),
     param_if("mesh_dims", Reads(Uint4), Needs::Has(Meshes)),
     param_if("mesh_body", Reads(Uint), Needs::Has(Meshes)),
     param_if("n_meshes", Scalar(Uint), Needs::Has(Meshes)),
@@ -593,14 +605,14 @@ pub const DEM_MOVE_WALLS: KernelDecl = KernelDecl {
     ..kernel(
         "dem_move_walls",
         &[
-            param("body_offset", Writes(Real4)),
+            param("body_offset", Writes(Pos4)),
             param_if("body_velocity", Writes(Real4), Needs::Has(WallMotion)),
             param_if("body_velocity", Reads(Real4), Needs::Lacks(WallMotion)),
             param("n_bodies", Scalar(Uint)),
             param("dt", Scalar(Real)),
             param_if("time", Scalar(Real), Needs::Has(WallMotion)),
-            param("body_reference", Reads(Real4)),
-            param("trigger", Scalar(Real)),
+            param("body_reference", Reads(Pos4)),
+            param("trigger", Scalar(Pos)),
             REBUILD_RAISED,
         ],
     )
@@ -611,7 +623,7 @@ pub const DEM_MOVE_WALLS: KernelDecl = KernelDecl {
 pub const DEM_FORCES: KernelDecl = kernel(
     "dem_forces",
     &[
-        param("pos_radius", Reads(Real4)),
+        param("pos_radius", Reads(Pos4)),
         param("vel_inv_mass", Reads(Real4)),
         param_if("omega_inv_inertia", Reads(Real4), Needs::Has(Rotation)),
         param_if("torque_prev", Reads(Real4), Needs::Has(Rotation)),
@@ -638,9 +650,9 @@ pub const DEM_FORCES: KernelDecl = kernel(
         param_if("springs_a", Writes(Real3Packed), Needs::Has(Friction)),
         param_if("springs_b", Writes(Real3Packed), Needs::Has(Friction)),
         TOUCHED,
-        param_if("wall_geom", Reads(Real4), Needs::Has(Walls)),
+        param_if("wall_geom", Reads(Pos4), Needs::Has(Walls)),
         param_if("wall_info", Reads(Uint4), Needs::Has(Walls)),
-        param_if("body_offset", Reads(Real4), Needs::Has(Walls)),
+        param_if("body_offset", Reads(Pos4), Needs::Has(Walls)),
         param_if("body_velocity", Reads(Real4), Needs::Has(Walls)),
         param_if("n_wall_materials", Scalar(Uint), Needs::Has(Walls)),
         param_if("wall_pair_table", Reads(Real), Needs::Has(Walls)),
@@ -659,15 +671,15 @@ pub const DEM_FORCES: KernelDecl = kernel(
 /// The parameters of the kernels that end with a drift: the same buffers, because the host
 /// passes them the same arguments.
 const KICK_DRIFT_PARAMS: [Param; 10] = [
-    param("pos_radius", Writes(Real4)),
+    param("pos_radius", Writes(Pos4)),
     param("vel_inv_mass", Writes(Real4)),
     param("force", Reads(Real4)),
     ROTATION_OMEGA,
     ROTATION_TORQUE,
     N,
     DT,
-    param("reference", Reads(Real3Packed)),
-    param("trigger", Scalar(Real)),
+    param("reference", Reads(Pos3Packed)),
+    param("trigger", Scalar(Pos)),
     REBUILD_RAISED,
 ];
 
@@ -717,7 +729,7 @@ pub const DEM_MARK_BUILT: KernelDecl = strided(kernel(
     &[
         POS_RADIUS,
         N,
-        param("reference", Writes(Real3Packed)),
+        param("reference", Writes(Pos3Packed)),
         TOUCHED,
         REBUILD,
     ],
@@ -731,8 +743,8 @@ pub const DEM_END_REBUILD: KernelDecl = KernelDecl {
     ..kernel(
         "dem_end_rebuild",
         &[
-            param_if("body_offset", Reads(Real4), Needs::Has(Walls)),
-            param_if("body_reference", Writes(Real4), Needs::Has(Walls)),
+            param_if("body_offset", Reads(Pos4), Needs::Has(Walls)),
+            param_if("body_reference", Writes(Pos4), Needs::Has(Walls)),
             param_if("n_bodies", Scalar(Uint), Needs::Has(Walls)),
             param("always", Scalar(Uint)),
             param("stepping", Scalar(Uint)),
@@ -749,7 +761,7 @@ const REORDER: Param = param("reorder", Writes(Uint));
 const REORDER_KEYS: Param = param("reorder_keys", Writes(Ulong));
 /// The particles' lowest and highest cells of the order (`int` x, y, z, spare; twice).
 const REORDER_BOUNDS: Param = param("reorder_bounds", Writes(Int));
-const ORDER_CELL: Param = param("order_cell", Scalar(Real));
+const ORDER_CELL: Param = param("order_cell", Scalar(Pos));
 
 /// Solver, at a step the host renumbers the particles (eight work items): raises the
 /// renumbering and a rebuild (unless the run is frozen or a guard names a particle, whose slot
@@ -809,6 +821,19 @@ pub const DEM_GATHER_REAL4: KernelDecl = kernel(
     ],
 );
 
+/// Solver, renumbering: as [`DEM_GATHER_REAL4`] for a `pos4` array (the positions; in f32 and
+/// f64 the same type as `real4`).
+pub const DEM_GATHER_POS4: KernelDecl = kernel(
+    "dem_gather_pos4",
+    &[
+        N,
+        param("reorder", Reads(Uint)),
+        param("src", Reads(Pos4)),
+        param("dst", Writes(Pos4)),
+        REBUILD,
+    ],
+);
+
 /// Solver, renumbering: as [`DEM_GATHER_REAL4`] for a `uint` array.
 pub const DEM_GATHER_UINT: KernelDecl = kernel(
     "dem_gather_uint",
@@ -830,9 +855,9 @@ pub const DEM_COUNT_CONTACTS: KernelDecl = kernel(
         N,
         param("contact_start", Reads(Uint)),
         param("contact_ids", Reads(Uint)),
-        param_if("wall_geom", Reads(Real4), Needs::Has(Walls)),
+        param_if("wall_geom", Reads(Pos4), Needs::Has(Walls)),
         param_if("wall_info", Reads(Uint4), Needs::Has(Walls)),
-        param_if("body_offset", Reads(Real4), Needs::Has(Walls)),
+        param_if("body_offset", Reads(Pos4), Needs::Has(Walls)),
         param_if("wall_start", Reads(Uint), Needs::Has(Walls)),
         param_if("wall_ids", Reads(Uint), Needs::Has(Walls)),
         param("particle_contacts", Writes(Uint)),
@@ -905,6 +930,7 @@ pub const SOLVER_KERNELS: &[&KernelDecl] = &[
     &DEM_REORDER_KEYS,
     &DEM_REORDER_BITONIC,
     &DEM_GATHER_REAL4,
+    &DEM_GATHER_POS4,
     &DEM_GATHER_UINT,
 ];
 

@@ -102,7 +102,12 @@ struct PreludeView {
     /// The `REBUILD_*` word indices, from [`crate::rebuild_word`].
     rebuild_defines: String,
     real: &'static str,
+    /// `real` is `double`.
     fp64: bool,
+    /// The positions' scalar (`pos`): `real`'s, or `double` in mixed mode.
+    pos: &'static str,
+    /// `pos` is `double`.
+    pos_fp64: bool,
     /// `cl_khr_fp64` enabled: f64, or DSL functions computing in `double`.
     fp64_pragma: bool,
     wg: u32,
@@ -117,7 +122,9 @@ impl PreludeView {
             guard_minimum_words: render_minimum_words_test(),
             rebuild_defines: crate::rebuild_word::render_rebuild_defines(),
             real: spec.precision.scalar(),
-            fp64: spec.precision == crate::Precision::F64,
+            fp64: spec.precision.real() == Precision::F64,
+            pos: spec.precision.position().scalar(),
+            pos_fp64: spec.precision.uses_double(),
             fp64_pragma: spec.needs_fp64(),
             wg: spec.work_group_size,
             contact_capacity: spec.contact_capacity,
@@ -225,12 +232,18 @@ pub fn render_solver(spec: &Spec) -> Result<String, SpecError> {
 }
 
 /// Renders the complete contact-search program of `spec`: prelude, hash function, prefix sum
-/// and the IGM kernels, or the UGM kernels. The output depends on nothing but the spec.
+/// and the IGM kernels, or the UGM kernels. The output depends on nothing but the spec; a mixed
+/// spec gets f64's program (the search reads only positions).
 ///
 /// # Errors
 /// The spec's validation error, or [`SpecError::Render`] on a template failure.
 pub fn render_contact_search(spec: &Spec) -> Result<String, SpecError> {
     spec.validate()?;
+    // The search computes on positions only: in mixed mode it is f64's program.
+    let spec = &Spec {
+        precision: spec.precision.position(),
+        ..*spec
+    };
     let (igm_hash, table_size, ugm_dims, bucket_capacity) = match spec.method {
         SearchMethod::Igm { hash, table_size } => {
             (Some(HashView::new(hash)?), table_size, [0; 3], 0)

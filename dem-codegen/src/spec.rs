@@ -8,37 +8,65 @@ use crate::dsl::{DeviceFunction, Kind};
 use crate::error::SpecError;
 use crate::hash::HashFunction;
 
-/// Floating-point precision of the particle state and of all device arithmetic on it.
+/// Floating-point precision of the particle state and of the device arithmetic on it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Precision {
     /// `float` on the device.
     F32,
     /// `double` on the device; needs `cl_khr_fp64`.
     F64,
+    /// `float` for the arithmetic and the state (velocities, forces, springs, radii) with
+    /// `double` positions (and wall geometry): relative vectors between contact partners are
+    /// formed in `double` and rounded once, so a contact far from the origin sees the overlap it
+    /// would see at the origin. The contact search runs in `double`. Needs `cl_khr_fp64`.
+    Mixed,
 }
 
 impl Precision {
-    /// The OpenCL scalar type name (`float` or `double`).
+    /// The arithmetic's precision (the prelude's `real`): f32 in mixed mode.
+    pub fn real(self) -> Precision {
+        match self {
+            Precision::F32 | Precision::Mixed => Precision::F32,
+            Precision::F64 => Precision::F64,
+        }
+    }
+
+    /// The positions' precision (the prelude's `pos`): f64 in mixed mode. The contact search
+    /// computes in it.
+    pub fn position(self) -> Precision {
+        match self {
+            Precision::F32 => Precision::F32,
+            Precision::F64 | Precision::Mixed => Precision::F64,
+        }
+    }
+
+    /// Whether the device computes in `double` anywhere (f64, or mixed mode's positions).
+    pub fn uses_double(self) -> bool {
+        self.position() == Precision::F64
+    }
+
+    /// The OpenCL scalar type name of the arithmetic (`float` or `double`).
     pub fn scalar(self) -> &'static str {
-        match self {
-            Precision::F32 => "float",
+        match self.real() {
             Precision::F64 => "double",
+            _ => "float",
         }
     }
 
-    /// Bytes of one scalar.
+    /// Bytes of one scalar of the arithmetic (a position takes `self.position().bytes()`).
     pub fn bytes(self) -> u64 {
-        match self {
-            Precision::F32 => 4,
+        match self.real() {
             Precision::F64 => 8,
+            _ => 4,
         }
     }
 
-    /// Short lower-case name (`f32`, `f64`), used in snapshot names and reports.
+    /// Short lower-case name (`f32`, `f64`, `mixed`), used in snapshot names and reports.
     pub fn name(self) -> &'static str {
         match self {
             Precision::F32 => "f32",
             Precision::F64 => "f64",
+            Precision::Mixed => "mixed",
         }
     }
 }
@@ -193,7 +221,7 @@ impl SolverSpec {
     /// Whether the solver program computes in `double`: in f64, or in an f32 program whose DSL
     /// body force or wall motion (or their callees) use `f64`/`DVec3`.
     pub fn needs_fp64(&self) -> bool {
-        self.precision == Precision::F64
+        self.precision.uses_double()
             || [self.features.body_force, self.features.wall_motion]
                 .into_iter()
                 .flatten()
@@ -216,7 +244,7 @@ impl Spec {
     /// Whether the program computes in `double`: in f64, or in an f32 program whose DSL functions
     /// (or their callees) use `f64`/`DVec3`. Such a program enables `cl_khr_fp64` and needs it.
     pub fn needs_fp64(&self) -> bool {
-        if self.precision == Precision::F64 {
+        if self.precision.uses_double() {
             return true;
         }
         let hash = match self.method {

@@ -29,6 +29,8 @@ pub enum PrecisionArg {
     F32,
     /// Double.
     F64,
+    /// Single arithmetic, double positions.
+    Mixed,
 }
 
 impl From<PrecisionArg> for Precision {
@@ -36,6 +38,7 @@ impl From<PrecisionArg> for Precision {
         match p {
             PrecisionArg::F32 => Precision::F32,
             PrecisionArg::F64 => Precision::F64,
+            PrecisionArg::Mixed => Precision::Mixed,
         }
     }
 }

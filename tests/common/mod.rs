@@ -80,9 +80,9 @@ pub fn touching(a: [f64; 4], b: [f64; 4], precision: Precision) -> bool {
 }
 
 /// Whether the spheres are closer than the sum of their radii plus `skin`, computed as the
-/// device computes it (`dem_within`) in `precision`.
+/// device computes it (`dem_within`) in `precision`'s positions.
 pub fn within(a: [f64; 4], b: [f64; 4], skin: f64, precision: Precision) -> bool {
-    match precision {
+    match precision.position() {
         Precision::F32 => {
             let a = a.map(|v| v as f32);
             let b = b.map(|v| v as f32);
@@ -90,7 +90,7 @@ pub fn within(a: [f64; 4], b: [f64; 4], skin: f64, precision: Precision) -> bool
             let reach = a[3] + b[3] + skin as f32;
             dx * dx + dy * dy + dz * dz < reach * reach
         }
-        Precision::F64 => {
+        _ => {
             let (dx, dy, dz) = (b[0] - a[0], b[1] - a[1], b[2] - a[2]);
             let reach = a[3] + b[3] + skin;
             dx * dx + dy * dy + dz * dz < reach * reach

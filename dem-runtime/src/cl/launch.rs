@@ -67,11 +67,21 @@ impl<'buf> Arg<'buf> {
         }
     }
 
-    /// A real-valued argument in `precision`.
+    /// A real-valued argument in `precision`'s arithmetic (`real`; for a `pos` parameter pass
+    /// `precision.position()`).
     pub(crate) fn real(precision: Precision, value: f64) -> Arg<'static> {
-        match precision {
-            Precision::F32 => Arg::F32(value as f32),
+        match precision.real() {
             Precision::F64 => Arg::F64(value),
+            _ => Arg::F32(value as f32),
+        }
+    }
+
+    /// Bytes of a scalar argument (0 for a buffer).
+    fn scalar_bytes(&self) -> usize {
+        match self {
+            Arg::F32(_) | Arg::U32(_) => 4,
+            Arg::F64(_) | Arg::I64(_) => 8,
+            Arg::Mem { .. } => 0,
         }
     }
 
@@ -84,8 +94,9 @@ impl<'buf> Arg<'buf> {
             }
             (Arg::U32(_), ParamKind::Scalar(CType::Uint)) => true,
             (Arg::I64(_), ParamKind::Scalar(CType::Long)) => true,
-            (Arg::F32(_), ParamKind::Scalar(CType::Real)) => precision == Precision::F32,
-            (Arg::F64(_), ParamKind::Scalar(CType::Real)) => precision == Precision::F64,
+            (Arg::F32(_) | Arg::F64(_), ParamKind::Scalar(CType::Real | CType::Pos)) => {
+                self.scalar_bytes() == bytes
+            }
             _ => false,
         }
     }

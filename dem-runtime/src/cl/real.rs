@@ -8,7 +8,9 @@ use crate::cl::launch::Arg;
 use crate::cl::memory::Category;
 use crate::error::{DemError, Result};
 
-/// A buffer of `[real; N]` elements (`N` = 1 for scalars, 4 for `real4`).
+/// A buffer of `[real; N]` elements (`N` = 1 for scalars, 4 for `real4`). A precision's buffer
+/// holds its arithmetic's reals (f32 in mixed mode); a buffer of positions is allocated with
+/// `precision.position()`.
 #[derive(Debug)]
 pub(crate) enum RealBuffer<const N: usize> {
     F32(DeviceBuffer<[f32; N]>),
@@ -34,9 +36,9 @@ where
         category: Category,
         len: usize,
     ) -> Result<Self> {
-        Ok(match precision {
-            Precision::F32 => RealBuffer::F32(device.alloc(name, category, len)?),
+        Ok(match precision.real() {
             Precision::F64 => RealBuffer::F64(device.alloc(name, category, len)?),
+            _ => RealBuffer::F32(device.alloc(name, category, len)?),
         })
     }
 

@@ -263,6 +263,7 @@ impl Checkpoint {
         w.u8(match self.precision {
             Precision::F32 => 32,
             Precision::F64 => 64,
+            Precision::Mixed => 96,
         });
         let f = self.features;
         for b in [
@@ -424,6 +425,7 @@ impl Checkpoint {
         let precision = match r.u8()? {
             32 => Precision::F32,
             64 => Precision::F64,
+            96 => Precision::Mixed,
             other => return Err(corrupt(path, format!("unknown precision tag {other}"))),
         };
         let mut flags = [false; 5];
@@ -539,15 +541,16 @@ impl Checkpoint {
         }
         let n = particle_materials.len();
         let real = precision.bytes() as usize;
-        if raw.pos_radius.len() != n * 4 * real || raw.velocities.len() != n * 4 * real {
+        let pos = precision.position().bytes() as usize;
+        if raw.pos_radius.len() != n * 4 * pos || raw.velocities.len() != n * 4 * real {
             return Err(corrupt(
                 path,
                 "particle buffers do not match the particle count",
             ));
         }
-        let reals = |bytes: &[u8]| -> Vec<f64> {
-            match precision {
-                Precision::F32 => bytes
+        let reals = |bytes: &[u8], precision: Precision| -> Vec<f64> {
+            match precision.real() {
+                Precision::F32 | Precision::Mixed => bytes
                     .chunks_exact(4)
                     .map(|c| f64::from(f32::from_le_bytes([c[0], c[1], c[2], c[3]])))
                     .collect(),
@@ -572,9 +575,9 @@ impl Checkpoint {
             seen[id] = true;
             slot_of[id] = slot;
         }
-        let pr = reals(&raw.pos_radius);
-        let vel = reals(&raw.velocities);
-        let om = reals(&raw.omegas);
+        let pr = reals(&raw.pos_radius, precision.position());
+        let vel = reals(&raw.velocities, precision);
+        let om = reals(&raw.omegas, precision);
         let walls_copy = walls.clone();
         let saved_materials = materials.clone();
         let particles = (0..n)

@@ -313,7 +313,9 @@ pub const MIN_SKIN_OVER_RADIUS: f64 = 0.01;
 /// Smallest default speed bound, m/s (scenes at rest without gravity).
 pub const MIN_SPEED_BOUND: f64 = 1.0;
 
-/// Largest `|coordinate| / radius` a solver run accepts in `precision`: 500 in f32, 10⁹ in f64.
+/// Largest `|coordinate| / radius` a solver run accepts in `precision`: 500 in f32, 10⁹ in f64
+/// and in mixed mode (whose positions are f64 and whose f32 arithmetic sees only relative
+/// vectors).
 ///
 /// Measured (docs/stability.md, `tests/stability.rs`): a 27-sphere block landing at 1 m/s, run
 /// 800 steps at 20 % of the Rayleigh time, shifted by `d` along (1, 1, 1); the largest position
@@ -321,9 +323,9 @@ pub const MIN_SPEED_BOUND: f64 = 1.0;
 /// 500 radii and 2.1 % at 1000; in f64 it is 1.2·10⁻⁵ radii at 10⁹ radii. (The contact search
 /// itself is exact for the stored values at any distance: its cells are 64-bit integers.)
 pub fn max_coordinate_over_radius(precision: Precision) -> f64 {
-    match precision {
+    match precision.position() {
         Precision::F32 => F32_MAX_COORDINATE_OVER_RADIUS,
-        Precision::F64 => F64_MAX_COORDINATE_OVER_RADIUS,
+        _ => F64_MAX_COORDINATE_OVER_RADIUS,
     }
 }
 

@@ -255,8 +255,8 @@ impl ContactSearch {
         let input = SearchInputs {
             positions: positions.arg(),
             n: self.n,
-            cell_size: Arg::real(spec.precision, self.plan.cell_size),
-            skin: Arg::real(spec.precision, skin),
+            cell_size: Arg::real(spec.precision.position(), self.plan.cell_size),
+            skin: Arg::real(spec.precision.position(), skin),
             rebuild: Arg::buf(rebuild.unwrap_or(&self.always)),
         };
         match &self.method {

@@ -19,9 +19,9 @@ pub(crate) struct UgmGrid {
 /// Exact `floor(x / c)` of the values as the device stores them in `precision` (the host twins of
 /// the device's `dem_cell_coord`), so the grid's origin is the device's cell of the domain corner.
 fn cell_of(x: f64, c: f64, precision: Precision) -> f64 {
-    match precision {
+    match precision.position() {
         Precision::F32 => dem_codegen::cell_coord_f32(x as f32, c as f32) as f64,
-        Precision::F64 => dem_codegen::cell_coord(x, c) as f64,
+        _ => dem_codegen::cell_coord(x, c) as f64,
     }
 }
 
@@ -145,7 +145,7 @@ impl SearchPlan {
             POSITIONS_BUFFER,
             Category::ParticleState,
             n,
-            4 * options.precision.bytes(),
+            4 * options.precision.position().bytes(),
         );
         match spec.method {
             SearchMethod::Igm { table_size, .. } => {
@@ -215,6 +215,8 @@ impl SearchPlan {
     pub(crate) fn program_spec(&self) -> Spec {
         Spec {
             wall_contact_capacity: DEFAULT_WALL_CONTACT_CAPACITY,
+            // The search computes on positions only: in mixed mode, f64's program.
+            precision: self.spec.precision.position(),
             ..self.spec
         }
     }

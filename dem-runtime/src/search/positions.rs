@@ -1,5 +1,5 @@
 //! Particle positions and radii on the device, as one 4-wide vector per particle
-//! (`xyz` = centre, `w` = radius) in the spec's precision.
+//! (`xyz` = centre, `w` = radius) in the precision of the spec's positions (f64 in mixed mode).
 
 use dem_codegen::Precision;
 
@@ -15,6 +15,8 @@ use crate::model::particles::validate_particles;
 pub struct Positions {
     buffer: Real4Buffer,
     max_radius: f64,
+    /// The run's precision (the buffer holds `precision.position()`).
+    precision: Precision,
 }
 
 /// Largest |coordinate| as a multiple of the cell edge: cell indices are 64-bit on the device.
@@ -31,7 +33,7 @@ fn check_representable(
     let limit = MAX_CELL_INDEX * 2.0 * max_radius;
     for (i, (c, &r)) in centres.iter().zip(radii).enumerate() {
         for (axis, &x) in c.iter().enumerate() {
-            let stored = if precision == Precision::F32 {
+            let stored = if precision.position() == Precision::F32 {
                 f64::from(x as f32)
             } else {
                 x
@@ -48,7 +50,8 @@ fn check_representable(
                 });
             }
         }
-        if precision == Precision::F32 && !((r as f32) > 0.0 && (r as f32).is_finite()) {
+        // The contact law computes with the radius in the arithmetic's precision.
+        if precision.real() == Precision::F32 && !((r as f32) > 0.0 && (r as f32).is_finite()) {
             return Err(DemError::InvalidInput {
                 field: format!("radii[{i}]"),
                 value: r.to_string(),
@@ -86,18 +89,23 @@ impl Positions {
         max_radius: f64,
     ) -> Result<Positions> {
         check_representable(centres, radii, precision, max_radius)?;
-        let (_, category) = plan.planned(POSITIONS_BUFFER, 4 * precision.bytes())?;
+        let (_, category) = plan.planned(POSITIONS_BUFFER, 4 * precision.position().bytes())?;
         let buffer = Real4Buffer::upload(
             device,
-            precision,
+            precision.position(),
             POSITIONS_BUFFER,
             category,
             &packed(centres, radii),
         )?;
-        Ok(Positions { buffer, max_radius })
+        Ok(Positions {
+            buffer,
+            max_radius,
+            precision,
+        })
     }
 
-    /// Uploads centres and radii, converted to `precision`.
+    /// Uploads centres and radii, converted to `precision` (its positions' precision:
+    /// f64 in mixed mode).
     ///
     /// # Errors
     /// Invalid input ([`validate_particles`]) or a device failure.
@@ -111,12 +119,16 @@ impl Positions {
         check_representable(centres, radii, precision, max_radius)?;
         let buffer = Real4Buffer::upload(
             device,
-            precision,
+            precision.position(),
             POSITIONS_BUFFER,
             Category::ParticleState,
             &packed(centres, radii),
         )?;
-        Ok(Positions { buffer, max_radius })
+        Ok(Positions {
+            buffer,
+            max_radius,
+            precision,
+        })
     }
 
     /// Replaces all centres and radii (same particle count).
@@ -142,7 +154,7 @@ impl Positions {
         Ok(())
     }
 
-    /// Reads centres and radii back as `[x, y, z, r]` in f64 (exact for both precisions).
+    /// Reads centres and radii back as `[x, y, z, r]` in f64 (exact in every precision).
     ///
     /// # Errors
     /// A device failure.
@@ -165,9 +177,9 @@ impl Positions {
         self.max_radius
     }
 
-    /// Precision of the stored values.
+    /// The precision the values are stored for (the buffer holds its positions' precision).
     pub fn precision(&self) -> Precision {
-        self.buffer.precision()
+        self.precision
     }
 
     pub(crate) fn read_bytes(&self, device: &Device) -> Result<Vec<u8>> {

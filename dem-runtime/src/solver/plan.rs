@@ -9,7 +9,7 @@
 //! simulations of several scenes and compares their live buffers with the plan, name by name and
 //! byte by byte.
 
-use dem_codegen::{Features, Spec};
+use dem_codegen::{Features, Precision, Spec};
 
 use crate::cl::buffer::DeviceBuffer;
 use crate::cl::device::Device;
@@ -270,6 +270,9 @@ impl SimulationPlan {
         // Tangential springs: three packed reals.
         let real3 = 3 * spec.precision.bytes();
         let real = spec.precision.bytes();
+        // Positions and wall geometry: f64 in mixed mode.
+        let pos4 = 4 * spec.precision.position().bytes();
+        let pos3 = 3 * spec.precision.position().bytes();
         // The compact lists' storage: planned for a settled bed, grown when the lists need more.
         let entries = planned_entries(n, spec.contact_capacity, options.list_entries_per_particle);
         search.memory.resize("contact_ids", entries, 4);
@@ -287,11 +290,11 @@ impl SimulationPlan {
         }
         memory.add("material", ps, n, 4);
         memory.add("particle_id", ps, n, 4);
-        memory.add("reference", Category::Contacts, n, real3);
+        memory.add("reference", Category::Contacts, n, pos3);
         memory.add("skin_state", Category::Other, REBUILD_WORDS, 4);
         let pairs = materials::pair_table(&scene.materials, &scene.materials);
         memory.add("pair_table", Category::Other, pairs.len() as u64, real);
-        plan_reorder(&mut memory, n, options.reorder_interval);
+        plan_reorder(&mut memory, n, options.reorder_interval, spec.precision);
         if features.friction {
             plan_springs(&mut memory, n, entries, real3);
             memory.add("touched", Category::Contacts, n, 4);
@@ -313,18 +316,18 @@ impl SimulationPlan {
             }
             if features.meshes {
                 let grids = e.grids.len() as u64;
-                memory.add("mesh_grid_origin", wc, grids, real4);
+                memory.add("mesh_grid_origin", wc, grids, pos4);
                 memory.add("mesh_grid_dims", wc, grids, 16);
                 memory.add("mesh_body", wc, grids, 4);
                 memory.add("mesh_cell_start", wc, e.cell_start.len() as u64, 4);
                 memory.add("mesh_cell_items", wc, e.cell_items.len() as u64, 4);
             }
             let bodies = e.velocities.len() as u64;
-            memory.add("wall_geometry", wc, e.geometry.len() as u64, real4);
+            memory.add("wall_geometry", wc, e.geometry.len() as u64, pos4);
             memory.add("wall_info", wc, e.info.len() as u64, 16);
-            memory.add("wall_offsets", wc, bodies, real4);
+            memory.add("wall_offsets", wc, bodies, pos4);
             memory.add("wall_velocities", wc, bodies, real4);
-            memory.add("wall_reference", wc, bodies, real4);
+            memory.add("wall_reference", wc, bodies, pos4);
             wall_pairs = materials::pair_table(&scene.materials, &scene.wall_materials);
             memory.add("wall_pair_table", wc, wall_pairs.len() as u64, real);
             memory.add("wall_contact_start", Category::Contacts, n + 1, 4);
@@ -407,7 +410,34 @@ impl SimulationPlan {
         [f32; N]: bytemuck::Pod,
         [f64; N]: bytemuck::Pod,
     {
-        let p = self.spec.precision;
+        self.reals_in(self.spec.precision, device, name, data)
+    }
+
+    /// As [`SimulationPlan::reals`] for positions and wall geometry (`pos` on the device).
+    fn positions<const N: usize>(
+        &self,
+        device: &Device,
+        name: &str,
+        data: Option<&[[f64; N]]>,
+    ) -> Result<RealBuffer<N>>
+    where
+        [f32; N]: bytemuck::Pod,
+        [f64; N]: bytemuck::Pod,
+    {
+        self.reals_in(self.spec.precision.position(), device, name, data)
+    }
+
+    fn reals_in<const N: usize>(
+        &self,
+        p: Precision,
+        device: &Device,
+        name: &str,
+        data: Option<&[[f64; N]]>,
+    ) -> Result<RealBuffer<N>>
+    where
+        [f32; N]: bytemuck::Pod,
+        [f64; N]: bytemuck::Pod,
+    {
         let (len, category) = self.memory.planned(name, N as u64 * p.bytes())?;
         match data {
             Some(d) => {
@@ -522,7 +552,7 @@ impl SimulationPlan {
             )?),
             false => None,
         };
-        let reference = self.reals(device, "reference", None)?;
+        let reference = self.positions(device, "reference", None)?;
         let touched = match features.friction {
             true => Some(self.alloc(device, "touched")?),
             false => None,
@@ -536,7 +566,12 @@ impl SimulationPlan {
         };
         let ids: Vec<u32> = (0..scene.particles.len() as u32).collect();
         let particle_id = self.upload(device, "particle_id", &ids)?;
-        let reorder = ReorderBuffers::planned(device, &self.memory, self.reorder_interval)?;
+        let reorder = ReorderBuffers::planned(
+            device,
+            &self.memory,
+            self.reorder_interval,
+            self.spec.precision,
+        )?;
         Ok(SolverBuffers {
             masses,
             inertias,
@@ -580,7 +615,7 @@ impl SimulationPlan {
             let body: Vec<u32> = e.grids.iter().map(|g| g.body).collect();
             Some(MeshBuffers {
                 count: e.grids.len(),
-                origin_cell: self.reals(device, "mesh_grid_origin", Some(&origin_cell))?,
+                origin_cell: self.positions(device, "mesh_grid_origin", Some(&origin_cell))?,
                 dims: self.upload(device, "mesh_grid_dims", &dims)?,
                 body: self.upload(device, "mesh_body", &body)?,
                 cell_start: self.upload(device, "mesh_cell_start", &e.cell_start)?,
@@ -594,9 +629,9 @@ impl SimulationPlan {
             loose: e.loose,
             meshes,
             bodies: e.velocities.len(),
-            geometry: self.reals(device, "wall_geometry", Some(&e.geometry))?,
+            geometry: self.positions(device, "wall_geometry", Some(&e.geometry))?,
             info: self.upload(device, "wall_info", &e.info)?,
-            offsets: self.reals(device, "wall_offsets", None)?,
+            offsets: self.positions(device, "wall_offsets", None)?,
             velocities: self.reals(device, "wall_velocities", Some(&e.velocities))?,
             host_velocities: e.velocities.clone(),
             pair_table: self.reals(device, "wall_pair_table", Some(&wall_pairs))?,
@@ -605,7 +640,7 @@ impl SimulationPlan {
             previous_lists,
             history_prev: self.history(device, "wall_history_prev")?,
             history: self.history(device, "wall_history")?,
-            reference: self.reals(device, "wall_reference", None)?,
+            reference: self.positions(device, "wall_reference", None)?,
         })
     }
 }

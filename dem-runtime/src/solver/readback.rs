@@ -279,13 +279,13 @@ impl Simulation {
 /// The device's contact test (`dem_within` with no skin in templates/prelude.cl) in `precision`:
 /// the squared distance below the squared sum of the radii, each step rounded as there.
 fn touching(a: [f64; 4], b: [f64; 4], precision: Precision) -> bool {
-    match precision {
+    match precision.position() {
         Precision::F32 => {
             let d = |k: usize| b[k] as f32 - a[k] as f32;
             let reach = a[3] as f32 + b[3] as f32;
             d(0) * d(0) + d(1) * d(1) + d(2) * d(2) < reach * reach
         }
-        Precision::F64 => {
+        _ => {
             let d = |k: usize| b[k] - a[k];
             let reach = a[3] + b[3];
             d(0) * d(0) + d(1) * d(1) + d(2) * d(2) < reach * reach

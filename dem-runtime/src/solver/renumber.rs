@@ -131,7 +131,7 @@ impl Simulation {
                 "reorder" => Arg::buf(&r.order),
                 "reorder_bounds" => Arg::buf(&r.bounds),
                 "n_sorted" => Arg::U32(sorted as u32),
-                "order_cell" => Arg::real(self.precision(), self.search.cell_size()),
+                "order_cell" => Arg::real(self.precision().position(), self.search.cell_size()),
                 _ => return self.solver_arg(name, true),
             })
         };
@@ -156,7 +156,13 @@ impl Simulation {
         }
         // The gathers, each into the spare buffer of its kind, exchanged on the host.
         let s = &mut self.state;
-        let Some(ReorderBuffers { order, spare, .. }) = &mut s.reorder else {
+        let Some(ReorderBuffers {
+            order,
+            spare,
+            positions,
+            ..
+        }) = &mut s.reorder
+        else {
             return Ok(());
         };
         let (order, rebuild) = (&*order, &s.skin_state);
@@ -173,8 +179,14 @@ impl Simulation {
         };
         let real4 =
             |src: &Real4Buffer, dst: &Real4Buffer| gather(&k.gather_real4, src.arg(), dst.arg());
-        real4(s.positions.buffer(), &s.forces_next)?;
-        swap(s.positions.buffer_mut(), &mut s.forces_next);
+        // The positions into their own spare where `force_next` is too narrow (mixed mode).
+        let positions_spare = positions.as_mut().unwrap_or(&mut s.forces_next);
+        gather(
+            &k.gather_pos4,
+            s.positions.buffer().arg(),
+            positions_spare.arg(),
+        )?;
+        swap(s.positions.buffer_mut(), positions_spare);
         real4(&s.velocities, &s.forces_next)?;
         swap(&mut s.velocities, &mut s.forces_next);
         if let Some(o) = &mut s.omegas {

@@ -10,7 +10,8 @@
 //! through it into a spare buffer of its kind, and the host exchanges the two: positions,
 //! velocities, angular velocities and the last forces and torques into `force_next` and
 //! `torque_next` (which the forces rewrite before anything reads them), the materials and the
-//! particle ids into a spare `uint` buffer. The saved lists (the
+//! particle ids into a spare `uint` buffer. In mixed mode the positions (f64) are wider than
+//! `force_next` (f32) and have a spare of their own, `reorder_positions`. The saved lists (the
 //! springs' and the wall contacts', kept in the old numbering) are read through the order by the
 //! remaps. `particle_id` holds each slot's particle: everything the host reads back
 //! ([`crate::solver::Simulation::state`], forces, pairs, guards, checkpoints) comes in id order, so users never
@@ -21,8 +22,8 @@
 //! the same steps and stay bit for bit the same.
 
 use dem_codegen::kernels::{
-    DEM_GATHER_REAL4, DEM_GATHER_UINT, DEM_REORDER_BEGIN, DEM_REORDER_BITONIC, DEM_REORDER_BOUNDS,
-    DEM_REORDER_KEYS,
+    DEM_GATHER_POS4, DEM_GATHER_REAL4, DEM_GATHER_UINT, DEM_REORDER_BEGIN, DEM_REORDER_BITONIC,
+    DEM_REORDER_BOUNDS, DEM_REORDER_KEYS,
 };
 use dem_codegen::{Features, Precision};
 use opencl3::program::Program;
@@ -31,6 +32,7 @@ use crate::cl::buffer::DeviceBuffer;
 use crate::cl::device::Device;
 use crate::cl::launch::DeclaredKernel;
 use crate::cl::memory::{Category, MemoryPlan};
+use crate::cl::real::Real4Buffer;
 use crate::error::Result;
 #[cfg(doc)]
 use crate::solver::options::SimulationOptions;
@@ -43,9 +45,10 @@ pub(crate) fn sorted_len(n: u64) -> u64 {
 
 /// Adds the renumbering's buffers to `memory` for `n` particles renumbered every `interval`
 /// steps (none for 0): the sort's keys and values (the order), a spare `uint` per particle for
-/// the gathers, and the bounds. (Each slot's particle id, `particle_id`, is planned with the
-/// particle state: a restored run may hold renumbered slots.)
-pub(crate) fn plan_reorder(memory: &mut MemoryPlan, n: u64, interval: u64) {
+/// the gathers, the bounds, and in `precision` mixed a spare for the positions. (Each slot's
+/// particle id, `particle_id`, is planned with the particle state: a restored run may hold
+/// renumbered slots.)
+pub(crate) fn plan_reorder(memory: &mut MemoryPlan, n: u64, interval: u64, precision: Precision) {
     if interval == 0 {
         return;
     }
@@ -54,7 +57,13 @@ pub(crate) fn plan_reorder(memory: &mut MemoryPlan, n: u64, interval: u64) {
     memory.add("reorder", c, sorted_len(n), 4);
     memory.add("reorder_spare", c, n, 4);
     memory.add("reorder_bounds", c, 8, 4);
+    if precision.position() != precision.real() {
+        memory.add(POSITIONS_SPARE, c, n, 4 * precision.position().bytes());
+    }
 }
+
+/// The positions' spare buffer where they are wider than the reals (mixed mode).
+const POSITIONS_SPARE: &str = "reorder_positions";
 
 /// The renumbering's buffers (with a reorder interval above 0).
 pub(crate) struct ReorderBuffers {
@@ -63,6 +72,8 @@ pub(crate) struct ReorderBuffers {
     pub(crate) order: DeviceBuffer<u32>,
     /// The spare buffer the materials and the ids are gathered into.
     pub(crate) spare: DeviceBuffer<u32>,
+    /// The spare buffer the positions are gathered into where `force_next` cannot hold them.
+    pub(crate) positions: Option<Real4Buffer>,
     pub(crate) bounds: DeviceBuffer<i32>,
     /// Renumber every this many steps.
     pub(crate) interval: u64,
@@ -76,14 +87,29 @@ impl ReorderBuffers {
         device: &Device,
         memory: &MemoryPlan,
         interval: u64,
+        precision: Precision,
     ) -> Result<Option<ReorderBuffers>> {
         if interval == 0 {
             return Ok(None);
         }
+        let positions = if precision.position() != precision.real() {
+            let p = precision.position();
+            let (len, category) = memory.planned(POSITIONS_SPARE, 4 * p.bytes())?;
+            Some(Real4Buffer::alloc(
+                device,
+                p,
+                POSITIONS_SPARE,
+                category,
+                len,
+            )?)
+        } else {
+            None
+        };
         Ok(Some(ReorderBuffers {
             keys: device.alloc_planned(memory, "reorder_keys")?,
             order: device.alloc_planned(memory, "reorder")?,
             spare: device.alloc_planned(memory, "reorder_spare")?,
+            positions,
             bounds: device.alloc_planned(memory, "reorder_bounds")?,
             interval,
             requested: None,
@@ -98,6 +124,7 @@ pub(crate) struct ReorderKernels {
     pub(crate) keys: DeclaredKernel,
     pub(crate) bitonic: DeclaredKernel,
     pub(crate) gather_real4: DeclaredKernel,
+    pub(crate) gather_pos4: DeclaredKernel,
     pub(crate) gather_uint: DeclaredKernel,
 }
 
@@ -115,6 +142,7 @@ impl ReorderKernels {
             keys: k(&DEM_REORDER_KEYS)?,
             bitonic: k(&DEM_REORDER_BITONIC)?,
             gather_real4: k(&DEM_GATHER_REAL4)?,
+            gather_pos4: k(&DEM_GATHER_POS4)?,
             gather_uint: k(&DEM_GATHER_UINT)?,
         })
     }

@@ -40,6 +40,8 @@ impl Simulation {
         let s = &self.state;
         let p = self.precision();
         let real = |v: f64| Some(Arg::real(p, v));
+        // Lengths compared with positions (`pos` on the device: f64 in mixed mode).
+        let length = |v: f64| Some(Arg::real(p.position(), v));
         let w = s.walls.as_ref();
         let mesh = w.and_then(|w| w.meshes.as_ref());
         match name {
@@ -101,10 +103,10 @@ impl Simulation {
             "reference" => Some(s.reference.arg()),
             "body_reference" => w.map(|w| w.reference.arg()),
             "rebuild" => Some(Arg::buf(&s.skin_state)),
-            "skin" => real(self.skin),
+            "skin" => length(self.skin),
             // A little under half the skin, for the rounding of positions; with no skin the
             // lists are rebuilt every step instead.
-            "trigger" => real(if self.skin > 0.0 {
+            "trigger" => length(if self.skin > 0.0 {
                 REBUILD_FRACTION * self.skin
             } else {
                 f64::INFINITY

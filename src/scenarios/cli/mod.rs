@@ -88,6 +88,9 @@ pub enum PrecisionArg {
     F32,
     /// Double precision (needs cl_khr_fp64).
     F64,
+    /// Single-precision arithmetic and state with double-precision positions, for f32 speed at
+    /// any distance from the origin (needs cl_khr_fp64).
+    Mixed,
 }
 
 /// Options of every scenario run.

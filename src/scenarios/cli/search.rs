@@ -33,6 +33,7 @@ fn precision(p: PrecisionArg) -> Precision {
     match p {
         PrecisionArg::F32 => Precision::F32,
         PrecisionArg::F64 => Precision::F64,
+        PrecisionArg::Mixed => Precision::Mixed,
     }
 }
 
