@@ -143,9 +143,9 @@ fn expected_potential_contacts(
 ) -> u64 {
     let c = search.cell_size();
     let cell = |p: &[f64; 3]| -> [i64; 3] {
-        match options.precision {
-            Precision::F64 => p.map(|x| dem::codegen::cell_coord(x, c)),
+        match options.precision.position() {
             Precision::F32 => p.map(|x| dem::codegen::cell_coord_f32(x as f32, c as f32)),
+            _ => p.map(|x| dem::codegen::cell_coord(x, c)),
         }
     };
     let cells: Vec<[i64; 3]> = cloud.centres.iter().map(cell).collect();
