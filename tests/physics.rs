@@ -1,13 +1,14 @@
 //! The contact model against closed forms: Chung & Ooi (2011) tests 1–4 (`../shared/reference/
 //! verification.md`), energy and momentum of an elastic collision, and a pile coming to rest.
-//! f64 with tight tolerances; f32 with the looser ones stated at each test.
+//! f64 with tight tolerances; f32 with the looser ones stated at each test; mixed precision (f32
+//! arithmetic, f64 positions) with f64's, at the origin and 10⁶ radii from it.
 //!
 //! Longer than 600 lines: the cases share the impact and scene helpers at the top (a split would
 //! need them in a shared module), and each names its tolerance beside its closed form.
 
 mod common;
 
-use common::Rng;
+use common::{Rng, shifted};
 use dem::runtime::probe::{self, ImpactRecord};
 use dem::runtime::{
     Device, HashFunction, HertzImpact, Material, PairConstants, Particle, Precision, Scene,
@@ -33,6 +34,25 @@ fn record_impact(
     overlap_of: impl Fn(&[[f64; 3]], &[f64]) -> f64,
 ) -> ImpactRecord {
     probe::record_impact(sim, |s| overlap_of(&s.positions, &s.radii), 200_000).unwrap()
+}
+
+/// The runs of each closed-form case (radius `r`): f64 and f32 at the origin, and mixed precision
+/// at the origin and shifted by 10⁶ radii along every axis (issue 16), held to f64's tolerance.
+fn runs(r: f64) -> [(Precision, [f64; 3]); 4] {
+    [
+        (Precision::F64, [0.0; 3]),
+        (Precision::F32, [0.0; 3]),
+        (Precision::Mixed, [0.0; 3]),
+        (Precision::Mixed, [1e6 * r; 3]),
+    ]
+}
+
+/// The tolerance of `precision`: f32's for f32, f64's otherwise.
+fn tolerance(precision: Precision, f64_tolerance: f64, f32_tolerance: f64) -> f64 {
+    match precision {
+        Precision::F32 => f32_tolerance,
+        _ => f64_tolerance,
+    }
 }
 
 fn relative(a: f64, b: f64) -> f64 {
@@ -91,7 +111,7 @@ fn pair_overlap(p: &[[f64; 3]], r: &[f64]) -> f64 {
 }
 
 /// Test 1: two identical spheres head-on at 10 m/s each (e = 1): δ_max, F_max and t_c within
-/// 0.2 % of the closed form in f64 (1 % in f32), at dt = t_c / 100.
+/// 0.2 % of the closed form in f64 and mixed (1 % in f32), at dt = t_c / 100.
 #[test]
 fn chung_ooi_1_sphere_sphere() {
     let device = Device::from_env().unwrap();
@@ -101,20 +121,16 @@ fn chung_ooi_1_sphere_sphere() {
         (glass, 274.1e-6, 10.697e3, 40.34e-6),
         (limestone, 368.3e-6, 7.108e3, 54.20e-6),
     ];
-    for precision in [Precision::F64, Precision::F32] {
-        let tolerance = if precision == Precision::F64 {
-            2e-3
-        } else {
-            1e-2
-        };
+    let r: f64 = 0.01;
+    for (precision, offset) in runs(r) {
+        let tolerance = tolerance(precision, 2e-3, 1e-2);
         for &(material, overlap, force, duration) in &published {
-            let r: f64 = 0.01;
             let m = material.density * 4.0 / 3.0 * PI * r.powi(3);
             let pair = PairConstants::new(&material, &material);
             let closed = HertzImpact::new(pair.e_star, r / 2.0, m / 2.0, 20.0);
             // The closed form itself reproduces the published numbers.
             assert_published(&closed, overlap, force, duration);
-            let scene = two_sphere_scene(material, r, 10.0);
+            let scene = shifted(&two_sphere_scene(material, r, 10.0), offset);
             let mut sim = Simulation::new(
                 &device,
                 &scene,
@@ -127,7 +143,7 @@ fn chung_ooi_1_sphere_sphere() {
                 &got,
                 &closed,
                 tolerance,
-                &format!("{precision:?} {got:?} vs {closed:?}"),
+                &format!("{precision:?} at {offset:?}: {got:?} vs {closed:?}"),
             );
         }
     }
@@ -159,12 +175,13 @@ fn wall_scene(
     }
 }
 
-fn wall_overlap(p: &[[f64; 3]], r: &[f64]) -> f64 {
-    r[0] - p[0][2]
+/// The overlap of sphere 0 with the wall z = 0 of [`wall_scene`] moved by `offset`.
+fn wall_overlap(offset: [f64; 3]) -> impl Fn(&[[f64; 3]], &[f64]) -> f64 {
+    move |p, r| r[0] - (p[0][2] - offset[2])
 }
 
 /// Test 2: a sphere on a rigid plane (and on a rigid quad, face contact) at 0.2 m/s: within 0.2 %
-/// in f64 (1 % in f32).
+/// in f64 and mixed (1 % in f32).
 #[test]
 fn chung_ooi_2_sphere_wall() {
     let device = Device::from_env().unwrap();
@@ -175,15 +192,11 @@ fn chung_ooi_2_sphere_wall() {
         (aluminium, 49.72e-6, 11.370e3, 731.7e-6),
         (magnesium, 52.12e-6, 7.233e3, 767.1e-6),
     ];
-    for precision in [Precision::F64, Precision::F32] {
-        let tolerance = if precision == Precision::F64 {
-            2e-3
-        } else {
-            1e-2
-        };
+    let r: f64 = 0.1;
+    for (precision, offset) in runs(r) {
+        let tolerance = tolerance(precision, 2e-3, 1e-2);
         for polygon in [false, true] {
             for &(material, overlap, force, duration) in &published {
-                let r: f64 = 0.1;
                 let m = material.density * 4.0 / 3.0 * PI * r.powi(3);
                 let closed =
                     HertzImpact::new(PairConstants::new(&material, &rigid).e_star, r, m, 0.2);
@@ -191,12 +204,13 @@ fn chung_ooi_2_sphere_wall() {
                 let scene = wall_scene(material, rigid, r, [0.0, 0.0, -0.2], polygon);
                 let mut sim = Simulation::new(
                     &device,
-                    &scene,
+                    &shifted(&scene, offset),
                     &options(closed.duration / STEPS_PER_CONTACT, precision),
                 )
                 .unwrap();
-                let got = record_impact(&mut sim, wall_overlap);
-                let what = format!("{precision:?} polygon={polygon} {got:?} vs {closed:?}");
+                let got = record_impact(&mut sim, wall_overlap(offset));
+                let what =
+                    format!("{precision:?} at {offset:?} polygon={polygon} {got:?} vs {closed:?}");
                 assert_matches_hertz(&got, &closed, tolerance, &what);
                 assert!(
                     relative(got.velocity[2], 0.2) < tolerance,
@@ -208,26 +222,22 @@ fn chung_ooi_2_sphere_wall() {
 }
 
 /// Test 3: realised restitution on a wall and between two spheres within 0.5 % of the input,
-/// e = 0.2 … 1.0, for aluminium oxide and cast iron (f64; 1 % in f32). The total normal force is
+/// e = 0.2 … 1.0, for aluminium oxide and cast iron (f64 and mixed; 1 % in f32). The total normal force is
 /// not clipped at zero.
 #[test]
 fn chung_ooi_3_restitution() {
     let device = Device::from_env().unwrap();
     let alumina = Material::elastic(380e9, 0.23, 4000.0);
     let cast_iron = Material::elastic(100e9, 0.25, 7000.0);
-    for precision in [Precision::F64, Precision::F32] {
-        let tolerance = if precision == Precision::F64 {
-            5e-3
-        } else {
-            1e-2
-        };
+    let r: f64 = 2.5e-3;
+    for (precision, offset) in runs(r) {
+        let tolerance = tolerance(precision, 5e-3, 1e-2);
         for base in [alumina, cast_iron] {
             for e in [0.2, 0.4, 0.6, 0.8, 1.0] {
                 let material = Material {
                     restitution: e,
                     ..base
                 };
-                let r: f64 = 2.5e-3;
                 let m = material.density * 4.0 / 3.0 * PI * r.powi(3);
                 let wall = Material {
                     restitution: e,
@@ -238,18 +248,18 @@ fn chung_ooi_3_restitution() {
                 let scene = wall_scene(material, wall, r, [0.0, 0.0, -3.9], false);
                 let mut sim = Simulation::new(
                     &device,
-                    &scene,
+                    &shifted(&scene, offset),
                     &options(closed.duration / STEPS_PER_CONTACT, precision),
                 )
                 .unwrap();
-                let got = record_impact(&mut sim, wall_overlap);
+                let got = record_impact(&mut sim, wall_overlap(offset));
                 let realised = got.velocity[2] / 3.9;
                 assert!(
                     (realised - e).abs() < tolerance * e,
-                    "{precision:?} wall e = {e}: realised {realised}"
+                    "{precision:?} at {offset:?} wall e = {e}: realised {realised}"
                 );
 
-                let scene = two_sphere_scene(material, r, 3.9 / 2.0);
+                let scene = shifted(&two_sphere_scene(material, r, 3.9 / 2.0), offset);
                 let closed = HertzImpact::new(
                     PairConstants::new(&material, &material).e_star,
                     r / 2.0,
@@ -266,7 +276,7 @@ fn chung_ooi_3_restitution() {
                 let realised = -got.velocity[0] / (3.9 / 2.0);
                 assert!(
                     (realised - e).abs() < tolerance * e,
-                    "{precision:?} pair e = {e}: realised {realised}"
+                    "{precision:?} at {offset:?} pair e = {e}: realised {realised}"
                 );
             }
         }
@@ -274,7 +284,12 @@ fn chung_ooi_3_restitution() {
 }
 
 /// Rebound of an oblique impact on the wall: (spin about the y axis, tangential restitution).
-fn oblique_rebound(device: &Device, angle_deg: f64, precision: Precision) -> (f64, f64) {
+fn oblique_rebound(
+    device: &Device,
+    angle_deg: f64,
+    precision: Precision,
+    offset: [f64; 3],
+) -> (f64, f64) {
     let alumina = Material {
         friction: 0.092,
         restitution: 0.98,
@@ -293,37 +308,38 @@ fn oblique_rebound(device: &Device, angle_deg: f64, precision: Precision) -> (f6
     let scene = wall_scene(alumina, aluminium, r, [vt, 0.0, -vn], false);
     let mut sim = Simulation::new(
         &device.clone(),
-        &scene,
+        &shifted(&scene, offset),
         &options(closed.duration / STEPS_PER_CONTACT, precision),
     )
     .unwrap();
     assert!(sim.features().friction && sim.features().rotation);
-    let got = record_impact(&mut sim, wall_overlap);
+    let got = record_impact(&mut sim, wall_overlap(offset));
     (got.angular_velocity[1], got.velocity[0] / vt)
 }
 
 /// Test 4: oblique impacts; in gross sliding (tan θ ≥ 3.5 μ (1+e)) the rebound spin is
-/// 2.5 μ (1+e) v_n / R and the tangential restitution 1 − μ (1+e) / tan θ, within 1 % (f64 and f32).
+/// 2.5 μ (1+e) v_n / R and the tangential restitution 1 − μ (1+e) / tan θ, within 1 % (f64, f32
+/// and mixed, this one also 10⁶ radii from the origin).
 #[test]
 fn chung_ooi_4_oblique_gross_sliding() {
     let device = Device::from_env().unwrap();
     let (mu, e, r) = (0.092, 0.98, 2.5e-3);
-    for precision in [Precision::F64, Precision::F32] {
+    for (precision, offset) in runs(r) {
         for angle in [40.0, 50.0, 60.0, 70.0, 80.0f64] {
             let theta = angle.to_radians();
             assert!(theta.tan() >= 3.5 * mu * (1.0 + e));
             let vn = 3.9 * theta.cos();
             let spin = 2.5 * mu * (1.0 + e) * vn / r;
             let et = 1.0 - mu * (1.0 + e) / theta.tan();
-            let (got_spin, got_et) = oblique_rebound(&device, angle, precision);
+            let (got_spin, got_et) = oblique_rebound(&device, angle, precision, offset);
             // The sphere moves in +x over a wall below it: friction spins it about +y.
             assert!(
                 relative(got_spin, spin) < 1e-2,
-                "{precision:?} {angle}°: spin {got_spin} vs {spin}"
+                "{precision:?} at {offset:?} {angle}°: spin {got_spin} vs {spin}"
             );
             assert!(
                 relative(got_et, et) < 1e-2,
-                "{precision:?} {angle}°: e_t {got_et} vs {et}"
+                "{precision:?} at {offset:?} {angle}°: e_t {got_et} vs {et}"
             );
         }
     }
@@ -564,7 +580,7 @@ fn sphere_on_a_mesh_counts_shared_edges_and_vertices_once() {
         )
         .unwrap();
         assert!(sim.features().meshes);
-        let got = record_impact(&mut sim, wall_overlap);
+        let got = record_impact(&mut sim, wall_overlap([0.0; 3]));
         let how = format!("{what}: {got:?} vs {closed:?}");
         assert_matches_hertz(&got, &closed, 2e-3, &how);
         assert!(relative(got.velocity[2], 0.2) < 2e-3, "{how}");

@@ -2,6 +2,7 @@
 //! never NaN output), a packed bed that neither heats up nor creeps, precision far from the
 //! origin, bit-identical reruns, and bad input refused with typed errors.
 
+mod common;
 #[path = "common/stress.rs"]
 mod stress;
 

@@ -266,3 +266,30 @@ pub fn colliding_cloud(rng: &mut Rng, side: usize, edge: f64) -> dem::runtime::S
         gravity: [0.0; 3],
     }
 }
+
+/// `scene` moved by `offset` (particles and walls).
+pub fn shifted(scene: &dem::runtime::Scene, offset: [f64; 3]) -> dem::runtime::Scene {
+    let add = |p: [f64; 3]| [p[0] + offset[0], p[1] + offset[1], p[2] + offset[2]];
+    let mut s = scene.clone();
+    for p in &mut s.particles {
+        p.position = add(p.position);
+    }
+    for w in &mut s.walls {
+        match &mut w.shape {
+            dem::runtime::WallShape::Plane { point, .. } => *point = add(*point),
+            dem::runtime::WallShape::Polygon { vertices } => {
+                for v in vertices {
+                    *v = add(*v);
+                }
+            }
+            dem::runtime::WallShape::Mesh { triangles } => {
+                for t in triangles {
+                    for v in t {
+                        *v = add(*v);
+                    }
+                }
+            }
+        }
+    }
+    s
+}

@@ -1,6 +1,7 @@
 //! Scenes and a driver for the stability stress runs, shared by `tests/stability.rs` (the CI
 //! cases and, with `--ignored`, the whole table of `docs/stability.md`).
 
+pub use crate::common::shifted;
 use dem::runtime::{
     DemError, Device, HashFunction, Material, Particle, Precision, Scene, SearchOptions,
     Simulation, SimulationOptions, TableSize, TimeStepPolicy, Wall, rayleigh_time,
@@ -268,33 +269,6 @@ pub fn stress(
         outcome.final_kinetic = kinetic / peak_kinetic.max(f64::MIN_POSITIVE);
     }
     outcome
-}
-
-/// `scene` moved by `offset` (particles and walls).
-pub fn shifted(scene: &Scene, offset: [f64; 3]) -> Scene {
-    let add = |p: [f64; 3]| [p[0] + offset[0], p[1] + offset[1], p[2] + offset[2]];
-    let mut s = scene.clone();
-    for p in &mut s.particles {
-        p.position = add(p.position);
-    }
-    for w in &mut s.walls {
-        match &mut w.shape {
-            dem::runtime::WallShape::Plane { point, .. } => *point = add(*point),
-            dem::runtime::WallShape::Polygon { vertices } => {
-                for v in vertices {
-                    *v = add(*v);
-                }
-            }
-            dem::runtime::WallShape::Mesh { triangles } => {
-                for t in triangles {
-                    for v in t {
-                        *v = add(*v);
-                    }
-                }
-            }
-        }
-    }
-    s
 }
 
 /// The block of [`impact`] at 1 m/s, shifted by `offset` along (1, 1, 1), after `steps` steps at
