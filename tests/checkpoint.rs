@@ -96,7 +96,7 @@ fn temp(name: &str) -> PathBuf {
 fn restart_continues_bit_for_bit() {
     let device = Device::from_env().unwrap();
     let n = 300;
-    for precision in [Precision::F64, Precision::F32] {
+    for precision in [Precision::F64, Precision::F32, Precision::Mixed] {
         let mut straight = Simulation::new(&device, &scene(), &options(precision)).unwrap();
         assert_eq!(
             (

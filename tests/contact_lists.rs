@@ -41,9 +41,14 @@ fn contracting_cloud() -> Scene {
 }
 
 fn check(search: SearchOptions, precision: Precision, steps: u64) {
+    check_at(search, precision, steps, 0.0);
+}
+
+/// [`check`] with the scene moved by `offset` along every axis.
+fn check_at(search: SearchOptions, precision: Precision, steps: u64, offset: f64) {
     let device = Device::from_env().expect("an OpenCL device (PoCL in CI)");
     let mut rng = Rng::new(0x05EE_D0F1_1575);
-    let scene = scene(&mut rng);
+    let scene = common::shifted(&scene(&mut rng), [offset; 3]);
     let mut options = SimulationOptions::new(search.with_precision(precision), 7e-5);
     options.time_step_policy = TimeStepPolicy::Warn;
     let mut sim = Simulation::new(&device, &scene, &options).unwrap();
@@ -116,20 +121,32 @@ fn igm_contacts_equal_brute_force_every_step_f32() {
     );
 }
 
+/// Mixed precision 10⁶ radii from the origin (5 km along every axis): the search and the
+/// forces' contact test run on the f64 positions, so the contacts are still brute force's.
+#[test]
+fn igm_contacts_equal_brute_force_every_step_mixed_far_from_the_origin() {
+    check_at(
+        SearchOptions::igm(HashFunction::Morton, TableSize::S2),
+        Precision::Mixed,
+        150,
+        5e3,
+    );
+}
+
 #[test]
 fn ugm_contacts_equal_brute_force_every_step() {
     check(SearchOptions::ugm([0.0; 3], [0.09; 3]), Precision::F64, 150);
 }
 
 /// Skin lists change nothing but the work: the same run with the default skin and with a skin of
-/// 0 (a search every step) ends in the same state bit for bit, in f64 and f32, with friction
+/// 0 (a search every step) ends in the same state bit for bit, in f64, f32 and mixed, with friction
 /// histories carried across rebuilds and a wall moving into the particles (its travel must
 /// trigger rebuilds of the wall candidates too: the particles near it barely move before it
 /// reaches them).
 #[test]
 fn skin_lists_give_the_same_run_bit_for_bit() {
     let device = Device::from_env().expect("an OpenCL device (PoCL in CI)");
-    for precision in [Precision::F64, Precision::F32] {
+    for precision in [Precision::F64, Precision::F32, Precision::Mixed] {
         let mut rng = Rng::new(0x5EED_0F5C_1A55);
         let mut scene = scene(&mut rng);
         // Slow particles, and the far z wall closing in at 2 m/s.
@@ -164,12 +181,12 @@ fn skin_lists_give_the_same_run_bit_for_bit() {
 
 /// `run` enqueues the last half kick of a step and the half kick and drift of the next as one
 /// kernel; its states equal those of single steps bit for bit (every buffer of the checkpoint:
-/// positions, velocities, spins, forces, lists and springs), in f64 and f32, with friction,
-/// rotation, rebuilds and a wall moving into the particles.
+/// positions, velocities, spins, forces, lists and springs), in f64, f32 and mixed, with
+/// friction, rotation, rebuilds and a wall moving into the particles.
 #[test]
 fn run_fuses_the_kicks_and_equals_single_steps_bit_for_bit() {
     let device = Device::from_env().expect("an OpenCL device (PoCL in CI)");
-    for precision in [Precision::F64, Precision::F32] {
+    for precision in [Precision::F64, Precision::F32, Precision::Mixed] {
         let mut rng = Rng::new(0x00F0_5ED0_C1C5);
         let mut scene = scene(&mut rng);
         let lid = scene.walls.len() - 1;

@@ -411,13 +411,24 @@ fn pair_forces_cancel_to_the_last_bit() {
         density: 7800.0,
         ..grain
     };
-    for precision in [Precision::F64, Precision::F32] {
+    for precision in [Precision::F64, Precision::F32, Precision::Mixed] {
+        // Mixed precision 10 km (over 10⁶ radii) from the origin: the partners' relative vectors
+        // are exact negations there too.
+        let far = if precision == Precision::Mixed {
+            1e4
+        } else {
+            0.0
+        };
         for case in 0..4 {
             let (r0, r1) = (0.004 + 0.004 * unit(), 0.004 + 0.004 * unit());
             let dir = [unit() - 0.5, unit() - 0.5, unit() - 0.5];
             let len = dir.iter().map(|d| d * d).sum::<f64>().sqrt();
             let gap = (r0 + r1) * (1.0 - 0.002);
-            let centre = [0.01 * unit(), 0.01 * unit(), 0.01 * unit()];
+            let centre = [
+                far + 0.01 * unit(),
+                far + 0.01 * unit(),
+                far + 0.01 * unit(),
+            ];
             let other = [0, 1, 2].map(|a| centre[a] + gap * dir[a] / len);
             let v = |unit: &mut dyn FnMut() -> f64| [0; 3].map(|_| unit() - 0.5);
             let mut a = Particle::at(centre, r0, 0).with_velocity(v(&mut unit));

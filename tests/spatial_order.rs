@@ -70,13 +70,15 @@ fn assert_same_state(got: &ParticleStates, expected: &ParticleStates, what: &str
 /// The particles really are renumbered (the slots' neighbours become spatial neighbours), the
 /// state read back is in the scene's id order (each id keeps its radius, which differs from
 /// particle to particle), and the forces see brute force's contacts in ids after every step:
-/// the IGM in f64 and f32, and the UGM.
+/// the IGM in f64, f32 and mixed (whose positions are gathered into a spare of their own), and
+/// the UGM.
 #[test]
 fn renumbered_particles_keep_their_ids_and_brute_force_contacts() {
     let device = Device::from_env().expect("an OpenCL device (PoCL in CI)");
     for (precision, ugm) in [
         (Precision::F64, false),
         (Precision::F32, false),
+        (Precision::Mixed, false),
         (Precision::F64, true),
     ] {
         let mut rng = Rng::new(0x0DE5_0F0D);
@@ -160,7 +162,7 @@ fn springs_survive_the_renumbering_bit_for_bit() {
         walls: vec![Wall::plane([0.0; 3], [0.0, 0.0, 1.0], 0)],
         gravity: [0.0, 0.0, -9.81],
     };
-    for precision in [Precision::F64, Precision::F32] {
+    for precision in [Precision::F64, Precision::F32, Precision::Mixed] {
         let run = |interval: u64| {
             let mut sim = Simulation::new(&device, &scene, &options(precision, interval)).unwrap();
             sim.run(150).unwrap();

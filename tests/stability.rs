@@ -100,7 +100,7 @@ fn far_from_origin_table() {
     let mut csv = String::from(
         "precision,offset_m,offset_over_radius,max_position_error_over_radius,max_velocity_error_m_s\n",
     );
-    for precision in [Precision::F32, Precision::F64] {
+    for precision in [Precision::F32, Precision::F64, Precision::Mixed] {
         for offset in [1.0, 2.0, 3.0, 5.0, 10.0, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7] {
             let r = far_from_origin(&device, precision, offset, 800, Some(f64::INFINITY));
             let (dx, dv) = match r {
@@ -416,14 +416,23 @@ fn packed_bed_million_steps_f64() {
 
 /// Far from the origin (docs/stability.md): within the precision's limit a shifted scene gives
 /// the unshifted results within 1 % of the radius; past it the scene is refused with a typed
-/// error naming the coordinate and the limit.
+/// error naming the coordinate and the limit. Mixed precision keeps f64's limit, and 10⁶ radii
+/// out its positions stay within 10⁻⁶ radii of the unshifted run's (4.2·10⁻⁸ measured on
+/// PoCL: the relative motion rounded in f32 once per step), where f32 is 73 % of a radius off.
 #[test]
 fn far_from_origin_within_tolerance_or_refused() {
     let device = Device::from_env().unwrap();
-    for (precision, accepted, refused) in [(Precision::F32, 4.9, 10.0), (Precision::F64, 1e6, 1e8)]
-    {
+    for (precision, accepted, refused) in [
+        (Precision::F32, 4.9, 10.0),
+        (Precision::F64, 1e6, 1e8),
+        (Precision::Mixed, 1e6, 1e8),
+    ] {
         let (dx, _) = far_from_origin(&device, precision, accepted, 800, None).unwrap();
         assert!(dx < 1e-2, "{precision:?} at {accepted} m: {dx} radii");
+        if precision == Precision::Mixed {
+            let (dx, _) = far_from_origin(&device, precision, 1e6 * RADIUS, 800, None).unwrap();
+            assert!(dx < 1e-6, "mixed at 10⁶ radii: {dx} radii");
+        }
         match far_from_origin(&device, precision, refused, 800, None) {
             Err(DemError::InvalidInput { field, limit, .. }) => {
                 assert!(

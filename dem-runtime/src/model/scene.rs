@@ -422,5 +422,10 @@ mod tests {
         );
         assert!(s.check_precision(Precision::F64, None).is_ok());
         assert!(s.check_precision(Precision::F32, Some(1e3)).is_ok());
+        // Mixed precision keeps f64's limit: 10⁹ radii.
+        assert!(s.check_precision(Precision::Mixed, None).is_ok());
+        s.particles[0].position = [0.0, 0.0, 1.1e7];
+        let err = s.check_precision(Precision::Mixed, None).unwrap_err();
+        assert!(err.to_string().contains("1e9 radii"), "{err}");
     }
 }
