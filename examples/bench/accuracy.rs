@@ -101,7 +101,7 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
     let mut impact_curves = Vec::new();
     // (setting, cost, |error| %) of every run, for the Pareto fronts.
     let mut impact_runs: Vec<(String, f64, f64)> = Vec::new();
-    for precision in [Precision::F32, Precision::F64] {
+    for precision in [Precision::F32, Precision::F64, Precision::Mixed] {
         let mut points = Vec::new();
         for &f in &args.fractions {
             let (elastic, closed, tr, _) = impact(ctx, 1.0, 0.2, f, precision)?;
@@ -261,7 +261,7 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
     }
     let mut flow_curves = Vec::new();
     let mut flow_runs: Vec<(String, f64, f64)> = Vec::new();
-    for precision in [Precision::F32, Precision::F64] {
+    for precision in [Precision::F32, Precision::F64, Precision::Mixed] {
         let mut points = Vec::new();
         for &f in &args.fractions {
             let (w, seconds, steps) = flow(&discharge, f, precision)?;

@@ -530,9 +530,19 @@ pub fn run_scaling(ctx: &Bench, args: &ScalingArgs) -> Result<()> {
                     skip(format!("not run: {e}"), &mut table);
                     continue;
                 }
-                let mut sim = match &restored {
-                    Some(c) if !fresh => Simulation::from_checkpoint(&ctx.device, c, &options)?,
-                    _ => Simulation::new(&ctx.device, scene, &options)?,
+                let built = match &restored {
+                    Some(c) if !fresh => Simulation::from_checkpoint(&ctx.device, c, &options),
+                    _ => Simulation::new(&ctx.device, scene, &options),
+                };
+                // A scene the precision refuses (f32 beyond its distance from the origin) is
+                // listed as not run, with the reason.
+                let mut sim = match built {
+                    Ok(sim) => sim,
+                    Err(e @ dem::runtime::DemError::InvalidInput { .. }) => {
+                        skip(format!("not run: {e}"), &mut table);
+                        continue;
+                    }
+                    Err(e) => return Err(e.into()),
                 };
                 if args.renumber {
                     sim.renumber()?;
