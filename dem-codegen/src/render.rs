@@ -421,7 +421,7 @@ mod tests {
         let helper = source.find("inline real dsl_ramp(").unwrap();
         assert!(helper < source.find("inline real3 dsl_ramped_lift(").unwrap());
         assert!(helper < source.find("inline real3 dsl_ramped_wall(").unwrap());
-        assert!(source.contains("f += dsl_ramped_lift(x, v_full, m, r, time);"));
+        assert!(source.contains("f += dsl_ramped_lift(dem_to_real3(x), v_full, m, r, time);"));
         assert!(source.contains("const real3 v = dsl_ramped_wall(b, time);"));
         // Without DSL functions: no trace of them, and no time argument.
         let without = render_solver(&spec(Features {

@@ -9,6 +9,7 @@
 //! allocated from the plan; [`build`]: [`Simulation::new`]; [`step`]: the time step;
 //! [`restore`]: checkpoints; [`readback`]: the state read back.
 
+pub(crate) mod buffers;
 pub(crate) mod build;
 pub(crate) mod options;
 pub(crate) mod plan;
@@ -31,7 +32,7 @@ use crate::model::time_step::TimeStepReport;
 use crate::search::ContactSearch;
 use crate::search::lists::SearchStats;
 use crate::search::positions::Positions;
-use plan::SolverBuffers;
+use buffers::SolverBuffers;
 
 /// The solver's kernels (those of absent physics are not in the program).
 struct Kernels {
