@@ -284,7 +284,7 @@ impl Scene {
                         limit: format!(
                             "|coordinate| must be at most {limit:e} radii ({:e} m for radius {}) in {}: \
                              farther out the precision cannot resolve the contacts (see docs/stability.md); \
-                             move the scene's origin or use f64",
+                             move the scene's origin, or use mixed precision (f32 speed, f64 positions) or f64",
                             limit * p.radius,
                             p.radius,
                             precision.name()
