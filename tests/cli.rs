@@ -727,6 +727,7 @@ fn a_resumed_run_refuses_options_that_contradict_its_checkpoint() {
         (&["--hash", "universal-cw"], "--hash universal-cw:"),
         (&["--table", "s2"], "--table s2:"),
         (&["--precision", "f32"], "--precision f32:"),
+        (&["--precision", "mixed"], "--precision mixed:"),
     ] {
         let text = refused(&resume(extra)).to_string();
         assert!(text.starts_with(option), "{text}");
