@@ -24,6 +24,9 @@ use example::{
 };
 
 const PRECISIONS: [Precision; 2] = [Precision::F32, Precision::F64];
+/// The precisions the scenario's simulations run in: mixed too (its DSL functions compute in
+/// `real`, f32 there, and take the position rounded to it).
+const RUN_PRECISIONS: [Precision; 3] = [Precision::F32, Precision::F64, Precision::Mixed];
 
 fn device() -> Device {
     Device::from_env().expect("no OpenCL device")
@@ -169,7 +172,7 @@ fn body_force_and_wall_motion_equal_their_host_twins_to_rounding() {
     let device = device();
     let n = 100_000;
     let mut rng = Rng::new(0xF0_8CE5);
-    for p in PRECISIONS {
+    for p in RUN_PRECISIONS {
         // Body force on random states: positions, velocities up to 2 m/s, radii 0.1 .. 10 mm.
         let mut columns: [Vec<[f64; 3]>; 2] = [Vec::new(), Vec::new()];
         let mut scalars: [Vec<f64>; 3] = [Vec::new(), Vec::new(), Vec::new()];
@@ -279,7 +282,7 @@ fn grains_reach_the_stokes_terminal_velocity() {
     let terminal = -(mass - example::LIQUID_DENSITY * volume) * 9.81 / c;
     let dt = 5e-4;
     let steps = (20.0 * tau / dt).ceil() as u64;
-    for p in PRECISIONS {
+    for p in RUN_PRECISIONS {
         let options = SimulationOptions {
             body_force: Some(DRAG_AND_BUOYANCY_DEVICE),
             ..SimulationOptions::new(
@@ -353,7 +356,7 @@ fn the_gate_moves_as_prescribed_and_the_grains_fall_through() {
     let scene = example::scene(5);
     let n = scene.particles.len();
     let dt = example::DT;
-    for p in PRECISIONS {
+    for p in RUN_PRECISIONS {
         let mut options = example::options(dt);
         options.search = options.search.with_precision(p);
         let mut sim = Simulation::new(&device, &scene, &options).expect("simulation");

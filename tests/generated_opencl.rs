@@ -551,7 +551,8 @@ fn every_snapshotted_variant_builds_and_runs_on_the_device() {
 }
 
 /// A mixed-precision spec's contact search is the f64 program (the search reads only positions,
-/// which are f64 in mixed mode): the same source but for the summary line naming the spec.
+/// which are f64 in mixed mode): the same source, its summary line included (it is rendered
+/// from the spec with f64 positions).
 #[test]
 fn mixed_search_program_is_f64s() {
     for (name, f64_spec) in variants()

@@ -26,7 +26,9 @@ pub enum DemError {
         available: String,
     },
     /// A double-precision spec on a device without `cl_khr_fp64`.
-    #[error("f64 precision needs cl_khr_fp64, which device {device:?} does not support; use f32")]
+    #[error(
+        "f64 and mixed precision need cl_khr_fp64, which device {device:?} does not support; use f32"
+    )]
     Fp64Unsupported {
         /// The device's name.
         device: String,

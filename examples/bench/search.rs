@@ -538,7 +538,10 @@ pub fn run_scaling(ctx: &Bench, args: &ScalingArgs) -> Result<()> {
                 // listed as not run, with the reason.
                 let mut sim = match built {
                     Ok(sim) => sim,
-                    Err(e @ dem::runtime::DemError::InvalidInput { .. }) => {
+                    Err(e)
+                        if matches!(&e, dem::runtime::DemError::InvalidInput { field, .. }
+                            if field.contains("position")) =>
+                    {
                         skip(format!("not run: {e}"), &mut table);
                         continue;
                     }

@@ -16,6 +16,11 @@ enum Array<'a> {
         components: usize,
         data: Vec<f32>,
     },
+    F64 {
+        name: &'a str,
+        components: usize,
+        data: Vec<f64>,
+    },
     U32 {
         name: &'a str,
         data: Vec<u32>,
@@ -32,6 +37,9 @@ impl Array<'_> {
             Array::F32 {
                 name, components, ..
             } => ("Float32", *name, *components),
+            Array::F64 {
+                name, components, ..
+            } => ("Float64", *name, *components),
             Array::U32 { name, .. } => ("UInt32", *name, 1),
             Array::I64 { name, .. } => ("Int64", *name, 1),
         };
@@ -43,6 +51,7 @@ impl Array<'_> {
     fn bytes(&self) -> Vec<u8> {
         let raw: Vec<u8> = match self {
             Array::F32 { data, .. } => data.iter().flat_map(|v| v.to_le_bytes()).collect(),
+            Array::F64 { data, .. } => data.iter().flat_map(|v| v.to_le_bytes()).collect(),
             Array::U32 { data, .. } => data.iter().flat_map(|v| v.to_le_bytes()).collect(),
             Array::I64 { data, .. } => data.iter().flat_map(|v| v.to_le_bytes()).collect(),
         };
@@ -54,7 +63,9 @@ impl Array<'_> {
 
 /// A PolyData file: points with point data, and vertex or polygon cells.
 struct PolyData<'a> {
-    points: Vec<f32>,
+    /// xyz of each point, written as Float64 where `wide_points`, else as Float32.
+    points: Vec<f64>,
+    wide_points: bool,
     point_data: Vec<Array<'a>>,
     /// (connectivity, offsets) of the cells; `polygons` says whether they are polygons or vertices.
     cells: (Vec<i64>, Vec<i64>),
@@ -67,10 +78,18 @@ impl PolyData<'_> {
         let n_cells = self.cells.1.len();
         let mut arrays = self.point_data;
         let first_cell_array = arrays.len() + 1;
-        arrays.push(Array::F32 {
-            name: "Points",
-            components: 3,
-            data: self.points,
+        arrays.push(if self.wide_points {
+            Array::F64 {
+                name: "Points",
+                components: 3,
+                data: self.points,
+            }
+        } else {
+            Array::F32 {
+                name: "Points",
+                components: 3,
+                data: self.points.iter().map(|&v| v as f32).collect(),
+            }
         });
         arrays.push(Array::I64 {
             name: "connectivity",
@@ -117,15 +136,29 @@ impl PolyData<'_> {
     }
 }
 
-/// Writes the particles as points with `velocity`, `speed`, `radius` and `id`.
+/// Beyond this many of the smallest radius from the origin particles' points are written as
+/// Float64: f32 no longer resolves their contacts there (the f32 limit of
+/// [`crate::max_coordinate_over_radius`]).
+const FLOAT32_POINTS_OVER_RADIUS: f64 = 500.0;
+
+/// Writes the particles as points with `velocity`, `speed`, `radius` and `id`. The points are
+/// Float32, or Float64 when a particle lies farther than 500 of the smallest radius from the
+/// origin (a mixed or f64 run far out).
 ///
 /// # Errors
 /// [`crate::DemError::Io`].
 pub fn write_particles_vtp(path: &Path, state: &ParticleStates) -> Result<()> {
     let n = state.positions.len();
     let f = |v: f64| v as f32;
+    let farthest = state
+        .positions
+        .iter()
+        .flatten()
+        .fold(0.0f64, |m, v| m.max(v.abs()));
+    let smallest = state.radii.iter().copied().fold(f64::INFINITY, f64::min);
     let data = PolyData {
-        points: state.positions.iter().flatten().map(|&v| f(v)).collect(),
+        points: state.positions.iter().flatten().copied().collect(),
+        wide_points: farthest > FLOAT32_POINTS_OVER_RADIUS * smallest,
         point_data: vec![
             Array::F32 {
                 name: "velocity",
@@ -158,7 +191,7 @@ pub fn write_particles_vtp(path: &Path, state: &ParticleStates) -> Result<()> {
 }
 
 /// Writes the walls as polygons, each displaced by its offset; planes are drawn as squares of
-/// half-size `plane_extent` around their point.
+/// half-size `plane_extent` around their point. The points are Float64 (wall files are small).
 ///
 /// # Errors
 /// [`crate::DemError::Io`].
@@ -201,7 +234,8 @@ pub fn write_walls_vtp(
     }
     let n_points = points.len();
     let data = PolyData {
-        points: points.iter().flatten().map(|&v| v as f32).collect(),
+        points: points.iter().flatten().copied().collect(),
+        wide_points: true,
         point_data: vec![Array::U32 {
             name: "wall",
             data: {
@@ -390,6 +424,34 @@ mod tests {
             walls_text.contains("NumberOfPolys=\"2\"")
                 && walls_text.contains("NumberOfPoints=\"7\"")
         );
+        assert!(walls_text.contains("type=\"Float64\" Name=\"Points\""));
+        assert!(text.contains("type=\"Float32\" Name=\"Points\""));
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// Particles beyond 500 radii from the origin get Float64 points, which keep them apart.
+    #[test]
+    fn far_particles_are_written_in_float64() {
+        let far = 1e4;
+        let state = ParticleStates {
+            positions: vec![[far, far, far], [far + 0.02, far, far]],
+            radii: vec![0.01; 2],
+            velocities: vec![[0.0; 3]; 2],
+            angular_velocities: vec![[0.0; 3]; 2],
+        };
+        let path = std::env::temp_dir().join(format!("dem-vtk-far-{}.vtp", std::process::id()));
+        write_particles_vtp(&path, &state).unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        std::fs::remove_file(&path).unwrap();
+        let text = String::from_utf8_lossy(&bytes);
+        assert!(text.contains("type=\"Float64\" Name=\"Points\""), "{text}");
+        // The points' bytes are the positions exactly.
+        let wanted: Vec<u8> = state
+            .positions
+            .iter()
+            .flatten()
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
+        assert!(bytes.windows(wanted.len()).any(|w| w == wanted));
     }
 }

@@ -284,10 +284,15 @@ impl Scene {
                         limit: format!(
                             "|coordinate| must be at most {limit:e} radii ({:e} m for radius {}) in {}: \
                              farther out the precision cannot resolve the contacts (see docs/stability.md); \
-                             move the scene's origin, or use mixed precision (f32 speed, f64 positions) or f64",
+                             move the scene's origin{}",
                             limit * p.radius,
                             p.radius,
-                            precision.name()
+                            precision.name(),
+                            if precision == Precision::F32 {
+                                ", or use mixed precision (f32 arithmetic, f64 positions) or f64"
+                            } else {
+                                ""
+                            }
                         ).into(),
                     });
                 }

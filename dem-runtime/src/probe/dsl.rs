@@ -115,7 +115,7 @@ pub fn evaluate_dsl(
         contact_capacity: 1,
         wall_contact_capacity: 1,
     };
-    if (precision == Precision::F64 || f.uses_double()) && !device.info().fp64 {
+    if (precision.uses_double() || f.uses_double()) && !device.info().fp64 {
         return Err(DemError::Fp64Unsupported {
             device: device.info().name.clone(),
         });
