@@ -169,7 +169,7 @@ fn program() -> Result<()> {
     let mut errors = String::from(
         "precision,steps_per_contact,t1_overlap,t1_force,t1_duration,t2_overlap,t2_duration,t3_restitution\n",
     );
-    for precision in [Precision::F64, Precision::F32] {
+    for precision in [Precision::F64, Precision::F32, Precision::Mixed] {
         for steps in [10.0, 20.0, 50.0, 100.0, 500.0] {
             let rel = |a: f64, b: f64| (a / b - 1.0).abs();
             let c1 = HertzImpact::new(
