@@ -1,8 +1,12 @@
 // Exclusive prefix sum of a uint array in place, in three kernels: sums of blocks of SCAN_BLOCK
 // entries (scan_block_sums), their scan by one work group (scan_single_group), and the scan of
 // each block from its offset (scan_blocks), so that every work group of the device takes part.
+// The block kernels loop over the blocks by work group (the runtime may launch fewer groups
+// than blocks: they return at once between rebuilds, where every work item launched costs).
 #define SCAN_ITEMS {{ scan_items }}u
 #define SCAN_BLOCK (DEM_WG * SCAN_ITEMS)
+#define DEM_FOR_EACH_GROUP(block, count) \
+    for (uint block = get_group_id(0); block < (count); block += get_num_groups(0))
 
 // Sum of `own` over the work items before this one (a Hillis-Steele scan in `sums`, one entry
 // per work item); every work item of the group must call it.
@@ -23,19 +27,23 @@ inline uint dem_exclusive_scan_in_group(__local uint* sums, const uint lid, cons
     __local uint sums[DEM_WG];
     if (!dem_rebuilding(rebuild)) return;
     const uint lid = get_local_id(0);
-    const uint base = get_group_id(0) * SCAN_BLOCK;
-    uint own = 0;
-    for (uint k = 0; k < SCAN_ITEMS; ++k) {
-        const uint idx = base + k * DEM_WG + lid;
-        if (idx < total) own += values[idx];
-    }
-    sums[lid] = own;
-    barrier(CLK_LOCAL_MEM_FENCE);
-    for (uint width = DEM_WG / 2u; width > 0u; width >>= 1) {
-        if (lid < width) sums[lid] += sums[lid + width];
+    DEM_FOR_EACH_GROUP(block, (total + SCAN_BLOCK - 1u) / SCAN_BLOCK) {
+        const uint base = block * SCAN_BLOCK;
+        uint own = 0;
+        for (uint k = 0; k < SCAN_ITEMS; ++k) {
+            const uint idx = base + k * DEM_WG + lid;
+            if (idx < total) own += values[idx];
+        }
+        sums[lid] = own;
+        barrier(CLK_LOCAL_MEM_FENCE);
+        for (uint width = DEM_WG / 2u; width > 0u; width >>= 1) {
+            if (lid < width) sums[lid] += sums[lid + width];
+            barrier(CLK_LOCAL_MEM_FENCE);
+        }
+        if (lid == 0u) block_sums[block] = sums[0];
+        // The next block's sums overwrite these only after work item 0 has read them.
         barrier(CLK_LOCAL_MEM_FENCE);
     }
-    if (lid == 0u) block_sums[get_group_id(0)] = sums[0];
 }
 
 // Index into a block staged in local memory, padded by one word every 32, so that work items
@@ -51,26 +59,29 @@ inline uint dem_exclusive_scan_in_group(__local uint* sums, const uint lid, cons
     __local uint sums[DEM_WG];
     if (!dem_rebuilding(rebuild)) return;
     const uint lid = get_local_id(0);
-    const uint group = get_group_id(0);
-    const uint base = group * SCAN_BLOCK;
-    for (uint k = 0; k < SCAN_ITEMS; ++k) {
-        const uint e = k * DEM_WG + lid;
-        tile[SCAN_PADDED(e)] = base + e < total ? values[base + e] : 0u;
-    }
-    barrier(CLK_LOCAL_MEM_FENCE);
-    const uint first = lid * SCAN_ITEMS;
-    uint own = 0;
-    for (uint k = 0; k < SCAN_ITEMS; ++k) own += tile[SCAN_PADDED(first + k)];
-    uint running = block_offsets[group] + dem_exclusive_scan_in_group(sums, lid, own);
-    for (uint k = 0; k < SCAN_ITEMS; ++k) {
-        const uint count = tile[SCAN_PADDED(first + k)];
-        tile[SCAN_PADDED(first + k)] = running;
-        running += count;
-    }
-    barrier(CLK_LOCAL_MEM_FENCE);
-    for (uint k = 0; k < SCAN_ITEMS; ++k) {
-        const uint e = k * DEM_WG + lid;
-        if (base + e < total) values[base + e] = tile[SCAN_PADDED(e)];
+    DEM_FOR_EACH_GROUP(block, (total + SCAN_BLOCK - 1u) / SCAN_BLOCK) {
+        const uint base = block * SCAN_BLOCK;
+        for (uint k = 0; k < SCAN_ITEMS; ++k) {
+            const uint e = k * DEM_WG + lid;
+            tile[SCAN_PADDED(e)] = base + e < total ? values[base + e] : 0u;
+        }
+        barrier(CLK_LOCAL_MEM_FENCE);
+        const uint first = lid * SCAN_ITEMS;
+        uint own = 0;
+        for (uint k = 0; k < SCAN_ITEMS; ++k) own += tile[SCAN_PADDED(first + k)];
+        uint running = block_offsets[block] + dem_exclusive_scan_in_group(sums, lid, own);
+        for (uint k = 0; k < SCAN_ITEMS; ++k) {
+            const uint count = tile[SCAN_PADDED(first + k)];
+            tile[SCAN_PADDED(first + k)] = running;
+            running += count;
+        }
+        barrier(CLK_LOCAL_MEM_FENCE);
+        for (uint k = 0; k < SCAN_ITEMS; ++k) {
+            const uint e = k * DEM_WG + lid;
+            if (base + e < total) values[base + e] = tile[SCAN_PADDED(e)];
+        }
+        // The next block's entries overwrite the tile only after every work item has read it.
+        barrier(CLK_LOCAL_MEM_FENCE);
     }
 }
 

@@ -9,8 +9,8 @@ mod common;
 
 use common::Rng;
 use dem::runtime::{
-    Device, HashFunction, Scene, SearchOptions, Simulation, SimulationOptions, TableSize,
-    TimeStepPolicy,
+    ContactSearch, Device, HashFunction, Positions, Scene, SearchOptions, Simulation,
+    SimulationOptions, TableSize, TimeStepPolicy,
 };
 
 /// A thousand frictional spheres of 4.5 to 5.5 mm with random velocities in a 12.2 cm box of
@@ -61,4 +61,36 @@ fn rebuild_kernels_over_few_work_items_give_the_same_run() {
         assert_eq!(few_pairs, all_pairs, "ugm {ugm}");
         assert_eq!(few_forces, all_forces, "ugm {ugm}");
     }
+    // The prefix sum's block kernels loop over blocks by work group: a table of 40 000 buckets
+    // (8000 particles, S5) has 40 blocks of 1024 entries, all taken by one work group.
+    let mut rng = Rng::new(0x5CA7);
+    let cloud = common::random_box(&mut rng, 8000, 0.004, [0.0; 3], 0.2);
+    let lists = |gated: Option<&str>| {
+        // SAFETY (of the test): as above.
+        match gated {
+            Some(v) => unsafe { std::env::set_var("DEM_GATED_ITEMS", v) },
+            None => unsafe { std::env::remove_var("DEM_GATED_ITEMS") },
+        }
+        let options = SearchOptions::igm(HashFunction::Morton, TableSize::S5);
+        let positions =
+            Positions::upload(&device, options.precision, &cloud.centres, &cloud.radii).unwrap();
+        let mut search = ContactSearch::new(&device, &options, &positions).unwrap();
+        search.run(&positions).unwrap();
+        search.check().unwrap();
+        (
+            search.contacts().unwrap(),
+            search.igm_tables().unwrap().expect("an IGM search"),
+        )
+    };
+    let (few, few_tables) = lists(Some("1"));
+    let (all, all_tables) = lists(None);
+    // The order within a bucket comes from atomics: the tables' buckets and starts, and the
+    // pairs, are what must agree.
+    assert_eq!(few_tables.bucket_start, all_tables.bucket_start);
+    assert_eq!(few_tables.particle_bucket, all_tables.particle_bucket);
+    assert_eq!(few.pairs(), all.pairs());
+    assert_eq!(
+        common::brute_force_pairs(&cloud, dem::runtime::Precision::F64),
+        all.pairs()
+    );
 }

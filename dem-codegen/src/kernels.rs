@@ -170,8 +170,10 @@ pub struct KernelDecl {
     /// size.
     pub fixed_work_group: bool,
     /// Each work item loops over the items `g, g + G, ..` (G the global size: `DEM_FOR_EACH`
-    /// in the prelude), so the runtime may launch fewer work items than items: a kernel of a
-    /// rebuild, which returns at once between rebuilds, where every work item launched costs.
+    /// in the prelude; the prefix sum's block kernels loop over blocks by work group,
+    /// `DEM_FOR_EACH_GROUP`), so the runtime may launch fewer work items than items: a kernel
+    /// of a rebuild, which returns at once between rebuilds, where every work item launched
+    /// costs.
     pub grid_stride: bool,
     /// When the kernel is in its program.
     pub needs: Needs,
@@ -302,8 +304,8 @@ pub const IGM_HASH_PARTICLES: KernelDecl = strided(kernel(
     ],
 ));
 
-/// Prefix sum, first pass: the sum of each block.
-pub const SCAN_BLOCK_SUMS: KernelDecl = kernel(
+/// Prefix sum, first pass: the sum of each block (work groups loop over the blocks).
+pub const SCAN_BLOCK_SUMS: KernelDecl = strided(kernel(
     "scan_block_sums",
     &[
         param("values", Reads(Uint)),
@@ -311,10 +313,11 @@ pub const SCAN_BLOCK_SUMS: KernelDecl = kernel(
         param("block_sums", Writes(Uint)),
         REBUILD,
     ],
-);
+));
 
-/// Prefix sum, last pass: each block scanned from its offset.
-pub const SCAN_BLOCKS: KernelDecl = kernel(
+/// Prefix sum, last pass: each block scanned from its offset (work groups loop over the
+/// blocks).
+pub const SCAN_BLOCKS: KernelDecl = strided(kernel(
     "scan_blocks",
     &[
         param("values", Writes(Uint)),
@@ -322,7 +325,7 @@ pub const SCAN_BLOCKS: KernelDecl = kernel(
         param("block_offsets", Reads(Uint)),
         REBUILD,
     ],
-);
+));
 
 /// Prefix sum of the block sums in one work group.
 pub const SCAN_SINGLE_GROUP: KernelDecl = kernel(

@@ -467,7 +467,9 @@ mod tests {
                     .unwrap_or_else(|| panic!("{} missing", k.name));
                 let body = &source[start..];
                 let body = &body[..body.find("\n}\n").map_or(body.len(), |e| e + 3)];
-                let loops = body.contains("DEM_FOR_EACH(") || body.contains("get_global_size(0)");
+                let loops = body.contains("DEM_FOR_EACH(")
+                    || body.contains("DEM_FOR_EACH_GROUP(")
+                    || body.contains("get_global_size(0)");
                 assert_eq!(
                     loops, k.grid_stride,
                     "{}: grid_stride {}",
@@ -476,6 +478,6 @@ mod tests {
                 strided += usize::from(k.grid_stride);
             }
         }
-        assert!(strided >= 17, "{strided} grid-stride kernels");
+        assert!(strided >= 21, "{strided} grid-stride kernels");
     }
 }
