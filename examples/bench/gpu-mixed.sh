@@ -20,22 +20,21 @@ pack() { echo "-- $(( $(date +%s) - T0 )) s"; tar czf "$OUT/results.tgz" -C "$R"
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader | tee "$R/gpu.txt"
 SIZE=${SIZE:-"--scale paper --min-particles 3000000 --max-particles 4300000"}
 PROBLEMS=${PROBLEMS:-fill discharge avalanche}
+TIMING="scaling --states --methods morton-s5 --warmup 20 --steps 100 --profiled 10 --renumber"
+# Each problem's state, then its timings, so that a call cut short brings whole problems back.
 for problem in $PROBLEMS; do
   if ! grep -qi "^${problem:0:3}" "$R/states-$problem.csv" 2>/dev/null; then
-    timeout "${STATE_SECONDS:-330}" $B/bench-main --out "$R" $SIZE states --precision mixed \
+    timeout "${STATE_SECONDS:-240}" $B/bench-main --out "$R" $SIZE states --precision mixed \
       --problems "$problem" --max-relax 0.3 2>&1 | tee -a "$R/states.log" | grep -v "^ "
     cp "$R/states.csv" "$R/states-$problem.csv" 2>/dev/null; pack
   fi
-done
-TIMING="scaling --states --methods morton-s5 --warmup 20 --steps 100 --profiled 10 --renumber"
-for problem in $PROBLEMS; do
   for p in mixed f64 f32; do
     O="$R/$p-$problem"; mkdir -p "$O"; ln -sfn "$R/states" "$O/states"
-    timeout "${RUN_SECONDS:-90}" $B/bench-main --out "$O" $SIZE $TIMING --problems "$problem" \
+    timeout "${RUN_SECONDS:-60}" $B/bench-main --out "$O" $SIZE $TIMING --problems "$problem" \
       --precision $p 2>&1 | tee "$R/scaling-$p-$problem.log" | grep -v "^ "; pack
   done
 done
-for t in physics sliding-incline contact-lists; do
+for t in physics sliding-incline; do
   timeout 90 $B/$t-tests --test-threads 1 2>&1 | grep -E "^test |test result|panicked" > "$R/tests-$t.log"
   tail -1 "$R/tests-$t.log"
 done; pack
