@@ -3,7 +3,9 @@
 use dem_codegen::SpecError;
 
 /// Everything that can go wrong in the runtime, with the context a user needs to act on it.
+/// Non-exhaustive: later versions may add variants, so a `match` on it needs a wildcard arm.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum DemError {
     /// The OpenCL loader library itself could not be opened.
     #[error(
