@@ -548,13 +548,14 @@ impl Checkpoint {
                 "particle buffers do not match the particle count",
             ));
         }
-        let reals = |bytes: &[u8], precision: Precision| -> Vec<f64> {
-            match precision.real() {
-                Precision::F32 | Precision::Mixed => bytes
+        // Values of `width` bytes each (4: f32, 8: f64).
+        let reals = |bytes: &[u8], width: usize| -> Vec<f64> {
+            match width {
+                4 => bytes
                     .chunks_exact(4)
                     .map(|c| f64::from(f32::from_le_bytes([c[0], c[1], c[2], c[3]])))
                     .collect(),
-                Precision::F64 => bytes
+                _ => bytes
                     .chunks_exact(8)
                     .map(|c| f64::from_le_bytes(c.try_into().unwrap_or([0; 8])))
                     .collect(),
@@ -575,9 +576,9 @@ impl Checkpoint {
             seen[id] = true;
             slot_of[id] = slot;
         }
-        let pr = reals(&raw.pos_radius, precision.position());
-        let vel = reals(&raw.velocities, precision);
-        let om = reals(&raw.omegas, precision);
+        let pr = reals(&raw.pos_radius, pos);
+        let vel = reals(&raw.velocities, real);
+        let om = reals(&raw.omegas, real);
         let walls_copy = walls.clone();
         let saved_materials = materials.clone();
         let particles = (0..n)

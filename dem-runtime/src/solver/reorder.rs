@@ -57,13 +57,19 @@ pub(crate) fn plan_reorder(memory: &mut MemoryPlan, n: u64, interval: u64, preci
     memory.add("reorder", c, sorted_len(n), 4);
     memory.add("reorder_spare", c, n, 4);
     memory.add("reorder_bounds", c, 8, 4);
-    if precision.position() != precision.real() {
-        memory.add(POSITIONS_SPARE, c, n, 4 * precision.position().bytes());
+    if let Some(p) = positions_spare(precision) {
+        memory.add(POSITIONS_SPARE, c, n, 4 * p.bytes());
     }
 }
 
 /// The positions' spare buffer where they are wider than the reals (mixed mode).
 const POSITIONS_SPARE: &str = "reorder_positions";
+
+/// The precision of the positions' spare buffer, where `precision`'s positions are wider than
+/// its reals (mixed mode); `None` where `force_next` holds them.
+fn positions_spare(precision: Precision) -> Option<Precision> {
+    (precision.position() != precision.real()).then(|| precision.position())
+}
 
 /// The renumbering's buffers (with a reorder interval above 0).
 pub(crate) struct ReorderBuffers {
@@ -92,18 +98,18 @@ impl ReorderBuffers {
         if interval == 0 {
             return Ok(None);
         }
-        let positions = if precision.position() != precision.real() {
-            let p = precision.position();
-            let (len, category) = memory.planned(POSITIONS_SPARE, 4 * p.bytes())?;
-            Some(Real4Buffer::alloc(
-                device,
-                p,
-                POSITIONS_SPARE,
-                category,
-                len,
-            )?)
-        } else {
-            None
+        let positions = match positions_spare(precision) {
+            Some(p) => {
+                let (len, category) = memory.planned(POSITIONS_SPARE, 4 * p.bytes())?;
+                Some(Real4Buffer::alloc(
+                    device,
+                    p,
+                    POSITIONS_SPARE,
+                    category,
+                    len,
+                )?)
+            }
+            None => None,
         };
         Ok(Some(ReorderBuffers {
             keys: device.alloc_planned(memory, "reorder_keys")?,
