@@ -7,7 +7,6 @@
 
 typedef {{ prelude.real }} real;
 typedef {{ prelude.real }}3 real3;
-#define REAL_EPSILON {% if prelude.fp64 %}DBL_EPSILON{% else %}FLT_EPSILON{% endif %}
 typedef {{ prelude.real }}4 real4;
 // Positions (and lengths compared with them): `real`, except in mixed mode, whose positions are
 // 64-bit and whose arithmetic is 32-bit.

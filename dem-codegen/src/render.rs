@@ -102,8 +102,6 @@ struct PreludeView {
     /// The `REBUILD_*` word indices, from [`crate::rebuild_word`].
     rebuild_defines: String,
     real: &'static str,
-    /// `real` is `double`.
-    fp64: bool,
     /// The positions' scalar (`pos`): `real`'s, or `double` in mixed mode.
     pos: &'static str,
     /// `pos` is `double`.
@@ -122,7 +120,6 @@ impl PreludeView {
             guard_minimum_words: render_minimum_words_test(),
             rebuild_defines: crate::rebuild_word::render_rebuild_defines(),
             real: spec.precision.scalar(),
-            fp64: spec.precision.real() == Precision::F64,
             pos: spec.precision.position().scalar(),
             pos_fp64: spec.precision.uses_double(),
             fp64_pragma: spec.needs_fp64(),
