@@ -112,10 +112,21 @@ inline ulong dem_order_code(const pos4 p, const pos c, __global const int* bound
     dst[k] = src[dem_reordering(rebuild) ? reorder[k] : k];
 }
 
-{{ self.signature(kernels::DEM_GATHER_POS4) }} {
+// The positions in two passes through buffers the renumbering's rebuild rewrites: the centres
+// into `reference`, the radii into `force_next` (an array of at least n `pos`: a real4 is at
+// least as wide), then joined back in place.
+{{ self.signature(kernels::DEM_GATHER_POSITIONS) }} {
     const uint k = get_global_id(0);
-    if (k >= n) return;
-    dst[k] = src[dem_reordering(rebuild) ? reorder[k] : k];
+    if (k >= n || !dem_reordering(rebuild)) return;
+    const pos4 p = pos_radius[reorder[k]];
+    vstore3(p.xyz, k, reference);
+    ((__global pos*)radius_spare)[k] = p.w;
+}
+
+{{ self.signature(kernels::DEM_JOIN_POSITIONS) }} {
+    const uint k = get_global_id(0);
+    if (k >= n || !dem_reordering(rebuild)) return;
+    pos_radius[k] = (pos4)(vload3(k, reference), ((__global const pos*)radius_spare)[k]);
 }
 
 {{ self.signature(kernels::DEM_GATHER_UINT) }} {

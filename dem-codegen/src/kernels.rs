@@ -824,15 +824,32 @@ pub const DEM_GATHER_REAL4: KernelDecl = kernel(
     ],
 );
 
-/// Solver, renumbering: as [`DEM_GATHER_REAL4`] for a `pos4` array (the positions; in f32 and
-/// f64 the same type as `real4`).
-pub const DEM_GATHER_POS4: KernelDecl = kernel(
-    "dem_gather_pos4",
+/// Solver, renumbering, the positions' first half: `pos_radius[reorder[k]]` split into buffers
+/// that are dead at a renumbering (which forces a rebuild): the centre into `reference` (the
+/// skin lists' reference positions, rewritten by the rebuild) and the radius into `force_next`
+/// (rewritten by the forces), taken there as an array of `pos`. So the positions need no spare of
+/// their own, whatever their width. Nothing is written when the renumbering was not raised.
+pub const DEM_GATHER_POSITIONS: KernelDecl = kernel(
+    "dem_gather_positions",
     &[
         N,
         param("reorder", Reads(Uint)),
-        param("src", Reads(Pos4)),
-        param("dst", Writes(Pos4)),
+        POS_RADIUS,
+        param("reference", Writes(Pos3Packed)),
+        param("radius_spare", Writes(Real4)),
+        REBUILD,
+    ],
+);
+
+/// Solver, renumbering, the positions' second half: `pos_radius[k]` joined from what
+/// [`DEM_GATHER_POSITIONS`] wrote (nothing when the renumbering was not raised).
+pub const DEM_JOIN_POSITIONS: KernelDecl = kernel(
+    "dem_join_positions",
+    &[
+        N,
+        param("reference", Reads(Pos3Packed)),
+        param("radius_spare", Reads(Real4)),
+        param("pos_radius", Writes(Pos4)),
         REBUILD,
     ],
 );
@@ -933,7 +950,8 @@ pub const SOLVER_KERNELS: &[&KernelDecl] = &[
     &DEM_REORDER_KEYS,
     &DEM_REORDER_BITONIC,
     &DEM_GATHER_REAL4,
-    &DEM_GATHER_POS4,
+    &DEM_GATHER_POSITIONS,
+    &DEM_JOIN_POSITIONS,
     &DEM_GATHER_UINT,
 ];
 

@@ -195,14 +195,4 @@ impl Positions {
     pub(crate) fn arg(&self) -> Arg<'_> {
         self.buffer.arg()
     }
-
-    /// The buffer (for the solver's renumbering, which gathers it into a spare one).
-    pub(crate) fn buffer(&self) -> &Real4Buffer {
-        &self.buffer
-    }
-
-    /// The buffer, to exchange with a spare one of the same length after a gather.
-    pub(crate) fn buffer_mut(&mut self) -> &mut Real4Buffer {
-        &mut self.buffer
-    }
 }

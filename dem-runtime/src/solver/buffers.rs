@@ -268,12 +268,7 @@ impl SimulationPlan {
         };
         let ids: Vec<u32> = (0..scene.particles.len() as u32).collect();
         let particle_id = self.upload(device, "particle_id", &ids)?;
-        let reorder = ReorderBuffers::planned(
-            device,
-            &self.memory,
-            self.reorder_interval,
-            self.spec.precision,
-        )?;
+        let reorder = ReorderBuffers::planned(device, &self.memory, self.reorder_interval)?;
         Ok(SolverBuffers {
             masses,
             inertias,

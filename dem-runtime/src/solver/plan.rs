@@ -225,7 +225,7 @@ impl SimulationPlan {
         memory.add("skin_state", Category::Other, REBUILD_WORDS, 4);
         let pairs = materials::pair_table(&scene.materials, &scene.materials);
         memory.add("pair_table", Category::Other, pairs.len() as u64, real);
-        plan_reorder(&mut memory, n, options.reorder_interval, spec.precision);
+        plan_reorder(&mut memory, n, options.reorder_interval);
         if features.friction {
             plan_springs(&mut memory, n, entries, real3);
             memory.add("touched", Category::Contacts, n, 4);

@@ -154,18 +154,28 @@ impl Simulation {
             }
             block *= 2;
         }
-        // The gathers, each into the spare buffer of its kind, exchanged on the host.
+        // The positions in two passes (through the reference positions and `force_next`, which
+        // the renumbering's rebuild and the forces rewrite), back in place; then the other
+        // gathers, each into the spare buffer of its kind, exchanged on the host.
         let s = &mut self.state;
-        let Some(ReorderBuffers {
-            order,
-            spare,
-            positions,
-            ..
-        }) = &mut s.reorder
-        else {
+        let Some(ReorderBuffers { order, spare, .. }) = &mut s.reorder else {
             return Ok(());
         };
         let (order, rebuild) = (&*order, &s.skin_state);
+        let positions = |kernel: &DeclaredKernel| -> Result<()> {
+            let args = kernel.args(|name| match name {
+                "pos_radius" => Some(s.positions.arg()),
+                "reference" => Some(s.reference.arg()),
+                "radius_spare" => Some(s.forces_next.arg()),
+                "reorder" => Some(Arg::buf(order)),
+                "n" => Some(Arg::U32(n as u32)),
+                "rebuild" => Some(Arg::buf(rebuild)),
+                _ => None,
+            })?;
+            l.launch(kernel, &args, n as u64)
+        };
+        positions(&k.gather_positions)?;
+        positions(&k.join_positions)?;
         let gather = |kernel: &DeclaredKernel, src: Arg<'_>, dst: Arg<'_>| -> Result<()> {
             let args = kernel.args(|name| match name {
                 "src" => Some(src),
@@ -179,14 +189,6 @@ impl Simulation {
         };
         let real4 =
             |src: &Real4Buffer, dst: &Real4Buffer| gather(&k.gather_real4, src.arg(), dst.arg());
-        // The positions into their own spare where `force_next` is too narrow (mixed mode).
-        let positions_spare = positions.as_mut().unwrap_or(&mut s.forces_next);
-        gather(
-            &k.gather_pos4,
-            s.positions.buffer().arg(),
-            positions_spare.arg(),
-        )?;
-        swap(s.positions.buffer_mut(), positions_spare);
         real4(&s.velocities, &s.forces_next)?;
         swap(&mut s.velocities, &mut s.forces_next);
         if let Some(o) = &mut s.omegas {

@@ -7,11 +7,13 @@
 //! particles' lowest cell, ties by slot: a bitonic sort of the (code, slot) pairs, the same in
 //! every run and as fast for particles spread over a huge box as for a compact bed (a counting
 //! sort into ranges of the curve, tried first, put a whole cluster into one bucket there). Every per-particle array is gathered
-//! through it into a spare buffer of its kind, and the host exchanges the two: positions,
-//! velocities, angular velocities and the last forces and torques into `force_next` and
-//! `torque_next` (which the forces rewrite before anything reads them), the materials and the
-//! particle ids into a spare `uint` buffer. In mixed mode the positions (f64) are wider than
-//! `force_next` (f32) and have a spare of their own, `reorder_positions`. The saved lists (the
+//! through it into a spare buffer of its kind, and the host exchanges the two: velocities,
+//! angular velocities and the last forces and torques into `force_next` and `torque_next`
+//! (which the forces rewrite before anything reads them), the materials and the particle ids
+//! into a spare `uint` buffer. The positions, which are wider than the reals in mixed mode, are
+//! gathered in two passes through buffers the renumbering's rebuild rewrites (the centres into
+//! the reference positions, the radii into `force_next`) and joined back in place, so they need
+//! no spare of their own in any precision. The saved lists (the
 //! springs' and the wall contacts', kept in the old numbering) are read through the order by the
 //! remaps. `particle_id` holds each slot's particle: everything the host reads back
 //! ([`crate::solver::Simulation::state`], forces, pairs, guards, checkpoints) comes in id order, so users never
@@ -22,8 +24,8 @@
 //! the same steps and stay bit for bit the same.
 
 use dem_codegen::kernels::{
-    DEM_GATHER_POS4, DEM_GATHER_REAL4, DEM_GATHER_UINT, DEM_REORDER_BEGIN, DEM_REORDER_BITONIC,
-    DEM_REORDER_BOUNDS, DEM_REORDER_KEYS,
+    DEM_GATHER_POSITIONS, DEM_GATHER_REAL4, DEM_GATHER_UINT, DEM_JOIN_POSITIONS, DEM_REORDER_BEGIN,
+    DEM_REORDER_BITONIC, DEM_REORDER_BOUNDS, DEM_REORDER_KEYS,
 };
 use dem_codegen::{Features, Precision};
 use opencl3::program::Program;
@@ -32,7 +34,6 @@ use crate::cl::buffer::DeviceBuffer;
 use crate::cl::device::Device;
 use crate::cl::launch::DeclaredKernel;
 use crate::cl::memory::{Category, MemoryPlan};
-use crate::cl::real::Real4Buffer;
 use crate::error::Result;
 #[cfg(doc)]
 use crate::solver::options::SimulationOptions;
@@ -45,10 +46,10 @@ pub(crate) fn sorted_len(n: u64) -> u64 {
 
 /// Adds the renumbering's buffers to `memory` for `n` particles renumbered every `interval`
 /// steps (none for 0): the sort's keys and values (the order), a spare `uint` per particle for
-/// the gathers, the bounds, and in `precision` mixed a spare for the positions. (Each slot's
+/// the gathers and the bounds. (Each slot's
 /// particle id, `particle_id`, is planned with the particle state: a restored run may hold
 /// renumbered slots.)
-pub(crate) fn plan_reorder(memory: &mut MemoryPlan, n: u64, interval: u64, precision: Precision) {
+pub(crate) fn plan_reorder(memory: &mut MemoryPlan, n: u64, interval: u64) {
     if interval == 0 {
         return;
     }
@@ -57,18 +58,6 @@ pub(crate) fn plan_reorder(memory: &mut MemoryPlan, n: u64, interval: u64, preci
     memory.add("reorder", c, sorted_len(n), 4);
     memory.add("reorder_spare", c, n, 4);
     memory.add("reorder_bounds", c, 8, 4);
-    if let Some(p) = positions_spare(precision) {
-        memory.add(POSITIONS_SPARE, c, n, 4 * p.bytes());
-    }
-}
-
-/// The positions' spare buffer where they are wider than the reals (mixed mode).
-const POSITIONS_SPARE: &str = "reorder_positions";
-
-/// The precision of the positions' spare buffer, where `precision`'s positions are wider than
-/// its reals (mixed mode); `None` where `force_next` holds them.
-fn positions_spare(precision: Precision) -> Option<Precision> {
-    (precision.position() != precision.real()).then(|| precision.position())
 }
 
 /// The renumbering's buffers (with a reorder interval above 0).
@@ -78,8 +67,6 @@ pub(crate) struct ReorderBuffers {
     pub(crate) order: DeviceBuffer<u32>,
     /// The spare buffer the materials and the ids are gathered into.
     pub(crate) spare: DeviceBuffer<u32>,
-    /// The spare buffer the positions are gathered into where `force_next` cannot hold them.
-    pub(crate) positions: Option<Real4Buffer>,
     pub(crate) bounds: DeviceBuffer<i32>,
     /// Renumber every this many steps.
     pub(crate) interval: u64,
@@ -93,29 +80,14 @@ impl ReorderBuffers {
         device: &Device,
         memory: &MemoryPlan,
         interval: u64,
-        precision: Precision,
     ) -> Result<Option<ReorderBuffers>> {
         if interval == 0 {
             return Ok(None);
         }
-        let positions = match positions_spare(precision) {
-            Some(p) => {
-                let (len, category) = memory.planned(POSITIONS_SPARE, 4 * p.bytes())?;
-                Some(Real4Buffer::alloc(
-                    device,
-                    p,
-                    POSITIONS_SPARE,
-                    category,
-                    len,
-                )?)
-            }
-            None => None,
-        };
         Ok(Some(ReorderBuffers {
             keys: device.alloc_planned(memory, "reorder_keys")?,
             order: device.alloc_planned(memory, "reorder")?,
             spare: device.alloc_planned(memory, "reorder_spare")?,
-            positions,
             bounds: device.alloc_planned(memory, "reorder_bounds")?,
             interval,
             requested: None,
@@ -130,7 +102,8 @@ pub(crate) struct ReorderKernels {
     pub(crate) keys: DeclaredKernel,
     pub(crate) bitonic: DeclaredKernel,
     pub(crate) gather_real4: DeclaredKernel,
-    pub(crate) gather_pos4: DeclaredKernel,
+    pub(crate) gather_positions: DeclaredKernel,
+    pub(crate) join_positions: DeclaredKernel,
     pub(crate) gather_uint: DeclaredKernel,
 }
 
@@ -148,7 +121,8 @@ impl ReorderKernels {
             keys: k(&DEM_REORDER_KEYS)?,
             bitonic: k(&DEM_REORDER_BITONIC)?,
             gather_real4: k(&DEM_GATHER_REAL4)?,
-            gather_pos4: k(&DEM_GATHER_POS4)?,
+            gather_positions: k(&DEM_GATHER_POSITIONS)?,
+            join_positions: k(&DEM_JOIN_POSITIONS)?,
             gather_uint: k(&DEM_GATHER_UINT)?,
         })
     }
