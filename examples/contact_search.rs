@@ -34,6 +34,8 @@ enum HashArg {
 enum PrecisionArg {
     F32,
     F64,
+    /// Mixed precision's search: f64 positions, so f64's search program.
+    Mixed,
 }
 
 /// Contact search on a jittered cubic packing of equal spheres.
@@ -127,6 +129,7 @@ fn program() -> Result<()> {
     let precision = match args.precision {
         PrecisionArg::F32 => Precision::F32,
         PrecisionArg::F64 => Precision::F64,
+        PrecisionArg::Mixed => Precision::Mixed,
     };
     let margin = args.radius * 1.1;
     let extent = centres.last().map_or(0.0, |c| c[0]);
