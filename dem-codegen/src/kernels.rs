@@ -547,29 +547,28 @@ const WALL_SEARCH: [Param; 12] = [
     param_if("mesh_cell_items", Reads(Uint), Needs::Has(Meshes)),
 ];
 
+/// [`WALL_SEARCH`] followed by `rest` (`T` = 12 + `N`, checked when the constant is evaluated).
+const fn with_wall_search<const N: usize, const T: usize>(rest: [Param; N]) -> [Param; T] {
+    assert!(T == WALL_SEARCH.len() + N);
+    let mut all = [WALL_SEARCH[0]; T];
+    let mut k = 0;
+    while k < T {
+        all[k] = if k < WALL_SEARCH.len() {
+            WALL_SEARCH[k]
+        } else {
+            rest[k - WALL_SEARCH.len()]
+        };
+        k += 1;
+    }
+    all
+}
+
 /// Solver, at a rebuild: the wall candidates of each particle, counted.
 pub const DEM_COUNT_WALL_CONTACTS: KernelDecl = strided(KernelDecl {
     needs: Needs::Has(Walls),
     ..kernel(
         "dem_count_wall_contacts",
-        &[
-            WALL_SEARCH[0],
-            WALL_SEARCH[1],
-            WALL_SEARCH[2],
-            WALL_SEARCH[3],
-            WALL_SEARCH[4],
-            WALL_SEARCH[5],
-            WALL_SEARCH[6],
-            WALL_SEARCH[7],
-            WALL_SEARCH[8],
-            WALL_SEARCH[9],
-            WALL_SEARCH[10],
-            WALL_SEARCH[11],
-            param("wall_start", Writes(Uint)),
-            GUARDS,
-            SKIN,
-            REBUILD,
-        ],
+        &with_wall_search::<4, 16>([param("wall_start", Writes(Uint)), GUARDS, SKIN, REBUILD]),
     )
 });
 
@@ -579,25 +578,13 @@ pub const DEM_FILL_WALL_CONTACTS: KernelDecl = strided(KernelDecl {
     needs: Needs::Has(Walls),
     ..kernel(
         "dem_fill_wall_contacts",
-        &[
-            WALL_SEARCH[0],
-            WALL_SEARCH[1],
-            WALL_SEARCH[2],
-            WALL_SEARCH[3],
-            WALL_SEARCH[4],
-            WALL_SEARCH[5],
-            WALL_SEARCH[6],
-            WALL_SEARCH[7],
-            WALL_SEARCH[8],
-            WALL_SEARCH[9],
-            WALL_SEARCH[10],
-            WALL_SEARCH[11],
+        &with_wall_search::<5, 17>([
             param("wall_start", Reads(Uint)),
             param("wall_ids", Writes(Uint)),
             STORAGE,
             SKIN,
             REBUILD_RAISED,
-        ],
+        ]),
     )
 });
 
