@@ -24,8 +24,11 @@ pack() { echo "-- $(( $(date +%s) - T0 )) s"; tar czf "$OUT/results.tgz" -C "$R"
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader | tee "$R/gpu.txt"
 SIZE=${SIZE:-"--scale paper --min-particles 900000 --max-particles 1000000"}
 PROBLEMS=${PROBLEMS:-fill,discharge,avalanche}
-timeout "$STATE_SECONDS" $B/bench-prev --out "$R" $SIZE states --problems $PROBLEMS \
-  --max-relax 0.3 2>&1 | tee "$R/states.log" | grep -v "^ "; pack
+# SKIP_STATES=1 reuses the states of an earlier call on the same (still warm) machine.
+if [ -z "$SKIP_STATES" ]; then
+  timeout "$STATE_SECONDS" $B/bench-prev --out "$R" $SIZE states --problems $PROBLEMS \
+    --max-relax 0.3 2>&1 | tee -a "$R/states.log" | grep -v "^ "; pack
+fi
 TIMING="scaling --states --problems $PROBLEMS --methods morton-s5 --warmup 20 --steps 100 --profiled 10"
 for run in ${RUNS:-old main main-renumbered regs128 regs96 regs64 main-f32-renumbered}; do
   O=""
