@@ -5,7 +5,20 @@
 //! cargo run --release --example hopper -- discharge --from out/fill/fill.ckpt --out out/discharge
 //! cargo run --release --example hopper -- fill --radius 0.0175 --end-time 0.25   # the demo
 //! cargo run --release --example hopper -- fill --resume out/fill/fill.ckpt --out out/fill
+//! cargo run --release --example hopper -- fill --size 1 --until-rest 0.01 --end-time 3 --out out/fill
+//! cargo run --release --example hopper -- discharge --from out/fill/fill.ckpt --until-discharged 0.999 --duration 5 --out out/discharge
 //! ```
+//!
+//! Stop conditions, checked at every output (each CSV row), the end time (`--end-time`, a
+//! discharge's `--duration`) staying the cap: `--until-rest SPEED` stops the run once the
+//! particles' root-mean-square speed, sqrt(2 · kinetic energy / total mass), is below SPEED m/s,
+//! after it was at least SPEED at an earlier output (a fill starts at rest);
+//! `--until-discharged FRACTION` (discharge only, 0 < FRACTION <= 1) once that fraction of the
+//! particle mass is below the orifice. The run then ends as at its end time: its last CSV row,
+//! frame and checkpoint are written (`--resume` and `discharge --from` continue from them), it
+//! prints `stopped at rest at t = ... s: ...` or `stopped discharged at t = ... s: ...`, and exits
+//! with status 0. A bad value, or `--until-discharged` on a fill, is refused before anything is
+//! built.
 //!
 //! Output: a ParaView series (`<name>.pvd` with particle and wall `.vtp` files), a CSV time series
 //! (`<name>.csv`: time, kinetic energy, contacts, potential contacts, discharged mass, mass flow

@@ -12,6 +12,8 @@
 //!   `--hash`/`--table` with `--method ugm` are refused.
 //! * The interrupted row of a resumed CSV keeps its potential contacts.
 //! * Errors name the option typed, not the runtime's field (`--dt-fraction`, not `dt`).
+//! * The stop conditions `--until-rest` and `--until-discharged` are swept too (their runs:
+//!   `tests/stop_conditions.rs`).
 //!
 //! Longer than 600 lines: the sweep, the memory refusals, the folder rules and the resume rules
 //! share the run helpers at the top, and the sweep lists every option with its values.
@@ -254,6 +256,10 @@ fn every_numeric_option_at_extreme_values_is_a_clean_error_naming_it() {
         cases += sweep(base, "--device", &["99:99", "no such device", ""], |v| {
             !v.is_empty()
         });
+        // Any positive speed; the discharged fraction is a discharge's only.
+        cases += sweep(base, "--until-rest", &FLOATS, positive);
+        cases += sweep(base, "--until-discharged", &FLOATS, always);
+        cases += sweep(base, "--until-discharged", &["0.5", "1"], always);
     }
     cases += sweep(discharge, "--duration", &FLOATS, |v| {
         positive(v) || matches!(v, "1e300" | "1e-300" | "5e-324")
@@ -263,6 +269,13 @@ fn every_numeric_option_at_extreme_values_is_a_clean_error_naming_it() {
     cases += sweep(discharge, "--table", &INTEGERS, |v| {
         !matches!(v, "1000000000" | "5000000000")
     });
+    cases += sweep(discharge, "--until-rest", &FLOATS, positive);
+    // A fraction in (0, 1].
+    cases += sweep(discharge, "--until-discharged", &FLOATS, |v| {
+        !matches!(v, "1e-300" | "5e-324" | "1e-9")
+    });
+    cases += sweep(discharge, "--until-discharged", &["1.0000001", "2"], always);
+    cases += sweep(discharge, "--until-discharged", &["1", "0.5"], |_| false);
     assert!(cases >= 240, "{cases}");
     assert!(!Path::new(out).exists(), "nothing was written");
 }
@@ -302,6 +315,8 @@ fn the_sweep_covers_every_option_that_takes_a_number() {
         "--output-interval",
         "--checkpoint-interval",
         "--device",
+        "--until-rest",
+        "--until-discharged",
     ];
     let hopper = HopperCli::command();
     let fill = hopper.find_subcommand("fill").unwrap();
@@ -631,6 +646,7 @@ fn a_folder_holding_a_run_is_refused_unless_overwritten_or_resumed() {
         handle_signals: false,
         resume: false,
         overwrite: false,
+        until: Vec::new(),
     };
     let e = run(&mut sim, &c.scene.walls, &config, |_, _| Sample::default()).unwrap_err();
     assert!(matches!(e, DemError::RunExists { .. }), "{e}");

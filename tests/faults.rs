@@ -31,6 +31,7 @@ fn config(out: PathBuf, name: &str, end_time: f64) -> RunConfig {
         handle_signals: false,
         resume: false,
         overwrite: false,
+        until: Vec::new(),
     }
 }
 

@@ -54,6 +54,7 @@ fn config(out: PathBuf, end_time: f64, resume: bool) -> RunConfig {
         handle_signals: true,
         resume,
         overwrite: false,
+        until: Vec::new(),
     }
 }
 

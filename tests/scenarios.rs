@@ -27,6 +27,7 @@ fn config(name: &str, end_time: f64, output_every: u64, vtk: bool) -> RunConfig 
         handle_signals: false,
         resume: false,
         overwrite: false,
+        until: Vec::new(),
     }
 }
 

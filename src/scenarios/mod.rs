@@ -1,5 +1,6 @@
 //! The paper's benchmark problems (Section 4) as scenes, the run loop that writes their output
-//! (ParaView series, a CSV time series, a progress bar and a final checkpoint) into a folder that
+//! (ParaView series, a CSV time series, a progress bar and a final checkpoint) to an end time or
+//! a stop condition ([`Until`]) into a folder that
 //! holds no other run of the series unless told to replace or continue it, and the examples'
 //! command line ([`cli`]).
 
@@ -8,6 +9,8 @@ pub mod cli;
 pub mod hopper;
 mod output;
 mod run;
+mod stop;
 
 pub use output::{check_output, is_run_file, prepare_output, run_files};
 pub use run::{RunConfig, RunSummary, Sample, exit_status, run, stop_requested};
+pub use stop::{Stopped, Until};

@@ -10,6 +10,7 @@ use dem_runtime::{DemError, Result, Simulation, VtkSeries, Wall, write_atomicall
 use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::scenarios::output::{prepare_output, remove_stale};
+use crate::scenarios::stop::{Stopped, Until, first_met};
 
 /// How a scenario runs and what it writes.
 #[derive(Debug, Clone)]
@@ -49,6 +50,11 @@ pub struct RunConfig {
     /// [`is_run_file`](crate::scenarios::is_run_file), nothing else). Without it (or `resume`)
     /// a folder holding such a run is refused ([`DemError::RunExists`]).
     pub overwrite: bool,
+    /// Conditions that end the run before `end_time` (which stays its cap), checked at every
+    /// output, the run's first included: the first one met there ends the run with that output's
+    /// CSV row, frame and checkpoint, as at the end time, and is reported in
+    /// [`RunSummary::stopped_by`]. Empty: the run goes to `end_time`.
+    pub until: Vec<Until>,
 }
 
 /// The scenario's own measurements at an output time.
@@ -80,6 +86,11 @@ pub struct RunSummary {
     pub interrupted: bool,
     /// The number of the signal that stopped the run (`None` when none did).
     pub signal: Option<i32>,
+    /// The stop condition of [`RunConfig::until`] that ended the run before its end time, with
+    /// the time of the output where it was met and the value measured there (`None` when none
+    /// was met). The run completed what was asked: [`RunSummary::exit_status`] is `None`, unless
+    /// a signal came in the same step.
+    pub stopped_by: Option<Stopped>,
 }
 
 impl RunSummary {
@@ -95,8 +106,9 @@ impl RunSummary {
     }
 
     /// The exit status a program should end with after this run: `None` when it ran to its
-    /// end; after a signal, 128 + the signal's number ([`exit_status`]), as shells report a
-    /// process ended by that signal, so that scripts see the run is not complete.
+    /// end or a stop condition ended it ([`RunSummary::stopped_by`]); after a signal, 128 + the
+    /// signal's number ([`exit_status`]), as shells report a process ended by that signal, so
+    /// that scripts see the run is not complete.
     pub fn exit_status(&self) -> Option<i32> {
         self.signal.map(exit_status)
     }
@@ -108,7 +120,8 @@ pub fn exit_status(signal: i32) -> i32 {
     128 + signal
 }
 
-/// Runs `sim` to `config.end_time`, writing a CSV time series (and ParaView frames) every
+/// Runs `sim` to `config.end_time`, or until one of `config.until` is met at an output
+/// ([`RunSummary::stopped_by`]), writing a CSV time series (and ParaView frames) every
 /// `output_every` steps and at the end, and the checkpoint every `checkpoint_every` steps and at
 /// the end, with a progress bar showing simulated time, steps per second, the Cundall number
 /// (particles × steps per second), the skin lists' rebuilds per 1000 steps and the time left. `walls` are the scene's walls (for
@@ -128,15 +141,19 @@ pub fn exit_status(signal: i32) -> i32 {
 /// (`overwrite`), is refused before anything is written.
 ///
 /// # Errors
-/// [`DemError::OutputIsFile`] and [`DemError::RunExists`] for the folder; device errors, guards
-/// raised (contact overflows, [`DemError::Unstable`]) and I/O errors; the output written until
-/// then stays valid.
+/// [`DemError::InvalidInput`] for a stop condition's value ([`Until::check`]), before anything
+/// is written; [`DemError::OutputIsFile`] and [`DemError::RunExists`] for the folder; device
+/// errors, guards raised (contact overflows, [`DemError::Unstable`]) and I/O errors; the output
+/// written until then stays valid.
 pub fn run(
     sim: &mut Simulation,
     walls: &[Wall],
     config: &RunConfig,
     mut sample: impl FnMut(&dem_runtime::ParticleStates, &[f64]) -> Sample,
 ) -> Result<RunSummary> {
+    for until in &config.until {
+        until.check()?;
+    }
     let total = ((config.end_time - sim.time()) / sim.dt()).ceil().max(0.0) as u64;
     prepare_output(&config.out, &config.name, config.resume, config.overwrite)?;
     std::fs::create_dir_all(&config.out).map_err(|e| DemError::Io {
@@ -178,6 +195,7 @@ pub fn run(
         checkpoint: checkpoint.clone(),
         interrupted: false,
         signal: None,
+        stopped_by: None,
     };
     let mut output = |sim: &Simulation, summary: &mut RunSummary| -> Result<()> {
         let state = sim.state()?;
@@ -222,10 +240,20 @@ pub fn run(
     };
     let start = Instant::now();
     let rebuilds_before = sim.rebuilds()?;
+    // The total mass, summed in the order `sample` sees the masses (a discharge that is complete
+    // has all of it below the orifice, to the last bit).
+    let total_mass = |sim: &Simulation| sim.masses().iter().sum::<f64>();
     let mut stepped = 0;
     let result = (|| -> Result<()> {
         sim.check()?;
         output(sim, &mut summary)?;
+        summary.stopped_by = first_met(&config.until, &summary.rows, total_mass(sim));
+        // Met at the start (a resumed run already at rest): no step.
+        let total = if summary.stopped_by.is_some() {
+            0
+        } else {
+            total
+        };
         for step in 1..=total {
             sim.step()?;
             stepped = step;
@@ -239,15 +267,18 @@ pub fn run(
             if at_output {
                 sim.check()?;
                 output(sim, &mut summary)?;
+                summary.stopped_by = first_met(&config.until, &summary.rows, total_mass(sim));
                 let at_checkpoint = (config.checkpoint_every > 0
                     && absolute.is_multiple_of(config.checkpoint_every))
                     || step == total
-                    || stop;
+                    || stop
+                    || summary.stopped_by.is_some();
                 if at_checkpoint {
                     sim.checkpoint()?.write(&checkpoint)?;
                 }
             }
-            if step % 50 == 0 || step == total {
+            let met = summary.stopped_by.is_some();
+            if step % 50 == 0 || step == total || met {
                 // Measure what the device has done, not what was enqueued.
                 sim.device().finish()?;
                 let rate = step as f64 / start.elapsed().as_secs_f64().max(1e-9);
@@ -266,8 +297,11 @@ pub fn run(
                 summary.signal = signals.as_ref().and_then(Signals::received_signal);
                 break;
             }
+            if met {
+                break;
+            }
         }
-        if total == 0 {
+        if stepped == 0 {
             sim.checkpoint()?.write(&checkpoint)?;
         }
         sim.device().finish()

@@ -19,7 +19,8 @@ use crate::scenarios::{RunSummary, Sample, avalanche, hopper, run};
 /// What a run did.
 #[derive(Debug)]
 pub struct Outcome {
-    /// The run loop's summary ([`RunSummary::interrupted`]: a signal stopped it).
+    /// The run loop's summary ([`RunSummary::interrupted`]: a signal stopped it;
+    /// [`RunSummary::stopped_by`]: `--until-rest` or `--until-discharged` did).
     pub summary: RunSummary,
     /// Particles simulated.
     pub particles: usize,
@@ -223,6 +224,9 @@ fn report(sim: &Simulation, scenario: Scenario, summary: &RunSummary) {
                 _ => format!("--resume {}", summary.checkpoint.display()),
             }
         );
+    }
+    if let Some(stopped) = &summary.stopped_by {
+        say!("stopped {stopped}");
     }
     say!("{}", summary.throughput(sim.particle_count()));
     if let Some(last) = summary.rows.last() {

@@ -140,6 +140,18 @@ pub struct RunArgs {
     /// Simulated time between outputs (ParaView frame and CSV row), in s.
     #[arg(long, default_value_t = 0.02, allow_hyphen_values = true)]
     pub output_interval: f64,
+    /// Stop once the particles are at rest: their root-mean-square speed, sqrt(2 · kinetic
+    /// energy / total mass), is below SPEED (m/s) at an output, after it was at least SPEED at an
+    /// earlier one (a fill starts at rest). The end time (--end-time, --duration) stays the cap.
+    /// The last row, frame and checkpoint are written as at the end time, the run says which
+    /// condition stopped it and when, and exits with status 0.
+    #[arg(long, value_name = "SPEED", allow_hyphen_values = true)]
+    pub until_rest: Option<f64>,
+    /// Hopper discharge only: stop once the discharged mass (below the orifice, the CSV's
+    /// discharged_mass_kg) is at least FRACTION (0 < FRACTION <= 1) of the total particle mass at
+    /// an output; as --until-rest otherwise (with both, the first met stops the run).
+    #[arg(long, value_name = "FRACTION", allow_hyphen_values = true)]
+    pub until_discharged: Option<f64>,
     /// Simulated time between checkpoints (`<out>/<name>.ckpt`, overwritten), in s; written at
     /// the next output, only after the guards passed. 0: only at the end and on SIGINT/SIGTERM
     /// (default: every output).
@@ -176,9 +188,10 @@ pub struct RunArgs {
 const AFTER_HELP: &str = "Everything typed is checked before the scene is built: a value out of \
 range, options that contradict each other or the checkpoint a run continues, an --out that \
 holds an earlier run of the series (see --overwrite, --resume) or is a file, and sizes beyond \
-the host's or the device's memory are errors naming the option. Exit status: 0; 1 after an \
-error; 2 for what the parser refuses; after a signal stopped the run (its checkpoint \
-continues it), 128 + the signal's number: 130 for SIGINT, 143 for SIGTERM.";
+the host's or the device's memory are errors naming the option. Exit status: 0 (also when \
+--until-rest or --until-discharged stopped the run); 1 after an error; 2 for what the parser \
+refuses; after a signal stopped the run (its checkpoint continues it), 128 + the signal's \
+number: 130 for SIGINT, 143 for SIGTERM.";
 
 /// Hopper fill and discharge.
 #[derive(Debug, Parser)]

@@ -12,7 +12,7 @@ use dem_runtime::{
 
 use super::RunArgs;
 use super::search::{Continued, search_options, search_text, typed_search};
-use crate::scenarios::{RunConfig, avalanche, hopper};
+use crate::scenarios::{RunConfig, Until, avalanche, hopper};
 
 /// Most steps a run may take: 2^53, so that step counts and times stay exact in f64.
 pub const MAX_STEPS: f64 = 9_007_199_254_740_992.0;
@@ -144,6 +144,7 @@ impl std::fmt::Debug for Prepared {
             .field("search", &self.plan.spec().method)
             .field("dt", &self.options.dt)
             .field("end_time", &self.config.end_time)
+            .field("until", &self.config.until)
             .field("out", &self.config.out)
             .field("host_bytes", &self.host_bytes)
             .field("notes", &self.notes)
@@ -234,8 +235,9 @@ pub(crate) fn refused(option: impl Into<String>, error: DemError) -> DemError {
 }
 
 impl RunArgs {
-    /// The numbers that need no scene.
-    pub(crate) fn check_numbers(&self) -> Result<()> {
+    /// The numbers that need no scene, and the stop conditions `scenario` has.
+    pub(crate) fn check_numbers(&self, scenario: Scenario) -> Result<()> {
+        self.check_until(scenario)?;
         if let Some(f) = self.dt_fraction
             && !(f > 0.0 && f.is_finite())
         {
@@ -278,6 +280,50 @@ impl RunArgs {
         Ok(())
     }
 
+    /// `--until-rest` and `--until-discharged`: in range, and the latter on a discharge only.
+    fn check_until(&self, scenario: Scenario) -> Result<()> {
+        if let Some(f) = self.until_discharged {
+            if scenario != Scenario::Discharge {
+                return Err(invalid(
+                    "--until-discharged",
+                    num(f),
+                    format!(
+                        "only a hopper discharge has a discharged mass (the mass below the \
+                         orifice), not {}: leave --until-discharged out (--until-rest stops any \
+                         run at rest)",
+                        scenario.noun()
+                    ),
+                ));
+            }
+            if !(f > 0.0 && f <= 1.0) {
+                return Err(invalid(
+                    "--until-discharged",
+                    num(f),
+                    "must be a fraction of the total particle mass in (0, 1]",
+                ));
+            }
+        }
+        if let Some(v) = self.until_rest
+            && !(v > 0.0 && v.is_finite())
+        {
+            return Err(invalid(
+                "--until-rest",
+                num(v),
+                "must be a positive, finite root-mean-square speed in m/s",
+            ));
+        }
+        Ok(())
+    }
+
+    /// The stop conditions asked for (checked by [`RunArgs::check_numbers`]).
+    fn until(&self) -> Vec<Until> {
+        let rest = self.until_rest.map(|speed| Until::Rest { speed });
+        let discharged = self
+            .until_discharged
+            .map(|fraction| Until::Discharged { fraction });
+        rest.into_iter().chain(discharged).collect()
+    }
+
     /// The `--dt-fraction` as typed, or the default's.
     fn fraction_text(&self, scenario: Scenario) -> String {
         match self.dt_fraction {
@@ -306,6 +352,7 @@ impl RunArgs {
             handle_signals: true,
             resume,
             overwrite: self.overwrite,
+            until: self.until(),
         }
     }
 }

@@ -198,7 +198,7 @@ impl<'a> Request<'a> {
 pub(crate) fn fill(a: &FillArgs, host: &HostMemory) -> Result<Prepared> {
     let r = &a.run;
     let scenario = Scenario::Fill;
-    r.check_numbers()?;
+    r.check_numbers(scenario)?;
     check_folder(r, scenario, r.resume.as_deref().map(|p| ("--resume", p)))?;
     let end = (a.end_time, "--end-time", a.end_time);
     let request = match &r.resume {
@@ -252,7 +252,7 @@ pub(crate) fn fill(a: &FillArgs, host: &HostMemory) -> Result<Prepared> {
 pub(crate) fn discharge(a: &DischargeArgs, host: &HostMemory) -> Result<Prepared> {
     let r = &a.run;
     let scenario = Scenario::Discharge;
-    r.check_numbers()?;
+    r.check_numbers(scenario)?;
     if let Some(path) = &r.resume {
         return Err(invalid(
             "--resume",
@@ -402,7 +402,7 @@ fn avalanche_block(a: &AvalancheCli) -> Result<(usize, f64, String)> {
 pub(crate) fn avalanche(a: &AvalancheCli, host: &HostMemory) -> Result<Prepared> {
     let r = &a.run;
     let scenario = Scenario::Avalanche;
-    r.check_numbers()?;
+    r.check_numbers(scenario)?;
     check_folder(r, scenario, r.resume.as_deref().map(|p| ("--resume", p)))?;
     let end = (a.end_time, "--end-time", a.end_time);
     let request = match &r.resume {
