@@ -11,9 +11,12 @@
 //! * [`scenarios`]: the paper's hopper fill, hopper discharge and avalanche, their run loop, and
 //!   the command line of their examples;
 //! * [`render`]: a small headless renderer of particles and walls to PNG;
-//! * [`cli`]: how the scenario programs end (errors as messages, not backtraces).
+//! * [`cli`]: how the scenario programs end (errors as messages, not backtraces);
+//! * [`distributed`]: one simulation over many ranks (domain decomposition, migration, ghosts;
+//!   MPI with the cargo feature `mpi`).
 
 pub mod cli;
+pub mod distributed;
 pub mod render;
 pub mod scenarios;
 

@@ -5,7 +5,11 @@
 //!   replace the demo's arguments.
 //! * `cargo xtask test` installs what is missing (PoCL, cargo-insta), then runs formatting,
 //!   clippy with `-D warnings`, the whole test suite with `cargo insta test --check`, and every
-//!   benchmark subcommand at its smallest (`examples/bench`).
+//!   benchmark subcommand at its smallest (`examples/bench`), then the MPI tests (`--features
+//!   mpi`: clippy, and `tests/mpi_contacts.rs` on 1 rank and under `mpirun -n 2` and
+//!   `-n 4 --oversubscribe`; Open MPI and libclang installed through apt when missing).
+//!
+//! * `cargo xtask mpi` runs only the MPI tests.
 //!
 //! Set `DEM_NO_INSTALL=1` to forbid installing anything (the task then fails with a message).
 
@@ -22,11 +26,15 @@ fn main() -> ExitCode {
             .and_then(|()| ensure_cargo_insta())
             .and_then(|()| test(&rest)),
         "setup" => ensure_opencl().and_then(|()| ensure_cargo_insta()),
+        "mpi" => ensure_opencl()
+            .and_then(|()| ensure_mpi())
+            .and_then(|()| mpi_tests()),
         _ => {
             eprintln!(
-                "usage: cargo xtask <demo [ARGS] | test | setup>\n  \
+                "usage: cargo xtask <demo [ARGS] | test | mpi | setup>\n  \
                  demo   run the small hopper fill demo (installs PoCL when no OpenCL driver is found)\n  \
                  test   fmt, clippy -D warnings, cargo insta test --check (installs what is missing)\n  \
+                 mpi    only the MPI tests (installs Open MPI when missing)\n  \
                  setup  only install what is missing"
             );
             return ExitCode::from(2);
@@ -92,7 +100,87 @@ fn test(args: &[String]) -> Result<(), String> {
         return run(&mut cmd);
     }
     run(&mut cmd)?;
-    bench_smoke()
+    bench_smoke()?;
+    ensure_mpi()?;
+    mpi_tests()
+}
+
+/// The apt packages of the `mpi` feature: Open MPI (its `mpirun` and headers) and libclang
+/// (the `mpi` crate's bindings are generated at build time).
+const MPI_PACKAGES: [&str; 3] = ["openmpi-bin", "libopenmpi-dev", "libclang-dev"];
+
+/// Whether apt has installed `package`.
+fn package_installed(package: &str) -> bool {
+    Command::new("dpkg-query")
+        .args(["-W", "-f=${Status}", package])
+        .output()
+        .is_ok_and(|o| String::from_utf8_lossy(&o.stdout).contains("install ok installed"))
+}
+
+fn ensure_mpi() -> Result<(), String> {
+    let missing: Vec<&str> = MPI_PACKAGES
+        .iter()
+        .copied()
+        .filter(|p| !package_installed(p))
+        .collect();
+    if missing.is_empty() {
+        return Ok(());
+    }
+    eprintln!("xtask: installing MPI for the `mpi` feature's tests through apt: {missing:?}");
+    apt_install(&missing)
+}
+
+/// The `mpi` feature: clippy over it, and the contact sets over 1, 2 and 4 ranks (PoCL's CPU
+/// device on every rank; four ranks oversubscribe a 2-core machine).
+fn mpi_tests() -> Result<(), String> {
+    run(cargo().args([
+        "clippy",
+        "-p",
+        "dem",
+        "--features",
+        "mpi",
+        "--all-targets",
+        "--",
+        "-D",
+        "warnings",
+    ]))?;
+    let built = cargo()
+        .args([
+            "test",
+            "--features",
+            "mpi",
+            "--test",
+            "mpi_contacts",
+            "--no-run",
+            "--message-format=json",
+        ])
+        .output()
+        .map_err(|e| format!("cargo test --no-run: {e}"))?;
+    if !built.status.success() {
+        return Err(format!(
+            "building tests/mpi_contacts.rs failed:\n{}",
+            String::from_utf8_lossy(&built.stderr)
+        ));
+    }
+    let stdout = String::from_utf8_lossy(&built.stdout);
+    let program = stdout
+        .lines()
+        .filter(|l| l.contains("\"name\":\"mpi_contacts\""))
+        .find_map(|l| {
+            let at = l.find("\"executable\":\"")? + "\"executable\":\"".len();
+            Some(l[at..].split('"').next()?.to_string())
+        })
+        .ok_or("no executable of tests/mpi_contacts.rs in cargo's output")?;
+    run(&mut Command::new(&program))?;
+    for ranks in [&["-n", "2"][..], &["-n", "4", "--oversubscribe"]] {
+        run(Command::new("mpirun")
+            .args(ranks)
+            .arg(&program)
+            // Containers and CI run as root, which Open MPI refuses unless told.
+            .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+            .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1"))?;
+    }
+    Ok(())
 }
 
 /// Every benchmark subcommand at its smallest, on whatever device there is (PoCL in CI), so the

@@ -1,0 +1,28 @@
+//! One simulation over many ranks (issue 17, first part): spatial domain decomposition,
+//! particle migration, ghost layers and the contact search over them.
+//!
+//! Each rank owns the particles of one region of space ([`Decomposition`]: recursive coordinate
+//! bisection balanced by particle count; the outer regions reach to infinity, as the infinite
+//! grid does) and holds as ghosts the particles of other ranks within the contact reach of its
+//! region (largest diameter plus skin). The ranks talk through [`Collective`]: [`Serial`] is one
+//! process and needs no MPI; `Mpi` (cargo feature `mpi`, off by default; Open MPI through the
+//! `mpi` crate) is one rank per process under `mpirun`. Host staging throughout: OpenCL has no
+//! GPU-aware MPI.
+//!
+//! Built so far: the decomposition, migration of particles to their owners, the ghost layer,
+//! and the contact pairs of a distributed set ([`contact_pairs`]), equal to the single-rank
+//! search's (`tests/mpi_contacts.rs`, run under `mpirun -n 2` and `-n 4` in CI). Not yet built:
+//! stepping over ranks (the ghosts' state each step, migration carrying springs and wall
+//! contacts), rebalancing, checkpoints and output over ranks.
+
+pub mod collective;
+pub mod decomposition;
+pub mod exchange;
+#[cfg(feature = "mpi")]
+pub mod mpi;
+
+pub use collective::{Collective, Serial};
+pub use decomposition::{Decomposition, Region};
+pub use exchange::{Record, contact_pairs, ghosts, migrate};
+#[cfg(feature = "mpi")]
+pub use mpi::Mpi;
