@@ -11,7 +11,7 @@
 # --no-run`, from target/release/deps), the OpenCL files of ../shared/device in .device. Then call
 # the device tool with carry [".device"] and command `bash examples/bench/gpu-mixed.sh`.
 # A second call on the same warm machine reuses the states. SIZE, PROBLEMS, STATE_SECONDS and
-# RUN_SECONDS override the defaults. Results come back as $OUT/results.tgz (packed after every
+# RUN_SECONDS override the defaults; TESTS=0 skips the test binaries. Results come back as $OUT/results.tgz (packed after every
 # step; the checkpoints stay behind).
 . .device/opencl-env.sh
 export DEM_DEVICE=nvidia
@@ -34,6 +34,7 @@ for problem in $PROBLEMS; do
       --precision $p 2>&1 | tee "$R/scaling-$p-$problem.log" | grep -v "^ "; pack
   done
 done
+[ "${TESTS:-1}" = 0 ] && exit 0
 for t in physics sliding-incline; do
   timeout 90 $B/$t-tests --test-threads 1 2>&1 | grep -E "^test |test result|panicked" > "$R/tests-$t.log"
   tail -1 "$R/tests-$t.log"
