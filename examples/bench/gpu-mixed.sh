@@ -11,8 +11,8 @@
 # --no-run`, from target/release/deps), the OpenCL files of ../shared/device in .device. Then call
 # the device tool with carry [".device"] and command `bash examples/bench/gpu-mixed.sh`.
 # A second call on the same warm machine reuses the states. SIZE, PROBLEMS, STATE_SECONDS and
-# RUN_SECONDS override the defaults; TESTS=0 skips the test binaries. Results come back as $OUT/results.tgz (packed after every
-# step; the checkpoints stay behind).
+# RUN_SECONDS override the defaults; TESTS=0 skips the test binaries. Results come back as
+# $OUT/results.tgz (packed after every step; the checkpoints stay behind).
 . .device/opencl-env.sh
 export DEM_DEVICE=nvidia
 R=/tmp/results16; mkdir -p "$R"; B=.device/bin; T0=$(date +%s)
