@@ -1,6 +1,6 @@
 //! The rebuild word of the skin lists: a small `uint` buffer that the device kernels and the
 //! host share. Its word indices are named once here; the prelude gets them as `REBUILD_*`
-//! defines ([`render_rebuild_defines`]), the runtime reads and writes the buffer with the same
+//! defines (`render_rebuild_defines`), the runtime reads and writes the buffer with the same
 //! constants.
 
 /// The lists are rebuilt in this step (raised by the drift and the wall motion).

@@ -78,7 +78,8 @@ pub use search::plan::SearchPlan;
 pub use search::positions::Positions;
 pub use solver::Simulation;
 pub use solver::options::{
-    PLANNED_ENTRIES_PER_PARTICLE, PLANNED_WALL_ENTRIES_PER_PARTICLE, SimulationOptions,
+    DEFAULT_REORDER_INTERVAL, PLANNED_ENTRIES_PER_PARTICLE, PLANNED_WALL_ENTRIES_PER_PARTICLE,
+    SimulationOptions,
 };
 pub use solver::plan::SimulationPlan;
 pub use solver::readback::ContactCounts;

@@ -2,7 +2,7 @@
 //! quantity's name, units and scale (the values at its two ends).
 //!
 //! It sits in a white panel in the top-left corner, drawn over the scene, in the built-in bitmap
-//! font ([`super::font`]) at a size that grows with the image (one font pixel per image pixel up
+//! font (`super::font`) at a size that grows with the image (one font pixel per image pixel up
 //! to 599 pixels on the shorter side, two up to 899, and so on):
 //!
 //! ```text
@@ -142,7 +142,7 @@ impl Image {
     /// Draws `legend` in the top-left corner, over what is there: a white panel with the
     /// simulated time, the quantity's name and units, a colour bar running through the colour
     /// map (viridis) from `legend.min` on the left to `legend.max` on the right, and those two
-    /// values under its ends (see the [module docs](super::legend)). What does not fit a small
+    /// values under its ends (laid out as `render::legend` describes). What does not fit a small
     /// image is clipped.
     pub fn draw_legend(&mut self, legend: &Legend) {
         let layout = layout(legend, self.width, self.height);

@@ -308,7 +308,7 @@ impl AvalancheCli {
 /// returns the exit status: 0; 1 after an error (its message and causes printed to standard
 /// error, no backtrace whatever `RUST_BACKTRACE` says: [`crate::cli::report`]); after a signal
 /// stopped the run (its checkpoint continues it), 128 + the signal's number as a shell reports a
-/// process ended by it: 130 for SIGINT, 143 for SIGTERM ([`RunSummary::exit_status`]).
+/// process ended by it: 130 for SIGINT, 143 for SIGTERM ([`RunSummary::exit_status`](crate::scenarios::RunSummary::exit_status)).
 pub fn main(prepare: impl FnOnce(&HostMemory) -> Result<Prepared, DemError>) -> i32 {
     let host = HostMemory::detect();
     match prepare(&host).and_then(Prepared::execute) {
