@@ -4,11 +4,11 @@
 //!   then runs a small hopper fill (the `hopper` example) in release mode; `ARGS`, when given,
 //!   replace the demo's arguments.
 //! * `cargo xtask test` installs what is missing (PoCL, cargo-insta), then runs formatting,
-//!   clippy with `-D warnings`, the API docs with `-D warnings`, the whole test suite with `cargo insta test --check`, and every
-//!   benchmark subcommand at its smallest (`examples/bench`), then the MPI tests (`--features
-//!   mpi`: clippy, and `tests/mpi_contacts.rs` on 1 rank and under `mpirun -n 2` and
-//!   `-n 4 --oversubscribe`; Open MPI and libclang installed through apt when missing).
-//!
+//!   clippy with `-D warnings`, the API docs with `-D warnings`, the whole test suite with
+//!   `cargo insta test --check`, and every benchmark subcommand at its smallest
+//!   (`examples/bench`), then the MPI tests (`--features mpi`: clippy, and
+//!   `tests/mpi_contacts.rs` on 1 rank and under `mpirun -n 2` and `-n 4 --oversubscribe`; Open
+//!   MPI and libclang installed through apt when missing).
 //! * `cargo xtask mpi` runs only the MPI tests.
 //!
 //! Set `DEM_NO_INSTALL=1` to forbid installing anything (the task then fails with a message).
