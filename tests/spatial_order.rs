@@ -415,3 +415,40 @@ fn storage_growth_during_renumbering_changes_nothing() {
         assert_eq!(tight_forces, roomy_forces);
     }
 }
+
+/// The states a distributed run writes into its ghosts (`Simulation::overwrite_particles`) land
+/// on their particle ids in a renumbered run, exactly, in every precision; a range past the
+/// particles is a typed error naming the field.
+#[test]
+fn overwritten_particles_land_on_their_ids() {
+    let device = Device::from_env().expect("an OpenCL device (PoCL in CI)");
+    for precision in [Precision::F64, Precision::F32, Precision::Mixed] {
+        let mut rng = Rng::new(0x0E2E_0717);
+        let scene = cloud(&mut rng);
+        let n = scene.particles.len();
+        let mut moved = Simulation::new(&device, &scene, &options(precision, 3)).unwrap();
+        for _ in 0..7 {
+            moved.step().unwrap();
+        }
+        let all: Vec<usize> = (0..n).collect();
+        let states = moved.particle_overwrites(&all).unwrap();
+        let mut fresh = Simulation::new(&device, &scene, &options(precision, 3)).unwrap();
+        for _ in 0..4 {
+            fresh.step().unwrap(); // renumbered at step 3: its slots are not its ids
+        }
+        fresh.overwrite_particles(10, &states[10..]).unwrap();
+        let got = fresh.particle_overwrites(&all).unwrap();
+        assert_eq!(
+            got[10..],
+            states[10..],
+            "{precision:?}: the overwritten particles"
+        );
+        assert_ne!(
+            got[..10],
+            states[..10],
+            "{precision:?}: the others kept their states"
+        );
+        let past = fresh.overwrite_particles(n - 1, &states[..2]).unwrap_err();
+        assert!(past.to_string().contains("first"), "{past}");
+    }
+}

@@ -81,5 +81,6 @@ pub use solver::options::{
     DEFAULT_REORDER_INTERVAL, PLANNED_ENTRIES_PER_PARTICLE, PLANNED_WALL_ENTRIES_PER_PARTICLE,
     SimulationOptions,
 };
+pub use solver::overwrite::ParticleOverwrite;
 pub use solver::plan::SimulationPlan;
 pub use solver::readback::ContactCounts;

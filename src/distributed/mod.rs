@@ -10,19 +10,23 @@
 //! GPU-aware MPI.
 //!
 //! Built so far: the decomposition, migration of particles to their owners, the ghost layer,
-//! and the contact pairs of a distributed set ([`contact_pairs`]), equal to the single-rank
-//! search's (`tests/mpi_contacts.rs`, run under `mpirun -n 2` and `-n 4` in CI). Not yet built:
-//! stepping over ranks (the ghosts' state each step, migration carrying springs and wall
-//! contacts), rebalancing, checkpoints and output over ranks.
+//! the contact pairs of a distributed set ([`contact_pairs`], equal to the single-rank search's:
+//! `tests/mpi_contacts.rs`), and stepping over ranks while no rank rebuilds its lists
+//! ([`RankSimulation`], equal to the single-rank run to rounding: `tests/mpi_stepping.rs`; both
+//! run under `mpirun -n 2` and `-n 4` in CI). Not yet built: migration at rebuilds (carrying
+//! springs and wall contacts), rebalancing, checkpoints and output over ranks
+//! (docs/design-distributed.md).
 
 pub mod collective;
 pub mod decomposition;
 pub mod exchange;
 #[cfg(feature = "mpi")]
 pub mod mpi;
+pub mod simulation;
 
 pub use collective::{Collective, Serial};
 pub use decomposition::{Decomposition, Region};
 pub use exchange::{Record, contact_pairs, ghosts, migrate};
 #[cfg(feature = "mpi")]
 pub use mpi::Mpi;
+pub use simulation::{DistributedError, RankSimulation};

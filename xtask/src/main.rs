@@ -7,8 +7,8 @@
 //!   clippy with `-D warnings`, the API docs with `-D warnings`, the whole test suite with
 //!   `cargo insta test --check`, and every benchmark subcommand at its smallest
 //!   (`examples/bench`), then the MPI tests (`--features mpi`: clippy, and
-//!   `tests/mpi_contacts.rs` on 1 rank and under `mpirun -n 2` and `-n 4 --oversubscribe`; Open
-//!   MPI and libclang installed through apt when missing).
+//!   `tests/mpi_contacts.rs` and `tests/mpi_stepping.rs` on 1 rank and under `mpirun -n 2` and
+//!   `-n 4 --oversubscribe`; Open MPI and libclang installed through apt when missing).
 //! * `cargo xtask mpi` runs only the MPI tests.
 //!
 //! Set `DEM_NO_INSTALL=1` to forbid installing anything (the task then fails with a message).
@@ -109,6 +109,34 @@ fn test(args: &[String]) -> Result<(), String> {
     mpi_tests()
 }
 
+/// The executable of the test program `tests/<name>.rs`, built with the `mpi` feature.
+fn mpi_test_program(name: &str) -> Result<String, String> {
+    let built = cargo()
+        .args(["test", "--features", "mpi", "--test", name, "--no-run"])
+        .arg("--message-format=json")
+        .output()
+        .map_err(|e| format!("cargo test --no-run: {e}"))?;
+    if !built.status.success() {
+        return Err(format!(
+            "building tests/{name}.rs failed:\n{}",
+            String::from_utf8_lossy(&built.stderr)
+        ));
+    }
+    let stdout = String::from_utf8_lossy(&built.stdout);
+    let target = format!("\"name\":\"{name}\"");
+    let key = "\"executable\":\"";
+    stdout
+        .lines()
+        .filter(|l| l.contains(&target))
+        .find_map(|l| {
+            let at = l.find(key)? + key.len();
+            Some(l[at..].split('"').next()?.to_string())
+        })
+        .ok_or(format!(
+            "no executable of tests/{name}.rs in cargo's output"
+        ))
+}
+
 /// The apt packages of the `mpi` feature: Open MPI (its `mpirun` and headers) and libclang
 /// (the `mpi` crate's bindings are generated at build time).
 const MPI_PACKAGES: [&str; 3] = ["openmpi-bin", "libopenmpi-dev", "libclang-dev"];
@@ -134,8 +162,9 @@ fn ensure_mpi() -> Result<(), String> {
     apt_install(&missing)
 }
 
-/// The `mpi` feature: clippy over it, and the contact sets over 1, 2 and 4 ranks (PoCL's CPU
-/// device on every rank; four ranks oversubscribe a 2-core machine).
+/// The `mpi` feature: clippy over it, and its test programs (`tests/mpi_*.rs`: the contact sets
+/// and the stepping) on 1, 2 and 4 ranks (PoCL's CPU device on every rank; four ranks
+/// oversubscribe a 2-core machine).
 fn mpi_tests() -> Result<(), String> {
     run(cargo().args([
         "clippy",
@@ -148,41 +177,17 @@ fn mpi_tests() -> Result<(), String> {
         "-D",
         "warnings",
     ]))?;
-    let built = cargo()
-        .args([
-            "test",
-            "--features",
-            "mpi",
-            "--test",
-            "mpi_contacts",
-            "--no-run",
-            "--message-format=json",
-        ])
-        .output()
-        .map_err(|e| format!("cargo test --no-run: {e}"))?;
-    if !built.status.success() {
-        return Err(format!(
-            "building tests/mpi_contacts.rs failed:\n{}",
-            String::from_utf8_lossy(&built.stderr)
-        ));
-    }
-    let stdout = String::from_utf8_lossy(&built.stdout);
-    let program = stdout
-        .lines()
-        .filter(|l| l.contains("\"name\":\"mpi_contacts\""))
-        .find_map(|l| {
-            let at = l.find("\"executable\":\"")? + "\"executable\":\"".len();
-            Some(l[at..].split('"').next()?.to_string())
-        })
-        .ok_or("no executable of tests/mpi_contacts.rs in cargo's output")?;
-    run(&mut Command::new(&program))?;
-    for ranks in [&["-n", "2"][..], &["-n", "4", "--oversubscribe"]] {
-        run(Command::new("mpirun")
-            .args(ranks)
-            .arg(&program)
-            // Containers and CI run as root, which Open MPI refuses unless told.
-            .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
-            .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1"))?;
+    for test in ["mpi_contacts", "mpi_stepping"] {
+        let program = mpi_test_program(test)?;
+        run(&mut Command::new(&program))?;
+        for ranks in [&["-n", "2"][..], &["-n", "4", "--oversubscribe"]] {
+            run(Command::new("mpirun")
+                .args(ranks)
+                .arg(&program)
+                // Containers and CI run as root, which Open MPI refuses unless told.
+                .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+                .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1"))?;
+        }
     }
     Ok(())
 }

@@ -12,6 +12,7 @@
 pub(crate) mod buffers;
 pub(crate) mod build;
 pub(crate) mod options;
+pub(crate) mod overwrite;
 pub(crate) mod plan;
 pub(crate) mod readback;
 pub(crate) mod renumber;

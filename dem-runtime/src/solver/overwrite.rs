@@ -1,0 +1,132 @@
+//! Particle states written from the host between steps: what a rank of a distributed run does
+//! to its ghosts after every step (`dem::distributed`), so that their next kick and drift repeat
+//! their owners' arithmetic.
+
+use crate::error::{DemError, Result};
+use crate::solver::Simulation;
+use crate::solver::reorder::by_id;
+
+/// A particle's state between two steps, as the next step reads it.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ParticleOverwrite {
+    /// Centre in m.
+    pub position: [f64; 3],
+    /// Velocity in m/s.
+    pub velocity: [f64; 3],
+    /// Angular velocity in rad/s (ignored without rotation).
+    pub angular_velocity: [f64; 3],
+    /// Force of the last step in N, which the next kick reads.
+    pub force: [f64; 3],
+    /// Torque of the last step in N·m (ignored without rotation).
+    pub torque: [f64; 3],
+}
+
+impl Simulation {
+    /// The torque on each particle of the last step, in id order (zero without rotation).
+    ///
+    /// # Errors
+    /// A transfer failure.
+    pub fn torques(&self) -> Result<Vec<[f64; 3]>> {
+        self.require_settled()?;
+        let Some(torques) = &self.state.torques else {
+            return Ok(vec![[0.0; 3]; self.n as usize]);
+        };
+        let torques = torques.read(&self.device)?;
+        Ok(by_id(torques, &self.particle_ids()?)
+            .into_iter()
+            .map(|t| [t[0], t[1], t[2]])
+            .collect())
+    }
+
+    /// The states [`Simulation::overwrite_particles`] writes, of particles `ids`, read back:
+    /// position, velocity, angular velocity, and the last step's force and torque.
+    ///
+    /// # Errors
+    /// An id out of range ([`DemError::InvalidInput`]), a transfer failure.
+    pub fn particle_overwrites(&self, ids: &[usize]) -> Result<Vec<ParticleOverwrite>> {
+        self.check_ids("ids", ids.iter().copied())?;
+        let state = self.state()?;
+        let forces = self.forces()?;
+        let torques = self.torques()?;
+        Ok(ids
+            .iter()
+            .map(|&i| ParticleOverwrite {
+                position: state.positions[i],
+                velocity: state.velocities[i],
+                angular_velocity: state.angular_velocities[i],
+                force: forces[i],
+                torque: torques[i],
+            })
+            .collect())
+    }
+
+    /// Overwrites particles `first..first + states.len()` (ids) with `states`: their positions,
+    /// velocities, angular velocities, and the forces and torques the next step's kick reads.
+    /// Radii, masses, materials and springs stay. Values that came from
+    /// [`Simulation::particle_overwrites`] of a simulation in the same precision are written
+    /// exactly. Reads and writes every particle's arrays (host staging).
+    ///
+    /// # Errors
+    /// A range past the particles ([`DemError::InvalidInput`]), a position the precision cannot
+    /// hold, a transfer failure.
+    pub fn overwrite_particles(
+        &mut self,
+        first: usize,
+        states: &[ParticleOverwrite],
+    ) -> Result<()> {
+        self.check_ids("first", first..first + states.len())?;
+        self.require_settled()?;
+        let ids = self.particle_ids()?;
+        let d = &self.device;
+        let s = &mut self.state;
+        let mut positions = s.positions.read(d)?;
+        let mut velocities = s.velocities.read(d)?;
+        let mut forces = s.forces.read(d)?;
+        let mut omegas = s.omegas.as_ref().map(|b| b.read(d)).transpose()?;
+        let mut torques = s.torques.as_ref().map(|b| b.read(d)).transpose()?;
+        let set = |a: &mut [f64; 4], v: [f64; 3]| a[..3].copy_from_slice(&v);
+        for (slot, &id) in ids.iter().enumerate() {
+            let Some(k) = (id as usize)
+                .checked_sub(first)
+                .filter(|&k| k < states.len())
+            else {
+                continue;
+            };
+            let o = &states[k];
+            set(&mut positions[slot], o.position);
+            set(&mut velocities[slot], o.velocity);
+            set(&mut forces[slot], o.force);
+            if let Some(w) = &mut omegas {
+                set(&mut w[slot], o.angular_velocity);
+            }
+            if let Some(t) = &mut torques {
+                set(&mut t[slot], o.torque);
+            }
+        }
+        let centres: Vec<[f64; 3]> = positions.iter().map(|p| [p[0], p[1], p[2]]).collect();
+        let radii: Vec<f64> = positions.iter().map(|p| p[3]).collect();
+        s.positions.update(d, &centres, &radii)?;
+        s.velocities.write(d, &velocities)?;
+        s.forces.write(d, &forces)?;
+        if let (Some(b), Some(w)) = (&mut s.omegas, &omegas) {
+            b.write(d, w)?;
+        }
+        if let (Some(b), Some(t)) = (&mut s.torques, &torques) {
+            b.write(d, t)?;
+        }
+        Ok(())
+    }
+
+    /// [`DemError::InvalidInput`] (naming `field`) unless every id is below the particle count.
+    fn check_ids(&self, field: &str, mut ids: impl Iterator<Item = usize>) -> Result<()> {
+        let n = self.n as usize;
+        match ids.find(|&i| i >= n) {
+            Some(bad) => Err(DemError::InvalidInput {
+                field: field.into(),
+                value: bad.to_string(),
+                limit: format!("particle ids must be below the particle count, {n}").into(),
+            }),
+            None => Ok(()),
+        }
+    }
+}
