@@ -169,7 +169,7 @@ fn case(comm: &Mpi, device: &Device, name: &str, cloud: &Cloud, precision: Preci
 }
 
 fn main() {
-    let comm = Mpi::initialize().expect("MPI initialised once");
+    let mut comm = Mpi::initialize().expect("MPI initialised once");
     let device = Device::from_env().expect("an OpenCL device");
     case(
         &comm,
@@ -192,7 +192,9 @@ fn main() {
         &cloud(0xD157_0003, [1.0e4, -2.0e4, 5.0e3], 1500),
         Precision::Mixed,
     );
-    // Fewer particles per rank: the ghost layers are most of each rank's set.
+    // Fewer particles per rank: the ghost layers are most of each rank's set. Exchanged in
+    // rounds of 1000 bytes, as messages beyond MPI's 2^31-byte counts are.
+    comm.set_round_bytes(1000);
     case(
         &comm,
         &device,

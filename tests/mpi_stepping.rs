@@ -166,18 +166,19 @@ fn main() {
             "the window rebuilt its lists"
         );
         let s = single.state().expect("state");
-        let (mut dx, mut dv, mut moved) = (0.0f64, 0.0f64, 0.0f64);
+        let (mut dx, mut dv, mut dw, mut moved) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
         for (id, got) in &all {
             let i = *id as usize;
             for a in 0..3 {
                 dx = dx.max((got[a] - s.positions[i][a]).abs());
                 dv = dv.max((got[3 + a] - s.velocities[i][a]).abs());
+                dw = dw.max((got[6 + a] - s.angular_velocities[i][a]).abs());
                 moved = moved.max((s.positions[i][a] - scene.particles[i].position[a]).abs());
             }
         }
         // Rounding: the ranks sum each particle's contacts in another order (its local slots).
         println!(
-            "mpi_stepping: {} ranks, {STEPS} steps: largest difference from one rank {dx:.2e} m in position, {dv:.2e} m/s in velocity (particles moved up to {moved:.2e} m)",
+            "mpi_stepping: {} ranks, {STEPS} steps: largest difference from one rank {dx:.2e} m in position, {dv:.2e} m/s in velocity, {dw:.2e} rad/s in angular velocity (particles moved up to {moved:.2e} m)",
             comm.size()
         );
         assert!(
@@ -186,8 +187,12 @@ fn main() {
         );
         assert!(dx <= 1e-15, "positions differ from one rank by {dx:.2e} m");
         assert!(
-            dv <= 1e-10,
+            dv <= 1e-12,
             "velocities differ from one rank by {dv:.2e} m/s"
+        );
+        assert!(
+            dw <= 1e-10,
+            "angular velocities differ from one rank by {dw:.2e} rad/s"
         );
     }
     // A bad particle on one rank: every rank stops with an error, the owner's naming the radius.

@@ -13,6 +13,8 @@ use crate::distributed::collective::Collective;
 pub struct Mpi {
     // The universe finalises MPI when dropped: it is kept, and dropped after the world.
     world: SimpleCommunicator,
+    /// The most bytes per destination of one round of [`Collective::all_to_all`].
+    round_bytes: usize,
     _universe: Universe,
 }
 
@@ -37,10 +39,20 @@ impl Mpi {
             SimpleCommunicator::world().abort(101);
         }));
         let world = universe.world();
+        let round_bytes = (i32::MAX as usize / 2 / world.size().max(1) as usize).max(1);
         Some(Mpi {
             world,
+            round_bytes,
             _universe: universe,
         })
+    }
+
+    /// Exchanges at most `bytes` per destination in each round of [`Collective::all_to_all`]
+    /// from now on (at least 1; at most the default, which keeps MPI's `int` counts in range):
+    /// small rounds let a test take the path of huge messages. Every rank must set the same.
+    pub fn set_round_bytes(&mut self, bytes: usize) {
+        let most = (i32::MAX as usize / 2 / self.size().max(1)).max(1);
+        self.round_bytes = bytes.clamp(1, most);
     }
 }
 
@@ -72,8 +84,35 @@ impl Collective for Mpi {
     }
 
     fn all_to_all(&self, send: Vec<Vec<u8>>) -> Vec<Vec<u8>> {
+        // MPI's counts and displacements are `int`s: in rounds of at most `chunk` bytes per
+        // destination, a rank's total stays below 2^30 (a migration of a whole scene from one
+        // rank moves 96 bytes per particle: 2^31 at about 22 M particles).
+        let size = self.size().max(1);
+        let chunk = self.round_bytes;
+        // The longest buffer of any rank (lengths are exact in f64 below 2^53).
+        let mut longest = [send.iter().map(Vec::len).max().unwrap_or(0) as f64];
+        self.max_f64(&mut longest);
+        let rounds = (longest[0] as usize).div_ceil(chunk).max(1);
+        let mut received = vec![Vec::new(); size];
+        for round in 0..rounds {
+            let pieces: Vec<&[u8]> = send
+                .iter()
+                .map(|v| &v[(round * chunk).min(v.len())..((round + 1) * chunk).min(v.len())])
+                .collect();
+            for (all, piece) in received.iter_mut().zip(self.all_to_all_round(&pieces)) {
+                all.extend_from_slice(&piece);
+            }
+        }
+        received
+    }
+}
+
+impl Mpi {
+    /// One round of [`Collective::all_to_all`]: `send[q]` to rank `q`, each at most
+    /// `i32::MAX / 2 / size` bytes (so every count and displacement fits an `int`).
+    fn all_to_all_round(&self, send: &[&[u8]]) -> Vec<Vec<u8>> {
         let size = self.size();
-        // Counts first, then the bytes with their displacements.
+        // Below i32::MAX by the caller's chunking.
         let send_counts: Vec<i32> = send.iter().map(|v| v.len() as i32).collect();
         let mut recv_counts = vec![0i32; size];
         self.world

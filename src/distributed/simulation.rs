@@ -5,7 +5,10 @@
 //! Built for windows in which the ghost layers stay complete: the lists built at the start hold
 //! every pair in reach until a particle has moved about half the skin, and the ghosts chosen
 //! with the same reach stay valid as long. A rebuild of the lists on any rank therefore ends
-//! the window ([`DistributedError::RebuildNeedsMigration`]) until migration is built.
+//! the window ([`DistributedError::RebuildNeedsMigration`]) until migration is built. It is
+//! found after the step that rebuilt, whose state may already miss a pair with a particle that
+//! has come into reach: that step's state is not the single-rank run's. The local simulations
+//! do not renumber (a renumbering forces a rebuild).
 
 use dem_runtime::{
     DemError, Device, Particle, ParticleOverwrite, Scene, Simulation, SimulationOptions,
@@ -60,6 +63,22 @@ impl std::fmt::Debug for RankSimulation {
             .field("ghosts", &(self.ids.len() - self.owned))
             .finish()
     }
+}
+
+/// Every rank's outcome of a collective phase whose `result` is this rank's: this rank's error,
+/// [`DistributedError::OtherRankFailed`] where only another rank failed, or the value. Collective.
+fn agree<T>(
+    comm: &impl Collective,
+    step: u64,
+    result: Result<T, DemError>,
+) -> Result<T, DistributedError> {
+    if comm.any(result.is_err()) {
+        return Err(match result {
+            Err(e) => e.into(),
+            Ok(_) => DistributedError::OtherRankFailed { step },
+        });
+    }
+    result.map_err(Into::into)
 }
 
 /// Bytes of a ghost's state on the wire: its id and five vectors.
@@ -146,29 +165,22 @@ impl RankSimulation {
         };
         let mut local_options = *options;
         local_options.search.skin = Some(skin);
-        let built = Simulation::new(device, &local, &local_options);
-        if comm.any(built.is_err()) {
-            return Err(built
-                .err()
-                .map_or(DistributedError::OtherRankFailed { step: 0 }, Into::into));
-        }
-        let sim = built?;
-        let rebuilds = sim.rebuilds()?;
+        // A renumbering forces a rebuild, which ends the window: none.
+        local_options.reorder_interval = 0;
+        let sim = agree(comm, 0, Simulation::new(device, &local, &local_options))?;
+        let rebuilds = sim.rebuilds();
         let mut ranked = RankSimulation {
             sim,
             ids: owned.iter().chain(&ghost_layer).map(|r| r.id).collect(),
             owned: owned.len(),
             send,
-            rebuilds,
+            rebuilds: *rebuilds.as_ref().unwrap_or(&0),
         };
         // The first evaluation's forces on the ghosts miss their contacts beyond the layer: the
-        // owners' replace them before the first kick reads them.
+        // owners' replace them before the first kick reads them. Every rank takes part in the
+        // exchange whatever failed before it, and then all learn of it.
         let sent = ranked.exchange(comm);
-        if comm.any(sent.is_err()) {
-            return Err(sent
-                .err()
-                .map_or(DistributedError::OtherRankFailed { step: 0 }, Into::into));
-        }
+        agree(comm, 0, sent.and(rebuilds.map(drop)))?;
         Ok(ranked)
     }
 
@@ -197,18 +209,10 @@ impl RankSimulation {
     pub fn step(&mut self, comm: &impl Collective) -> Result<(), DistributedError> {
         let step = self.sim.steps() + 1;
         let stepped = self.sim.step().and_then(|()| self.sim.check());
-        if comm.any(stepped.is_err()) {
-            return Err(stepped
-                .err()
-                .map_or(DistributedError::OtherRankFailed { step }, Into::into));
-        }
+        agree(comm, step, stepped)?;
         let sent = self.exchange(comm);
-        if comm.any(sent.is_err()) {
-            return Err(sent
-                .err()
-                .map_or(DistributedError::OtherRankFailed { step }, Into::into));
-        }
-        let rebuilds = self.sim.rebuilds()?;
+        agree(comm, step, sent)?;
+        let rebuilds = agree(comm, step, self.sim.rebuilds())?;
         if comm.any(rebuilds != self.rebuilds) {
             return Err(DistributedError::RebuildNeedsMigration { step });
         }
@@ -217,13 +221,19 @@ impl RankSimulation {
 
     /// Sends the owned particles' states to the ranks holding them as ghosts and overwrites the
     /// ghosts with what arrives.
+    /// Collective on every path: a rank whose read fails still takes part (sending nothing)
+    /// and returns its error after.
     fn exchange(&mut self, comm: &impl Collective) -> Result<(), DemError> {
         let all: Vec<usize> = (0..self.owned).collect();
-        let states = self.sim.particle_overwrites(&all)?;
+        let read = self.sim.particle_overwrites(&all);
+        let states = read.as_deref().unwrap_or(&[]);
         let outgoing = self
             .send
             .iter()
             .map(|locals| {
+                if read.is_err() {
+                    return Vec::new();
+                }
                 let mut bytes = Vec::with_capacity(locals.len() * STATE_BYTES);
                 for &i in locals {
                     let s = &states[i];
@@ -245,7 +255,9 @@ impl RankSimulation {
             .collect();
         let ghost_ids = &self.ids[self.owned..];
         let mut ghosts = vec![None; ghost_ids.len()];
-        for bytes in comm.all_to_all(outgoing) {
+        let received = comm.all_to_all(outgoing);
+        read?;
+        for bytes in received {
             for chunk in bytes.chunks_exact(STATE_BYTES) {
                 let word = |k: usize| {
                     let mut w = [0u8; 8];
