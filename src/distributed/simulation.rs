@@ -220,8 +220,7 @@ impl RankSimulation {
     }
 
     /// Sends the owned particles' states to the ranks holding them as ghosts and overwrites the
-    /// ghosts with what arrives.
-    /// Collective on every path: a rank whose read fails still takes part (sending nothing)
+    /// ghosts with what arrives. Collective on every path: a rank whose read fails still takes part (sending nothing)
     /// and returns its error after.
     fn exchange(&mut self, comm: &impl Collective) -> Result<(), DemError> {
         let all: Vec<usize> = (0..self.owned).collect();
