@@ -6,32 +6,13 @@
 //! The examples are built here with the profile of this test (`cargo build --example`, a no-op
 //! when `cargo test` has just built them), so the binaries run are never stale.
 
+mod common;
+
 use std::path::PathBuf;
 use std::process::{Command, Output};
 use std::time::{Duration, Instant};
 
-/// The path of example `name`, built first.
-fn example(name: &str) -> PathBuf {
-    let exe = std::env::current_exe().unwrap();
-    // target/<profile dir>/deps/<this test>
-    let profile_dir = exe.parent().unwrap().parent().unwrap();
-    // `cargo test` builds into target/debug with the test profile, `cargo test --release` into
-    // target/release with the release profile.
-    let profile = if profile_dir.ends_with("release") {
-        "release"
-    } else {
-        "test"
-    };
-    let status = Command::new(env!("CARGO"))
-        .args(["build", "--quiet", "--profile", profile, "--example", name])
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .status()
-        .unwrap();
-    assert!(status.success(), "building example {name}: {status}");
-    let path = profile_dir.join("examples").join(name);
-    assert!(path.exists(), "{} missing", path.display());
-    path
-}
+use common::example;
 
 fn text(output: &Output) -> String {
     format!(

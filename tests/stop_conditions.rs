@@ -5,8 +5,12 @@
 //! when, and exit status 0; bad values and a fraction on a fill or an avalanche are refused
 //! before anything is built or written.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
+
+use common::example;
 
 use clap::Parser;
 use dem::runtime::{Checkpoint, DemError, Device, HostMemory, Simulation};
@@ -158,24 +162,6 @@ fn a_fill_stops_at_rest_before_its_end_time_and_resumes_from_there() {
         "{resumed:?}"
     );
     std::fs::remove_dir_all(&dir).unwrap();
-}
-
-/// The path of example `name`, built with this test's profile (see tests/example_programs.rs).
-fn example(name: &str) -> PathBuf {
-    let exe = std::env::current_exe().unwrap();
-    let profile_dir = exe.parent().unwrap().parent().unwrap();
-    let profile = if profile_dir.ends_with("release") {
-        "release"
-    } else {
-        "test"
-    };
-    let status = Command::new(env!("CARGO"))
-        .args(["build", "--quiet", "--profile", profile, "--example", name])
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .status()
-        .unwrap();
-    assert!(status.success(), "building example {name}: {status}");
-    profile_dir.join("examples").join(name)
 }
 
 #[test]

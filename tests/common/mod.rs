@@ -1,5 +1,9 @@
-//! Shared helpers of the integration tests: deterministic particle sets and the O(N²) reference.
+//! Shared helpers of the integration tests: deterministic particle sets, the O(N²) reference,
+//! and the example programs built for a test.
 #![allow(dead_code)]
+
+use std::path::PathBuf;
+use std::process::Command;
 
 use dem::runtime::{ContactLists, Precision};
 
@@ -292,4 +296,28 @@ pub fn shifted(scene: &dem::runtime::Scene, offset: [f64; 3]) -> dem::runtime::S
         }
     }
     s
+}
+
+/// The path of example `name`, built first with this test's profile (`cargo build --example`,
+/// a no-op when `cargo test` has just built it), so the binary run is never stale.
+pub fn example(name: &str) -> PathBuf {
+    let exe = std::env::current_exe().unwrap();
+    // target/<profile dir>/deps/<this test>
+    let profile_dir = exe.parent().unwrap().parent().unwrap();
+    // `cargo test` builds into target/debug with the test profile, `cargo test --release` into
+    // target/release with the release profile.
+    let profile = if profile_dir.ends_with("release") {
+        "release"
+    } else {
+        "test"
+    };
+    let status = Command::new(env!("CARGO"))
+        .args(["build", "--quiet", "--profile", profile, "--example", name])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .status()
+        .unwrap();
+    assert!(status.success(), "building example {name}: {status}");
+    let path = profile_dir.join("examples").join(name);
+    assert!(path.exists(), "{} missing", path.display());
+    path
 }
