@@ -162,33 +162,27 @@ impl Simulation {
             return Ok(());
         };
         let (order, rebuild) = (&*order, &s.skin_state);
-        let positions = |kernel: &DeclaredKernel| -> Result<()> {
+        // A gather kernel with its own buffers (`named`) besides the order, the count and the
+        // rebuild word.
+        let gather = |kernel: &DeclaredKernel, named: &[(&str, Arg<'_>)]| -> Result<()> {
             let args = kernel.args(|name| match name {
-                "pos_radius" => Some(s.positions.arg()),
-                "reference" => Some(s.reference.arg()),
-                "radius_spare" => Some(s.forces_next.arg()),
                 "reorder" => Some(Arg::buf(order)),
                 "n" => Some(Arg::U32(n as u32)),
                 "rebuild" => Some(Arg::buf(rebuild)),
-                _ => None,
+                _ => named.iter().find(|(k, _)| *k == name).map(|&(_, a)| a),
             })?;
             l.launch(kernel, &args, n as u64)
         };
-        positions(&k.gather_positions)?;
-        positions(&k.join_positions)?;
-        let gather = |kernel: &DeclaredKernel, src: Arg<'_>, dst: Arg<'_>| -> Result<()> {
-            let args = kernel.args(|name| match name {
-                "src" => Some(src),
-                "dst" => Some(dst),
-                "reorder" => Some(Arg::buf(order)),
-                "n" => Some(Arg::U32(n as u32)),
-                "rebuild" => Some(Arg::buf(rebuild)),
-                _ => None,
-            })?;
-            l.launch(kernel, &args, n as u64)
+        let positions = [
+            ("pos_radius", s.positions.arg()),
+            ("reference", s.reference.arg()),
+            ("radius_spare", s.forces_next.arg()),
+        ];
+        gather(&k.gather_positions, &positions)?;
+        gather(&k.join_positions, &positions)?;
+        let real4 = |src: &Real4Buffer, dst: &Real4Buffer| {
+            gather(&k.gather_real4, &[("src", src.arg()), ("dst", dst.arg())])
         };
-        let real4 =
-            |src: &Real4Buffer, dst: &Real4Buffer| gather(&k.gather_real4, src.arg(), dst.arg());
         real4(&s.velocities, &s.forces_next)?;
         swap(&mut s.velocities, &mut s.forces_next);
         if let Some(o) = &mut s.omegas {
@@ -202,7 +196,7 @@ impl Simulation {
             swap(t, next);
         }
         let uint = |src: &DeviceBuffer<u32>, dst: &DeviceBuffer<u32>| {
-            gather(&k.gather_uint, Arg::buf(src), Arg::buf(dst))
+            gather(&k.gather_uint, &[("src", Arg::buf(src)), ("dst", Arg::buf(dst))])
         };
         uint(&s.material, spare)?;
         swap(&mut s.material, spare);
