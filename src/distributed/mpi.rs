@@ -39,7 +39,7 @@ impl Mpi {
             SimpleCommunicator::world().abort(101);
         }));
         let world = universe.world();
-        let round_bytes = (i32::MAX as usize / 2 / world.size().max(1) as usize).max(1);
+        let round_bytes = most_round_bytes(world.size() as usize);
         Some(Mpi {
             world,
             round_bytes,
@@ -51,9 +51,14 @@ impl Mpi {
     /// from now on (at least 1; at most the default, which keeps MPI's `int` counts in range):
     /// small rounds let a test take the path of huge messages. Every rank must set the same.
     pub fn set_round_bytes(&mut self, bytes: usize) {
-        let most = (i32::MAX as usize / 2 / self.size().max(1)).max(1);
-        self.round_bytes = bytes.clamp(1, most);
+        self.round_bytes = bytes.clamp(1, most_round_bytes(self.size()));
     }
+}
+
+/// The most bytes per destination of one all-to-all round over `ranks` ranks: a rank's total
+/// then stays below 2^30, so MPI's `int` counts and displacements hold it.
+fn most_round_bytes(ranks: usize) -> usize {
+    (i32::MAX as usize / 2 / ranks.max(1)).max(1)
 }
 
 impl Collective for Mpi {

@@ -45,17 +45,35 @@ impl Simulation {
     /// An id out of range ([`DemError::InvalidInput`]), a transfer failure.
     pub fn particle_overwrites(&self, ids: &[usize]) -> Result<Vec<ParticleOverwrite>> {
         self.check_ids("ids", ids.iter().copied())?;
-        let state = self.state()?;
-        let forces = self.forces()?;
-        let torques = self.torques()?;
+        self.require_settled()?;
+        // Every array read once and put in id order through one read of the slots' ids.
+        let slots = self.particle_ids()?;
+        let d = &self.device;
+        let s = &self.state;
+        let zeros = || vec![[0.0; 4]; self.n as usize];
+        let in_id_order = |values: Vec<[f64; 4]>| by_id(values, &slots);
+        let positions = in_id_order(s.positions.read(d)?);
+        let velocities = in_id_order(s.velocities.read(d)?);
+        let forces = in_id_order(s.forces.read(d)?);
+        let omegas = in_id_order(
+            s.omegas
+                .as_ref()
+                .map_or_else(|| Ok(zeros()), |b| b.read(d))?,
+        );
+        let torques = in_id_order(
+            s.torques
+                .as_ref()
+                .map_or_else(|| Ok(zeros()), |b| b.read(d))?,
+        );
+        let xyz = |a: &[f64; 4]| [a[0], a[1], a[2]];
         Ok(ids
             .iter()
             .map(|&i| ParticleOverwrite {
-                position: state.positions[i],
-                velocity: state.velocities[i],
-                angular_velocity: state.angular_velocities[i],
-                force: forces[i],
-                torque: torques[i],
+                position: xyz(&positions[i]),
+                velocity: xyz(&velocities[i]),
+                angular_velocity: xyz(&omegas[i]),
+                force: xyz(&forces[i]),
+                torque: xyz(&torques[i]),
             })
             .collect())
     }

@@ -196,7 +196,10 @@ impl Simulation {
             swap(t, next);
         }
         let uint = |src: &DeviceBuffer<u32>, dst: &DeviceBuffer<u32>| {
-            gather(&k.gather_uint, &[("src", Arg::buf(src)), ("dst", Arg::buf(dst))])
+            gather(
+                &k.gather_uint,
+                &[("src", Arg::buf(src)), ("dst", Arg::buf(dst))],
+            )
         };
         uint(&s.material, spare)?;
         swap(&mut s.material, spare);
