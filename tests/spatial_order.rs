@@ -9,8 +9,9 @@ mod common;
 
 use common::{Cloud, Rng, brute_force_pairs};
 use dem::runtime::{
-    Checkpoint, Device, HashFunction, Material, Particle, ParticleStates, Precision, Scene,
-    SearchOptions, Simulation, SimulationOptions, TableSize, TimeStepPolicy, Wall,
+    Checkpoint, Device, HashFunction, Material, Particle, ParticleOverwrite, ParticleStates,
+    Precision, Scene, SearchOptions, Simulation, SimulationOptions, TableSize, TimeStepPolicy,
+    Wall,
 };
 
 /// `particles` in a random order (the scene's ids then say nothing of where they are).
@@ -417,8 +418,8 @@ fn storage_growth_during_renumbering_changes_nothing() {
 }
 
 /// The states a distributed run writes into its ghosts (`Simulation::overwrite_particles`) land
-/// on their particle ids in a renumbered run, exactly, in every precision; a range past the
-/// particles is a typed error naming the field.
+/// on their particle ids in a renumbered run, exactly, in every precision, and only there; an
+/// id past the particles and a count of states unlike the ids' are typed errors naming the field.
 #[test]
 fn overwritten_particles_land_on_their_ids() {
     let device = Device::from_env().expect("an OpenCL device (PoCL in CI)");
@@ -436,19 +437,26 @@ fn overwritten_particles_land_on_their_ids() {
         for _ in 0..4 {
             fresh.step().unwrap(); // renumbered at step 3: its slots are not its ids
         }
-        fresh.overwrite_particles(10, &states[10..]).unwrap();
+        // Every third particle from 10 on, out of order.
+        let chosen: Vec<usize> = (10..n).step_by(3).rev().collect();
+        let written: Vec<ParticleOverwrite> = chosen.iter().map(|&i| states[i]).collect();
+        fresh.overwrite_particles(&chosen, &written).unwrap();
         let got = fresh.particle_overwrites(&all).unwrap();
-        assert_eq!(
-            got[10..],
-            states[10..],
-            "{precision:?}: the overwritten particles"
-        );
-        assert_ne!(
-            got[..10],
-            states[..10],
-            "{precision:?}: the others kept their states"
-        );
-        let past = fresh.overwrite_particles(n - 1, &states[..2]).unwrap_err();
-        assert!(past.to_string().contains("first"), "{past}");
+        for i in 0..n {
+            if chosen.contains(&i) {
+                assert_eq!(got[i], states[i], "{precision:?}: overwritten particle {i}");
+            } else {
+                assert_ne!(
+                    got[i], states[i],
+                    "{precision:?}: particle {i} kept its state"
+                );
+            }
+        }
+        let past = fresh.overwrite_particles(&[n], &states[..1]).unwrap_err();
+        assert!(past.to_string().contains("ids"), "{past}");
+        let uneven = fresh
+            .overwrite_particles(&[0, 1], &states[..1])
+            .unwrap_err();
+        assert!(uneven.to_string().contains("states"), "{uneven}");
     }
 }

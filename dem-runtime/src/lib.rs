@@ -54,6 +54,7 @@ pub use dem_codegen::{Features, HashFunction, Precision, Spec, TableSize};
 pub use error::{DemError, Limit, Result};
 pub use io::atomic::write_atomically;
 pub use io::checkpoint::{CHECKPOINT_MAGIC, CHECKPOINT_VERSION, Checkpoint, SearchRecord};
+pub use io::pieces::{ParticlePiece, PieceContact};
 pub use io::vtk::{VtkSeries, write_particles_vtp, write_walls_vtp};
 pub use model::host_memory::{HostMemory, MEMINFO_PATH};
 pub use model::materials::{

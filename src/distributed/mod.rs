@@ -1,5 +1,5 @@
-//! One simulation over many ranks (issue 17, first part): spatial domain decomposition,
-//! particle migration, ghost layers and the contact search over them.
+//! One simulation over many ranks (issue 17): spatial domain decomposition, particle
+//! migration, ghost layers, the contact search and the stepping over them.
 //!
 //! Each rank owns the particles of one region of space ([`Decomposition`]: recursive coordinate
 //! bisection balanced by particle count; the outer regions reach to infinity, as the infinite
@@ -11,15 +11,17 @@
 //!
 //! Built so far: the decomposition, migration of particles to their owners, the ghost layer,
 //! the contact pairs of a distributed set ([`contact_pairs`], equal to the single-rank search's:
-//! `tests/mpi_contacts.rs`), and stepping over ranks while no rank rebuilds its lists
-//! ([`RankSimulation`], equal to the single-rank run to rounding: `tests/mpi_stepping.rs`; both
-//! run under `mpirun -n 2` and `-n 4` in CI). Not yet built: migration at rebuilds (carrying
-//! springs and wall contacts), rebalancing, checkpoints and output over ranks
-//! (docs/design-distributed.md).
+//! `tests/mpi_contacts.rs`), and stepping over ranks ([`RankSimulation`]): ghosts overwritten
+//! with their owners' states after every step, particles migrating with their springs and wall
+//! contacts before any could outrun a ghost layer, the regions rebalanced when the counts drift
+//! apart. The run over ranks is the single-rank run with `reorder_interval` 0, bit for bit
+//! (`tests/mpi_stepping.rs`; both tests run under `mpirun -n 2` and `-n 4` in CI). Not yet built:
+//! checkpoints and output over ranks (docs/design-distributed.md).
 
 pub mod collective;
 pub mod decomposition;
 pub mod exchange;
+mod migration;
 #[cfg(feature = "mpi")]
 pub mod mpi;
 pub mod simulation;
@@ -29,4 +31,4 @@ pub use decomposition::{Decomposition, Region};
 pub use exchange::{Record, contact_pairs, ghosts, migrate};
 #[cfg(feature = "mpi")]
 pub use mpi::Mpi;
-pub use simulation::{DistributedError, RankSimulation};
+pub use simulation::{DEFAULT_MAX_IMBALANCE, DistributedError, RankSimulation};

@@ -2,13 +2,19 @@
 //! after every step overwrites its ghosts with their owners' states, so that the next step's
 //! kick and drift of a ghost repeat its owner's arithmetic bit for bit (docs/design-distributed.md).
 //!
-//! Built for windows in which the ghost layers stay complete: the lists built at the start hold
-//! every pair in reach until a particle has moved about half the skin, and the ghosts chosen
-//! with the same reach stay valid as long. A rebuild of the lists on any rank therefore ends
-//! the window ([`DistributedError::RebuildNeedsMigration`]) until migration is built. It is
-//! found after the step that rebuilt, whose state may already miss a pair with a particle that
-//! has come into reach: that step's state is not the single-rank run's. The local simulations
-//! do not renumber (a renumbering forces a rebuild).
+//! The local particles are kept in the order of their global ids, owned and ghosts interleaved,
+//! so that every particle sums its contacts in the order the single-rank run does: a run over
+//! ranks is the single-rank run without renumbering, bit for bit.
+//!
+//! The ghost layer chosen at a migration holds every particle within the contact reach (largest
+//! diameter plus the skin) of the rank's region; it stays complete while no particle has moved
+//! half the skin since. After each step the ranks reduce the largest displacement since the
+//! last migration and the largest speed; when the next step could pass half the skin, every
+//! rank migrates ([`crate::distributed::migration`]): particles go to the owners of their
+//! positions with their springs and wall contacts, the ghosts are chosen again, and the regions
+//! are rebalanced by count when the largest rank holds more than the mean by
+//! [`RankSimulation::max_imbalance`]. A step that did pass half the skin (faster than the margin
+//! foresaw) ends the run with [`DistributedError::GhostLayerOutrun`], its state unused.
 
 use dem_runtime::{
     DemError, Device, Particle, ParticleOverwrite, Scene, Simulation, SimulationOptions,
@@ -17,6 +23,9 @@ use dem_runtime::{
 use crate::distributed::collective::Collective;
 use crate::distributed::decomposition::Decomposition;
 use crate::distributed::exchange::{Record, ghosts, migrate};
+
+/// The default bound on the imbalance ([`RankSimulation::max_imbalance`]).
+pub const DEFAULT_MAX_IMBALANCE: f64 = 0.1;
 
 /// Errors of a simulation over ranks.
 #[derive(Debug, thiserror::Error)]
@@ -33,41 +42,65 @@ pub enum DistributedError {
         /// The step that failed.
         step: u64,
     },
-    /// The skin lists were rebuilt on some rank: particles may have entered another rank's
-    /// reach, which needs the migration and new ghosts that are not built yet.
+    /// A particle moved half the skin or more since the last migration within one step, faster
+    /// than the margin the ranks keep foresaw: the ghost layers may have missed a contact, so
+    /// this step's state is not the run's. A larger skin (`SearchOptions::skin`) keeps more margin.
     #[error(
-        "step {step}: the skin lists were rebuilt on some rank; stepping past a rebuild needs \
-         migration over ranks, not built yet (docs/design-distributed.md)"
+        "step {step}: a particle moved {displacement:.3e} m since the last migration, not below \
+         half the skin ({limit:.3e} m): the ghost layers may have missed a contact; set a larger \
+         skin"
     )]
-    RebuildNeedsMigration {
-        /// The step after which the lists were rebuilt.
+    GhostLayerOutrun {
+        /// The step.
         step: u64,
+        /// The largest displacement since the last migration, m.
+        displacement: f64,
+        /// Half the skin, m.
+        limit: f64,
     },
 }
 
 /// One rank's part of a simulation over ranks.
 pub struct RankSimulation {
-    sim: Simulation,
-    /// Global ids of the local particles: the owned ones (sorted), then the ghosts (sorted).
-    ids: Vec<u64>,
-    owned: usize,
-    /// For each rank: the local ids of the owned particles that are its ghosts.
-    send: Vec<Vec<usize>>,
-    rebuilds: u64,
+    pub(crate) device: Device,
+    pub(crate) sim: Simulation,
+    /// The local simulations' options: the skin fixed, no renumbering, the speed bound of all
+    /// ranks.
+    pub(crate) options: SimulationOptions,
+    pub(crate) decomposition: Decomposition,
+    /// The ghosts' reach: the largest diameter plus the skin, m.
+    pub(crate) reach: f64,
+    pub(crate) skin: f64,
+    /// The magnitude of gravity, m/s² (for the margin of the next step).
+    pub(crate) gravity: f64,
+    /// Global ids of the local particles, ascending.
+    pub(crate) ids: Vec<u64>,
+    /// Local ids of the owned particles, ascending.
+    pub(crate) owned: Vec<usize>,
+    /// Local ids of the ghosts, ascending.
+    pub(crate) ghosts: Vec<usize>,
+    /// For each rank: the positions in `owned` of the particles that are its ghosts.
+    pub(crate) send: Vec<Vec<usize>>,
+    /// The owned particles' centres at the last migration (as `owned`).
+    pub(crate) origins: Vec<[f64; 3]>,
+    pub(crate) max_imbalance: f64,
+    pub(crate) migrations: u64,
+    pub(crate) rebalances: u64,
 }
 
 impl std::fmt::Debug for RankSimulation {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("RankSimulation")
-            .field("owned", &self.owned)
-            .field("ghosts", &(self.ids.len() - self.owned))
+            .field("owned", &self.owned.len())
+            .field("ghosts", &self.ghosts.len())
+            .field("migrations", &self.migrations)
             .finish()
     }
 }
 
 /// Every rank's outcome of a collective phase whose `result` is this rank's: this rank's error,
 /// [`DistributedError::OtherRankFailed`] where only another rank failed, or the value. Collective.
-fn agree<T>(
+pub(crate) fn agree<T>(
     comm: &impl Collective,
     step: u64,
     result: Result<T, DemError>,
@@ -84,6 +117,21 @@ fn agree<T>(
 /// Bytes of a ghost's state on the wire: its id and five vectors.
 const STATE_BYTES: usize = 8 + 15 * 8;
 
+/// The largest displacement since the last migration and the largest speed of the owned
+/// particles (m, m/s).
+struct Motion {
+    displacement: f64,
+    speed: f64,
+}
+
+fn norm(v: [f64; 3]) -> f64 {
+    (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
+}
+
+fn difference(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
 impl RankSimulation {
     /// This rank's part of the simulation of `scene` with `options`. Every rank passes the same
     /// materials, walls and gravity; `scene.particles` are this rank's share of the particles
@@ -91,7 +139,8 @@ impl RankSimulation {
     /// lower ranks. The particles are decomposed over the ranks by count, migrated to their
     /// owners, and given ghosts within the contact reach (largest diameter plus the skin, which
     /// is the same on every rank: `options.search.skin`, or the scene's default for the
-    /// smallest radius of all ranks). Collective.
+    /// smallest radius of all ranks). The local simulations do not renumber (the run over ranks
+    /// is the single-rank run with `reorder_interval` 0, bit for bit). Collective.
     ///
     /// # Errors
     /// This rank's scene or simulation ([`DistributedError::Dem`]), or another rank's.
@@ -143,17 +192,17 @@ impl RankSimulation {
         let decomposition = Decomposition::bisect(&positions, comm);
         let owned = migrate(&records, &decomposition, comm);
         let ghost_layer = ghosts(&owned, &decomposition, reach, comm);
-        let mut send = vec![Vec::new(); comm.size()];
-        for (i, r) in owned.iter().enumerate() {
-            for q in decomposition.within_reach(r.position, reach, me) {
-                send[q].push(i);
-            }
-        }
-        let local = Scene {
-            particles: owned
+        // The local particles in global order, owned and ghosts interleaved.
+        let mut local: Vec<(Record, bool)> = owned
+            .iter()
+            .map(|r| (*r, true))
+            .chain(ghost_layer.iter().map(|r| (*r, false)))
+            .collect();
+        local.sort_by_key(|(r, _)| r.id);
+        let local_scene = Scene {
+            particles: local
                 .iter()
-                .chain(&ghost_layer)
-                .map(|r| Particle {
+                .map(|(r, _)| Particle {
                     position: r.position,
                     velocity: r.velocity,
                     angular_velocity: r.angular_velocity,
@@ -165,78 +214,159 @@ impl RankSimulation {
         };
         let mut local_options = *options;
         local_options.search.skin = Some(skin);
-        // A renumbering forces a rebuild, which ends the window: none.
         local_options.reorder_interval = 0;
-        let sim = agree(comm, 0, Simulation::new(device, &local, &local_options))?;
-        let rebuilds = sim.rebuilds();
+        let sim = agree(
+            comm,
+            0,
+            Simulation::new(device, &local_scene, &local_options),
+        )?;
+        // One speed bound on every rank: the largest of the ranks' defaults.
+        let mut bound = [sim.speed_bound()];
+        comm.max_f64(&mut bound);
+        local_options.max_speed = Some(options.max_speed.unwrap_or(bound[0]));
         let mut ranked = RankSimulation {
+            device: device.clone(),
             sim,
-            ids: owned.iter().chain(&ghost_layer).map(|r| r.id).collect(),
-            owned: owned.len(),
-            send,
-            rebuilds: *rebuilds.as_ref().unwrap_or(&0),
+            options: local_options,
+            decomposition,
+            reach,
+            skin,
+            gravity: norm(scene.gravity),
+            ids: local.iter().map(|(r, _)| r.id).collect(),
+            owned: Vec::new(),
+            ghosts: Vec::new(),
+            send: Vec::new(),
+            origins: Vec::new(),
+            max_imbalance: DEFAULT_MAX_IMBALANCE,
+            migrations: 0,
+            rebalances: 0,
         };
+        let roles: Vec<bool> = local.iter().map(|(_, owned)| *owned).collect();
+        let centres: Vec<[f64; 3]> = local.iter().map(|(r, _)| r.position).collect();
+        ranked.set_layout(&roles, &centres, me);
         // The first evaluation's forces on the ghosts miss their contacts beyond the layer: the
         // owners' replace them before the first kick reads them. Every rank takes part in the
         // exchange whatever failed before it, and then all learn of it.
         let sent = ranked.exchange(comm);
-        agree(comm, 0, sent.and(rebuilds.map(drop)))?;
+        agree(comm, 0, sent.map(drop))?;
         Ok(ranked)
     }
 
-    /// This rank's simulation: its owned particles are local ids `0..owned_count()`, its ghosts
-    /// the rest.
+    /// The local layout from each local particle's role (owned or ghost) and centre: the owned
+    /// and ghost lists, the send lists, the origins of the displacements.
+    pub(crate) fn set_layout(&mut self, owned: &[bool], centres: &[[f64; 3]], me: usize) {
+        self.owned = (0..owned.len()).filter(|&i| owned[i]).collect();
+        self.ghosts = (0..owned.len()).filter(|&i| !owned[i]).collect();
+        self.origins = self.owned.iter().map(|&i| centres[i]).collect();
+        self.send = vec![Vec::new(); self.decomposition.ranks()];
+        for (k, &i) in self.owned.iter().enumerate() {
+            for q in self.decomposition.within_reach(centres[i], self.reach, me) {
+                self.send[q].push(k);
+            }
+        }
+    }
+
+    /// This rank's simulation: its local particles are the owned ones and the ghosts, in the
+    /// order of their global ids ([`RankSimulation::global_ids`]).
     pub fn simulation(&self) -> &Simulation {
         &self.sim
     }
 
-    /// The number of particles this rank owns.
-    pub fn owned_count(&self) -> usize {
-        self.owned
+    /// The local ids of the particles this rank owns, ascending.
+    pub fn owned(&self) -> &[usize] {
+        &self.owned
     }
 
-    /// The global ids of the local particles (owned, then ghosts; each part sorted).
+    /// The number of particles this rank owns.
+    pub fn owned_count(&self) -> usize {
+        self.owned.len()
+    }
+
+    /// The number of ghosts this rank holds.
+    pub fn ghost_count(&self) -> usize {
+        self.ghosts.len()
+    }
+
+    /// The global id of each local particle, ascending.
     pub fn global_ids(&self) -> &[u64] {
         &self.ids
     }
 
-    /// One step on every rank, then the ghosts' states from their owners. Collective.
+    /// How many migrations the ranks have made (the same on every rank).
+    pub fn migrations(&self) -> u64 {
+        self.migrations
+    }
+
+    /// How many of them rebalanced the regions (the same on every rank).
+    pub fn rebalances(&self) -> u64 {
+        self.rebalances
+    }
+
+    /// The regions now (the same on every rank).
+    pub fn decomposition(&self) -> &Decomposition {
+        &self.decomposition
+    }
+
+    /// The bound on the imbalance: at a migration the regions are bisected again by count when
+    /// the largest rank owns more than `1 + bound` times the mean ([`DEFAULT_MAX_IMBALANCE`]).
+    pub fn max_imbalance(&self) -> f64 {
+        self.max_imbalance
+    }
+
+    /// Sets [`RankSimulation::max_imbalance`] (the same on every rank; `f64::INFINITY`: never
+    /// rebalance).
+    pub fn set_max_imbalance(&mut self, bound: f64) {
+        self.max_imbalance = bound;
+    }
+
+    /// One step on every rank, then the ghosts' states from their owners, and a migration
+    /// when the next step could take a particle half the skin from where the last one left it.
+    /// Collective.
     ///
     /// # Errors
-    /// This rank's step or guards ([`DistributedError::Dem`]), another rank's
-    /// ([`DistributedError::OtherRankFailed`]), or a rebuild of the lists on any rank
-    /// ([`DistributedError::RebuildNeedsMigration`]).
+    /// This rank's step, guards or migration ([`DistributedError::Dem`]), another rank's
+    /// ([`DistributedError::OtherRankFailed`]), or a step that outran the ghost layers
+    /// ([`DistributedError::GhostLayerOutrun`]).
     pub fn step(&mut self, comm: &impl Collective) -> Result<(), DistributedError> {
         let step = self.sim.steps() + 1;
         let stepped = self.sim.step().and_then(|()| self.sim.check());
         agree(comm, step, stepped)?;
-        let sent = self.exchange(comm);
-        agree(comm, step, sent)?;
-        let rebuilds = agree(comm, step, self.sim.rebuilds())?;
-        if comm.any(rebuilds != self.rebuilds) {
-            return Err(DistributedError::RebuildNeedsMigration { step });
+        let motion = self.exchange(comm);
+        let motion = agree(comm, step, motion)?;
+        let mut largest = [motion.displacement, motion.speed];
+        comm.max_f64(&mut largest);
+        let [displacement, speed] = largest;
+        let limit = 0.5 * self.skin;
+        if displacement >= limit {
+            return Err(DistributedError::GhostLayerOutrun {
+                step,
+                displacement,
+                limit,
+            });
+        }
+        // The next drift moves a particle by about its speed times dt; twice that, and gravity's
+        // gain, is the margin.
+        let dt = self.sim.dt();
+        if displacement + 2.0 * (speed + self.gravity * dt) * dt >= limit {
+            self.migrate(comm, step)?;
         }
         Ok(())
     }
 
     /// Sends the owned particles' states to the ranks holding them as ghosts and overwrites the
-    /// ghosts with what arrives. Collective on every path: a rank whose read fails still takes part (sending nothing)
-    /// and returns its error after.
-    fn exchange(&mut self, comm: &impl Collective) -> Result<(), DemError> {
-        let all: Vec<usize> = (0..self.owned).collect();
-        let read = self.sim.particle_overwrites(&all);
+    /// ghosts with what arrives; returns the owned particles' motion. Collective on every path:
+    /// a rank whose read fails still takes part (sending nothing) and returns its error after.
+    fn exchange(&mut self, comm: &impl Collective) -> Result<Motion, DemError> {
+        let read = self.sim.particle_overwrites(&self.owned);
         let states = read.as_deref().unwrap_or(&[]);
         let outgoing = self
             .send
             .iter()
-            .map(|locals| {
-                if read.is_err() {
-                    return Vec::new();
-                }
-                let mut bytes = Vec::with_capacity(locals.len() * STATE_BYTES);
-                for &i in locals {
-                    let s = &states[i];
-                    bytes.extend_from_slice(&self.ids[i].to_le_bytes());
+            .map(|positions| {
+                let mut bytes = Vec::with_capacity(positions.len() * STATE_BYTES);
+                for &k in positions.iter().filter(|_| read.is_ok()) {
+                    let s = &states[k];
+                    bytes.extend_from_slice(&self.ids[self.owned[k]].to_le_bytes());
                     for v in [
                         s.position,
                         s.velocity,
@@ -252,10 +382,9 @@ impl RankSimulation {
                 bytes
             })
             .collect();
-        let ghost_ids = &self.ids[self.owned..];
-        let mut ghosts = vec![None; ghost_ids.len()];
         let received = comm.all_to_all(outgoing);
-        read?;
+        let states = read?;
+        let mut ghosts = vec![None; self.ghosts.len()];
         for bytes in received {
             for chunk in bytes.chunks_exact(STATE_BYTES) {
                 let word = |k: usize| {
@@ -265,7 +394,8 @@ impl RankSimulation {
                 };
                 let id = u64::from_le_bytes(word(0));
                 let v = |k: usize| std::array::from_fn(|a| f64::from_le_bytes(word(1 + 3 * k + a)));
-                if let Ok(g) = ghost_ids.binary_search(&id) {
+                let local = self.ids.binary_search(&id).ok();
+                if let Some(g) = local.and_then(|i| self.ghosts.binary_search(&i).ok()) {
                     ghosts[g] = Some(ParticleOverwrite {
                         position: v(0),
                         velocity: v(1),
@@ -282,6 +412,17 @@ impl RankSimulation {
             value: "incomplete".into(),
             limit: "every ghost's owner sends its state after every step".into(),
         })?;
-        self.sim.overwrite_particles(self.owned, &ghosts)
+        self.sim.overwrite_particles(&self.ghosts, &ghosts)?;
+        let mut motion = Motion {
+            displacement: 0.0,
+            speed: 0.0,
+        };
+        for (s, origin) in states.iter().zip(&self.origins) {
+            motion.displacement = motion
+                .displacement
+                .max(norm(difference(s.position, *origin)));
+            motion.speed = motion.speed.max(norm(s.velocity));
+        }
+        Ok(motion)
     }
 }

@@ -3,4 +3,5 @@
 
 pub(crate) mod atomic;
 pub(crate) mod checkpoint;
+pub(crate) mod pieces;
 pub(crate) mod vtk;

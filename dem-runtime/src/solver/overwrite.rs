@@ -78,23 +78,34 @@ impl Simulation {
             .collect())
     }
 
-    /// Overwrites particles `first..first + states.len()` (ids) with `states`: their positions,
+    /// Overwrites particles `ids` with `states` (one each, in order): their positions,
     /// velocities, angular velocities, and the forces and torques the next step's kick reads.
     /// Radii, masses, materials and springs stay. Values that came from
     /// [`Simulation::particle_overwrites`] of a simulation in the same precision are written
     /// exactly. Reads and writes every particle's arrays (host staging).
     ///
     /// # Errors
-    /// A range past the particles ([`DemError::InvalidInput`]), a position the precision cannot
-    /// hold, a transfer failure.
+    /// An id past the particles or as many ids as states ([`DemError::InvalidInput`]), a
+    /// position the precision cannot hold, a transfer failure.
     pub fn overwrite_particles(
         &mut self,
-        first: usize,
+        ids: &[usize],
         states: &[ParticleOverwrite],
     ) -> Result<()> {
-        self.check_ids("first", first..first + states.len())?;
+        self.check_ids("ids", ids.iter().copied())?;
+        if ids.len() != states.len() {
+            return Err(DemError::InvalidInput {
+                field: "states".into(),
+                value: states.len().to_string(),
+                limit: format!("one state for each of the {} ids", ids.len()).into(),
+            });
+        }
         self.require_settled()?;
-        let ids = self.particle_ids()?;
+        let slot_ids = self.particle_ids()?;
+        let mut slot_of = vec![0usize; slot_ids.len()];
+        for (slot, &id) in slot_ids.iter().enumerate() {
+            slot_of[id as usize] = slot;
+        }
         let d = &self.device;
         let s = &mut self.state;
         let mut positions = s.positions.read(d)?;
@@ -103,14 +114,8 @@ impl Simulation {
         let mut omegas = s.omegas.as_ref().map(|b| b.read(d)).transpose()?;
         let mut torques = s.torques.as_ref().map(|b| b.read(d)).transpose()?;
         let set = |a: &mut [f64; 4], v: [f64; 3]| a[..3].copy_from_slice(&v);
-        for (slot, &id) in ids.iter().enumerate() {
-            let Some(k) = (id as usize)
-                .checked_sub(first)
-                .filter(|&k| k < states.len())
-            else {
-                continue;
-            };
-            let o = &states[k];
+        for (&id, o) in ids.iter().zip(states) {
+            let slot = slot_of[id];
             set(&mut positions[slot], o.position);
             set(&mut velocities[slot], o.velocity);
             set(&mut forces[slot], o.force);

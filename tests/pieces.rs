@@ -1,0 +1,207 @@
+//! A checkpoint taken apart into particle pieces and put together again (what the ranks of a
+//! distributed run send each other when particles migrate): the assembled checkpoint restores
+//! to a run that continues bit for bit, pieces survive their bytes, one-sided contact lists are
+//! mirrored exactly, and bad pieces are typed errors.
+
+use dem::runtime::{
+    Checkpoint, DemError, Device, HashFunction, Material, Particle, ParticlePiece, PieceContact,
+    Precision, Scene, SearchOptions, Simulation, SimulationOptions, TableSize, Wall,
+};
+
+/// 80 frictional spheres of 4.63–4.73 mm pressed together in a box of five planes and jostled:
+/// contacts with springs between particles and with walls from the first steps.
+fn scene() -> Scene {
+    let grain = Material {
+        friction: 0.5,
+        restitution: 0.6,
+        ..Material::elastic(1e7, 0.3, 2500.0)
+    };
+    let spacing = 0.0093;
+    let mut particles = Vec::new();
+    for k in 0..5 {
+        for j in 0..4 {
+            for i in 0..4 {
+                let n = particles.len() as f64;
+                let frac = |a: f64| (n * a) % 1.0 - 0.5;
+                particles.push(
+                    Particle::at(
+                        [
+                            f64::from(i) * spacing,
+                            f64::from(j) * spacing,
+                            f64::from(k) * spacing,
+                        ],
+                        0.00468 + 0.0001 * frac(0.618_034),
+                        0,
+                    )
+                    .with_velocity([
+                        0.1 * frac(0.754_878),
+                        0.1 * frac(0.569_840),
+                        0.0,
+                    ]),
+                );
+            }
+        }
+    }
+    let (lo, hi) = (-0.0046, 3.0 * spacing + 0.0046);
+    Scene {
+        materials: vec![grain],
+        wall_materials: vec![grain],
+        particles,
+        walls: vec![
+            Wall::plane([0.0, 0.0, lo], [0.0, 0.0, 1.0], 0),
+            Wall::plane([lo, 0.0, 0.0], [1.0, 0.0, 0.0], 0),
+            Wall::plane([hi, 0.0, 0.0], [-1.0, 0.0, 0.0], 0),
+            Wall::plane([0.0, lo, 0.0], [0.0, 1.0, 0.0], 0),
+            Wall::plane([0.0, hi, 0.0], [0.0, -1.0, 0.0], 0),
+        ],
+        gravity: [0.0, 0.0, -9.81],
+    }
+}
+
+fn options(precision: Precision) -> SimulationOptions {
+    let mut o = SimulationOptions::new(
+        SearchOptions::igm(HashFunction::Morton, TableSize::S2).with_precision(precision),
+        4e-5,
+    );
+    o.reorder_interval = 0;
+    o
+}
+
+/// A run of `steps` steps and its checkpoint.
+fn checkpoint_after(device: &Device, precision: Precision, steps: u64) -> Checkpoint {
+    let mut sim = Simulation::new(device, &scene(), &options(precision)).unwrap();
+    sim.run(steps).unwrap();
+    sim.checkpoint().unwrap()
+}
+
+/// The contact entries (with particles and walls) whose spring is not zero.
+fn nonzero_springs(pieces: &[ParticlePiece]) -> usize {
+    pieces
+        .iter()
+        .flat_map(|p| p.contacts.iter().chain(&p.wall_contacts))
+        .filter(|c| c.spring.iter().any(|&b| b != 0))
+        .count()
+}
+
+#[test]
+fn assembled_pieces_continue_bit_for_bit() {
+    let device = Device::from_env().unwrap();
+    let n = 150;
+    for precision in [Precision::F64, Precision::F32, Precision::Mixed] {
+        let expected = checkpoint_after(&device, precision, 2 * n);
+        let half = checkpoint_after(&device, precision, n);
+        let pieces = half.pieces();
+        assert_eq!(pieces.len(), scene().particles.len());
+        // A real test: contacts with springs, between particles and with walls.
+        assert!(nonzero_springs(&pieces) > 50, "{precision:?}");
+        assert!(pieces.iter().any(|p| !p.wall_contacts.is_empty()));
+        let assembled = half.assemble(&pieces).unwrap();
+        assert!(assembled == half, "{precision:?}: the assembly differs");
+        let mut restored =
+            Simulation::from_checkpoint(&device, &assembled, &options(precision)).unwrap();
+        restored.run(n).unwrap();
+        let got = restored.checkpoint().unwrap();
+        assert!(got == expected, "{precision:?}: the assembled run differs");
+    }
+}
+
+#[test]
+fn pieces_survive_their_bytes() {
+    let device = Device::from_env().unwrap();
+    let pieces = checkpoint_after(&device, Precision::Mixed, 100).pieces();
+    let mut bytes = Vec::new();
+    for p in &pieces {
+        p.encode(&mut bytes);
+    }
+    let mut rest = bytes.as_slice();
+    let mut decoded = Vec::new();
+    while !rest.is_empty() {
+        let (piece, after) = ParticlePiece::decode(rest).unwrap();
+        decoded.push(piece);
+        rest = after;
+    }
+    assert_eq!(decoded, pieces);
+    // Cut anywhere inside a piece: an error, never a panic.
+    let mut one = Vec::new();
+    pieces[7].encode(&mut one);
+    for cut in 0..one.len() {
+        let result = ParticlePiece::decode(&one[..cut]);
+        assert!(
+            matches!(result, Err(DemError::InvalidInput { .. })),
+            "cut at {cut}"
+        );
+    }
+}
+
+#[test]
+fn one_sided_lists_are_mirrored_exactly() {
+    let device = Device::from_env().unwrap();
+    let half = checkpoint_after(&device, Precision::F64, 100);
+    let pieces = half.pieces();
+    // Only the lower side lists each pair, then only the higher side.
+    for keep_lower in [true, false] {
+        let one_sided: Vec<ParticlePiece> = pieces
+            .iter()
+            .enumerate()
+            .map(|(k, p)| {
+                let mut p = p.clone();
+                p.contacts.retain(|c| (c.partner > k as u64) == keep_lower);
+                p
+            })
+            .collect();
+        let dropped: usize = pieces
+            .iter()
+            .zip(&one_sided)
+            .map(|(a, b)| a.contacts.len() - b.contacts.len())
+            .sum();
+        assert!(dropped > 20, "nothing mirrored");
+        let assembled = half.assemble(&one_sided).unwrap();
+        assert!(assembled == half, "keep_lower {keep_lower}: mirrors differ");
+    }
+}
+
+#[test]
+fn bad_pieces_are_typed_errors() {
+    let device = Device::from_env().unwrap();
+    let half = checkpoint_after(&device, Precision::F64, 50);
+    let pieces = half.pieces();
+    let n = pieces.len() as u64;
+    let spring = pieces
+        .iter()
+        .flat_map(|p| &p.contacts)
+        .next()
+        .unwrap()
+        .spring
+        .clone();
+    let with = |change: &dyn Fn(&mut Vec<ParticlePiece>)| {
+        let mut bad = pieces.clone();
+        change(&mut bad);
+        match half.assemble(&bad) {
+            Err(DemError::Checkpoint { problem, .. }) => problem,
+            other => panic!("accepted: {:?}", other.map(|c| c.steps)),
+        }
+    };
+    let entry = |partner: u64, spring: &[u8]| PieceContact {
+        partner,
+        spring: spring.to_vec(),
+    };
+    let problem = with(&|b| b[3].contacts.push(entry(n, &spring)));
+    assert!(
+        problem.contains("piece 3") && problem.contains("partner"),
+        "{problem}"
+    );
+    let problem = with(&|b| b[4].contacts.push(entry(4, &spring)));
+    assert!(problem.contains("piece 4"), "{problem}");
+    let problem = with(&|b| {
+        b[5].contacts.clear();
+        b[5].contacts.push(entry(6, &spring[..8]))
+    });
+    assert!(problem.contains("spring of 8 bytes"), "{problem}");
+    let capacity = half.contact_capacity as u64;
+    let problem = with(&|b| {
+        b[0].contacts = (1..=capacity + 1).map(|j| entry(j, &spring)).collect();
+    });
+    assert!(problem.contains("more than the run's"), "{problem}");
+    let problem = with(&|b| b[2].wall_contacts = vec![entry(0, &[]); 1]);
+    assert!(problem.contains("wall spring"), "{problem}");
+}
