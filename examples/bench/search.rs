@@ -488,6 +488,12 @@ pub fn run_scaling(ctx: &Bench, args: &ScalingArgs) -> Result<()> {
                 if fresh && renumbered.is_none() {
                     order = "as the run left them (springs reset: state of the other precision)";
                 }
+                if fresh {
+                    // A running flow's state has the overlaps its impacts made (up to 0.10 of a
+                    // radius in the 4.24 M avalanche): it is a state to continue, not a packing
+                    // to check, so only the run's own guard applies.
+                    options.max_initial_overlap = options.max_overlap;
+                }
                 if let Some(f) = args.skin_over_radius {
                     options.search.skin = Some(f * scene.min_radius());
                 }
