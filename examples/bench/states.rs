@@ -7,8 +7,11 @@
 //!   run with gravity raised to `--boost` × g for `--boost-time` s (the lattice falls into the
 //!   pyramid and packs about √boost times sooner than at g), then at g until the particles'
 //!   root-mean-square speed is below `--rest-speed` m/s (checked every `--check-every` s, at most
-//!   `--max-relax` s; the row says whether it got there). The packing is a little denser than the paper's fill at 0.5 s; the particle ids keep
-//!   the lattice order the run leaves them in (the solver does not reorder).
+//!   `--max-relax` s; the row says whether it got there). The packing is a little denser than the paper's fill at 0.5 s.
+//!
+//! The runs renumber their particles into cell order every `--reorder-interval` steps (the
+//! solver's default unless given; 0 never), so a state's slots are in the order its run left
+//! them: the lattice order for runs that do not renumber.
 //! * Flowing discharge: the settled fill with the gate removed and the box below, run
 //!   `--flow-time` s.
 //! * Running avalanche: the block released on the chute, run `--run-time` s.
@@ -56,6 +59,10 @@ pub struct Args {
     /// Seconds the avalanche runs from its release.
     #[arg(long, default_value_t = 1.0)]
     run_time: f64,
+    /// Renumber the particles into cell order every this many steps while the states are made
+    /// (0: never; default: the solver's, `DEFAULT_REORDER_INTERVAL`).
+    #[arg(long)]
+    reorder_interval: Option<u64>,
 }
 
 /// The folder of the states in the output folder.
@@ -83,17 +90,21 @@ pub fn describe(problem: Problem, checkpoint: &Checkpoint) -> (String, &'static 
     };
     (
         format!("{what}, t = {time:.3} s, rms speed {rms:.3} m/s"),
-        "as the run left them (lattice ids; the solver does not reorder)",
+        "as the run that made it left them",
     )
 }
 
 /// The options the states are produced with: the IGM (Morton, S5) at the problem's time step,
 /// and no speed guard (the raised gravity gives speeds the scene's energy bound does not cover).
-fn options(problem: Problem, precision: Precision, radius: f64) -> SimulationOptions {
-    SimulationOptions {
+fn options(args: &Args, problem: Problem, precision: Precision, radius: f64) -> SimulationOptions {
+    let mut o = SimulationOptions {
         max_speed: Some(f64::INFINITY),
         ..simulation_options(problem, Variant::Igm(Hash::Morton, 5), precision, radius)
+    };
+    if let Some(interval) = args.reorder_interval {
+        o.reorder_interval = interval;
     }
+    o
 }
 
 /// Runs `seconds` of simulated time (whole steps, at least one).
@@ -121,7 +132,7 @@ fn settle_fill(ctx: &Bench, args: &Args, count: usize, radius: f64) -> Result<Si
     let mut scene = Problem::Fill.scene(count, radius)?;
     let gravity = scene.gravity;
     scene.gravity = gravity.map(|g| g * args.boost);
-    let options = options(Problem::Fill, precision, radius);
+    let options = options(args, Problem::Fill, precision, radius);
     let mut sim = Simulation::new(&ctx.device, &scene, &options)?;
     run_for(&mut sim, args.boost_time)?;
     let mut checkpoint = sim.checkpoint()?;
@@ -153,7 +164,7 @@ fn flowing_discharge(
     }
     let mut checkpoint = Checkpoint::read(&fill)?;
     checkpoint.scene.walls = hopper::discharge_walls();
-    let options = options(Problem::Discharge, args.precision.into(), radius);
+    let options = options(args, Problem::Discharge, args.precision.into(), radius);
     let mut sim = Simulation::from_checkpoint(&ctx.device, &checkpoint, &options)?;
     run_for(&mut sim, args.flow_time)?;
     Ok(sim)
@@ -188,7 +199,7 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
                 Problem::Discharge => flowing_discharge(ctx, args, &dir, count, radius)?,
                 Problem::Avalanche => {
                     let scene = problem.scene(count, radius)?;
-                    let options = options(problem, args.precision.into(), radius);
+                    let options = options(args, problem, args.precision.into(), radius);
                     let mut sim = Simulation::new(&ctx.device, &scene, &options)?;
                     run_for(&mut sim, args.run_time)?;
                     sim
