@@ -10,10 +10,10 @@
 //!
 //! A program of its own, like `mpi_contacts.rs`, run by `cargo xtask test` on 1, 2 and 4 ranks.
 
-use dem::distributed::{Collective, DistributedError, Mpi, RankSimulation};
+use dem::distributed::{Collective, DistributedError, Mpi, RankSimulation, Serial};
 use dem::runtime::{
-    DemError, Device, HashFunction, Material, Particle, ParticleOverwrite, Scene, SearchOptions,
-    Simulation, SimulationOptions, TableSize, TimeStepPolicy, Wall,
+    Checkpoint, DemError, Device, HashFunction, Material, Particle, ParticleOverwrite, Scene,
+    SearchOptions, Simulation, SimulationOptions, TableSize, TimeStepPolicy, Wall,
 };
 
 /// A 12 × 12 × 8 lattice of spheres of 4.9–5 mm at `spacing` (at 9.85 mm every neighbour is
@@ -300,6 +300,129 @@ fn compare(
     )
 }
 
+/// Every particle's state over the ranks, by id, on rank 0 (empty on the others). Collective.
+fn gathered_rows(comm: &impl Collective, ranked: &RankSimulation) -> Vec<Row> {
+    let owned = ranked.owned();
+    let states = ranked
+        .simulation()
+        .particle_overwrites(owned)
+        .expect("states");
+    let rows: Vec<Row> = owned
+        .iter()
+        .zip(&states)
+        .map(|(&i, s)| row(ranked.global_ids()[i], s))
+        .collect();
+    let mut all: Vec<Row> = comm
+        .gather_to(0, to_bytes(&rows))
+        .iter()
+        .flat_map(|b| from_bytes(b))
+        .collect();
+    all.sort_by_key(|r| r.0);
+    all
+}
+
+/// Whether `rows` (by id) are `states` (in id order) bit for bit.
+fn same_bits(rows: &[Row], states: &[ParticleOverwrite]) -> bool {
+    rows.len() == states.len()
+        && rows.iter().zip(states).all(|((id, got), s)| {
+            let want = row(*id, s).1;
+            got.iter()
+                .zip(&want)
+                .all(|(a, b)| a.to_bits() == b.to_bits())
+        })
+}
+
+/// Checkpoints over ranks: the gas run over the ranks for `steps` steps, gathered on rank 0,
+/// has the single-rank run's state; restarted on one rank (plain and through the distributed
+/// code on `Serial`) and on all ranks (from it and from the single-rank run's own checkpoint),
+/// it continues `steps` more steps as the single-rank run does, bit for bit.
+fn checkpoint_case(comm: &Mpi, device: &Device, steps: u64) {
+    let scene = bed(0.0125, 1.2);
+    let share = if comm.rank() == 0 {
+        scene.clone()
+    } else {
+        Scene {
+            particles: Vec::new(),
+            ..scene.clone()
+        }
+    };
+    let o = options(&scene);
+    let mut ranked = RankSimulation::new(device, &share, &o, comm).expect("ranks built");
+    ranked.set_max_imbalance(0.0);
+    for _ in 0..steps {
+        ranked.step(comm).expect("step over ranks");
+    }
+    assert!(ranked.migrations() > 0);
+    let whole = ranked.checkpoint(comm).expect("checkpoint over ranks");
+    assert_eq!(whole.is_some(), comm.rank() == 0);
+    let everyone: Vec<usize> = (0..scene.particles.len()).collect();
+    let mut single = Simulation::new(device, &scene, &o).expect("one rank");
+    single.run(steps).expect("steps");
+    let single_checkpoint = single.checkpoint().expect("single checkpoint");
+    single.run(steps).expect("steps");
+    let expected = single.particle_overwrites(&everyone).expect("states");
+    let whole = whole.map(|c| {
+        // Through a file, as a user restarts.
+        let path = std::env::temp_dir().join(format!("dem-mpi-{}.ckpt", std::process::id()));
+        c.write(&path).expect("written");
+        let read = Checkpoint::read(&path).expect("read");
+        std::fs::remove_file(&path).expect("removed");
+        assert!(read == c, "the file differs from the checkpoint");
+        assert_eq!(read.steps, steps);
+        assert_eq!(
+            read.scene.particles, single_checkpoint.scene.particles,
+            "the gathered state is not the single-rank run's"
+        );
+        // On one rank, plainly and through the distributed code.
+        let mut one = Simulation::from_checkpoint(device, &read, &o).expect("restored on one rank");
+        one.run(steps).expect("steps");
+        let states = one.particle_overwrites(&everyone).expect("states");
+        let rows: Vec<Row> = (0u64..).zip(&states).map(|(id, s)| row(id, s)).collect();
+        assert!(
+            same_bits(&rows, &expected),
+            "restarted on one rank, it differs"
+        );
+        let mut serial = RankSimulation::from_checkpoint(device, Some(&read), &o, &Serial)
+            .expect("restored over one rank");
+        for _ in 0..steps {
+            serial.step(&Serial).expect("step");
+        }
+        assert!(
+            same_bits(&gathered_rows(&Serial, &serial), &expected),
+            "restarted over one rank (Serial), it differs"
+        );
+        read
+    });
+    // On all ranks, from the gathered checkpoint and from the single-rank run's.
+    for (name, start) in [
+        ("gathered", whole.as_ref()),
+        ("single-rank", Some(&single_checkpoint)),
+    ] {
+        let mut restarted = RankSimulation::from_checkpoint(device, start, &o, comm)
+            .expect("restored over the ranks");
+        restarted.set_max_imbalance(0.0);
+        for _ in 0..steps {
+            restarted.step(comm).expect("step over ranks");
+        }
+        let rows = gathered_rows(comm, &restarted);
+        if comm.rank() == 0 {
+            assert!(
+                same_bits(&rows, &expected),
+                "the {name} checkpoint restarted on {} ranks differs",
+                comm.size()
+            );
+        }
+    }
+    if comm.rank() == 0 {
+        println!(
+            "mpi_stepping: checkpoints: {} ranks wrote one checkpoint after {steps} steps ({} migrations) with the single-rank state; restarted on 1 rank, on 1 rank through the distributed code and on {} ranks (from it and from the single-rank checkpoint), {steps} more steps equal the single-rank run bit for bit",
+            comm.size(),
+            ranked.migrations(),
+            comm.size()
+        );
+    }
+}
+
 fn main() {
     let comm = Mpi::initialize().expect("MPI initialised once");
     let device = Device::from_env().expect("an OpenCL device");
@@ -339,6 +462,7 @@ fn main() {
     if ranks > 1 {
         assert_eq!(sliding.first_arrived, 1, "the sphere stayed on its rank");
     }
+    checkpoint_case(&comm, &device, 120);
     // A bad particle on one rank: every rank stops with an error, the owner's naming the radius.
     let scene = bed(0.00985, 0.04);
     let mut bad = scene.clone();

@@ -108,7 +108,13 @@ fn assembled_pieces_continue_bit_for_bit() {
 #[test]
 fn pieces_survive_their_bytes() {
     let device = Device::from_env().unwrap();
-    let pieces = checkpoint_after(&device, Precision::Mixed, 100).pieces();
+    let checkpoint = checkpoint_after(&device, Precision::Mixed, 100);
+    // A whole checkpoint as the bytes of its file, and back.
+    let bytes = checkpoint.to_bytes();
+    let path = std::path::Path::new("<bytes>");
+    assert!(Checkpoint::decode(&bytes, path).unwrap() == checkpoint);
+    assert!(Checkpoint::decode(&bytes[..bytes.len() - 1], path).is_err());
+    let pieces = checkpoint.pieces();
     let mut bytes = Vec::new();
     for p in &pieces {
         p.encode(&mut bytes);

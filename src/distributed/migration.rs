@@ -10,21 +10,21 @@
 //! it owns). The restored simulation continues bit for bit as the old one would have: its state,
 //! forces and springs are the owners' ([`dem_runtime::Simulation::from_checkpoint`]).
 
-use dem_runtime::{DemError, ParticlePiece, Simulation};
+use dem_runtime::{Checkpoint, DemError, Device, ParticlePiece, Simulation, SimulationOptions};
 
 use crate::distributed::collective::Collective;
 use crate::distributed::decomposition::Decomposition;
 use crate::distributed::simulation::{DistributedError, RankSimulation, agree};
 
 /// A piece on the wire: the particle's global id, whether the receiver owns it, and the piece.
-fn encode(id: u64, owned: bool, piece: &ParticlePiece, out: &mut Vec<u8>) {
+pub(crate) fn encode(id: u64, owned: bool, piece: &ParticlePiece, out: &mut Vec<u8>) {
     out.extend_from_slice(&id.to_le_bytes());
     out.push(u8::from(owned));
     piece.encode(out);
 }
 
 /// The pieces of one rank's message: (global id, owned, piece).
-fn decode(mut bytes: &[u8]) -> Result<Vec<(u64, bool, ParticlePiece)>, DemError> {
+pub(crate) fn decode(mut bytes: &[u8]) -> Result<Vec<(u64, bool, ParticlePiece)>, DemError> {
     let mut out = Vec::new();
     while !bytes.is_empty() {
         let Some((head, rest)) = bytes.split_at_checked(9) else {
@@ -43,18 +43,86 @@ fn decode(mut bytes: &[u8]) -> Result<Vec<(u64, bool, ParticlePiece)>, DemError>
     Ok(out)
 }
 
+/// What a rank holds after a distribution of pieces: its restored simulation and, for each
+/// local particle in global id order, its id, whether the rank owns it, and its centre.
+pub(crate) struct Distributed {
+    pub(crate) sim: Simulation,
+    pub(crate) ids: Vec<u64>,
+    pub(crate) roles: Vec<bool>,
+    pub(crate) centres: Vec<[f64; 3]>,
+}
+
+/// Sends each of this rank's `pieces` (global id, piece with partners by global id) to the
+/// owner of its position and as a ghost to the ranks within `reach`, and restores this rank's
+/// simulation from what arrives, with `frame`'s run (materials, walls, step, ...). Collective;
+/// `step` names the step in the errors.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn distribute(
+    comm: &impl Collective,
+    step: u64,
+    device: &Device,
+    options: &SimulationOptions,
+    frame: &Checkpoint,
+    decomposition: &Decomposition,
+    reach: f64,
+    pieces: &[(u64, ParticlePiece)],
+) -> Result<Distributed, DistributedError> {
+    let me = comm.rank();
+    let mut outgoing = vec![Vec::new(); comm.size()];
+    for (id, piece) in pieces {
+        let x = piece.particle.position;
+        let owner = decomposition.owner(x);
+        encode(*id, true, piece, &mut outgoing[owner]);
+        for q in decomposition.within_reach(x, reach, owner) {
+            encode(*id, false, piece, &mut outgoing[q]);
+        }
+    }
+    let received = comm.all_to_all(outgoing);
+    let arrived: Result<Vec<_>, DemError> = received.iter().map(|bytes| decode(bytes)).collect();
+    let mut arrived: Vec<(u64, bool, ParticlePiece)> =
+        agree(comm, step, arrived)?.into_iter().flatten().collect();
+    arrived.sort_by_key(|(id, _, _)| *id);
+    let ids: Vec<u64> = arrived.iter().map(|(id, _, _)| *id).collect();
+    let roles: Vec<bool> = arrived.iter().map(|(_, owned, _)| *owned).collect();
+    let mut pieces: Vec<ParticlePiece> = arrived.into_iter().map(|(_, _, p)| p).collect();
+    for piece in &mut pieces {
+        piece
+            .contacts
+            .retain_mut(|c| match ids.binary_search(&c.partner) {
+                Ok(local) => {
+                    c.partner = local as u64;
+                    true
+                }
+                Err(_) => false,
+            });
+    }
+    let restored = if roles.iter().any(|&owned| owned) {
+        frame
+            .assemble(&pieces)
+            .and_then(|assembled| Simulation::from_checkpoint(device, &assembled, options))
+    } else {
+        Err(DemError::InvalidInput {
+            field: format!("particles of rank {me}"),
+            value: "0".into(),
+            limit: "every rank must own a particle (fewer ranks, or a smaller imbalance bound)"
+                .into(),
+        })
+    };
+    let sim = agree(comm, step, restored)?;
+    let centres = pieces.iter().map(|p| p.particle.position).collect();
+    Ok(Distributed {
+        sim,
+        ids,
+        roles,
+        centres,
+    })
+}
+
 impl RankSimulation {
-    /// Migrates every rank's particles (see the module's documentation), after `step`.
-    /// Collective.
-    pub(crate) fn migrate(
-        &mut self,
-        comm: &impl Collective,
-        step: u64,
-    ) -> Result<(), DistributedError> {
-        let me = comm.rank();
-        let checkpoint = agree(comm, step, self.sim.checkpoint())?;
-        // The owned pieces, their partners by global id.
-        let owned: Vec<(u64, ParticlePiece)> = checkpoint
+    /// The pieces of the particles this rank owns in `checkpoint` (its simulation's), with
+    /// their global ids and their partners named by global id.
+    pub(crate) fn owned_pieces(&self, checkpoint: &Checkpoint) -> Vec<(u64, ParticlePiece)> {
+        checkpoint
             .pieces()
             .into_iter()
             .enumerate()
@@ -65,63 +133,42 @@ impl RankSimulation {
                 }
                 (self.ids[i], piece)
             })
-            .collect();
+            .collect()
+    }
+
+    /// Migrates every rank's particles (see the module's documentation), after `step`.
+    /// Collective.
+    pub(crate) fn migrate(
+        &mut self,
+        comm: &impl Collective,
+        step: u64,
+    ) -> Result<(), DistributedError> {
+        let checkpoint = agree(comm, step, self.sim.checkpoint())?;
+        let owned = self.owned_pieces(&checkpoint);
         // Rebalanced when the largest count passes the mean by the bound.
-        let mut counts = [owned.len() as f64, owned.len() as f64];
-        comm.max_f64(&mut counts[..1]);
+        let mut largest = [owned.len() as f64];
+        comm.max_f64(&mut largest);
         let mut total = [owned.len() as u64];
         comm.sum_u64(&mut total);
         let mean = total[0] as f64 / comm.size() as f64;
-        if counts[0] > (1.0 + self.max_imbalance) * mean {
+        if largest[0] > (1.0 + self.max_imbalance) * mean {
             let centres: Vec<[f64; 3]> = owned.iter().map(|(_, p)| p.particle.position).collect();
             self.decomposition = Decomposition::bisect(&centres, comm);
             self.rebalances += 1;
         }
-        let mut outgoing = vec![Vec::new(); comm.size()];
-        for (id, piece) in &owned {
-            let x = piece.particle.position;
-            let owner = self.decomposition.owner(x);
-            encode(*id, true, piece, &mut outgoing[owner]);
-            for q in self.decomposition.within_reach(x, self.reach, owner) {
-                encode(*id, false, piece, &mut outgoing[q]);
-            }
-        }
-        let received = comm.all_to_all(outgoing);
-        let arrived: Result<Vec<_>, DemError> =
-            received.iter().map(|bytes| decode(bytes)).collect();
-        let mut arrived: Vec<(u64, bool, ParticlePiece)> =
-            agree(comm, step, arrived)?.into_iter().flatten().collect();
-        arrived.sort_by_key(|(id, _, _)| *id);
-        let ids: Vec<u64> = arrived.iter().map(|(id, _, _)| *id).collect();
-        let roles: Vec<bool> = arrived.iter().map(|(_, owned, _)| *owned).collect();
-        let mut pieces: Vec<ParticlePiece> = arrived.into_iter().map(|(_, _, p)| p).collect();
-        for piece in &mut pieces {
-            piece
-                .contacts
-                .retain_mut(|c| match ids.binary_search(&c.partner) {
-                    Ok(local) => {
-                        c.partner = local as u64;
-                        true
-                    }
-                    Err(_) => false,
-                });
-        }
-        let restored = if roles.iter().any(|&owned| owned) {
-            checkpoint.assemble(&pieces).and_then(|assembled| {
-                Simulation::from_checkpoint(&self.device, &assembled, &self.options)
-            })
-        } else {
-            Err(DemError::InvalidInput {
-                field: format!("particles of rank {me}"),
-                value: "0".into(),
-                limit: "every rank must own a particle (fewer ranks, or a smaller imbalance bound)"
-                    .into(),
-            })
-        };
-        self.sim = agree(comm, step, restored)?;
-        self.ids = ids;
-        let centres: Vec<[f64; 3]> = pieces.iter().map(|p| p.particle.position).collect();
-        self.set_layout(&roles, &centres, me);
+        let d = distribute(
+            comm,
+            step,
+            &self.device,
+            &self.options,
+            &checkpoint,
+            &self.decomposition,
+            self.reach,
+            &owned,
+        )?;
+        self.sim = d.sim;
+        self.ids = d.ids;
+        self.set_layout(&d.roles, &d.centres, comm.rank());
         self.migrations += 1;
         Ok(())
     }

@@ -124,7 +124,49 @@ struct Motion {
     speed: f64,
 }
 
-fn norm(v: [f64; 3]) -> f64 {
+/// The skin of every rank's lists (`options.search.skin`, or the scene's default for the
+/// smallest radius of all ranks) and the ghosts' reach (the largest diameter plus the skin), from
+/// this rank's particles' `radii`. Collective.
+pub(crate) fn skin_and_reach(
+    radii: impl Iterator<Item = f64> + Clone,
+    options: &SimulationOptions,
+    comm: &impl Collective,
+) -> (f64, f64) {
+    let mut extremes = [
+        radii.clone().fold(0.0, f64::max),
+        -radii.fold(f64::INFINITY, f64::min),
+    ];
+    comm.max_f64(&mut extremes);
+    let (max_radius, min_radius) = (extremes[0], -extremes[1]);
+    let skin = options
+        .search
+        .skin
+        .unwrap_or(dem_runtime::DEFAULT_SKIN_OVER_RADIUS * min_radius);
+    (skin, 2.0 * max_radius + skin)
+}
+
+/// The local simulations' options over ranks: `options` with the skin fixed and no
+/// renumbering (the speed bound is set once the ranks' simulations exist).
+pub(crate) fn local_options(options: &SimulationOptions, skin: f64) -> SimulationOptions {
+    let mut local = *options;
+    local.search.skin = Some(skin);
+    local.reorder_interval = 0;
+    local
+}
+
+/// One speed bound on every rank: the user's, or the largest of the ranks' defaults.
+/// Collective.
+pub(crate) fn speed_bound(
+    sim: &Simulation,
+    options: &SimulationOptions,
+    comm: &impl Collective,
+) -> f64 {
+    let mut bound = [sim.speed_bound()];
+    comm.max_f64(&mut bound);
+    options.max_speed.unwrap_or(bound[0])
+}
+
+pub(crate) fn norm(v: [f64; 3]) -> f64 {
     (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
 }
 
@@ -174,20 +216,7 @@ impl RankSimulation {
                 angular_velocity: p.angular_velocity,
             })
             .collect();
-        let mut radii = [
-            records.iter().map(|r| r.radius).fold(0.0, f64::max),
-            -records
-                .iter()
-                .map(|r| r.radius)
-                .fold(f64::INFINITY, f64::min),
-        ];
-        comm.max_f64(&mut radii);
-        let (max_radius, min_radius) = (radii[0], -radii[1]);
-        let skin = options
-            .search
-            .skin
-            .unwrap_or(dem_runtime::DEFAULT_SKIN_OVER_RADIUS * min_radius);
-        let reach = 2.0 * max_radius + skin;
+        let (skin, reach) = skin_and_reach(records.iter().map(|r| r.radius), options, comm);
         let positions: Vec<[f64; 3]> = records.iter().map(|r| r.position).collect();
         let decomposition = Decomposition::bisect(&positions, comm);
         let owned = migrate(&records, &decomposition, comm);
@@ -212,18 +241,13 @@ impl RankSimulation {
                 .collect(),
             ..scene.clone()
         };
-        let mut local_options = *options;
-        local_options.search.skin = Some(skin);
-        local_options.reorder_interval = 0;
+        let mut local_options = local_options(options, skin);
         let sim = agree(
             comm,
             0,
             Simulation::new(device, &local_scene, &local_options),
         )?;
-        // One speed bound on every rank: the largest of the ranks' defaults.
-        let mut bound = [sim.speed_bound()];
-        comm.max_f64(&mut bound);
-        local_options.max_speed = Some(options.max_speed.unwrap_or(bound[0]));
+        local_options.max_speed = Some(speed_bound(&sim, options, comm));
         let mut ranked = RankSimulation {
             device: device.clone(),
             sim,

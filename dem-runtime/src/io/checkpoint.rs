@@ -15,7 +15,7 @@
 
 use std::path::Path;
 
-use dem_codegen::{Features, Precision, SearchMethod};
+use dem_codegen::{Features, Precision};
 
 use crate::error::{DemError, Result};
 use crate::model::materials::Material;
@@ -23,51 +23,12 @@ use crate::model::particles::Particle;
 use crate::model::scene::Scene;
 use crate::model::walls::{Wall, WallShape};
 
+pub use crate::io::search_record::SearchRecord;
+
 /// The file's first bytes.
 pub const CHECKPOINT_MAGIC: &[u8; 8] = b"DEMCKPT\0";
 /// The format version this build writes; it reads this one and versions 1 and 2.
 pub const CHECKPOINT_VERSION: u32 = 3;
-
-/// The contact search of the run that wrote a checkpoint (recorded from format version 2 on):
-/// what a continued run compares its own options with. The search holds no state between steps,
-/// so a run may continue with another one; the record says which it was.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub enum SearchRecord {
-    /// The infinite grid method.
-    Igm {
-        /// The hash function's name ([`dem_codegen::HashFunction::name`]; a uniform hash's wrap
-        /// follows from the domain and is not recorded).
-        hash: String,
-        /// Buckets of the hash table.
-        table_size: u32,
-    },
-    /// The uniform grid method.
-    Ugm {
-        /// Cells per axis.
-        dims: [u32; 3],
-        /// Particles per cell.
-        bucket_capacity: u32,
-    },
-}
-
-impl SearchRecord {
-    /// The record of a spec's search method.
-    pub fn of(method: &SearchMethod) -> SearchRecord {
-        match *method {
-            SearchMethod::Igm { hash, table_size } => SearchRecord::Igm {
-                hash: hash.name().to_string(),
-                table_size,
-            },
-            SearchMethod::Ugm {
-                dims,
-                bucket_capacity,
-            } => SearchRecord::Ugm {
-                dims,
-                bucket_capacity,
-            },
-        }
-    }
-}
 
 impl std::fmt::Display for SearchRecord {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -356,6 +317,12 @@ impl Checkpoint {
     /// # Errors
     /// [`DemError::Io`] naming the path.
     pub fn write(&self, path: &Path) -> Result<()> {
+        crate::io::atomic::write_atomically(path, &self.to_bytes())
+    }
+
+    /// The bytes of the checkpoint's file ([`Checkpoint::decode`] reads them back): for
+    /// sending a checkpoint between processes.
+    pub fn to_bytes(&self) -> Vec<u8> {
         let body = self.encode();
         let mut file = Vec::with_capacity(body.len() + 24);
         file.extend_from_slice(CHECKPOINT_MAGIC);
@@ -363,7 +330,7 @@ impl Checkpoint {
         file.extend_from_slice(&(body.len() as u64).to_le_bytes());
         file.extend_from_slice(&body);
         file.extend_from_slice(&crc32fast::hash(&body).to_le_bytes());
-        crate::io::atomic::write_atomically(path, &file)
+        file
     }
 
     /// Reads and verifies a checkpoint.
