@@ -6,7 +6,10 @@
 //! order. Checked on a bed's short window, on a granular gas whose particles cross the boundaries
 //! (rebalanced at every migration) and on a sphere sliding over the floor across a boundary
 //! (its wall spring carried: the same force as on one rank). Reruns on the same ranks are bit
-//! for bit the same; a bad particle on one rank stops every rank with one error.
+//! for bit the same. Checkpoints gathered over the ranks hold the single-rank state and restart
+//! on one rank or all, bit for bit. A bad particle on one rank stops every rank with one error;
+//! a fault mid-run (a guard) stops every rank at one step, naming the particle by global id,
+//! and leaves the last checkpoint intact.
 //!
 //! A program of its own, like `mpi_contacts.rs`, run by `cargo xtask test` on 1, 2 and 4 ranks.
 
@@ -423,6 +426,96 @@ fn checkpoint_case(comm: &Mpi, device: &Device, steps: u64) {
     }
 }
 
+/// A fault in the middle of a run: the bed with a soft grain dropped on it at 6 m/s, which
+/// sinks into the bed past the overlap guard (`max_overlap`, a radius) on impact. A checkpoint
+/// gathered before is written; every rank stops at the same step with one error (the owner's
+/// guard, `OtherRankFailed` elsewhere), and the file on disk is the last good state and
+/// restores. Collective.
+fn fault_case(comm: &Mpi, device: &Device) {
+    let mut scene = bed(0.00985, 0.04);
+    let soft = Material {
+        friction: 0.4,
+        restitution: 0.7,
+        ..Material::elastic(1e5, 0.3, 2500.0)
+    };
+    scene.materials.push(soft);
+    scene
+        .particles
+        .push(Particle::at([0.05, 0.05, 0.1], 0.005, 1).with_velocity([0.0, 0.0, -6.0]));
+    let share = if comm.rank() == 0 {
+        scene.clone()
+    } else {
+        Scene {
+            particles: Vec::new(),
+            ..scene.clone()
+        }
+    };
+    let o = options(&scene);
+    let mut ranked = RankSimulation::new(device, &share, &o, comm).expect("ranks built");
+    for _ in 0..30 {
+        ranked.step(comm).expect("step before the impact");
+    }
+    let path = std::env::temp_dir().join(format!("dem-mpi-fault-{}.ckpt", std::process::id()));
+    let written = ranked.checkpoint(comm).expect("checkpoint");
+    if let Some(c) = &written {
+        c.write(&path).expect("written");
+    }
+    let failure = (31..200).find_map(|_| ranked.step(comm).err());
+    let Some(failure) = failure else {
+        panic!("rank {}: the impact passed the guards", comm.rank());
+    };
+    // One step for all: the owner names the guard, the others the step.
+    let step = ranked.simulation().steps() as f64;
+    let (mut lowest, mut highest) = ([step], [step]);
+    comm.min_f64(&mut lowest);
+    comm.max_f64(&mut highest);
+    assert_eq!(lowest, highest, "the ranks stopped at different steps");
+    match &failure {
+        DistributedError::Dem(DemError::Unstable { quantity, .. }) => {
+            assert!(
+                quantity.contains("overlap"),
+                "rank {}: {quantity}",
+                comm.rank()
+            );
+        }
+        DistributedError::OtherRankFailed { step } => {
+            assert!(
+                comm.size() > 1 && *step > 30,
+                "rank {}: {failure}",
+                comm.rank()
+            );
+        }
+        e => panic!("rank {}: unexpected error {e}", comm.rank()),
+    }
+    // The ranks that hold the pair (as owners or ghosts) name it, by global id.
+    let named = match &failure {
+        DistributedError::Dem(DemError::Unstable { particle, step, .. }) => {
+            [1.0, f64::from(*particle), *step as f64]
+        }
+        _ => [0.0, f64::NEG_INFINITY, f64::NEG_INFINITY],
+    };
+    let mut count = [named[0] as u64];
+    comm.sum_u64(&mut count);
+    let (mut most, mut least) = ([named[1], named[2]], [named[1], named[2]]);
+    comm.max_f64(&mut most);
+    least = least.map(|x| if x.is_finite() { x } else { f64::INFINITY });
+    comm.min_f64(&mut least);
+    assert!(count[0] >= 1, "no rank named the fault");
+    assert_eq!(most, least, "the ranks named different particles or steps");
+    if let Some(c) = written {
+        let read = Checkpoint::read(&path).expect("the last checkpoint reads");
+        std::fs::remove_file(&path).expect("removed");
+        assert!(read == c, "the last checkpoint changed");
+        assert_eq!(read.steps, 30);
+        Simulation::from_checkpoint(device, &read, &o).expect("the last checkpoint restores");
+        println!(
+            "mpi_stepping: fault: {} ranks stopped at one step, {} naming the guard by global id ({failure}); the checkpoint of step 30 is intact and restores",
+            comm.size(),
+            count[0]
+        );
+    }
+}
+
 fn main() {
     let comm = Mpi::initialize().expect("MPI initialised once");
     let device = Device::from_env().expect("an OpenCL device");
@@ -463,6 +556,7 @@ fn main() {
         assert_eq!(sliding.first_arrived, 1, "the sphere stayed on its rank");
     }
     checkpoint_case(&comm, &device, 120);
+    fault_case(&comm, &device);
     // A bad particle on one rank: every rank stops with an error, the owner's naming the radius.
     let scene = bed(0.00985, 0.04);
     let mut bad = scene.clone();

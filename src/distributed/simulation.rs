@@ -354,6 +354,7 @@ impl RankSimulation {
     pub fn step(&mut self, comm: &impl Collective) -> Result<(), DistributedError> {
         let step = self.sim.steps() + 1;
         let stepped = self.sim.step().and_then(|()| self.sim.check());
+        let stepped = stepped.map_err(|e| self.named_globally(e));
         agree(comm, step, stepped)?;
         let motion = self.exchange(comm);
         let motion = agree(comm, step, motion)?;
@@ -375,6 +376,59 @@ impl RankSimulation {
             self.migrate(comm, step)?;
         }
         Ok(())
+    }
+
+    /// `error` with the particle it names (a local id) named by its global id.
+    fn named_globally(&self, error: DemError) -> DemError {
+        let global = |local: u32| {
+            self.ids
+                .get(local as usize)
+                .map_or(local, |&id| u32::try_from(id).unwrap_or(u32::MAX))
+        };
+        match error {
+            DemError::Unstable {
+                particle,
+                step,
+                quantity,
+            } => DemError::Unstable {
+                particle: global(particle),
+                step,
+                quantity,
+            },
+            DemError::ContactOverflow {
+                particle,
+                count,
+                capacity,
+            } => DemError::ContactOverflow {
+                particle: global(particle),
+                count,
+                capacity,
+            },
+            DemError::WallContactOverflow {
+                particle,
+                count,
+                capacity,
+            } => DemError::WallContactOverflow {
+                particle: global(particle),
+                count,
+                capacity,
+            },
+            DemError::BucketOverflow {
+                particle,
+                occupancy,
+                capacity,
+            } => DemError::BucketOverflow {
+                particle: global(particle),
+                occupancy,
+                capacity,
+            },
+            DemError::OutsideGrid { particle, min, max } => DemError::OutsideGrid {
+                particle: global(particle),
+                min,
+                max,
+            },
+            other => other,
+        }
     }
 
     /// Sends the owned particles' states to the ranks holding them as ghosts and overwrites the
