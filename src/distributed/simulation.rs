@@ -10,7 +10,7 @@
 //! diameter plus the skin) of the rank's region; it stays complete while no particle has moved
 //! half the skin since. After each step the ranks reduce the largest displacement since the
 //! last migration and the largest speed; when the next step could pass half the skin, every
-//! rank migrates ([`crate::distributed::migration`]): particles go to the owners of their
+//! rank migrates (`src/distributed/migration.rs`): particles go to the owners of their
 //! positions with their springs and wall contacts, the ghosts are chosen again, and the regions
 //! are rebalanced by count when the largest rank holds more than the mean by
 //! [`RankSimulation::max_imbalance`]. A step that did pass half the skin (faster than the margin
