@@ -3,7 +3,7 @@
 //! ranks, carrying their springs and wall contacts, before any could outrun a ghost layer. The
 //! run over ranks is the single-rank run with `reorder_interval` 0, bit for bit: each rank keeps
 //! its particles in global id order, so every particle sums its contacts in the single-rank
-//! order. Checked on a bed's short window, on a granular gas whose particles cross the boundaries
+//! order. Checked on a bed's short window, on a window of the hopper demo, on a granular gas whose particles cross the boundaries
 //! (rebalanced at every migration) and on a sphere sliding over the floor across a boundary
 //! (its wall spring carried: the same force as on one rank). Reruns on the same ranks are bit
 //! for bit the same. Checkpoints gathered over the ranks hold the single-rank state and restart
@@ -16,8 +16,9 @@
 use dem::distributed::{Collective, DistributedError, Mpi, RankSimulation, Serial};
 use dem::runtime::{
     Checkpoint, DemError, Device, HashFunction, Material, Particle, ParticleOverwrite, Scene,
-    SearchOptions, Simulation, SimulationOptions, TableSize, TimeStepPolicy, Wall,
+    SearchOptions, Simulation, SimulationOptions, TableSize, TimeStepPolicy, Wall, rayleigh_time,
 };
+use dem::scenarios::hopper;
 
 /// A 12 × 12 × 8 lattice of spheres of 4.9–5 mm at `spacing` (at 9.85 mm every neighbour is
 /// pressed, by up to 3 % of a radius; wider, it is a gas), jostled with velocity components of up to `speed`/2, on a floor and
@@ -516,6 +517,53 @@ fn fault_case(comm: &Mpi, device: &Device) {
     }
 }
 
+/// The hopper demo's scene (`hopper fill --radius 0.0175`: 21 952 grains poured into the hopper
+/// of polygon walls) run on rank 0 for `prefix` steps, then a window of `window` steps over
+/// the ranks restarted from that checkpoint: the same states as the single-rank run, bit for
+/// bit. Collective (run on 2 and 4 ranks: on one it would only repeat the checkpoint case).
+fn hopper_case(comm: &Mpi, device: &Device, prefix: u64, window: u64) {
+    let radius = 0.0175;
+    let scene = hopper::fill_scene(radius, hopper::lattice_side(radius)).expect("the demo scene");
+    let mut o = options(&scene);
+    o.dt = 0.2 * rayleigh_time(&hopper::particle_material(), radius);
+    let mut start = None;
+    let mut expected = Vec::new();
+    let mut contacts = 0.0;
+    if comm.rank() == 0 {
+        let mut single = Simulation::new(device, &scene, &o).expect("one rank");
+        single.run(prefix).expect("steps");
+        start = Some(single.checkpoint().expect("checkpoint"));
+        single.run(window).expect("steps");
+        let counts = single.contact_counts().expect("counts");
+        contacts = counts.particle_entries as f64 / scene.particles.len() as f64;
+        let everyone: Vec<usize> = (0..scene.particles.len()).collect();
+        expected = single.particle_overwrites(&everyone).expect("states");
+    }
+    let mut ranked = RankSimulation::from_checkpoint(device, start.as_ref(), &o, comm)
+        .expect("restored over the ranks");
+    for _ in 0..window {
+        ranked.step(comm).expect("step over ranks");
+    }
+    let rows = gathered_rows(comm, &ranked);
+    if comm.rank() == 0 {
+        assert!(
+            contacts > 0.5,
+            "the window has no contacts to test ({contacts:.2} per grain)"
+        );
+        assert!(
+            same_bits(&rows, &expected),
+            "the hopper window over {} ranks differs from one rank",
+            comm.size()
+        );
+        println!(
+            "mpi_stepping: hopper demo: steps {prefix}..{} over {} ranks ({} migrations, {contacts:.2} contacts per grain at the end) equal the single-rank run bit for bit",
+            prefix + window,
+            comm.size(),
+            ranked.migrations()
+        );
+    }
+}
+
 fn main() {
     let comm = Mpi::initialize().expect("MPI initialised once");
     let device = Device::from_env().expect("an OpenCL device");
@@ -556,6 +604,9 @@ fn main() {
         assert_eq!(sliding.first_arrived, 1, "the sphere stayed on its rank");
     }
     checkpoint_case(&comm, &device, 120);
+    if comm.size() > 1 {
+        hopper_case(&comm, &device, 2500, 100);
+    }
     fault_case(&comm, &device);
     // A bad particle on one rank: every rank stops with an error, the owner's naming the radius.
     let scene = bed(0.00985, 0.04);
