@@ -15,9 +15,10 @@
 //! with their owners' states after every step, particles migrating with their springs and wall
 //! contacts before any could outrun a ghost layer, the regions rebalanced when the counts drift
 //! apart. The run over ranks is the single-rank run with `reorder_interval` 0, bit for bit
-//! (`tests/mpi_stepping.rs`; both tests run under `mpirun -n 2` and `-n 4` in CI). Checkpoints:
+//! (`tests/mpi_stepping.rs`; the MPI tests run under `mpirun -n 2` and `-n 4` in CI). Checkpoints:
 //! [`RankSimulation::checkpoint`] gathers one ordinary checkpoint on rank 0, which one rank or
-//! any number restart from ([`RankSimulation::from_checkpoint`]), bit for bit. Not yet built:
+//! any number restart from ([`RankSimulation::from_checkpoint`]), bit for bit
+//! (`tests/mpi_checkpoints.rs`). Not yet built:
 //! output over ranks (docs/design-distributed.md).
 
 mod checkpoint;

@@ -7,8 +7,9 @@
 //!   clippy with `-D warnings`, the API docs with `-D warnings`, the whole test suite with
 //!   `cargo insta test --check`, and every benchmark subcommand at its smallest
 //!   (`examples/bench`), then the MPI tests (`--features mpi`: clippy, and
-//!   `tests/mpi_contacts.rs` and `tests/mpi_stepping.rs` on 1 rank and under `mpirun -n 2` and
-//!   `-n 4 --oversubscribe`; Open MPI and libclang installed through apt when missing).
+//!   `tests/mpi_contacts.rs`, `tests/mpi_stepping.rs` and `tests/mpi_checkpoints.rs` on 1 rank
+//!   and under `mpirun -n 2` and `-n 4 --oversubscribe`; Open MPI and libclang installed
+//!   through apt when missing).
 //! * `cargo xtask mpi` runs only the MPI tests.
 //!
 //! Set `DEM_NO_INSTALL=1` to forbid installing anything (the task then fails with a message).
@@ -177,7 +178,7 @@ fn mpi_tests() -> Result<(), String> {
         "-D",
         "warnings",
     ]))?;
-    for test in ["mpi_contacts", "mpi_stepping"] {
+    for test in ["mpi_contacts", "mpi_stepping", "mpi_checkpoints"] {
         let program = mpi_test_program(test)?;
         run(&mut Command::new(&program))?;
         for ranks in [&["-n", "2"][..], &["-n", "4", "--oversubscribe"]] {
