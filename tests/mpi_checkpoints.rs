@@ -98,7 +98,7 @@ fn checkpoint_case(comm: &Mpi, device: &Device, steps: u64) {
     }
     if comm.rank() == 0 {
         println!(
-            "mpi_stepping: checkpoints: {} ranks wrote one checkpoint after {steps} steps ({} migrations) with the single-rank state; restarted on 1 rank, on 1 rank through the distributed code and on {} ranks (from it and from the single-rank checkpoint), {steps} more steps equal the single-rank run bit for bit",
+            "mpi_checkpoints: checkpoints: {} ranks wrote one checkpoint after {steps} steps ({} migrations) with the single-rank state; restarted on 1 rank, on 1 rank through the distributed code and on {} ranks (from it and from the single-rank checkpoint), {steps} more steps equal the single-rank run bit for bit",
             comm.size(),
             ranked.migrations(),
             comm.size()
@@ -189,7 +189,7 @@ fn fault_case(comm: &Mpi, device: &Device) {
         assert_eq!(read.steps, 30);
         Simulation::from_checkpoint(device, &read, &o).expect("the last checkpoint restores");
         println!(
-            "mpi_stepping: fault: {} ranks stopped at one step, {} naming the guard by global id ({failure}); the checkpoint of step 30 is intact and restores",
+            "mpi_checkpoints: fault: {} ranks stopped at one step, {} naming the guard by global id ({failure}); the checkpoint of step 30 is intact and restores",
             comm.size(),
             count[0]
         );
@@ -235,7 +235,7 @@ fn hopper_case(comm: &Mpi, device: &Device, prefix: u64, window: u64) {
             comm.size()
         );
         println!(
-            "mpi_stepping: hopper demo: steps {prefix}..{} over {} ranks ({} migrations, {contacts:.2} contacts per grain at the end) equal the single-rank run bit for bit",
+            "mpi_checkpoints: hopper demo: steps {prefix}..{} over {} ranks ({} migrations, {contacts:.2} contacts per grain at the end) equal the single-rank run bit for bit",
             prefix + window,
             comm.size(),
             ranked.migrations()
