@@ -495,6 +495,21 @@ fn colon_then(error: &Option<std::io::Error>) -> String {
 }
 
 impl DemError {
+    /// This error with the particle it names (a contact, wall contact or bucket overflow, an
+    /// instability, a particle outside the grid) renamed by `rename`; other errors as they are.
+    /// For callers whose numbering of the particles is not the device's slots.
+    pub fn with_particle_renamed(mut self, rename: impl FnOnce(u32) -> u32) -> DemError {
+        match &mut self {
+            DemError::ContactOverflow { particle, .. }
+            | DemError::WallContactOverflow { particle, .. }
+            | DemError::Unstable { particle, .. }
+            | DemError::BucketOverflow { particle, .. }
+            | DemError::OutsideGrid { particle, .. } => *particle = rename(*particle),
+            _ => {}
+        }
+        self
+    }
+
     /// Wraps an OpenCL status code.
     pub(crate) fn cl(call: &'static str, code: i32) -> Self {
         match code {

@@ -51,51 +51,7 @@ impl Simulation {
         let Ok(ids) = self.particle_ids() else {
             return error;
         };
-        let id = |slot: u32| ids.get(slot as usize).copied().unwrap_or(slot);
-        match error {
-            DemError::ContactOverflow {
-                particle,
-                count,
-                capacity,
-            } => DemError::ContactOverflow {
-                particle: id(particle),
-                count,
-                capacity,
-            },
-            DemError::WallContactOverflow {
-                particle,
-                count,
-                capacity,
-            } => DemError::WallContactOverflow {
-                particle: id(particle),
-                count,
-                capacity,
-            },
-            DemError::Unstable {
-                particle,
-                step,
-                quantity,
-            } => DemError::Unstable {
-                particle: id(particle),
-                step,
-                quantity,
-            },
-            DemError::BucketOverflow {
-                particle,
-                occupancy,
-                capacity,
-            } => DemError::BucketOverflow {
-                particle: id(particle),
-                occupancy,
-                capacity,
-            },
-            DemError::OutsideGrid { particle, min, max } => DemError::OutsideGrid {
-                particle: id(particle),
-                min,
-                max,
-            },
-            other => other,
-        }
+        error.with_particle_renamed(|slot| ids.get(slot as usize).copied().unwrap_or(slot))
     }
 
     /// The search's guards ([`crate::search::ContactSearch::check`]), their particles named by
