@@ -19,8 +19,7 @@ use crate::distributed::collective::Collective;
 use crate::distributed::decomposition::Decomposition;
 use crate::distributed::migration::{decode, distribute, encode};
 use crate::distributed::simulation::{
-    DEFAULT_MAX_IMBALANCE, DistributedError, RankSimulation, agree, local_options, norm,
-    skin_and_reach, speed_bound,
+    DistributedError, RankSimulation, agree, local_options, skin_and_reach,
 };
 
 /// The whole checkpoint from every rank's owned pieces (partners by global id): the pieces in
@@ -116,36 +115,25 @@ impl RankSimulation {
         let (skin, reach) = skin_and_reach(radii, options, comm);
         let centres: Vec<[f64; 3]> = pieces.iter().map(|(_, p)| p.particle.position).collect();
         let decomposition = Decomposition::bisect(&centres, comm);
-        let mut local = local_options(options, skin);
-        let d = distribute(
+        let part = distribute(
             comm,
             step,
             device,
-            &local,
+            &local_options(options, skin),
             &frame,
             &decomposition,
             reach,
             &pieces,
         )?;
-        local.max_speed = Some(speed_bound(&d.sim, options, comm));
-        let mut ranked = RankSimulation {
-            device: device.clone(),
-            sim: d.sim,
-            options: local,
+        let ranked = RankSimulation::from_part(
+            comm,
+            device,
+            part,
+            options,
             decomposition,
-            reach,
-            skin,
-            gravity: norm(frame.scene.gravity),
-            ids: d.ids,
-            owned: Vec::new(),
-            ghosts: Vec::new(),
-            send: Vec::new(),
-            origins: Vec::new(),
-            max_imbalance: DEFAULT_MAX_IMBALANCE,
-            migrations: 0,
-            rebalances: 0,
-        };
-        ranked.set_layout(&d.roles, &d.centres, me);
+            (skin, reach),
+            frame.scene.gravity,
+        );
         Ok(ranked)
     }
 }

@@ -23,6 +23,7 @@ use dem_runtime::{
 use crate::distributed::collective::Collective;
 use crate::distributed::decomposition::Decomposition;
 use crate::distributed::exchange::{Record, ghosts, migrate};
+use crate::distributed::migration::Distributed;
 
 /// The default bound on the imbalance ([`RankSimulation::max_imbalance`]).
 pub const DEFAULT_MAX_IMBALANCE: f64 = 0.1;
@@ -156,17 +157,13 @@ pub(crate) fn local_options(options: &SimulationOptions, skin: f64) -> Simulatio
 
 /// One speed bound on every rank: the user's, or the largest of the ranks' defaults.
 /// Collective.
-pub(crate) fn speed_bound(
-    sim: &Simulation,
-    options: &SimulationOptions,
-    comm: &impl Collective,
-) -> f64 {
+fn speed_bound(sim: &Simulation, options: &SimulationOptions, comm: &impl Collective) -> f64 {
     let mut bound = [sim.speed_bound()];
     comm.max_f64(&mut bound);
     options.max_speed.unwrap_or(bound[0])
 }
 
-pub(crate) fn norm(v: [f64; 3]) -> f64 {
+fn norm(v: [f64; 3]) -> f64 {
     (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
 }
 
@@ -241,22 +238,57 @@ impl RankSimulation {
                 .collect(),
             ..scene.clone()
         };
-        let mut local_options = local_options(options, skin);
         let sim = agree(
             comm,
             0,
-            Simulation::new(device, &local_scene, &local_options),
+            Simulation::new(device, &local_scene, &local_options(options, skin)),
         )?;
-        local_options.max_speed = Some(speed_bound(&sim, options, comm));
+        let part = Distributed {
+            sim,
+            ids: local.iter().map(|(r, _)| r.id).collect(),
+            roles: local.iter().map(|(_, owned)| *owned).collect(),
+            centres: local.iter().map(|(r, _)| r.position).collect(),
+        };
+        let mut ranked = RankSimulation::from_part(
+            comm,
+            device,
+            part,
+            options,
+            decomposition,
+            (skin, reach),
+            scene.gravity,
+        );
+        // The first evaluation's forces on the ghosts miss their contacts beyond the layer: the
+        // owners' replace them before the first kick reads them. Every rank takes part in the
+        // exchange whatever failed before it, and then all learn of it.
+        let sent = ranked.exchange(comm);
+        agree(comm, 0, sent.map(drop))?;
+        Ok(ranked)
+    }
+
+    /// This rank's part of the run from its local simulation and particles (`part`), the
+    /// user's `options`, the decomposition, the skin and reach, and gravity: the local options
+    /// with one speed bound for all ranks, the layout of its particles. Collective.
+    pub(crate) fn from_part(
+        comm: &impl Collective,
+        device: &Device,
+        part: Distributed,
+        options: &SimulationOptions,
+        decomposition: Decomposition,
+        (skin, reach): (f64, f64),
+        gravity: [f64; 3],
+    ) -> RankSimulation {
+        let mut local = local_options(options, skin);
+        local.max_speed = Some(speed_bound(&part.sim, options, comm));
         let mut ranked = RankSimulation {
             device: device.clone(),
-            sim,
-            options: local_options,
+            sim: part.sim,
+            options: local,
             decomposition,
             reach,
             skin,
-            gravity: norm(scene.gravity),
-            ids: local.iter().map(|(r, _)| r.id).collect(),
+            gravity: norm(gravity),
+            ids: part.ids,
             owned: Vec::new(),
             ghosts: Vec::new(),
             send: Vec::new(),
@@ -265,15 +297,8 @@ impl RankSimulation {
             migrations: 0,
             rebalances: 0,
         };
-        let roles: Vec<bool> = local.iter().map(|(_, owned)| *owned).collect();
-        let centres: Vec<[f64; 3]> = local.iter().map(|(r, _)| r.position).collect();
-        ranked.set_layout(&roles, &centres, me);
-        // The first evaluation's forces on the ghosts miss their contacts beyond the layer: the
-        // owners' replace them before the first kick reads them. Every rank takes part in the
-        // exchange whatever failed before it, and then all learn of it.
-        let sent = ranked.exchange(comm);
-        agree(comm, 0, sent.map(drop))?;
-        Ok(ranked)
+        ranked.set_layout(&part.roles, &part.centres, comm.rank());
+        ranked
     }
 
     /// The local layout from each local particle's role (owned or ghost) and centre: the owned
@@ -380,55 +405,11 @@ impl RankSimulation {
 
     /// `error` with the particle it names (a local id) named by its global id.
     fn named_globally(&self, error: DemError) -> DemError {
-        let global = |local: u32| {
+        error.with_particle_renamed(|local| {
             self.ids
                 .get(local as usize)
                 .map_or(local, |&id| u32::try_from(id).unwrap_or(u32::MAX))
-        };
-        match error {
-            DemError::Unstable {
-                particle,
-                step,
-                quantity,
-            } => DemError::Unstable {
-                particle: global(particle),
-                step,
-                quantity,
-            },
-            DemError::ContactOverflow {
-                particle,
-                count,
-                capacity,
-            } => DemError::ContactOverflow {
-                particle: global(particle),
-                count,
-                capacity,
-            },
-            DemError::WallContactOverflow {
-                particle,
-                count,
-                capacity,
-            } => DemError::WallContactOverflow {
-                particle: global(particle),
-                count,
-                capacity,
-            },
-            DemError::BucketOverflow {
-                particle,
-                occupancy,
-                capacity,
-            } => DemError::BucketOverflow {
-                particle: global(particle),
-                occupancy,
-                capacity,
-            },
-            DemError::OutsideGrid { particle, min, max } => DemError::OutsideGrid {
-                particle: global(particle),
-                min,
-                max,
-            },
-            other => other,
-        }
+        })
     }
 
     /// Sends the owned particles' states to the ranks holding them as ghosts and overwrites the
