@@ -9,11 +9,9 @@
 mod mpi_common;
 
 use dem::distributed::{Collective, DistributedError, Mpi, RankSimulation, Serial};
-use dem::runtime::{
-    Checkpoint, DemError, Device, Material, Particle, Scene, Simulation, rayleigh_time,
-};
+use dem::runtime::{Checkpoint, DemError, Device, Material, Particle, Simulation, rayleigh_time};
 use dem::scenarios::hopper;
-use mpi_common::{Row, bed, gathered_rows, options, row, same_bits};
+use mpi_common::{Row, bed, gathered_rows, options, row, same_bits, share};
 
 /// Checkpoints over ranks: the gas run over the ranks for `steps` steps, gathered on rank 0,
 /// has the single-rank run's state; restarted on one rank (plain and through the distributed
@@ -21,16 +19,9 @@ use mpi_common::{Row, bed, gathered_rows, options, row, same_bits};
 /// it continues `steps` more steps as the single-rank run does, bit for bit.
 fn checkpoint_case(comm: &Mpi, device: &Device, steps: u64) {
     let scene = bed(0.0125, 1.2);
-    let share = if comm.rank() == 0 {
-        scene.clone()
-    } else {
-        Scene {
-            particles: Vec::new(),
-            ..scene.clone()
-        }
-    };
+    let given = share(comm, &scene);
     let o = options(&scene);
-    let mut ranked = RankSimulation::new(device, &share, &o, comm).expect("ranks built");
+    let mut ranked = RankSimulation::new(device, &given, &o, comm).expect("ranks built");
     ranked.set_max_imbalance(0.0);
     for _ in 0..steps {
         ranked.step(comm).expect("step over ranks");
@@ -122,16 +113,9 @@ fn fault_case(comm: &Mpi, device: &Device) {
     scene
         .particles
         .push(Particle::at([0.05, 0.05, 0.1], 0.005, 1).with_velocity([0.0, 0.0, -6.0]));
-    let share = if comm.rank() == 0 {
-        scene.clone()
-    } else {
-        Scene {
-            particles: Vec::new(),
-            ..scene.clone()
-        }
-    };
+    let given = share(comm, &scene);
     let o = options(&scene);
-    let mut ranked = RankSimulation::new(device, &share, &o, comm).expect("ranks built");
+    let mut ranked = RankSimulation::new(device, &given, &o, comm).expect("ranks built");
     for _ in 0..30 {
         ranked.step(comm).expect("step before the impact");
     }

@@ -17,7 +17,7 @@ use dem::distributed::{Collective, DistributedError, Mpi, RankSimulation};
 use dem::runtime::{
     DemError, Device, Material, Particle, ParticleOverwrite, Scene, Simulation, Wall,
 };
-use mpi_common::{Row, bed, from_bytes, options, row, to_bytes};
+use mpi_common::{Row, bed, from_bytes, options, owned_rows, row, share, to_bytes};
 
 /// A sphere of 5 mm sliding over the floor at 0.6 m/s without spin (sliding until about 500
 /// steps, when friction has made it roll), beside a row of 12 resting spheres along its path
@@ -63,16 +63,9 @@ fn run_ranks(
     steps: u64,
     max_imbalance: f64,
 ) -> RankRun {
-    let share = if comm.rank() == 0 {
-        scene.clone()
-    } else {
-        Scene {
-            particles: Vec::new(),
-            ..scene.clone()
-        }
-    };
+    let given = share(comm, scene);
     let mut ranked =
-        RankSimulation::new(device, &share, &options(scene), comm).expect("ranks built");
+        RankSimulation::new(device, &given, &options(scene), comm).expect("ranks built");
     ranked.set_max_imbalance(max_imbalance);
     let first: Vec<u64> = ranked
         .owned()
@@ -82,16 +75,7 @@ fn run_ranks(
     for _ in 0..steps {
         ranked.step(comm).expect("step over ranks");
     }
-    let owned = ranked.owned();
-    let states = ranked
-        .simulation()
-        .particle_overwrites(owned)
-        .expect("states");
-    let rows: Vec<Row> = owned
-        .iter()
-        .zip(&states)
-        .map(|(&i, s)| row(ranked.global_ids()[i], s))
-        .collect();
+    let rows = owned_rows(&ranked);
     let came: Vec<u64> = rows
         .iter()
         .map(|(id, _)| *id)
@@ -243,15 +227,8 @@ fn main() {
     let scene = bed(0.00985, 0.04);
     let mut bad = scene.clone();
     bad.particles[0].radius = -1.0;
-    let share = if comm.rank() == 0 {
-        bad
-    } else {
-        Scene {
-            particles: Vec::new(),
-            ..scene.clone()
-        }
-    };
-    match RankSimulation::new(&device, &share, &options(&scene), &comm) {
+    let given = share(&comm, &bad);
+    match RankSimulation::new(&device, &given, &options(&scene), &comm) {
         Ok(_) => panic!("rank {}: a negative radius was accepted", comm.rank()),
         Err(DistributedError::Dem(DemError::InvalidInput { field, .. })) => {
             assert!(field.contains("radi"), "rank {}: {field}", comm.rank());

@@ -111,20 +111,35 @@ pub fn from_bytes(bytes: &[u8]) -> Vec<Row> {
         .collect()
 }
 
-/// Every particle's state over the ranks, by id, on rank 0 (empty on the others). Collective.
-pub fn gathered_rows(comm: &impl Collective, ranked: &RankSimulation) -> Vec<Row> {
+/// `scene` as the ranks read it: all of it on rank 0, only its frame (no particles) elsewhere.
+pub fn share(comm: &impl Collective, scene: &Scene) -> Scene {
+    match comm.rank() {
+        0 => scene.clone(),
+        _ => Scene {
+            particles: Vec::new(),
+            ..scene.clone()
+        },
+    }
+}
+
+/// The states of the particles this rank owns, by id.
+pub fn owned_rows(ranked: &RankSimulation) -> Vec<Row> {
     let owned = ranked.owned();
     let states = ranked
         .simulation()
         .particle_overwrites(owned)
         .expect("states");
-    let rows: Vec<Row> = owned
+    owned
         .iter()
         .zip(&states)
         .map(|(&i, s)| row(ranked.global_ids()[i], s))
-        .collect();
+        .collect()
+}
+
+/// Every particle's state over the ranks, by id, on rank 0 (empty on the others). Collective.
+pub fn gathered_rows(comm: &impl Collective, ranked: &RankSimulation) -> Vec<Row> {
     let mut all: Vec<Row> = comm
-        .gather_to(0, to_bytes(&rows))
+        .gather_to(0, to_bytes(&owned_rows(ranked)))
         .iter()
         .flat_map(|b| from_bytes(b))
         .collect();
