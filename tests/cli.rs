@@ -648,7 +648,7 @@ fn a_folder_holding_a_run_is_refused_unless_overwritten_or_resumed() {
         overwrite: false,
         until: Vec::new(),
     };
-    let e = run(&mut sim, &c.scene.walls, &config, |_, _| Sample::default()).unwrap_err();
+    let e = run(&mut sim, &c.scene.walls, &config, |_| Sample::default()).unwrap_err();
     assert!(matches!(e, DemError::RunExists { .. }), "{e}");
     assert_eq!(files(&dir), before);
 

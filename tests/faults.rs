@@ -54,7 +54,7 @@ fn out_of_device_memory_stops_the_run_with_a_typed_error_and_keeps_its_checkpoin
         &mut sim,
         &scene.walls,
         &config(out.clone(), "fill", 20.0 * options.dt),
-        |_, _| Sample::default(),
+        |_| Sample::default(),
     )
     .unwrap();
     drop(sim);
@@ -118,7 +118,7 @@ fn out_of_device_memory_stops_the_run_with_a_typed_error_and_keeps_its_checkpoin
         &mut sim,
         &discharge.scene.walls,
         &config(out.clone(), "discharge", 29.5 * options.dt),
-        |_, _| Sample::default(),
+        |_| Sample::default(),
     )
     .unwrap();
     assert_eq!((summary.steps, sim.steps()), (10, 30));
@@ -141,7 +141,7 @@ fn a_step_that_fails_part_way_is_neither_saved_nor_continued() {
         &mut sim,
         &scene.walls,
         &config(out.clone(), "fill", 20.0 * options.dt),
-        |_, _| {
+        |_| {
             outputs += 1;
             if outputs == 3 {
                 // The output at step 10 (its checkpoint is written after this call): the second

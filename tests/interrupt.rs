@@ -82,7 +82,7 @@ fn a_signal_stops_the_run_with_a_checkpoint_and_the_run_resumes() {
             &mut sim,
             &scene.walls,
             &config(out.clone(), end, false),
-            |_, _| {
+            |_| {
                 outputs += 1;
                 if outputs == 2 {
                     // The output at step 10: the loop stops after step 11. The handler runs on
@@ -138,7 +138,7 @@ fn a_signal_stops_the_run_with_a_checkpoint_and_the_run_resumes() {
             &mut resumed,
             &scene.walls,
             &config(out.clone(), end, true),
-            |_, _| Sample::default(),
+            |_| Sample::default(),
         )
         .unwrap();
         assert!(!summary.interrupted);
@@ -199,7 +199,7 @@ fn a_stop_reaches_every_armed_run() {
         &mut outer,
         &scene.walls,
         &config(outer_out.clone(), end, false),
-        |_, _| {
+        |_| {
             outputs += 1;
             if outputs == 2 {
                 // Step 10 of the outer run: the inner run is raised a signal at its step 10.
@@ -209,7 +209,7 @@ fn a_stop_reaches_every_armed_run() {
                     &mut inner,
                     &scene.walls,
                     &config(inner_out.clone(), end, false),
-                    |_, _| {
+                    |_| {
                         inner_outputs += 1;
                         if inner_outputs == 2 {
                             raise_and_wait(signal_hook::consts::SIGINT);
@@ -252,7 +252,7 @@ fn a_run_that_starts_keeps_a_stop_pending() {
         &mut outer,
         &scene.walls,
         &config(outer_out.clone(), end, false),
-        |_, _| {
+        |_| {
             outputs += 1;
             if outputs == 2 {
                 raise_and_wait(signal_hook::consts::SIGTERM);
@@ -261,7 +261,7 @@ fn a_run_that_starts_keeps_a_stop_pending() {
                     &mut inner,
                     &scene.walls,
                     &config(inner_out.clone(), 20.0 * options.dt, false),
-                    |_, _| Sample::default(),
+                    |_| Sample::default(),
                 )
                 .unwrap();
                 inner_summary = Some(s);

@@ -63,7 +63,7 @@ fn hopper_fill_settles_inside_then_discharges() {
         &mut sim,
         &scene.walls,
         &config("fill", 0.5, 500, true),
-        |_, _| Sample::default(),
+        |_| Sample::default(),
     )
     .unwrap();
     // Settles: the kinetic energy at the end is a small part of its peak.
@@ -98,8 +98,8 @@ fn hopper_fill_settles_inside_then_discharges() {
         &mut sim,
         &walls,
         &config("discharge", 0.8, 300, false),
-        |s, m| Sample {
-            discharged_mass: Some(hopper::discharged_mass(&s.positions, m)),
+        |p| Sample {
+            discharged_mass: Some(hopper::discharged_mass_of(p)),
             front_position: None,
         },
     )
@@ -160,9 +160,9 @@ fn avalanche_front_advances_and_stops() {
         &mut sim,
         &scene.walls,
         &config("avalanche", 14.0, every, false),
-        |s, _| Sample {
+        |p| Sample {
             discharged_mass: None,
-            front_position: Some(avalanche::front_position(&s.positions)),
+            front_position: Some(avalanche::front_position_of(p)),
         },
     )
     .unwrap();

@@ -233,7 +233,7 @@ fn the_run_loop_writes_no_nan_and_keeps_the_last_good_checkpoint() {
         overwrite: false,
         until: Vec::new(),
     };
-    let err = run(&mut sim, &scene.walls, &config, |_, _| Sample::default()).unwrap_err();
+    let err = run(&mut sim, &scene.walls, &config, |_| Sample::default()).unwrap_err();
     let DemError::Unstable { step, .. } = err else {
         panic!("expected Unstable, got {err:?}")
     };

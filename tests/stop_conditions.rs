@@ -327,7 +327,7 @@ fn bad_stop_conditions_are_refused_before_anything_is_built() {
             overwrite: false,
             until: vec![Until::Rest { speed: 1.0 }, until],
         };
-        let e = run(&mut sim, &scene.walls, &config, |_, _| Sample::default()).unwrap_err();
+        let e = run(&mut sim, &scene.walls, &config, |_| Sample::default()).unwrap_err();
         assert!(matches!(e, DemError::InvalidInput { .. }), "{until:?}: {e}");
         assert!(until.check().is_err());
     }

@@ -55,7 +55,10 @@ pub use error::{DemError, Limit, Result};
 pub use io::atomic::write_atomically;
 pub use io::checkpoint::{CHECKPOINT_MAGIC, CHECKPOINT_VERSION, Checkpoint, SearchRecord};
 pub use io::pieces::{ParticlePiece, PieceContact};
-pub use io::vtk::{VtkSeries, write_particles_vtp, write_walls_vtp};
+pub use io::vtk::{
+    VtkSeries, farthest_and_smallest, points_need_float64, write_particles_piece,
+    write_particles_vtp, write_walls_vtp,
+};
 pub use model::host_memory::{HostMemory, MEMINFO_PATH};
 pub use model::materials::{
     HertzImpact, Material, PairConstants, damping_for_restitution, hertz_contact_time,

@@ -26,6 +26,34 @@ pub trait Collective {
         v[0] > 0
     }
 
+    /// `values` summed element by element over the ranks, on every rank, in rank order: the
+    /// same bits on every rank and in every rerun with as many ranks (an all-reduce may sum in
+    /// any order).
+    fn sum_f64(&self, values: &mut [f64]) {
+        let bytes: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
+        let received = self.all_to_all(vec![bytes; self.size()]);
+        for (k, value) in values.iter_mut().enumerate() {
+            *value = received
+                .iter()
+                .filter_map(|b| b.get(8 * k..8 * k + 8)?.try_into().ok())
+                .map(f64::from_le_bytes)
+                .fold(0.0, |sum, v| sum + v);
+        }
+    }
+
+    /// Rank `root`'s `bytes` on every rank (what the other ranks pass is ignored).
+    fn broadcast_from(&self, root: usize, bytes: Vec<u8>) -> Vec<u8> {
+        let send = if self.rank() == root {
+            vec![bytes; self.size()]
+        } else {
+            vec![Vec::new(); self.size()]
+        };
+        self.all_to_all(send)
+            .into_iter()
+            .nth(root)
+            .unwrap_or_default()
+    }
+
     /// Every rank's `bytes`, by rank, on rank `root` (empty elsewhere).
     fn gather_to(&self, root: usize, bytes: Vec<u8>) -> Vec<Vec<u8>> {
         let mut send = vec![Vec::new(); self.size()];

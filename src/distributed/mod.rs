@@ -28,6 +28,7 @@ pub mod exchange;
 mod migration;
 #[cfg(feature = "mpi")]
 pub mod mpi;
+mod output;
 pub mod simulation;
 
 pub use collective::{Collective, Serial};
@@ -35,4 +36,5 @@ pub use decomposition::{Decomposition, Region};
 pub use exchange::{Record, contact_pairs, ghosts, migrate};
 #[cfg(feature = "mpi")]
 pub use mpi::Mpi;
+pub use output::OwnedParticles;
 pub use simulation::{DEFAULT_MAX_IMBALANCE, DistributedError, RankSimulation};

@@ -404,7 +404,7 @@ impl RankSimulation {
     }
 
     /// `error` with the particle it names (a local id) named by its global id.
-    fn named_globally(&self, error: DemError) -> DemError {
+    pub(crate) fn named_globally(&self, error: DemError) -> DemError {
         error.with_particle_renamed(|local| {
             self.ids
                 .get(local as usize)

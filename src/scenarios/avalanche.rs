@@ -13,6 +13,7 @@
 //! Coordinates: x runs down the slope and along the runout (the chute's top edge is at x = 0, its
 //! foot at x = 40 cos 35°), y across, z up (the runout floor is z = 0).
 
+use crate::scenarios::SampledParticles;
 use dem_runtime::{DemError, HostMemory, MAX_PARTICLES, Material, Particle, Result, Scene, Wall};
 
 /// The paper's particle counts and radii.
@@ -329,14 +330,12 @@ pub fn domain() -> ([f64; 3], [f64; 3]) {
 
 /// The front: the 99th percentile of the particles' x (robust to the few that jump the dam).
 pub fn front_position(positions: &[[f64; 3]]) -> f64 {
-    let mut x: Vec<f64> = positions.iter().map(|p| p[0]).collect();
-    if x.is_empty() {
-        return 0.0;
-    }
-    let k = ((x.len() as f64) * 0.99).floor() as usize;
-    let k = k.min(x.len() - 1);
-    let (_, front, _) = x.select_nth_unstable_by(k, f64::total_cmp);
-    *front
+    front_position_of(&SampledParticles::of_one_process(positions, &[], &[]))
+}
+
+/// The front over every rank ([`front_position`]; collective in a run over ranks).
+pub fn front_position_of(particles: &SampledParticles<'_>) -> f64 {
+    particles.quantile(0.99, |i| particles.positions[i][0])
 }
 
 #[cfg(test)]

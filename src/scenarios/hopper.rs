@@ -8,6 +8,7 @@
 //! the discharge, the orifice's gate is removed and the material falls into a box 8 m × 8 m × 0.5 m
 //! inside, whose floor is at z = −0.5 m.
 
+use crate::scenarios::SampledParticles;
 use dem_runtime::{DemError, HostMemory, MAX_PARTICLES, Material, Particle, Result, Scene, Wall};
 
 /// The paper's particle counts and radii: cubic lattices of 49³, 99³, 124³, 142³ and 155³.
@@ -199,13 +200,16 @@ pub fn discharge_walls() -> Vec<Wall> {
 
 /// Mass of the particles below the orifice (z < 0).
 pub fn discharged_mass(positions: &[[f64; 3]], masses: &[f64]) -> f64 {
-    positions
-        .iter()
-        .zip(masses)
-        .filter(|(p, _)| p[2] < 0.0)
-        .map(|(_, m)| m)
-        .sum::<f64>()
-        + 0.0 // an empty sum is -0.0
+    discharged_mass_of(&SampledParticles::of_one_process(positions, &[], masses))
+}
+
+/// Mass of the particles below the orifice (z < 0) over every rank (collective in a run over
+/// ranks).
+pub fn discharged_mass_of(particles: &SampledParticles<'_>) -> f64 {
+    particles.sum(|i| match particles.positions[i][2] < 0.0 {
+        true => particles.masses[i],
+        false => 0.0,
+    })
 }
 
 /// The domain a uniform grid must cover: the hopper for the fill, the box and hopper for the

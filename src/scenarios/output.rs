@@ -9,7 +9,8 @@ use dem_runtime::{DemError, Result};
 const SERIES_FILES: [&str; 4] = ["csv", "ckpt", "pvd", "png"];
 
 /// Whether `file` is a file that a run of series `name` writes: `<name>.csv`, `<name>.ckpt`,
-/// `<name>.pvd`, `<name>.png`, `<name>_particles_<digits>.vtp`, `<name>_walls_<digits>.vtp`, or
+/// `<name>.pvd`, `<name>.png`, `<name>_particles_<digits>.vtp`, `<name>_walls_<digits>.vtp`, a
+/// run over ranks' `<name>_particles_<digits>.pvtp` and `<name>_particles_<digits>_<digits>.vtp`, or
 /// the temporary file of an atomic write of one of them (`.<file>.tmp<digits>`, left by a crash).
 pub fn is_run_file(file: &str, name: &str) -> bool {
     let digits = |s: &str| !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit());
@@ -23,11 +24,31 @@ pub fn is_run_file(file: &str, name: &str) -> bool {
     if let Some(ext) = rest.strip_prefix('.') {
         return SERIES_FILES.contains(&ext);
     }
-    ["_particles_", "_walls_"].iter().any(|kind| {
-        rest.strip_prefix(kind)
-            .and_then(|r| r.strip_suffix(".vtp"))
-            .is_some_and(digits)
-    })
+    frame_of(rest).is_some()
+}
+
+/// The frame number of a frame's file of a series, from what follows the series' name:
+/// `_particles_<frame>.vtp`, `_walls_<frame>.vtp`, and a run over ranks' `.pvtp` and pieces,
+/// `_particles_<frame>.pvtp` and `_particles_<frame>_<rank>.vtp`.
+fn frame_of(rest: &str) -> Option<usize> {
+    let digits = |s: &str| !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit());
+    let number = |s: &str| s.parse::<usize>().ok().filter(|_| digits(s));
+    if let Some(frame) = rest
+        .strip_prefix("_walls_")
+        .and_then(|r| r.strip_suffix(".vtp"))
+    {
+        return number(frame);
+    }
+    let particles = rest.strip_prefix("_particles_")?;
+    if let Some(frame) = particles.strip_suffix(".pvtp") {
+        return number(frame);
+    }
+    let file = particles.strip_suffix(".vtp")?;
+    match file.split_once('_') {
+        Some((frame, rank)) if digits(rank) => number(frame),
+        Some(_) => None,
+        None => number(file),
+    }
 }
 
 /// The files of series `name` in `folder` ([`is_run_file`]), sorted; none when the folder does
@@ -123,13 +144,7 @@ pub fn prepare_output(
 /// [`DemError::Io`] when a file cannot be removed.
 pub(crate) fn remove_stale(folder: &Path, name: &str, kept: usize) -> Result<()> {
     for file in run_files(folder, name)? {
-        let frame = ["_particles_", "_walls_"].iter().find_map(|kind| {
-            file.strip_prefix(name)?
-                .strip_prefix(kind)?
-                .strip_suffix(".vtp")?
-                .parse::<usize>()
-                .ok()
-        });
+        let frame = file.strip_prefix(name).and_then(frame_of);
         let stale = match frame {
             Some(k) => k > kept,
             None => file == format!("{name}.png"),
@@ -164,6 +179,8 @@ mod tests {
             "fill.png",
             "fill_particles_000001.vtp",
             "fill_walls_012345.vtp",
+            "fill_particles_000003.pvtp",
+            "fill_particles_000003_0001.vtp",
             ".fill.ckpt.tmp4242",
             ".fill_particles_000002.vtp.tmp7",
         ] {
@@ -177,6 +194,10 @@ mod tests {
             "fill_particles_.vtp",
             "fill_particles_00a1.vtp",
             "fill_mesh_000001.vtp",
+            "fill_particles_000003_.vtp",
+            "fill_particles_000003_0a.vtp",
+            "fill_walls_000003.pvtp",
+            "fill_particles_000003_0001.pvtp",
             ".fill.ckpt.tmp",
             "notes.md",
             "fill.csv.bak",

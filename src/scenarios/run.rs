@@ -6,10 +6,12 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard, OnceLock, PoisonError};
 use std::time::Instant;
 
-use dem_runtime::{DemError, Result, Simulation, VtkSeries, Wall, write_atomically};
+use dem_runtime::{DemError, Result, VtkSeries, Wall, write_atomically};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::scenarios::output::{prepare_output, remove_stale};
+use crate::scenarios::particles::SampledParticles;
+use crate::scenarios::runnable::Runnable;
 use crate::scenarios::stop::{Stopped, Until, first_met};
 
 /// How a scenario runs and what it writes.
@@ -42,7 +44,7 @@ pub struct RunConfig {
     /// would end it by the signal. Runs armed at the same time (threads, or a run started from
     /// another's callback) are each asked to stop by the first signal.
     pub handle_signals: bool,
-    /// Continue the series of an earlier run in `out` (after [`Simulation::from_checkpoint`]):
+    /// Continue the series of an earlier run in `out` (after [`Simulation::from_checkpoint`](dem_runtime::Simulation::from_checkpoint)):
     /// keep its CSV rows and ParaView frames before the simulation's time and append to them;
     /// its later frames and its picture (`<name>.png`) are removed.
     pub resume: bool,
@@ -133,7 +135,7 @@ pub fn exit_status(signal: i32) -> i32 {
 /// error the last good checkpoint stays (when the state is still a good one, e.g. after an I/O
 /// error, a checkpoint of it is written first; a step that failed part-way is never saved).
 /// With `handle_signals`, SIGINT or SIGTERM stops the run after the current step with a last
-/// frame and a checkpoint, from which [`Simulation::from_checkpoint`] and `resume` continue;
+/// frame and a checkpoint, from which [`Simulation::from_checkpoint`](dem_runtime::Simulation::from_checkpoint) and `resume` continue;
 /// [`RunSummary::exit_status`] is then the status to end the program with.
 ///
 /// The output folder is checked first ([`prepare_output`](crate::scenarios::prepare_output)): a
@@ -145,35 +147,51 @@ pub fn exit_status(signal: i32) -> i32 {
 /// is written; [`DemError::OutputIsFile`] and [`DemError::RunExists`] for the folder; device
 /// errors, guards raised (contact overflows, [`DemError::Unstable`]) and I/O errors; the output
 /// written until then stays valid.
-pub fn run(
-    sim: &mut Simulation,
+pub fn run<R: Runnable>(
+    sim: &mut R,
     walls: &[Wall],
     config: &RunConfig,
-    mut sample: impl FnMut(&dem_runtime::ParticleStates, &[f64]) -> Sample,
-) -> Result<RunSummary> {
+    mut sample: impl FnMut(&SampledParticles<'_>) -> Sample,
+) -> std::result::Result<RunSummary, R::Error> {
     for until in &config.until {
         until.check()?;
     }
+    let root = sim.ranks().rank() == 0;
     let total = ((config.end_time - sim.time()) / sim.dt()).ceil().max(0.0) as u64;
-    prepare_output(&config.out, &config.name, config.resume, config.overwrite)?;
-    std::fs::create_dir_all(&config.out).map_err(|e| DemError::Io {
-        path: config.out.display().to_string(),
-        source: e,
-    })?;
     // Frames and rows of the earlier run up to (not including) the restart time.
     let before = sim.time() - 0.5 * sim.dt();
-    let mut series = match (config.vtk, config.resume) {
-        (false, _) => None,
-        (true, false) => Some(VtkSeries::new(&config.out, &config.name)?),
-        (true, true) => Some(VtkSeries::resume(&config.out, &config.name, before)?),
-    };
-    if config.resume {
-        let kept = series.as_ref().map_or(usize::MAX, VtkSeries::frames);
-        remove_stale(&config.out, &config.name, kept)?;
-    }
     let csv = config.out.join(format!("{}.csv", config.name));
     let checkpoint = config.out.join(format!("{}.ckpt", config.name));
-    let bar = if config.quiet {
+    // Rank 0 checks the folder and continues or replaces the earlier run; the others name
+    // their pieces after the same series.
+    let prepared = (|| -> Result<(Option<VtkSeries>, String)> {
+        if !root {
+            let series = config
+                .vtk
+                .then(|| VtkSeries::new(&config.out, &config.name));
+            return Ok((series.transpose()?, String::new()));
+        }
+        prepare_output(&config.out, &config.name, config.resume, config.overwrite)?;
+        std::fs::create_dir_all(&config.out).map_err(|e| DemError::Io {
+            path: config.out.display().to_string(),
+            source: e,
+        })?;
+        let series = match (config.vtk, config.resume) {
+            (false, _) => None,
+            (true, false) => Some(VtkSeries::new(&config.out, &config.name)?),
+            (true, true) => Some(VtkSeries::resume(&config.out, &config.name, before)?),
+        };
+        let mut earlier = String::new();
+        if config.resume {
+            let kept = series.as_ref().map_or(usize::MAX, VtkSeries::frames);
+            remove_stale(&config.out, &config.name, kept)?;
+            earlier = std::fs::read_to_string(&csv).unwrap_or_default();
+        }
+        Ok((series, earlier))
+    })();
+    let (mut series, earlier) = sim.agree(prepared)?;
+    let earlier = sim.ranks().broadcast_from(0, earlier.into_bytes());
+    let bar = if config.quiet || !root {
         ProgressBar::hidden()
     } else {
         ProgressBar::new(total)
@@ -183,11 +201,7 @@ pub fn run(
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     let mut summary = RunSummary {
-        rows: if config.resume {
-            read_csv(&csv, before)
-        } else {
-            Vec::new()
-        },
+        rows: parse_csv(&String::from_utf8_lossy(&earlier), before),
         seconds: 0.0,
         steps: 0,
         csv: csv.clone(),
@@ -197,57 +211,41 @@ pub fn run(
         signal: None,
         stopped_by: None,
     };
-    let mut output = |sim: &Simulation, summary: &mut RunSummary| -> Result<()> {
-        let state = sim.state()?;
-        let stats = sim.search_stats()?;
-        let contacts = sim.contact_pairs()?.len() as u64;
-        let masses = sim.masses();
-        let kinetic: f64 = state
-            .velocities
-            .iter()
-            .zip(masses)
-            .map(|(v, m)| 0.5 * m * (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]))
-            .sum();
-        let max_speed = state
-            .velocities
-            .iter()
-            .map(|v| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt())
-            .fold(0.0, f64::max);
-        let s = sample(&state, masses);
-        summary.rows.push((
-            sim.time(),
-            kinetic,
-            contacts,
-            stats.potential_contacts,
-            s,
-            max_speed,
-        ));
-        if let Some(series) = &mut series {
-            series.write_frame(
+    // One output: the totals over the ranks, the frame, the CSV (rank 0); returns the total
+    // mass.
+    let mut output =
+        |sim: &mut R, summary: &mut RunSummary| -> std::result::Result<f64, R::Error> {
+            let measured = sim.measure(&mut sample)?;
+            summary.rows.push((
                 sim.time(),
-                &state,
-                walls,
-                &sim.wall_offsets()?,
-                config.plane_extent,
-            )?;
-        }
-        write_atomically(&csv, render_csv(&summary.rows).as_bytes())
-    };
+                measured.kinetic_energy,
+                measured.contacts,
+                measured.potential_contacts,
+                measured.sample,
+                measured.max_speed,
+            ));
+            if let Some(series) = &mut series {
+                sim.write_frame(series, walls, config.plane_extent)?;
+            }
+            let written = match root {
+                true => write_atomically(&csv, render_csv(&summary.rows).as_bytes()),
+                false => Ok(()),
+            };
+            sim.agree(written)?;
+            Ok(measured.total_mass)
+        };
     let signals = if config.handle_signals {
-        Some(Signals::register()?)
+        Some(sim.agree(Signals::register())?)
     } else {
         None
     };
     let start = Instant::now();
     let rebuilds_before = sim.rebuilds()?;
-    // The total mass, summed in the order `sample` sees the masses (a discharge that is complete
-    // has all of it below the orifice, to the last bit).
-    let total_mass = |sim: &Simulation| sim.masses().iter().sum::<f64>();
     let mut stepped = 0;
-    let result = (|| -> Result<()> {
+    let result = (|| -> std::result::Result<(), R::Error> {
         sim.check()?;
-        output(sim, &mut summary)?;
-        summary.stopped_by = first_met(&config.until, &summary.rows, total_mass(sim));
+        let total_mass = output(sim, &mut summary)?;
+        summary.stopped_by = first_met(&config.until, &summary.rows, total_mass);
         // Met at the start (a resumed run already at rest): no step.
         let total = if summary.stopped_by.is_some() {
             0
@@ -257,7 +255,12 @@ pub fn run(
         for step in 1..=total {
             sim.step()?;
             stepped = step;
-            let stop = signals.as_ref().is_some_and(Signals::received);
+            let signalled = signals.as_ref().is_some_and(Signals::received);
+            // Every rank stops at the same step, whichever ranks the signal reached.
+            let stop = match sim.ranks().size() {
+                1 => signalled,
+                _ => sim.ranks().any(signalled),
+            };
             // Cadence of the absolute step count: a resumed run keeps the original's.
             let absolute = sim.steps();
             let at_output = (config.output_every > 0
@@ -266,21 +269,21 @@ pub fn run(
                 || stop;
             if at_output {
                 sim.check()?;
-                output(sim, &mut summary)?;
-                summary.stopped_by = first_met(&config.until, &summary.rows, total_mass(sim));
+                let total_mass = output(sim, &mut summary)?;
+                summary.stopped_by = first_met(&config.until, &summary.rows, total_mass);
                 let at_checkpoint = (config.checkpoint_every > 0
                     && absolute.is_multiple_of(config.checkpoint_every))
                     || step == total
                     || stop
                     || summary.stopped_by.is_some();
                 if at_checkpoint {
-                    sim.checkpoint()?.write(&checkpoint)?;
+                    sim.write_checkpoint(&checkpoint)?;
                 }
             }
             let met = summary.stopped_by.is_some();
             if step % 50 == 0 || step == total || met {
                 // Measure what the device has done, not what was enqueued.
-                sim.device().finish()?;
+                sim.finish()?;
                 let rate = step as f64 / start.elapsed().as_secs_f64().max(1e-9);
                 let rebuilds = sim.rebuilds()?.saturating_sub(rebuilds_before);
                 bar.set_position(step);
@@ -294,7 +297,13 @@ pub fn run(
             }
             if stop {
                 summary.interrupted = true;
-                summary.signal = signals.as_ref().and_then(Signals::received_signal);
+                // The number of the signal where it came (the largest, where several did).
+                let mut signal = [signals
+                    .as_ref()
+                    .and_then(Signals::received_signal)
+                    .map_or(0.0, f64::from)];
+                sim.ranks().max_f64(&mut signal);
+                summary.signal = (signal[0] > 0.0).then_some(signal[0] as i32);
                 break;
             }
             if met {
@@ -302,22 +311,16 @@ pub fn run(
             }
         }
         if stepped == 0 {
-            sim.checkpoint()?.write(&checkpoint)?;
+            sim.write_checkpoint(&checkpoint)?;
         }
-        sim.device().finish()
+        sim.finish()
     })();
     bar.finish_and_clear();
     drop(signals);
     if let Err(e) = result {
-        // Keep what is good: a whole step that passes the guards (after an I/O or transfer
-        // error) is saved; an unstable state is not, nor one of a step that failed part-way
-        // (`checkpoint` refuses it: `DemError::IncompleteStep`), and the last good checkpoint
-        // stays.
-        if sim.check().is_ok()
-            && let Ok(c) = sim.checkpoint()
-        {
-            let _ = c.write(&checkpoint);
-        }
+        // Keep what is good: the last good checkpoint stays, or the state is saved when it is
+        // still a good one.
+        sim.save_after(&e, &checkpoint);
         return Err(e);
     }
     summary.seconds = start.elapsed().as_secs_f64();
@@ -463,11 +466,8 @@ impl Drop for Signals {
     }
 }
 
-/// The rows of an earlier run's CSV before time `before` (none when there is no such file).
-fn read_csv(path: &std::path::Path, before: f64) -> Vec<(f64, f64, u64, u64, Sample, f64)> {
-    let Ok(text) = std::fs::read_to_string(path) else {
-        return Vec::new();
-    };
+/// The rows of an earlier run's CSV `text` before time `before` (none for an empty text).
+fn parse_csv(text: &str, before: f64) -> Vec<(f64, f64, u64, u64, Sample, f64)> {
     text.lines()
         .skip(1)
         .filter_map(|line| {

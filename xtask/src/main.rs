@@ -178,7 +178,12 @@ fn mpi_tests() -> Result<(), String> {
         "-D",
         "warnings",
     ]))?;
-    for test in ["mpi_contacts", "mpi_stepping", "mpi_checkpoints"] {
+    for test in [
+        "mpi_contacts",
+        "mpi_stepping",
+        "mpi_checkpoints",
+        "mpi_scenarios",
+    ] {
         let program = mpi_test_program(test)?;
         run(&mut Command::new(&program))?;
         for ranks in [&["-n", "2"][..], &["-n", "4", "--oversubscribe"]] {

@@ -137,28 +137,66 @@ impl PolyData<'_> {
 }
 
 /// Beyond this many of the smallest radius from the origin particles' points are written as
-/// Float64: f32 no longer resolves their contacts there (the f32 limit of
-/// [`crate::max_coordinate_over_radius`]).
+/// Float64 ([`points_need_float64`]).
 const FLOAT32_POINTS_OVER_RADIUS: f64 = 500.0;
 
-/// Writes the particles as points with `velocity`, `speed`, `radius` and `id`. The points are
-/// Float32, or Float64 when a particle lies farther than 500 of the smallest radius from the
-/// origin (a mixed or f64 run far out).
-///
-/// # Errors
-/// [`crate::DemError::Io`].
-pub fn write_particles_vtp(path: &Path, state: &ParticleStates) -> Result<()> {
-    let n = state.positions.len();
-    let f = |v: f64| v as f32;
+/// Whether particles out to `farthest` (the largest coordinate's magnitude, m) with radii from
+/// `smallest_radius` need their points in Float64: f32 no longer resolves their contacts beyond
+/// 500 of the smallest radius from the origin (the f32 limit of
+/// [`crate::max_coordinate_over_radius`]).
+pub fn points_need_float64(farthest: f64, smallest_radius: f64) -> bool {
+    farthest > FLOAT32_POINTS_OVER_RADIUS * smallest_radius
+}
+
+/// The largest coordinate's magnitude and the smallest radius of `state` (0 and infinity when
+/// it is empty): what [`points_need_float64`] decides from.
+pub fn farthest_and_smallest(state: &ParticleStates) -> (f64, f64) {
     let farthest = state
         .positions
         .iter()
         .flatten()
         .fold(0.0f64, |m, v| m.max(v.abs()));
     let smallest = state.radii.iter().copied().fold(f64::INFINITY, f64::min);
+    (farthest, smallest)
+}
+
+/// Writes the particles as points with `velocity`, `speed`, `radius` and `id` (their index).
+/// The points are Float32, or Float64 when a particle lies farther than 500 of the smallest
+/// radius from the origin (a mixed or f64 run far out: [`points_need_float64`]).
+///
+/// # Errors
+/// [`crate::DemError::Io`].
+pub fn write_particles_vtp(path: &Path, state: &ParticleStates) -> Result<()> {
+    let ids: Vec<u32> = (0..state.positions.len() as u32).collect();
+    let (farthest, smallest) = farthest_and_smallest(state);
+    write_particles_piece(path, state, &ids, points_need_float64(farthest, smallest))
+}
+
+/// Writes particles as [`write_particles_vtp`] does, with the `id`s given (a rank's piece of a
+/// parallel frame: the particles' global ids) and the points in Float64 where `float64_points`
+/// (every piece of a frame must agree: [`VtkSeries::write_pieces_frame`]).
+///
+/// # Errors
+/// [`crate::DemError::InvalidInput`] when `ids` and the particles differ in number;
+/// [`crate::DemError::Io`].
+pub fn write_particles_piece(
+    path: &Path,
+    state: &ParticleStates,
+    ids: &[u32],
+    float64_points: bool,
+) -> Result<()> {
+    let n = state.positions.len();
+    if ids.len() != n {
+        return Err(crate::DemError::InvalidInput {
+            field: "ids".into(),
+            value: ids.len().to_string(),
+            limit: format!("one per particle ({n})").into(),
+        });
+    }
+    let f = |v: f64| v as f32;
     let data = PolyData {
         points: state.positions.iter().flatten().copied().collect(),
-        wide_points: farthest > FLOAT32_POINTS_OVER_RADIUS * smallest,
+        wide_points: float64_points,
         point_data: vec![
             Array::F32 {
                 name: "velocity",
@@ -181,13 +219,27 @@ pub fn write_particles_vtp(path: &Path, state: &ParticleStates) -> Result<()> {
             },
             Array::U32 {
                 name: "id",
-                data: (0..n as u32).collect(),
+                data: ids.to_vec(),
             },
         ],
         cells: ((0..n as i64).collect(), (1..=n as i64).collect()),
         polygons: false,
     };
     write_atomically(path, &data.encode())
+}
+
+/// The `.pvtp` file of a parallel frame: the arrays of [`write_particles_piece`] and its
+/// `pieces` as sources.
+fn parallel_particles(pieces: &[String], float64_points: bool) -> String {
+    let points = if float64_points { "Float64" } else { "Float32" };
+    let mut xml = format!(
+        "<?xml version=\"1.0\"?>\n<VTKFile type=\"PPolyData\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\">\n<PPolyData GhostLevel=\"0\">\n<PPointData>\n<PDataArray type=\"Float32\" Name=\"velocity\" NumberOfComponents=\"3\"/>\n<PDataArray type=\"Float32\" Name=\"speed\" NumberOfComponents=\"1\"/>\n<PDataArray type=\"Float32\" Name=\"radius\" NumberOfComponents=\"1\"/>\n<PDataArray type=\"UInt32\" Name=\"id\" NumberOfComponents=\"1\"/>\n</PPointData>\n<PPoints>\n<PDataArray type=\"{points}\" Name=\"Points\" NumberOfComponents=\"3\"/>\n</PPoints>\n"
+    );
+    for piece in pieces {
+        let _ = writeln!(xml, "<Piece Source=\"{piece}\"/>");
+    }
+    xml.push_str("</PPolyData>\n</VTKFile>\n");
+    xml
 }
 
 /// Writes the walls as polygons, each displaced by its offset; planes are drawn as squares of
@@ -337,6 +389,56 @@ impl VtkSeries {
         let particles = format!("{}_particles_{k:06}.vtp", self.name);
         let wall_file = format!("{}_walls_{k:06}.vtp", self.name);
         write_particles_vtp(&self.folder.join(&particles), state)?;
+        write_walls_vtp(
+            &self.folder.join(&wall_file),
+            walls,
+            wall_offsets,
+            plane_extent,
+        )?;
+        self.entries.push((time, particles, wall_file));
+        self.write_index()
+    }
+
+    /// The number the next frame gets (frames count from 1).
+    pub fn next_frame(&self) -> usize {
+        self.entries.len() + 1
+    }
+
+    /// The file of rank `rank`'s piece of frame `frame` of a parallel run, in the series'
+    /// folder: `<name>_particles_<frame, 6 digits>_<rank, 4 digits>.vtp`
+    /// ([`write_particles_piece`]).
+    pub fn piece_path(&self, frame: usize, rank: usize) -> PathBuf {
+        self.folder
+            .join(format!("{}_particles_{frame:06}_{rank:04}.vtp", self.name))
+    }
+
+    /// Writes frame [`VtkSeries::next_frame`] of a run over `ranks` ranks at time `time`, once
+    /// every rank has written its piece ([`VtkSeries::piece_path`]): the `.pvtp` file that
+    /// names the pieces (`<name>_particles_<frame>.pvtp`, points in Float64 where
+    /// `float64_points`, as the pieces have them), the walls, and the index, which ParaView
+    /// opens as one series.
+    ///
+    /// # Errors
+    /// [`crate::DemError::Io`].
+    pub fn write_pieces_frame(
+        &mut self,
+        time: f64,
+        ranks: usize,
+        float64_points: bool,
+        walls: &[Wall],
+        wall_offsets: &[[f64; 3]],
+        plane_extent: f64,
+    ) -> Result<()> {
+        let k = self.next_frame();
+        let pieces: Vec<String> = (0..ranks)
+            .map(|rank| format!("{}_particles_{k:06}_{rank:04}.vtp", self.name))
+            .collect();
+        let particles = format!("{}_particles_{k:06}.pvtp", self.name);
+        write_atomically(
+            &self.folder.join(&particles),
+            parallel_particles(&pieces, float64_points).as_bytes(),
+        )?;
+        let wall_file = format!("{}_walls_{k:06}.vtp", self.name);
         write_walls_vtp(
             &self.folder.join(&wall_file),
             walls,

@@ -360,7 +360,14 @@ impl Simulation {
             sim.check_guards()?;
         }
         sim.steps = checkpoint.steps;
-        sim.time_origin = (sim.time, sim.steps);
+        // With the checkpoint's step the time stays the step count's (`steps · dt`, as in the run
+        // that wrote it, to the last bit: a run restored at every migration keeps its times);
+        // with another, it counts on from the restored time.
+        sim.time_origin = if options.dt == checkpoint.dt {
+            (0.0, 0)
+        } else {
+            (sim.time, sim.steps)
+        };
         sim.set_speed_bound(default_speed_bound(options, || {
             checkpoint.scene.speed_bound(overlap)
         }));

@@ -3,18 +3,11 @@
 
 use std::path::{Path, PathBuf};
 
-use dem_runtime::{DemError, Device, Result, Simulation, Wall};
+use dem_runtime::{DemError, Device, ParticleStates, Result, Simulation, Wall};
 
 use super::prepare::{Prepared, Scenario, Source};
 
-/// `println!` that ignores a closed standard output (`| head`) instead of panicking.
-macro_rules! say {
-    ($($arg:tt)*) => {{
-        use std::io::Write as _;
-        let _ = writeln!(std::io::stdout(), $($arg)*);
-    }};
-}
-use crate::scenarios::{RunSummary, Sample, avalanche, hopper, run};
+use crate::scenarios::{RunSummary, Sample, SampledParticles, avalanche, hopper, run};
 
 /// What a run did.
 #[derive(Debug)]
@@ -39,21 +32,66 @@ pub fn write_png(
     walls: &[Wall],
     out: &Path,
     name: &str,
-    (min, max): ([f64; 3], [f64; 3]),
+    domain: ([f64; 3], [f64; 3]),
     eye: [f64; 3],
 ) -> Result<PathBuf> {
-    let view = crate::render::View::fit(min, max, eye, [0.0, 0.0, 1.0], 1200, 900);
-    let state = sim.state()?;
-    let mut image = crate::render::render(&state, walls, &sim.wall_offsets()?, &view, None, 0.0);
-    let top = crate::render::speed_scale(&state, None);
-    image.draw_legend(&crate::render::Legend::speed(top, Some(sim.time())));
-    let path = out.join(format!("{name}.png"));
-    image.write_png(&path)?;
-    Ok(path)
+    let picture = Picture {
+        walls,
+        offsets: &sim.wall_offsets()?,
+        time: sim.time(),
+        domain,
+        eye,
+    };
+    picture.write(&sim.state()?, &out.join(format!("{name}.png")))
+}
+
+/// What a picture of a state shows besides the particles.
+pub(super) struct Picture<'a> {
+    pub(super) walls: &'a [Wall],
+    pub(super) offsets: &'a [[f64; 3]],
+    pub(super) time: f64,
+    pub(super) domain: ([f64; 3], [f64; 3]),
+    pub(super) eye: [f64; 3],
+}
+
+impl Picture<'_> {
+    /// Renders `state` to `path` ([`write_png`]); returns the path.
+    pub(super) fn write(&self, state: &ParticleStates, path: &Path) -> Result<PathBuf> {
+        let (min, max) = self.domain;
+        let view = crate::render::View::fit(min, max, self.eye, [0.0, 0.0, 1.0], 1200, 900);
+        let mut image = crate::render::render(state, self.walls, self.offsets, &view, None, 0.0);
+        let top = crate::render::speed_scale(state, None);
+        image.draw_legend(&crate::render::Legend::speed(top, Some(self.time)));
+        image.write_png(path)?;
+        Ok(path.to_path_buf())
+    }
+}
+
+/// The scenario's measurements of `particles` at an output.
+pub(super) fn sample(scenario: Scenario, particles: &SampledParticles<'_>) -> Sample {
+    match scenario {
+        Scenario::Fill => Sample::default(),
+        Scenario::Discharge => Sample {
+            discharged_mass: Some(hopper::discharged_mass_of(particles)),
+            front_position: None,
+        },
+        Scenario::Avalanche => Sample {
+            discharged_mass: None,
+            front_position: Some(avalanche::front_position_of(particles)),
+        },
+    }
+}
+
+/// The camera of the scenario's picture.
+pub(super) fn eye(scenario: Scenario) -> [f64; 3] {
+    match scenario {
+        Scenario::Avalanche => [0.6, -1.0, 0.8],
+        _ => [1.0, -1.3, 0.7],
+    }
 }
 
 /// Whether the runtime refused what the options asked for (rather than failing on its own).
-fn caused_by_options(e: &DemError) -> bool {
+pub(super) fn caused_by_options(e: &DemError) -> bool {
     matches!(
         e,
         DemError::InvalidInput { .. }
@@ -68,7 +106,29 @@ fn caused_by_options(e: &DemError) -> bool {
     )
 }
 
+/// The precision and contact search of `sim`, and its time step.
+pub(super) fn time_step_line(sim: &Simulation) -> String {
+    format!(
+        "spec: {:?}\ndt = {:.3e} s ({:.0} % of the Rayleigh time, {:.0} steps per contact)",
+        sim.spec(),
+        sim.dt(),
+        100.0 * sim.time_step().rayleigh_fraction(),
+        sim.time_step().steps_per_contact()
+    )
+}
+
 impl Prepared {
+    /// "hopper fill: N particles" (the avalanche's count as asked too).
+    pub(super) fn headline(&self, particles: usize) -> String {
+        match (self.scenario, self.asked) {
+            (Scenario::Avalanche, Some(asked)) => {
+                format!("avalanche: {particles} particles (asked {asked})")
+            }
+            (Scenario::Avalanche, None) => format!("avalanche: {particles} particles"),
+            _ => format!("hopper {}: {particles} particles", self.scenario.name()),
+        }
+    }
+
     /// The options that sized the run, with the contact-search options typed.
     fn blame(&self) -> String {
         if self.search_typed.is_empty() {
@@ -79,7 +139,7 @@ impl Prepared {
     }
 
     /// Wraps a runtime error caused by the options in the options that caused it.
-    fn in_options(&self, e: DemError) -> DemError {
+    pub(super) fn in_options(&self, e: DemError) -> DemError {
         if caused_by_options(&e) {
             DemError::OptionRefused {
                 option: self.blame(),
@@ -157,54 +217,29 @@ impl Prepared {
         self.check_device(&device)?;
         let (mut sim, walls) = self.simulation(&device)?;
         let name = self.scenario.name();
-        match (self.scenario, self.asked) {
-            (Scenario::Avalanche, Some(asked)) => say!(
-                "avalanche: {} particles (asked {asked}) on {}",
-                sim.particle_count(),
-                device.info()
-            ),
-            (Scenario::Avalanche, None) => say!(
-                "avalanche: {} particles on {}",
-                sim.particle_count(),
-                device.info()
-            ),
-            _ => say!(
-                "hopper {name}: {} particles on {}",
-                sim.particle_count(),
-                device.info()
-            ),
-        }
         say!(
-            "spec: {:?}\ndt = {:.3e} s ({:.0} % of the Rayleigh time, {:.0} steps per contact)",
-            sim.spec(),
-            sim.dt(),
-            100.0 * sim.time_step().rayleigh_fraction(),
-            sim.time_step().steps_per_contact()
+            "{} on {}",
+            self.headline(sim.particle_count()),
+            device.info()
         );
+        say!("{}", time_step_line(&sim));
         let scenario = self.scenario;
-        let summary = run(&mut sim, &walls, &self.config, |s, masses| match scenario {
-            Scenario::Fill => Sample::default(),
-            Scenario::Discharge => Sample {
-                discharged_mass: Some(hopper::discharged_mass(&s.positions, masses)),
-                front_position: None,
-            },
-            Scenario::Avalanche => Sample {
-                discharged_mass: None,
-                front_position: Some(avalanche::front_position(&s.positions)),
-            },
-        })?;
+        let summary = run(&mut sim, &walls, &self.config, |p| sample(scenario, p))?;
         let png = if self.png {
-            let eye = match scenario {
-                Scenario::Avalanche => [0.6, -1.0, 0.8],
-                _ => [1.0, -1.3, 0.7],
-            };
-            let path = write_png(&sim, &walls, &self.config.out, name, scenario.domain(), eye)?;
+            let path = write_png(
+                &sim,
+                &walls,
+                &self.config.out,
+                name,
+                scenario.domain(),
+                eye(scenario),
+            )?;
             say!("wrote {}", path.display());
             Some(path)
         } else {
             None
         };
-        report(&sim, scenario, &summary);
+        report(sim.time(), sim.particle_count(), scenario, &summary);
         Ok(Outcome {
             particles: sim.particle_count(),
             summary,
@@ -213,12 +248,11 @@ impl Prepared {
     }
 }
 
-/// The end of a run, printed.
-fn report(sim: &Simulation, scenario: Scenario, summary: &RunSummary) {
+/// The end of a run at time `time` of `particles` particles, printed.
+pub(super) fn report(time: f64, particles: usize, scenario: Scenario, summary: &RunSummary) {
     if summary.interrupted {
         say!(
-            "stopped by a signal at t = {:.4} s; continue with {}",
-            sim.time(),
+            "stopped by a signal at t = {time:.4} s; continue with {}",
             match scenario {
                 Scenario::Discharge => format!("--from {}", summary.checkpoint.display()),
                 _ => format!("--resume {}", summary.checkpoint.display()),
@@ -228,7 +262,7 @@ fn report(sim: &Simulation, scenario: Scenario, summary: &RunSummary) {
     if let Some(stopped) = &summary.stopped_by {
         say!("stopped {stopped}");
     }
-    say!("{}", summary.throughput(sim.particle_count()));
+    say!("{}", summary.throughput(particles));
     if let Some(last) = summary.rows.last() {
         say!(
             "t = {:.4} s: kinetic energy {:.4e} J, {} contacts, max speed {:.3} m/s",

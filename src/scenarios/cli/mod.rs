@@ -16,8 +16,17 @@
 //! std::process::exit(cli::main(|host| args.prepare(host)));
 //! ```
 
+/// `println!` that ignores a closed standard output (`| head`) instead of panicking.
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), $($arg)*);
+    }};
+}
+
 mod execute;
 mod prepare;
+mod ranked;
 mod requests;
 mod search;
 
@@ -26,8 +35,11 @@ use std::path::PathBuf;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use dem_runtime::{DemError, HostMemory};
 
+use crate::distributed::Collective;
+
 pub use execute::{Outcome, write_png};
 pub use prepare::{MAX_STEPS, OUTPUT_BYTES_PER_PARTICLE, Prepared};
+pub use ranked::{LOCAL_RANK_ENV, local_rank};
 
 /// Contact-search method.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -309,12 +321,69 @@ impl AvalancheCli {
 /// error, no backtrace whatever `RUST_BACKTRACE` says: [`crate::cli::report`]); after a signal
 /// stopped the run (its checkpoint continues it), 128 + the signal's number as a shell reports a
 /// process ended by it: 130 for SIGINT, 143 for SIGTERM ([`RunSummary::exit_status`](crate::scenarios::RunSummary::exit_status)).
+///
+/// Launched by an MPI launcher (`mpirun -n K`: one of [`MPI_LAUNCHER_ENV`] is set), a program
+/// built with the cargo feature `mpi` runs over the K ranks ([`main_over`] with
+/// `dem::distributed::Mpi`); built without it, it refuses to run K copies of the same run
+/// side by side ([`DemError::InvalidInput`] naming `mpirun`).
 pub fn main(prepare: impl FnOnce(&HostMemory) -> Result<Prepared, DemError>) -> i32 {
     let host = HostMemory::detect();
+    if let Some(ranks) = launched_ranks() {
+        #[cfg(feature = "mpi")]
+        if let Some(comm) = crate::distributed::Mpi::initialize() {
+            return main_over(prepare(&host), &comm);
+        }
+        if ranks > 1 {
+            let e = DemError::InvalidInput {
+                field: "mpirun".into(),
+                value: format!("{ranks} ranks"),
+                limit: "a run over ranks needs a program built with the cargo feature `mpi` \
+                        (cargo build --release --features mpi --example ...); this one would run \
+                        the whole simulation once per rank"
+                    .into(),
+            };
+            eprint!("{}", crate::cli::report(&e));
+            return 1;
+        }
+    }
     match prepare(&host).and_then(Prepared::execute) {
         Ok(outcome) => outcome.summary.exit_status().unwrap_or(0),
         Err(e) => {
             eprint!("{}", crate::cli::report(&e));
+            1
+        }
+    }
+}
+
+/// Environment variables an MPI launcher sets in the processes it starts, to the number of
+/// ranks (Open MPI, MPICH and Intel MPI) or, for PMIx, to the rank.
+pub const MPI_LAUNCHER_ENV: [&str; 3] = ["OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "PMIX_RANK"];
+
+/// The number of ranks an MPI launcher started this process among (1 where it says no number:
+/// PMIx), `None` when no launcher did ([`MPI_LAUNCHER_ENV`]).
+pub fn launched_ranks() -> Option<usize> {
+    MPI_LAUNCHER_ENV.iter().find_map(|name| {
+        let value = std::env::var(name).ok()?;
+        Some(match *name {
+            "PMIX_RANK" => 1,
+            _ => value.trim().parse().unwrap_or(1),
+        })
+    })
+}
+
+/// [`main`]'s run over the ranks of `comm`, from every rank's `prepared` run (the same command
+/// line on every rank): the run ([`Prepared::execute_ranked`]) and its exit status, the same on
+/// every rank. An error on any rank stops every rank; the first rank whose own error it is
+/// prints it (once: every rank's error, the same bad option, is printed by rank 0). Collective.
+pub fn main_over(prepared: Result<Prepared, DemError>, comm: &impl Collective) -> i32 {
+    let result = crate::distributed::simulation::agree(comm, 0, prepared)
+        .and_then(|prepared| prepared.execute_ranked(comm));
+    match result {
+        Ok(outcome) => outcome.summary.exit_status().unwrap_or(0),
+        Err(e) => {
+            if ranked::reporting_rank(&e, comm) == comm.rank() {
+                eprint!("{}", crate::cli::report(&e));
+            }
             1
         }
     }
