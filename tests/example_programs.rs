@@ -79,6 +79,31 @@ fn a_user_error_prints_its_message_and_causes_without_a_backtrace() {
 }
 
 #[test]
+#[cfg(not(feature = "mpi"))]
+fn launched_by_mpirun_without_the_mpi_feature_it_refuses_to_run_once_per_rank() {
+    let out = out_dir("mpirun");
+    // What `mpirun -n 2` sets in the processes it starts (Open MPI's and MPICH's names).
+    for variable in ["OMPI_COMM_WORLD_SIZE", "PMI_SIZE"] {
+        let output = Command::new(example("hopper"))
+            .args(["fill", "--count", "8", "--quiet", "--out"])
+            .arg(&out)
+            .env(variable, "2")
+            .output()
+            .expect("the hopper program runs");
+        let all = text(&output);
+        assert_eq!(output.status.code(), Some(1), "{all}");
+        assert!(
+            String::from_utf8_lossy(&output.stderr).starts_with(
+                "error: mpirun = 2 ranks: a run over ranks needs a program built with the cargo \
+                 feature `mpi`"
+            ),
+            "{all}"
+        );
+        assert!(!out.exists(), "nothing written: {all}");
+    }
+}
+
+#[test]
 fn sigterm_and_sigint_stop_a_run_with_statuses_143_and_130() {
     let hopper = example("hopper");
     for (signal, status) in [("TERM", 143), ("INT", 130)] {

@@ -1,11 +1,13 @@
-//! The scenario programs over MPI ranks (issue 17): the hopper fill and the avalanche run by the
-//! examples' command line (`dem::scenarios::cli::main_over`, what `hopper` and `avalanche` do
-//! under `mpirun`), against the same command line on one process (`Prepared::execute`, rank 0).
+//! The scenario programs over MPI ranks (issue 17): the hopper fill, its discharge and the
+//! avalanche run by the examples' command line (`dem::scenarios::cli::main_over`, what `hopper`
+//! and `avalanche` do under `mpirun`), against the same command line on one process
+//! (`Prepared::execute`, rank 0).
 //!
 //! Checked on every rank count (`cargo xtask test`: 1, 2 and 4 ranks):
 //! * the CSV: the same times, contacts, largest speeds and fronts, exactly; the kinetic energy
 //!   to 1e-12 relative (summed over the ranks in another order);
-//! * the final checkpoint: every particle's state equal to the one-process run's, bit for bit;
+//! * the final checkpoint: every particle's state equal to the one-process run's, bit for bit
+//!   (the discharge's too: its changed walls reach every rank with the checkpoint);
 //! * the ParaView series: one `.pvtp` per frame naming one piece per rank, the pieces holding
 //!   every particle once (by the `id` array);
 //! * a run stopped half-way and resumed over the ranks ends in the same state, with the same
@@ -233,7 +235,31 @@ fn fill_case(comm: &Mpi, root: &Path) {
     let checkpoint = resumed.join("fill.ckpt");
     resume.extend(["--resume".into(), checkpoint.display().to_string()]);
     assert_eq!(over_ranks(comm, &resume, true), 0);
+    // The discharge from the fill's checkpoint: the gate removed, the box added on every rank.
+    let discharge = |dir: &PathBuf| {
+        let from = ranks.join("fill.ckpt");
+        let from = from.to_str().expect("path");
+        let out = dir.to_str().expect("path");
+        with(
+            &["hopper", "discharge", "--from", from, "--duration", "0.01"],
+            &["--reorder-interval", "0", "--quiet", "--no-vtk"],
+        )
+        .into_iter()
+        .chain(["--output-interval", "0.005", "--out", out].map(String::from))
+        .collect::<Vec<_>>()
+    };
+    let (discharge_ranks, discharge_alone) = (root.join("discharge"), root.join("discharge-1"));
+    assert_eq!(over_ranks(comm, &discharge(&discharge_ranks), true), 0);
     if comm.rank() == 0 {
+        one_process(&discharge(&discharge_alone), true);
+        same_rows(
+            &discharge_ranks.join("discharge.csv"),
+            &discharge_alone.join("discharge.csv"),
+        );
+        same_state(
+            &discharge_ranks.join("discharge.ckpt"),
+            &discharge_alone.join("discharge.ckpt"),
+        );
         one_process(&out(&alone, "0.03"), true);
         same_rows(&ranks.join("fill.csv"), &alone.join("fill.csv"));
         same_rows_resumed(&resumed.join("fill.csv"), &alone.join("fill.csv"));

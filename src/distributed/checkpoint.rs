@@ -92,7 +92,7 @@ impl RankSimulation {
         let mine = checkpoint.filter(|_| me == 0);
         // The run without its particles, from rank 0 to every rank.
         let frame = match mine {
-            Some(c) => c.assemble(&[]).map(|f| f.to_bytes()),
+            Some(c) => c.frame_to_bytes(),
             None if me == 0 => Err(DemError::InvalidInput {
                 field: "checkpoint".into(),
                 value: "None on rank 0".into(),
@@ -106,7 +106,7 @@ impl RankSimulation {
             _ => vec![Vec::new(); comm.size()],
         });
         let frame = sent.first().map_or(&[][..], Vec::as_slice);
-        let frame = Checkpoint::decode(frame, Path::new("<rank 0's checkpoint>"));
+        let frame = Checkpoint::frame_from_bytes(frame, Path::new("<rank 0's checkpoint>"));
         let frame = agree(comm, 0, frame)?;
         let step = frame.steps;
         let pieces: Vec<(u64, ParticlePiece)> =

@@ -7,8 +7,9 @@
 //!   clippy with `-D warnings`, the API docs with `-D warnings`, the whole test suite with
 //!   `cargo insta test --check`, and every benchmark subcommand at its smallest
 //!   (`examples/bench`), then the MPI tests (`--features mpi`: clippy, and
-//!   `tests/mpi_contacts.rs`, `tests/mpi_stepping.rs` and `tests/mpi_checkpoints.rs` on 1 rank
-//!   and under `mpirun -n 2` and `-n 4 --oversubscribe`; Open MPI and libclang installed
+//!   `tests/mpi_contacts.rs`, `tests/mpi_stepping.rs`, `tests/mpi_checkpoints.rs` and
+//!   `tests/mpi_scenarios.rs` on 1 rank and under `mpirun -n 2` and `-n 4 --oversubscribe`, and
+//!   the hopper and avalanche examples under `mpirun -n 2`; Open MPI and libclang installed
 //!   through apt when missing).
 //! * `cargo xtask mpi` runs only the MPI tests.
 //!
@@ -112,14 +113,19 @@ fn test(args: &[String]) -> Result<(), String> {
 
 /// The executable of the test program `tests/<name>.rs`, built with the `mpi` feature.
 fn mpi_test_program(name: &str) -> Result<String, String> {
+    built_with_mpi(&["test", "--test", name, "--no-run"], name)
+}
+
+/// The executable of target `name` that `cargo <what> --features mpi` builds.
+fn built_with_mpi(what: &[&str], name: &str) -> Result<String, String> {
     let built = cargo()
-        .args(["test", "--features", "mpi", "--test", name, "--no-run"])
-        .arg("--message-format=json")
+        .args(what)
+        .args(["--features", "mpi", "--message-format=json"])
         .output()
-        .map_err(|e| format!("cargo test --no-run: {e}"))?;
+        .map_err(|e| format!("cargo {what:?}: {e}"))?;
     if !built.status.success() {
         return Err(format!(
-            "building tests/{name}.rs failed:\n{}",
+            "building {name} with --features mpi failed:\n{}",
             String::from_utf8_lossy(&built.stderr)
         ));
     }
@@ -133,9 +139,7 @@ fn mpi_test_program(name: &str) -> Result<String, String> {
             let at = l.find(key)? + key.len();
             Some(l[at..].split('"').next()?.to_string())
         })
-        .ok_or(format!(
-            "no executable of tests/{name}.rs in cargo's output"
-        ))
+        .ok_or(format!("no executable of {name} in cargo's output"))
 }
 
 /// The apt packages of the `mpi` feature: Open MPI (its `mpirun` and headers) and libclang
@@ -163,9 +167,10 @@ fn ensure_mpi() -> Result<(), String> {
     apt_install(&missing)
 }
 
-/// The `mpi` feature: clippy over it, and its test programs (`tests/mpi_*.rs`: the contact sets
-/// and the stepping) on 1, 2 and 4 ranks (PoCL's CPU device on every rank; four ranks
-/// oversubscribe a 2-core machine).
+/// The `mpi` feature: clippy over it, its test programs (`tests/mpi_*.rs`: the contact sets,
+/// the stepping, the checkpoints and the scenarios' command line) on 1, 2 and 4 ranks (PoCL's
+/// CPU device on every rank; four ranks oversubscribe a 2-core machine), and the hopper and
+/// avalanche examples under `mpirun -n 2`.
 fn mpi_tests() -> Result<(), String> {
     run(cargo().args([
         "clippy",
@@ -178,6 +183,15 @@ fn mpi_tests() -> Result<(), String> {
         "-D",
         "warnings",
     ]))?;
+    let mpirun = |ranks: &[&str]| {
+        let mut command = Command::new("mpirun");
+        command
+            .args(ranks)
+            // Containers and CI run as root, which Open MPI refuses unless told.
+            .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+            .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1");
+        command
+    };
     for test in [
         "mpi_contacts",
         "mpi_stepping",
@@ -187,14 +201,27 @@ fn mpi_tests() -> Result<(), String> {
         let program = mpi_test_program(test)?;
         run(&mut Command::new(&program))?;
         for ranks in [&["-n", "2"][..], &["-n", "4", "--oversubscribe"]] {
-            run(Command::new("mpirun")
-                .args(ranks)
-                .arg(&program)
-                // Containers and CI run as root, which Open MPI refuses unless told.
-                .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
-                .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1"))?;
+            run(mpirun(ranks).arg(&program))?;
         }
     }
+    // The examples as a user runs them over ranks: unchanged, under the launcher.
+    let out = std::env::temp_dir().join(format!("dem-xtask-mpirun-{}", std::process::id()));
+    let runs: [(&str, &[&str]); 2] = [
+        (
+            "hopper",
+            &["fill", "--radius", "0.035", "--end-time", "0.01"],
+        ),
+        ("avalanche", &["--count", "1000", "--end-time", "0.02"]),
+    ];
+    for (example, args) in runs {
+        let program = built_with_mpi(&["build", "--example", example], example)?;
+        run(mpirun(&["-n", "2"])
+            .arg(&program)
+            .args(args)
+            .args(["--quiet", "--png", "--overwrite", "--out"])
+            .arg(out.join(example)))?;
+    }
+    let _ = std::fs::remove_dir_all(&out);
     Ok(())
 }
 

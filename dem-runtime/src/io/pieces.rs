@@ -10,6 +10,8 @@
 //!
 //! [`Simulation::from_checkpoint`]: crate::Simulation::from_checkpoint
 
+use std::path::Path;
+
 use crate::error::{DemError, Result};
 use crate::io::checkpoint::{Checkpoint, RawState};
 use crate::model::particles::Particle;
@@ -226,6 +228,54 @@ impl Checkpoint {
                 }
             })
             .collect()
+    }
+
+    /// The run without its particles (`self.assemble(&[])`) as bytes for another process,
+    /// with the scene a restart changed (the discharge's walls, say) and the walls and materials
+    /// it was saved with, which [`Checkpoint::to_bytes`] does not keep apart (a file holds the
+    /// scene as saved): [`Checkpoint::frame_from_bytes`] reads it back as this frame.
+    ///
+    /// # Errors
+    /// Those of [`Checkpoint::assemble`].
+    pub fn frame_to_bytes(&self) -> Result<Vec<u8>> {
+        let frame = self.assemble(&[])?;
+        let mut saved = frame.clone();
+        saved.scene.walls.clone_from(&self.saved_walls);
+        saved.scene.materials.clone_from(&self.saved_materials);
+        let mut changed = frame;
+        changed
+            .wall_offsets
+            .resize(changed.scene.walls.len(), [0.0; 3]);
+        let (saved, changed) = (saved.to_bytes(), changed.to_bytes());
+        let mut bytes = (saved.len() as u64).to_le_bytes().to_vec();
+        bytes.extend(saved);
+        bytes.extend(changed);
+        Ok(bytes)
+    }
+
+    /// The frame of [`Checkpoint::frame_to_bytes`] (`path` names the source in errors).
+    ///
+    /// # Errors
+    /// [`DemError::Checkpoint`] for bytes that are not such a frame.
+    pub fn frame_from_bytes(bytes: &[u8], path: &Path) -> Result<Checkpoint> {
+        let saved_len = bytes
+            .get(..8)
+            .and_then(|w| w.try_into().ok())
+            .map(u64::from_le_bytes)
+            .and_then(|n| usize::try_from(n).ok())
+            .filter(|&n| n <= bytes.len() - 8)
+            .ok_or_else(|| DemError::Checkpoint {
+                path: path.display().to_string(),
+                problem: "not a frame: its first part's length is missing or too long".into(),
+            })?;
+        let (saved, changed) = bytes[8..].split_at(saved_len);
+        let mut frame = Checkpoint::decode(saved, path)?;
+        let changed = Checkpoint::decode(changed, path)?;
+        frame.scene = crate::Scene {
+            particles: std::mem::take(&mut frame.scene.particles),
+            ..changed.scene
+        };
+        Ok(frame)
     }
 
     /// A checkpoint of this one's run (its materials, walls, gravity, precision, physics,
