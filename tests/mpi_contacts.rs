@@ -168,8 +168,30 @@ fn case(comm: &Mpi, device: &Device, name: &str, cloud: &Cloud, precision: Preci
     );
 }
 
+/// The overlapped all-to-all (the ghost exchange's) delivers what the blocking one does, in one
+/// round and in many, and runs its work once.
+fn overlapped_exchange_case(comm: &Mpi) {
+    let me = comm.rank();
+    let send: Vec<Vec<u8>> = (0..comm.size())
+        .map(|q| {
+            (0..(300 * (me + 1) + q))
+                .map(|k| (k * 7 + me * 13 + q) as u8)
+                .collect()
+        })
+        .collect();
+    let blocking = comm.all_to_all(send.clone());
+    let mut ran = 0;
+    let overlapped = comm.all_to_all_overlapped(send, &mut || ran += 1);
+    assert_eq!(overlapped, blocking);
+    assert_eq!(ran, 1, "the work runs once");
+    for (q, bytes) in blocking.iter().enumerate() {
+        assert_eq!(bytes.len(), 300 * (q + 1) + me, "from rank {q}");
+    }
+}
+
 fn main() {
     let mut comm = Mpi::initialize().expect("MPI initialised once");
+    overlapped_exchange_case(&comm);
     let device = Device::from_env().expect("an OpenCL device");
     case(
         &comm,
@@ -195,6 +217,7 @@ fn main() {
     // Fewer particles per rank: the ghost layers are most of each rank's set. Exchanged in
     // rounds of 1000 bytes, as messages beyond MPI's 2^31-byte counts are.
     comm.set_round_bytes(1000);
+    overlapped_exchange_case(&comm);
     case(
         &comm,
         &device,

@@ -211,3 +211,51 @@ fn bad_pieces_are_typed_errors() {
     let problem = with(&|b| b[2].wall_contacts = vec![entry(0, &[]); 1]);
     assert!(problem.contains("wall spring"), "{problem}");
 }
+
+#[test]
+fn a_restart_s_changed_walls_travel_with_the_frame() {
+    let device = Device::from_env().unwrap();
+    let saved = checkpoint_after(&device, Precision::F64, 60);
+    // As a discharge changes its fill's walls: one removed, two added.
+    let mut changed = saved.clone();
+    let removed = changed.scene.walls.remove(1);
+    let Wall { material, .. } = removed;
+    changed
+        .scene
+        .walls
+        .push(Wall::plane([0.0, 0.0, 0.5], [0.0, 0.0, -1.0], material));
+    changed
+        .scene
+        .walls
+        .push(Wall::plane([0.5, 0.0, 0.0], [-1.0, 0.0, 0.0], material));
+    // Its file decodes (the added walls start from their shapes).
+    let file = Checkpoint::decode(&changed.to_bytes(), "<bytes>".as_ref()).unwrap();
+    assert_eq!(file.scene.walls, changed.scene.walls);
+    // The frame keeps both: restored with the changed walls, the run goes on as from the
+    // checkpoint itself (wall contacts afresh, not the saved walls' read as the new ones').
+    let frame =
+        Checkpoint::frame_from_bytes(&changed.frame_to_bytes().unwrap(), "<frame>".as_ref())
+            .unwrap();
+    assert_eq!(frame.scene.walls, changed.scene.walls);
+    let assembled = frame.assemble(&changed.pieces()).unwrap();
+    let run = |c: &Checkpoint| {
+        let mut sim = Simulation::from_checkpoint(&device, c, &options(Precision::F64)).unwrap();
+        sim.run(40).unwrap();
+        sim.checkpoint().unwrap()
+    };
+    let (expected, got) = (run(&changed), run(&assembled));
+    assert!(
+        got == expected,
+        "the frame's run differs from the checkpoint's"
+    );
+    // Without the saved walls (the file's bytes) the run is another one.
+    let lost = Checkpoint::decode(&changed.to_bytes(), "<bytes>".as_ref())
+        .unwrap()
+        .assemble(&changed.pieces())
+        .unwrap();
+    assert!(run(&lost) != expected, "the saved walls made no difference");
+    assert!(
+        Checkpoint::frame_from_bytes(&[1, 2, 3], "<frame>".as_ref()).is_err(),
+        "a short frame is an error"
+    );
+}

@@ -19,6 +19,14 @@ pub trait Collective {
     /// back what each rank sent it, by sender.
     fn all_to_all(&self, send: Vec<Vec<u8>>) -> Vec<Vec<u8>>;
 
+    /// [`Collective::all_to_all`], with `work` done while the messages travel where the ranks
+    /// can overlap them (MPI's non-blocking all-to-all: `Mpi`), else before them. `work` runs
+    /// once on every path.
+    fn all_to_all_overlapped(&self, send: Vec<Vec<u8>>, work: &mut dyn FnMut()) -> Vec<Vec<u8>> {
+        work();
+        self.all_to_all(send)
+    }
+
     /// Whether `flag` holds on any rank.
     fn any(&self, flag: bool) -> bool {
         let mut v = [u64::from(flag)];

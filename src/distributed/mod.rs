@@ -18,8 +18,13 @@
 //! (`tests/mpi_stepping.rs`; the MPI tests run under `mpirun -n 2` and `-n 4` in CI). Checkpoints:
 //! [`RankSimulation::checkpoint`] gathers one ordinary checkpoint on rank 0, which one rank or
 //! any number restart from ([`RankSimulation::from_checkpoint`]), bit for bit
-//! (`tests/mpi_checkpoints.rs`). Not yet built:
-//! output over ranks (docs/design-distributed.md).
+//! (`tests/mpi_checkpoints.rs`). What a run reports: the owned particles
+//! ([`RankSimulation::owned_particles`]), the contacts counted once over the ranks
+//! ([`RankSimulation::contact_count`]) and the state gathered on rank 0
+//! ([`RankSimulation::gathered_state`]), which the run loop over ranks
+//! (`dem::scenarios::RankedRun`) writes as CSV totals, per-rank ParaView pieces and one
+//! checkpoint. Not yet built: the exchange overlapped with interior work and an incremental
+//! migration (docs/design-distributed.md).
 
 mod checkpoint;
 pub mod collective;

@@ -89,6 +89,10 @@ impl Collective for Mpi {
     }
 
     fn all_to_all(&self, send: Vec<Vec<u8>>) -> Vec<Vec<u8>> {
+        self.all_to_all_overlapped(send, &mut || {})
+    }
+
+    fn all_to_all_overlapped(&self, send: Vec<Vec<u8>>, work: &mut dyn FnMut()) -> Vec<Vec<u8>> {
         // MPI's counts and displacements are `int`s: in rounds of at most `chunk` bytes per
         // destination, a rank's total stays below 2^30 (a migration of a whole scene from one
         // rank moves 96 bytes per particle: 2^31 at about 22 M particles).
@@ -99,12 +103,15 @@ impl Collective for Mpi {
         self.max_f64(&mut longest);
         let rounds = (longest[0] as usize).div_ceil(chunk).max(1);
         let mut received = vec![Vec::new(); size];
+        // The work overlaps the first round (the only one of a ghost exchange).
+        let mut work = Some(work);
         for round in 0..rounds {
             let pieces: Vec<&[u8]> = send
                 .iter()
                 .map(|v| &v[(round * chunk).min(v.len())..((round + 1) * chunk).min(v.len())])
                 .collect();
-            for (all, piece) in received.iter_mut().zip(self.all_to_all_round(&pieces)) {
+            let got = self.all_to_all_round(&pieces, work.take());
+            for (all, piece) in received.iter_mut().zip(got) {
                 all.extend_from_slice(&piece);
             }
         }
@@ -114,8 +121,9 @@ impl Collective for Mpi {
 
 impl Mpi {
     /// One round of [`Collective::all_to_all`]: `send[q]` to rank `q`, each at most
-    /// `i32::MAX / 2 / size` bytes (so every count and displacement fits an `int`).
-    fn all_to_all_round(&self, send: &[&[u8]]) -> Vec<Vec<u8>> {
+    /// `i32::MAX / 2 / size` bytes (so every count and displacement fits an `int`), with `work`
+    /// done while the data travels (a non-blocking all-to-all, waited for after it).
+    fn all_to_all_round(&self, send: &[&[u8]], work: Option<&mut dyn FnMut()>) -> Vec<Vec<u8>> {
         let size = self.size();
         // Below i32::MAX by the caller's chunking.
         let send_counts: Vec<i32> = send.iter().map(|v| v.len() as i32).collect();
@@ -144,8 +152,20 @@ impl Mpi {
             let outgoing = Partition::new(&flat[..], &send_counts[..], &send_displs[..]);
             let mut incoming =
                 PartitionMut::new(&mut received[..], &recv_counts[..], &recv_displs[..]);
-            self.world
-                .all_to_all_varcount_into(&outgoing, &mut incoming);
+            match work {
+                None => self
+                    .world
+                    .all_to_all_varcount_into(&outgoing, &mut incoming),
+                Some(work) => mpi::request::scope(|scope| {
+                    let request = self.world.immediate_all_to_all_varcount_into(
+                        scope,
+                        &outgoing,
+                        &mut incoming,
+                    );
+                    work();
+                    request.wait();
+                }),
+            }
         }
         recv_counts
             .iter()

@@ -413,7 +413,8 @@ impl RankSimulation {
     }
 
     /// Sends the owned particles' states to the ranks holding them as ghosts and overwrites the
-    /// ghosts with what arrives; returns the owned particles' motion. Collective on every path:
+    /// ghosts with what arrives; returns the owned particles' motion, measured on the host while
+    /// the states travel ([`Collective::all_to_all_overlapped`]). Collective on every path:
     /// a rank whose read fails still takes part (sending nothing) and returns its error after.
     fn exchange(&mut self, comm: &impl Collective) -> Result<Motion, DemError> {
         let read = self.sim.particle_overwrites(&self.owned);
@@ -441,8 +442,20 @@ impl RankSimulation {
                 bytes
             })
             .collect();
-        let received = comm.all_to_all(outgoing);
-        let states = read?;
+        // The owned particles' motion, while the ghosts' states travel.
+        let mut motion = Motion {
+            displacement: 0.0,
+            speed: 0.0,
+        };
+        let received = comm.all_to_all_overlapped(outgoing, &mut || {
+            for (s, origin) in states.iter().zip(&self.origins) {
+                motion.displacement = motion
+                    .displacement
+                    .max(norm(difference(s.position, *origin)));
+                motion.speed = motion.speed.max(norm(s.velocity));
+            }
+        });
+        read?;
         let mut ghosts = vec![None; self.ghosts.len()];
         for bytes in received {
             for chunk in bytes.chunks_exact(STATE_BYTES) {
@@ -472,16 +485,6 @@ impl RankSimulation {
             limit: "every ghost's owner sends its state after every step".into(),
         })?;
         self.sim.overwrite_particles(&self.ghosts, &ghosts)?;
-        let mut motion = Motion {
-            displacement: 0.0,
-            speed: 0.0,
-        };
-        for (s, origin) in states.iter().zip(&self.origins) {
-            motion.displacement = motion
-                .displacement
-                .max(norm(difference(s.position, *origin)));
-            motion.speed = motion.speed.max(norm(s.velocity));
-        }
         Ok(motion)
     }
 }

@@ -126,8 +126,16 @@ pub fn exit_status(signal: i32) -> i32 {
 /// ([`RunSummary::stopped_by`]), writing a CSV time series (and ParaView frames) every
 /// `output_every` steps and at the end, and the checkpoint every `checkpoint_every` steps and at
 /// the end, with a progress bar showing simulated time, steps per second, the Cundall number
-/// (particles × steps per second), the skin lists' rebuilds per 1000 steps and the time left. `walls` are the scene's walls (for
-/// drawing); `sample` measures the scenario's quantities.
+/// (particles × steps per second), the skin lists' rebuilds per 1000 steps and the time left.
+/// `walls` are the scene's walls (for drawing); `sample` measures the scenario's quantities
+/// from the particles it is given ([`SampledParticles`], whose reductions cover every rank).
+///
+/// `sim` is a [`Simulation`](dem_runtime::Simulation) on one process, or one rank's
+/// [`RankedRun`](crate::scenarios::RankedRun) of a run over ranks: every rank calls `run` with
+/// the same `config`, the loop is collective, the totals are reduced over the ranks, each rank
+/// writes its particles as a piece of every ParaView frame, and rank 0 writes the CSV, the
+/// index, the gathered checkpoint and shows the progress bar. An error on any rank ends the run
+/// on every rank (the others with [`DistributedError::OtherRankFailed`](crate::distributed::DistributedError::OtherRankFailed)).
 ///
 /// Nothing computed is lost: every file is written atomically, output and checkpoints are
 /// written only after the guards passed (an unstable state is never written), and the `.pvd`
@@ -135,8 +143,9 @@ pub fn exit_status(signal: i32) -> i32 {
 /// error the last good checkpoint stays (when the state is still a good one, e.g. after an I/O
 /// error, a checkpoint of it is written first; a step that failed part-way is never saved).
 /// With `handle_signals`, SIGINT or SIGTERM stops the run after the current step with a last
-/// frame and a checkpoint, from which [`Simulation::from_checkpoint`](dem_runtime::Simulation::from_checkpoint) and `resume` continue;
-/// [`RunSummary::exit_status`] is then the status to end the program with.
+/// frame and a checkpoint, from which
+/// [`Simulation::from_checkpoint`](dem_runtime::Simulation::from_checkpoint) and `resume`
+/// continue; [`RunSummary::exit_status`] is then the status to end the program with.
 ///
 /// The output folder is checked first ([`prepare_output`](crate::scenarios::prepare_output)): a
 /// file, or an earlier run of the series that the run neither continues (`resume`) nor replaces

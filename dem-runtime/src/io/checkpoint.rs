@@ -246,10 +246,12 @@ impl Checkpoint {
             list.iter().for_each(|m| w.material(m));
         }
         w.u32(self.scene.walls.len() as u32);
-        for (wall, offset) in self.scene.walls.iter().zip(&self.wall_offsets) {
+        for (k, wall) in self.scene.walls.iter().enumerate() {
+            // A wall the restart added (beyond the saved ones) starts from its shape.
+            let offset = self.wall_offsets.get(k).copied().unwrap_or([0.0; 3]);
             w.u32(wall.material as u32);
             w.f64s(&wall.velocity);
-            w.f64s(offset);
+            w.f64s(&offset);
             match &wall.shape {
                 WallShape::Plane { point, normal } => {
                     w.u8(0);
