@@ -517,6 +517,49 @@ inline uint dem_wall_accept(const pos3 x, const pos r, const ulong wbase, const 
     return n_points;
 }
 {% endif %}
+// Between steps, for a run over ranks: particle states copied whole between the state arrays
+// and the compact rows of a set of particles (its k-th particle at slot slots[k]), and the set's
+// largest displacement and speed.
+{{ self.signature(kernels::DEM_SELECT_STATES) }} {
+    const uint k = get_global_id(0);
+    if (k >= count) return;
+    const uint i = slots[k];
+    set_pos[k] = pos_radius[i];
+    set_vel[k] = vel_inv_mass[i];
+    set_force[k] = force_prev[i];
+{% if rotation %}    set_omega[k] = omega_inv_inertia[i];
+    set_torque[k] = torque_prev[i];
+{% endif %}}
+
+{{ self.signature(kernels::DEM_SCATTER_STATES) }} {
+    const uint k = get_global_id(0);
+    if (k >= count) return;
+    const uint i = slots[k];
+    pos_radius[i] = (pos4)(set_pos[k].xyz, pos_radius[i].w);
+    vel_inv_mass[i] = (real4)(set_vel[k].xyz, vel_inv_mass[i].w);
+    force_prev[i] = (real4)(set_force[k].xyz, force_prev[i].w);
+{% if rotation %}    omega_inv_inertia[i] = (real4)(set_omega[k].xyz, omega_inv_inertia[i].w);
+    torque_prev[i] = (real4)(set_torque[k].xyz, torque_prev[i].w);
+{% endif %}}
+
+// A non-negative value as a float no smaller than it: the bits of such floats order as uints.
+#define DEM_FLOAT_UP(type, x) (((type)(float)(x) < (x)) ? nextafter((float)(x), INFINITY) : (float)(x))
+
+{{ self.signature(kernels::DEM_SET_MOTION) }} {
+    float farthest = 0.0f;
+    float fastest = 0.0f;
+    DEM_FOR_EACH(k, count) {
+        const uint i = slots[k];
+        const pos d = length(pos_radius[i].xyz - origins[k].xyz);
+        const real s = length(vel_inv_mass[i].xyz);
+        farthest = fmax(farthest, DEM_FLOAT_UP(pos, d));
+        fastest = fmax(fastest, DEM_FLOAT_UP(real, s));
+    }
+    // Only values above what is there already: few atomics on the two words.
+    if (as_uint(farthest) > motion[0]) atomic_max((volatile __global uint*)&motion[0], as_uint(farthest));
+    if (as_uint(fastest) > motion[1]) atomic_max((volatile __global uint*)&motion[1], as_uint(fastest));
+}
+
 // A diagnostic read back on request, not part of a step: per particle, the listed partners it
 // touches (the search's exact test, as the forces select them){% if walls %} and its wall contacts (as the
 // forces count them: seams and shared points once){% endif %}.

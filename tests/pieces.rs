@@ -1,11 +1,14 @@
 //! A checkpoint taken apart into particle pieces and put together again (what the ranks of a
 //! distributed run send each other when particles migrate): the assembled checkpoint restores
 //! to a run that continues bit for bit, pieces survive their bytes, one-sided contact lists are
-//! mirrored exactly, and bad pieces are typed errors.
+//! mirrored exactly, and bad pieces are typed errors. And the particle sets a rank reads and
+//! writes after every step: their rows move their particles' states exactly, and measure how far
+//! they moved.
 
 use dem::runtime::{
-    Checkpoint, DemError, Device, HashFunction, Material, Particle, ParticlePiece, PieceContact,
-    Precision, Scene, SearchOptions, Simulation, SimulationOptions, TableSize, Wall,
+    Checkpoint, DemError, Device, HashFunction, Material, Particle, ParticleOverwrite,
+    ParticlePiece, PieceContact, Precision, Scene, SearchOptions, Simulation, SimulationOptions,
+    TableSize, Wall,
 };
 
 /// 80 frictional spheres of 4.63–4.73 mm pressed together in a box of five planes and jostled:
@@ -258,4 +261,118 @@ fn a_restart_s_changed_walls_travel_with_the_frame() {
         Checkpoint::frame_from_bytes(&[1, 2, 3], "<frame>".as_ref()).is_err(),
         "a short frame is an error"
     );
+}
+
+/// The scene without friction: no springs, no rotation (the sets' rows without spins).
+fn frictionless() -> Scene {
+    let mut s = scene();
+    for m in s.materials.iter_mut().chain(&mut s.wall_materials) {
+        m.friction = 0.0;
+    }
+    s
+}
+
+#[test]
+fn particle_sets_move_exactly_the_states_of_their_particles() {
+    let device = Device::from_env().unwrap();
+    let ids: Vec<usize> = vec![17, 3, 42, 0, 79, 55];
+    for precision in [Precision::F64, Precision::F32, Precision::Mixed] {
+        for scene in [scene(), frictionless()] {
+            let mut sim = Simulation::new(&device, &scene, &options(precision)).unwrap();
+            let mut twin = Simulation::new(&device, &scene, &options(precision)).unwrap();
+            sim.run(30).unwrap();
+            twin.run(30).unwrap();
+            let mut set = sim.particle_set(&ids).unwrap();
+            assert_eq!(set.ids(), &ids[..]);
+            // Read: the rows are the particles' states, bit for bit.
+            let read = sim.read_set(&set).unwrap();
+            assert_eq!(
+                read,
+                sim.particle_overwrites(&ids).unwrap(),
+                "{precision:?}"
+            );
+            // Write: as overwrite_particles writes (the particles nudged, slowed and spun),
+            // and the runs go on alike.
+            let states: Vec<ParticleOverwrite> = read
+                .iter()
+                .map(|s| ParticleOverwrite {
+                    position: s.position.map(|x| x + 1e-5),
+                    velocity: s.velocity.map(|v| 0.5 * v),
+                    angular_velocity: [3.0, -2.0, 1.0],
+                    force: s.force.map(|f| 0.9 * f),
+                    torque: [1e-6, 0.0, -1e-6],
+                })
+                .collect();
+            sim.write_set(&mut set, &states).unwrap();
+            twin.overwrite_particles(&ids, &states).unwrap();
+            assert_eq!(
+                sim.particle_overwrites(&ids).unwrap(),
+                twin.particle_overwrites(&ids).unwrap()
+            );
+            sim.run(20).unwrap();
+            twin.run(20).unwrap();
+            let all: Vec<usize> = (0..80).collect();
+            assert_eq!(
+                sim.particle_overwrites(&all).unwrap(),
+                twin.particle_overwrites(&all).unwrap(),
+                "{precision:?}: the runs differ after the write"
+            );
+            assert!(
+                sim.write_set(&mut set, &states[..2]).is_err(),
+                "too few states"
+            );
+        }
+    }
+}
+
+#[test]
+fn a_particle_set_measures_its_motion_from_its_origins() {
+    let device = Device::from_env().unwrap();
+    for precision in [Precision::F64, Precision::F32, Precision::Mixed] {
+        let mut sim = Simulation::new(&device, &scene(), &options(precision)).unwrap();
+        let ids: Vec<usize> = (0..80).step_by(3).collect();
+        let mut set = sim.particle_set(&ids).unwrap();
+        let start = sim.particle_overwrites(&ids).unwrap();
+        assert_eq!(sim.set_motion(&mut set).unwrap().0, 0.0, "at the origins");
+        sim.run(60).unwrap();
+        let now = sim.particle_overwrites(&ids).unwrap();
+        let norm = |v: [f64; 3]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+        let farthest = now
+            .iter()
+            .zip(&start)
+            .map(|(a, b)| norm(std::array::from_fn(|k| a.position[k] - b.position[k])))
+            .fold(0.0, f64::max);
+        let fastest = now.iter().map(|s| norm(s.velocity)).fold(0.0, f64::max);
+        let (d, v) = sim.set_motion(&mut set).unwrap();
+        assert!(farthest > 1e-5 && fastest > 1e-3, "the particles moved");
+        // Never below the exact values, and within f32's rounding above them.
+        for (got, exact) in [(d, farthest), (v, fastest)] {
+            assert!(
+                got >= exact * (1.0 - 1e-7) && got <= exact * (1.0 + 1e-6),
+                "{precision:?}: {got} against {exact}"
+            );
+        }
+        sim.mark_set_origins(&mut set).unwrap();
+        let (d, _) = sim.set_motion(&mut set).unwrap();
+        assert_eq!(d, 0.0, "{precision:?}: measured from the new origins");
+    }
+    // A simulation that renumbers is refused: its slots move.
+    let mut renumbering = options(Precision::F64);
+    renumbering.reorder_interval = 50;
+    let sim = Simulation::new(&device, &scene(), &renumbering).unwrap();
+    assert!(matches!(
+        sim.particle_set(&[1, 2]),
+        Err(DemError::InvalidInput { field, .. }) if field == "reorder_interval"
+    ));
+    // So is a particle given twice (its rows would race), and an id out of range.
+    let sim = Simulation::new(&device, &scene(), &options(Precision::F64)).unwrap();
+    assert!(matches!(
+        sim.particle_set(&[3, 1, 3]),
+        Err(DemError::InvalidInput { field, value, .. }) if field == "ids" && value == "3"
+    ));
+    let n = sim.particle_count();
+    assert!(matches!(
+        sim.particle_set(&[0, n]),
+        Err(DemError::InvalidInput { field, .. }) if field == "ids"
+    ));
 }

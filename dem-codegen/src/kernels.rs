@@ -253,6 +253,9 @@ use ParamKind::{Reads, Scalar, Writes};
 /// Parameters several kernels share, under the same name and type.
 const POS_RADIUS: Param = param("pos_radius", Reads(Pos4));
 const N: Param = param("n", Scalar(Uint));
+/// A particle set's size and its particles' slots (the kernels between steps of a run over ranks).
+const SET_COUNT: Param = param("count", Scalar(Uint));
+const SET_SLOTS: Param = param("slots", Reads(Uint));
 const CELL_SIZE: Param = param("cell_size", Scalar(Pos));
 const SKIN: Param = param("skin", Scalar(Pos));
 const GUARDS: Param = param("guards", Writes(Int));
@@ -853,6 +856,64 @@ pub const DEM_GATHER_UINT: KernelDecl = kernel(
     ],
 );
 
+/// Solver, between steps (a run over ranks' exchange): the states of particles `slots[k]`,
+/// `k < count`, copied whole into rows `k` of compact buffers: position and radius, velocity
+/// and inverse mass, the last step's force, and with rotation the angular velocity and torque.
+pub const DEM_SELECT_STATES: KernelDecl = kernel(
+    "dem_select_states",
+    &[
+        SET_COUNT,
+        SET_SLOTS,
+        POS_RADIUS,
+        param("vel_inv_mass", Reads(Real4)),
+        param("force_prev", Reads(Real4)),
+        param_if("omega_inv_inertia", Reads(Real4), Needs::Has(Rotation)),
+        param_if("torque_prev", Reads(Real4), Needs::Has(Rotation)),
+        param("set_pos", Writes(Pos4)),
+        param("set_vel", Writes(Real4)),
+        param("set_force", Writes(Real4)),
+        param_if("set_omega", Writes(Real4), Needs::Has(Rotation)),
+        param_if("set_torque", Writes(Real4), Needs::Has(Rotation)),
+    ],
+);
+
+/// Solver, between steps (a run over ranks' ghosts): rows `k` of compact buffers written into
+/// particles `slots[k]`, `k < count`: the xyz of their positions, velocities, forces, and with
+/// rotation angular velocities and torques. The w lanes stay (radius, inverse mass and inertia).
+pub const DEM_SCATTER_STATES: KernelDecl = kernel(
+    "dem_scatter_states",
+    &[
+        SET_COUNT,
+        SET_SLOTS,
+        param("set_pos", Reads(Pos4)),
+        param("set_vel", Reads(Real4)),
+        param("set_force", Reads(Real4)),
+        param_if("set_omega", Reads(Real4), Needs::Has(Rotation)),
+        param_if("set_torque", Reads(Real4), Needs::Has(Rotation)),
+        param("pos_radius", Writes(Pos4)),
+        param("vel_inv_mass", Writes(Real4)),
+        param("force_prev", Writes(Real4)),
+        param_if("omega_inv_inertia", Writes(Real4), Needs::Has(Rotation)),
+        param_if("torque_prev", Writes(Real4), Needs::Has(Rotation)),
+    ],
+);
+
+/// Solver, between steps (a run over ranks' migration check): over particles `slots[k]`,
+/// `k < count`, the largest distance from `origins[k]` and the largest speed, as the bits of
+/// floats rounded up, by `atomic_max` into `motion[0]` and `motion[1]` (zeroed before): one
+/// pair of atomics per work item, each looping over its particles.
+pub const DEM_SET_MOTION: KernelDecl = strided(kernel(
+    "dem_set_motion",
+    &[
+        SET_COUNT,
+        SET_SLOTS,
+        POS_RADIUS,
+        param("vel_inv_mass", Reads(Real4)),
+        param("origins", Reads(Pos4)),
+        param("motion", Writes(Uint)),
+    ],
+));
+
 /// Solver, on request (a diagnostic, not part of a step): the contacts the forces see, per
 /// particle: the listed partners it touches and the listed wall elements it overlaps.
 pub const DEM_COUNT_CONTACTS: KernelDecl = kernel(
@@ -924,6 +985,9 @@ pub const SOLVER_KERNELS: &[&KernelDecl] = &[
     &DEM_MARK_BUILT,
     &DEM_END_REBUILD,
     &DEM_COUNT_CONTACTS,
+    &DEM_SELECT_STATES,
+    &DEM_SCATTER_STATES,
+    &DEM_SET_MOTION,
     &DEM_REMAP_HISTORY,
     &DEM_COUNT_WALL_CONTACTS,
     &DEM_FILL_WALL_CONTACTS,

@@ -86,5 +86,6 @@ pub use solver::options::{
     SimulationOptions,
 };
 pub use solver::overwrite::ParticleOverwrite;
+pub use solver::particle_set::ParticleSet;
 pub use solver::plan::SimulationPlan;
 pub use solver::readback::ContactCounts;

@@ -16,6 +16,7 @@
 //! rather than report a fast wrong run.
 
 mod accuracy;
+mod exchange;
 mod memory;
 mod plot;
 mod problems;
@@ -70,6 +71,9 @@ enum Command {
     Accuracy(accuracy::Args),
     /// The Warp peer's particle sets: writes them as .npy and times our contact search on them.
     Peer(search::PeerArgs),
+    /// The ghost exchange of a run over ranks per step on one device: particle sets against
+    /// whole arrays.
+    Exchange(exchange::Args),
 }
 
 /// Sizes of a run.
@@ -191,6 +195,7 @@ fn program() -> Result<()> {
         Command::States(a) => states::run(&ctx, a),
         Command::Accuracy(a) => accuracy::run(&ctx, a),
         Command::Peer(a) => search::run_peer(&ctx, a),
+        Command::Exchange(a) => exchange::run(&ctx, a),
     }
 }
 

@@ -133,7 +133,7 @@ impl RankSimulation {
             decomposition,
             (skin, reach),
             frame.scene.gravity,
-        );
+        )?;
         Ok(ranked)
     }
 }

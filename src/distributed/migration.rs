@@ -14,7 +14,7 @@ use dem_runtime::{Checkpoint, DemError, Device, ParticlePiece, Simulation, Simul
 
 use crate::distributed::collective::Collective;
 use crate::distributed::decomposition::Decomposition;
-use crate::distributed::simulation::{DistributedError, RankSimulation, agree};
+use crate::distributed::simulation::{DistributedError, Layout, RankSimulation, agree};
 
 /// A piece on the wire: the particle's global id, whether the receiver owns it, and the piece.
 pub(crate) fn encode(id: u64, owned: bool, piece: &ParticlePiece, out: &mut Vec<u8>) {
@@ -166,9 +166,11 @@ impl RankSimulation {
             self.reach,
             &owned,
         )?;
+        let layout = Layout::new(&d, &self.decomposition, self.reach, comm.rank());
+        let layout = agree(comm, step, layout)?;
         self.sim = d.sim;
         self.ids = d.ids;
-        self.set_layout(&d.roles, &d.centres, comm.rank());
+        self.apply(layout);
         self.migrations += 1;
         Ok(())
     }

@@ -23,8 +23,11 @@
 //! ([`RankSimulation::contact_count`]) and the state gathered on rank 0
 //! ([`RankSimulation::gathered_state`]), which the run loop over ranks
 //! (`dem::scenarios::RankedRun`) writes as CSV totals, per-rank ParaView pieces and one
-//! checkpoint. Not yet built: the exchange overlapped with interior work and an incremental
-//! migration (docs/design-distributed.md).
+//! checkpoint. The exchange after every step moves only the rows of particle sets
+//! ([`dem_runtime::ParticleSet`]: the boundary read, the ghosts written) and reduces the owned
+//! particles' motion on the device while the states travel. Not yet built: the forces of
+//! interior particles overlapped with the messages, and an incremental migration
+//! (docs/design-distributed.md).
 
 mod checkpoint;
 pub mod collective;

@@ -17,7 +17,8 @@
 //! foresaw) ends the run with [`DistributedError::GhostLayerOutrun`], its state unused.
 
 use dem_runtime::{
-    DemError, Device, Particle, ParticleOverwrite, Scene, Simulation, SimulationOptions,
+    DemError, Device, Particle, ParticleOverwrite, ParticleSet, Scene, Simulation,
+    SimulationOptions,
 };
 
 use crate::distributed::collective::Collective;
@@ -80,10 +81,10 @@ pub struct RankSimulation {
     pub(crate) owned: Vec<usize>,
     /// Local ids of the ghosts, ascending.
     pub(crate) ghosts: Vec<usize>,
-    /// For each rank: the positions in `owned` of the particles that are its ghosts.
+    /// For each rank: the rows of `sets.boundary` of the particles that are its ghosts.
     pub(crate) send: Vec<Vec<usize>>,
-    /// The owned particles' centres at the last migration (as `owned`).
-    pub(crate) origins: Vec<[f64; 3]>,
+    /// The device rows of the exchange after every step.
+    pub(crate) sets: ExchangeSets,
     pub(crate) max_imbalance: f64,
     pub(crate) migrations: u64,
     pub(crate) rebalances: u64,
@@ -167,8 +168,64 @@ fn norm(v: [f64; 3]) -> f64 {
     (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
 }
 
-fn difference(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+/// The particle sets a rank's exchange moves after every step, on the device.
+pub(crate) struct ExchangeSets {
+    /// The owned particles: their motion since the last migration (the set's origins).
+    pub(crate) owned: ParticleSet,
+    /// The owned particles that are some rank's ghosts: their states, read.
+    pub(crate) boundary: ParticleSet,
+    /// The ghosts: their owners' states, written.
+    pub(crate) ghosts: ParticleSet,
+}
+
+/// Where a rank's local particles stand after a migration: owned or ghosts, which ranks hold
+/// which owned particle as a ghost, and the exchange's sets.
+pub(crate) struct Layout {
+    owned: Vec<usize>,
+    ghosts: Vec<usize>,
+    send: Vec<Vec<usize>>,
+    sets: ExchangeSets,
+}
+
+impl Layout {
+    /// The layout of `part` (each local particle's role and centre, the simulation just made
+    /// from them): the owned and ghost lists, the boundary particles and the ranks they are
+    /// ghosts of, the sets (the owned particles' origins their centres now).
+    ///
+    /// # Errors
+    /// A set's allocation or transfer failure.
+    pub(crate) fn new(
+        part: &Distributed,
+        decomposition: &Decomposition,
+        reach: f64,
+        me: usize,
+    ) -> Result<Layout, DemError> {
+        let roles = &part.roles;
+        let owned: Vec<usize> = (0..roles.len()).filter(|&i| roles[i]).collect();
+        let ghosts: Vec<usize> = (0..roles.len()).filter(|&i| !roles[i]).collect();
+        let mut send = vec![Vec::new(); decomposition.ranks()];
+        let mut boundary = Vec::new();
+        for &i in &owned {
+            let ranks = decomposition.within_reach(part.centres[i], reach, me);
+            if !ranks.is_empty() {
+                for q in ranks {
+                    send[q].push(boundary.len());
+                }
+                boundary.push(i);
+            }
+        }
+        let sets = ExchangeSets {
+            owned: part.sim.particle_set(&owned)?,
+            boundary: part.sim.particle_set(&boundary)?,
+            ghosts: part.sim.particle_set(&ghosts)?,
+        };
+        Ok(Layout {
+            owned,
+            ghosts,
+            send,
+            sets,
+        })
+    }
 }
 
 impl RankSimulation {
@@ -257,7 +314,7 @@ impl RankSimulation {
             decomposition,
             (skin, reach),
             scene.gravity,
-        );
+        )?;
         // The first evaluation's forces on the ghosts miss their contacts beyond the layer: the
         // owners' replace them before the first kick reads them. Every rank takes part in the
         // exchange whatever failed before it, and then all learn of it.
@@ -269,6 +326,9 @@ impl RankSimulation {
     /// This rank's part of the run from its local simulation and particles (`part`), the
     /// user's `options`, the decomposition, the skin and reach, and gravity: the local options
     /// with one speed bound for all ranks, the layout of its particles. Collective.
+    ///
+    /// # Errors
+    /// A rank's layout ([`Layout::new`]), or another rank's.
     pub(crate) fn from_part(
         comm: &impl Collective,
         device: &Device,
@@ -277,10 +337,12 @@ impl RankSimulation {
         decomposition: Decomposition,
         (skin, reach): (f64, f64),
         gravity: [f64; 3],
-    ) -> RankSimulation {
+    ) -> Result<RankSimulation, DistributedError> {
         let mut local = local_options(options, skin);
         local.max_speed = Some(speed_bound(&part.sim, options, comm));
-        let mut ranked = RankSimulation {
+        let layout = Layout::new(&part, &decomposition, reach, comm.rank());
+        let layout = agree(comm, part.sim.steps(), layout)?;
+        Ok(RankSimulation {
             device: device.clone(),
             sim: part.sim,
             options: local,
@@ -289,30 +351,22 @@ impl RankSimulation {
             skin,
             gravity: norm(gravity),
             ids: part.ids,
-            owned: Vec::new(),
-            ghosts: Vec::new(),
-            send: Vec::new(),
-            origins: Vec::new(),
+            owned: layout.owned,
+            ghosts: layout.ghosts,
+            send: layout.send,
+            sets: layout.sets,
             max_imbalance: DEFAULT_MAX_IMBALANCE,
             migrations: 0,
             rebalances: 0,
-        };
-        ranked.set_layout(&part.roles, &part.centres, comm.rank());
-        ranked
+        })
     }
 
-    /// The local layout from each local particle's role (owned or ghost) and centre: the owned
-    /// and ghost lists, the send lists, the origins of the displacements.
-    pub(crate) fn set_layout(&mut self, owned: &[bool], centres: &[[f64; 3]], me: usize) {
-        self.owned = (0..owned.len()).filter(|&i| owned[i]).collect();
-        self.ghosts = (0..owned.len()).filter(|&i| !owned[i]).collect();
-        self.origins = self.owned.iter().map(|&i| centres[i]).collect();
-        self.send = vec![Vec::new(); self.decomposition.ranks()];
-        for (k, &i) in self.owned.iter().enumerate() {
-            for q in self.decomposition.within_reach(centres[i], self.reach, me) {
-                self.send[q].push(k);
-            }
-        }
+    /// Takes `layout` as this rank's (after a migration, with the simulation it was made for).
+    pub(crate) fn apply(&mut self, layout: Layout) {
+        self.owned = layout.owned;
+        self.ghosts = layout.ghosts;
+        self.send = layout.send;
+        self.sets = layout.sets;
     }
 
     /// This rank's simulation: its local particles are the owned ones and the ghosts, in the
@@ -417,16 +471,17 @@ impl RankSimulation {
     /// the states travel ([`Collective::all_to_all_overlapped`]). Collective on every path:
     /// a rank whose read fails still takes part (sending nothing) and returns its error after.
     fn exchange(&mut self, comm: &impl Collective) -> Result<Motion, DemError> {
-        let read = self.sim.particle_overwrites(&self.owned);
+        let read = self.sim.read_set(&self.sets.boundary);
         let states = read.as_deref().unwrap_or(&[]);
+        let boundary = self.sets.boundary.ids();
         let outgoing = self
             .send
             .iter()
-            .map(|positions| {
-                let mut bytes = Vec::with_capacity(positions.len() * STATE_BYTES);
-                for &k in positions.iter().filter(|_| read.is_ok()) {
-                    let s = &states[k];
-                    bytes.extend_from_slice(&self.ids[self.owned[k]].to_le_bytes());
+            .map(|rows| {
+                let mut bytes = Vec::with_capacity(rows.len() * STATE_BYTES);
+                for &row in rows.iter().filter(|_| read.is_ok()) {
+                    let s = &states[row];
+                    bytes.extend_from_slice(&self.ids[boundary[row]].to_le_bytes());
                     for v in [
                         s.position,
                         s.velocity,
@@ -442,20 +497,13 @@ impl RankSimulation {
                 bytes
             })
             .collect();
-        // The owned particles' motion, while the ghosts' states travel.
-        let mut motion = Motion {
-            displacement: 0.0,
-            speed: 0.0,
-        };
-        let received = comm.all_to_all_overlapped(outgoing, &mut || {
-            for (s, origin) in states.iter().zip(&self.origins) {
-                motion.displacement = motion
-                    .displacement
-                    .max(norm(difference(s.position, *origin)));
-                motion.speed = motion.speed.max(norm(s.velocity));
-            }
-        });
+        // The owned particles' motion, measured on the device while the ghosts' states travel.
+        let mut motion = Ok((0.0, 0.0));
+        let (sim, owned_set) = (&self.sim, &mut self.sets.owned);
+        let received =
+            comm.all_to_all_overlapped(outgoing, &mut || motion = sim.set_motion(owned_set));
         read?;
+        let (displacement, speed) = motion?;
         let mut ghosts = vec![None; self.ghosts.len()];
         for bytes in received {
             for chunk in bytes.chunks_exact(STATE_BYTES) {
@@ -484,7 +532,10 @@ impl RankSimulation {
             value: "incomplete".into(),
             limit: "every ghost's owner sends its state after every step".into(),
         })?;
-        self.sim.overwrite_particles(&self.ghosts, &ghosts)?;
-        Ok(motion)
+        self.sim.write_set(&mut self.sets.ghosts, &ghosts)?;
+        Ok(Motion {
+            displacement,
+            speed,
+        })
     }
 }

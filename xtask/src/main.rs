@@ -228,7 +228,7 @@ fn mpi_tests() -> Result<(), String> {
 /// Every benchmark subcommand at its smallest, on whatever device there is (PoCL in CI), so the
 /// suite cannot rot: each run checks its own results and fails on a wrong one.
 fn bench_smoke() -> Result<(), String> {
-    let runs: [&[&str]; 7] = [
+    let runs: [&[&str]; 8] = [
         &["memory", "--allocate-up-to", "2000"],
         &[
             "search",
@@ -260,6 +260,15 @@ fn bench_smoke() -> Result<(), String> {
         ],
         &["peer", "--max-particles", "2000", "--repeat", "1"],
         &["states", "--max-particles", "1000"],
+        &[
+            "exchange",
+            "--max-particles",
+            "1000",
+            "--settle",
+            "20",
+            "--steps",
+            "3",
+        ],
         &[
             "scaling",
             "--states",

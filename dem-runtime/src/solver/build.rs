@@ -5,7 +5,7 @@ use dem_codegen::kernels::{
     DEM_COUNT_CONTACTS, DEM_COUNT_SPRINGS, DEM_COUNT_WALL_CONTACTS, DEM_END_REBUILD,
     DEM_FILL_WALL_CONTACTS, DEM_FORCES, DEM_KICK, DEM_KICK_DRIFT, DEM_KICK_KICK_DRIFT,
     DEM_MARK_BUILT, DEM_MOVE_WALLS, DEM_REMAP_HISTORY, DEM_REMAP_SPRINGS, DEM_SAVE_CONTACTS,
-    DEM_SAVE_LIST, KernelDecl,
+    DEM_SAVE_LIST, DEM_SCATTER_STATES, DEM_SELECT_STATES, DEM_SET_MOTION, KernelDecl,
 };
 use dem_codegen::{Guard, UnstableKind, render_solver};
 
@@ -181,6 +181,9 @@ impl Simulation {
             mark_built: required(&DEM_MARK_BUILT)?,
             end_rebuild: required(&DEM_END_REBUILD)?,
             count_contacts: required(&DEM_COUNT_CONTACTS)?,
+            select_states: required(&DEM_SELECT_STATES)?,
+            scatter_states: required(&DEM_SCATTER_STATES)?,
+            set_motion: required(&DEM_SET_MOTION)?,
             count_walls: kernel(&DEM_COUNT_WALL_CONTACTS)?,
             fill_walls: kernel(&DEM_FILL_WALL_CONTACTS)?,
             move_walls: kernel(&DEM_MOVE_WALLS)?,

@@ -13,6 +13,7 @@ pub(crate) mod buffers;
 pub(crate) mod build;
 pub(crate) mod options;
 pub(crate) mod overwrite;
+pub(crate) mod particle_set;
 pub(crate) mod plan;
 pub(crate) mod readback;
 pub(crate) mod renumber;
@@ -52,6 +53,10 @@ struct Kernels {
     mark_built: DeclaredKernel,
     end_rebuild: DeclaredKernel,
     count_contacts: DeclaredKernel,
+    /// A particle set's rows (solver::particle_set).
+    select_states: DeclaredKernel,
+    scatter_states: DeclaredKernel,
+    set_motion: DeclaredKernel,
     count_walls: Option<DeclaredKernel>,
     fill_walls: Option<DeclaredKernel>,
     move_walls: Option<DeclaredKernel>,

@@ -141,7 +141,11 @@ impl Simulation {
     }
 
     /// [`DemError::InvalidInput`] (naming `field`) unless every id is below the particle count.
-    fn check_ids(&self, field: &str, mut ids: impl Iterator<Item = usize>) -> Result<()> {
+    pub(crate) fn check_ids(
+        &self,
+        field: &str,
+        mut ids: impl Iterator<Item = usize>,
+    ) -> Result<()> {
         let n = self.n as usize;
         match ids.find(|&i| i >= n) {
             Some(bad) => Err(DemError::InvalidInput {

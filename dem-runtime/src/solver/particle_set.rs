@@ -1,0 +1,241 @@
+//! Sets of particles whose states move between the device and the host by themselves, rows of
+//! compact buffers gathered and scattered on the device: what a run over ranks reads of its
+//! boundary particles and writes to its ghosts after every step, and how far its owned particles
+//! have moved (`dem::distributed`). A step of such a run then moves the set's rows, not every
+//! particle's arrays.
+
+use crate::cl::buffer::DeviceBuffer;
+use crate::cl::launch::Arg;
+use crate::cl::memory::Category;
+use crate::cl::real::Real4Buffer;
+use crate::error::{DemError, Result};
+use crate::solver::Simulation;
+use crate::solver::overwrite::ParticleOverwrite;
+
+/// A set of particles of one [`Simulation`] (by id) with device rows for their states:
+/// [`Simulation::read_set`], [`Simulation::write_set`], [`Simulation::set_motion`]. Made by
+/// [`Simulation::particle_set`], for a simulation that does not renumber.
+#[derive(Debug)]
+pub struct ParticleSet {
+    ids: Vec<usize>,
+    slots: DeviceBuffer<u32>,
+    positions: Real4Buffer,
+    velocities: Real4Buffer,
+    forces: Real4Buffer,
+    omegas: Option<Real4Buffer>,
+    torques: Option<Real4Buffer>,
+    /// The positions [`Simulation::set_motion`] measures from.
+    origins: Real4Buffer,
+    motion: DeviceBuffer<u32>,
+}
+
+impl ParticleSet {
+    /// The particles' ids, in the order of the rows.
+    pub fn ids(&self) -> &[usize] {
+        &self.ids
+    }
+
+    /// The number of particles.
+    pub fn len(&self) -> usize {
+        self.ids.len()
+    }
+
+    /// Whether the set has no particle.
+    pub fn is_empty(&self) -> bool {
+        self.ids.is_empty()
+    }
+}
+
+impl Simulation {
+    /// The set of particles `ids` (any order, each at most once), its origins their positions
+    /// now ([`Simulation::set_motion`]).
+    ///
+    /// # Errors
+    /// [`DemError::InvalidInput`] for an id out of range or given twice, or a simulation that
+    /// renumbers (a `reorder_interval` above 0: the slots would move); an allocation or
+    /// transfer failure.
+    pub fn particle_set(&self, ids: &[usize]) -> Result<ParticleSet> {
+        self.check_ids("ids", ids.iter().copied())?;
+        if self.kernels.reorder.is_some() {
+            return Err(DemError::InvalidInput {
+                field: "reorder_interval".into(),
+                value: "above 0".into(),
+                limit: "a particle set needs a simulation that does not renumber (its slots \
+                        would move)"
+                    .into(),
+            });
+        }
+        let mut seen = vec![false; self.n as usize];
+        if let Some(&twice) = ids
+            .iter()
+            .find(|&&id| std::mem::replace(&mut seen[id], true))
+        {
+            return Err(DemError::InvalidInput {
+                field: "ids".into(),
+                value: twice.to_string(),
+                limit: "each particle at most once in a set (its rows would race)".into(),
+            });
+        }
+        let d = &self.device;
+        let slot_ids = self.particle_ids()?;
+        let mut slot_of = vec![0u32; slot_ids.len()];
+        for (slot, &id) in slot_ids.iter().enumerate() {
+            slot_of[id as usize] = slot as u32;
+        }
+        // OpenCL has no empty buffers: one row at least.
+        let rows = ids.len().max(1);
+        let mut slots: Vec<u32> = ids.iter().map(|&id| slot_of[id]).collect();
+        slots.resize(rows, 0);
+        let mut slot_buffer = d.alloc("set_slots", Category::Other, rows)?;
+        d.write(&mut slot_buffer, &slots)?;
+        let precision = self.precision();
+        let real4 = |name: &str| Real4Buffer::alloc(d, precision, name, Category::Other, rows);
+        let pos4 =
+            |name: &str| Real4Buffer::alloc(d, precision.position(), name, Category::Other, rows);
+        let rotation = self.state.omegas.is_some();
+        let mut set = ParticleSet {
+            ids: ids.to_vec(),
+            slots: slot_buffer,
+            positions: pos4("set_pos")?,
+            velocities: real4("set_vel")?,
+            forces: real4("set_force")?,
+            omegas: rotation.then(|| real4("set_omega")).transpose()?,
+            torques: rotation.then(|| real4("set_torque")).transpose()?,
+            origins: pos4("set_origins")?,
+            motion: d.alloc("set_motion", Category::Other, 2)?,
+        };
+        self.mark_set_origins(&mut set)?;
+        Ok(set)
+    }
+
+    /// The kernel arguments of `set`'s rows, by parameter name.
+    fn set_arg<'a>(&'a self, set: &'a ParticleSet, name: &str) -> Option<Arg<'a>> {
+        Some(match name {
+            "count" => Arg::U32(set.ids.len() as u32),
+            "slots" => Arg::buf(&set.slots),
+            "set_pos" => set.positions.arg(),
+            "set_vel" => set.velocities.arg(),
+            "set_force" => set.forces.arg(),
+            "set_omega" => set.omegas.as_ref()?.arg(),
+            "set_torque" => set.torques.as_ref()?.arg(),
+            "origins" => set.origins.arg(),
+            "motion" => Arg::buf(&set.motion),
+            _ => return self.solver_arg(name, false),
+        })
+    }
+
+    /// The set's particles' states copied into its rows.
+    fn select(&self, set: &ParticleSet) -> Result<()> {
+        let k = &self.kernels.select_states;
+        let args = k.args(|name| self.set_arg(set, name))?;
+        self.launcher.launch(k, &args, set.ids.len() as u64)
+    }
+
+    /// The states of `set`'s particles, in its order, as [`Simulation::particle_overwrites`]
+    /// reads them, moving only their rows from the device.
+    ///
+    /// # Errors
+    /// [`DemError::ListsOutgrown`] until [`Simulation::check`] after lists outgrew their
+    /// storage; a transfer failure.
+    pub fn read_set(&self, set: &ParticleSet) -> Result<Vec<ParticleOverwrite>> {
+        self.require_settled()?;
+        if set.is_empty() {
+            return Ok(Vec::new());
+        }
+        self.select(set)?;
+        let d = &self.device;
+        let xyz = |a: &[f64; 4]| [a[0], a[1], a[2]];
+        let read = |b: &Option<Real4Buffer>| b.as_ref().map(|b| b.read(d)).transpose();
+        let (positions, velocities, forces) = (
+            set.positions.read(d)?,
+            set.velocities.read(d)?,
+            set.forces.read(d)?,
+        );
+        let (omegas, torques) = (read(&set.omegas)?, read(&set.torques)?);
+        let row =
+            |rows: &Option<Vec<[f64; 4]>>, k: usize| rows.as_ref().map_or([0.0; 3], |r| xyz(&r[k]));
+        Ok((0..set.len())
+            .map(|k| ParticleOverwrite {
+                position: xyz(&positions[k]),
+                velocity: xyz(&velocities[k]),
+                angular_velocity: row(&omegas, k),
+                force: xyz(&forces[k]),
+                torque: row(&torques, k),
+            })
+            .collect())
+    }
+
+    /// Overwrites `set`'s particles with `states` (one each, in the set's order), as
+    /// [`Simulation::overwrite_particles`] does, moving only their rows to the device: values
+    /// read from a simulation of the same precision are written exactly.
+    ///
+    /// # Errors
+    /// [`DemError::InvalidInput`] for another number of states; a transfer failure.
+    pub fn write_set(&mut self, set: &mut ParticleSet, states: &[ParticleOverwrite]) -> Result<()> {
+        if states.len() != set.len() {
+            return Err(DemError::InvalidInput {
+                field: "states".into(),
+                value: states.len().to_string(),
+                limit: format!("one state for each of the set's {} particles", set.len()).into(),
+            });
+        }
+        self.require_settled()?;
+        if set.is_empty() {
+            return Ok(());
+        }
+        let d = &self.device;
+        let rows = |f: &dyn Fn(&ParticleOverwrite) -> [f64; 3]| -> Vec<[f64; 4]> {
+            states
+                .iter()
+                .map(|s| {
+                    let v = f(s);
+                    [v[0], v[1], v[2], 0.0]
+                })
+                .collect()
+        };
+        set.positions.write(d, &rows(&|s| s.position))?;
+        set.velocities.write(d, &rows(&|s| s.velocity))?;
+        set.forces.write(d, &rows(&|s| s.force))?;
+        if let Some(b) = &mut set.omegas {
+            b.write(d, &rows(&|s| s.angular_velocity))?;
+        }
+        if let Some(b) = &mut set.torques {
+            b.write(d, &rows(&|s| s.torque))?;
+        }
+        let k = &self.kernels.scatter_states;
+        let args = k.args(|name| self.set_arg(set, name))?;
+        self.launcher.launch(k, &args, set.ids.len() as u64)
+    }
+
+    /// The largest distance of `set`'s particles from their origins (their positions when the
+    /// set was made, or at [`Simulation::mark_set_origins`]) and their largest speed, m and m/s,
+    /// each rounded up to an `f32` from the value computed in the simulation's precision:
+    /// measured on the device, two numbers read.
+    ///
+    /// # Errors
+    /// A transfer failure.
+    pub fn set_motion(&self, set: &mut ParticleSet) -> Result<(f64, f64)> {
+        if set.is_empty() {
+            return Ok((0.0, 0.0));
+        }
+        let d = &self.device;
+        d.write(&mut set.motion, &[0, 0])?;
+        let k = &self.kernels.set_motion;
+        let args = k.args(|name| self.set_arg(set, name))?;
+        // A grid-stride kernel: the launcher caps its work items, and so its atomics.
+        self.launcher.launch(k, &args, set.ids.len() as u64)?;
+        let bits = d.read(&set.motion)?;
+        let up = |b: u32| f64::from(f32::from_bits(b));
+        Ok((up(bits[0]), up(bits[1])))
+    }
+
+    /// Makes the positions of `set`'s particles now its origins ([`Simulation::set_motion`]).
+    ///
+    /// # Errors
+    /// A transfer failure.
+    pub fn mark_set_origins(&self, set: &mut ParticleSet) -> Result<()> {
+        self.select(set)?;
+        let rows = set.ids.len().max(1);
+        set.positions.copy_to(&self.device, &mut set.origins, rows)
+    }
+}
