@@ -16,6 +16,7 @@
 //! rather than report a fast wrong run.
 
 mod accuracy;
+mod diverge;
 mod exchange;
 mod memory;
 mod plot;
@@ -71,6 +72,9 @@ enum Command {
     Accuracy(accuracy::Args),
     /// The Warp peer's particle sets: writes them as .npy and times our contact search on them.
     Peer(search::PeerArgs),
+    /// One run in two precisions side by side from the same scene: where and when their
+    /// states part.
+    Diverge(diverge::Args),
     /// The ghost exchange of a run over ranks per step on one device: particle sets against
     /// whole arrays.
     Exchange(exchange::Args),
@@ -195,6 +199,7 @@ fn program() -> Result<()> {
         Command::States(a) => states::run(&ctx, a),
         Command::Accuracy(a) => accuracy::run(&ctx, a),
         Command::Peer(a) => search::run_peer(&ctx, a),
+        Command::Diverge(a) => diverge::run(&ctx, a),
         Command::Exchange(a) => exchange::run(&ctx, a),
     }
 }

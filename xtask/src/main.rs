@@ -228,7 +228,7 @@ fn mpi_tests() -> Result<(), String> {
 /// Every benchmark subcommand at its smallest, on whatever device there is (PoCL in CI), so the
 /// suite cannot rot: each run checks its own results and fails on a wrong one.
 fn bench_smoke() -> Result<(), String> {
-    let runs: [&[&str]; 8] = [
+    let runs: [&[&str]; 9] = [
         &["memory", "--allocate-up-to", "2000"],
         &[
             "search",
