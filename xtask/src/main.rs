@@ -270,6 +270,15 @@ fn bench_smoke() -> Result<(), String> {
             "3",
         ],
         &[
+            "diverge",
+            "--max-particles",
+            "1000",
+            "--until",
+            "0.02",
+            "--every",
+            "0.01",
+        ],
+        &[
             "scaling",
             "--states",
             "--max-particles",
