@@ -62,9 +62,9 @@ impl Prepared {
         }
     }
 
-    /// This rank's part of the simulation on `device` (the scene built on every rank, its
-    /// particles read on rank 0; or the checkpoint, restored from rank 0's) with the scene's
-    /// walls. Collective.
+    /// This rank's part of the simulation on `device` (the scene's particles built on rank 0,
+    /// its walls, materials and physics on every rank; or the checkpoint, restored from rank
+    /// 0's) with the scene's walls. Collective.
     ///
     /// # Errors
     /// The scene's and the simulation's errors on any rank.
@@ -81,8 +81,11 @@ impl Prepared {
                 let ranked = ranked.map_err(|e| self.in_options_ranked(e))?;
                 return Ok((ranked, c.scene.walls.clone()));
             }
-            Source::Fill { radius, side } => hopper::fill_scene(*radius, *side),
-            Source::Avalanche { count, radius } => avalanche::scene(*count, *radius),
+            // Rank 0 builds the particles; the others only the walls, materials and physics.
+            Source::Fill { radius, side } if root => hopper::fill_scene(*radius, *side),
+            Source::Fill { radius, side } => hopper::fill_template(*radius, *side),
+            Source::Avalanche { count, radius } if root => avalanche::scene(*count, *radius),
+            Source::Avalanche { count, radius } => avalanche::template(*count, *radius),
         };
         let mut scene = agree(comm, 0, scene.map_err(|e| self.in_options(e)))?;
         if !root {
