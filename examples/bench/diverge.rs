@@ -85,7 +85,7 @@ fn compare(a: &[[f64; 3]], b: &[[f64; 3]], bins: usize) -> Comparison {
 /// Pairs of `pairs` that overlap, per particle: by more than `GRAZING` of the smaller radius
 /// (firm) and by less (grazing: the knife edge where rounding decides), and the deepest overlap
 /// as a fraction of the smaller radius.
-fn overlaps(pairs: &[(u32, u32)], positions: &[[f64; 3]], radii: &[f64]) -> (f64, f64, f64) {
+pub fn overlaps(pairs: &[(u32, u32)], positions: &[[f64; 3]], radii: &[f64]) -> (f64, f64, f64) {
     let (mut firm, mut grazing, mut deepest) = (0usize, 0usize, 0.0f64);
     for &(i, j) in pairs {
         let (i, j) = (i as usize, j as usize);
@@ -106,7 +106,7 @@ fn overlaps(pairs: &[(u32, u32)], positions: &[[f64; 3]], radii: &[f64]) -> (f64
 }
 
 /// Overlaps below this fraction of the smaller radius are grazing.
-const GRAZING: f64 = 1e-6;
+pub const GRAZING: f64 = 1e-6;
 
 fn fastest(velocities: &[[f64; 3]]) -> f64 {
     velocities

@@ -25,6 +25,7 @@ use dem::runtime::{Checkpoint, Precision, Simulation, SimulationOptions};
 use dem::scenarios::hopper;
 
 use crate::Bench;
+use crate::diverge::{GRAZING, overlaps};
 use crate::problems::{Hash, Problem, Variant, simulation_options};
 use crate::search::PrecisionArg;
 use crate::table::Table;
@@ -181,6 +182,7 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
         "time_s",
         "steps",
         "contacts_per_particle",
+        "firm_contacts_per_particle",
         "wall_contacts_per_particle",
         "max_speed_m_per_s",
         "rms_speed_m_per_s",
@@ -211,6 +213,13 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
             // From the checkpoint's particles: no second read of the state.
             let (speed, rms) = speeds(checkpoint.scene.particles.iter().map(|p| p.velocity));
             let energy = sim.kinetic_energy()?;
+            // Grazing pairs (lattice neighbours at 2r, decided by rounding) apart.
+            let particles = &checkpoint.scene.particles;
+            let (firm, _, _) = overlaps(
+                &sim.listed_pairs()?,
+                &particles.iter().map(|p| p.position).collect::<Vec<_>>(),
+                &particles.iter().map(|p| p.radius).collect::<Vec<_>>(),
+            );
             if counts.particle_entries == 0 || !energy.is_finite() {
                 bail!(
                     "{} {count}: {} contacts, kinetic energy {energy}: not a state to time",
@@ -222,8 +231,9 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
             let (state, _) = describe(problem, &checkpoint);
             let n = count as f64;
             eprintln!(
-                "{} {count:>8}: {state}, {:.2} contacts and {:.3} wall contacts per particle, \
-                 fastest {speed:.3} m/s, rms {rms:.4} m/s, {:.1} s",
+                "{} {count:>8}: {state}, {:.2} contacts ({firm:.2} overlapping by more than \
+                 {GRAZING} of the smaller radius) and {:.3} wall contacts per particle, fastest \
+                 {speed:.3} m/s, rms {rms:.4} m/s, {:.1} s",
                 problem.label(),
                 counts.particle_entries as f64 / n,
                 counts.wall_contacts as f64 / n,
@@ -236,6 +246,7 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
                 sim.time().into(),
                 (sim.steps() as f64).into(),
                 (counts.particle_entries as f64 / n).into(),
+                firm.into(),
                 (counts.wall_contacts as f64 / n).into(),
                 speed.into(),
                 rms.into(),
