@@ -198,26 +198,6 @@ fn damaged_checkpoints_are_typed_errors() {
     }
 }
 
-/// A file of an older version: `good` (version 3, its slots in id order) without the slots'
-/// particle ids (an empty list: its length, 8 bytes, ends the body), and for version 1 without
-/// the search record before them too (tag 1, the hash name's length and bytes, the table size),
-/// framed again.
-fn as_version(good: &[u8], hash: &str, version: u32) -> Vec<u8> {
-    let body = &good[20..good.len() - 4];
-    let record = if version == 1 {
-        1 + 8 + hash.len() + 4
-    } else {
-        0
-    };
-    let body = &body[..body.len() - 8 - record];
-    let mut file = dem::runtime::CHECKPOINT_MAGIC.to_vec();
-    file.extend(version.to_le_bytes());
-    file.extend((body.len() as u64).to_le_bytes());
-    file.extend(body);
-    file.extend(crc32fast_hash(body).to_le_bytes());
-    file
-}
-
 /// CRC-32 (IEEE), as the checkpoint's.
 fn crc32fast_hash(bytes: &[u8]) -> u32 {
     let mut crc = !0u32;
@@ -234,29 +214,23 @@ fn crc32fast_hash(bytes: &[u8]) -> u32 {
     !crc
 }
 
+/// Files of versions 1 to 3 (the lists in slots of the capacities) are read and continue as
+/// their version 4 encoding: `dem-runtime`'s `io::checkpoint_tests`, with a version 3 file of the
+/// build before version 4 and a test-only writer of the slot layout.
 #[test]
-fn version_1_and_2_files_are_still_read() {
+fn version_4_files_are_written() {
     let device = Device::from_env().unwrap();
     let mut sim = Simulation::new(&device, &scene(), &options(Precision::F64)).unwrap();
     sim.run(10).unwrap();
-    let path = temp("v1.ckpt");
-    sim.checkpoint().unwrap().write(&path).unwrap();
-    let good = std::fs::read(&path).unwrap();
-    std::fs::remove_file(&path).unwrap();
-    assert_eq!(good[8..12], dem::runtime::CHECKPOINT_VERSION.to_le_bytes());
-    let v3 = Checkpoint::decode(&good, &path).unwrap();
-    let v2 = Checkpoint::decode(&as_version(&good, "morton", 2), &path).unwrap();
-    assert!(
-        v2 == v3,
-        "version 2 is version 3 with the slots in id order"
-    );
-    let mut v2 = v2;
-    let v1 = Checkpoint::decode(&as_version(&good, "morton", 1), &path).unwrap();
-    assert_eq!(v1.search, None, "version 1 did not record the search");
-    assert!(v2.search.is_some());
-    v2.search = None;
-    assert!(v2 == v1, "the rest is the same");
-    let mut restored = Simulation::from_checkpoint(&device, &v1, &options(Precision::F64)).unwrap();
+    let good = sim.checkpoint().unwrap().to_bytes();
+    assert_eq!(dem::runtime::CHECKPOINT_VERSION, 4);
+    assert_eq!(good[8..12], 4u32.to_le_bytes());
+    let mut restored = Simulation::from_checkpoint(
+        &device,
+        &Checkpoint::decode(&good, &temp("v4.ckpt")).unwrap(),
+        &options(Precision::F64),
+    )
+    .unwrap();
     restored.run(10).unwrap();
 }
 

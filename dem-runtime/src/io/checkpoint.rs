@@ -8,8 +8,10 @@
 //! contacts, so a restored run continues bit for bit; from version 2 on, it ends with the run's
 //! contact search ([`SearchRecord`]), and from version 3 on with each device slot's particle id
 //! (the solver renumbers its particles into cell order: the raw buffers and the lists are in the
-//! order of the slots, the scene's particles in id order). Versions 1 and 2 (slots in id order)
-//! are still read. Files are
+//! order of the slots, the scene's particles in id order). From version 4 on the lists are
+//! packed ([`RawState`]: each particle's count, then only the entries); versions 1 to 3 kept
+//! them in fixed slots of the capacities (zeros past each count) and are still read, converted
+//! to packed lists (versions 1 and 2 with their slots in id order). Files are
 //! written to a temporary name and renamed, so a crash never leaves a half-written checkpoint
 //! under the final name.
 
@@ -27,28 +29,14 @@ pub use crate::io::search_record::SearchRecord;
 
 /// The file's first bytes.
 pub const CHECKPOINT_MAGIC: &[u8; 8] = b"DEMCKPT\0";
-/// The format version this build writes; it reads this one and versions 1 and 2.
-pub const CHECKPOINT_VERSION: u32 = 3;
+/// The format version this build writes; it reads this one and versions 1 to 3.
+pub const CHECKPOINT_VERSION: u32 = 4;
 
-impl std::fmt::Display for SearchRecord {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            SearchRecord::Igm { hash, table_size } => {
-                write!(f, "IGM with the {hash} hash and {table_size} buckets")
-            }
-            SearchRecord::Ugm {
-                dims,
-                bucket_capacity,
-            } => write!(
-                f,
-                "UGM of {} × {} × {} cells of {bucket_capacity} particles",
-                dims[0], dims[1], dims[2]
-            ),
-        }
-    }
-}
-
-/// Raw device bytes of every state buffer (in the spec's precision).
+/// Raw device bytes of every state buffer (in the spec's precision), by device slot.
+///
+/// The contact and wall lists are packed (CSR-like): a count per slot, then the entries of all
+/// slots one after the other, slot `i`'s at the prefix sum of the counts before it
+/// ([`crate::io::lists::offsets`]); no entry is kept past a count.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct RawState {
     pub(crate) pos_radius: Vec<u8>,
@@ -56,11 +44,18 @@ pub struct RawState {
     pub(crate) omegas: Vec<u8>,
     pub(crate) forces: Vec<u8>,
     pub(crate) torques: Vec<u8>,
+    /// Each slot's contact list entries (n, each at most the contact capacity).
     pub(crate) contact_counts: Vec<u32>,
+    /// The partners' slots of all entries (the sum of the counts), ascending in each list.
     pub(crate) contact_ids: Vec<u32>,
+    /// Each entry's tangential spring, a `real4` (the fourth lane zero): the sum of the counts
+    /// × 4 reals, or empty without friction.
     pub(crate) history: Vec<u8>,
+    /// Each slot's wall contacts (n, or empty without walls).
     pub(crate) wall_counts: Vec<u32>,
+    /// The wall elements of all wall entries (the sum of the wall counts).
     pub(crate) wall_ids: Vec<u32>,
+    /// Each wall entry's spring, a `real4`: the sum of the wall counts × 4 reals, or empty.
     pub(crate) wall_history: Vec<u8>,
     /// The particle id of each slot (format 3; empty: the slots are in id order).
     pub(crate) particle_ids: Vec<u32>,
@@ -218,9 +213,23 @@ impl Reader<'_> {
     }
 }
 
+/// A file of `version` around `body`: magic, version, length, body and CRC-32.
+pub(crate) fn framed(version: u32, body: &[u8]) -> Vec<u8> {
+    let mut file = Vec::with_capacity(body.len() + 24);
+    file.extend_from_slice(CHECKPOINT_MAGIC);
+    file.extend_from_slice(&version.to_le_bytes());
+    file.extend_from_slice(&(body.len() as u64).to_le_bytes());
+    file.extend_from_slice(body);
+    file.extend_from_slice(&crc32fast::hash(body).to_le_bytes());
+    file
+}
+
 impl Checkpoint {
-    fn encode(&self) -> Vec<u8> {
-        let mut w = Writer(Vec::new());
+    /// The body of the file (the lists as [`RawState`] holds them).
+    pub(crate) fn encode(&self) -> Vec<u8> {
+        // Sized for the raw state, so that the body never doubles (a host memory peak of up to
+        // twice its size): the walls and materials come on top.
+        let mut w = Writer(Vec::with_capacity(self.raw.file_bytes() + 4096));
         w.u8(match self.precision {
             Precision::F32 => 32,
             Precision::F64 => 64,
@@ -325,14 +334,7 @@ impl Checkpoint {
     /// The bytes of the checkpoint's file ([`Checkpoint::decode`] reads them back): for
     /// sending a checkpoint between processes.
     pub fn to_bytes(&self) -> Vec<u8> {
-        let body = self.encode();
-        let mut file = Vec::with_capacity(body.len() + 24);
-        file.extend_from_slice(CHECKPOINT_MAGIC);
-        file.extend_from_slice(&CHECKPOINT_VERSION.to_le_bytes());
-        file.extend_from_slice(&(body.len() as u64).to_le_bytes());
-        file.extend_from_slice(&body);
-        file.extend_from_slice(&crc32fast::hash(&body).to_le_bytes());
-        file
+        framed(CHECKPOINT_VERSION, &self.encode())
     }
 
     /// Reads and verifies a checkpoint.
@@ -502,6 +504,10 @@ impl Checkpoint {
         if version >= 3 {
             raw.particle_ids = r.u32s("particle ids")?;
         }
+        let capacities = [contact_capacity, wall_contact_capacity].map(|c| c as usize);
+        // Versions 1 to 3: the lists in slots of the capacities, packed now.
+        raw.check_or_pack(version <= 3, capacities, 4 * precision.bytes() as usize)
+            .map_err(|p| corrupt(path, p))?;
         if r.at != body.len() {
             return Err(corrupt(
                 path,

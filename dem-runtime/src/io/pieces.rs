@@ -14,6 +14,7 @@ use std::path::Path;
 
 use crate::error::{DemError, Result};
 use crate::io::checkpoint::{Checkpoint, RawState};
+use crate::io::lists::offsets;
 use crate::model::particles::Particle;
 
 /// One contact list entry of a piece: the partner (an index into the pieces, or any id the
@@ -185,25 +186,23 @@ impl Checkpoint {
                 .get(slot * width..(slot + 1) * width)
                 .map_or_else(Vec::new, <[u8]>::to_vec)
         };
-        let entries = |counts: &[u32], ids: &[u32], history: &[u8], capacity: usize, slot| {
-            let count = counts.get(slot).map_or(0, |&c| c as usize).min(capacity);
-            (0..count)
+        // Each slot's entries in the packed lists, at the prefix sums of the counts (a list
+        // short of its count reads as fewer entries, never out of bounds).
+        let (contacts_at, walls_at) = (offsets(&raw.contact_counts), offsets(&raw.wall_counts));
+        let entries = |at: &[usize], ids: &[u32], history: &[u8], slot: usize| {
+            let first = at.get(slot).copied().unwrap_or(0);
+            let end = at.get(slot + 1).copied().unwrap_or(first).min(ids.len());
+            (first..end)
                 .map(|k| PieceContact {
-                    partner: u64::from(ids[slot * capacity + k]),
-                    spring: lane(history, real4, slot * capacity + k),
+                    partner: u64::from(ids[k]),
+                    spring: lane(history, real4, k),
                 })
                 .collect::<Vec<_>>()
         };
         (0..n)
             .map(|id| {
                 let slot = slot_of[id];
-                let mut contacts = entries(
-                    &raw.contact_counts,
-                    &raw.contact_ids,
-                    &raw.history,
-                    self.contact_capacity as usize,
-                    slot,
-                );
+                let mut contacts = entries(&contacts_at, &raw.contact_ids, &raw.history, slot);
                 for c in &mut contacts {
                     c.partner = slots[c.partner as usize] as u64;
                 }
@@ -211,13 +210,7 @@ impl Checkpoint {
                 ParticlePiece {
                     particle: self.scene.particles[id],
                     contacts,
-                    wall_contacts: entries(
-                        &raw.wall_counts,
-                        &raw.wall_ids,
-                        &raw.wall_history,
-                        self.wall_contact_capacity as usize,
-                        slot,
-                    ),
+                    wall_contacts: entries(&walls_at, &raw.wall_ids, &raw.wall_history, slot),
                     state: [
                         lane(&raw.pos_radius, pos4, slot),
                         lane(&raw.velocities, real4, slot),
@@ -370,16 +363,7 @@ impl Checkpoint {
         }
         let capacity = self.contact_capacity as usize;
         let wall_capacity = self.wall_contact_capacity as usize;
-        raw.contact_ids = vec![0; n * capacity];
-        if walls {
-            raw.wall_ids = vec![0; n * wall_capacity];
-        }
-        if friction {
-            raw.history = vec![0; n * capacity * real4];
-        }
-        if wall_friction {
-            raw.wall_history = vec![0; n * wall_capacity * real4];
-        }
+        // The lists packed: each particle's count, then its entries after the ones before.
         for (k, (list, piece)) in lists.iter().zip(pieces).enumerate() {
             if list.len() > capacity {
                 return Err(unfit(format!(
@@ -388,11 +372,10 @@ impl Checkpoint {
                 )));
             }
             raw.contact_counts.push(list.len() as u32);
-            for (e, c) in list.iter().enumerate() {
-                raw.contact_ids[k * capacity + e] = c.partner as u32;
+            for c in list {
+                raw.contact_ids.push(c.partner as u32);
                 if friction {
-                    let at = (k * capacity + e) * real4;
-                    raw.history[at..at + real4].copy_from_slice(&c.spring);
+                    raw.history.extend_from_slice(&c.spring);
                 }
             }
             let walled = &piece.wall_contacts;
@@ -412,8 +395,8 @@ impl Checkpoint {
             }
             raw.wall_counts.push(walled.len() as u32);
             // The wall element ids are checked by the restore (it knows the elements).
-            for (e, c) in walled.iter().enumerate() {
-                raw.wall_ids[k * wall_capacity + e] = c.partner as u32;
+            for c in walled {
+                raw.wall_ids.push(c.partner as u32);
                 if wall_friction {
                     if c.spring.len() != real4 {
                         return Err(unfit(format!(
@@ -421,8 +404,7 @@ impl Checkpoint {
                             c.spring.len()
                         )));
                     }
-                    let at = (k * wall_capacity + e) * real4;
-                    raw.wall_history[at..at + real4].copy_from_slice(&c.spring);
+                    raw.wall_history.extend_from_slice(&c.spring);
                 }
             }
         }

@@ -42,3 +42,21 @@ impl SearchRecord {
         }
     }
 }
+
+impl std::fmt::Display for SearchRecord {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            SearchRecord::Igm { hash, table_size } => {
+                write!(f, "IGM with the {hash} hash and {table_size} buckets")
+            }
+            SearchRecord::Ugm {
+                dims,
+                bucket_capacity,
+            } => write!(
+                f,
+                "UGM of {} × {} × {} cells of {bucket_capacity} particles",
+                dims[0], dims[1], dims[2]
+            ),
+        }
+    }
+}

@@ -63,6 +63,18 @@ const CHECKPOINT_BUFFERS: [&str; 12] = [
     "wall_history",
 ];
 
+/// The buffers of [`CHECKPOINT_BUFFERS`] that hold lists and springs: read back, packed into
+/// the checkpoint's lists, and dropped.
+const LIST_BUFFERS: [&str; 7] = [
+    "contact_start",
+    "contact_ids",
+    "spring_start",
+    "springs_a",
+    "wall_contact_start",
+    "wall_contact_ids",
+    "wall_history",
+];
+
 /// Host bytes per particle of a checkpoint besides its raw device state: the state read back
 /// (three `[f64; 4]` arrays and the [`ParticleStates`](crate::ParticleStates) made from them),
 /// the checkpoint's particles, and their materials.
@@ -122,42 +134,58 @@ impl SimulationPlan {
 
     /// Host memory a simulation of this plan needs at its peak, in bytes, besides the scene it is
     /// built from: what it keeps (masses and inertias), and the larger of the upload when it is
-    /// built and a checkpoint taken and written (its raw device state read back, encoded and
-    /// framed, three copies, with the particle state read back). Output written by a run loop
-    /// (frames, CSV rows) comes on top.
+    /// built and a checkpoint taken and written (the device buffers it reads back and the
+    /// springs made of them, its raw state with the packed lists, encoded and framed: three
+    /// copies, and the particle state read back). The lists are planned at their planned
+    /// storage: a run whose lists grew needs more. Output written by a run loop (frames, CSV
+    /// rows) comes on top.
     pub fn host_bytes(&self) -> u64 {
         let n = self.particles;
-        // The file keeps the compact lists in slots of the capacity: ids and histories of
-        // `capacity` entries per particle, besides the storage read back.
-        let slots = n.saturating_mul(u64::from(self.spec.contact_capacity));
-        let history_slot = if self.spec.features.friction {
-            4 * self.spec.precision.bytes()
-        } else {
-            0
-        };
-        // With friction, the owned springs read back become a spring per list entry, then
-        // `real4` slots: seven reals per entry of the storage besides the buffer read.
-        let entry_springs = if self.spec.features.friction {
-            let entries = self
-                .memory
+        let real = self.spec.precision.bytes();
+        let f = self.spec.features;
+        let entries = |name: &str| {
+            self.memory
                 .buffers
                 .iter()
-                .find(|b| b.name == "contact_ids")
-                .map_or(0, |b| b.bytes / 4);
-            entries.saturating_mul(7 * self.spec.precision.bytes())
+                .find(|b| b.name == name)
+                .map_or(0, |b| b.bytes / 4)
+        };
+        // The packed lists: a count per particle, an id per entry and, with friction, a `real4`
+        // spring per entry; at most the storage's entries.
+        let history = if f.friction { 4 * real } else { 0 };
+        let lists = |entries: u64| {
+            n.saturating_mul(4)
+                .saturating_add(entries.saturating_mul(4 + history))
+        };
+        let walls = if f.walls {
+            lists(entries("wall_contact_ids"))
         } else {
             0
         };
-        let raw = self
-            .memory
-            .buffers
-            .iter()
-            .filter(|b| CHECKPOINT_BUFFERS.contains(&b.name.as_str()))
-            .fold(0u64, |sum, b| sum.saturating_add(b.bytes))
-            .saturating_add(slots.saturating_mul(4 + history_slot))
-            .saturating_add(entry_springs);
+        let packed = lists(entries("contact_ids")).saturating_add(walls);
+        let read_back = |list_buffers: bool| {
+            self.memory
+                .buffers
+                .iter()
+                .filter(|b| CHECKPOINT_BUFFERS.contains(&b.name.as_str()))
+                .filter(|b| LIST_BUFFERS.contains(&b.name.as_str()) == list_buffers)
+                .fold(0u64, |sum, b| sum.saturating_add(b.bytes))
+        };
+        // With friction, the owned springs read back become a spring per list entry (three
+        // reals) before they are widened into the packed history.
+        let entry_springs = if f.friction {
+            entries("contact_ids").saturating_mul(3 * real)
+        } else {
+            0
+        };
+        // The particle state read back stays in the checkpoint, with the packed lists: the
+        // checkpoint, its body and its file. The list buffers read back and the springs made
+        // of them are dropped once the lists are packed; counted once.
+        let raw = read_back(false).saturating_add(packed);
         let checkpoint = raw
             .saturating_mul(3)
+            .saturating_add(read_back(true))
+            .saturating_add(entry_springs)
             .saturating_add(n.saturating_mul(CHECKPOINT_BYTES_PER_PARTICLE));
         let build = n.saturating_mul(BUILD_BYTES_PER_PARTICLE);
         n.saturating_mul(KEPT_BYTES_PER_PARTICLE)

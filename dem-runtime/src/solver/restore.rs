@@ -7,6 +7,7 @@ use crate::cl::device::Device;
 use crate::cl::real::Real4Buffer;
 use crate::error::{DemError, Result};
 use crate::io::checkpoint::{Checkpoint, RawState, SearchRecord};
+use crate::io::lists::{check_packed, offsets};
 use crate::model::particles::Particle;
 use crate::search::plan::{REBUILD_START, rebuild_word};
 use crate::solver::Simulation;
@@ -33,68 +34,47 @@ fn narrow(slots: &[u8], real: usize) -> Vec<u8> {
         .collect()
 }
 
-/// The compact lists (`starts`: n + 1 entries, `ids` and `history` bytes of `slot_bytes` per
-/// entry, or none) as a checkpoint's slots: `capacity` per particle, zeros past each count.
-fn to_slots(
+/// The device's compact lists (`starts`: n + 1 entries, `ids` and `history` bytes of
+/// `slot_bytes` per entry, or none; both as long as their storage) as a checkpoint's packed
+/// lists: the counts, and the entries' ids and history, cut at the last list's end. The
+/// device's count pass keeps every list within its capacity (a longer one raises the overflow
+/// guard), so no list is cut.
+fn packed(
     starts: &[u32],
-    ids: &[u32],
-    history: &[u8],
-    capacity: usize,
+    mut ids: Vec<u32>,
+    mut history: Vec<u8>,
     slot_bytes: usize,
 ) -> (Vec<u32>, Vec<u32>, Vec<u8>) {
-    let n = starts.len().saturating_sub(1);
-    let mut counts = vec![0u32; n];
-    let mut slots = vec![0u32; n * capacity];
-    let mut hist = if history.is_empty() {
-        Vec::new()
-    } else {
-        vec![0u8; n * capacity * slot_bytes]
-    };
-    for i in 0..n {
-        let (first, end) = (starts[i] as usize, starts[i + 1] as usize);
-        let count = (end - first).min(capacity);
-        counts[i] = count as u32;
-        slots[i * capacity..i * capacity + count].copy_from_slice(&ids[first..first + count]);
-        if !hist.is_empty() {
-            hist[i * capacity * slot_bytes..(i * capacity + count) * slot_bytes]
-                .copy_from_slice(&history[first * slot_bytes..(first + count) * slot_bytes]);
-        }
+    let counts = starts
+        .windows(2)
+        .map(|w| w[1].saturating_sub(w[0]))
+        .collect();
+    let first = starts.first().map_or(0, |&s| s as usize);
+    let end = starts.last().map_or(0, |&s| s as usize);
+    ids.truncate(end);
+    ids.drain(..first.min(end));
+    ids.shrink_to_fit();
+    if !history.is_empty() {
+        history.truncate(end * slot_bytes);
+        history.drain(..first.min(end) * slot_bytes);
+        history.shrink_to_fit();
     }
-    (counts, slots, hist)
+    (counts, ids, history)
 }
 
-/// A checkpoint's slots as compact lists: each particle's first entry (n + 1, the last the
-/// total), the ids and the history bytes of the entries, in order.
-fn from_slots(
-    counts: &[u32],
-    slots: &[u32],
-    history: &[u8],
-    capacity: usize,
-    slot_bytes: usize,
-) -> (Vec<u32>, Vec<u32>, Vec<u8>) {
-    let mut starts = Vec::with_capacity(counts.len() + 1);
-    let mut ids = Vec::new();
-    let mut hist = Vec::new();
-    for (i, &count) in counts.iter().enumerate() {
-        starts.push(ids.len() as u32);
-        let count = (count as usize).min(capacity);
-        ids.extend_from_slice(&slots[i * capacity..i * capacity + count]);
-        if !history.is_empty() {
-            hist.extend_from_slice(
-                &history[i * capacity * slot_bytes..(i * capacity + count) * slot_bytes],
-            );
-        }
-    }
-    starts.push(ids.len() as u32);
-    (starts, ids, hist)
+/// A checkpoint's packed lists as the device's compact ones: each particle's first entry
+/// (n + 1, the last the total; the ids and histories are the packed ones as they are).
+fn starts_of(counts: &[u32]) -> Vec<u32> {
+    offsets(counts).into_iter().map(|s| s as u32).collect()
 }
 
-/// Checks restored contact lists: `n` particles of `capacity` slots, counts within the
-/// capacity, ids below `id_limit` and ascending (the history remap relies on it).
+/// Checks restored packed lists: `n` particles, counts within the capacity, ids (and history
+/// of `slot_bytes` per entry, if any) one per entry, ids below `id_limit` and ascending (the
+/// history remap relies on it).
 fn check_lists(
     what: &str,
-    counts: &[u32],
-    ids: &[u32],
+    (counts, ids, history): (&[u32], &[u32], &[u8]),
+    slot_bytes: usize,
     capacity: usize,
     n: usize,
     id_limit: usize,
@@ -103,13 +83,11 @@ fn check_lists(
         path: "<restored state>".into(),
         problem: format!("{what} lists: {problem}"),
     };
-    if counts.len() != n || ids.len() != n * capacity {
-        return Err(bad(format!(
-            "{} counts and {} ids for {n} particles of {capacity} slots",
-            counts.len(),
-            ids.len()
-        )));
+    if counts.len() != n {
+        return Err(bad(format!("{} counts for {n} particles", counts.len())));
     }
+    check_packed(counts, ids, history, slot_bytes).map_err(bad)?;
+    let at = offsets(counts);
     for (i, &c) in counts.iter().enumerate() {
         let c = c as usize;
         if c > capacity {
@@ -117,7 +95,7 @@ fn check_lists(
                 "particle {i} has {c} entries, more than {capacity}"
             )));
         }
-        let list = &ids[i * capacity..i * capacity + c];
+        let list = &ids[at[i]..at[i + 1]];
         if list.iter().any(|&id| id as usize >= id_limit) || list.windows(2).any(|w| w[0] >= w[1]) {
             return Err(bad(format!(
                 "particle {i}: ids {list:?} must be ascending and below {id_limit}"
@@ -127,11 +105,12 @@ fn check_lists(
     Ok(())
 }
 
-/// Checks that restored contact lists (checked by [`check_lists`]) are symmetric: `j` in `i`'s
+/// Checks that restored packed lists (checked by [`check_lists`]) are symmetric: `j` in `i`'s
 /// list exactly when `i` is in `j`'s, as the search writes them (each pair's spring is stored
 /// once, for its lower id).
-fn check_symmetric(counts: &[u32], ids: &[u32], capacity: usize) -> Result<()> {
-    let list = |i: usize| &ids[i * capacity..i * capacity + counts[i] as usize];
+fn check_symmetric(counts: &[u32], ids: &[u32]) -> Result<()> {
+    let at = offsets(counts);
+    let list = |i: usize| &ids[at[i]..at[i + 1]];
     for i in 0..counts.len() {
         if let Some(&j) = list(i)
             .iter()
@@ -164,7 +143,7 @@ impl Simulation {
             |b: &Option<Real4Buffer>| b.as_ref().map_or(Ok(Vec::new()), |b| b.read_bytes(d));
         let real = self.spec.precision.bytes() as usize;
         let (starts, ids) = (d.read(&lists.starts)?, d.read(&lists.ids)?);
-        // The file keeps a spring per list entry as `real4` slots (format 2).
+        // The file keeps a spring per list entry as a `real4` (format 2).
         let history = match &self.state.springs {
             Some(springs) => {
                 let word = d.read(&self.state.skin_state)?;
@@ -181,24 +160,17 @@ impl Simulation {
             None => Vec::new(),
         };
         let real4 = 4 * self.spec.precision.bytes() as usize;
-        // The file keeps the lists in slots of the capacity (format 2), whatever the storage.
-        let (contact_counts, contact_ids, history) = to_slots(
-            &starts,
-            &ids,
-            &history,
-            self.spec.contact_capacity as usize,
-            real4,
-        );
+        // The file keeps the lists packed (format 4): their entries, not their storage.
+        let (contact_counts, contact_ids, history) = packed(&starts, ids, history, real4);
         let (wall_counts, wall_ids, wall_history) = match &self.state.walls {
-            Some(w) => to_slots(
+            Some(w) => packed(
                 &d.read(&w.lists.starts)?,
-                &d.read(&w.lists.ids)?,
-                &w.history
+                d.read(&w.lists.ids)?,
+                w.history
                     .as_ref()
                     .map(|h| h.read_bytes(d).map(|b| widen(&b, real)))
                     .transpose()?
                     .unwrap_or_default(),
-                self.spec.wall_contact_capacity as usize,
                 real4,
             ),
             None => Default::default(),
@@ -324,17 +296,13 @@ impl Simulation {
         let raw = &checkpoint.raw;
         check_lists(
             "contact",
-            &raw.contact_counts,
-            &raw.contact_ids,
+            (&raw.contact_counts, &raw.contact_ids, &raw.history),
+            4 * checkpoint.precision.bytes() as usize,
             checkpoint.contact_capacity as usize,
             n,
             n,
         )?;
-        check_symmetric(
-            &raw.contact_counts,
-            &raw.contact_ids,
-            checkpoint.contact_capacity as usize,
-        )?;
+        check_symmetric(&raw.contact_counts, &raw.contact_ids)?;
         let mut sim = Simulation::build(
             device,
             &checkpoint.scene,
@@ -408,21 +376,17 @@ impl Simulation {
             t.write_bytes(&d, "checkpoint torques", &raw.torques)?;
         }
         let real4 = 4 * self.spec.precision.bytes() as usize;
-        let (starts, ids, history) = from_slots(
-            &raw.contact_counts,
+        let real = real4 / 4;
+        // The packed lists are the compact ones, given each particle's first entry.
+        let (starts, ids, history) = (
+            starts_of(&raw.contact_counts),
             &raw.contact_ids,
             &raw.history,
-            checkpoint.contact_capacity as usize,
-            real4,
         );
-        let real = real4 / 4;
-        let wall_capacity = checkpoint.wall_contact_capacity as usize;
-        let (wall_starts, wall_ids, wall_history) = from_slots(
-            &raw.wall_counts,
+        let (wall_starts, wall_ids, wall_history) = (
+            starts_of(&raw.wall_counts),
             &raw.wall_ids,
             &raw.wall_history,
-            wall_capacity,
-            real4,
         );
         let wall_needed = if same_walls { wall_ids.len() } else { 0 };
         if ids.len() > self.list_storage() || wall_needed > self.storage_of(true) {
@@ -435,11 +399,11 @@ impl Simulation {
         self.step_base = checkpoint.steps;
         let lists = self.search.lists_mut();
         d.write(&mut lists.starts, &starts)?;
-        d.write(&mut lists.ids, &ids)?;
+        d.write(&mut lists.ids, ids)?;
         if let Some(springs) = &mut self.state.springs {
             // Each pair's spring once, from its owner's entry (the rebuild word's start names
             // buffer a as the current one).
-            let (spring_start, owned) = owned_springs(&starts, &ids, &narrow(&history, real), real);
+            let (spring_start, owned) = owned_springs(&starts, ids, &narrow(history, real), real);
             let mut bytes = owned;
             let current = springs.current_mut(REBUILD_START[rebuild_word::SPRINGS]);
             bytes.resize(current.len() * 3 * real, 0);
@@ -469,16 +433,16 @@ impl Simulation {
             if same_walls {
                 check_lists(
                     "wall contact",
-                    &raw.wall_counts,
-                    &raw.wall_ids,
+                    (&raw.wall_counts, wall_ids, wall_history),
+                    real4,
                     checkpoint.wall_contact_capacity as usize,
                     n,
                     w.info.len(),
                 )?;
                 d.write(&mut w.lists.starts, &wall_starts)?;
-                d.write(&mut w.lists.ids, &wall_ids)?;
+                d.write(&mut w.lists.ids, wall_ids)?;
                 if let Some(h) = &mut w.history {
-                    let mut bytes = narrow(&wall_history, real);
+                    let mut bytes = narrow(wall_history, real);
                     bytes.resize(h.len() * 3 * real, 0);
                     h.write_bytes(&d, "checkpoint wall history", &bytes)?;
                 }
@@ -501,9 +465,9 @@ mod tests {
 
     #[test]
     fn restored_contact_lists_must_be_symmetric() {
-        // Two slots each: 0 lists 1, 1 lists 0 and 2, 2 lists 1.
-        assert!(check_symmetric(&[1, 2, 1], &[1, 0, 0, 2, 1, 0], 2).is_ok());
-        let err = check_symmetric(&[1, 1, 1], &[1, 0, 0, 0, 1, 0], 2)
+        // 0 lists 1, 1 lists 0 and 2, 2 lists 1.
+        assert!(check_symmetric(&[1, 2, 1], &[1, 0, 2, 1]).is_ok());
+        let err = check_symmetric(&[1, 1, 1], &[1, 0, 1])
             .unwrap_err()
             .to_string();
         assert!(
@@ -514,23 +478,34 @@ mod tests {
 
     #[test]
     fn restored_lists_are_checked() {
-        // Two particles, two slots each.
-        assert!(check_lists("c", &[1, 2], &[1, 0, 0, 1], 2, 2, 2).is_ok());
-        let err = check_lists("c", &[3, 0], &[0, 1, 0, 0], 2, 2, 2)
-            .unwrap_err()
-            .to_string();
+        // Two particles, at most two entries each, one history byte per entry.
+        let check = |counts: &[u32], ids: &[u32], history: &[u8]| {
+            check_lists("c", (counts, ids, history), 1, 2, 2, 2)
+        };
+        assert!(check(&[1, 2], &[1, 0, 1], &[]).is_ok());
+        assert!(check(&[1, 2], &[1, 0, 1], &[7, 8, 9]).is_ok());
+        let err = check(&[3, 0], &[0, 1, 0], &[]).unwrap_err().to_string();
         assert!(err.contains("more than 2"), "{err}");
-        assert!(
-            check_lists("c", &[2, 0], &[1, 0, 0, 0], 2, 2, 2).is_err(),
-            "descending"
+        assert!(check(&[2, 0], &[1, 0], &[]).is_err(), "descending");
+        assert!(check(&[1, 0], &[7], &[]).is_err(), "id out of range");
+        assert!(check(&[1], &[0], &[]).is_err(), "wrong count");
+        assert!(check(&[1, 1], &[1], &[]).is_err(), "fewer ids than entries");
+        assert!(check(&[1, 1], &[1, 0], &[7]).is_err(), "history too short");
+    }
+
+    #[test]
+    fn compact_lists_pack_to_their_entries() {
+        // Storage of 6 entries, 3 used; one history byte per entry.
+        let (counts, ids, history) = packed(
+            &[0, 1, 1, 3],
+            vec![5, 6, 7, 0, 0, 0],
+            vec![1, 2, 3, 0, 0, 0],
+            1,
         );
-        assert!(
-            check_lists("c", &[1, 0], &[7, 0, 0, 0], 2, 2, 2).is_err(),
-            "id out of range"
+        assert_eq!(
+            (counts, ids, history),
+            (vec![1, 0, 2], vec![5, 6, 7], vec![1, 2, 3])
         );
-        assert!(
-            check_lists("c", &[1], &[0, 0], 2, 2, 2).is_err(),
-            "wrong length"
-        );
+        assert_eq!(starts_of(&[1, 0, 2]), [0, 1, 1, 3]);
     }
 }
