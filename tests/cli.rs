@@ -349,7 +349,7 @@ fn the_sweep_covers_every_option_that_takes_a_number() {
 fn sizes_beyond_the_host_memory_are_refused_before_anything_is_built() {
     let out = folder("host");
     let out = out.to_str().unwrap();
-    let small = HostMemory::known(64 << 20, "the test's 64 MiB");
+    let small = HostMemory::known(32 << 20, "the test's 32 MiB");
     for args in [
         &["hopper", "fill", "--count", "100000", "--out", out][..],
         &["hopper", "fill", "--radius", "0.005", "--out", out],
@@ -378,10 +378,10 @@ fn sizes_beyond_the_host_memory_are_refused_before_anything_is_built() {
             panic!("{args:?}: {e}");
         };
         assert!(what.contains(args[args.len() - 4]), "{what}");
-        assert!(*bytes > 64 << 20 && *available == Some(64 << 20), "{e}");
+        assert!(*bytes > 32 << 20 && *available == Some(32 << 20), "{e}");
         let text = e.to_string();
         assert!(
-            text.contains("bytes") && text.contains("available") && text.contains("64 MiB"),
+            text.contains("bytes") && text.contains("available") && text.contains("32 MiB"),
             "{text}"
         );
     }
