@@ -15,7 +15,7 @@ R=/tmp/results-diverge; mkdir -p "$R"; B=.device/bin; T0=$(date +%s)
 pack() { echo "-- $(( $(date +%s) - T0 )) s"; tar czf "$OUT/results.tgz" -C "$R" --exclude='*.ckpt' . ; }
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader | tee "$R/gpu.txt"
 timeout "${DIVERGE_SECONDS:-300}" $B/bench-main --out "$R/diverge" --scale paper \
-  --min-particles 4000000 --max-particles 4300000 diverge --until 1.0 --every 0.25 \
+  --min-particles 4000000 --max-particles 4300000 diverge --until 1.0 --every ${EVERY:-0.25} \
   2>&1 | tee "$R/diverge.log" | grep "^diverge"; pack
 [ "${EXCHANGE:-1}" = 0 ] && exit 0
 FILL="--scale paper --min-particles 900000 --max-particles 1000000"
