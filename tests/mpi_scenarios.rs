@@ -21,7 +21,7 @@ use std::path::{Path, PathBuf};
 
 use clap::Parser;
 use dem::distributed::{Collective, Mpi};
-use dem::runtime::{Checkpoint, HostMemory};
+use dem::runtime::{Checkpoint, DemError, HostMemory};
 use dem::scenarios::cli::{self, AvalancheCli, HopperCli};
 
 /// The hopper fill of about 1500 grains (3.5 cm, the demo's grains doubled) for 0.03 s.
@@ -50,32 +50,27 @@ fn with(base: &[&str], more: &[&str]) -> Vec<String> {
     base.iter().chain(more).map(|s| s.to_string()).collect()
 }
 
-/// The command line run over every rank; returns the exit status (the same on every rank).
-fn over_ranks(comm: &Mpi, args: &[String], hopper: bool) -> i32 {
+/// The command line of the hopper (`hopper`) or the avalanche example, prepared.
+fn prepare(args: &[String], hopper: bool) -> Result<cli::Prepared, DemError> {
     let host = HostMemory::detect();
-    let prepared = match hopper {
+    match hopper {
         true => HopperCli::try_parse_from(args)
             .expect("arguments")
             .prepare(&host),
         false => AvalancheCli::try_parse_from(args)
             .expect("arguments")
             .prepare(&host),
-    };
-    cli::main_over(prepared, comm)
+    }
+}
+
+/// The command line run over every rank; returns the exit status (the same on every rank).
+fn over_ranks(comm: &Mpi, args: &[String], hopper: bool) -> i32 {
+    cli::main_over(prepare(args, hopper), comm)
 }
 
 /// The command line run on this process alone (rank 0 only).
 fn one_process(args: &[String], hopper: bool) {
-    let host = HostMemory::detect();
-    let prepared = match hopper {
-        true => HopperCli::try_parse_from(args)
-            .expect("arguments")
-            .prepare(&host),
-        false => AvalancheCli::try_parse_from(args)
-            .expect("arguments")
-            .prepare(&host),
-    };
-    prepared
+    prepare(args, hopper)
         .and_then(|p| p.execute())
         .expect("the one-process run");
 }

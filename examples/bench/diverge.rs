@@ -14,6 +14,7 @@ use dem::runtime::{Precision, Simulation, SimulationOptions};
 use crate::Bench;
 use crate::problems::{Hash, Problem, Variant, simulation_options};
 use crate::search::PrecisionArg;
+use crate::states::speeds;
 use crate::table::Table;
 
 /// `bench diverge`.
@@ -107,13 +108,6 @@ pub fn overlaps(pairs: &[(u32, u32)], positions: &[[f64; 3]], radii: &[f64]) -> 
 
 /// Overlaps below this fraction of the smaller radius are grazing.
 pub const GRAZING: f64 = 1e-6;
-
-fn fastest(velocities: &[[f64; 3]]) -> f64 {
-    velocities
-        .iter()
-        .map(|v| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt())
-        .fold(0.0, f64::max)
-}
 
 fn list(values: &[f64], scale: f64) -> String {
     values
@@ -217,10 +211,7 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
                 );
             }
             let c = compare(&states[0].positions, &states[1].positions, args.bins);
-            let speeds = [
-                fastest(&states[0].velocities),
-                fastest(&states[1].velocities),
-            ];
+            let speeds = [0, 1].map(|k| speeds(states[k].velocities.iter().copied()).0);
             let time = sims[0].time();
             eprintln!(
                 "diverge {n}: t = {time:.3} s: contacts {:.3} / {:.3}, firm {:.3} / {:.3}, \

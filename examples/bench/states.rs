@@ -116,7 +116,7 @@ fn run_for(sim: &mut Simulation, seconds: f64) -> Result<()> {
 }
 
 /// The largest and the root-mean-square speed of `velocities`.
-fn speeds(velocities: impl Iterator<Item = [f64; 3]>) -> (f64, f64) {
+pub fn speeds(velocities: impl Iterator<Item = [f64; 3]>) -> (f64, f64) {
     let (mut max, mut sum, mut n) = (0.0f64, 0.0, 0usize);
     for v in velocities {
         let sq = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];

@@ -385,10 +385,22 @@ impl VtkSeries {
         wall_offsets: &[[f64; 3]],
         plane_extent: f64,
     ) -> Result<()> {
-        let k = self.entries.len() + 1;
-        let particles = format!("{}_particles_{k:06}.vtp", self.name);
-        let wall_file = format!("{}_walls_{k:06}.vtp", self.name);
+        let particles = format!("{}_particles_{:06}.vtp", self.name, self.next_frame());
         write_particles_vtp(&self.folder.join(&particles), state)?;
+        self.end_frame(time, particles, walls, wall_offsets, plane_extent)
+    }
+
+    /// Ends frame [`VtkSeries::next_frame`], whose particles are in the series' file
+    /// `particles`: writes its walls and the index with it.
+    fn end_frame(
+        &mut self,
+        time: f64,
+        particles: String,
+        walls: &[Wall],
+        wall_offsets: &[[f64; 3]],
+        plane_extent: f64,
+    ) -> Result<()> {
+        let wall_file = format!("{}_walls_{:06}.vtp", self.name, self.next_frame());
         write_walls_vtp(
             &self.folder.join(&wall_file),
             walls,
@@ -397,6 +409,11 @@ impl VtkSeries {
         )?;
         self.entries.push((time, particles, wall_file));
         self.write_index()
+    }
+
+    /// The file name of rank `rank`'s piece of frame `frame` ([`VtkSeries::piece_path`]).
+    fn piece_name(&self, frame: usize, rank: usize) -> String {
+        format!("{}_particles_{frame:06}_{rank:04}.vtp", self.name)
     }
 
     /// The number the next frame gets (frames count from 1).
@@ -408,8 +425,7 @@ impl VtkSeries {
     /// folder: `<name>_particles_<frame, 6 digits>_<rank, 4 digits>.vtp`
     /// ([`write_particles_piece`]).
     pub fn piece_path(&self, frame: usize, rank: usize) -> PathBuf {
-        self.folder
-            .join(format!("{}_particles_{frame:06}_{rank:04}.vtp", self.name))
+        self.folder.join(self.piece_name(frame, rank))
     }
 
     /// Writes frame [`VtkSeries::next_frame`] of a run over `ranks` ranks at time `time`, once
@@ -430,23 +446,13 @@ impl VtkSeries {
         plane_extent: f64,
     ) -> Result<()> {
         let k = self.next_frame();
-        let pieces: Vec<String> = (0..ranks)
-            .map(|rank| format!("{}_particles_{k:06}_{rank:04}.vtp", self.name))
-            .collect();
+        let pieces: Vec<String> = (0..ranks).map(|rank| self.piece_name(k, rank)).collect();
         let particles = format!("{}_particles_{k:06}.pvtp", self.name);
         write_atomically(
             &self.folder.join(&particles),
             parallel_particles(&pieces, float64_points).as_bytes(),
         )?;
-        let wall_file = format!("{}_walls_{k:06}.vtp", self.name);
-        write_walls_vtp(
-            &self.folder.join(&wall_file),
-            walls,
-            wall_offsets,
-            plane_extent,
-        )?;
-        self.entries.push((time, particles, wall_file));
-        self.write_index()
+        self.end_frame(time, particles, walls, wall_offsets, plane_extent)
     }
 
     /// The index file.

@@ -101,11 +101,7 @@ impl Simulation {
             });
         }
         self.require_settled()?;
-        let slot_ids = self.particle_ids()?;
-        let mut slot_of = vec![0usize; slot_ids.len()];
-        for (slot, &id) in slot_ids.iter().enumerate() {
-            slot_of[id as usize] = slot;
-        }
+        let slot_of = self.slots_by_id()?;
         let d = &self.device;
         let s = &mut self.state;
         let mut positions = s.positions.read(d)?;
@@ -115,7 +111,7 @@ impl Simulation {
         let mut torques = s.torques.as_ref().map(|b| b.read(d)).transpose()?;
         let set = |a: &mut [f64; 4], v: [f64; 3]| a[..3].copy_from_slice(&v);
         for (&id, o) in ids.iter().zip(states) {
-            let slot = slot_of[id];
+            let slot = slot_of[id] as usize;
             set(&mut positions[slot], o.position);
             set(&mut velocities[slot], o.velocity);
             set(&mut forces[slot], o.force);
@@ -141,6 +137,19 @@ impl Simulation {
     }
 
     /// [`DemError::InvalidInput`] (naming `field`) unless every id is below the particle count.
+    /// Each particle id's device slot (the inverse of [`Simulation::particle_ids`]).
+    ///
+    /// # Errors
+    /// A transfer failure.
+    pub(crate) fn slots_by_id(&self) -> Result<Vec<u32>> {
+        let slot_ids = self.particle_ids()?;
+        let mut slot_of = vec![0u32; slot_ids.len()];
+        for (slot, &id) in slot_ids.iter().enumerate() {
+            slot_of[id as usize] = slot as u32;
+        }
+        Ok(slot_of)
+    }
+
     pub(crate) fn check_ids(
         &self,
         field: &str,

@@ -77,11 +77,7 @@ impl Simulation {
             });
         }
         let d = &self.device;
-        let slot_ids = self.particle_ids()?;
-        let mut slot_of = vec![0u32; slot_ids.len()];
-        for (slot, &id) in slot_ids.iter().enumerate() {
-            slot_of[id as usize] = slot as u32;
-        }
+        let slot_of = self.slots_by_id()?;
         // OpenCL has no empty buffers: one row at least.
         let rows = ids.len().max(1);
         let mut slots: Vec<u32> = ids.iter().map(|&id| slot_of[id]).collect();

@@ -47,24 +47,18 @@ pub struct SimulationPlan {
     pub(crate) reorder_interval: u64,
 }
 
-/// The buffers [`Simulation::checkpoint`](crate::Simulation::checkpoint) reads back.
-const CHECKPOINT_BUFFERS: [&str; 12] = [
+/// The buffers [`Simulation::checkpoint`](crate::Simulation::checkpoint) reads back that hold
+/// particle state: kept in the checkpoint as read.
+const STATE_BUFFERS: [&str; 5] = [
     POSITIONS_BUFFER,
     "vel_inv_mass",
     "omega_inv_inertia",
     "force",
     "torque",
-    "contact_start",
-    "contact_ids",
-    "spring_start",
-    "springs_a",
-    "wall_contact_start",
-    "wall_contact_ids",
-    "wall_history",
 ];
 
-/// The buffers of [`CHECKPOINT_BUFFERS`] that hold lists and springs: read back, packed into
-/// the checkpoint's lists, and dropped.
+/// The buffers a checkpoint reads back that hold lists and springs: packed into the
+/// checkpoint's lists, and dropped.
 const LIST_BUFFERS: [&str; 7] = [
     "contact_start",
     "contact_ids",
@@ -163,12 +157,11 @@ impl SimulationPlan {
             0
         };
         let packed = lists(entries("contact_ids")).saturating_add(walls);
-        let read_back = |list_buffers: bool| {
+        let read_back = |names: &[&str]| {
             self.memory
                 .buffers
                 .iter()
-                .filter(|b| CHECKPOINT_BUFFERS.contains(&b.name.as_str()))
-                .filter(|b| LIST_BUFFERS.contains(&b.name.as_str()) == list_buffers)
+                .filter(|b| names.contains(&b.name.as_str()))
                 .fold(0u64, |sum, b| sum.saturating_add(b.bytes))
         };
         // With friction, the owned springs read back become a spring per list entry (three
@@ -181,10 +174,10 @@ impl SimulationPlan {
         // The particle state read back stays in the checkpoint, with the packed lists: the
         // checkpoint, its body and its file. The list buffers read back and the springs made
         // of them are dropped once the lists are packed; counted once.
-        let raw = read_back(false).saturating_add(packed);
+        let raw = read_back(&STATE_BUFFERS).saturating_add(packed);
         let checkpoint = raw
             .saturating_mul(3)
-            .saturating_add(read_back(true))
+            .saturating_add(read_back(&LIST_BUFFERS))
             .saturating_add(entry_springs)
             .saturating_add(n.saturating_mul(CHECKPOINT_BYTES_PER_PARTICLE));
         let build = n.saturating_mul(BUILD_BYTES_PER_PARTICLE);
