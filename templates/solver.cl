@@ -581,12 +581,18 @@ inline uint dem_wall_accept(const pos3 x, const pos r, const ulong wbase, const 
                                        (__global real*)0{% endif %}, accepted, deltas, normals);
 {% endif %}}
 
-// Force{% if rotation %} and torque{% endif %} on every particle: gravity plus its contacts (each particle sums its own
+{% for (decl, of_set) in self.forces_kernels() %}{% if of_set %}
+// The same on the particles of a set (a run over ranks evaluates its boundary first): one body
+// of source for both kernels, so that they compute alike.
+{% else %}// Force{% if rotation %} and torque{% endif %} on every particle: gravity plus its contacts (each particle sums its own
 // list: no atomics, deterministic).
-{{ self.signature(kernels::DEM_FORCES) }} {
-    const uint i = get_global_id(0);
+{% endif %}{{ self.signature(*decl) }} {
+{% if of_set %}    const uint row = get_global_id(0);
+    if (row >= count) return;
+    const uint i = slots[row];
+{% else %}    const uint i = get_global_id(0);
     if (i >= n) return;
-    if (dem_frozen(rebuild)) {
+{% endif %}    if (dem_frozen(rebuild)) {
         // The host exchanges the force buffers after every evaluation: while the run is frozen
         // both keep the last forces.
         force[i] = force_prev[i];
@@ -739,7 +745,7 @@ inline uint dem_wall_accept(const pos3 x, const pos r, const ulong wbase, const 
 {% if rotation %}    torque[i] = (real4)(t, (real)0);
 {% endif %}{% if friction %}    touched[i] = marks;
 {% endif %}}
-
+{% endfor %}
 // Velocity Verlet's half kick of particle i: v += dt/2 a{% if rotation %}, w += dt/2 T/I{% endif %}, with the forces at its positions.
 inline void dem_half_kick(const uint i, const real dt, __global real4* vel_inv_mass,
                           __global const real4* force{% if rotation %},

@@ -284,6 +284,47 @@ fn the_list_storage_grows_and_changes_nothing() {
     }
 }
 
+/// A split step (a run over ranks' step, its boundary's forces first) whose rebuild outgrows the
+/// lists' storage grows it at once and is still a step bit for bit: the contracting cloud from
+/// storage for 0.2 entries per particle against a roomy run.
+#[test]
+fn a_split_step_grows_the_lists_it_outgrows() {
+    let device = Device::from_env().expect("an OpenCL device (PoCL in CI)");
+    let scene = contracting_cloud();
+    let options = |entries: f64| {
+        let mut options = SimulationOptions::new(
+            SearchOptions::igm(HashFunction::Morton, TableSize::S2),
+            7e-5,
+        );
+        options.time_step_policy = TimeStepPolicy::Warn;
+        options.list_entries_per_particle = entries;
+        options.reorder_interval = 0;
+        options
+    };
+    let mut roomy = Simulation::new(&device, &scene, &options(32.0)).unwrap();
+    let mut split = Simulation::new(&device, &scene, &options(0.2)).unwrap();
+    let start = split.list_storage();
+    let first: Vec<usize> = (0..scene.particles.len()).step_by(3).collect();
+    let halves = split.force_split(&first).unwrap();
+    let probe = split.particle_set(&[0]).unwrap();
+    for _ in 0..120 {
+        roomy.step().unwrap();
+        roomy.check().unwrap();
+        let begun = split.begin_split_step(&halves).unwrap();
+        // Grown by the split step itself: its rows are readable (not `ListsOutgrown`).
+        split.read_set(&probe).unwrap();
+        let forces = split.continue_split_step(begun, &halves).unwrap();
+        split.finish_split_step(forces).unwrap();
+        split.check().unwrap();
+    }
+    assert!(split.list_storage() > start, "grown in the split steps");
+    assert_same_state(&split.state().unwrap(), &roomy.state().unwrap(), "split");
+    assert_eq!(
+        split.contact_pairs().unwrap(),
+        roomy.contact_pairs().unwrap()
+    );
+}
+
 /// Steps without a check whose lists outgrew their storage leave the run waiting on the device:
 /// reading the state or a checkpoint then is a typed error naming the step, not a state from
 /// the middle of one, and `check` grows the storage and finishes the steps.

@@ -3,10 +3,11 @@
 //! to a run that continues bit for bit, pieces survive their bytes, one-sided contact lists are
 //! mirrored exactly, and bad pieces are typed errors. And the particle sets a rank reads and
 //! writes after every step: their rows move their particles' states exactly, and measure how far
-//! they moved.
+//! they moved; and the split step that evaluates a rank's boundary forces first is a step bit
+//! for bit.
 
 use dem::runtime::{
-    Checkpoint, DemError, Device, HashFunction, Material, Particle, ParticleOverwrite,
+    Checkpoint, DemError, Device, ForceSplit, HashFunction, Material, Particle, ParticleOverwrite,
     ParticlePiece, PieceContact, Precision, Scene, SearchOptions, Simulation, SimulationOptions,
     TableSize, Wall,
 };
@@ -375,4 +376,111 @@ fn a_particle_set_measures_its_motion_from_its_origins() {
         sim.particle_set(&[0, n]),
         Err(DemError::InvalidInput { field, .. }) if field == "ids"
     ));
+}
+
+/// One split step of `sim` over `split`, checked.
+fn split_step(sim: &mut Simulation, split: &ForceSplit) {
+    let begun = sim.begin_split_step(split).unwrap();
+    let forces = sim.continue_split_step(begun, split).unwrap();
+    sim.finish_split_step(forces).unwrap();
+    sim.check().unwrap();
+}
+
+/// A split step, whatever particles it evaluates first (none, some in any order, all), is a
+/// step bit for bit: states, forces, springs and lists, with walls and without friction, in
+/// every precision.
+#[test]
+fn a_split_step_is_a_step_bit_for_bit() {
+    let device = Device::from_env().unwrap();
+    let firsts: [Vec<usize>; 3] = [
+        (0..80).step_by(7).rev().collect(),
+        Vec::new(),
+        (0..80).collect(),
+    ];
+    for precision in [Precision::F64, Precision::F32, Precision::Mixed] {
+        for scene in [scene(), frictionless()] {
+            let mut whole = Simulation::new(&device, &scene, &options(precision)).unwrap();
+            let mut split = Simulation::new(&device, &scene, &options(precision)).unwrap();
+            let splits: Vec<ForceSplit> = firsts
+                .iter()
+                .map(|f| split.force_split(f).unwrap())
+                .collect();
+            assert_eq!(splits[0].rest().len(), 80 - splits[0].first().len());
+            for s in &splits {
+                for _ in 0..15 {
+                    whole.step().unwrap();
+                    whole.check().unwrap();
+                    split_step(&mut split, s);
+                }
+                assert_eq!(
+                    split.checkpoint().unwrap(),
+                    whole.checkpoint().unwrap(),
+                    "{precision:?}, first {:?}",
+                    s.first()
+                );
+            }
+            assert!(
+                nonzero_springs(&whole.checkpoint().unwrap().pieces()) > 0
+                    || scene.materials[0].friction == 0.0,
+                "springs were carried"
+            );
+        }
+    }
+}
+
+/// Between a split step's forces and its last half kick a write of forces is what the kick
+/// advances the velocities by; a split step's calls out of turn are refused.
+#[test]
+fn a_split_step_kicks_with_the_forces_written_before_its_end() {
+    let device = Device::from_env().unwrap();
+    let mut sim = Simulation::new(&device, &scene(), &options(Precision::F64)).unwrap();
+    sim.run(20).unwrap();
+    let ids: Vec<usize> = vec![5, 61, 30];
+    let mut set = sim.particle_set(&ids).unwrap();
+    let split = sim.force_split(&ids).unwrap();
+    let begun = sim.begin_split_step(&split).unwrap();
+    // The rows read now: the middle of the step and its new forces.
+    let middle = sim.read_set(&set).unwrap();
+    assert!(
+        matches!(sim.step(), Err(DemError::IncompleteStep { step: 21 })),
+        "no other step while one is split"
+    );
+    let forces = sim.continue_split_step(begun, &split).unwrap();
+    let written: Vec<ParticleOverwrite> = middle
+        .iter()
+        .map(|s| ParticleOverwrite {
+            force: [1e-3, -2e-3, 5e-4],
+            ..*s
+        })
+        .collect();
+    sim.write_set(&mut set, &written).unwrap();
+    sim.finish_split_step(forces).unwrap();
+    sim.check().unwrap();
+    let after = sim.read_set(&set).unwrap();
+    let inverse_mass = |id: usize| {
+        let r = scene().particles[id].radius;
+        1.0 / (2500.0 * 4.0 / 3.0 * std::f64::consts::PI * r * r * r)
+    };
+    for ((a, m), &id) in after.iter().zip(&written).zip(&ids) {
+        assert_eq!(a.position, m.position, "the kick moves no particle");
+        assert_eq!(a.force, m.force);
+        for k in 0..3 {
+            let expected = m.velocity[k] + 0.5 * sim.dt() * inverse_mass(id) * m.force[k];
+            assert!(
+                (a.velocity[k] - expected).abs() <= 1e-12 * expected.abs().max(1e-3),
+                "particle {id}: {} against {expected}",
+                a.velocity[k]
+            );
+        }
+    }
+    // A token of another simulation's step is refused, naming it.
+    let mut other = Simulation::new(&device, &scene(), &options(Precision::F64)).unwrap();
+    let other_split = other.force_split(&[]).unwrap();
+    let foreign = other.begin_split_step(&other_split).unwrap();
+    let begun = sim.begin_split_step(&split).unwrap();
+    assert!(matches!(
+        sim.continue_split_step(foreign, &split),
+        Err(DemError::InvalidInput { field, .. }) if field == "begun"
+    ));
+    drop(begun);
 }

@@ -611,55 +611,75 @@ pub const DEM_MOVE_WALLS: KernelDecl = KernelDecl {
     )
 };
 
+/// The parameters of the forces kernels ([`DEM_FORCES`], [`DEM_FORCES_OF_SET`]).
+const FORCES_PARAMS: [Param; 38] = [
+    param("pos_radius", Reads(Pos4)),
+    param("vel_inv_mass", Reads(Real4)),
+    param_if("omega_inv_inertia", Reads(Real4), Needs::Has(Rotation)),
+    param_if("torque_prev", Reads(Real4), Needs::Has(Rotation)),
+    param_if("torque", Writes(Real4), Needs::Has(Rotation)),
+    param("force_prev", Reads(Real4)),
+    param("force", Writes(Real4)),
+    param("material", Reads(Uint)),
+    param("n", Scalar(Uint)),
+    param("n_materials", Scalar(Uint)),
+    param("pair_table", Reads(Real)),
+    param("gx", Scalar(Real)),
+    param("gy", Scalar(Real)),
+    param("gz", Scalar(Real)),
+    param("dt", Scalar(Real)),
+    param("spring_dt", Scalar(Real)),
+    param("step", Scalar(Uint)),
+    param("max_overlap", Scalar(Real)),
+    param("max_speed", Scalar(Real)),
+    GUARDS,
+    param("contact_start", Reads(Uint)),
+    param("contact_ids", Reads(Uint)),
+    param_if("spring_start", Reads(Uint), Needs::Has(Friction)),
+    param_if("partner_slot", Reads(Uint), Needs::Has(Friction)),
+    param_if("springs_a", Writes(Real3Packed), Needs::Has(Friction)),
+    param_if("springs_b", Writes(Real3Packed), Needs::Has(Friction)),
+    TOUCHED,
+    param_if("wall_geom", Reads(Pos4), Needs::Has(Walls)),
+    param_if("wall_info", Reads(Uint4), Needs::Has(Walls)),
+    param_if("body_offset", Reads(Pos4), Needs::Has(Walls)),
+    param_if("body_velocity", Reads(Real4), Needs::Has(Walls)),
+    param_if("n_wall_materials", Scalar(Uint), Needs::Has(Walls)),
+    param_if("wall_pair_table", Reads(Real), Needs::Has(Walls)),
+    param_if("wall_start", Reads(Uint), Needs::Has(Walls)),
+    param_if("wall_ids", Reads(Uint), Needs::Has(Walls)),
+    param_if(
+        "wall_history",
+        Writes(Real3Packed),
+        Needs::Both(Walls, Friction),
+    ),
+    param_if("time", Scalar(Real), Needs::Has(BodyForce)),
+    REBUILD,
+];
+
 /// Solver: gravity, body force and contact forces (and torques) on every particle, with the
 /// stability guards.
-pub const DEM_FORCES: KernelDecl = kernel(
-    "dem_forces",
-    &[
-        param("pos_radius", Reads(Pos4)),
-        param("vel_inv_mass", Reads(Real4)),
-        param_if("omega_inv_inertia", Reads(Real4), Needs::Has(Rotation)),
-        param_if("torque_prev", Reads(Real4), Needs::Has(Rotation)),
-        param_if("torque", Writes(Real4), Needs::Has(Rotation)),
-        param("force_prev", Reads(Real4)),
-        param("force", Writes(Real4)),
-        param("material", Reads(Uint)),
-        param("n", Scalar(Uint)),
-        param("n_materials", Scalar(Uint)),
-        param("pair_table", Reads(Real)),
-        param("gx", Scalar(Real)),
-        param("gy", Scalar(Real)),
-        param("gz", Scalar(Real)),
-        param("dt", Scalar(Real)),
-        param("spring_dt", Scalar(Real)),
-        param("step", Scalar(Uint)),
-        param("max_overlap", Scalar(Real)),
-        param("max_speed", Scalar(Real)),
-        GUARDS,
-        param("contact_start", Reads(Uint)),
-        param("contact_ids", Reads(Uint)),
-        param_if("spring_start", Reads(Uint), Needs::Has(Friction)),
-        param_if("partner_slot", Reads(Uint), Needs::Has(Friction)),
-        param_if("springs_a", Writes(Real3Packed), Needs::Has(Friction)),
-        param_if("springs_b", Writes(Real3Packed), Needs::Has(Friction)),
-        TOUCHED,
-        param_if("wall_geom", Reads(Pos4), Needs::Has(Walls)),
-        param_if("wall_info", Reads(Uint4), Needs::Has(Walls)),
-        param_if("body_offset", Reads(Pos4), Needs::Has(Walls)),
-        param_if("body_velocity", Reads(Real4), Needs::Has(Walls)),
-        param_if("n_wall_materials", Scalar(Uint), Needs::Has(Walls)),
-        param_if("wall_pair_table", Reads(Real), Needs::Has(Walls)),
-        param_if("wall_start", Reads(Uint), Needs::Has(Walls)),
-        param_if("wall_ids", Reads(Uint), Needs::Has(Walls)),
-        param_if(
-            "wall_history",
-            Writes(Real3Packed),
-            Needs::Both(Walls, Friction),
-        ),
-        param_if("time", Scalar(Real), Needs::Has(BodyForce)),
-        REBUILD,
-    ],
-);
+pub const DEM_FORCES: KernelDecl = kernel("dem_forces", &FORCES_PARAMS);
+
+/// Solver (a run over ranks' split step): [`DEM_FORCES`] on particles `slots[k]`, `k < count`,
+/// with the same arithmetic, so that a step may evaluate the forces of some particles (a rank's
+/// boundary) before the others'.
+pub const DEM_FORCES_OF_SET: KernelDecl =
+    kernel("dem_forces_of_set", &with_set::<38, 40>(FORCES_PARAMS));
+
+/// `params` followed by the set's count and slots (`T` = `N` + 2, checked when the constant is
+/// evaluated).
+const fn with_set<const N: usize, const T: usize>(params: [Param; N]) -> [Param; T] {
+    assert!(T == N + 2);
+    let mut all = [SET_COUNT; T];
+    let mut k = 0;
+    while k < N {
+        all[k] = params[k];
+        k += 1;
+    }
+    all[N + 1] = SET_SLOTS;
+    all
+}
 
 /// The parameters of the kernels that end with a drift: the same buffers, because the host
 /// passes them the same arguments.
@@ -993,6 +1013,7 @@ pub const SOLVER_KERNELS: &[&KernelDecl] = &[
     &DEM_FILL_WALL_CONTACTS,
     &DEM_MOVE_WALLS,
     &DEM_FORCES,
+    &DEM_FORCES_OF_SET,
     &DEM_KICK_DRIFT,
     &DEM_KICK_KICK_DRIFT,
     &DEM_KICK,

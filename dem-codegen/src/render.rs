@@ -164,6 +164,17 @@ impl Signatures for SolverSource {
     }
 }
 
+impl SolverSource {
+    /// The forces kernels, each with whether it runs over a set's particles: one template
+    /// body renders both.
+    fn forces_kernels(&self) -> [(KernelDecl, bool); 2] {
+        [
+            (kernels::DEM_FORCES, false),
+            (kernels::DEM_FORCES_OF_SET, true),
+        ]
+    }
+}
+
 /// The source of `roots` (functions without spec parameters) and all their callees, each once,
 /// callees first.
 fn render_functions(roots: &[&'static DeviceFunction]) -> Result<String, SpecError> {

@@ -3,9 +3,10 @@
 
 use dem_codegen::kernels::{
     DEM_COUNT_CONTACTS, DEM_COUNT_SPRINGS, DEM_COUNT_WALL_CONTACTS, DEM_END_REBUILD,
-    DEM_FILL_WALL_CONTACTS, DEM_FORCES, DEM_KICK, DEM_KICK_DRIFT, DEM_KICK_KICK_DRIFT,
-    DEM_MARK_BUILT, DEM_MOVE_WALLS, DEM_REMAP_HISTORY, DEM_REMAP_SPRINGS, DEM_SAVE_CONTACTS,
-    DEM_SAVE_LIST, DEM_SCATTER_STATES, DEM_SELECT_STATES, DEM_SET_MOTION, KernelDecl,
+    DEM_FILL_WALL_CONTACTS, DEM_FORCES, DEM_FORCES_OF_SET, DEM_KICK, DEM_KICK_DRIFT,
+    DEM_KICK_KICK_DRIFT, DEM_MARK_BUILT, DEM_MOVE_WALLS, DEM_REMAP_HISTORY, DEM_REMAP_SPRINGS,
+    DEM_SAVE_CONTACTS, DEM_SAVE_LIST, DEM_SCATTER_STATES, DEM_SELECT_STATES, DEM_SET_MOTION,
+    KernelDecl,
 };
 use dem_codegen::{Guard, UnstableKind, render_solver};
 
@@ -170,6 +171,7 @@ impl Simulation {
         };
         let kernels = Kernels {
             forces: required(&DEM_FORCES)?,
+            forces_of_set: required(&DEM_FORCES_OF_SET)?,
             kick_drift: required(&DEM_KICK_DRIFT)?,
             kick_kick_drift: required(&DEM_KICK_KICK_DRIFT)?,
             kick: required(&DEM_KICK)?,

@@ -19,6 +19,7 @@ pub(crate) mod readback;
 pub(crate) mod renumber;
 pub(crate) mod reorder;
 pub(crate) mod restore;
+pub(crate) mod split_step;
 pub(crate) mod springs;
 pub(crate) mod step;
 pub(crate) mod storage;
@@ -39,6 +40,8 @@ use buffers::SolverBuffers;
 /// The solver's kernels (those of absent physics are not in the program).
 struct Kernels {
     forces: DeclaredKernel,
+    /// The forces of a set's particles (a split step: solver::split_step).
+    forces_of_set: DeclaredKernel,
     kick_drift: DeclaredKernel,
     /// The last half kick of a step and the first half kick and drift of the next, fused.
     kick_kick_drift: DeclaredKernel,

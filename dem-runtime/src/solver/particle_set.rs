@@ -12,13 +12,47 @@ use crate::error::{DemError, Result};
 use crate::solver::Simulation;
 use crate::solver::overwrite::ParticleOverwrite;
 
+/// Particles of one [`Simulation`] by id, with their slots on the device: what the kernels of
+/// a set run over (the forces of a split step: [`Simulation::force_split`]). Made by
+/// [`Simulation::particle_slots`], for a simulation that does not renumber.
+#[derive(Debug)]
+pub struct ParticleSlots {
+    ids: Vec<usize>,
+    slots: DeviceBuffer<u32>,
+}
+
+impl ParticleSlots {
+    /// The particles' ids, in the order of the slots.
+    pub fn ids(&self) -> &[usize] {
+        &self.ids
+    }
+
+    /// The number of particles.
+    pub fn len(&self) -> usize {
+        self.ids.len()
+    }
+
+    /// Whether there is no particle.
+    pub fn is_empty(&self) -> bool {
+        self.ids.is_empty()
+    }
+
+    /// The kernel arguments of the slots, by parameter name: `count` and `slots`.
+    pub(crate) fn arg(&self, name: &str) -> Option<Arg<'_>> {
+        match name {
+            "count" => Some(Arg::U32(self.ids.len() as u32)),
+            "slots" => Some(Arg::buf(&self.slots)),
+            _ => None,
+        }
+    }
+}
+
 /// A set of particles of one [`Simulation`] (by id) with device rows for their states:
 /// [`Simulation::read_set`], [`Simulation::write_set`], [`Simulation::set_motion`]. Made by
 /// [`Simulation::particle_set`], for a simulation that does not renumber.
 #[derive(Debug)]
 pub struct ParticleSet {
-    ids: Vec<usize>,
-    slots: DeviceBuffer<u32>,
+    slots: ParticleSlots,
     positions: Real4Buffer,
     velocities: Real4Buffer,
     forces: Real4Buffer,
@@ -32,29 +66,33 @@ pub struct ParticleSet {
 impl ParticleSet {
     /// The particles' ids, in the order of the rows.
     pub fn ids(&self) -> &[usize] {
-        &self.ids
+        self.slots.ids()
     }
 
     /// The number of particles.
     pub fn len(&self) -> usize {
-        self.ids.len()
+        self.slots.len()
     }
 
     /// Whether the set has no particle.
     pub fn is_empty(&self) -> bool {
-        self.ids.is_empty()
+        self.slots.is_empty()
+    }
+
+    /// The particles' slots.
+    pub fn slots(&self) -> &ParticleSlots {
+        &self.slots
     }
 }
 
 impl Simulation {
-    /// The set of particles `ids` (any order, each at most once), its origins their positions
-    /// now ([`Simulation::set_motion`]).
+    /// The slots of particles `ids` (any order, each at most once).
     ///
     /// # Errors
     /// [`DemError::InvalidInput`] for an id out of range or given twice, or a simulation that
     /// renumbers (a `reorder_interval` above 0: the slots would move); an allocation or
     /// transfer failure.
-    pub fn particle_set(&self, ids: &[usize]) -> Result<ParticleSet> {
+    pub fn particle_slots(&self, ids: &[usize]) -> Result<ParticleSlots> {
         self.check_ids("ids", ids.iter().copied())?;
         if self.kernels.reorder.is_some() {
             return Err(DemError::InvalidInput {
@@ -84,14 +122,28 @@ impl Simulation {
         slots.resize(rows, 0);
         let mut slot_buffer = d.alloc("set_slots", Category::Other, rows)?;
         d.write(&mut slot_buffer, &slots)?;
+        Ok(ParticleSlots {
+            ids: ids.to_vec(),
+            slots: slot_buffer,
+        })
+    }
+
+    /// The set of particles `ids` (any order, each at most once), its origins their positions
+    /// now ([`Simulation::set_motion`]).
+    ///
+    /// # Errors
+    /// As [`Simulation::particle_slots`].
+    pub fn particle_set(&self, ids: &[usize]) -> Result<ParticleSet> {
+        let slots = self.particle_slots(ids)?;
+        let d = &self.device;
+        let rows = ids.len().max(1);
         let precision = self.precision();
         let real4 = |name: &str| Real4Buffer::alloc(d, precision, name, Category::Other, rows);
         let pos4 =
             |name: &str| Real4Buffer::alloc(d, precision.position(), name, Category::Other, rows);
         let rotation = self.state.omegas.is_some();
         let mut set = ParticleSet {
-            ids: ids.to_vec(),
-            slots: slot_buffer,
+            slots,
             positions: pos4("set_pos")?,
             velocities: real4("set_vel")?,
             forces: real4("set_force")?,
@@ -107,8 +159,7 @@ impl Simulation {
     /// The kernel arguments of `set`'s rows, by parameter name.
     fn set_arg<'a>(&'a self, set: &'a ParticleSet, name: &str) -> Option<Arg<'a>> {
         Some(match name {
-            "count" => Arg::U32(set.ids.len() as u32),
-            "slots" => Arg::buf(&set.slots),
+            "count" | "slots" => set.slots.arg(name)?,
             "set_pos" => set.positions.arg(),
             "set_vel" => set.velocities.arg(),
             "set_force" => set.forces.arg(),
@@ -124,7 +175,7 @@ impl Simulation {
     fn select(&self, set: &ParticleSet) -> Result<()> {
         let k = &self.kernels.select_states;
         let args = k.args(|name| self.set_arg(set, name))?;
-        self.launcher.launch(k, &args, set.ids.len() as u64)
+        self.launcher.launch(k, &args, set.len() as u64)
     }
 
     /// The states of `set`'s particles, in its order, as [`Simulation::particle_overwrites`]
@@ -200,7 +251,7 @@ impl Simulation {
         }
         let k = &self.kernels.scatter_states;
         let args = k.args(|name| self.set_arg(set, name))?;
-        self.launcher.launch(k, &args, set.ids.len() as u64)
+        self.launcher.launch(k, &args, set.len() as u64)
     }
 
     /// The largest distance of `set`'s particles from their origins (their positions when the
@@ -219,7 +270,7 @@ impl Simulation {
         let k = &self.kernels.set_motion;
         let args = k.args(|name| self.set_arg(set, name))?;
         // A grid-stride kernel: the launcher caps its work items, and so its atomics.
-        self.launcher.launch(k, &args, set.ids.len() as u64)?;
+        self.launcher.launch(k, &args, set.len() as u64)?;
         let bits = d.read(&set.motion)?;
         let up = |b: u32| f64::from(f32::from_bits(b));
         Ok((up(bits[0]), up(bits[1])))
@@ -231,7 +282,7 @@ impl Simulation {
     /// A transfer failure.
     pub fn mark_set_origins(&self, set: &mut ParticleSet) -> Result<()> {
         self.select(set)?;
-        let rows = set.ids.len().max(1);
+        let rows = set.len().max(1);
         set.positions.copy_to(&self.device, &mut set.origins, rows)
     }
 }

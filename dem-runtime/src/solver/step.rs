@@ -14,7 +14,12 @@ use crate::solver::Simulation;
 pub(crate) const REBUILD_FRACTION: f64 = 0.49;
 
 impl Simulation {
-    fn launch(&self, kernel: &DeclaredKernel, args: &[Arg<'_>], global: usize) -> Result<()> {
+    pub(crate) fn launch(
+        &self,
+        kernel: &DeclaredKernel,
+        args: &[Arg<'_>],
+        global: usize,
+    ) -> Result<()> {
         self.launcher.launch(kernel, args, global as u64)
     }
 
@@ -152,6 +157,42 @@ impl Simulation {
         if save && spring {
             self.renumber_if_due()?;
         }
+        self.build_lists(spring, save)?;
+        let forces = &self.kernels.forces;
+        let args = forces.args(|name| self.forces_arg(name, spring))?;
+        self.launch(forces, &args, self.n as usize)?;
+        self.end_evaluation(spring)?;
+        let s = &mut self.state;
+        swap(&mut s.forces, &mut s.forces_next);
+        swap(&mut s.torques, &mut s.torques_next);
+        Ok(())
+    }
+
+    /// The forces kernels' arguments: those of every solver kernel and the time of the
+    /// positions the forces belong to (for a DSL body force).
+    pub(crate) fn forces_arg(&self, name: &str, spring: bool) -> Option<Arg<'_>> {
+        match name {
+            "time" => {
+                let time = if spring {
+                    self.time + self.dt
+                } else {
+                    self.time
+                };
+                Some(Arg::real(self.precision(), time))
+            }
+            _ => self.solver_arg(name, spring),
+        }
+    }
+
+    /// The rebuild word's end of an evaluation, after its forces (the spring buffers exchanged).
+    pub(crate) fn end_evaluation(&self, spring: bool) -> Result<()> {
+        let end = &self.kernels.end_rebuild;
+        self.launch(end, &end.args(|name| self.solver_arg(name, spring))?, 1)
+    }
+
+    /// The skin lists of an evaluation, rebuilt on the device when due (see
+    /// [`Simulation::contacts_and_forces`]), before its forces.
+    pub(crate) fn build_lists(&mut self, spring: bool, save: bool) -> Result<()> {
         let n = self.n as usize;
         let k = &self.kernels;
         if save {
@@ -196,25 +237,7 @@ impl Simulation {
             self.launch(remap, &remap.args(|name| self.wall_list_arg(name))?, n)?;
         }
         let mark = &k.mark_built;
-        self.launch(mark, &mark.args(|name| self.solver_arg(name, spring))?, n)?;
-        // The time of the positions these forces belong to (for a DSL body force).
-        let time = if spring {
-            self.time + self.dt
-        } else {
-            self.time
-        };
-        let forces = &k.forces;
-        let args = forces.args(|name| match name {
-            "time" => Some(Arg::real(self.precision(), time)),
-            _ => self.solver_arg(name, spring),
-        })?;
-        self.launch(forces, &args, n)?;
-        let end = &k.end_rebuild;
-        self.launch(end, &end.args(|name| self.solver_arg(name, spring))?, 1)?;
-        let s = &mut self.state;
-        swap(&mut s.forces, &mut s.forces_next);
-        swap(&mut s.torques, &mut s.torques_next);
-        Ok(())
+        self.launch(mark, &mark.args(|name| self.solver_arg(name, spring))?, n)
     }
 
     /// With a wall motion: the bodies' velocities at the current time, without moving them (the
@@ -227,7 +250,7 @@ impl Simulation {
     }
 
     /// Moves the wall bodies by `dt` (with a wall motion, at its velocity at `time`).
-    fn move_walls(&self, dt: f64, time: f64) -> Result<()> {
+    pub(crate) fn move_walls(&self, dt: f64, time: f64) -> Result<()> {
         if let (Some(w), Some(k)) = (&self.state.walls, &self.kernels.move_walls) {
             let p = self.precision();
             let args = k.args(|name| match name {
@@ -276,7 +299,7 @@ impl Simulation {
     }
 
     /// Launches an integration kernel over the particles.
-    fn launch_integration(&self, kernel: &DeclaredKernel) -> Result<()> {
+    pub(crate) fn launch_integration(&self, kernel: &DeclaredKernel) -> Result<()> {
         let args = kernel.args(|name| self.integration_arg(name))?;
         self.launch(kernel, &args, self.n as usize)
     }

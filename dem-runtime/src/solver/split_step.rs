@@ -1,0 +1,171 @@
+//! A step whose forces are evaluated in two launches, a set of particles first and the others
+//! after: what lets a run over ranks send its boundary particles' forces while its interior's
+//! are computed (`dem::distributed`). The kernels of the two launches are one template body over
+//! a set's slots (`dem_forces_of_set`), so a split step is [`Simulation::step`] bit for bit.
+//!
+//! The step's three calls, each consuming what the one before returned:
+//! 1. [`Simulation::begin_split_step`]: the half kick and drift of every particle, the wall
+//!    motion, the skin lists (rebuilt when due, and grown and rebuilt again when they outgrow
+//!    their storage: this waits for the device), and the forces of the split's first set. The
+//!    states [`Simulation::read_set`] reads now are those of the step's positions, with the
+//!    velocities of its middle and the new forces of the first set's particles.
+//! 2. [`Simulation::continue_split_step`]: the forces of the other particles.
+//! 3. [`Simulation::finish_split_step`]: the last half kick of every particle, the step counted.
+//!
+//! Between 2 and 3 [`Simulation::write_set`] may replace states: the kick then advances the
+//! velocities by the forces written (a run over ranks writes its ghosts' owners' forces there).
+
+use std::mem::swap;
+
+use crate::error::{DemError, Result};
+use crate::solver::Simulation;
+use crate::solver::particle_set::ParticleSlots;
+
+/// Every particle of a simulation in two sets, each once: the particles whose forces a split
+/// step evaluates first, and the others. Made by [`Simulation::force_split`].
+#[derive(Debug)]
+pub struct ForceSplit {
+    first: ParticleSlots,
+    rest: ParticleSlots,
+}
+
+impl ForceSplit {
+    /// The particles evaluated first, by id.
+    pub fn first(&self) -> &[usize] {
+        self.first.ids()
+    }
+
+    /// The others, by id, ascending.
+    pub fn rest(&self) -> &[usize] {
+        self.rest.ids()
+    }
+}
+
+/// A split step begun: the first set's forces enqueued ([`Simulation::begin_split_step`]).
+#[must_use = "a split step is continued with `continue_split_step`"]
+#[derive(Debug)]
+pub struct FirstForces {
+    step: u64,
+}
+
+/// A split step's forces all enqueued ([`Simulation::continue_split_step`]).
+#[must_use = "a split step is finished with `finish_split_step`"]
+#[derive(Debug)]
+pub struct AllForces {
+    step: u64,
+}
+
+impl Simulation {
+    /// The split of this simulation's particles into `first` (any order, each at most once)
+    /// and the others.
+    ///
+    /// # Errors
+    /// As [`Simulation::particle_slots`].
+    pub fn force_split(&self, first: &[usize]) -> Result<ForceSplit> {
+        let first = self.particle_slots(first)?;
+        let mut others = vec![true; self.n as usize];
+        for &id in first.ids() {
+            others[id] = false;
+        }
+        let rest: Vec<usize> = (0..others.len()).filter(|&id| others[id]).collect();
+        Ok(ForceSplit {
+            first,
+            rest: self.particle_slots(&rest)?,
+        })
+    }
+
+    /// Begins a split step (see the module's documentation): the half kick and drift, the wall
+    /// motion, the skin lists, and the forces of `split`'s first particles. Waits for the
+    /// device: lists that outgrew their storage are grown here.
+    ///
+    /// # Errors
+    /// [`DemError::IncompleteStep`] after a step that failed part-way; an enqueue or transfer
+    /// failure, or a storage that cannot grow, after which the step is incomplete.
+    pub fn begin_split_step(&mut self, split: &ForceSplit) -> Result<FirstForces> {
+        self.require_whole_step()?;
+        // A step enqueued before and not yet checked is finished first.
+        self.settle_frozen_steps()?;
+        let step = self.steps + 1;
+        self.incomplete = Some(step);
+        self.launch_integration(&self.kernels.kick_drift)?;
+        self.move_walls(self.dt, self.time + 0.5 * self.dt)?;
+        self.build_lists(true, true)?;
+        self.forces_of(&split.first, false)?;
+        // The later launches read the lists: they are grown now, and the evaluation run again.
+        while let Some(needed) = self.frozen_entries()? {
+            self.grow_lists(needed)?;
+            self.build_lists(true, false)?;
+            self.forces_of(&split.first, false)?;
+        }
+        // The new forces are the current ones from here: `read_set` reads them.
+        let s = &mut self.state;
+        swap(&mut s.forces, &mut s.forces_next);
+        swap(&mut s.torques, &mut s.torques_next);
+        Ok(FirstForces { step })
+    }
+
+    /// Continues a split step: the forces of `split`'s other particles, the evaluation ended.
+    ///
+    /// # Errors
+    /// [`DemError::InvalidInput`] for a step begun by another simulation or before; an enqueue
+    /// failure, after which the step is incomplete.
+    pub fn continue_split_step(
+        &mut self,
+        begun: FirstForces,
+        split: &ForceSplit,
+    ) -> Result<AllForces> {
+        self.require_step("begun", begun.step)?;
+        self.forces_of(&split.rest, true)?;
+        self.end_evaluation(true)?;
+        Ok(AllForces { step: begun.step })
+    }
+
+    /// Finishes a split step: the last half kick of every particle, the step counted.
+    ///
+    /// # Errors
+    /// [`DemError::InvalidInput`] for a step begun by another simulation or before; an enqueue
+    /// failure, after which the step is incomplete.
+    pub fn finish_split_step(&mut self, forces: AllForces) -> Result<()> {
+        self.require_step("forces", forces.step)?;
+        self.finish_step()?;
+        self.incomplete = None;
+        Ok(())
+    }
+
+    /// [`DemError::InvalidInput`] (naming `field`) unless `step` is the one in progress.
+    fn require_step(&self, field: &str, step: u64) -> Result<()> {
+        if self.incomplete == Some(step) {
+            return Ok(());
+        }
+        Err(DemError::InvalidInput {
+            field: field.into(),
+            value: format!("step {step}"),
+            limit: format!(
+                "the split step this simulation has in progress ({})",
+                self.incomplete
+                    .map_or("none".to_string(), |s| format!("step {s}"))
+            )
+            .into(),
+        })
+    }
+
+    /// The forces of `slots`' particles at the current positions. `swapped`: whether the force
+    /// buffers were exchanged since the evaluation's first launch (the new forces are then the
+    /// current buffers, the last ones the next).
+    fn forces_of(&self, slots: &ParticleSlots, swapped: bool) -> Result<()> {
+        if slots.is_empty() {
+            return Ok(());
+        }
+        let s = &self.state;
+        let kernel = &self.kernels.forces_of_set;
+        let args = kernel.args(|name| match (name, swapped) {
+            ("count" | "slots", _) => slots.arg(name),
+            ("force", true) => Some(s.forces.arg()),
+            ("force_prev", true) => Some(s.forces_next.arg()),
+            ("torque", true) => s.torques.as_ref().map(|b| b.arg()),
+            ("torque_prev", true) => s.torques_next.as_ref().map(|b| b.arg()),
+            _ => self.forces_arg(name, true),
+        })?;
+        self.launch(kernel, &args, slots.len())
+    }
+}
