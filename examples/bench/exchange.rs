@@ -3,7 +3,10 @@
 //! the owned particles' motion reduced on the device: `Simulation::read_set`, `write_set`,
 //! `set_motion`) against the whole arrays of the first version (every owned particle's state
 //! read back, every array read and written again to overwrite the ghosts:
-//! `particle_overwrites`, `overwrite_particles`), next to the step itself.
+//! `particle_overwrites`, `overwrite_particles`), next to the step itself, and the split step a
+//! rank takes now with the sets' exchange inside it (the boundary's forces first, its rows read,
+//! the others' forces submitted, the ghosts' rows written before the last half kick:
+//! `Simulation::begin_split_step`, `continue_split_step`, `finish_split_step`).
 //!
 //! One process owns every particle; a fraction of them plays the boundary (read) and another
 //! the ghosts (their own states written back, so the run stays the same). The messages between
@@ -44,12 +47,13 @@ pub struct Args {
     from: Option<PathBuf>,
 }
 
-/// The three paths timed.
+/// The four paths timed.
 #[derive(Clone, Copy)]
 enum Path {
     Step,
     Arrays,
     Sets,
+    Split,
 }
 
 /// ms per step of `path` over `steps` steps of `sim` (guards checked after each, as a rank does).
@@ -62,16 +66,28 @@ fn time(
 ) -> Result<f64> {
     let all: Vec<usize> = (0..sim.particle_count()).collect();
     let mut sets = match path {
-        Path::Sets => Some((
+        Path::Sets | Path::Split => Some((
             sim.particle_set(&all)?,
             sim.particle_set(boundary)?,
             sim.particle_set(ghosts)?,
         )),
         _ => None,
     };
+    let split = sim.force_split(boundary)?;
     sim.device().finish()?;
     let start = Instant::now();
     for _ in 0..steps {
+        if let (Path::Split, Some((owned, boundary, ghosts))) = (path, &mut sets) {
+            let begun = sim.begin_split_step(&split)?;
+            let _sent = sim.read_set(boundary)?;
+            let forces = sim.continue_split_step(begun, &split)?;
+            let _motion = sim.set_motion(owned)?;
+            let states = sim.read_set(ghosts)?;
+            sim.write_set(ghosts, &states)?;
+            sim.finish_split_step(forces)?;
+            sim.check()?;
+            continue;
+        }
         sim.step()?;
         sim.check()?;
         match (path, &mut sets) {
@@ -102,7 +118,7 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
     let variant = Variant::Igm(Hash::Morton, 5);
     let mut text = ctx.section_header("The ghost exchange per step on one device");
     text.push_str(
-        "| particles | boundary and ghosts | step ms | + whole arrays ms | + particle sets ms | arrays ÷ sets (exchange only) |\n|---|---|---|---|---|---|\n",
+        "| particles | boundary and ghosts | step ms | + whole arrays ms | + particle sets ms | split step + sets ms | arrays ÷ sets (exchange only) | split step = step, bit for bit |\n|---|---|---|---|---|---|---|---|\n",
     );
     let sizes = args.problem.sizes(ctx.scale);
     for (count, radius) in sizes
@@ -126,9 +142,9 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
         let every = (1.0 / args.boundary).round().max(2.0) as usize;
         let boundary: Vec<usize> = (0..n).step_by(every).collect();
         let ghosts: Vec<usize> = (1..n).step_by(every).collect();
-        let mut best = [f64::INFINITY; 3];
+        let mut best = [f64::INFINITY; 4];
         for _round in 0..3 {
-            for (k, path) in [Path::Step, Path::Arrays, Path::Sets]
+            for (k, path) in [Path::Step, Path::Arrays, Path::Sets, Path::Split]
                 .into_iter()
                 .enumerate()
             {
@@ -141,15 +157,33 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
         if by_arrays != by_set {
             bail!("{n} particles: the particle set read other states than the whole arrays");
         }
-        let [step, arrays, sets] = best;
+        // The split step must be the step bit for bit on this device's compiler too.
+        let checkpoint = sim.checkpoint()?;
+        let mut whole = Simulation::from_checkpoint(&ctx.device, &checkpoint, &options)?;
+        let mut parted = Simulation::from_checkpoint(&ctx.device, &checkpoint, &options)?;
+        let halves = parted.force_split(&boundary)?;
+        for _ in 0..args.steps {
+            whole.step()?;
+            whole.check()?;
+            let begun = parted.begin_split_step(&halves)?;
+            let forces = parted.continue_split_step(begun, &halves)?;
+            parted.finish_split_step(forces)?;
+            parted.check()?;
+        }
+        let same = whole.checkpoint()? == parted.checkpoint()?;
+        if !same {
+            eprintln!("exchange: {n} particles: the split step differs from the step");
+        }
+        let [step, arrays, sets, split] = best;
         let ratio = (arrays - step) / (sets - step).max(1e-9);
         eprintln!(
-            "exchange: {n} particles: step {step:.3} ms, whole arrays {arrays:.3} ms, sets {sets:.3} ms"
+            "exchange: {n} particles: step {step:.3} ms, whole arrays {arrays:.3} ms, sets {sets:.3} ms, split step {split:.3} ms"
         );
         text.push_str(&format!(
-            "| {n} | {} + {} | {step:.3} | {arrays:.3} | {sets:.3} | {ratio:.1} |\n",
+            "| {n} | {} + {} | {step:.3} | {arrays:.3} | {sets:.3} | {split:.3} | {ratio:.1} | {} |\n",
             boundary.len(),
-            ghosts.len()
+            ghosts.len(),
+            if same { "yes" } else { "no" }
         ));
         if args.from.is_some() {
             break;
@@ -157,7 +191,9 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
     }
     text.push_str(
         "\nEach time is the fastest of three rounds of the paths alternating on the same run; \
-         the exchange's own cost is a path's time less the step's.\n",
+         the exchange's own cost is a path's time less the step's. The split step has no \
+         messages to overlap here (one process): its column is what splitting the forces costs \
+         a rank's device.\n",
     );
     ctx.write_section("exchange", &text)?;
     println!("{text}");

@@ -23,10 +23,11 @@
 //! ([`RankSimulation::contact_count`]) and the state gathered on rank 0
 //! ([`RankSimulation::gathered_state`]), which the run loop over ranks
 //! (`dem::scenarios::RankedRun`) writes as CSV totals, per-rank ParaView pieces and one
-//! checkpoint. The exchange after every step moves only the rows of particle sets
-//! ([`dem_runtime::ParticleSet`]: the boundary read, the ghosts written) and reduces the owned
-//! particles' motion on the device while the states travel. Not yet built: the forces of
-//! interior particles overlapped with the messages, and an incremental migration
+//! checkpoint. Every step is split ([`dem_runtime::ForceSplit`]): the boundary particles'
+//! forces first, their states sent while the device computes the other particles' forces and
+//! reduces the owned particles' motion, the ghosts' states written before the last half kick.
+//! The exchange moves only the rows of particle sets ([`dem_runtime::ParticleSet`]: the
+//! boundary read, the ghosts written). Not yet built: an incremental migration
 //! (docs/design-distributed.md).
 
 mod checkpoint;

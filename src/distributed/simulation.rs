@@ -1,6 +1,7 @@
 //! A simulation over ranks: each rank steps the particles of its region and its ghosts, and
-//! after every step overwrites its ghosts with their owners' states, so that the next step's
-//! kick and drift of a ghost repeat its owner's arithmetic bit for bit (docs/design-distributed.md).
+//! in every step overwrites its ghosts with their owners' states before the last half kick, so
+//! that the ghosts' kicks and drifts repeat their owners' arithmetic bit for bit
+//! (docs/design-distributed.md).
 //!
 //! The local particles are kept in the order of their global ids, owned and ghosts interleaved,
 //! so that every particle sums its contacts in the order the single-rank run does: a run over
@@ -17,7 +18,7 @@
 //! foresaw) ends the run with [`DistributedError::GhostLayerOutrun`], its state unused.
 
 use dem_runtime::{
-    DemError, Device, Particle, ParticleOverwrite, ParticleSet, Scene, Simulation,
+    DemError, Device, ForceSplit, Particle, ParticleOverwrite, ParticleSet, Scene, Simulation,
     SimulationOptions,
 };
 
@@ -176,6 +177,8 @@ pub(crate) struct ExchangeSets {
     pub(crate) boundary: ParticleSet,
     /// The ghosts: their owners' states, written.
     pub(crate) ghosts: ParticleSet,
+    /// The boundary's forces first, then the others' (a step's split).
+    pub(crate) split: ForceSplit,
 }
 
 /// Where a rank's local particles stand after a migration: owned or ghosts, which ranks hold
@@ -218,6 +221,7 @@ impl Layout {
             owned: part.sim.particle_set(&owned)?,
             boundary: part.sim.particle_set(&boundary)?,
             ghosts: part.sim.particle_set(&ghosts)?,
+            split: part.sim.force_split(&boundary)?,
         };
         Ok(Layout {
             owned,
@@ -318,7 +322,8 @@ impl RankSimulation {
         // The first evaluation's forces on the ghosts miss their contacts beyond the layer: the
         // owners' replace them before the first kick reads them. Every rank takes part in the
         // exchange whatever failed before it, and then all learn of it.
-        let sent = ranked.exchange(comm);
+        let states = ranked.sim.read_set(&ranked.sets.boundary);
+        let sent = ranked.exchange(comm, states.map(|s| (s, ())));
         agree(comm, 0, sent.map(drop))?;
         Ok(ranked)
     }
@@ -422,9 +427,13 @@ impl RankSimulation {
         self.max_imbalance = bound;
     }
 
-    /// One step on every rank, then the ghosts' states from their owners, and a migration
+    /// One step on every rank, the ghosts' forces from their owners inside it, and a migration
     /// when the next step could take a particle half the skin from where the last one left it.
-    /// Collective.
+    /// The step is split ([`Simulation::begin_split_step`]): the forces of the boundary
+    /// particles (owned ones some rank holds as ghosts) first; their states are sent while the
+    /// device computes the other particles' forces; the ghosts' states that arrive are written
+    /// before the step's last half kick, which then advances every ghost as its owner's kick
+    /// does. Collective.
     ///
     /// # Errors
     /// This rank's step, guards or migration ([`DistributedError::Dem`]), another rank's
@@ -432,11 +441,19 @@ impl RankSimulation {
     /// ([`DistributedError::GhostLayerOutrun`]).
     pub fn step(&mut self, comm: &impl Collective) -> Result<(), DistributedError> {
         let step = self.sim.steps() + 1;
-        let stepped = self.sim.step().and_then(|()| self.sim.check());
-        let stepped = stepped.map_err(|e| self.named_globally(e));
-        agree(comm, step, stepped)?;
-        let motion = self.exchange(comm);
-        let motion = agree(comm, step, motion)?;
+        let split = &self.sets.split;
+        let begun = self.sim.begin_split_step(split).and_then(|begun| {
+            let states = self.sim.read_set(&self.sets.boundary)?;
+            // The interior's forces, submitted before the states travel.
+            let forces = self.sim.continue_split_step(begun, split)?;
+            Ok((states, forces))
+        });
+        let finished = self.exchange(comm, begun).and_then(|(motion, forces)| {
+            self.sim.finish_split_step(forces)?;
+            self.sim.check()?;
+            Ok(motion)
+        });
+        let motion = agree(comm, step, finished.map_err(|e| self.named_globally(e)))?;
         let mut largest = [motion.displacement, motion.speed];
         comm.max_f64(&mut largest);
         let [displacement, speed] = largest;
@@ -448,8 +465,8 @@ impl RankSimulation {
                 limit,
             });
         }
-        // The next drift moves a particle by about its speed times dt; twice that, and gravity's
-        // gain, is the margin.
+        // The next drift moves a particle by about its speed (at the middle of this step) times
+        // dt; twice that, and gravity's gain, is the margin.
         let dt = self.sim.dt();
         if displacement + 2.0 * (speed + self.gravity * dt) * dt >= limit {
             self.migrate(comm, step)?;
@@ -466,13 +483,18 @@ impl RankSimulation {
         })
     }
 
-    /// Sends the owned particles' states to the ranks holding them as ghosts and overwrites the
-    /// ghosts with what arrives; returns the owned particles' motion, measured on the host while
-    /// the states travel ([`Collective::all_to_all_overlapped`]). Collective on every path:
-    /// a rank whose read fails still takes part (sending nothing) and returns its error after.
-    fn exchange(&mut self, comm: &impl Collective) -> Result<Motion, DemError> {
-        let read = self.sim.read_set(&self.sets.boundary);
-        let states = read.as_deref().unwrap_or(&[]);
+    /// Sends the boundary particles' states (`read`: the rows of `sets.boundary`, with what the
+    /// caller keeps for after the exchange, `T`) to the ranks holding them as ghosts and
+    /// overwrites the ghosts with what arrives; returns the owned particles' motion, measured on
+    /// the device while the states travel ([`Collective::all_to_all_overlapped`]), and the `T`.
+    /// Collective on every path: a rank whose read failed still takes part (sending nothing)
+    /// and returns its error after.
+    fn exchange<T>(
+        &mut self,
+        comm: &impl Collective,
+        read: Result<(Vec<ParticleOverwrite>, T), DemError>,
+    ) -> Result<(Motion, T), DemError> {
+        let states = read.as_ref().map_or(&[][..], |(s, _)| s.as_slice());
         let boundary = self.sets.boundary.ids();
         let outgoing = self
             .send
@@ -502,7 +524,7 @@ impl RankSimulation {
         let (sim, owned_set) = (&self.sim, &mut self.sets.owned);
         let received =
             comm.all_to_all_overlapped(outgoing, &mut || motion = sim.set_motion(owned_set));
-        read?;
+        let (_, kept) = read?;
         let (displacement, speed) = motion?;
         let mut ghosts = vec![None; self.ghosts.len()];
         for bytes in received {
@@ -533,9 +555,10 @@ impl RankSimulation {
             limit: "every ghost's owner sends its state after every step".into(),
         })?;
         self.sim.write_set(&mut self.sets.ghosts, &ghosts)?;
-        Ok(Motion {
+        let motion = Motion {
             displacement,
             speed,
-        })
+        };
+        Ok((motion, kept))
     }
 }

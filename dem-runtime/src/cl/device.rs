@@ -269,6 +269,14 @@ impl Device {
         self.inner.queue.finish().call("clFinish")
     }
 
+    /// Submits the commands enqueued so far to the device without waiting for them.
+    ///
+    /// # Errors
+    /// A queue failure.
+    pub fn flush(&self) -> Result<()> {
+        self.inner.queue.flush().call("clFlush")
+    }
+
     pub(crate) fn queue(&self) -> &CommandQueue {
         &self.inner.queue
     }

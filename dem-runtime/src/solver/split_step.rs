@@ -104,10 +104,11 @@ impl Simulation {
         Ok(FirstForces { step })
     }
 
-    /// Continues a split step: the forces of `split`'s other particles, the evaluation ended.
+    /// Continues a split step: the forces of `split`'s other particles, the evaluation ended,
+    /// submitted to the device without waiting for them.
     ///
     /// # Errors
-    /// [`DemError::InvalidInput`] for a step begun by another simulation or before; an enqueue
+    /// [`DemError::InvalidInput`] for a token of a step other than the one in progress; an enqueue
     /// failure, after which the step is incomplete.
     pub fn continue_split_step(
         &mut self,
@@ -117,13 +118,15 @@ impl Simulation {
         self.require_step("begun", begun.step)?;
         self.forces_of(&split.rest, true)?;
         self.end_evaluation(true)?;
+        // Submitted now: the device computes them while the host goes on.
+        self.device.flush()?;
         Ok(AllForces { step: begun.step })
     }
 
     /// Finishes a split step: the last half kick of every particle, the step counted.
     ///
     /// # Errors
-    /// [`DemError::InvalidInput`] for a step begun by another simulation or before; an enqueue
+    /// [`DemError::InvalidInput`] for a token of a step other than the one in progress; an enqueue
     /// failure, after which the step is incomplete.
     pub fn finish_split_step(&mut self, forces: AllForces) -> Result<()> {
         self.require_step("forces", forces.step)?;
