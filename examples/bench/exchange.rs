@@ -121,6 +121,7 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
         "| particles | boundary and ghosts | step ms | + whole arrays ms | + particle sets ms | split step + sets ms | arrays ÷ sets (exchange only) | split step = step, bit for bit |\n|---|---|---|---|---|---|---|---|\n",
     );
     let sizes = args.problem.sizes(ctx.scale);
+    let mut forces_lines = Vec::new();
     for (count, radius) in sizes
         .into_iter()
         .filter(|&(n, _)| n <= ctx.max_particles && n >= ctx.min_particles)
@@ -162,6 +163,8 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
         let mut whole = Simulation::from_checkpoint(&ctx.device, &checkpoint, &options)?;
         let mut parted = Simulation::from_checkpoint(&ctx.device, &checkpoint, &options)?;
         let halves = parted.force_split(&boundary)?;
+        whole.set_profiling(true);
+        parted.set_profiling(true);
         for _ in 0..args.steps {
             whole.step()?;
             whole.check()?;
@@ -174,6 +177,19 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
         if !same {
             eprintln!("exchange: {n} particles: the split step differs from the step");
         }
+        // The forces kernels' device time per step: one launch against the split's two.
+        let forces_ms = |sim: &mut Simulation, kernel: &str| -> Result<f64> {
+            let times = sim.kernel_times()?;
+            let ns = times.get(kernel).map_or(0, |t| t.nanoseconds);
+            Ok(ns as f64 * 1e-6 / args.steps as f64)
+        };
+        let (one, two) = (
+            forces_ms(&mut whole, "dem_forces")?,
+            forces_ms(&mut parted, "dem_forces_of_set")?,
+        );
+        forces_lines.push(format!(
+            "- {n} particles: `dem_forces` {one:.3} ms per step; the split's two `dem_forces_of_set` {two:.3} ms\n"
+        ));
         let [step, arrays, sets, split] = best;
         let ratio = (arrays - step) / (sets - step).max(1e-9);
         eprintln!(
@@ -193,8 +209,9 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
         "\nEach time is the fastest of three rounds of the paths alternating on the same run; \
          the exchange's own cost is a path's time less the step's. The split step has no \
          messages to overlap here (one process): its column is what splitting the forces costs \
-         a rank's device.\n",
+         a rank's device.\n\nThe forces kernels' device time (profiled over the bit-for-bit check's steps):\n\n",
     );
+    text.push_str(&forces_lines.concat());
     ctx.write_section("exchange", &text)?;
     println!("{text}");
     Ok(())

@@ -30,12 +30,12 @@ pub struct ForceSplit {
 }
 
 impl ForceSplit {
-    /// The particles evaluated first, by id.
+    /// The particles evaluated first, by id, in the order of their slots on the device.
     pub fn first(&self) -> &[usize] {
         self.first.ids()
     }
 
-    /// The others, by id, ascending.
+    /// The others, by id, in the order of their slots on the device.
     pub fn rest(&self) -> &[usize] {
         self.rest.ids()
     }
@@ -62,14 +62,23 @@ impl Simulation {
     /// # Errors
     /// As [`Simulation::particle_slots`].
     pub fn force_split(&self, first: &[usize]) -> Result<ForceSplit> {
-        let first = self.particle_slots(first)?;
-        let mut others = vec![true; self.n as usize];
-        for &id in first.ids() {
-            others[id] = false;
+        self.check_ids("first", first.iter().copied())?;
+        let mut in_first = vec![false; self.n as usize];
+        for &id in first {
+            in_first[id] = true;
         }
-        let rest: Vec<usize> = (0..others.len()).filter(|&id| others[id]).collect();
+        // Each set in the order of the slots, so that a launch reads the arrays in order.
+        let (mut firsts, rest): (Vec<usize>, Vec<usize>) = self
+            .particle_ids()?
+            .into_iter()
+            .map(|id| id as usize)
+            .partition(|&id| in_first[id]);
+        if firsts.len() < first.len() {
+            // A particle given twice: refused, naming it, as a set refuses it.
+            firsts = first.to_vec();
+        }
         Ok(ForceSplit {
-            first,
+            first: self.particle_slots(&firsts)?,
             rest: self.particle_slots(&rest)?,
         })
     }
