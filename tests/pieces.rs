@@ -7,9 +7,9 @@
 //! for bit.
 
 use dem::runtime::{
-    Checkpoint, DemError, Device, ForceSplit, HashFunction, Material, Particle, ParticleOverwrite,
-    ParticlePiece, PieceContact, Precision, Scene, SearchOptions, Simulation, SimulationOptions,
-    TableSize, Wall,
+    Checkpoint, DemError, Device, ForceSplit, HashFunction, Material, Particle, ParticleForces,
+    ParticleOverwrite, ParticlePiece, PieceContact, Precision, Scene, SearchOptions, Simulation,
+    SimulationOptions, TableSize, Wall,
 };
 
 /// 80 frictional spheres of 4.63–4.73 mm pressed together in a box of five planes and jostled:
@@ -483,4 +483,64 @@ fn a_split_step_kicks_with_the_forces_written_before_its_end() {
         Err(DemError::InvalidInput { field, .. }) if field == "begun"
     ));
     drop(begun);
+}
+
+/// A set's forces and torques move alone: read, they are the states' forces; written, the rest
+/// of each state stays bit for bit and the run goes on as after a whole-state write of them.
+#[test]
+fn a_particle_set_moves_forces_alone() {
+    let device = Device::from_env().unwrap();
+    let ids: Vec<usize> = vec![64, 2, 33];
+    for precision in [Precision::F64, Precision::Mixed] {
+        for scene in [scene(), frictionless()] {
+            let mut sim = Simulation::new(&device, &scene, &options(precision)).unwrap();
+            let mut twin = Simulation::new(&device, &scene, &options(precision)).unwrap();
+            sim.run(25).unwrap();
+            twin.run(25).unwrap();
+            let mut set = sim.particle_set(&ids).unwrap();
+            let states = sim.read_set(&set).unwrap();
+            let forces = sim.read_set_forces(&set).unwrap();
+            for (f, s) in forces.iter().zip(&states) {
+                assert_eq!((f.force, f.torque), (s.force, s.torque), "{precision:?}");
+            }
+            let written: Vec<ParticleForces> = forces
+                .iter()
+                .map(|f| ParticleForces {
+                    force: f.force.map(|x| -0.5 * x),
+                    torque: [2e-7, -1e-7, 0.0],
+                })
+                .collect();
+            sim.write_set_forces(&mut set, &written).unwrap();
+            let after = sim.read_set(&set).unwrap();
+            for ((a, s), w) in after.iter().zip(&states).zip(&written) {
+                assert_eq!(
+                    (a.position, a.velocity, a.angular_velocity),
+                    (s.position, s.velocity, s.angular_velocity),
+                    "{precision:?}: only the forces change"
+                );
+                assert_eq!(a.force, w.force);
+            }
+            let whole: Vec<ParticleOverwrite> = states
+                .iter()
+                .zip(&written)
+                .map(|(s, w)| ParticleOverwrite {
+                    force: w.force,
+                    torque: w.torque,
+                    ..*s
+                })
+                .collect();
+            twin.overwrite_particles(&ids, &whole).unwrap();
+            sim.run(15).unwrap();
+            twin.run(15).unwrap();
+            assert_eq!(
+                sim.checkpoint().unwrap(),
+                twin.checkpoint().unwrap(),
+                "{precision:?}"
+            );
+            assert!(
+                sim.write_set_forces(&mut set, &written[..1]).is_err(),
+                "too few forces"
+            );
+        }
+    }
 }

@@ -86,7 +86,7 @@ pub use solver::options::{
     SimulationOptions,
 };
 pub use solver::overwrite::ParticleOverwrite;
-pub use solver::particle_set::{ParticleSet, ParticleSlots};
+pub use solver::particle_set::{ParticleForces, ParticleSet, ParticleSlots};
 pub use solver::plan::SimulationPlan;
 pub use solver::readback::ContactCounts;
 pub use solver::split_step::{AllForces, FirstForces, ForceSplit};

@@ -4,9 +4,10 @@
 //! `set_motion`) against the whole arrays of the first version (every owned particle's state
 //! read back, every array read and written again to overwrite the ghosts:
 //! `particle_overwrites`, `overwrite_particles`), next to the step itself, and the split step a
-//! rank takes now with the sets' exchange inside it (the boundary's forces first, its rows read,
-//! the others' forces submitted, the ghosts' rows written before the last half kick:
-//! `Simulation::begin_split_step`, `continue_split_step`, `finish_split_step`).
+//! rank takes now with the exchange inside it (the boundary's forces first and read, the
+//! others' forces submitted, the ghosts' forces written before the last half kick:
+//! `Simulation::begin_split_step`, `read_set_forces`, `continue_split_step`,
+//! `write_set_forces`, `finish_split_step`).
 //!
 //! One process owns every particle; a fraction of them plays the boundary (read) and another
 //! the ghosts (their own states written back, so the run stays the same). The messages between
@@ -79,11 +80,11 @@ fn time(
     for _ in 0..steps {
         if let (Path::Split, Some((owned, boundary, ghosts))) = (path, &mut sets) {
             let begun = sim.begin_split_step(&split)?;
-            let _sent = sim.read_set(boundary)?;
+            let _sent = sim.read_set_forces(boundary)?;
             let forces = sim.continue_split_step(begun, &split)?;
             let _motion = sim.set_motion(owned)?;
-            let states = sim.read_set(ghosts)?;
-            sim.write_set(ghosts, &states)?;
+            let arrived = sim.read_set_forces(ghosts)?;
+            sim.write_set_forces(ghosts, &arrived)?;
             sim.finish_split_step(forces)?;
             sim.check()?;
             continue;
@@ -118,7 +119,7 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
     let variant = Variant::Igm(Hash::Morton, 5);
     let mut text = ctx.section_header("The ghost exchange per step on one device");
     text.push_str(
-        "| particles | boundary and ghosts | step ms | + whole arrays ms | + particle sets ms | split step + sets ms | arrays ÷ sets (exchange only) | split step = step, bit for bit |\n|---|---|---|---|---|---|---|---|\n",
+        "| particles | boundary and ghosts | step ms | + whole arrays ms | + particle sets ms | split step + forces ms | arrays ÷ sets (exchange only) | split step = step, bit for bit |\n|---|---|---|---|---|---|---|---|\n",
     );
     let sizes = args.problem.sizes(ctx.scale);
     let mut forces_lines = Vec::new();

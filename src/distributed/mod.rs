@@ -24,16 +24,17 @@
 //! ([`RankSimulation::gathered_state`]), which the run loop over ranks
 //! (`dem::scenarios::RankedRun`) writes as CSV totals, per-rank ParaView pieces and one
 //! checkpoint. Every step is split ([`dem_runtime::ForceSplit`]): the boundary particles'
-//! forces first, their states sent while the device computes the other particles' forces and
-//! reduces the owned particles' motion, the ghosts' states written before the last half kick.
-//! The exchange moves only the rows of particle sets ([`dem_runtime::ParticleSet`]: the
-//! boundary read, the ghosts written). Not yet built: an incremental migration
+//! forces first, sent while the device computes the other particles' forces and reduces the
+//! owned particles' motion, the ghosts' forces written before the last half kick. The exchange
+//! moves only the rows of particle sets ([`dem_runtime::ParticleSet`]: the boundary read, the
+//! ghosts written), and in a step only their forces and torques. Not yet built: an incremental migration
 //! (docs/design-distributed.md).
 
 mod checkpoint;
 pub mod collective;
 pub mod decomposition;
 pub mod exchange;
+mod ghost_exchange;
 mod migration;
 #[cfg(feature = "mpi")]
 pub mod mpi;

@@ -18,8 +18,7 @@
 //! foresaw) ends the run with [`DistributedError::GhostLayerOutrun`], its state unused.
 
 use dem_runtime::{
-    DemError, Device, ForceSplit, Particle, ParticleOverwrite, ParticleSet, Scene, Simulation,
-    SimulationOptions,
+    DemError, Device, ForceSplit, Particle, ParticleSet, Scene, Simulation, SimulationOptions,
 };
 
 use crate::distributed::collective::Collective;
@@ -117,14 +116,11 @@ pub(crate) fn agree<T>(
     result.map_err(Into::into)
 }
 
-/// Bytes of a ghost's state on the wire: its id and five vectors.
-const STATE_BYTES: usize = 8 + 15 * 8;
-
 /// The largest displacement since the last migration and the largest speed of the owned
 /// particles (m, m/s).
-struct Motion {
-    displacement: f64,
-    speed: f64,
+pub(crate) struct Motion {
+    pub(crate) displacement: f64,
+    pub(crate) speed: f64,
 }
 
 /// The skin of every rank's lists (`options.search.skin`, or the scene's default for the
@@ -323,8 +319,10 @@ impl RankSimulation {
         // owners' replace them before the first kick reads them. Every rank takes part in the
         // exchange whatever failed before it, and then all learn of it.
         let states = ranked.sim.read_set(&ranked.sets.boundary);
-        let sent = ranked.exchange(comm, states.map(|s| (s, ())));
-        agree(comm, 0, sent.map(drop))?;
+        let sent = ranked
+            .exchange(comm, states.map(|s| (s, ())))
+            .and_then(|(_, ghosts, ())| ranked.sim.write_set(&mut ranked.sets.ghosts, &ghosts));
+        agree(comm, 0, sent)?;
         Ok(ranked)
     }
 
@@ -430,10 +428,11 @@ impl RankSimulation {
     /// One step on every rank, the ghosts' forces from their owners inside it, and a migration
     /// when the next step could take a particle half the skin from where the last one left it.
     /// The step is split ([`Simulation::begin_split_step`]): the forces of the boundary
-    /// particles (owned ones some rank holds as ghosts) first; their states are sent while the
-    /// device computes the other particles' forces; the ghosts' states that arrive are written
-    /// before the step's last half kick, which then advances every ghost as its owner's kick
-    /// does. Collective.
+    /// particles (owned ones some rank holds as ghosts) first; their forces and torques are
+    /// sent while the device computes the other particles'; the ghosts' forces that arrive are
+    /// written before the step's last half kick, which then advances every ghost as its
+    /// owner's kick does. Only forces travel: a ghost's position and velocities are its
+    /// owner's already, since its kicks and drifts repeat the owner's arithmetic. Collective.
     ///
     /// # Errors
     /// This rank's step, guards or migration ([`DistributedError::Dem`]), another rank's
@@ -443,16 +442,19 @@ impl RankSimulation {
         let step = self.sim.steps() + 1;
         let split = &self.sets.split;
         let begun = self.sim.begin_split_step(split).and_then(|begun| {
-            let states = self.sim.read_set(&self.sets.boundary)?;
-            // The interior's forces, submitted before the states travel.
+            let boundary = self.sim.read_set_forces(&self.sets.boundary)?;
+            // The interior's forces, submitted before the boundary's travel.
             let forces = self.sim.continue_split_step(begun, split)?;
-            Ok((states, forces))
+            Ok((boundary, forces))
         });
-        let finished = self.exchange(comm, begun).and_then(|(motion, forces)| {
-            self.sim.finish_split_step(forces)?;
-            self.sim.check()?;
-            Ok(motion)
-        });
+        let finished = self
+            .exchange(comm, begun)
+            .and_then(|(motion, ghosts, forces)| {
+                self.sim.write_set_forces(&mut self.sets.ghosts, &ghosts)?;
+                self.sim.finish_split_step(forces)?;
+                self.sim.check()?;
+                Ok(motion)
+            });
         let motion = agree(comm, step, finished.map_err(|e| self.named_globally(e)))?;
         let mut largest = [motion.displacement, motion.speed];
         comm.max_f64(&mut largest);
@@ -481,84 +483,5 @@ impl RankSimulation {
                 .get(local as usize)
                 .map_or(local, |&id| u32::try_from(id).unwrap_or(u32::MAX))
         })
-    }
-
-    /// Sends the boundary particles' states (`read`: the rows of `sets.boundary`, with what the
-    /// caller keeps for after the exchange, `T`) to the ranks holding them as ghosts and
-    /// overwrites the ghosts with what arrives; returns the owned particles' motion, measured on
-    /// the device while the states travel ([`Collective::all_to_all_overlapped`]), and the `T`.
-    /// Collective on every path: a rank whose read failed still takes part (sending nothing)
-    /// and returns its error after.
-    fn exchange<T>(
-        &mut self,
-        comm: &impl Collective,
-        read: Result<(Vec<ParticleOverwrite>, T), DemError>,
-    ) -> Result<(Motion, T), DemError> {
-        let states = read.as_ref().map_or(&[][..], |(s, _)| s.as_slice());
-        let boundary = self.sets.boundary.ids();
-        let outgoing = self
-            .send
-            .iter()
-            .map(|rows| {
-                let mut bytes = Vec::with_capacity(rows.len() * STATE_BYTES);
-                for &row in rows.iter().filter(|_| read.is_ok()) {
-                    let s = &states[row];
-                    bytes.extend_from_slice(&self.ids[boundary[row]].to_le_bytes());
-                    for v in [
-                        s.position,
-                        s.velocity,
-                        s.angular_velocity,
-                        s.force,
-                        s.torque,
-                    ] {
-                        for x in v {
-                            bytes.extend_from_slice(&x.to_le_bytes());
-                        }
-                    }
-                }
-                bytes
-            })
-            .collect();
-        // The owned particles' motion, measured on the device while the ghosts' states travel.
-        let mut motion = Ok((0.0, 0.0));
-        let (sim, owned_set) = (&self.sim, &mut self.sets.owned);
-        let received =
-            comm.all_to_all_overlapped(outgoing, &mut || motion = sim.set_motion(owned_set));
-        let (_, kept) = read?;
-        let (displacement, speed) = motion?;
-        let mut ghosts = vec![None; self.ghosts.len()];
-        for bytes in received {
-            for chunk in bytes.chunks_exact(STATE_BYTES) {
-                let word = |k: usize| {
-                    let mut w = [0u8; 8];
-                    w.copy_from_slice(&chunk[8 * k..8 * k + 8]);
-                    w
-                };
-                let id = u64::from_le_bytes(word(0));
-                let v = |k: usize| std::array::from_fn(|a| f64::from_le_bytes(word(1 + 3 * k + a)));
-                let local = self.ids.binary_search(&id).ok();
-                if let Some(g) = local.and_then(|i| self.ghosts.binary_search(&i).ok()) {
-                    ghosts[g] = Some(ParticleOverwrite {
-                        position: v(0),
-                        velocity: v(1),
-                        angular_velocity: v(2),
-                        force: v(3),
-                        torque: v(4),
-                    });
-                }
-            }
-        }
-        let ghosts: Option<Vec<ParticleOverwrite>> = ghosts.into_iter().collect();
-        let ghosts = ghosts.ok_or_else(|| DemError::InvalidInput {
-            field: "ghosts".into(),
-            value: "incomplete".into(),
-            limit: "every ghost's owner sends its state after every step".into(),
-        })?;
-        self.sim.write_set(&mut self.sets.ghosts, &ghosts)?;
-        let motion = Motion {
-            displacement,
-            speed,
-        };
-        Ok((motion, kept))
     }
 }

@@ -12,6 +12,16 @@ use crate::error::{DemError, Result};
 use crate::solver::Simulation;
 use crate::solver::overwrite::ParticleOverwrite;
 
+/// A particle's force and torque (zero without rotation), as a set's rows move them:
+/// [`Simulation::read_set_forces`], [`Simulation::write_set_forces`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ParticleForces {
+    /// Force in N, which the next kick reads.
+    pub force: [f64; 3],
+    /// Torque in N·m (ignored without rotation).
+    pub torque: [f64; 3],
+}
+
 /// Particles of one [`Simulation`] by id, with their slots on the device: what the kernels of
 /// a set run over (the forces of a split step: [`Simulation::force_split`]). Made by
 /// [`Simulation::particle_slots`], for a simulation that does not renumber.
@@ -246,6 +256,71 @@ impl Simulation {
         if let Some(b) = &mut set.omegas {
             b.write(d, &rows(&|s| s.angular_velocity))?;
         }
+        if let Some(b) = &mut set.torques {
+            b.write(d, &rows(&|s| s.torque))?;
+        }
+        let k = &self.kernels.scatter_states;
+        let args = k.args(|name| self.set_arg(set, name))?;
+        self.launcher.launch(k, &args, set.len() as u64)
+    }
+
+    /// The forces and torques of `set`'s particles, in its order, moving only those two rows
+    /// of each from the device (what [`Simulation::read_set`] reads of them).
+    ///
+    /// # Errors
+    /// As [`Simulation::read_set`].
+    pub fn read_set_forces(&self, set: &ParticleSet) -> Result<Vec<ParticleForces>> {
+        self.require_settled()?;
+        if set.is_empty() {
+            return Ok(Vec::new());
+        }
+        self.select(set)?;
+        let d = &self.device;
+        let forces = set.forces.read(d)?;
+        let torques = set.torques.as_ref().map(|b| b.read(d)).transpose()?;
+        let xyz = |a: &[f64; 4]| [a[0], a[1], a[2]];
+        Ok((0..set.len())
+            .map(|k| ParticleForces {
+                force: xyz(&forces[k]),
+                torque: torques.as_ref().map_or([0.0; 3], |t| xyz(&t[k])),
+            })
+            .collect())
+    }
+
+    /// Overwrites the forces and torques of `set`'s particles with `forces` (one each, in the
+    /// set's order), moving only those two rows of each to the device: the rest of their states
+    /// stays as it is, bit for bit (gathered into the set's rows on the device first).
+    ///
+    /// # Errors
+    /// [`DemError::InvalidInput`] for another number of forces; a transfer failure.
+    pub fn write_set_forces(
+        &mut self,
+        set: &mut ParticleSet,
+        forces: &[ParticleForces],
+    ) -> Result<()> {
+        if forces.len() != set.len() {
+            return Err(DemError::InvalidInput {
+                field: "forces".into(),
+                value: forces.len().to_string(),
+                limit: format!("one for each of the set's {} particles", set.len()).into(),
+            });
+        }
+        self.require_settled()?;
+        if set.is_empty() {
+            return Ok(());
+        }
+        self.select(set)?;
+        let d = &self.device;
+        let rows = |f: &dyn Fn(&ParticleForces) -> [f64; 3]| -> Vec<[f64; 4]> {
+            forces
+                .iter()
+                .map(|s| {
+                    let v = f(s);
+                    [v[0], v[1], v[2], 0.0]
+                })
+                .collect()
+        };
+        set.forces.write(d, &rows(&|s| s.force))?;
         if let Some(b) = &mut set.torques {
             b.write(d, &rows(&|s| s.torque))?;
         }
