@@ -228,6 +228,7 @@ fn largest_systems(ctx: &Bench, precision: Precision) -> Result<Table> {
         "precision",
         "largest_particles",
         "bytes_per_particle",
+        "host_bytes_per_particle",
         "limit",
     ]);
     for problem in Problem::ALL {
@@ -263,8 +264,11 @@ fn largest_systems(ctx: &Bench, precision: Precision) -> Result<Table> {
             }
             let plan = SimulationPlan::for_particle_count(&scene, lo, &options)?;
             let (_, per_particle) = plan.bytes_per_particle();
+            // The host's share: a simulation's upload and checkpoints (the other limit).
+            let host = plan.host_bytes() as f64 / lo as f64;
             eprintln!(
-                "{} {:<16} {}: at most {lo} particles ({per_particle:.0} B each): {limit}",
+                "{} {:<16} {}: at most {lo} particles ({per_particle:.0} B each, {host:.0} B of \
+                 host memory): {limit}",
                 problem.label(),
                 variant.label(),
                 precision.name()
@@ -275,6 +279,7 @@ fn largest_systems(ctx: &Bench, precision: Precision) -> Result<Table> {
                 precision.name().into(),
                 lo.into(),
                 per_particle.into(),
+                host.into(),
                 limit.into(),
             ]);
         }

@@ -214,6 +214,7 @@ impl Reader<'_> {
 }
 
 /// A file of `version` around `body`: magic, version, length, body and CRC-32.
+#[cfg(test)]
 pub(crate) fn framed(version: u32, body: &[u8]) -> Vec<u8> {
     let mut file = Vec::with_capacity(body.len() + 24);
     file.extend_from_slice(CHECKPOINT_MAGIC);
@@ -226,10 +227,34 @@ pub(crate) fn framed(version: u32, body: &[u8]) -> Vec<u8> {
 
 impl Checkpoint {
     /// The body of the file (the lists as [`RawState`] holds them).
+    #[cfg(test)]
     pub(crate) fn encode(&self) -> Vec<u8> {
-        // Sized for the raw state, so that the body never doubles (a host memory peak of up to
+        let mut w = Writer(Vec::new());
+        self.encode_into(&mut w);
+        w.0
+    }
+
+    /// The file's bytes, the body encoded in place between the header and the checksum: one
+    /// copy of the state beside the checkpoint, not a body and then a framed copy of it.
+    fn encode_framed(&self) -> Vec<u8> {
+        // Sized for the raw state, so that the file never doubles (a host memory peak of up to
         // twice its size): the walls and materials come on top.
-        let mut w = Writer(Vec::with_capacity(self.raw.file_bytes() + 4096));
+        let mut w = Writer(Vec::with_capacity(self.raw.file_bytes() + 4096 + 24));
+        w.0.extend_from_slice(CHECKPOINT_MAGIC);
+        w.u32(CHECKPOINT_VERSION);
+        // The body's length, known once it is written.
+        w.u64(0);
+        let start = w.0.len();
+        self.encode_into(&mut w);
+        let body_len = (w.0.len() - start) as u64;
+        w.0[start - 8..start].copy_from_slice(&body_len.to_le_bytes());
+        let checksum = crc32fast::hash(&w.0[start..]);
+        w.u32(checksum);
+        w.0
+    }
+
+    /// Appends the body to `w`.
+    fn encode_into(&self, w: &mut Writer) {
         w.u8(match self.precision {
             Precision::F32 => 32,
             Precision::F64 => 64,
@@ -320,7 +345,6 @@ impl Checkpoint {
             }
         }
         w.u32s(&r.particle_ids);
-        w.0
     }
 
     /// Writes the checkpoint atomically (temporary file, then rename).
@@ -334,7 +358,7 @@ impl Checkpoint {
     /// The bytes of the checkpoint's file ([`Checkpoint::decode`] reads them back): for
     /// sending a checkpoint between processes.
     pub fn to_bytes(&self) -> Vec<u8> {
-        framed(CHECKPOINT_VERSION, &self.encode())
+        self.encode_framed()
     }
 
     /// Reads and verifies a checkpoint.

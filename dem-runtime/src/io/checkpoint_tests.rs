@@ -168,6 +168,11 @@ fn version_3_files_decode_to_the_state_of_their_version_4_encoding() {
     assert!(slot_file(&v3, 3) == FIXTURE, "the slot writer differs");
     let v4_file = v3.to_bytes();
     assert_eq!(v4_file[8..12], 4u32.to_le_bytes());
+    // Encoded in place, the file is the body framed: length and checksum patched in after it.
+    assert!(
+        v4_file == framed(4, &v3.encode()),
+        "the in-place file differs"
+    );
     let v4 = decode(&v4_file);
     assert!(v4 == v3, "the version 4 file holds another state");
     // Only the lists changed: the file is smaller by the slots past the counts.

@@ -129,8 +129,8 @@ impl SimulationPlan {
     /// Host memory a simulation of this plan needs at its peak, in bytes, besides the scene it is
     /// built from: what it keeps (masses and inertias), and the larger of the upload when it is
     /// built and a checkpoint taken and written (the device buffers it reads back and the
-    /// springs made of them, its raw state with the packed lists, encoded and framed: three
-    /// copies, and the particle state read back). The lists are planned at their planned
+    /// springs made of them, its raw state with the packed lists and the file's bytes encoded
+    /// in place: two copies, and the particle state read back). The lists are planned at their planned
     /// storage: a run whose lists grew needs more. Output written by a run loop (frames, CSV
     /// rows) comes on top.
     pub fn host_bytes(&self) -> u64 {
@@ -172,11 +172,11 @@ impl SimulationPlan {
             0
         };
         // The particle state read back stays in the checkpoint, with the packed lists: the
-        // checkpoint, its body and its file. The list buffers read back and the springs made
-        // of them are dropped once the lists are packed; counted once.
+        // checkpoint and its file. The list buffers read back and the springs made of them are
+        // dropped once the lists are packed; counted once.
         let raw = read_back(&STATE_BUFFERS).saturating_add(packed);
         let checkpoint = raw
-            .saturating_mul(3)
+            .saturating_mul(2)
             .saturating_add(read_back(&LIST_BUFFERS))
             .saturating_add(entry_springs)
             .saturating_add(n.saturating_mul(CHECKPOINT_BYTES_PER_PARTICLE));
