@@ -1,7 +1,7 @@
 //! Checkpoints and faults over MPI ranks (issue 17): a checkpoint gathered over the ranks holds
 //! the single-rank state and restarts on one rank or all, bit for bit; a window of the hopper
 //! demo over the ranks, restarted from a single-rank checkpoint, equals the single-rank run bit
-//! for bit; a fault mid-run (a guard) stops every rank at one step, naming the particle by
+//! for bit, and so does a restart whose walls changed; a fault mid-run (a guard) stops every rank at one step, naming the particle by
 //! global id, and leaves the last checkpoint intact.
 //!
 //! A program of its own, like `mpi_stepping.rs`, run by `cargo xtask test` on 1, 2 and 4 ranks.
@@ -9,7 +9,9 @@
 mod mpi_common;
 
 use dem::distributed::{Collective, DistributedError, Mpi, RankSimulation, Serial};
-use dem::runtime::{Checkpoint, DemError, Device, Material, Particle, Simulation, rayleigh_time};
+use dem::runtime::{
+    Checkpoint, DemError, Device, Material, Particle, Simulation, Wall, rayleigh_time,
+};
 use dem::scenarios::hopper;
 use mpi_common::{Row, bed, gathered_rows, options, row, same_bits, share};
 
@@ -92,6 +94,48 @@ fn checkpoint_case(comm: &Mpi, device: &Device, steps: u64) {
             "mpi_checkpoints: checkpoints: {} ranks wrote one checkpoint after {steps} steps ({} migrations) with the single-rank state; restarted on 1 rank, on 1 rank through the distributed code and on {} ranks (from it and from the single-rank checkpoint), {steps} more steps equal the single-rank run bit for bit",
             comm.size(),
             ranked.migrations(),
+            comm.size()
+        );
+    }
+}
+
+/// A restart over the ranks from a checkpoint whose walls changed (as `hopper discharge --from`
+/// restarts a fill with the gate gone): the restore evaluates the forces afresh, the ghosts'
+/// without their contacts beyond the layer, and the ranks replace them with their owners'
+/// before the first kick. A pressed bed with a ceiling added far above it, `steps` steps on the
+/// ranks against one rank, bit for bit (without the replacement every particle differs).
+fn changed_walls_case(comm: &Mpi, device: &Device, steps: u64) {
+    let scene = bed(0.00985, 0.05);
+    let o = options(&scene);
+    let mut start = None;
+    let mut expected = Vec::new();
+    if comm.rank() == 0 {
+        let mut single = Simulation::new(device, &scene, &o).expect("one rank");
+        single.run(40).expect("steps");
+        let mut c = single.checkpoint().expect("checkpoint");
+        c.scene
+            .walls
+            .push(Wall::plane([0.0, 0.0, 1.0], [0.0, 0.0, -1.0], 0));
+        let mut one = Simulation::from_checkpoint(device, &c, &o).expect("restored");
+        one.run(steps).expect("steps");
+        let everyone: Vec<usize> = (0..scene.particles.len()).collect();
+        expected = one.particle_overwrites(&everyone).expect("states");
+        start = Some(c);
+    }
+    let mut ranked = RankSimulation::from_checkpoint(device, start.as_ref(), &o, comm)
+        .expect("restored over the ranks");
+    for _ in 0..steps {
+        ranked.step(comm).expect("step over ranks");
+    }
+    let rows = gathered_rows(comm, &ranked);
+    if comm.rank() == 0 {
+        assert!(
+            same_bits(&rows, &expected),
+            "restarted with changed walls on {} ranks, it differs",
+            comm.size()
+        );
+        println!(
+            "mpi_checkpoints: changed walls: restarted on {} ranks with a wall added, {steps} steps equal the single-rank run bit for bit",
             comm.size()
         );
     }
@@ -231,6 +275,7 @@ fn main() {
     let comm = Mpi::initialize().expect("MPI initialised once");
     let device = Device::from_env().expect("an OpenCL device");
     checkpoint_case(&comm, &device, 120);
+    changed_walls_case(&comm, &device, 30);
     if comm.size() > 1 {
         hopper_case(&comm, &device, 2500, 100);
     }

@@ -442,8 +442,12 @@ fn a_split_step_kicks_with_the_forces_written_before_its_end() {
     // The rows read now: the middle of the step and its new forces.
     let middle = sim.read_set(&set).unwrap();
     assert!(
-        matches!(sim.step(), Err(DemError::IncompleteStep { step: 21 })),
+        matches!(sim.step(), Err(DemError::InvalidInput { field, .. }) if field == "step"),
         "no other step while one is split"
+    );
+    assert!(
+        matches!(sim.check(), Err(DemError::InvalidInput { field, .. }) if field == "check"),
+        "no check in the middle of a split step"
     );
     let forces = sim.continue_split_step(begun, &split).unwrap();
     let written: Vec<ParticleOverwrite> = middle
@@ -473,16 +477,31 @@ fn a_split_step_kicks_with_the_forces_written_before_its_end() {
             );
         }
     }
-    // A token of another simulation's step is refused, naming it.
+    // Another simulation's token, split or set is refused, even at the same step.
     let mut other = Simulation::new(&device, &scene(), &options(Precision::F64)).unwrap();
-    let other_split = other.force_split(&[]).unwrap();
+    other.run(21).unwrap();
+    let other_split = other.force_split(&ids).unwrap();
+    assert!(matches!(
+        sim.begin_split_step(&other_split),
+        Err(DemError::InvalidInput { field, .. }) if field == "split"
+    ));
     let foreign = other.begin_split_step(&other_split).unwrap();
     let begun = sim.begin_split_step(&split).unwrap();
     assert!(matches!(
         sim.continue_split_step(foreign, &split),
-        Err(DemError::InvalidInput { field, .. }) if field == "begun"
+        Err(DemError::InvalidInput { field, value, .. })
+            if field == "begun" && value.contains("another simulation")
     ));
-    drop(begun);
+    assert!(matches!(
+        other.read_set_forces(&set),
+        Err(DemError::InvalidInput { field, .. }) if field == "set"
+    ));
+    // And a split other than the step's.
+    let another = sim.force_split(&[7, 8]).unwrap();
+    assert!(matches!(
+        sim.continue_split_step(begun, &another),
+        Err(DemError::InvalidInput { field, .. }) if field == "split"
+    ));
 }
 
 /// A set's forces and torques move alone: read, they are the states' forces; written, the rest

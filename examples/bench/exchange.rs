@@ -123,6 +123,8 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
     );
     let sizes = args.problem.sizes(ctx.scale);
     let mut forces_lines = Vec::new();
+    // Sizes whose split step is not the step bit for bit: reported, then an error.
+    let mut differ = Vec::new();
     for (count, radius) in sizes
         .into_iter()
         .filter(|&(n, _)| n <= ctx.max_particles && n >= ctx.min_particles)
@@ -177,6 +179,7 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
         let same = whole.checkpoint()? == parted.checkpoint()?;
         if !same {
             eprintln!("exchange: {n} particles: the split step differs from the step");
+            differ.push(n);
         }
         // The forces kernels' device time per step: one launch against the split's two.
         let forces_ms = |sim: &mut Simulation, kernel: &str| -> Result<f64> {
@@ -215,5 +218,8 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
     text.push_str(&forces_lines.concat());
     ctx.write_section("exchange", &text)?;
     println!("{text}");
+    if !differ.is_empty() {
+        bail!("the split step differs from the step at {differ:?} particles");
+    }
     Ok(())
 }

@@ -125,7 +125,7 @@ impl RankSimulation {
             reach,
             &pieces,
         )?;
-        let ranked = RankSimulation::from_part(
+        let mut ranked = RankSimulation::from_part(
             comm,
             device,
             part,
@@ -134,6 +134,9 @@ impl RankSimulation {
             (skin, reach),
             frame.scene.gravity,
         )?;
+        // A restart whose walls changed evaluated the forces afresh, the ghosts' without their
+        // contacts beyond the layer: their owners' replace them before the first kick.
+        ranked.sync_ghosts(comm, step)?;
         Ok(ranked)
     }
 }

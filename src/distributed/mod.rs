@@ -12,7 +12,7 @@
 //! Built so far: the decomposition, migration of particles to their owners, the ghost layer,
 //! the contact pairs of a distributed set ([`contact_pairs`], equal to the single-rank search's:
 //! `tests/mpi_contacts.rs`), and stepping over ranks ([`RankSimulation`]): ghosts overwritten
-//! with their owners' states after every step, particles migrating with their springs and wall
+//! with their owners' forces in every step, particles migrating with their springs and wall
 //! contacts before any could outrun a ghost layer, the regions rebalanced when the counts drift
 //! apart. The run over ranks is the single-rank run with `reorder_interval` 0, bit for bit
 //! (`tests/mpi_stepping.rs`; the MPI tests run under `mpirun -n 2` and `-n 4` in CI). Checkpoints:

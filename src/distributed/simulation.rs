@@ -1,7 +1,7 @@
 //! A simulation over ranks: each rank steps the particles of its region and its ghosts, and
-//! in every step overwrites its ghosts with their owners' states before the last half kick, so
-//! that the ghosts' kicks and drifts repeat their owners' arithmetic bit for bit
-//! (docs/design-distributed.md).
+//! in every step overwrites its ghosts' forces and torques with their owners' before the last
+//! half kick, so that the ghosts' kicks and drifts repeat their owners' arithmetic bit for bit
+//! (docs/design-distributed.md; the whole states are overwritten after an evaluation of its own).
 //!
 //! The local particles are kept in the order of their global ids, owned and ghosts interleaved,
 //! so that every particle sums its contacts in the order the single-rank run does: a run over
@@ -9,7 +9,7 @@
 //!
 //! The ghost layer chosen at a migration holds every particle within the contact reach (largest
 //! diameter plus the skin) of the rank's region; it stays complete while no particle has moved
-//! half the skin since. After each step the ranks reduce the largest displacement since the
+//! half the skin since. At the end of each step the ranks reduce the largest displacement since the
 //! last migration and the largest speed; when the next step could pass half the skin, every
 //! rank migrates (`src/distributed/migration.rs`): particles go to the owners of their
 //! positions with their springs and wall contacts, the ghosts are chosen again, and the regions
@@ -18,7 +18,8 @@
 //! foresaw) ends the run with [`DistributedError::GhostLayerOutrun`], its state unused.
 
 use dem_runtime::{
-    DemError, Device, ForceSplit, Particle, ParticleSet, Scene, Simulation, SimulationOptions,
+    AllForces, DemError, Device, ForceSplit, Particle, ParticleForces, ParticleSet, Scene,
+    Simulation, SimulationOptions,
 };
 
 use crate::distributed::collective::Collective;
@@ -83,7 +84,7 @@ pub struct RankSimulation {
     pub(crate) ghosts: Vec<usize>,
     /// For each rank: the rows of `sets.boundary` of the particles that are its ghosts.
     pub(crate) send: Vec<Vec<usize>>,
-    /// The device rows of the exchange after every step.
+    /// The device rows of the exchange in every step.
     pub(crate) sets: ExchangeSets,
     pub(crate) max_imbalance: f64,
     pub(crate) migrations: u64,
@@ -114,13 +115,6 @@ pub(crate) fn agree<T>(
         });
     }
     result.map_err(Into::into)
-}
-
-/// The largest displacement since the last migration and the largest speed of the owned
-/// particles (m, m/s).
-pub(crate) struct Motion {
-    pub(crate) displacement: f64,
-    pub(crate) speed: f64,
 }
 
 /// The skin of every rank's lists (`options.search.skin`, or the scene's default for the
@@ -165,7 +159,7 @@ fn norm(v: [f64; 3]) -> f64 {
     (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
 }
 
-/// The particle sets a rank's exchange moves after every step, on the device.
+/// The particle sets a rank's exchange moves in every step, on the device.
 pub(crate) struct ExchangeSets {
     /// The owned particles: their motion since the last migration (the set's origins).
     pub(crate) owned: ParticleSet,
@@ -318,11 +312,7 @@ impl RankSimulation {
         // The first evaluation's forces on the ghosts miss their contacts beyond the layer: the
         // owners' replace them before the first kick reads them. Every rank takes part in the
         // exchange whatever failed before it, and then all learn of it.
-        let states = ranked.sim.read_set(&ranked.sets.boundary);
-        let sent = ranked
-            .exchange(comm, states.map(|s| (s, ())))
-            .and_then(|(_, ghosts, ())| ranked.sim.write_set(&mut ranked.sets.ghosts, &ghosts));
-        agree(comm, 0, sent)?;
+        ranked.sync_ghosts(comm, 0)?;
         Ok(ranked)
     }
 
@@ -447,16 +437,14 @@ impl RankSimulation {
             let forces = self.sim.continue_split_step(begun, split)?;
             Ok((boundary, forces))
         });
-        let finished = self
-            .exchange(comm, begun)
-            .and_then(|(motion, ghosts, forces)| {
-                self.sim.write_set_forces(&mut self.sets.ghosts, &ghosts)?;
-                self.sim.finish_split_step(forces)?;
-                self.sim.check()?;
-                Ok(motion)
-            });
+        let finished = match self.exchange(comm, begun) {
+            Ok(Some((ghosts, forces))) => self.finish_step(&ghosts, forces).map(Some),
+            other => other.map(|_| None),
+        };
         let motion = agree(comm, step, finished.map_err(|e| self.named_globally(e)))?;
-        let mut largest = [motion.displacement, motion.speed];
+        // A rank failed before the exchange: its error is its own.
+        let motion = motion.ok_or(DistributedError::OtherRankFailed { step })?;
+        let mut largest = [motion.0, motion.1];
         comm.max_f64(&mut largest);
         let [displacement, speed] = largest;
         let limit = 0.5 * self.skin;
@@ -467,13 +455,28 @@ impl RankSimulation {
                 limit,
             });
         }
-        // The next drift moves a particle by about its speed (at the middle of this step) times
-        // dt; twice that, and gravity's gain, is the margin.
+        // The next drift moves a particle by about its speed times dt; twice that, and gravity's
+        // gain, is the margin.
         let dt = self.sim.dt();
         if displacement + 2.0 * (speed + self.gravity * dt) * dt >= limit {
             self.migrate(comm, step)?;
         }
         Ok(())
+    }
+
+    /// The end of a step after the exchange: the ghosts' forces written, the last half kick,
+    /// then the owned particles' motion since the last migration (the largest displacement and
+    /// speed, measured on the device) and the guards.
+    fn finish_step(
+        &mut self,
+        ghosts: &[ParticleForces],
+        forces: AllForces,
+    ) -> Result<(f64, f64), DemError> {
+        self.sim.write_set_forces(&mut self.sets.ghosts, ghosts)?;
+        self.sim.finish_split_step(forces)?;
+        let motion = self.sim.set_motion(&mut self.sets.owned)?;
+        self.sim.check()?;
+        Ok(motion)
     }
 
     /// `error` with the particle it names (a local id) named by its global id.

@@ -210,6 +210,8 @@ impl Simulation {
             steps: 0,
             step_base: 0,
             incomplete: None,
+            split: None,
+            identity: crate::solver::split_step::new_identity(),
             time_origin: (0.0, 0),
             state,
             search,

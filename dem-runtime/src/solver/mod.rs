@@ -88,6 +88,11 @@ pub struct Simulation {
     step_base: u64,
     /// The step that failed part-way, if one did ([`crate::DemError::IncompleteStep`]).
     incomplete: Option<u64>,
+    /// The split step in progress ([`split_step`]), begun and not finished.
+    split: Option<u64>,
+    /// A number no other simulation of this process has: the particle sets and split steps
+    /// made for this one are refused by the others.
+    identity: u64,
     /// The state on the device (and the masses and inertias on the host).
     state: SolverBuffers,
     search: ContactSearch,
@@ -205,8 +210,11 @@ impl Simulation {
     /// the device), grows it and runs the steps from the frozen one again first.
     ///
     /// # Errors
-    /// The overflow's typed error; a storage that cannot grow on the device.
+    /// The overflow's typed error; a storage that cannot grow on the device;
+    /// [`crate::DemError::InvalidInput`] while a split step is in progress (check after
+    /// [`Simulation::finish_split_step`]).
     pub fn check(&mut self) -> Result<()> {
+        self.refuse_during_split("check")?;
         self.settle_frozen_steps()?;
         let checked = self.check_guards();
         if checked.is_err() {

@@ -1,8 +1,10 @@
 //! Sets of particles whose states move between the device and the host by themselves, rows of
 //! compact buffers gathered and scattered on the device: what a run over ranks reads of its
-//! boundary particles and writes to its ghosts after every step, and how far its owned particles
-//! have moved (`dem::distributed`). A step of such a run then moves the set's rows, not every
-//! particle's arrays.
+//! boundary particles and writes to its ghosts in every step (their forces and torques alone:
+//! [`Simulation::read_set_forces`], [`Simulation::write_set_forces`]), and how far its owned
+//! particles have moved (`dem::distributed`). A step of such a run then moves the set's rows,
+//! not every particle's arrays. Sets are tied to the simulation that made them: another refuses
+//! them (their slots could index past its particles).
 
 use crate::cl::buffer::DeviceBuffer;
 use crate::cl::launch::Arg;
@@ -29,6 +31,8 @@ pub struct ParticleForces {
 pub struct ParticleSlots {
     ids: Vec<usize>,
     slots: DeviceBuffer<u32>,
+    /// The identity of the simulation they are slots of.
+    simulation: u64,
 }
 
 impl ParticleSlots {
@@ -135,6 +139,20 @@ impl Simulation {
         Ok(ParticleSlots {
             ids: ids.to_vec(),
             slots: slot_buffer,
+            simulation: self.identity,
+        })
+    }
+
+    /// [`DemError::InvalidInput`] (naming `field`) unless `slots` were made for this simulation
+    /// (another's could index past its particles on the device).
+    pub(crate) fn require_own(&self, field: &str, slots: &ParticleSlots) -> Result<()> {
+        if slots.simulation == self.identity {
+            return Ok(());
+        }
+        Err(DemError::InvalidInput {
+            field: field.into(),
+            value: "made for another simulation".into(),
+            limit: "sets and splits of this simulation (`particle_set`, `force_split`)".into(),
         })
     }
 
@@ -193,8 +211,9 @@ impl Simulation {
     ///
     /// # Errors
     /// [`DemError::ListsOutgrown`] until [`Simulation::check`] after lists outgrew their
-    /// storage; a transfer failure.
+    /// storage; [`DemError::InvalidInput`] for a set of another simulation; a transfer failure.
     pub fn read_set(&self, set: &ParticleSet) -> Result<Vec<ParticleOverwrite>> {
+        self.require_own("set", &set.slots)?;
         self.require_settled()?;
         if set.is_empty() {
             return Ok(Vec::new());
@@ -227,7 +246,8 @@ impl Simulation {
     /// read from a simulation of the same precision are written exactly.
     ///
     /// # Errors
-    /// [`DemError::InvalidInput`] for another number of states; a transfer failure.
+    /// [`DemError::InvalidInput`] for another number of states or a set of another simulation;
+    /// a transfer failure.
     pub fn write_set(&mut self, set: &mut ParticleSet, states: &[ParticleOverwrite]) -> Result<()> {
         if states.len() != set.len() {
             return Err(DemError::InvalidInput {
@@ -236,6 +256,7 @@ impl Simulation {
                 limit: format!("one state for each of the set's {} particles", set.len()).into(),
             });
         }
+        self.require_own("set", &set.slots)?;
         self.require_settled()?;
         if set.is_empty() {
             return Ok(());
@@ -270,6 +291,7 @@ impl Simulation {
     /// # Errors
     /// As [`Simulation::read_set`].
     pub fn read_set_forces(&self, set: &ParticleSet) -> Result<Vec<ParticleForces>> {
+        self.require_own("set", &set.slots)?;
         self.require_settled()?;
         if set.is_empty() {
             return Ok(Vec::new());
@@ -292,7 +314,8 @@ impl Simulation {
     /// stays as it is, bit for bit (gathered into the set's rows on the device first).
     ///
     /// # Errors
-    /// [`DemError::InvalidInput`] for another number of forces; a transfer failure.
+    /// [`DemError::InvalidInput`] for another number of forces or a set of another simulation;
+    /// a transfer failure.
     pub fn write_set_forces(
         &mut self,
         set: &mut ParticleSet,
@@ -305,6 +328,7 @@ impl Simulation {
                 limit: format!("one for each of the set's {} particles", set.len()).into(),
             });
         }
+        self.require_own("set", &set.slots)?;
         self.require_settled()?;
         if set.is_empty() {
             return Ok(());
@@ -335,8 +359,9 @@ impl Simulation {
     /// measured on the device, two numbers read.
     ///
     /// # Errors
-    /// A transfer failure.
+    /// [`DemError::InvalidInput`] for a set of another simulation; a transfer failure.
     pub fn set_motion(&self, set: &mut ParticleSet) -> Result<(f64, f64)> {
+        self.require_own("set", &set.slots)?;
         if set.is_empty() {
             return Ok((0.0, 0.0));
         }
@@ -354,8 +379,9 @@ impl Simulation {
     /// Makes the positions of `set`'s particles now its origins ([`Simulation::set_motion`]).
     ///
     /// # Errors
-    /// A transfer failure.
+    /// [`DemError::InvalidInput`] for a set of another simulation; a transfer failure.
     pub fn mark_set_origins(&self, set: &mut ParticleSet) -> Result<()> {
+        self.require_own("set", &set.slots)?;
         self.select(set)?;
         let rows = set.len().max(1);
         set.positions.copy_to(&self.device, &mut set.origins, rows)

@@ -16,6 +16,7 @@
 //! velocities by the forces written (a run over ranks writes its ghosts' owners' forces there).
 
 use std::mem::swap;
+use std::sync::atomic::{AtomicU64, Ordering};
 
 use crate::error::{DemError, Result};
 use crate::solver::Simulation;
@@ -27,6 +28,14 @@ use crate::solver::particle_set::ParticleSlots;
 pub struct ForceSplit {
     first: ParticleSlots,
     rest: ParticleSlots,
+    /// A number no other split of this process has (its steps' tokens carry it).
+    identity: u64,
+}
+
+/// A number no earlier call in this process returned: the identities of simulations and splits.
+pub(crate) fn new_identity() -> u64 {
+    static NEXT: AtomicU64 = AtomicU64::new(1);
+    NEXT.fetch_add(1, Ordering::Relaxed)
 }
 
 impl ForceSplit {
@@ -46,6 +55,9 @@ impl ForceSplit {
 #[derive(Debug)]
 pub struct FirstForces {
     step: u64,
+    /// The simulation and the split it was begun with.
+    simulation: u64,
+    split: u64,
 }
 
 /// A split step's forces all enqueued ([`Simulation::continue_split_step`]).
@@ -53,6 +65,7 @@ pub struct FirstForces {
 #[derive(Debug)]
 pub struct AllForces {
     step: u64,
+    simulation: u64,
 }
 
 impl Simulation {
@@ -80,6 +93,7 @@ impl Simulation {
         Ok(ForceSplit {
             first: self.particle_slots(&firsts)?,
             rest: self.particle_slots(&rest)?,
+            identity: new_identity(),
         })
     }
 
@@ -88,9 +102,12 @@ impl Simulation {
     /// device: lists that outgrew their storage are grown here.
     ///
     /// # Errors
-    /// [`DemError::IncompleteStep`] after a step that failed part-way; an enqueue or transfer
-    /// failure, or a storage that cannot grow, after which the step is incomplete.
+    /// [`DemError::InvalidInput`] for a split of another simulation or while a split step is in
+    /// progress; [`DemError::IncompleteStep`] after a step that failed part-way; an enqueue or
+    /// transfer failure, or a storage that cannot grow, after which the step is incomplete.
     pub fn begin_split_step(&mut self, split: &ForceSplit) -> Result<FirstForces> {
+        self.require_own("split", &split.first)?;
+        self.refuse_during_split("begin_split_step")?;
         self.require_whole_step()?;
         // A step enqueued before and not yet checked is finished first.
         self.settle_frozen_steps()?;
@@ -110,26 +127,43 @@ impl Simulation {
         let s = &mut self.state;
         swap(&mut s.forces, &mut s.forces_next);
         swap(&mut s.torques, &mut s.torques_next);
-        Ok(FirstForces { step })
+        self.split = Some(step);
+        Ok(FirstForces {
+            step,
+            simulation: self.identity,
+            split: split.identity,
+        })
     }
 
     /// Continues a split step: the forces of `split`'s other particles, the evaluation ended,
     /// submitted to the device without waiting for them.
     ///
     /// # Errors
-    /// [`DemError::InvalidInput`] for a token of a step other than the one in progress; an enqueue
-    /// failure, after which the step is incomplete.
+    /// [`DemError::InvalidInput`] for a token of a step other than the one in progress or a
+    /// split other than the step's; an enqueue failure, after which the step is incomplete.
     pub fn continue_split_step(
         &mut self,
         begun: FirstForces,
         split: &ForceSplit,
     ) -> Result<AllForces> {
-        self.require_step("begun", begun.step)?;
+        self.require_step("begun", begun.step, begun.simulation)?;
+        if begun.split != split.identity {
+            return Err(DemError::InvalidInput {
+                field: "split".into(),
+                value: "not the one the step began with".into(),
+                limit: "the split of `begin_split_step` (its first set's forces are computed)"
+                    .into(),
+            });
+        }
+        self.require_own("split", &split.rest)?;
         self.forces_of(&split.rest, true)?;
         self.end_evaluation(true)?;
         // Submitted now: the device computes them while the host goes on.
         self.device.flush()?;
-        Ok(AllForces { step: begun.step })
+        Ok(AllForces {
+            step: begun.step,
+            simulation: begun.simulation,
+        })
     }
 
     /// Finishes a split step: the last half kick of every particle, the step counted.
@@ -138,27 +172,45 @@ impl Simulation {
     /// [`DemError::InvalidInput`] for a token of a step other than the one in progress; an enqueue
     /// failure, after which the step is incomplete.
     pub fn finish_split_step(&mut self, forces: AllForces) -> Result<()> {
-        self.require_step("forces", forces.step)?;
+        self.require_step("forces", forces.step, forces.simulation)?;
+        self.split = None;
         self.finish_step()?;
         self.incomplete = None;
         Ok(())
     }
 
-    /// [`DemError::InvalidInput`] (naming `field`) unless `step` is the one in progress.
-    fn require_step(&self, field: &str, step: u64) -> Result<()> {
-        if self.incomplete == Some(step) {
+    /// [`DemError::InvalidInput`] (naming `field`) unless `step` of `simulation` is the split
+    /// step in progress.
+    fn require_step(&self, field: &str, step: u64, simulation: u64) -> Result<()> {
+        if simulation == self.identity && self.split == Some(step) {
             return Ok(());
         }
         Err(DemError::InvalidInput {
             field: field.into(),
-            value: format!("step {step}"),
+            value: match simulation == self.identity {
+                true => format!("step {step}"),
+                false => format!("step {step} of another simulation"),
+            },
             limit: format!(
                 "the split step this simulation has in progress ({})",
-                self.incomplete
+                self.split
                     .map_or("none".to_string(), |s| format!("step {s}"))
             )
             .into(),
         })
+    }
+
+    /// [`DemError::InvalidInput`] naming `call` while a split step is in progress: it reads or
+    /// changes what the step's later launches depend on.
+    pub(crate) fn refuse_during_split(&self, call: &str) -> Result<()> {
+        match self.split {
+            None => Ok(()),
+            Some(step) => Err(DemError::InvalidInput {
+                field: call.into(),
+                value: format!("during split step {step}"),
+                limit: "after `finish_split_step`".into(),
+            }),
+        }
     }
 
     /// The forces of `slots`' particles at the current positions. `swapped`: whether the force

@@ -277,8 +277,10 @@ impl Simulation {
         Ok(())
     }
 
-    /// [`DemError::IncompleteStep`] when a step failed part-way.
+    /// [`DemError::IncompleteStep`] when a step failed part-way; [`DemError::InvalidInput`]
+    /// while a split step is in progress.
     pub(crate) fn require_whole_step(&self) -> Result<()> {
+        self.refuse_during_split("step")?;
         match self.incomplete {
             Some(step) => Err(DemError::IncompleteStep { step }),
             None => Ok(()),

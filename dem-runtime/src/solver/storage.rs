@@ -118,6 +118,10 @@ impl Simulation {
     /// [`DemError::ListsOutgrown`] while the run waits for its storage to grow (read from the
     /// device): the state is then that of a step in the middle.
     pub(crate) fn require_settled(&self) -> Result<()> {
+        // A split step settled its lists when it began.
+        if self.split.is_some() {
+            return Ok(());
+        }
         if self.frozen_entries()?.is_some() {
             return Err(DemError::ListsOutgrown {
                 step: self.device_steps()? + 1,
