@@ -496,6 +496,11 @@ fn a_split_step_kicks_with_the_forces_written_before_its_end() {
         other.read_set_forces(&set),
         Err(DemError::InvalidInput { field, .. }) if field == "set"
     ));
+    // A split naming a particle twice is refused, naming it.
+    assert!(matches!(
+        other.force_split(&[3, 9, 3]),
+        Err(DemError::InvalidInput { field, value, .. }) if field == "first" && value == "3"
+    ));
     // And a split other than the step's.
     let another = sim.force_split(&[7, 8]).unwrap();
     assert!(matches!(

@@ -78,18 +78,20 @@ impl Simulation {
         self.check_ids("first", first.iter().copied())?;
         let mut in_first = vec![false; self.n as usize];
         for &id in first {
-            in_first[id] = true;
+            if std::mem::replace(&mut in_first[id], true) {
+                return Err(DemError::InvalidInput {
+                    field: "first".into(),
+                    value: id.to_string(),
+                    limit: "each particle at most once (its forces would be computed twice)".into(),
+                });
+            }
         }
         // Each set in the order of the slots, so that a launch reads the arrays in order.
-        let (mut firsts, rest): (Vec<usize>, Vec<usize>) = self
+        let (firsts, rest): (Vec<usize>, Vec<usize>) = self
             .particle_ids()?
             .into_iter()
             .map(|id| id as usize)
             .partition(|&id| in_first[id]);
-        if firsts.len() < first.len() {
-            // A particle given twice: refused, naming it, as a set refuses it.
-            firsts = first.to_vec();
-        }
         Ok(ForceSplit {
             first: self.particle_slots(&firsts)?,
             rest: self.particle_slots(&rest)?,
