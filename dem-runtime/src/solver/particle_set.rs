@@ -107,7 +107,22 @@ impl Simulation {
     /// renumbers (a `reorder_interval` above 0: the slots would move); an allocation or
     /// transfer failure.
     pub fn particle_slots(&self, ids: &[usize]) -> Result<ParticleSlots> {
-        self.check_ids("ids", ids.iter().copied())?;
+        self.members(
+            "ids",
+            ids,
+            "each particle at most once in a set (its rows would race)",
+        )?;
+        let slot_of = self.slots_by_id()?;
+        self.upload_slots(ids.to_vec(), ids.iter().map(|&id| slot_of[id]).collect())
+    }
+
+    /// Which particles `ids` (`field`) names, each at most once (`once` says why), for slots:
+    /// the ids in range and the simulation one that does not renumber.
+    ///
+    /// # Errors
+    /// [`DemError::InvalidInput`] as for [`Simulation::particle_slots`].
+    pub(crate) fn members(&self, field: &str, ids: &[usize], once: &str) -> Result<Vec<bool>> {
+        self.check_ids(field, ids.iter().copied())?;
         if self.kernels.reorder.is_some() {
             return Err(DemError::InvalidInput {
                 field: "reorder_interval".into(),
@@ -117,27 +132,37 @@ impl Simulation {
                     .into(),
             });
         }
-        let mut seen = vec![false; self.n as usize];
+        let mut member = vec![false; self.n as usize];
         if let Some(&twice) = ids
             .iter()
-            .find(|&&id| std::mem::replace(&mut seen[id], true))
+            .find(|&&id| std::mem::replace(&mut member[id], true))
         {
             return Err(DemError::InvalidInput {
-                field: "ids".into(),
+                field: field.into(),
                 value: twice.to_string(),
-                limit: "each particle at most once in a set (its rows would race)".into(),
+                limit: once.to_string().into(),
             });
         }
+        Ok(member)
+    }
+
+    /// The slots `slots` of particles `ids` (one each), on the device.
+    ///
+    /// # Errors
+    /// An allocation or transfer failure.
+    pub(crate) fn upload_slots(
+        &self,
+        ids: Vec<usize>,
+        mut slots: Vec<u32>,
+    ) -> Result<ParticleSlots> {
         let d = &self.device;
-        let slot_of = self.slots_by_id()?;
         // OpenCL has no empty buffers: one row at least.
         let rows = ids.len().max(1);
-        let mut slots: Vec<u32> = ids.iter().map(|&id| slot_of[id]).collect();
         slots.resize(rows, 0);
         let mut slot_buffer = d.alloc("set_slots", Category::Other, rows)?;
         d.write(&mut slot_buffer, &slots)?;
         Ok(ParticleSlots {
-            ids: ids.to_vec(),
+            ids,
             slots: slot_buffer,
             simulation: self.identity,
         })
@@ -206,6 +231,81 @@ impl Simulation {
         self.launcher.launch(k, &args, set.len() as u64)
     }
 
+    /// Before a read of `set`'s rows: the set is this simulation's and the lists are settled;
+    /// then its particles' states gathered into its rows. False for an empty set (nothing to
+    /// read).
+    fn select_for_read(&self, set: &ParticleSet) -> Result<bool> {
+        self.require_own("set", &set.slots)?;
+        self.require_settled()?;
+        if set.is_empty() {
+            return Ok(false);
+        }
+        self.select(set)?;
+        Ok(true)
+    }
+
+    /// Before a write of `count` rows (`field`, one `each` per particle) to `set`: as many as it
+    /// has particles, the set this simulation's, the lists settled. False for an empty set.
+    fn check_write(
+        &self,
+        set: &ParticleSet,
+        field: &str,
+        each: &str,
+        count: usize,
+    ) -> Result<bool> {
+        if count != set.len() {
+            return Err(DemError::InvalidInput {
+                field: field.into(),
+                value: count.to_string(),
+                limit: format!("{each} for each of the set's {} particles", set.len()).into(),
+            });
+        }
+        self.require_own("set", &set.slots)?;
+        self.require_settled()?;
+        Ok(!set.is_empty())
+    }
+
+    /// The xyz of a set's rows in `rows` (zeros for the rows of rotation without it).
+    fn read_xyz(&self, rows: Option<&Real4Buffer>, count: usize) -> Result<Vec<[f64; 3]>> {
+        Ok(match rows {
+            Some(b) => b
+                .read(&self.device)?
+                .iter()
+                .take(count)
+                .map(|a| [a[0], a[1], a[2]])
+                .collect(),
+            None => vec![[0.0; 3]; count],
+        })
+    }
+
+    /// Writes `f` of each of `items` as the xyz of a set's rows in `rows` (none: rotation's,
+    /// without it).
+    fn write_xyz<T>(
+        &self,
+        rows: Option<&mut Real4Buffer>,
+        items: &[T],
+        f: impl Fn(&T) -> [f64; 3],
+    ) -> Result<()> {
+        let Some(b) = rows else {
+            return Ok(());
+        };
+        let data: Vec<[f64; 4]> = items
+            .iter()
+            .map(|item| {
+                let v = f(item);
+                [v[0], v[1], v[2], 0.0]
+            })
+            .collect();
+        b.write(&self.device, &data)
+    }
+
+    /// The set's rows scattered into its particles' states.
+    fn scatter(&self, set: &ParticleSet) -> Result<()> {
+        let k = &self.kernels.scatter_states;
+        let args = k.args(|name| self.set_arg(set, name))?;
+        self.launcher.launch(k, &args, set.len() as u64)
+    }
+
     /// The states of `set`'s particles, in its order, as [`Simulation::particle_overwrites`]
     /// reads them, moving only their rows from the device.
     ///
@@ -213,30 +313,22 @@ impl Simulation {
     /// [`DemError::ListsOutgrown`] until [`Simulation::check`] after lists outgrew their
     /// storage; [`DemError::InvalidInput`] for a set of another simulation; a transfer failure.
     pub fn read_set(&self, set: &ParticleSet) -> Result<Vec<ParticleOverwrite>> {
-        self.require_own("set", &set.slots)?;
-        self.require_settled()?;
-        if set.is_empty() {
+        if !self.select_for_read(set)? {
             return Ok(Vec::new());
         }
-        self.select(set)?;
-        let d = &self.device;
-        let xyz = |a: &[f64; 4]| [a[0], a[1], a[2]];
-        let read = |b: &Option<Real4Buffer>| b.as_ref().map(|b| b.read(d)).transpose();
-        let (positions, velocities, forces) = (
-            set.positions.read(d)?,
-            set.velocities.read(d)?,
-            set.forces.read(d)?,
-        );
-        let (omegas, torques) = (read(&set.omegas)?, read(&set.torques)?);
-        let row =
-            |rows: &Option<Vec<[f64; 4]>>, k: usize| rows.as_ref().map_or([0.0; 3], |r| xyz(&r[k]));
-        Ok((0..set.len())
+        let n = set.len();
+        let positions = self.read_xyz(Some(&set.positions), n)?;
+        let velocities = self.read_xyz(Some(&set.velocities), n)?;
+        let omegas = self.read_xyz(set.omegas.as_ref(), n)?;
+        let forces = self.read_xyz(Some(&set.forces), n)?;
+        let torques = self.read_xyz(set.torques.as_ref(), n)?;
+        Ok((0..n)
             .map(|k| ParticleOverwrite {
-                position: xyz(&positions[k]),
-                velocity: xyz(&velocities[k]),
-                angular_velocity: row(&omegas, k),
-                force: xyz(&forces[k]),
-                torque: row(&torques, k),
+                position: positions[k],
+                velocity: velocities[k],
+                angular_velocity: omegas[k],
+                force: forces[k],
+                torque: torques[k],
             })
             .collect())
     }
@@ -249,40 +341,15 @@ impl Simulation {
     /// [`DemError::InvalidInput`] for another number of states or a set of another simulation;
     /// a transfer failure.
     pub fn write_set(&mut self, set: &mut ParticleSet, states: &[ParticleOverwrite]) -> Result<()> {
-        if states.len() != set.len() {
-            return Err(DemError::InvalidInput {
-                field: "states".into(),
-                value: states.len().to_string(),
-                limit: format!("one state for each of the set's {} particles", set.len()).into(),
-            });
-        }
-        self.require_own("set", &set.slots)?;
-        self.require_settled()?;
-        if set.is_empty() {
+        if !self.check_write(set, "states", "one state", states.len())? {
             return Ok(());
         }
-        let d = &self.device;
-        let rows = |f: &dyn Fn(&ParticleOverwrite) -> [f64; 3]| -> Vec<[f64; 4]> {
-            states
-                .iter()
-                .map(|s| {
-                    let v = f(s);
-                    [v[0], v[1], v[2], 0.0]
-                })
-                .collect()
-        };
-        set.positions.write(d, &rows(&|s| s.position))?;
-        set.velocities.write(d, &rows(&|s| s.velocity))?;
-        set.forces.write(d, &rows(&|s| s.force))?;
-        if let Some(b) = &mut set.omegas {
-            b.write(d, &rows(&|s| s.angular_velocity))?;
-        }
-        if let Some(b) = &mut set.torques {
-            b.write(d, &rows(&|s| s.torque))?;
-        }
-        let k = &self.kernels.scatter_states;
-        let args = k.args(|name| self.set_arg(set, name))?;
-        self.launcher.launch(k, &args, set.len() as u64)
+        self.write_xyz(Some(&mut set.positions), states, |s| s.position)?;
+        self.write_xyz(Some(&mut set.velocities), states, |s| s.velocity)?;
+        self.write_xyz(Some(&mut set.forces), states, |s| s.force)?;
+        self.write_xyz(set.omegas.as_mut(), states, |s| s.angular_velocity)?;
+        self.write_xyz(set.torques.as_mut(), states, |s| s.torque)?;
+        self.scatter(set)
     }
 
     /// The forces and torques of `set`'s particles, in its order, moving only those two rows
@@ -291,21 +358,15 @@ impl Simulation {
     /// # Errors
     /// As [`Simulation::read_set`].
     pub fn read_set_forces(&self, set: &ParticleSet) -> Result<Vec<ParticleForces>> {
-        self.require_own("set", &set.slots)?;
-        self.require_settled()?;
-        if set.is_empty() {
+        if !self.select_for_read(set)? {
             return Ok(Vec::new());
         }
-        self.select(set)?;
-        let d = &self.device;
-        let forces = set.forces.read(d)?;
-        let torques = set.torques.as_ref().map(|b| b.read(d)).transpose()?;
-        let xyz = |a: &[f64; 4]| [a[0], a[1], a[2]];
-        Ok((0..set.len())
-            .map(|k| ParticleForces {
-                force: xyz(&forces[k]),
-                torque: torques.as_ref().map_or([0.0; 3], |t| xyz(&t[k])),
-            })
+        let forces = self.read_xyz(Some(&set.forces), set.len())?;
+        let torques = self.read_xyz(set.torques.as_ref(), set.len())?;
+        Ok(forces
+            .into_iter()
+            .zip(torques)
+            .map(|(force, torque)| ParticleForces { force, torque })
             .collect())
     }
 
@@ -321,36 +382,13 @@ impl Simulation {
         set: &mut ParticleSet,
         forces: &[ParticleForces],
     ) -> Result<()> {
-        if forces.len() != set.len() {
-            return Err(DemError::InvalidInput {
-                field: "forces".into(),
-                value: forces.len().to_string(),
-                limit: format!("one for each of the set's {} particles", set.len()).into(),
-            });
-        }
-        self.require_own("set", &set.slots)?;
-        self.require_settled()?;
-        if set.is_empty() {
+        if !self.check_write(set, "forces", "one", forces.len())? {
             return Ok(());
         }
         self.select(set)?;
-        let d = &self.device;
-        let rows = |f: &dyn Fn(&ParticleForces) -> [f64; 3]| -> Vec<[f64; 4]> {
-            forces
-                .iter()
-                .map(|s| {
-                    let v = f(s);
-                    [v[0], v[1], v[2], 0.0]
-                })
-                .collect()
-        };
-        set.forces.write(d, &rows(&|s| s.force))?;
-        if let Some(b) = &mut set.torques {
-            b.write(d, &rows(&|s| s.torque))?;
-        }
-        let k = &self.kernels.scatter_states;
-        let args = k.args(|name| self.set_arg(set, name))?;
-        self.launcher.launch(k, &args, set.len() as u64)
+        self.write_xyz(Some(&mut set.forces), forces, |f| f.force)?;
+        self.write_xyz(set.torques.as_mut(), forces, |f| f.torque)?;
+        self.scatter(set)
     }
 
     /// The largest distance of `set`'s particles from their origins (their positions when the

@@ -75,26 +75,25 @@ impl Simulation {
     /// # Errors
     /// As [`Simulation::particle_slots`].
     pub fn force_split(&self, first: &[usize]) -> Result<ForceSplit> {
-        self.check_ids("first", first.iter().copied())?;
-        let mut in_first = vec![false; self.n as usize];
-        for &id in first {
-            if std::mem::replace(&mut in_first[id], true) {
-                return Err(DemError::InvalidInput {
-                    field: "first".into(),
-                    value: id.to_string(),
-                    limit: "each particle at most once (its forces would be computed twice)".into(),
-                });
-            }
-        }
+        let in_first = self.members(
+            "first",
+            first,
+            "each particle at most once (its forces would be computed twice)",
+        )?;
         // Each set in the order of the slots, so that a launch reads the arrays in order.
-        let (firsts, rest): (Vec<usize>, Vec<usize>) = self
-            .particle_ids()?
-            .into_iter()
-            .map(|id| id as usize)
-            .partition(|&id| in_first[id]);
+        let (mut firsts, mut rest) = ((Vec::new(), Vec::new()), (Vec::new(), Vec::new()));
+        for (slot, id) in self.particle_ids()?.into_iter().enumerate() {
+            let (ids, slots) = if in_first[id as usize] {
+                &mut firsts
+            } else {
+                &mut rest
+            };
+            ids.push(id as usize);
+            slots.push(slot as u32);
+        }
         Ok(ForceSplit {
-            first: self.particle_slots(&firsts)?,
-            rest: self.particle_slots(&rest)?,
+            first: self.upload_slots(firsts.0, firsts.1)?,
+            rest: self.upload_slots(rest.0, rest.1)?,
             identity: new_identity(),
         })
     }
@@ -116,7 +115,7 @@ impl Simulation {
         let step = self.steps + 1;
         self.incomplete = Some(step);
         self.launch_integration(&self.kernels.kick_drift)?;
-        self.move_walls(self.dt, self.time + 0.5 * self.dt)?;
+        self.move_walls_in_step()?;
         self.build_lists(true, true)?;
         self.forces_of(&split.first, false)?;
         // The later launches read the lists: they are grown now, and the evaluation run again.

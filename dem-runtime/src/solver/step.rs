@@ -250,7 +250,7 @@ impl Simulation {
     }
 
     /// Moves the wall bodies by `dt` (with a wall motion, at its velocity at `time`).
-    pub(crate) fn move_walls(&self, dt: f64, time: f64) -> Result<()> {
+    fn move_walls(&self, dt: f64, time: f64) -> Result<()> {
         if let (Some(w), Some(k)) = (&self.state.walls, &self.kernels.move_walls) {
             let p = self.precision();
             let args = k.args(|name| match name {
@@ -295,9 +295,14 @@ impl Simulation {
 
     /// A step's wall motion and forces, after its half kick and drift.
     fn enqueue_step_after_drift(&mut self) -> Result<()> {
-        // Velocity at the middle of the step: the offset advances by the midpoint rule.
-        self.move_walls(self.dt, self.time + 0.5 * self.dt)?;
+        self.move_walls_in_step()?;
         self.contacts_and_forces(true)
+    }
+
+    /// A step's wall motion: by dt, at the velocity of the middle of the step (the offset
+    /// advances by the midpoint rule).
+    pub(crate) fn move_walls_in_step(&self) -> Result<()> {
+        self.move_walls(self.dt, self.time + 0.5 * self.dt)
     }
 
     /// Launches an integration kernel over the particles.
