@@ -70,12 +70,24 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
         "igm_s1_contact_search_share_pct",
         "igm_s5_contact_search_share_pct",
     ]);
+    // Every buffer of the largest size of each problem, IGM Morton S1: what the bytes per
+    // particle are made of.
+    let mut buffers = Table::new(&[
+        "problem",
+        "particles",
+        "method",
+        "buffer",
+        "category",
+        "bytes",
+        "bytes_per_particle",
+    ]);
     let global = ctx.device.info().global_mem_bytes;
     let mut curves: Vec<Series> = Vec::new();
     let mut search_curves: Vec<Series> = Vec::new();
     for problem in Problem::ALL {
         let mut per_variant: Vec<Vec<(f64, f64)>> = vec![Vec::new(); variants.len()];
         let mut per_variant_search: Vec<Vec<(f64, f64)>> = vec![Vec::new(); variants.len()];
+        let mut largest_s1: Option<(usize, MemoryReport)> = None;
         for (count, radius) in problem.sizes(ctx.scale) {
             if count > ctx.max_particles {
                 continue;
@@ -99,6 +111,9 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
                 let report = plan.memory.report();
                 let (per_category, per_particle) = plan.bytes_per_particle();
                 let total = report.total_bytes();
+                if variant == Variant::Igm(Hash::Morton, 1) {
+                    largest_s1 = Some((count, report.clone()));
+                }
                 let search = report.category_bytes(Category::ContactSearch);
                 let fits = total < global / 10 * 9;
                 let source = if count <= args.allocate_up_to && fits {
@@ -155,6 +170,19 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
                 ]);
             }
         }
+        if let Some((count, report)) = largest_s1 {
+            for b in &report.buffers {
+                buffers.push(vec![
+                    problem.label().into(),
+                    count.into(),
+                    variants[1].label().into(),
+                    b.name.clone().into(),
+                    b.category.label().into(),
+                    b.bytes.into(),
+                    (b.bytes as f64 / count as f64).into(),
+                ]);
+            }
+        }
         for (k, points) in per_variant_search.into_iter().enumerate() {
             search_curves.push(Series {
                 label: format!("{} {}", problem.label(), variants[k].label()),
@@ -173,6 +201,7 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
     let meta = ctx.meta();
     table.write(&ctx.out, "memory", &meta)?;
     ratios.write(&ctx.out, "memory_ratios", &meta)?;
+    buffers.write(&ctx.out, "memory_buffers", &meta)?;
     Plot {
         title: format!("Device memory of the simulation ({})", precision.name()),
         x_label: "particles".into(),
