@@ -82,8 +82,8 @@ pub use search::plan::SearchPlan;
 pub use search::positions::Positions;
 pub use solver::Simulation;
 pub use solver::options::{
-    DEFAULT_REORDER_INTERVAL, PLANNED_ENTRIES_PER_PARTICLE, PLANNED_WALL_ENTRIES_PER_PARTICLE,
-    SimulationOptions,
+    AdaptiveSkin, DEFAULT_REBUILD_INTERVAL, DEFAULT_REORDER_INTERVAL, PLANNED_ENTRIES_PER_PARTICLE,
+    PLANNED_WALL_ENTRIES_PER_PARTICLE, SimulationOptions,
 };
 pub use solver::overwrite::ParticleOverwrite;
 pub use solver::particle_set::{ParticleForces, ParticleSet, ParticleSlots};

@@ -138,11 +138,13 @@ pub(crate) fn skin_and_reach(
     (skin, 2.0 * max_radius + skin)
 }
 
-/// The local simulations' options over ranks: `options` with the skin fixed and no
-/// renumbering (the speed bound is set once the ranks' simulations exist).
+/// The local simulations' options over ranks: `options` with the skin fixed (no adaptive skin:
+/// the ghost layers' margin is half of it) and no renumbering (the speed bound is set once the
+/// ranks' simulations exist).
 pub(crate) fn local_options(options: &SimulationOptions, skin: f64) -> SimulationOptions {
     let mut local = *options;
     local.search.skin = Some(skin);
+    local.adaptive_skin = None;
     local.reorder_interval = 0;
     local
 }

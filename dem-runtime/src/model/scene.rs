@@ -31,14 +31,22 @@ impl Scene {
     /// # Errors
     /// [`DemError::InvalidInput`] naming the field and the limit.
     pub fn validate(&self) -> Result<()> {
-        self.validated_wall_elements(Some(0.0)).map(drop)
+        self.validated_wall_elements(Some(0.0), None).map(drop)
     }
 
     /// Validates the scene ([`Scene::validate`]) and the skin of its simulation (`None`: the
     /// scene's [`Scene::default_skin`]), and lays its walls out for the device (which validates
     /// them; mesh triangles are registered in the cells within the largest radius plus the
     /// skin): what a simulation plan needs, computed once. Returns the skin too.
-    pub(crate) fn validated_wall_elements(&self, skin: Option<f64>) -> Result<(WallElements, f64)> {
+    ///
+    /// `max_skin`: an adaptive skin's largest ([`crate::AdaptiveSkin::max_skin`]), which must
+    /// be at least the skin, itself above 0; the walls are laid out for it. Returns the skin
+    /// and the largest skin (the skin without `max_skin`).
+    pub(crate) fn validated_wall_elements(
+        &self,
+        skin: Option<f64>,
+        max_skin: Option<f64>,
+    ) -> Result<(WallElements, f64, f64)> {
         self.check_materials_and_particles()?;
         let skin = skin.unwrap_or_else(|| self.default_skin());
         let least = MIN_SKIN_OVER_RADIUS * self.min_radius();
@@ -54,12 +62,27 @@ impl Scene {
                 .into(),
             });
         }
+        let largest = match max_skin {
+            None => skin,
+            Some(max) if skin > 0.0 && max.is_finite() && max >= skin => max,
+            Some(max) => {
+                return Err(DemError::InvalidInput {
+                    field: "adaptive_skin.max_skin".into(),
+                    value: max.to_string(),
+                    limit: if skin > 0.0 {
+                        format!("must be finite and at least the starting skin, {skin:e} m").into()
+                    } else {
+                        "an adaptive skin needs a starting skin above 0 (search.skin is 0)".into()
+                    },
+                });
+            }
+        };
         let elements = wall_elements(
             &self.walls,
             self.wall_materials.len(),
-            self.max_radius() + skin,
+            self.max_radius() + largest,
         )?;
-        Ok((elements, skin))
+        Ok((elements, skin, largest))
     }
 
     /// The skin a simulation of this scene keeps by default: 0.2 × the smallest radius (a tenth

@@ -57,6 +57,9 @@ pub struct ContactSearch {
     reset_pending: Cell<bool>,
     /// The solver's speed bound, for the message of a raised speed guard.
     speed_bound: f64,
+    /// The skin the kernels list pairs within: the plan's, or less (an adaptive skin's current
+    /// one; the plan's cells fit its own).
+    skin: f64,
     launcher: Launcher,
     times: KernelTimes,
 }
@@ -156,6 +159,7 @@ impl ContactSearch {
                 precision,
             )?,
             launcher: Launcher::new(device, spec.work_group_size),
+            skin: plan.skin,
             plan,
             n,
             method,
@@ -235,7 +239,7 @@ impl ContactSearch {
                 .into(),
             });
         }
-        let skin = self.plan.skin;
+        let skin = self.skin;
         if 2.0 * positions.max_radius() + skin > self.plan.cell_size {
             return Err(DemError::InvalidInput {
                 field: "largest particle diameter plus the skin".into(),
@@ -310,6 +314,12 @@ impl ContactSearch {
     /// Sets the speed bound the solver's guard uses, for its error message.
     pub(crate) fn set_speed_bound(&mut self, bound: f64) {
         self.speed_bound = bound;
+    }
+
+    /// Lists the pairs within `skin` from the next search on: at most the plan's skin, which
+    /// the cells fit (an adaptive skin's current one; the caller keeps it in range).
+    pub(crate) fn set_skin(&mut self, skin: f64) {
+        self.skin = skin.min(self.plan.skin);
     }
 
     /// The contact lists the last search wrote.

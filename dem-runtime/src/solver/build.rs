@@ -152,7 +152,9 @@ impl Simulation {
             format!("a simulation of {n} particles (its upload and checkpoints)")
         })?;
         let positions = plan.allocate_positions(device, scene)?;
-        let search = ContactSearch::from_plan(device, plan.search.clone(), &positions)?;
+        let mut search = ContactSearch::from_plan(device, plan.search.clone(), &positions)?;
+        // The search's cells fit an adaptive skin's largest; the lists start with the skin.
+        search.set_skin(skin);
         let state = plan.allocate(device, scene, positions)?;
         // The solver program reads the physics and the capacities, not the search method.
         let solver_spec = spec.solver();
@@ -204,6 +206,9 @@ impl Simulation {
             n: scene.particles.len() as u32,
             dt: options.dt,
             skin,
+            adaptive_skin: options
+                .adaptive_skin
+                .map(|rule| crate::solver::skin::SkinAdaptation::new(rule, skin, 0)),
             max_overlap: options.max_overlap,
             max_speed: f64::INFINITY,
             time: 0.0,

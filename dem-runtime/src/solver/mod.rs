@@ -19,6 +19,7 @@ pub(crate) mod readback;
 pub(crate) mod renumber;
 pub(crate) mod reorder;
 pub(crate) mod restore;
+pub(crate) mod skin;
 pub(crate) mod split_step;
 pub(crate) mod springs;
 pub(crate) mod step;
@@ -77,8 +78,11 @@ pub struct Simulation {
     spec: Spec,
     n: u32,
     dt: f64,
-    /// The skin of the contact lists (m; 0: rebuilt every step).
+    /// The skin of the contact lists (m; 0: rebuilt every step): the current one of an
+    /// adaptive skin.
     skin: f64,
+    /// An adaptive skin's rule and window ([`options::AdaptiveSkin`]).
+    adaptive_skin: Option<skin::SkinAdaptation>,
     max_overlap: f64,
     /// The speed guard's bound (m/s).
     max_speed: f64,
@@ -224,7 +228,8 @@ impl Simulation {
             word[crate::search::plan::rebuild_word::DUE] = 1;
             self.device.write(&mut self.state.skin_state, &word)?;
         }
-        checked
+        checked?;
+        self.adapt_skin()
     }
 
     /// The skin lists' totals of their last rebuild: list entries (pairs within the skin, both

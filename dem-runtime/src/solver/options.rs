@@ -26,6 +26,69 @@ pub const PLANNED_WALL_ENTRIES_PER_PARTICLE: f64 = 1.0;
 /// moves its grains a few diameters.
 pub const DEFAULT_REORDER_INTERVAL: u64 = 1000;
 
+/// Steps between rebuilds an adaptive skin aims for by default
+/// ([`AdaptiveSkin::target_interval`]): a rebuild (contact search and spring remap) costs about
+/// as much as three steps of forces on an H100 at the paper's sizes (docs/benchmarks.md), so at
+/// ten steps between rebuilds they take a quarter of the time or less.
+pub const DEFAULT_REBUILD_INTERVAL: u32 = 10;
+
+/// A skin that follows the flow ([`SimulationOptions::adaptive_skin`]). A fast flow rebuilds
+/// its lists every step or two with the default skin; this widens the skin (up to
+/// [`AdaptiveSkin::max_skin`]) until the lists stand for about
+/// [`AdaptiveSkin::target_interval`] steps, and narrows it again (down to the starting skin,
+/// `search.skin` or the scene's default) when they stand much longer.
+///
+/// The skin is reconsidered at every [`Simulation::check`] (the end of every
+/// [`Simulation::run`]) once `4 × target_interval` steps have passed since it was last
+/// reconsidered, from the rebuilds counted since then: with `s` steps and `r` rebuilds, the interval `s / r`
+/// below half the target widens the skin by `target / interval` (at most fourfold), beyond four
+/// times the target narrows it by that ratio (at most by half). A changed skin takes effect at
+/// once: the next step rebuilds the lists with it.
+///
+/// The forces do not depend on which pairs beyond contact a list holds (each particle sums its
+/// touching pairs in slot order; a listed pair apart carries no force and keeps no spring), so a
+/// run with an adaptive skin is the run with a fixed one, bit for bit; only the rebuilds, the
+/// listed pairs and the list storage differ. The largest skin sizes the contact search's cells
+/// (the largest diameter plus it) and the wall elements' reach, so every rebuild tests more
+/// candidates than with the starting skin alone.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AdaptiveSkin {
+    /// The largest skin, m: at least the starting skin.
+    pub max_skin: f64,
+    /// The steps between rebuilds aimed for (at least 1; default
+    /// [`DEFAULT_REBUILD_INTERVAL`]).
+    pub target_interval: u32,
+}
+
+impl AdaptiveSkin {
+    /// A skin of at most `max_skin` m aiming for [`DEFAULT_REBUILD_INTERVAL`] steps between
+    /// rebuilds.
+    pub fn up_to(max_skin: f64) -> AdaptiveSkin {
+        AdaptiveSkin {
+            max_skin,
+            target_interval: DEFAULT_REBUILD_INTERVAL,
+        }
+    }
+
+    /// The skin for the next window after a window of `steps` steps with `rebuilds` rebuilds
+    /// at `skin`, kept between `min_skin` and the largest (see [`AdaptiveSkin`]): `None` while
+    /// the window is shorter than `4 × target_interval` steps, else the skin, changed or not.
+    pub fn next_skin(&self, skin: f64, min_skin: f64, steps: u64, rebuilds: u64) -> Option<f64> {
+        let target = f64::from(self.target_interval.max(1));
+        if (steps as f64) < 4.0 * target {
+            return None;
+        }
+        let interval = steps as f64 / rebuilds.max(1) as f64;
+        Some(if interval < 0.5 * target {
+            (skin * (target / interval).min(4.0)).min(self.max_skin)
+        } else if interval > 4.0 * target {
+            (skin * (target / interval).max(0.5)).max(min_skin)
+        } else {
+            skin
+        })
+    }
+}
+
 /// How a simulation is built, besides its scene.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SimulationOptions {
@@ -86,6 +149,10 @@ pub struct SimulationOptions {
     /// The ids users see stay those of the scene; sums over a particle's contacts run in the
     /// order of the slots, so runs with different intervals agree to rounding, not bit for bit.
     pub reorder_interval: u64,
+    /// A skin that follows the flow, widened where the lists are rebuilt every few steps
+    /// ([`AdaptiveSkin`]); `None` (the default): the skin stays `search.skin` (or the scene's
+    /// default). Needs a skin above 0. Runs over ranks keep a fixed skin.
+    pub adaptive_skin: Option<AdaptiveSkin>,
 }
 
 impl SimulationOptions {
@@ -108,6 +175,7 @@ impl SimulationOptions {
             list_entries_per_particle: PLANNED_ENTRIES_PER_PARTICLE,
             wall_entries_per_particle: PLANNED_WALL_ENTRIES_PER_PARTICLE,
             reorder_interval: DEFAULT_REORDER_INTERVAL,
+            adaptive_skin: None,
         }
     }
 }
@@ -154,6 +222,15 @@ impl SimulationOptions {
                 });
             }
         }
+        if let Some(a) = options.adaptive_skin
+            && a.target_interval == 0
+        {
+            return Err(DemError::InvalidInput {
+                field: "adaptive_skin.target_interval".into(),
+                value: "0".into(),
+                limit: "must be at least 1 step".into(),
+            });
+        }
         if !(options.dt > 0.0 && options.dt.is_finite()) {
             return Err(DemError::InvalidInput {
                 field: "dt".into(),
@@ -175,5 +252,31 @@ pub(crate) fn default_speed_bound(
         Some(bound) => bound,
         None if options.body_force.is_some() || options.wall_motion.is_some() => f64::INFINITY,
         None => scene_bound(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::AdaptiveSkin;
+
+    #[test]
+    fn an_adaptive_skin_follows_the_rebuild_interval() {
+        let rule = AdaptiveSkin {
+            max_skin: 8.0,
+            target_interval: 10,
+        };
+        // Too short a window: no decision.
+        assert_eq!(rule.next_skin(1.0, 1.0, 39, 20), None);
+        // A rebuild every 4 steps: 2.5 times wider.
+        assert_eq!(rule.next_skin(1.0, 1.0, 40, 10), Some(2.5));
+        // Every step: at most fourfold, and never past the largest skin.
+        assert_eq!(rule.next_skin(1.0, 1.0, 40, 40), Some(4.0));
+        assert_eq!(rule.next_skin(4.0, 1.0, 40, 40), Some(8.0));
+        // Within half to four times the target: unchanged.
+        assert_eq!(rule.next_skin(2.0, 1.0, 60, 12), Some(2.0));
+        assert_eq!(rule.next_skin(2.0, 1.0, 400, 10), Some(2.0));
+        // Far longer (or no rebuild at all): narrowed, at most by half, not below the start.
+        assert_eq!(rule.next_skin(4.0, 1.0, 500, 10), Some(2.0));
+        assert_eq!(rule.next_skin(1.5, 1.0, 500, 0), Some(1.0));
     }
 }

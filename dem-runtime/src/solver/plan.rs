@@ -195,7 +195,10 @@ impl SimulationPlan {
         precision: impl FnOnce() -> Result<()>,
         time_step: impl FnOnce() -> Result<()>,
     ) -> Result<SimulationPlan> {
-        let (elements, skin) = scene.validated_wall_elements(options.search.skin)?;
+        let (elements, skin, max_skin) = scene.validated_wall_elements(
+            options.search.skin,
+            options.adaptive_skin.map(|a| a.max_skin),
+        )?;
         precision()?;
         options.check_limits()?;
         time_step()?;
@@ -208,8 +211,9 @@ impl SimulationPlan {
             });
         }
         let n = particles as u64;
+        // The search's cells fit the largest skin; its kernels take the current one.
         let search_options = SearchOptions {
-            skin: Some(skin),
+            skin: Some(max_skin),
             ..options.search
         };
         let mut search = SearchPlan::new(&search_options, particles, scene.max_radius())?;

@@ -328,6 +328,11 @@ impl Simulation {
             sim.check_guards()?;
         }
         sim.steps = checkpoint.steps;
+        if let Some(a) = &mut sim.adaptive_skin {
+            // The restored run's window begins here (the device counts rebuilds from the
+            // restore's).
+            a.begin_window(checkpoint.steps);
+        }
         // With the checkpoint's step the time stays the step count's (`steps · dt`, as in the run
         // that wrote it, to the last bit: a run restored at every migration keeps its times);
         // with another, it counts on from the restored time.
