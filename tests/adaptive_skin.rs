@@ -14,7 +14,7 @@ use dem::runtime::{
 /// 343 spheres of radius 4.5 to 5.5 mm in a 9 cm box with walls, moving at up to 1.5 m/s in
 /// random directions (0.1 mm per step of 70 µs against the default skin's trigger of 0.44 mm).
 fn cloud() -> Scene {
-    common::colliding_cloud(&mut Rng::new(0xAD_A9_71FE), 7, 0.09)
+    common::colliding_cloud(&mut Rng::new(0xADA9_71FE), 7, 0.09)
 }
 
 fn options(precision: Precision, adaptive: Option<AdaptiveSkin>) -> SimulationOptions {
