@@ -18,8 +18,18 @@ fn cloud() -> Scene {
 }
 
 fn options(precision: Precision, adaptive: Option<AdaptiveSkin>) -> SimulationOptions {
-    let search = SearchOptions::igm(HashFunction::Morton, TableSize::S2).with_precision(precision);
-    let mut options = SimulationOptions::new(search, 7e-5);
+    let search = SearchOptions::igm(HashFunction::Morton, TableSize::S2);
+    options_with(search, precision, adaptive)
+}
+
+fn options_with(
+    search: SearchOptions,
+    precision: Precision,
+    adaptive: Option<AdaptiveSkin>,
+) -> SimulationOptions {
+    let mut options = SimulationOptions::new(search.with_precision(precision), 7e-5);
+    // A renumbering into cell order every 100 steps: in the same order with either skin.
+    options.reorder_interval = 100;
     options.time_step_policy = TimeStepPolicy::Warn;
     options.adaptive_skin = adaptive;
     options
@@ -35,9 +45,16 @@ fn an_adaptive_skin_widens_in_a_fast_flow_and_changes_nothing() {
     let device = Device::from_env().expect("an OpenCL device (PoCL in CI)");
     let scene = cloud();
     let start = scene.default_skin();
-    for precision in [Precision::F64, Precision::Mixed] {
-        let mut fixed = Simulation::new(&device, &scene, &options(precision, None)).unwrap();
-        let adaptive_options = options(precision, Some(up_to_four_times(&scene)));
+    let igm = SearchOptions::igm(HashFunction::Morton, TableSize::S2);
+    let ugm = SearchOptions::ugm([0.0; 3], [0.09; 3]);
+    for (search, precision) in [
+        (igm, Precision::F64),
+        (igm, Precision::Mixed),
+        (ugm, Precision::F64),
+    ] {
+        let fixed_options = options_with(search, precision, None);
+        let mut fixed = Simulation::new(&device, &scene, &fixed_options).unwrap();
+        let adaptive_options = options_with(search, precision, Some(up_to_four_times(&scene)));
         let mut adaptive = Simulation::new(&device, &scene, &adaptive_options).unwrap();
         let mut widest: f64 = 0.0;
         let mut halfway = (0, 0);
@@ -143,12 +160,10 @@ fn an_adaptive_skin_narrows_again_when_the_flow_slows_down() {
     let device = Device::from_env().expect("an OpenCL device (PoCL in CI)");
     let scene = drifting_lattice();
     let start = scene.default_skin();
-    let mut sim = Simulation::new(
-        &device,
-        &scene,
-        &options(Precision::F64, Some(up_to_four_times(&scene))),
-    )
-    .unwrap();
+    let mut options = options(Precision::F64, Some(up_to_four_times(&scene)));
+    // No renumbering (each rebuilds the lists).
+    options.reorder_interval = 0;
+    let mut sim = Simulation::new(&device, &scene, &options).unwrap();
     // The default skin's trigger (0.49 mm) passes every 3 steps: widened at the first check.
     sim.run(50).unwrap();
     let wide = sim.skin();

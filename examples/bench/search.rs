@@ -12,7 +12,8 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use clap::ValueEnum;
 use dem::runtime::{
-    Checkpoint, ContactSearch, KernelTimes, Positions, Precision, Simulation, SimulationPlan,
+    AdaptiveSkin, Checkpoint, ContactSearch, KernelTimes, Positions, Precision, Simulation,
+    SimulationPlan,
 };
 
 use crate::Bench;
@@ -324,6 +325,11 @@ pub struct ScalingArgs {
     /// search per step, as before skin lists).
     #[arg(long)]
     skin_over_radius: Option<f64>,
+    /// An adaptive skin up to this fraction of the smallest radius (`AdaptiveSkin`, aiming for
+    /// 10 steps between rebuilds): the warm-up then runs in windows of 40 steps (at least 4 of
+    /// them) so that the skin settles before the timed steps, which keep it.
+    #[arg(long)]
+    max_skin_over_radius: Option<f64>,
     /// Particle order of the timed state: `as-run` keeps the ids the run (or the lattice) left;
     /// `morton` renumbers the particles along the Morton curve of cells one largest diameter
     /// wide, `shuffled` at random (seed 1). A renumbered state is built afresh from its
@@ -497,6 +503,9 @@ pub fn run_scaling(ctx: &Bench, args: &ScalingArgs) -> Result<()> {
                 if let Some(f) = args.skin_over_radius {
                     options.search.skin = Some(f * scene.min_radius());
                 }
+                if let Some(f) = args.max_skin_over_radius {
+                    options.adaptive_skin = Some(AdaptiveSkin::up_to(f * scene.min_radius()));
+                }
                 // With --renumber, buffers for the renumbering but no step of the schedule
                 // (the step count never reaches a multiple of u64::MAX).
                 options.reorder_interval = if args.renumber { u64::MAX } else { 0 };
@@ -556,7 +565,18 @@ pub fn run_scaling(ctx: &Bench, args: &ScalingArgs) -> Result<()> {
                 if args.renumber {
                     sim.renumber()?;
                 }
-                sim.run(args.warmup)?;
+                match options.adaptive_skin {
+                    // Windows of the adaptive skin's decisions (4 × its target interval).
+                    Some(a) => {
+                        let window = 4 * u64::from(a.target_interval);
+                        for _ in 0..args.warmup.div_ceil(window).max(4) {
+                            sim.run(window)?;
+                        }
+                    }
+                    None => sim.run(args.warmup)?,
+                }
+                // The timed steps' skin (one run: reconsidered only at its end).
+                let skin = sim.skin();
                 let rebuilds_before = sim.rebuilds()?; // a read: the queue is done
                 let t0 = Instant::now();
                 sim.run(args.steps)?; // ends with a guard check: a read, so the queue is done
@@ -621,7 +641,7 @@ pub fn run_scaling(ctx: &Bench, args: &ScalingArgs) -> Result<()> {
                     (counts.particle_entries as f64 / count as f64).into(),
                     (counts.wall_contacts as f64 / count as f64).into(),
                     (counts.listed_entries as f64 / count as f64).into(),
-                    sim.skin().into(),
+                    skin.into(),
                     (1000.0 * rebuilds as f64 / args.steps as f64).into(),
                     state.clone().into(),
                     order.into(),

@@ -60,6 +60,8 @@ pub struct ContactSearch {
     /// The skin the kernels list pairs within: the plan's, or less (an adaptive skin's current
     /// one; the plan's cells fit its own).
     skin: f64,
+    /// The cell edge in use: the plan's, or the narrower skin's ([`SearchPlan::cell_size_for`]).
+    cell_size: f64,
     launcher: Launcher,
     times: KernelTimes,
 }
@@ -160,6 +162,7 @@ impl ContactSearch {
             )?,
             launcher: Launcher::new(device, spec.work_group_size),
             skin: plan.skin,
+            cell_size: plan.cell_size,
             plan,
             n,
             method,
@@ -178,7 +181,7 @@ impl ContactSearch {
 
     /// Cell edge in use.
     pub fn cell_size(&self) -> f64 {
-        self.plan.cell_size
+        self.cell_size
     }
 
     /// The buffers of this search (the positions included), as a report.
@@ -240,11 +243,11 @@ impl ContactSearch {
             });
         }
         let skin = self.skin;
-        if 2.0 * positions.max_radius() + skin > self.plan.cell_size {
+        if 2.0 * positions.max_radius() + skin > self.cell_size {
             return Err(DemError::InvalidInput {
                 field: "largest particle diameter plus the skin".into(),
                 value: (2.0 * positions.max_radius() + skin).to_string(),
-                limit: format!("must not exceed the cell size {}", self.plan.cell_size).into(),
+                limit: format!("must not exceed the cell size {}", self.cell_size).into(),
             });
         }
         let l = &self.launcher;
@@ -259,7 +262,7 @@ impl ContactSearch {
         let input = SearchInputs {
             positions: positions.arg(),
             n: self.n,
-            cell_size: Arg::real(spec.precision.position(), self.plan.cell_size),
+            cell_size: Arg::real(spec.precision.position(), self.cell_size),
             skin: Arg::real(spec.precision.position(), skin),
             rebuild: Arg::buf(rebuild.unwrap_or(&self.always)),
         };
@@ -317,9 +320,11 @@ impl ContactSearch {
     }
 
     /// Lists the pairs within `skin` from the next search on: at most the plan's skin, which
-    /// the cells fit (an adaptive skin's current one; the caller keeps it in range).
+    /// the cells fit (an adaptive skin's current one), in cells of the edge for it where they
+    /// may follow it (IGM with the default edge).
     pub(crate) fn set_skin(&mut self, skin: f64) {
         self.skin = skin.min(self.plan.skin);
+        self.cell_size = self.plan.cell_size_for(self.skin);
     }
 
     /// The contact lists the last search wrote.

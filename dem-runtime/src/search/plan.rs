@@ -39,6 +39,12 @@ pub struct SearchPlan {
     /// Buffers the search allocates (positions included).
     pub memory: MemoryPlan,
     pub(crate) ugm: Option<UgmGrid>,
+    /// The largest radius planned for.
+    pub(crate) max_radius: f64,
+    /// Whether the options set the cell edge.
+    pub(crate) cell_set: bool,
+    /// Whether the cells may follow a narrower skin than the plan's ([`SearchPlan::cell_size_for`]).
+    pub(crate) cell_follows_skin: bool,
 }
 
 /// The rebuild word of a contact search run on its own (held at [`REBUILD_START`]: every run
@@ -76,15 +82,9 @@ impl SearchPlan {
             });
         }
         let reach = 2.0 * max_radius + skin;
-        // With a skin, the device's reach `r_i + r_j + skin` is rounded in its precision: the
-        // default edge keeps a relative margin of 2^-20 above it, so that every pair within reach
-        // is still at most one cell apart.
-        let default_cell = if skin > 0.0 {
-            reach * (1.0 + f64::powi(2.0, -20))
-        } else {
-            reach
-        };
-        let cell_size = options.cell_size.unwrap_or(default_cell);
+        let cell_size = options
+            .cell_size
+            .unwrap_or(default_cell_size(max_radius, skin));
         if !(cell_size.is_finite() && cell_size > 0.0 && cell_size >= reach) {
             return Err(DemError::InvalidInput {
                 field: "cell_size".into(),
@@ -197,6 +197,10 @@ impl SearchPlan {
         memory.add("guards", Category::Other, GUARD_WORDS as u64, 4);
         // The rebuild word of a search run on its own: always 1 (a simulation passes its own).
         memory.add(SEARCH_REBUILD_BUFFER, Category::Other, REBUILD_WORDS, 4);
+        // IGM's cells are a kernel argument alone: with the default edge they can follow a
+        // narrower skin (UGM's grid is sized by its edge).
+        let cell_set = options.cell_size.is_some();
+        let cell_follows_skin = !cell_set && ugm.is_none();
         Ok(SearchPlan {
             spec,
             cell_size,
@@ -204,7 +208,45 @@ impl SearchPlan {
             skin,
             memory,
             ugm,
+            max_radius,
+            cell_set,
+            cell_follows_skin,
         })
+    }
+
+    /// The cell edge for lists within `skin` (at most the plan's): the default edge for it
+    /// where the cells may follow the skin (IGM without a set `cell_size`), else the plan's.
+    pub(crate) fn cell_size_for(&self, skin: f64) -> f64 {
+        if self.cell_follows_skin {
+            default_cell_size(self.max_radius, skin.min(self.skin))
+        } else {
+            self.cell_size
+        }
+    }
+}
+
+impl SearchPlan {
+    /// The edge of the cells a renumbering orders the particles by: the search's with a skin
+    /// of `skin` (the set edge, or the default for `skin`), whatever the plan's skin, so that
+    /// an adaptive skin's run renumbers as the run with its starting skin does.
+    pub(crate) fn order_cell_size(&self, skin: f64) -> f64 {
+        if self.cell_set {
+            self.cell_size
+        } else {
+            default_cell_size(self.max_radius, skin)
+        }
+    }
+}
+
+/// The default cell edge: the largest diameter plus the skin. With a skin, the device's reach
+/// `r_i + r_j + skin` is rounded in its precision: the edge keeps a relative margin of 2^-20
+/// above it, so that every pair within reach is still at most one cell apart.
+pub(crate) fn default_cell_size(max_radius: f64, skin: f64) -> f64 {
+    let reach = 2.0 * max_radius + skin;
+    if skin > 0.0 {
+        reach * (1.0 + f64::powi(2.0, -20))
+    } else {
+        reach
     }
 }
 

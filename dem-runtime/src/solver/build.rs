@@ -209,6 +209,7 @@ impl Simulation {
             adaptive_skin: options
                 .adaptive_skin
                 .map(|rule| crate::solver::skin::SkinAdaptation::new(rule, skin, 0)),
+            order_cell: plan.search.order_cell_size(skin),
             max_overlap: options.max_overlap,
             max_speed: f64::INFINITY,
             time: 0.0,

@@ -83,6 +83,8 @@ pub struct Simulation {
     skin: f64,
     /// An adaptive skin's rule and window ([`options::AdaptiveSkin`]).
     adaptive_skin: Option<skin::SkinAdaptation>,
+    /// The cell edge of the renumbering's order: the search's for the starting skin.
+    order_cell: f64,
     max_overlap: f64,
     /// The speed guard's bound (m/s).
     max_speed: f64,

@@ -87,7 +87,7 @@ impl Simulation {
                 "reorder" => Arg::buf(&r.order),
                 "reorder_bounds" => Arg::buf(&r.bounds),
                 "n_sorted" => Arg::U32(sorted as u32),
-                "order_cell" => Arg::real(self.precision().position(), self.search.cell_size()),
+                "order_cell" => Arg::real(self.precision().position(), self.order_cell),
                 _ => return self.solver_arg(name, true),
             })
         };

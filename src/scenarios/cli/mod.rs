@@ -144,6 +144,13 @@ pub struct RunArgs {
     /// progress bar shows the rebuilds per 1000 steps); the results are the same bit for bit.
     #[arg(long, allow_hyphen_values = true)]
     pub skin_over_radius: Option<f64>,
+    /// Let the skin follow the flow, up to this fraction of the smallest radius (from the skin's
+    /// fraction to 10; `AdaptiveSkin`): widened while the lists are rebuilt every few steps,
+    /// aiming for 10 steps between rebuilds, and narrowed again, down to the skin, when they
+    /// stand much longer. The results are the same bit for bit; the contact search's cells fit
+    /// the largest skin. Runs over ranks keep the skin fixed.
+    #[arg(long, allow_hyphen_values = true)]
+    pub max_skin_over_radius: Option<f64>,
     /// Steps between renumberings of the particles into cell order on the device (spatial
     /// order, for coalesced memory access on a GPU; default 1000, `DEFAULT_REORDER_INTERVAL`);
     /// 0 never. Output keeps the scene's particle ids; the results agree to rounding.

@@ -6,8 +6,8 @@
 use std::path::Path;
 
 use dem_runtime::{
-    Checkpoint, DemError, HostMemory, Particle, Result, Scene, SimulationOptions, SimulationPlan,
-    TimeStepReport, Wall,
+    AdaptiveSkin, Checkpoint, DemError, HostMemory, Particle, Result, Scene, SimulationOptions,
+    SimulationPlan, TimeStepReport, Wall,
 };
 
 use super::RunArgs;
@@ -260,6 +260,25 @@ impl RunArgs {
                     dem_runtime::MIN_SKIN_OVER_RADIUS
                 ),
             ));
+        }
+        if let Some(f) = self.max_skin_over_radius {
+            let skin = self
+                .skin_over_radius
+                .unwrap_or(dem_runtime::DEFAULT_SKIN_OVER_RADIUS);
+            if !(skin > 0.0 && (skin..=MAX_SKIN_OVER_RADIUS).contains(&f)) {
+                return Err(invalid(
+                    "--max-skin-over-radius",
+                    num(f),
+                    if skin > 0.0 {
+                        format!(
+                            "must be from the skin's fraction, {}, to {MAX_SKIN_OVER_RADIUS}",
+                            num(skin)
+                        )
+                    } else {
+                        "needs a skin above 0 (--skin-over-radius is 0)".to_string()
+                    },
+                ));
+            }
         }
         if !(self.output_interval > 0.0 && self.output_interval.is_finite()) {
             return Err(invalid(
@@ -514,6 +533,9 @@ pub(crate) fn plan(host: &HostMemory, req: Request<'_>) -> Result<Prepared> {
     options.impact_speed = Some(scenario.impact_speed());
     if let Some(interval) = r.reorder_interval {
         options.reorder_interval = interval;
+    }
+    if let Some(f) = r.max_skin_over_radius {
+        options.adaptive_skin = Some(AdaptiveSkin::up_to(f * scene.min_radius()));
     }
     if let Some(c) = checkpoint {
         options.search.contact_capacity = c.contact_capacity;
