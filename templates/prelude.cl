@@ -20,6 +20,28 @@ typedef {{ prelude.pos }}4 pos4;
 #define dem_to_pos3(v) convert_{{ prelude.pos }}3(v)
 #define dem_rel(b, a) dem_to_real3((b) - (a))
 
+// The overlap of two spheres that touch (dem_within with a skin of 0), r_a + r_b - |b - a|, with
+// `dist` = |b - a| in the arithmetic's precision. {% if prelude.mixed %}In mixed mode it is formed as
+// (R^2 - |b - a|^2) / (R + dist), R = r_a + r_b, the gap of the squares in double: its error is a
+// few ulp of the overlap, where R - dist carries a few ulp of R, and f32's sqrt need not even be
+// correctly rounded (NVIDIA's is not by default). That error, at the grazing contacts of a block
+// of grains, biased the 4.24 M avalanche in mixed precision on NVIDIA (deeper overlaps, more
+// energy; docs/benchmarks.md, session 16). Symmetric in a and b to the last bit, as the pair's
+// two evaluations need.
+inline real dem_overlap(const pos4 a, const pos4 b, const real dist) {
+    const pos dx = b.x - a.x;
+    const pos dy = b.y - a.y;
+    const pos dz = b.z - a.z;
+    const pos reach = a.w + b.w;
+    const pos gap2 = reach * reach - (dx * dx + dy * dy + dz * dz);
+    return (real)gap2 / ((real)reach + dist);
+}{% else %}In f64 and f32, R - dist with R = r_a + r_b: the
+// positions are in the arithmetic's precision, and the gap of the squares would carry its
+// rounding as R - dist does (in f32 a packed bed crept with it).
+inline real dem_overlap(const pos4 a, const pos4 b, const real dist) {
+    return (a.w + b.w) - dist;
+}{% endif %}
+
 #define DEM_WG {{ prelude.wg }}
 #define DEM_CONTACT_CAPACITY {{ prelude.contact_capacity }}u
 

@@ -245,6 +245,12 @@ fn every_numeric_option_at_extreme_values_is_a_clean_error_naming_it() {
         cases += sweep(base, "--skin-over-radius", &FLOATS, |v| {
             !matches!(v, "0" | "-0")
         });
+        // From the skin's fraction (0.2 by default) to 10.
+        cases += sweep(base, "--max-skin-over-radius", &FLOATS, always);
+        cases += sweep(base, "--max-skin-over-radius", &["0.19", "10.5"], always);
+        cases += sweep(base, "--max-skin-over-radius", &["0.2", "2", "10"], |_| {
+            false
+        });
         cases += sweep(base, "--table", &INTEGERS, |v| {
             !matches!(v, "1000000000" | "5000000000")
         });
@@ -311,6 +317,7 @@ fn the_sweep_covers_every_option_that_takes_a_number() {
         "--table",
         "--dt-fraction",
         "--skin-over-radius",
+        "--max-skin-over-radius",
         "--reorder-interval",
         "--output-interval",
         "--checkpoint-interval",

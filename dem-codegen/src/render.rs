@@ -106,6 +106,8 @@ struct PreludeView {
     pos: &'static str,
     /// `pos` is `double`.
     pos_fp64: bool,
+    /// Mixed mode: `pos` is `double`, `real` is `float`.
+    mixed: bool,
     /// `cl_khr_fp64` enabled: f64, or DSL functions computing in `double`.
     fp64_pragma: bool,
     wg: u32,
@@ -122,6 +124,7 @@ impl PreludeView {
             real: spec.precision.scalar(),
             pos: spec.precision.position().scalar(),
             pos_fp64: spec.precision.uses_double(),
+            mixed: spec.precision.position() != spec.precision.real(),
             fp64_pragma: spec.needs_fp64(),
             wg: spec.work_group_size,
             contact_capacity: spec.contact_capacity,

@@ -38,6 +38,12 @@ pub struct Args {
     /// Renumber every this many steps (default: never, so both runs keep the scene's slots).
     #[arg(long, default_value_t = 0)]
     reorder_interval: u64,
+    /// One size of its own instead of the scale's: this many particles of `--radius` (m).
+    #[arg(long, requires = "radius")]
+    count: Option<usize>,
+    /// The particles' radius (m) with `--count`.
+    #[arg(long, requires = "count")]
+    radius: Option<f64>,
 }
 
 /// What one comparison found.
@@ -155,9 +161,11 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
         names[0],
         names[1]
     ));
-    for (count, radius) in args
-        .problem
-        .sizes(ctx.scale)
+    let sizes = match (args.count, args.radius) {
+        (Some(count), Some(radius)) => vec![(count, radius)],
+        _ => args.problem.sizes(ctx.scale),
+    };
+    for (count, radius) in sizes
         .into_iter()
         .filter(|&(n, _)| n <= ctx.max_particles && n >= ctx.min_particles)
     {

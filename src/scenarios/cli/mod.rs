@@ -29,6 +29,7 @@ mod prepare;
 mod ranked;
 mod requests;
 mod search;
+mod skin;
 
 use std::path::PathBuf;
 
@@ -147,8 +148,10 @@ pub struct RunArgs {
     /// Let the skin follow the flow, up to this fraction of the smallest radius (from the skin's
     /// fraction to 10; `AdaptiveSkin`): widened while the lists are rebuilt every few steps,
     /// aiming for 10 steps between rebuilds, and narrowed again, down to the skin, when they
-    /// stand much longer. The results are the same bit for bit; the contact search's cells fit
-    /// the largest skin. Runs over ranks keep the skin fixed.
+    /// stand much longer. Default 2 with the IGM (whose cells follow the skin) and a skin
+    /// below it; with the UGM (whose grid is laid out for the largest skin), none. The skin's
+    /// own fraction keeps it fixed. The results are the same bit for bit. Runs over ranks keep
+    /// the skin fixed.
     #[arg(long, allow_hyphen_values = true)]
     pub max_skin_over_radius: Option<f64>,
     /// Steps between renumberings of the particles into cell order on the device (spatial

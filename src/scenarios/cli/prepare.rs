@@ -6,8 +6,8 @@
 use std::path::Path;
 
 use dem_runtime::{
-    AdaptiveSkin, Checkpoint, DemError, HostMemory, Particle, Result, Scene, SimulationOptions,
-    SimulationPlan, TimeStepReport, Wall,
+    Checkpoint, DemError, HostMemory, Particle, Result, Scene, SimulationOptions, SimulationPlan,
+    TimeStepReport, Wall,
 };
 
 use super::RunArgs;
@@ -224,9 +224,6 @@ pub(crate) fn sig(v: f64) -> String {
     }
 }
 
-/// The largest `--skin-over-radius`: beyond it the lists hold more pairs than any run needs.
-const MAX_SKIN_OVER_RADIUS: f64 = 10.0;
-
 pub(crate) fn refused(option: impl Into<String>, error: DemError) -> DemError {
     DemError::OptionRefused {
         option: option.into(),
@@ -247,39 +244,7 @@ impl RunArgs {
                 "must be a positive fraction of the Rayleigh time (at most 0.4)",
             ));
         }
-        if let Some(f) = self.skin_over_radius
-            && !(f == 0.0
-                || (dem_runtime::MIN_SKIN_OVER_RADIUS..=MAX_SKIN_OVER_RADIUS).contains(&f))
-        {
-            return Err(invalid(
-                "--skin-over-radius",
-                num(f),
-                format!(
-                    "must be 0 (rebuild every step) or from {} to {MAX_SKIN_OVER_RADIUS} (a \
-                     fraction of the smallest radius)",
-                    dem_runtime::MIN_SKIN_OVER_RADIUS
-                ),
-            ));
-        }
-        if let Some(f) = self.max_skin_over_radius {
-            let skin = self
-                .skin_over_radius
-                .unwrap_or(dem_runtime::DEFAULT_SKIN_OVER_RADIUS);
-            if !(skin > 0.0 && (skin..=MAX_SKIN_OVER_RADIUS).contains(&f)) {
-                return Err(invalid(
-                    "--max-skin-over-radius",
-                    num(f),
-                    if skin > 0.0 {
-                        format!(
-                            "must be from the skin's fraction, {}, to {MAX_SKIN_OVER_RADIUS}",
-                            num(skin)
-                        )
-                    } else {
-                        "needs a skin above 0 (--skin-over-radius is 0)".to_string()
-                    },
-                ));
-            }
-        }
+        super::skin::check_skin_numbers(self)?;
         if !(self.output_interval > 0.0 && self.output_interval.is_finite()) {
             return Err(invalid(
                 "--output-interval",
@@ -511,9 +476,7 @@ pub(crate) fn plan(host: &HostMemory, req: Request<'_>) -> Result<Prepared> {
         &mut notes,
     )?;
     let mut search = search;
-    if let Some(f) = r.skin_over_radius {
-        search.skin = Some(f * scene.min_radius());
-    }
+    super::skin::set_skin(r, scene, &mut search);
     let rayleigh = TimeStepReport::new(scene, 1.0, None).rayleigh_time;
     let dt = match (checkpoint, r.dt_fraction) {
         (Some(c), None) => c.dt,
@@ -534,9 +497,7 @@ pub(crate) fn plan(host: &HostMemory, req: Request<'_>) -> Result<Prepared> {
     if let Some(interval) = r.reorder_interval {
         options.reorder_interval = interval;
     }
-    if let Some(f) = r.max_skin_over_radius {
-        options.adaptive_skin = Some(AdaptiveSkin::up_to(f * scene.min_radius()));
-    }
+    super::skin::set_adaptive_skin(r, scene, &mut options, &mut notes);
     if let Some(c) = checkpoint {
         options.search.contact_capacity = c.contact_capacity;
     }
