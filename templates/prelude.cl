@@ -21,7 +21,7 @@ typedef {{ prelude.pos }}4 pos4;
 #define dem_rel(b, a) dem_to_real3((b) - (a))
 
 // The overlap of two spheres that touch (dem_within with a skin of 0), r_a + r_b - |b - a|, with
-// `dist` = |b - a| in the arithmetic's precision. {% if prelude.mixed %}In mixed mode it is formed as
+// `dist` = |b - a| in the arithmetic's precision (0 for spheres apart, which the forces skip). {% if prelude.mixed %}In mixed mode it is formed as
 // (R^2 - |b - a|^2) / (R + dist), R = r_a + r_b, the gap of the squares in double: its error is a
 // few ulp of the overlap, where R - dist carries a few ulp of R, and f32's sqrt need not even be
 // correctly rounded (NVIDIA's is not by default). That error, at the grazing contacts of a block

@@ -641,7 +641,7 @@ inline uint dem_wall_accept(const pos3 x, const pos r, const ulong wbase, const 
         const real3 d = dem_rel(prj.xyz, x);
         const real rj = (real)prj.w;
         const real dist = touching ? length(d) : (real)0;
-        const real delta = touching ? dem_overlap(pr, prj, dist) : (real)0;
+        const real delta = dem_overlap(pr, prj, dist);
 {% if friction %}        // The rank of an owned entry among the owned ones: its slot's offset and its marks.
         const bool owner = k >= own;
         const uint rank = k - own;
