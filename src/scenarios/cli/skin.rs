@@ -13,8 +13,9 @@ use super::prepare::{invalid, num};
 const MAX_SKIN_OVER_RADIUS: f64 = 10.0;
 
 /// The default `--max-skin-over-radius` with the IGM: ten times the default skin. On an H200 the
-/// running 4.24 M avalanche widened its skin to 0.8 radii with it and ran 1.35 times faster in
-/// f64, 1.60 times in mixed precision (docs/benchmarks.md, session 16).
+/// running 3.24 M avalanche widened its skin to 0.8 radii with it and ran 1.53 times faster in
+/// f64, 1.82 times in mixed precision; on an H100 the 4.24 M one ran 1.17 times faster in mixed
+/// and 2.5 % slower in f64 (docs/benchmarks.md, session 16).
 pub(crate) const DEFAULT_MAX_SKIN_OVER_RADIUS: f64 = 2.0;
 
 /// `--skin-over-radius` and `--max-skin-over-radius` within their ranges.
