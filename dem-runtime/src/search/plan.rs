@@ -223,9 +223,7 @@ impl SearchPlan {
             self.cell_size
         }
     }
-}
 
-impl SearchPlan {
     /// The edge of the cells a renumbering orders the particles by: the search's with a skin
     /// of `skin` (the set edge, or the default for `skin`), whatever the plan's skin, so that
     /// an adaptive skin's run renumbers as the run with its starting skin does.

@@ -48,9 +48,12 @@ pub const DEFAULT_REBUILD_INTERVAL: u32 = 10;
 /// The forces do not depend on which pairs beyond contact a list holds (each particle sums its
 /// touching pairs in slot order; a listed pair apart carries no force and keeps no spring), so a
 /// run with an adaptive skin is the run with a fixed one, bit for bit; only the rebuilds, the
-/// listed pairs and the list storage differ. The largest skin sizes the contact search's cells
-/// (the largest diameter plus it) and the wall elements' reach, so every rebuild tests more
-/// candidates than with the starting skin alone.
+/// listed pairs and the list storage differ. With the IGM the search's cells follow the current
+/// skin (the largest diameter plus it); the UGM's grid is laid out for the largest skin, so each
+/// of its rebuilds tests more candidates than with the starting skin alone, and so are the wall
+/// elements' reach. A wider skin lists more pairs, and each costs the forces a gather: on an
+/// H100 the f64 4.24 M avalanche ran 2.5 % slower with `up_to(2 × smallest radius)`, while
+/// mixed precision and the 3.24 M avalanche ran faster (docs/benchmarks.md, session 16).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AdaptiveSkin {
     /// The largest skin, m: at least the starting skin.
