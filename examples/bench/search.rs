@@ -568,7 +568,7 @@ pub fn run_scaling(ctx: &Bench, args: &ScalingArgs) -> Result<()> {
                 match options.adaptive_skin {
                     // Windows of the adaptive skin's decisions (4 × its target interval).
                     Some(a) => {
-                        let window = 4 * u64::from(a.target_interval);
+                        let window = a.window();
                         for _ in 0..args.warmup.div_ceil(window).max(4) {
                             sim.run(window)?;
                         }

@@ -60,8 +60,6 @@ pub struct ContactSearch {
     /// The skin the kernels list pairs within: the plan's, or less (an adaptive skin's current
     /// one; the plan's cells fit its own).
     skin: f64,
-    /// The cell edge in use: the plan's, or the narrower skin's ([`SearchPlan::cell_size_for`]).
-    cell_size: f64,
     launcher: Launcher,
     times: KernelTimes,
 }
@@ -162,7 +160,6 @@ impl ContactSearch {
             )?,
             launcher: Launcher::new(device, spec.work_group_size),
             skin: plan.skin,
-            cell_size: plan.cell_size,
             plan,
             n,
             method,
@@ -179,9 +176,9 @@ impl ContactSearch {
         &self.plan.spec
     }
 
-    /// Cell edge in use.
+    /// Cell edge in use: the plan's, or the narrower skin's ([`SearchPlan::cell_size_for`]).
     pub fn cell_size(&self) -> f64 {
-        self.cell_size
+        self.plan.cell_size_for(self.skin)
     }
 
     /// The buffers of this search (the positions included), as a report.
@@ -242,12 +239,12 @@ impl ContactSearch {
                 .into(),
             });
         }
-        let skin = self.skin;
-        if 2.0 * positions.max_radius() + skin > self.cell_size {
+        let (skin, cell_size) = (self.skin, self.cell_size());
+        if 2.0 * positions.max_radius() + skin > cell_size {
             return Err(DemError::InvalidInput {
                 field: "largest particle diameter plus the skin".into(),
                 value: (2.0 * positions.max_radius() + skin).to_string(),
-                limit: format!("must not exceed the cell size {}", self.cell_size).into(),
+                limit: format!("must not exceed the cell size {cell_size}").into(),
             });
         }
         let l = &self.launcher;
@@ -262,7 +259,7 @@ impl ContactSearch {
         let input = SearchInputs {
             positions: positions.arg(),
             n: self.n,
-            cell_size: Arg::real(spec.precision.position(), self.cell_size),
+            cell_size: Arg::real(spec.precision.position(), cell_size),
             skin: Arg::real(spec.precision.position(), skin),
             rebuild: Arg::buf(rebuild.unwrap_or(&self.always)),
         };
@@ -324,7 +321,11 @@ impl ContactSearch {
     /// may follow it (IGM with the default edge).
     pub(crate) fn set_skin(&mut self, skin: f64) {
         self.skin = skin.min(self.plan.skin);
-        self.cell_size = self.plan.cell_size_for(self.skin);
+    }
+
+    /// The skin the kernels list pairs within ([`ContactSearch::set_skin`]).
+    pub(crate) fn skin(&self) -> f64 {
+        self.skin
     }
 
     /// The contact lists the last search wrote.

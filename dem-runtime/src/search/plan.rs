@@ -43,8 +43,6 @@ pub struct SearchPlan {
     pub(crate) max_radius: f64,
     /// Whether the options set the cell edge.
     pub(crate) cell_set: bool,
-    /// Whether the cells may follow a narrower skin than the plan's ([`SearchPlan::cell_size_for`]).
-    pub(crate) cell_follows_skin: bool,
 }
 
 /// The rebuild word of a contact search run on its own (held at [`REBUILD_START`]: every run
@@ -197,10 +195,7 @@ impl SearchPlan {
         memory.add("guards", Category::Other, GUARD_WORDS as u64, 4);
         // The rebuild word of a search run on its own: always 1 (a simulation passes its own).
         memory.add(SEARCH_REBUILD_BUFFER, Category::Other, REBUILD_WORDS, 4);
-        // IGM's cells are a kernel argument alone: with the default edge they can follow a
-        // narrower skin (UGM's grid is sized by its edge).
         let cell_set = options.cell_size.is_some();
-        let cell_follows_skin = !cell_set && ugm.is_none();
         Ok(SearchPlan {
             spec,
             cell_size,
@@ -210,14 +205,14 @@ impl SearchPlan {
             ugm,
             max_radius,
             cell_set,
-            cell_follows_skin,
         })
     }
 
     /// The cell edge for lists within `skin` (at most the plan's): the default edge for it
     /// where the cells may follow the skin (IGM without a set `cell_size`), else the plan's.
     pub(crate) fn cell_size_for(&self, skin: f64) -> f64 {
-        if self.cell_follows_skin {
+        // IGM's cells are a kernel argument alone; UGM's grid is sized by its edge.
+        if !self.cell_set && self.ugm.is_none() {
             default_cell_size(self.max_radius, skin.min(self.skin))
         } else {
             self.cell_size

@@ -205,7 +205,6 @@ impl Simulation {
             spec,
             n: scene.particles.len() as u32,
             dt: options.dt,
-            skin,
             adaptive_skin: options
                 .adaptive_skin
                 .map(|rule| crate::solver::skin::SkinAdaptation::new(rule, skin, 0)),

@@ -78,9 +78,6 @@ pub struct Simulation {
     spec: Spec,
     n: u32,
     dt: f64,
-    /// The skin of the contact lists (m; 0: rebuilt every step): the current one of an
-    /// adaptive skin.
-    skin: f64,
     /// An adaptive skin's rule and window ([`options::AdaptiveSkin`]).
     adaptive_skin: Option<skin::SkinAdaptation>,
     /// The cell edge of the renumbering's order: the search's for the starting skin.

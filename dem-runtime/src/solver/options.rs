@@ -73,14 +73,19 @@ impl AdaptiveSkin {
         }
     }
 
+    /// The fewest steps a decision looks back on: `4 × target_interval`.
+    pub fn window(&self) -> u64 {
+        4 * u64::from(self.target_interval.max(1))
+    }
+
     /// The skin for the next window after a window of `steps` steps with `rebuilds` rebuilds
     /// at `skin`, kept between `min_skin` and the largest (see [`AdaptiveSkin`]): `None` while
-    /// the window is shorter than `4 × target_interval` steps, else the skin, changed or not.
+    /// the window is shorter than [`AdaptiveSkin::window`], else the skin, changed or not.
     pub fn next_skin(&self, skin: f64, min_skin: f64, steps: u64, rebuilds: u64) -> Option<f64> {
-        let target = f64::from(self.target_interval.max(1));
-        if (steps as f64) < 4.0 * target {
+        if steps < self.window() {
             return None;
         }
+        let target = f64::from(self.target_interval.max(1));
         let interval = steps as f64 / rebuilds.max(1) as f64;
         Some(if interval < 0.5 * target {
             (skin * (target / interval).min(4.0)).min(self.max_skin)

@@ -165,7 +165,7 @@ impl Simulation {
 
     /// The skin of the contact lists in m (0: rebuilt every step).
     pub fn skin(&self) -> f64 {
-        self.skin
+        self.search.skin()
     }
 
     /// Wall candidates of the lists (the elements within each particle's radius plus the skin

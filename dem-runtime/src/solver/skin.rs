@@ -45,19 +45,19 @@ impl Simulation {
             return Ok(());
         };
         let steps = self.steps.saturating_sub(a.window_steps);
-        if (steps as f64) < 4.0 * f64::from(a.rule.target_interval.max(1)) {
+        // Too short a window reads nothing.
+        if steps < a.rule.window() {
             return Ok(());
         }
         let mut word = self.device.read(&self.state.skin_state)?;
         let rebuilds = word[REBUILDS].wrapping_sub(a.window_rebuilds);
         let Some(next) = a
             .rule
-            .next_skin(self.skin, a.min_skin, steps, u64::from(rebuilds))
+            .next_skin(self.skin(), a.min_skin, steps, u64::from(rebuilds))
         else {
             return Ok(());
         };
-        if next != self.skin {
-            self.skin = next;
+        if next != self.skin() {
             self.search.set_skin(next);
             // The lists stand for the skin they were built with: build them with this one now.
             word[DUE] = 1;

@@ -108,15 +108,15 @@ impl Simulation {
             "reference" => Some(s.reference.arg()),
             "body_reference" => w.map(|w| w.reference.arg()),
             "rebuild" => Some(Arg::buf(&s.skin_state)),
-            "skin" => length(self.skin),
+            "skin" => length(self.skin()),
             // A little under half the skin, for the rounding of positions; with no skin the
             // lists are rebuilt every step instead.
-            "trigger" => length(if self.skin > 0.0 {
-                REBUILD_FRACTION * self.skin
+            "trigger" => length(if self.skin() > 0.0 {
+                REBUILD_FRACTION * self.skin()
             } else {
                 f64::INFINITY
             }),
-            "always" => Some(Arg::U32(u32::from(self.skin == 0.0))),
+            "always" => Some(Arg::U32(u32::from(self.skin() == 0.0))),
             "stepping" => Some(Arg::U32(u32::from(spring))),
             _ => None,
         }
