@@ -176,7 +176,8 @@ impl ContactSearch {
         &self.plan.spec
     }
 
-    /// Cell edge in use: the plan's, or the narrower skin's ([`SearchPlan::cell_size_for`]).
+    /// Cell edge in use: the plan's, or, with the IGM and the default edge, the one for a
+    /// narrower skin set by an adaptive skin.
     pub fn cell_size(&self) -> f64 {
         self.plan.cell_size_for(self.skin)
     }
