@@ -90,14 +90,18 @@ inline uint igm_visit(const uint i, __global const pos4* pos_radius, const pos c
 
 // Kernel 4, count pass: each particle's partners, into its entry of contact_start.
 {{ self.signature(kernels::IGM_NARROW_COUNT) }} {
+    __local int group_most;
     if (!dem_rebuilding(rebuild)) return;
+    uint most = 0;
     DEM_FOR_EACH(t, n) {
         const uint i = sorted_id[t];
         uint tested = 0;
         const uint found = igm_visit(i, pos_radius, cell_size, skin, sorted_id, bucket_start,
                                      (__global uint*)0, 0u, &tested);
         dem_finish_count(i, n, found, tested, contact_start, potential_n, guards);
+        most = max(most, found);
     }
+    dem_note_most_listed(most, &group_most, guards);
 }
 
 // Kernel 4, fill pass (after the prefix sum): each particle's partners at its first entry,

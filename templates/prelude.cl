@@ -92,6 +92,21 @@ inline void dem_finish_count(const uint i, const uint n, const uint found, const
     }
 }
 
+// The most partners a particle of this work group found (`most`, each work item's largest), raised
+// into GUARD_CONTACT_MOST_LISTED with one global atomic per work group, and only when it raises
+// the word: how close the lists come to DEM_CONTACT_CAPACITY, which an adaptive skin reads.
+// Every work item of the group calls it (it has barriers); `group_most` is a __local int of the
+// kernel.
+inline void dem_note_most_listed(const uint most, __local int* group_most, __global int* guards) {
+    if (get_local_id(0) == 0) *group_most = 0;
+    barrier(CLK_LOCAL_MEM_FENCE);
+    atomic_max(group_most, (int)min(most, (uint)INT_MAX));
+    barrier(CLK_LOCAL_MEM_FENCE);
+    if (get_local_id(0) == 0 && *group_most > guards[GUARD_CONTACT_MOST_LISTED]) {
+        atomic_max(&guards[GUARD_CONTACT_MOST_LISTED], *group_most);
+    }
+}
+
 // The rebuild word of the skin lists (templates/solver.cl; indices from dem-codegen's
 // rebuild_word): DUE the lists are rebuilt in this step, COUNT rebuilds counted, FROZEN the
 // lists outgrew their storage (until the host has grown it, no kernel runs), CONTACTS_NEEDED

@@ -75,14 +75,18 @@ inline uint ugm_visit(const uint i, __global const pos4* pos_radius, const pos c
 }
 
 {{ self.signature(kernels::UGM_NARROW_COUNT) }} {
+    __local int group_most;
     if (!dem_rebuilding(rebuild)) return;
+    uint most = 0;
     DEM_FOR_EACH(i, n) {
         uint tested = 0;
         const uint found = ugm_visit(i, pos_radius, cell_size, skin, origin_x, origin_y,
                                      origin_z, cell_count, cell_particles, (__global uint*)0, 0u,
                                      &tested);
         dem_finish_count(i, n, found, tested, contact_start, potential_n, guards);
+        most = max(most, found);
     }
+    dem_note_most_listed(most, &group_most, guards);
 }
 
 {{ self.signature(kernels::UGM_NARROW_FILL) }} {

@@ -235,3 +235,49 @@ fn bad_adaptive_skins_are_refused_naming_the_field() {
         "adaptive_skin.target_interval"
     );
 }
+
+#[test]
+fn an_adaptive_skin_leaves_room_in_the_contact_capacity() {
+    let device = Device::from_env().expect("an OpenCL device (PoCL in CI)");
+    let scene = cloud();
+    let start = scene.default_skin();
+    // Aiming for 40 steps between rebuilds: wider than the cloud's flow needs at 10.
+    let rule = AdaptiveSkin {
+        target_interval: 40,
+        ..AdaptiveSkin::up_to(12.0 * start)
+    };
+    let mut options = options(Precision::F64, Some(rule));
+    // A capacity the widest skin's lists would overflow: 26 partners within 2 r + 12 skins on
+    // the cloud's 12 mm lattice, and as many in the gas it turns into.
+    options.search.contact_capacity = 16;
+    let mut sim = Simulation::new(&device, &scene, &options).unwrap();
+    let mut widest: f64 = 0.0;
+    for step in 0..480 {
+        sim.step().unwrap();
+        sim.check()
+            .unwrap_or_else(|e| panic!("step {step}, skin {} m: {e}", sim.skin()));
+        widest = widest.max(sim.skin());
+        let starts = sim.listed_pairs().unwrap();
+        let mut per_particle = vec![0u32; sim.particle_count()];
+        for (i, j) in starts {
+            per_particle[i as usize] += 1;
+            per_particle[j as usize] += 1;
+        }
+        let most = per_particle.into_iter().max().unwrap_or(0);
+        assert!(
+            most <= 16,
+            "step {step}: {most} partners listed at {} m",
+            sim.skin()
+        );
+    }
+    // The flow wants a wider skin than the starting one, and the capacity stops it well short
+    // of the largest (without the room it reaches 10 skins, and 20 partners at step 320).
+    assert!(
+        widest > 2.0 * start,
+        "the skin reached {widest} m from {start} m"
+    );
+    assert!(
+        widest < 8.0 * start,
+        "the skin reached {widest} m from {start} m"
+    );
+}

@@ -39,14 +39,17 @@ pub enum Guard {
     UnstableOverlapStep = 13,
     /// First step with a speed beyond the bound.
     UnstableSpeedStep = 14,
+    /// The most partners one particle listed at a rebuild (not an error: an adaptive skin's
+    /// measure of how close the lists come to the contact capacity).
+    ContactMostListed = 15,
 }
 
-/// Words of the `guards` buffer (one spare).
+/// Words of the `guards` buffer.
 pub const GUARD_WORDS: usize = 16;
 
 impl Guard {
     /// Every guard, in index order.
-    pub const ALL: [Guard; 15] = [
+    pub const ALL: [Guard; 16] = [
         Guard::ContactOverflowParticle,
         Guard::ContactOverflowCount,
         Guard::BucketOverflowParticle,
@@ -62,6 +65,7 @@ impl Guard {
         Guard::UnstableNonFiniteStep,
         Guard::UnstableOverlapStep,
         Guard::UnstableSpeedStep,
+        Guard::ContactMostListed,
     ];
 
     /// The word's index in the `guards` buffer.
@@ -87,6 +91,7 @@ impl Guard {
             Guard::UnstableNonFiniteStep => "GUARD_UNSTABLE_NON_FINITE_STEP",
             Guard::UnstableOverlapStep => "GUARD_UNSTABLE_OVERLAP_STEP",
             Guard::UnstableSpeedStep => "GUARD_UNSTABLE_SPEED_STEP",
+            Guard::ContactMostListed => "GUARD_CONTACT_MOST_LISTED",
         }
     }
 

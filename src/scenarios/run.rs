@@ -291,6 +291,11 @@ pub fn run<R: Runnable>(
             }
             let met = summary.stopped_by.is_some();
             if step % 50 == 0 || step == total || met {
+                // Checked between outputs too: a raised guard stops the run within 50 steps,
+                // and an adaptive skin, reconsidered at checks, follows the flow.
+                if !at_output {
+                    sim.check()?;
+                }
                 // Measure what the device has done, not what was enqueued.
                 sim.finish()?;
                 let rate = step as f64 / start.elapsed().as_secs_f64().max(1e-9);

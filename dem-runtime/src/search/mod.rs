@@ -21,7 +21,7 @@ use std::cell::Cell;
 
 use dem_codegen::kernels::DEM_RESET_GUARDS;
 use dem_codegen::{
-    Features, GUARD_WORDS, SearchMethod, Spec, cleared_guards, render_contact_search,
+    Features, GUARD_WORDS, Guard, SearchMethod, Spec, cleared_guards, render_contact_search,
 };
 
 use crate::cl::buffer::DeviceBuffer;
@@ -55,6 +55,9 @@ pub struct ContactSearch {
     always: DeviceBuffer<u32>,
     /// The guards were read by `check`: the next run resets them first.
     reset_pending: Cell<bool>,
+    /// The most partners one particle listed at the rebuilds since [`ContactSearch::take_most_listed`],
+    /// as far as guard reads have seen them (the device's word is reset after each read).
+    most_listed: Cell<u32>,
     /// The solver's speed bound, for the message of a raised speed guard.
     speed_bound: f64,
     /// The skin the kernels list pairs within: the plan's, or less (an adaptive skin's current
@@ -166,6 +169,7 @@ impl ContactSearch {
             out,
             always,
             reset_pending: Cell::new(true),
+            most_listed: Cell::new(0),
             speed_bound: f64::INFINITY,
             times: KernelTimes::new(),
         })
@@ -301,7 +305,17 @@ impl ContactSearch {
     pub(crate) fn guard_words(&self) -> Result<GuardWords> {
         let g = self.launcher.device().read(&self.out.guards)?;
         self.reset_pending.set(true);
-        Ok(GuardWords::from_slice(&g))
+        let words = GuardWords::from_slice(&g);
+        let listed = u32::try_from(words.get(Guard::ContactMostListed)).unwrap_or(0);
+        self.most_listed.set(self.most_listed.get().max(listed));
+        Ok(words)
+    }
+
+    /// The most partners one particle listed at the rebuilds since the last call (reads the
+    /// guard words), and a new count from here.
+    pub(crate) fn take_most_listed(&self) -> Result<u32> {
+        self.guard_words()?;
+        Ok(self.most_listed.replace(0))
     }
 
     /// Clears the guard words on the device (after measurements that raised them on purpose).

@@ -205,9 +205,9 @@ impl Simulation {
             spec,
             n: scene.particles.len() as u32,
             dt: options.dt,
-            adaptive_skin: options
-                .adaptive_skin
-                .map(|rule| crate::solver::skin::SkinAdaptation::new(rule, skin, 0)),
+            adaptive_skin: options.adaptive_skin.map(|rule| {
+                crate::solver::skin::SkinAdaptation::new(rule, skin, scene.min_radius(), 0)
+            }),
             order_cell: plan.search.order_cell_size(skin),
             max_overlap: options.max_overlap,
             max_speed: f64::INFINITY,

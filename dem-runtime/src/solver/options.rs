@@ -42,8 +42,10 @@ pub const DEFAULT_REBUILD_INTERVAL: u32 = 10;
 /// [`Simulation::run`]) once `4 × target_interval` steps have passed since it was last
 /// reconsidered, from the rebuilds counted since then: with `s` steps and `r` rebuilds, the interval `s / r`
 /// below half the target widens the skin by `target / interval` (at most fourfold), beyond four
-/// times the target narrows it by that ratio (at most by half). A changed skin takes effect at
-/// once: the next step rebuilds the lists with it.
+/// times the target narrows it by that ratio (at most by half). Either way the skin stays
+/// within the room the contact capacity leaves ([`skin_room`], from the most partners one
+/// particle listed at the window's rebuilds), and a skin past it narrows to it; never below the
+/// starting skin. A changed skin takes effect at once: the next step rebuilds the lists with it.
 ///
 /// The forces do not depend on which pairs beyond contact a list holds (each particle sums its
 /// touching pairs in slot order; a listed pair apart carries no force and keeps no spring), so a
@@ -79,22 +81,52 @@ impl AdaptiveSkin {
     }
 
     /// The skin for the next window after a window of `steps` steps with `rebuilds` rebuilds
-    /// at `skin`, kept between `min_skin` and the largest (see [`AdaptiveSkin`]): `None` while
-    /// the window is shorter than [`AdaptiveSkin::window`], else the skin, changed or not.
-    pub fn next_skin(&self, skin: f64, min_skin: f64, steps: u64, rebuilds: u64) -> Option<f64> {
+    /// at `skin`, kept between `min_skin` and the largest (see [`AdaptiveSkin`]) and at most
+    /// `room`, the widest skin the contact capacity holds (see [`skin_room`]; infinite when not
+    /// known), unless `min_skin` itself is wider: `None` while the window is shorter than
+    /// [`AdaptiveSkin::window`], else the skin, changed or not.
+    pub fn next_skin(
+        &self,
+        skin: f64,
+        min_skin: f64,
+        steps: u64,
+        rebuilds: u64,
+        room: f64,
+    ) -> Option<f64> {
         if steps < self.window() {
             return None;
         }
         let target = f64::from(self.target_interval.max(1));
         let interval = steps as f64 / rebuilds.max(1) as f64;
-        Some(if interval < 0.5 * target {
+        let proposed = if interval < 0.5 * target {
             (skin * (target / interval).min(4.0)).min(self.max_skin)
         } else if interval > 4.0 * target {
-            (skin * (target / interval).max(0.5)).max(min_skin)
+            skin * (target / interval).max(0.5)
         } else {
             skin
-        })
+        };
+        Some(proposed.min(room).max(min_skin))
     }
+}
+
+/// The share of the contact capacity ([`SearchOptions::contact_capacity`](crate::SearchOptions))
+/// that an adaptive skin lets the most crowded particle's list fill, leaving the rest for the
+/// flow to pack closer before the lists are rebuilt with a narrower skin.
+pub const SKIN_CAPACITY_SHARE: f64 = 0.75;
+
+/// The widest skin at which a list of `most` partners at `skin` stays within
+/// [`SKIN_CAPACITY_SHARE`] of `capacity`, if the partners listed grow as the volume within reach
+/// of the particle does: `most · ((reach + s) / (reach + skin))³` for a skin `s`, where `reach`
+/// is the shortest sum of two radii (twice the smallest radius), the closest a listed pair's
+/// centres are, whose lists grow fastest with the skin. Infinite for `most` 0 (nothing
+/// measured). At rest the lists are what they are; a fast flow, whose lists are rebuilt every few
+/// steps, is measured at every rebuild.
+pub fn skin_room(capacity: u32, most: u32, skin: f64, reach: f64) -> f64 {
+    if most == 0 {
+        return f64::INFINITY;
+    }
+    let share = SKIN_CAPACITY_SHARE * f64::from(capacity) / f64::from(most);
+    (reach + skin) * share.cbrt() - reach
 }
 
 /// How a simulation is built, besides its scene.
@@ -265,7 +297,9 @@ pub(crate) fn default_speed_bound(
 
 #[cfg(test)]
 mod tests {
-    use super::AdaptiveSkin;
+    use super::{AdaptiveSkin, SKIN_CAPACITY_SHARE, skin_room};
+
+    const ANY: f64 = f64::INFINITY;
 
     #[test]
     fn an_adaptive_skin_follows_the_rebuild_interval() {
@@ -274,17 +308,43 @@ mod tests {
             target_interval: 10,
         };
         // Too short a window: no decision.
-        assert_eq!(rule.next_skin(1.0, 1.0, 39, 20), None);
+        assert_eq!(rule.next_skin(1.0, 1.0, 39, 20, ANY), None);
         // A rebuild every 4 steps: 2.5 times wider.
-        assert_eq!(rule.next_skin(1.0, 1.0, 40, 10), Some(2.5));
+        assert_eq!(rule.next_skin(1.0, 1.0, 40, 10, ANY), Some(2.5));
         // Every step: at most fourfold, and never past the largest skin.
-        assert_eq!(rule.next_skin(1.0, 1.0, 40, 40), Some(4.0));
-        assert_eq!(rule.next_skin(4.0, 1.0, 40, 40), Some(8.0));
+        assert_eq!(rule.next_skin(1.0, 1.0, 40, 40, ANY), Some(4.0));
+        assert_eq!(rule.next_skin(4.0, 1.0, 40, 40, ANY), Some(8.0));
         // Within half to four times the target: unchanged.
-        assert_eq!(rule.next_skin(2.0, 1.0, 60, 12), Some(2.0));
-        assert_eq!(rule.next_skin(2.0, 1.0, 400, 10), Some(2.0));
+        assert_eq!(rule.next_skin(2.0, 1.0, 60, 12, ANY), Some(2.0));
+        assert_eq!(rule.next_skin(2.0, 1.0, 400, 10, ANY), Some(2.0));
         // Far longer (or no rebuild at all): narrowed, at most by half, not below the start.
-        assert_eq!(rule.next_skin(4.0, 1.0, 500, 10), Some(2.0));
-        assert_eq!(rule.next_skin(1.5, 1.0, 500, 0), Some(1.0));
+        assert_eq!(rule.next_skin(4.0, 1.0, 500, 10, ANY), Some(2.0));
+        assert_eq!(rule.next_skin(1.5, 1.0, 500, 0, ANY), Some(1.0));
+    }
+
+    #[test]
+    fn an_adaptive_skin_leaves_room_in_the_contact_capacity() {
+        let rule = AdaptiveSkin {
+            max_skin: 8.0,
+            target_interval: 10,
+        };
+        // Widening stops at the room; a skin past the room narrows to it even in the band; the
+        // starting skin stays the narrowest.
+        assert_eq!(rule.next_skin(1.0, 1.0, 40, 40, 2.5), Some(2.5));
+        assert_eq!(rule.next_skin(3.0, 1.0, 60, 12, 2.5), Some(2.5));
+        assert_eq!(rule.next_skin(3.0, 1.0, 60, 12, 0.5), Some(1.0));
+        // 12 partners at a skin of 1 with reach 2 in a capacity of 32: the volume within reach
+        // may grow by 0.75 · 32 / 12 = 2, so reach + skin by 2^(1/3).
+        let room = skin_room(32, 12, 1.0, 2.0);
+        assert!((room - (3.0 * 2f64.cbrt() - 2.0)).abs() < 1e-12, "{room}");
+        // At the room, the partners scaled with the volume fill the share exactly.
+        let scaled = 12.0 * ((2.0 + room) / 3.0f64).powi(3);
+        assert!(
+            (scaled - SKIN_CAPACITY_SHARE * 32.0).abs() < 1e-9,
+            "{scaled}"
+        );
+        // Crowded already: the room is below the skin.
+        assert!(skin_room(32, 30, 1.0, 2.0) < 1.0);
+        assert_eq!(skin_room(32, 0, 1.0, 2.0), f64::INFINITY);
     }
 }
