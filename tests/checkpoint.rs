@@ -244,6 +244,35 @@ fn restoring_with_other_settings_is_refused_and_changed_walls_are_allowed() {
         Err(DemError::CheckpointMismatch { field, .. }) => assert_eq!(field, "precision"),
         other => panic!("{other:?}"),
     }
+    // A smaller contact capacity might not hold the lists: refused. A larger one continues
+    // bit for bit (the forces do not depend on it).
+    let capacity = |c: u32| {
+        let mut o = options(Precision::F64);
+        o.search.contact_capacity = c;
+        o
+    };
+    let smaller = capacity(checkpoint.contact_capacity - 1);
+    match Simulation::from_checkpoint(&device, &checkpoint, &smaller) {
+        Err(DemError::CheckpointMismatch { field, .. }) => assert_eq!(field, "contact_capacity"),
+        other => panic!("{other:?}"),
+    }
+    let larger = capacity(checkpoint.contact_capacity + 16);
+    let mut roomier = Simulation::from_checkpoint(&device, &checkpoint, &larger).unwrap();
+    let mut same =
+        Simulation::from_checkpoint(&device, &checkpoint, &options(Precision::F64)).unwrap();
+    roomier.run(10).unwrap();
+    same.run(10).unwrap();
+    let (a, b) = (roomier.state().unwrap(), same.state().unwrap());
+    assert_eq!(a.positions, b.positions);
+    assert_eq!(a.velocities, b.velocities);
+    assert_eq!(
+        roomier.contact_pairs().unwrap(),
+        same.contact_pairs().unwrap()
+    );
+    assert_eq!(
+        roomier.checkpoint().unwrap().contact_capacity,
+        checkpoint.contact_capacity + 16
+    );
     // Add a wall: the others keep their displacements (the gate has moved 20 steps).
     let mut added = checkpoint.clone();
     added

@@ -255,6 +255,10 @@ fn every_numeric_option_at_extreme_values_is_a_clean_error_naming_it() {
             !matches!(v, "1000000000" | "5000000000")
         });
         cases += sweep(base, "--table", &["s0", "abc", "", "-5"], always);
+        // 1 to 1024 partners per particle.
+        cases += sweep(base, "--contact-capacity", &INTEGERS, always);
+        cases += sweep(base, "--contact-capacity", &["1025", "1.5"], always);
+        cases += sweep(base, "--contact-capacity", &["1", "64", "1024"], |_| false);
         // Any step count (0: never); not a negative or a fraction.
         cases += sweep(base, "--reorder-interval", &INTEGERS, |v| {
             v.parse::<u64>().is_err()
@@ -319,6 +323,7 @@ fn the_sweep_covers_every_option_that_takes_a_number() {
         "--skin-over-radius",
         "--max-skin-over-radius",
         "--reorder-interval",
+        "--contact-capacity",
         "--output-interval",
         "--checkpoint-interval",
         "--device",
@@ -770,6 +775,17 @@ fn a_resumed_run_refuses_options_that_contradict_its_checkpoint() {
             && notes.contains("time step from the checkpoint"),
         "{notes}"
     );
+    // The contact capacity may grow (a run stopped by an overflow continues with more), not
+    // shrink below the checkpoint's; the resumed run then continues with 48.
+    let text = refused(&resume(&["--contact-capacity", "31"])).to_string();
+    assert!(
+        text.starts_with("--contact-capacity 31:") && text.contains("the checkpoint's, 32"),
+        "{text}"
+    );
+    let more = prepared(&resume(&["--contact-capacity", "48"]));
+    assert_eq!(more.options().search.contact_capacity, 48);
+    let kept = prepared(&resume(&[]));
+    assert_eq!(kept.options().search.contact_capacity, 32);
     let p = prepared(&resume(&["--dt-fraction", "0.1"]));
     assert!(
         p.notes()

@@ -50,7 +50,7 @@ pub use cl::buffer::DeviceBuffer;
 pub use cl::device::{DEVICE_ENV, Device, DeviceInfo, list_devices};
 pub use cl::launch::{KernelTime, KernelTimes, SYNC_LAUNCH_ENV};
 pub use cl::memory::{BufferRecord, Category, MemoryPlan, MemoryReport, MemoryTracker};
-pub use dem_codegen::{Features, HashFunction, Precision, Spec, TableSize};
+pub use dem_codegen::{Features, HashFunction, MAX_CONTACT_CAPACITY, Precision, Spec, TableSize};
 pub use error::{DemError, Limit, Result};
 pub use io::atomic::write_atomically;
 pub use io::checkpoint::{CHECKPOINT_MAGIC, CHECKPOINT_VERSION, Checkpoint, SearchRecord};

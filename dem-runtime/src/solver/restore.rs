@@ -246,11 +246,15 @@ impl Simulation {
     /// recomputed from the restored particles, contacts and tangential histories. The speed
     /// guard's default bound is [`crate::Scene::speed_bound`] of the restored state with its
     /// overlaps measured as [`Simulation::new`] measures a scene's (one force evaluation whose
-    /// results are discarded: the restored state is uploaded again).
+    /// results are discarded: the restored state is uploaded again). The options'
+    /// `search.contact_capacity` may be larger than the checkpoint's (a run stopped by
+    /// [`DemError::ContactOverflow`] continues from its last checkpoint with a larger one); the
+    /// forces do not depend on it.
     ///
     /// # Errors
-    /// [`DemError::CheckpointMismatch`] when precision, physics or capacities differ from the
-    /// options and scene; any error of [`Simulation::new`].
+    /// [`DemError::CheckpointMismatch`] when the precision or the physics differ from the options
+    /// and scene, or the contact capacity is smaller than the checkpoint's; any error of
+    /// [`Simulation::new`].
     pub fn from_checkpoint(
         device: &Device,
         checkpoint: &Checkpoint,
@@ -269,11 +273,13 @@ impl Simulation {
                 format!("{:?}", o.precision),
             ));
         }
-        if o.contact_capacity != checkpoint.contact_capacity {
+        // A larger capacity holds the checkpoint's lists too (a run stopped by a contact
+        // overflow continues from its last checkpoint with one); a smaller one might not.
+        if o.contact_capacity < checkpoint.contact_capacity {
             return Err(mismatch(
                 "contact_capacity",
                 checkpoint.contact_capacity.to_string(),
-                o.contact_capacity.to_string(),
+                format!("{} (at least the checkpoint's)", o.contact_capacity),
             ));
         }
         let features = checkpoint.scene.features();

@@ -160,6 +160,12 @@ pub struct RunArgs {
     /// 0 never. Output keeps the scene's particle ids; the results agree to rounding.
     #[arg(long)]
     pub reorder_interval: Option<u64>,
+    /// Most partners one particle's contact list holds: the pairs within the skin, 1 to 1024
+    /// (default 32, `DEFAULT_CONTACT_CAPACITY`; a continued run: the checkpoint's, or more). A
+    /// run stopped because a particle listed more continues from its checkpoint (--resume,
+    /// or a discharge's --from) with a larger one; the results do not depend on it.
+    #[arg(long)]
+    pub contact_capacity: Option<u32>,
     /// Simulated time between outputs (ParaView frame and CSV row), in s.
     #[arg(long, default_value_t = 0.02, allow_hyphen_values = true)]
     pub output_interval: f64,

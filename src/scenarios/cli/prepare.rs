@@ -498,9 +498,8 @@ pub(crate) fn plan(host: &HostMemory, req: Request<'_>) -> Result<Prepared> {
         options.reorder_interval = interval;
     }
     super::skin::set_adaptive_skin(r, scene, &mut options, &mut notes);
-    if let Some(c) = checkpoint {
-        options.search.contact_capacity = c.contact_capacity;
-    }
+    super::skin::check_contact_capacity(r, checkpoint)?;
+    super::skin::set_contact_capacity(r, checkpoint, &mut options);
     let start = checkpoint.map_or(0.0, |c| c.steps as f64 * c.dt);
     let dt_text = match (checkpoint, r.dt_fraction) {
         (Some(_), None) => format!("dt = {dt:.3e} s (the checkpoint's)"),

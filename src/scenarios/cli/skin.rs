@@ -1,9 +1,10 @@
-//! The skin options of a run: `--skin-over-radius` and the adaptive skin
-//! (`--max-skin-over-radius`), checked and turned into the simulation's options.
+//! The contact lists' options of a run: `--skin-over-radius`, the adaptive skin
+//! (`--max-skin-over-radius`) and `--contact-capacity`, checked and turned into the simulation's
+//! options.
 
 use dem_runtime::{
-    AdaptiveSkin, DEFAULT_SKIN_OVER_RADIUS, MIN_SKIN_OVER_RADIUS, Method, Result, Scene,
-    SearchOptions, SimulationOptions,
+    AdaptiveSkin, Checkpoint, DEFAULT_SKIN_OVER_RADIUS, MAX_CONTACT_CAPACITY, MIN_SKIN_OVER_RADIUS,
+    Method, Result, Scene, SearchOptions, SimulationOptions,
 };
 
 use super::RunArgs;
@@ -51,6 +52,49 @@ pub(crate) fn check_skin_numbers(r: &RunArgs) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// `--contact-capacity` within 1 to [`MAX_CONTACT_CAPACITY`], and at least `checkpoint`'s
+/// capacity for a continued run.
+pub(crate) fn check_contact_capacity(r: &RunArgs, checkpoint: Option<&Checkpoint>) -> Result<()> {
+    let Some(capacity) = r.contact_capacity else {
+        return Ok(());
+    };
+    if !(1..=MAX_CONTACT_CAPACITY).contains(&capacity) {
+        return Err(invalid(
+            "--contact-capacity",
+            capacity.to_string(),
+            format!("must be from 1 to {MAX_CONTACT_CAPACITY} partners per particle"),
+        ));
+    }
+    if let Some(c) = checkpoint
+        && capacity < c.contact_capacity
+    {
+        return Err(invalid(
+            "--contact-capacity",
+            capacity.to_string(),
+            format!(
+                "must be at least the checkpoint's, {}, whose lists it holds",
+                c.contact_capacity
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// The contact capacity: `--contact-capacity`, else `checkpoint`'s for a continued run (else
+/// the default the options have).
+pub(crate) fn set_contact_capacity(
+    r: &RunArgs,
+    checkpoint: Option<&Checkpoint>,
+    options: &mut SimulationOptions,
+) {
+    if let Some(capacity) = r
+        .contact_capacity
+        .or(checkpoint.map(|c| c.contact_capacity))
+    {
+        options.search.contact_capacity = capacity;
+    }
 }
 
 /// The skin of `--skin-over-radius` (a fraction of `scene`'s smallest radius) into `search`.
