@@ -200,3 +200,36 @@ fn avalanche_front_advances_and_stops() {
     }
     std::fs::remove_dir_all(out("avalanche")).unwrap();
 }
+
+/// A checkpoint interval that is not a multiple of the output interval still writes one
+/// checkpoint per interval, at the first output at or after each multiple of it: outputs every
+/// 3 steps, checkpoints every 5, so at steps 6, 12, 15, 21, 27 and the end (30). The file on disk
+/// is read at every output, before that output's own checkpoint is written.
+#[test]
+fn checkpoints_come_at_the_first_output_of_each_interval() {
+    let device = Device::from_env().unwrap();
+    let r = 0.12;
+    let scene = hopper::fill_scene(r, 4).unwrap();
+    let options = options(&scene, 0.2, 5.3);
+    let mut sim = Simulation::new(&device, &scene, &options).unwrap();
+    let config = RunConfig {
+        checkpoint_every: 5,
+        ..config("cadence", 30.0 * options.dt - 1e-12, 3, false)
+    };
+    let path = config.out.join("cadence.ckpt");
+    let _ = std::fs::remove_dir_all(&config.out);
+    let mut seen = Vec::new();
+    let summary = run(&mut sim, &scene.walls, &config, |_| {
+        if let Ok(c) = Checkpoint::read(&path)
+            && seen.last() != Some(&c.steps)
+        {
+            seen.push(c.steps);
+        }
+        Sample::default()
+    })
+    .unwrap();
+    assert_eq!(summary.steps, 30);
+    assert_eq!(seen, [6, 12, 15, 21, 27]);
+    assert_eq!(Checkpoint::read(&path).unwrap().steps, 30);
+    std::fs::remove_dir_all(&config.out).unwrap();
+}

@@ -10,7 +10,12 @@
 # One call of the device tool runs for at most LIMIT seconds (default 540) and goes on where the
 # last call on the same warm machine stopped: the state stays in /tmp/paper-runs, a phase that
 # finished leaves a mark, and a run cut short by the limit gets SIGTERM, writes its checkpoint and
-# is resumed by the next call. Call again until summary.txt says "all done".
+# is resumed by the next call. Call again until summary.txt says "all done". With less device
+# time left than LIMIT plus a minute, set LIMIT lower (the tool's kill would take the checkpoint
+# with it). Session 17 ran it (docs/bench/gpu-session17-paper-runs/) with binaries from before
+# two fixes it needed: the CLI's checkpoint interval (a multiple of neither output interval wrote
+# none) and a repeated SIGTERM (`timeout` signals the command and its group; it ended the run
+# without a checkpoint).
 # Prepare: .device/bin/{hopper,avalanche,bench-main} (`cargo build --release --example hopper
 # --example avalanche --example bench`; bench as bench-main), the files of ../shared/device in
 # .device; call the device tool with carry [".device"] and `bash examples/bench/gpu-paper-runs.sh`.
@@ -52,7 +57,7 @@ OUTS="--max-skin-over-radius ${MAX_SKIN:-1} --no-vtk --png --quiet --output-inte
 
 phase fill $B/hopper fill ${FILL_SIZE:---size 5} --precision $P --until-rest 0.01 --end-time 3 \
   $OUTS 0.02 --checkpoint-interval 0.1 --out "$W/fill" $(resume "$W/fill/fill.ckpt") || { pack; exit 0; }
-ln -sfn "$W/fill/fill.ckpt" "$W/bench/states/fill-3723875.ckpt"
+ln -sfn "$W/fill/fill.ckpt" "$W/bench/states/fil-3723875.ckpt"  # bench states' names: fil, dis, ava
 
 TIMING="--scale paper --min-particles 3000000 --max-particles 3800000 scaling --states \
   --methods morton-s5 --warmup 100 --steps 100 --profiled 10 --renumber"
@@ -70,7 +75,7 @@ timing fill fill || { pack; exit 0; }
 # The discharge: its first 0.1 s (the state the timings take), then on from its checkpoint.
 phase discharge-start $B/hopper discharge --from "$W/fill/fill.ckpt" --duration 0.1 \
   $OUTS 0.01 --checkpoint-interval 0.1 --out "$W/discharge" --overwrite || { pack; exit 0; }
-[ -e "$W/bench/states/discharge-3723875.ckpt" ] || cp "$W/discharge/discharge.ckpt" "$W/bench/states/discharge-3723875.ckpt"
+[ -e "$W/bench/states/dis-3723875.ckpt" ] || cp "$W/discharge/discharge.ckpt" "$W/bench/states/dis-3723875.ckpt"
 timing discharge discharge || { pack; exit 0; }
 phase discharge $B/hopper discharge --from "$W/discharge/discharge.ckpt" --until-discharged 0.999 \
   --duration 5 $OUTS 0.01 --checkpoint-interval 0.1 --out "$W/discharge" || { pack; exit 0; }

@@ -31,13 +31,15 @@ pub struct RunConfig {
     pub plane_extent: f64,
     /// Write ParaView output (CSV and the checkpoint are always written).
     pub vtk: bool,
-    /// Write the checkpoint `<out>/<name>.ckpt` every this many steps, at an output (0: only at
-    /// the end). It is written only after the guards passed, so the file on disk is always the
-    /// last good state.
+    /// Write the checkpoint `<out>/<name>.ckpt` every this many steps, at the first output at or
+    /// after each multiple of it in the absolute step count (0: only at the end). It is written
+    /// only after the guards passed, so the file on disk is always the last good state.
     pub checkpoint_every: u64,
     /// Catch SIGINT, SIGTERM and SIGHUP during the run: the run stops after the current step,
     /// writes a last frame, CSV row and checkpoint, and returns with [`RunSummary::interrupted`]
-    /// and [`RunSummary::signal`] set. A second signal ends the process at once, with the
+    /// and [`RunSummary::signal`] set. A second signal (a second or more after the first: one
+    /// sooner repeats it, as `timeout` and batch systems deliver one request twice) ends the
+    /// process at once, with the
     /// conventional status 128 + the signal's number ([`exit_status`]: 130 for SIGINT, 143 for
     /// SIGTERM, 129 for SIGHUP); the files on disk stay whole. The handler is process-wide and
     /// stays installed: outside a run it ends the process with that status, as the default action
@@ -250,6 +252,14 @@ pub fn run<R: Runnable>(
     };
     let start = Instant::now();
     let rebuilds_before = sim.rebuilds()?;
+    // The step count from which the next checkpoint is due: the next multiple of
+    // `checkpoint_every`, written at the first output there or after (an interval that is not a
+    // multiple of the outputs' still writes one per interval).
+    let every = config.checkpoint_every;
+    let mut checkpoint_due = match every {
+        0 => u64::MAX,
+        _ => (sim.steps() / every + 1).saturating_mul(every),
+    };
     let mut stepped = 0;
     let result = (|| -> std::result::Result<(), R::Error> {
         sim.check()?;
@@ -280,11 +290,12 @@ pub fn run<R: Runnable>(
                 sim.check()?;
                 let total_mass = output(sim, &mut summary)?;
                 summary.stopped_by = first_met(&config.until, &summary.rows, total_mass);
-                let at_checkpoint = (config.checkpoint_every > 0
-                    && absolute.is_multiple_of(config.checkpoint_every))
-                    || step == total
-                    || stop
-                    || summary.stopped_by.is_some();
+                let scheduled = absolute >= checkpoint_due;
+                if scheduled {
+                    checkpoint_due = (absolute / every + 1).saturating_mul(every);
+                }
+                let at_checkpoint =
+                    scheduled || step == total || stop || summary.stopped_by.is_some();
                 if at_checkpoint {
                     sim.write_checkpoint(&checkpoint)?;
                 }
@@ -345,7 +356,8 @@ pub fn run<R: Runnable>(
 /// What the process-wide SIGINT/SIGTERM/SIGHUP handler (ctrlc; installed once) does: with no
 /// run armed, end the process with [`exit_status`] of the signal, as the default action would
 /// end it by the signal; with runs armed, the first signal asks every one of them to stop, and
-/// a second one while any of them has not yet stopped ends the process.
+/// a second one while any of them has not yet stopped ends the process, unless it came within
+/// [`REPEATED_WITHIN`] of the first (the same request delivered twice).
 ///
 /// Each armed run keeps the signal count it started from and stops once the count has passed
 /// it, so a run that starts or ends does not clear a stop asked of another one (the state is
@@ -356,6 +368,8 @@ struct Armed {
     signals: u64,
     /// The number of the last of them.
     last_signal: i32,
+    /// When the last of them came.
+    last_at: Option<Instant>,
     /// The armed runs: id and the signal count when it was armed.
     runs: Vec<(u64, u64)>,
     /// The next run's id.
@@ -372,10 +386,15 @@ impl Armed {
 static ARMED: Mutex<Armed> = Mutex::new(Armed {
     signals: 0,
     last_signal: 0,
+    last_at: None,
     runs: Vec::new(),
     next_id: 0,
 });
 static INSTALLED: OnceLock<std::result::Result<(), String>> = OnceLock::new();
+/// A signal this soon after the one that asked the runs to stop repeats it: it does not end the
+/// process (a second signal later does).
+const REPEATED_WITHIN: std::time::Duration = std::time::Duration::from_secs(1);
+
 /// The signals handled: SIGINT, SIGTERM and SIGHUP (ctrlc's set with its `termination` feature).
 const HANDLED: [i32; 3] = [
     signal_hook::consts::SIGINT,
@@ -411,11 +430,21 @@ impl Signals {
             ctrlc::set_handler(move || {
                 let signal = take_signal(&seen);
                 let mut armed = armed();
-                if armed.runs.is_empty() || armed.pending() {
+                if armed.runs.is_empty() {
+                    std::process::exit(exit_status(signal));
+                }
+                if armed.pending() {
+                    // Within a second of the stop asked, the same request delivered twice
+                    // (coreutils' `timeout` signals the command and its process group; a batch
+                    // system may signal every process of a job): the run is stopping already.
+                    if armed.last_at.is_some_and(|t| t.elapsed() < REPEATED_WITHIN) {
+                        return;
+                    }
                     std::process::exit(exit_status(signal));
                 }
                 armed.signals += 1;
                 armed.last_signal = signal;
+                armed.last_at = Some(Instant::now());
             })
             .map_err(|e| e.to_string())?;
             for signal in HANDLED {
