@@ -281,36 +281,46 @@ fn a_run_that_starts_keeps_a_stop_pending() {
     std::fs::remove_dir_all(&inner_out).unwrap();
 }
 
-/// The same request delivered twice at once (coreutils' `timeout` signals the command and then
-/// its process group) stops the run with its checkpoint, as one signal does: the repeat does not
-/// end the process. (Before, it did, with status 130 and no checkpoint: a discharge lost 496 s of
-/// a GPU run that way.)
+/// The same request delivered twice (coreutils' `timeout` signals the command and then its
+/// process group) stops the run with its checkpoint, as one signal does: the repeat does not
+/// end the process, whether the two came together (one number left in signal-hook's flag for
+/// two wake-ups of the handler's thread) or the second after the first was handled. (Before, it
+/// did, with status 130 and no checkpoint: a discharge lost 496 s of a GPU run that way.)
 #[test]
-fn a_signal_delivered_twice_at_once_still_stops_with_a_checkpoint() {
+fn a_signal_delivered_twice_still_stops_with_a_checkpoint() {
     let _serial = serial();
     let device = Device::from_env().unwrap();
     let (scene, options) = fill();
-    let out = temp("twice");
-    let mut sim = Simulation::new(&device, &scene, &options).unwrap();
-    let mut outputs = 0;
-    let summary = run(
-        &mut sim,
-        &scene.walls,
-        &config(out.clone(), 30.0 * options.dt, false),
-        |_| {
-            outputs += 1;
-            if outputs == 2 {
-                raise_and_wait(signal_hook::consts::SIGTERM);
-                signal_hook::low_level::raise(signal_hook::consts::SIGTERM).unwrap();
-                // Time for the handler's thread to see the repeat (it would end the process).
-                std::thread::sleep(std::time::Duration::from_millis(200));
-            }
-            Sample::default()
-        },
-    )
-    .unwrap();
-    assert!(summary.interrupted);
-    assert_eq!(summary.exit_status(), Some(143));
-    assert_eq!(Checkpoint::read(&summary.checkpoint).unwrap().steps, 11);
-    std::fs::remove_dir_all(&out).unwrap();
+    for together in [true, false] {
+        let out = temp(&format!("twice-{together}"));
+        let mut sim = Simulation::new(&device, &scene, &options).unwrap();
+        let mut outputs = 0;
+        let summary = run(
+            &mut sim,
+            &scene.walls,
+            &config(out.clone(), 30.0 * options.dt, false),
+            |_| {
+                outputs += 1;
+                if outputs == 2 {
+                    let term = signal_hook::consts::SIGTERM;
+                    if together {
+                        signal_hook::low_level::raise(term).unwrap();
+                        raise_and_wait(term);
+                    } else {
+                        raise_and_wait(term);
+                        signal_hook::low_level::raise(term).unwrap();
+                    }
+                    // Longer than the handler's wait for a signal's number (1 s): the repeat
+                    // would have ended the process by then.
+                    std::thread::sleep(std::time::Duration::from_millis(1500));
+                }
+                Sample::default()
+            },
+        )
+        .unwrap();
+        assert!(summary.interrupted);
+        assert_eq!(summary.exit_status(), Some(143), "together: {together}");
+        assert_eq!(Checkpoint::read(&summary.checkpoint).unwrap().steps, 11);
+        std::fs::remove_dir_all(&out).unwrap();
+    }
 }

@@ -83,7 +83,8 @@ pub use search::positions::Positions;
 pub use solver::Simulation;
 pub use solver::options::{
     AdaptiveSkin, DEFAULT_REBUILD_INTERVAL, DEFAULT_REORDER_INTERVAL, PLANNED_ENTRIES_PER_PARTICLE,
-    PLANNED_WALL_ENTRIES_PER_PARTICLE, SKIN_CAPACITY_SHARE, SimulationOptions, skin_room,
+    PLANNED_WALL_ENTRIES_PER_PARTICLE, SKIN_CAPACITY_SHARE, SKIN_DEAD_BAND, SimulationOptions,
+    skin_room,
 };
 pub use solver::overwrite::ParticleOverwrite;
 pub use solver::particle_set::{ParticleForces, ParticleSet, ParticleSlots};

@@ -290,7 +290,7 @@ pub fn run<R: Runnable>(
                 sim.check()?;
                 let total_mass = output(sim, &mut summary)?;
                 summary.stopped_by = first_met(&config.until, &summary.rows, total_mass);
-                let scheduled = absolute >= checkpoint_due;
+                let scheduled = every > 0 && absolute >= checkpoint_due;
                 if scheduled {
                     checkpoint_due = (absolute / every + 1).saturating_mul(every);
                 }
@@ -428,18 +428,26 @@ impl Signals {
             let last = Arc::new(AtomicUsize::new(0));
             let seen = Arc::clone(&last);
             ctrlc::set_handler(move || {
+                let woke = Instant::now();
+                // Within a second of the stop asked, the same request delivered twice
+                // (coreutils' `timeout` signals the command and its process group; a batch
+                // system may signal every process of a job): the run is stopping already. Two
+                // signals that came together leave one number in the flag, so a repeat does not
+                // wait for its own.
+                let repeat = {
+                    let armed = armed();
+                    armed.pending()
+                        && armed
+                            .last_at
+                            .is_some_and(|t| woke.duration_since(t) < REPEATED_WITHIN)
+                };
+                if repeat {
+                    seen.swap(0, Ordering::SeqCst);
+                    return;
+                }
                 let signal = take_signal(&seen);
                 let mut armed = armed();
-                if armed.runs.is_empty() {
-                    std::process::exit(exit_status(signal));
-                }
-                if armed.pending() {
-                    // Within a second of the stop asked, the same request delivered twice
-                    // (coreutils' `timeout` signals the command and its process group; a batch
-                    // system may signal every process of a job): the run is stopping already.
-                    if armed.last_at.is_some_and(|t| t.elapsed() < REPEATED_WITHIN) {
-                        return;
-                    }
+                if armed.runs.is_empty() || armed.pending() {
                     std::process::exit(exit_status(signal));
                 }
                 armed.signals += 1;

@@ -83,8 +83,9 @@ impl AdaptiveSkin {
     /// The skin for the next window after a window of `steps` steps with `rebuilds` rebuilds
     /// at `skin`, kept between `min_skin` and the largest (see [`AdaptiveSkin`]) and at most
     /// `room`, the widest skin the contact capacity holds (see [`skin_room`]; infinite when not
-    /// known), unless `min_skin` itself is wider: `None` while the window is shorter than
-    /// [`AdaptiveSkin::window`], else the skin, changed or not.
+    /// known), unless `min_skin` itself is wider, and kept where it would change by at most
+    /// [`SKIN_DEAD_BAND`]: `None` while the window is shorter than [`AdaptiveSkin::window`], else
+    /// the skin, changed or not.
     pub fn next_skin(
         &self,
         skin: f64,
@@ -105,9 +106,20 @@ impl AdaptiveSkin {
         } else {
             skin
         };
-        Some(proposed.min(room).max(min_skin))
+        let next = proposed.min(room).max(min_skin);
+        // A change within SKIN_DEAD_BAND (the room moves a little with every window's most
+        // crowded list) is not worth the rebuild it forces.
+        Some(if (next - skin).abs() <= SKIN_DEAD_BAND * skin {
+            skin
+        } else {
+            next
+        })
     }
 }
+
+/// The relative change of the skin below which an adaptive skin keeps it (see
+/// [`AdaptiveSkin::next_skin`]).
+pub const SKIN_DEAD_BAND: f64 = 0.05;
 
 /// The share of the contact capacity ([`SearchOptions::contact_capacity`](crate::SearchOptions))
 /// that an adaptive skin lets the most crowded particle's list fill, leaving the rest for the
@@ -343,6 +355,9 @@ mod tests {
             (scaled - SKIN_CAPACITY_SHARE * 32.0).abs() < 1e-9,
             "{scaled}"
         );
+        // A change of 5 % or less is not made.
+        assert_eq!(rule.next_skin(3.0, 1.0, 60, 12, 2.9), Some(3.0));
+        assert_eq!(rule.next_skin(3.0, 1.0, 60, 12, 2.8), Some(2.8));
         // Crowded already: the room is below the skin.
         assert!(skin_room(32, 30, 1.0, 2.0) < 1.0);
         assert_eq!(skin_room(32, 0, 1.0, 2.0), f64::INFINITY);

@@ -148,8 +148,8 @@ pub struct RunArgs {
     /// Let the skin follow the flow, up to this fraction of the smallest radius (from the skin's
     /// fraction to 10; `AdaptiveSkin`): widened while the lists are rebuilt every few steps,
     /// aiming for 10 steps between rebuilds, and narrowed again, down to the skin, when they
-    /// stand much longer, and never so wide that the most crowded particle's list passes 75 %
-    /// of the contact capacity. Default 2 with the IGM (whose cells follow the skin) and a skin
+    /// stand much longer, and no wider than the volume within reach says would fill 75 % of
+    /// the contact capacity at the most crowded particle of the last rebuilds. Default 2 with the IGM (whose cells follow the skin) and a skin
     /// below it; with the UGM (whose grid is laid out for the largest skin), none. The skin's
     /// own fraction keeps it fixed. The results are the same bit for bit. Runs over ranks keep
     /// the skin fixed.
