@@ -214,24 +214,60 @@ fn crc32fast_hash(bytes: &[u8]) -> u32 {
     !crc
 }
 
-/// Files of versions 1 to 3 (the lists in slots of the capacities) are read and continue as
-/// their version 4 encoding: `dem-runtime`'s `io::checkpoint_tests`, with a version 3 file of the
-/// build before version 4 and a test-only writer of the slot layout.
+/// Files of versions 1 to 4 are read and continue as their version 5 encoding: `dem-runtime`'s
+/// `io::checkpoint_tests`, with a version 3 file of the build before version 4 and test-only
+/// writers of the older layouts.
 #[test]
-fn version_4_files_are_written() {
+fn version_5_files_are_written() {
     let device = Device::from_env().unwrap();
     let mut sim = Simulation::new(&device, &scene(), &options(Precision::F64)).unwrap();
     sim.run(10).unwrap();
     let good = sim.checkpoint().unwrap().to_bytes();
-    assert_eq!(dem::runtime::CHECKPOINT_VERSION, 4);
-    assert_eq!(good[8..12], 4u32.to_le_bytes());
+    assert_eq!(dem::runtime::CHECKPOINT_VERSION, 5);
+    assert_eq!(good[8..12], 5u32.to_le_bytes());
     let mut restored = Simulation::from_checkpoint(
         &device,
-        &Checkpoint::decode(&good, &temp("v4.ckpt")).unwrap(),
+        &Checkpoint::decode(&good, &temp("v5.ckpt")).unwrap(),
         &options(Precision::F64),
     )
     .unwrap();
     restored.run(10).unwrap();
+}
+
+/// A run continued with another time step keeps its time across a second restart: 10 steps at
+/// dt, 10 at 2 dt, then a restart at 2 dt is at 30 dt (a checkpoint that kept only the steps and
+/// the time step put it at 40 dt), and a restart at the first time step keeps counting on.
+#[test]
+fn a_run_continued_with_another_time_step_keeps_its_time() {
+    let device = Device::from_env().unwrap();
+    let (o1, mut o2) = (options(Precision::F64), options(Precision::F64));
+    o2.dt = 2.0 * o1.dt;
+    let mut sim = Simulation::new(&device, &scene(), &o1).unwrap();
+    sim.run(10).unwrap();
+    let mut faster = Simulation::from_checkpoint(&device, &sim.checkpoint().unwrap(), &o2).unwrap();
+    faster.run(10).unwrap();
+    let expected = 10.0 * o1.dt + 10.0 * o2.dt;
+    assert!(
+        (faster.time() - expected).abs() < 1e-15,
+        "{}",
+        faster.time()
+    );
+    let file = temp("dt-change.ckpt");
+    faster.checkpoint().unwrap().write(&file).unwrap();
+    let saved = Checkpoint::read(&file).unwrap();
+    assert_eq!((saved.steps, saved.time), (20, faster.time()));
+    for o in [&o2, &o1] {
+        let mut again = Simulation::from_checkpoint(&device, &saved, o).unwrap();
+        assert_eq!(again.time(), faster.time());
+        again.run(5).unwrap();
+        let later = faster.time() + 5.0 * o.dt;
+        assert!(
+            (again.time() - later).abs() < 1e-15,
+            "{} against {later}",
+            again.time()
+        );
+    }
+    std::fs::remove_file(&file).unwrap();
 }
 
 #[test]
@@ -403,12 +439,13 @@ fn bad_particle_ids_are_typed_errors() {
     let good = std::fs::read(&path).unwrap();
     std::fs::remove_file(&path).unwrap();
     let n = sim.particle_count();
-    // The body ends with the ids: their count (u64), then n u32s; the CRC follows the body.
+    // The body ends with the ids, their count (u64) then n u32s, and the time (f64); the CRC
+    // follows the body.
     let body_end = good.len() - 4;
-    let ids_at = body_end - 4 * n;
+    let ids_at = body_end - 8 - 4 * n;
     let count = u64::from_le_bytes(good[ids_at - 8..ids_at].try_into().unwrap());
     assert_eq!(count as usize, n, "the renumbered slots' ids are recorded");
-    let ids: Vec<u32> = good[ids_at..body_end]
+    let ids: Vec<u32> = good[ids_at..body_end - 8]
         .chunks_exact(4)
         .map(|c| u32::from_le_bytes(c.try_into().unwrap()))
         .collect();

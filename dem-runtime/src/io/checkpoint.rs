@@ -11,7 +11,9 @@
 //! order of the slots, the scene's particles in id order). From version 4 on the lists are
 //! packed ([`RawState`]: each particle's count, then only the entries); versions 1 to 3 kept
 //! them in fixed slots of the capacities (zeros past each count) and are still read, converted
-//! to packed lists (versions 1 and 2 with their slots in id order). Files are
+//! to packed lists (versions 1 and 2 with their slots in id order). From version 5 on the body
+//! ends with the simulated time (`f64`): a run continued with another time step is no longer at
+//! `steps · dt`; older files are read at that time. Files are
 //! written to a temporary name and renamed, so a crash never leaves a half-written checkpoint
 //! under the final name.
 
@@ -29,8 +31,8 @@ pub use crate::io::search_record::SearchRecord;
 
 /// The file's first bytes.
 pub const CHECKPOINT_MAGIC: &[u8; 8] = b"DEMCKPT\0";
-/// The format version this build writes; it reads this one and versions 1 to 3.
-pub const CHECKPOINT_VERSION: u32 = 4;
+/// The format version this build writes; it reads this one and versions 1 to 4.
+pub const CHECKPOINT_VERSION: u32 = 5;
 
 /// Raw device bytes of every state buffer (in the spec's precision), by device slot.
 ///
@@ -79,6 +81,10 @@ pub struct Checkpoint {
     pub dt: f64,
     /// Steps taken.
     pub steps: u64,
+    /// Simulated time, s: `steps · dt` for a run at one time step, and what the steps at each
+    /// time step add up to for a run continued with another (files before version 5: `steps ·
+    /// dt`).
+    pub time: f64,
     /// Wall displacements since time 0.
     pub wall_offsets: Vec<[f64; 3]>,
     /// The run's contact search (`None` in version 1 files, which did not record it).
@@ -345,6 +351,7 @@ impl Checkpoint {
             }
         }
         w.u32s(&r.particle_ids);
+        w.f64(self.time);
     }
 
     /// Writes the checkpoint atomically (temporary file, then rename).
@@ -528,6 +535,14 @@ impl Checkpoint {
         if version >= 3 {
             raw.particle_ids = r.u32s("particle ids")?;
         }
+        let time = if version >= 5 {
+            r.f64()?
+        } else {
+            steps as f64 * dt
+        };
+        if !(time.is_finite() && time >= 0.0) {
+            return Err(corrupt(path, format!("time {time} s is not a time")));
+        }
         let capacities = [contact_capacity, wall_contact_capacity].map(|c| c as usize);
         // Versions 1 to 3: the lists in slots of the capacities, packed now.
         raw.check_or_pack(version <= 3, capacities, 4 * precision.bytes() as usize)
@@ -608,6 +623,7 @@ impl Checkpoint {
             wall_contact_capacity,
             dt,
             steps,
+            time,
             wall_offsets,
             search,
             saved_walls: walls_copy,

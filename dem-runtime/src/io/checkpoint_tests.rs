@@ -1,4 +1,4 @@
-//! Tests of the checkpoint's packed lists (version 4) against the slot layout of versions 1 to
+//! Tests of the checkpoint's packed lists (version 4 on) against the slot layout of versions 1 to
 //! 3: a version 3 file written by the build before version 4 (`testdata/v3_contacts.ckpt`, the
 //! scene below renumbered and run 20 steps in f64 on PoCL), and files of versions 1 to 3 written
 //! by a test-only writer of the slot layout, which the fixture checks byte for byte.
@@ -83,6 +83,8 @@ fn slot_file(checkpoint: &Checkpoint, version: u32) -> Vec<u8> {
         "slots in id order"
     );
     let mut body = old.encode();
+    // The time, which version 5 added at the end.
+    body.truncate(body.len() - 8);
     if version < 3 {
         // The empty list of particle ids: its length.
         body.truncate(body.len() - 8);
@@ -166,18 +168,20 @@ fn version_3_files_decode_to_the_state_of_their_version_4_encoding() {
     assert_eq!(r.wall_history.len(), 32 * total(&r.wall_counts));
     // The test's slot writer is the old build's, byte for byte.
     assert!(slot_file(&v3, 3) == FIXTURE, "the slot writer differs");
-    let v4_file = v3.to_bytes();
-    assert_eq!(v4_file[8..12], 4u32.to_le_bytes());
+    let v5_file = v3.to_bytes();
+    assert_eq!(v5_file[8..12], 5u32.to_le_bytes());
     // Encoded in place, the file is the body framed: length and checksum patched in after it.
     assert!(
-        v4_file == framed(4, &v3.encode()),
+        v5_file == framed(5, &v3.encode()),
         "the in-place file differs"
     );
-    let v4 = decode(&v4_file);
-    assert!(v4 == v3, "the version 4 file holds another state");
-    // Only the lists changed: the file is smaller by the slots past the counts.
+    let v5 = decode(&v5_file);
+    assert!(v5 == v3, "the version 5 file holds another state");
+    let v4 = v5;
+    // Only the lists changed, and the time came: the file is smaller by the slots past the
+    // counts, larger by the time's 8 bytes.
     let (packed, slots) = (list_bytes(&v4, false), list_bytes(&v4, true));
-    assert_eq!(FIXTURE.len() - v4_file.len(), slots - packed);
+    assert_eq!(FIXTURE.len() + 8 - v5_file.len(), slots - packed);
     assert!(
         4 * packed < slots,
         "{packed} bytes of packed lists, {slots} in slots"
@@ -245,11 +249,37 @@ fn slot_files_restore_and_continue_bit_for_bit() {
     let (packed, slots) = (list_bytes(&expected, false), list_bytes(&expected, true));
     assert!(total(&expected.raw.contact_counts) > 2 * 27);
     assert_eq!(
-        slot_file(&expected, 3).len() - expected.to_bytes().len(),
+        slot_file(&expected, 3).len() + 8 - expected.to_bytes().len(),
         slots - packed
     );
     assert!(
         4 * packed < slots,
         "{packed} bytes of packed lists, {slots} in slots"
     );
+}
+
+/// A version 4 file (the packed lists, no time) reads at `steps · dt`, the rest as written; a
+/// version 5 file keeps a time that is not the step count's (a run continued with another time
+/// step); a time that is not a time is a typed error.
+#[test]
+fn version_4_files_read_at_the_step_count_and_version_5_keeps_its_time() {
+    let mut v3 = decode(FIXTURE);
+    let at_steps = v3.steps as f64 * v3.dt;
+    assert_eq!(v3.time, at_steps);
+    let mut body = v3.encode();
+    body.truncate(body.len() - 8);
+    let v4 = decode(&framed(4, &body));
+    assert!(v4 == v3, "the version 4 file holds another state");
+    v3.time = 0.75 * at_steps;
+    let v5 = decode(&v3.to_bytes());
+    assert_eq!(v5.time, 0.75 * at_steps);
+    for bad in [f64::NAN, -1.0, f64::INFINITY] {
+        v3.time = bad;
+        match Checkpoint::decode(&v3.to_bytes(), std::path::Path::new("t.ckpt")) {
+            Err(crate::error::DemError::Checkpoint { problem, .. }) => {
+                assert!(problem.contains("not a time"), "{problem}")
+            }
+            other => panic!("time {bad}: {other:?}"),
+        }
+    }
 }

@@ -215,6 +215,7 @@ impl Simulation {
             wall_contact_capacity: self.spec.wall_contact_capacity,
             dt: self.dt,
             steps: self.steps,
+            time: self.time,
             raw: RawState {
                 pos_radius: self.state.positions.read_bytes(d)?,
                 velocities: self.state.velocities.read_bytes(d)?,
@@ -319,7 +320,7 @@ impl Simulation {
             && o.wall_contact_capacity == checkpoint.wall_contact_capacity;
         sim.upload_state(checkpoint, same_walls)?;
         // The time of the restored state, for the DSL functions of the evaluations below.
-        sim.time = checkpoint.steps as f64 * checkpoint.dt;
+        sim.time = checkpoint.time;
         sim.prescribe_wall_velocities()?;
         // The speed bound takes the restored overlaps, measured as Simulation::new measures a
         // scene's: one force evaluation with the overlap guard at 0. It moves the lists,
@@ -339,10 +340,11 @@ impl Simulation {
             // restore's).
             a.begin_window(checkpoint.steps);
         }
-        // With the checkpoint's step the time stays the step count's (`steps · dt`, as in the run
-        // that wrote it, to the last bit: a run restored at every migration keeps its times);
-        // with another, it counts on from the restored time.
-        sim.time_origin = if options.dt == checkpoint.dt {
+        // With the checkpoint's step, and its time the step count's, the time stays the step
+        // count's (`steps · dt`, as in the run that wrote it, to the last bit: a run restored at
+        // every migration keeps its times); otherwise it counts on from the restored time.
+        let at_steps = checkpoint.time == checkpoint.steps as f64 * checkpoint.dt;
+        sim.time_origin = if options.dt == checkpoint.dt && at_steps {
             (0.0, 0)
         } else {
             (sim.time, sim.steps)
