@@ -106,15 +106,32 @@ inline ulong dem_order_code(const pos4 p, const pos c, __global const int* bound
     }
 }
 
-{{ self.signature(kernels::DEM_GATHER_REAL4) }} {
+{{ self.signature(kernels::DEM_GATHER_REAL3) }} {
     const uint k = get_global_id(0);
     if (k >= n) return;
-    dst[k] = src[dem_reordering(rebuild) ? reorder[k] : k];
+    vstore3(vload3(dem_reordering(rebuild) ? reorder[k] : k, src), k, dst);
+}
+
+// The velocities and angular velocities in two passes through buffers the renumbering rewrites:
+// the xyz into `force_next` (three packed reals), the w lanes (inverse mass or inertia) into
+// `reference` (an array of at least n `real`: three `pos` are wider), then joined back in place.
+{{ self.signature(kernels::DEM_SPLIT_REAL4) }} {
+    const uint k = get_global_id(0);
+    if (k >= n || !dem_reordering(rebuild)) return;
+    const real4 v = src[reorder[k]];
+    vstore3(v.xyz, k, xyz_spare);
+    ((__global real*)w_spare)[k] = v.w;
+}
+
+{{ self.signature(kernels::DEM_JOIN_REAL4) }} {
+    const uint k = get_global_id(0);
+    if (k >= n || !dem_reordering(rebuild)) return;
+    dst[k] = (real4)(vload3(k, xyz_spare), ((__global const real*)w_spare)[k]);
 }
 
 // The positions in two passes through buffers the renumbering's rebuild rewrites: the centres
-// into `reference`, the radii into `force_next` (an array of at least n `pos`: a real4 is at
-// least as wide), then joined back in place.
+// into `reference`, the radii into `force_next` (an array of at least n `pos`: three reals are
+// at least as wide), then joined back in place.
 {{ self.signature(kernels::DEM_GATHER_POSITIONS) }} {
     const uint k = get_global_id(0);
     if (k >= n || !dem_reordering(rebuild)) return;

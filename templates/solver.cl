@@ -526,9 +526,9 @@ inline uint dem_wall_accept(const pos3 x, const pos r, const ulong wbase, const 
     const uint i = slots[k];
     set_pos[k] = pos_radius[i];
     set_vel[k] = vel_inv_mass[i];
-    set_force[k] = force_prev[i];
+    set_force[k] = (real4)(vload3(i, force_prev), (real)0);
 {% if rotation %}    set_omega[k] = omega_inv_inertia[i];
-    set_torque[k] = torque_prev[i];
+    set_torque[k] = (real4)(vload3(i, torque_prev), (real)0);
 {% endif %}}
 
 {{ self.signature(kernels::DEM_SCATTER_STATES) }} {
@@ -537,9 +537,9 @@ inline uint dem_wall_accept(const pos3 x, const pos r, const ulong wbase, const 
     const uint i = slots[k];
     pos_radius[i] = (pos4)(set_pos[k].xyz, pos_radius[i].w);
     vel_inv_mass[i] = (real4)(set_vel[k].xyz, vel_inv_mass[i].w);
-    force_prev[i] = (real4)(set_force[k].xyz, force_prev[i].w);
+    vstore3(set_force[k].xyz, i, force_prev);
 {% if rotation %}    omega_inv_inertia[i] = (real4)(set_omega[k].xyz, omega_inv_inertia[i].w);
-    torque_prev[i] = (real4)(set_torque[k].xyz, torque_prev[i].w);
+    vstore3(set_torque[k].xyz, i, torque_prev);
 {% endif %}}
 
 // A non-negative value as a float no smaller than it: the bits of such floats order as uints.
@@ -595,8 +595,8 @@ inline uint dem_wall_accept(const pos3 x, const pos r, const ulong wbase, const 
 {% endif %}    if (dem_frozen(rebuild)) {
         // The host exchanges the force buffers after every evaluation: while the run is frozen
         // both keep the last forces.
-        force[i] = force_prev[i];
-{% if rotation %}        torque[i] = torque_prev[i];
+        vstore3(vload3(i, force_prev), i, force);
+{% if rotation %}        vstore3(vload3(i, torque_prev), i, torque);
 {% endif %}        return;
     }
     const pos4 pr = pos_radius[i];
@@ -606,10 +606,10 @@ inline uint dem_wall_accept(const pos3 x, const pos r, const ulong wbase, const 
     const real3 v = vm.xyz;
     const real m = (real)1 / vm.w;
     const real half_dt = (real)0.5 * dt;
-    const real3 v_full = v + (half_dt * vm.w) * force_prev[i].xyz;
+    const real3 v_full = v + (half_dt * vm.w) * vload3(i, force_prev);
 {% if rotation %}    const real4 wi = omega_inv_inertia[i];
     const real3 w = wi.xyz;
-    const real3 w_full = w + (half_dt * wi.w) * torque_prev[i].xyz;
+    const real3 w_full = w + (half_dt * wi.w) * vload3(i, torque_prev);
 {% endif %}    const uint mat = material[i];
     real3 f = m * (real3)(gx, gy, gz);
 {% if let Some(force) = body_force %}    // The DSL body force at the full-step velocity estimate and the time of these positions.
@@ -663,10 +663,10 @@ inline uint dem_wall_accept(const pos3 x, const pos r, const ulong wbase, const 
         const real4 vmj = vel_inv_mass[j];
         const real3 nrm = d * ((real)1 / dist);
         worst_overlap = fmax(worst_overlap, delta / fmin(r, rj));
-        const real3 vj_full = vmj.xyz + (half_dt * vmj.w) * force_prev[j].xyz;
+        const real3 vj_full = vmj.xyz + (half_dt * vmj.w) * vload3(j, force_prev);
 {% if rotation %}        const real4 wmj = omega_inv_inertia[j];
         const real3 wj = wmj.xyz;
-        const real3 wj_full = wj + (half_dt * wmj.w) * torque_prev[j].xyz;
+        const real3 wj_full = wj + (half_dt * wmj.w) * vload3(j, torque_prev);
         // Contact-point velocities: i's at +r n, j's at -r_j n. Written so that j's thread computes
         // exactly the negated value: the pair's forces cancel to the last bit.
         const real3 v_half = (v + cross(w, r * nrm)) - (vmj.xyz - cross(wj, rj * nrm));
@@ -741,20 +741,20 @@ inline uint dem_wall_accept(const pos3 x, const pos r, const ulong wbase, const 
             if (kind & UNSTABLE_SPEED) atomic_max(&guards[GUARD_UNSTABLE_SPEED_BITS], as_int((float)sqrt(speed2)));
         }
     }
-    force[i] = (real4)(f, (real)0);
-{% if rotation %}    torque[i] = (real4)(t, (real)0);
+    vstore3(f, i, force);
+{% if rotation %}    vstore3(t, i, torque);
 {% endif %}{% if friction %}    touched[i] = marks;
 {% endif %}}
 {% endfor %}
 // Velocity Verlet's half kick of particle i: v += dt/2 a{% if rotation %}, w += dt/2 T/I{% endif %}, with the forces at its positions.
 inline void dem_half_kick(const uint i, const real dt, __global real4* vel_inv_mass,
-                          __global const real4* force{% if rotation %},
-                          __global real4* omega_inv_inertia, __global const real4* torque{% endif %}) {
+                          __global const real* force{% if rotation %},
+                          __global real4* omega_inv_inertia, __global const real* torque{% endif %}) {
     real4 vm = vel_inv_mass[i];
-    vm.xyz += ((real)0.5 * dt * vm.w) * force[i].xyz;
+    vm.xyz += ((real)0.5 * dt * vm.w) * vload3(i, force);
     vel_inv_mass[i] = vm;
 {% if rotation %}    real4 wi = omega_inv_inertia[i];
-    wi.xyz += ((real)0.5 * dt * wi.w) * torque[i].xyz;
+    wi.xyz += ((real)0.5 * dt * wi.w) * vload3(i, torque);
     omega_inv_inertia[i] = wi;
 {% endif %}}
 

@@ -270,7 +270,7 @@ const ORIGIN_Y: Param = param("origin_y", Scalar(Long));
 const ORIGIN_Z: Param = param("origin_z", Scalar(Long));
 const DT: Param = param("dt", Scalar(Real));
 const ROTATION_OMEGA: Param = param_if("omega_inv_inertia", Writes(Real4), Needs::Has(Rotation));
-const ROTATION_TORQUE: Param = param_if("torque", Reads(Real4), Needs::Has(Rotation));
+const ROTATION_TORQUE: Param = param_if("torque", Reads(Real3Packed), Needs::Has(Rotation));
 /// The rebuild word of the skin lists (word 0: the lists are rebuilt in this step); the
 /// kernels of a rebuild return at once while it is 0. A contact search of its own keeps it at 1.
 const REBUILD: Param = param("rebuild", Reads(Uint));
@@ -616,10 +616,10 @@ const FORCES_PARAMS: [Param; 38] = [
     param("pos_radius", Reads(Pos4)),
     param("vel_inv_mass", Reads(Real4)),
     param_if("omega_inv_inertia", Reads(Real4), Needs::Has(Rotation)),
-    param_if("torque_prev", Reads(Real4), Needs::Has(Rotation)),
-    param_if("torque", Writes(Real4), Needs::Has(Rotation)),
-    param("force_prev", Reads(Real4)),
-    param("force", Writes(Real4)),
+    param_if("torque_prev", Reads(Real3Packed), Needs::Has(Rotation)),
+    param_if("torque", Writes(Real3Packed), Needs::Has(Rotation)),
+    param("force_prev", Reads(Real3Packed)),
+    param("force", Writes(Real3Packed)),
     param("material", Reads(Uint)),
     param("n", Scalar(Uint)),
     param("n_materials", Scalar(Uint)),
@@ -686,7 +686,7 @@ const fn with_set<const N: usize, const T: usize>(params: [Param; N]) -> [Param;
 const KICK_DRIFT_PARAMS: [Param; 10] = [
     param("pos_radius", Writes(Pos4)),
     param("vel_inv_mass", Writes(Real4)),
-    param("force", Reads(Real4)),
+    param("force", Reads(Real3Packed)),
     ROTATION_OMEGA,
     ROTATION_TORQUE,
     N,
@@ -708,7 +708,7 @@ pub const DEM_KICK: KernelDecl = kernel(
     "dem_kick",
     &[
         param("vel_inv_mass", Writes(Real4)),
-        param("force", Reads(Real4)),
+        param("force", Reads(Real3Packed)),
         ROTATION_OMEGA,
         ROTATION_TORQUE,
         N,
@@ -821,14 +821,45 @@ pub const DEM_REORDER_BITONIC: KernelDecl = kernel(
     ],
 );
 
-/// Solver, renumbering: `dst[k] = src[reorder[k]]` for a `real4` array (a copy when the
-/// renumbering was not raised, so that the host may exchange the buffers either way).
-pub const DEM_GATHER_REAL4: KernelDecl = kernel(
-    "dem_gather_real4",
+/// Solver, renumbering: `dst[k] = src[reorder[k]]` for an array of three packed reals (the
+/// forces and torques; a copy when the renumbering was not raised, so that the host may
+/// exchange the buffers either way).
+pub const DEM_GATHER_REAL3: KernelDecl = kernel(
+    "dem_gather_real3",
+    &[
+        N,
+        param("reorder", Reads(Uint)),
+        param("src", Reads(Real3Packed)),
+        param("dst", Writes(Real3Packed)),
+        REBUILD,
+    ],
+);
+
+/// Solver, renumbering, a `real4` array's first half (the velocities and the angular
+/// velocities): `src[reorder[k]]` split into buffers dead at a renumbering, its xyz into
+/// `xyz_spare` (`force_next`, three packed reals) and its w into `w_spare` (`reference`, taken as
+/// an array of `real`: a `pos3` is wider), so that no `real4` spare is needed. Nothing is written
+/// when the renumbering was not raised.
+pub const DEM_SPLIT_REAL4: KernelDecl = kernel(
+    "dem_split_real4",
     &[
         N,
         param("reorder", Reads(Uint)),
         param("src", Reads(Real4)),
+        param("xyz_spare", Writes(Real3Packed)),
+        param("w_spare", Writes(Pos3Packed)),
+        REBUILD,
+    ],
+);
+
+/// Solver, renumbering, a `real4` array's second half: `dst[k]` joined from what
+/// [`DEM_SPLIT_REAL4`] wrote (nothing when the renumbering was not raised).
+pub const DEM_JOIN_REAL4: KernelDecl = kernel(
+    "dem_join_real4",
+    &[
+        N,
+        param("xyz_spare", Reads(Real3Packed)),
+        param("w_spare", Reads(Pos3Packed)),
         param("dst", Writes(Real4)),
         REBUILD,
     ],
@@ -837,7 +868,8 @@ pub const DEM_GATHER_REAL4: KernelDecl = kernel(
 /// Solver, renumbering, the positions' first half: `pos_radius[reorder[k]]` split into buffers
 /// that are dead at a renumbering (which forces a rebuild): the centre into `reference` (the
 /// skin lists' reference positions, rewritten by the rebuild) and the radius into `force_next`
-/// (rewritten by the forces), taken there as an array of `pos`. So the positions need no spare of
+/// (rewritten by the forces), taken there as an array of `pos` (three reals are at least one
+/// `pos` wide). So the positions need no spare of
 /// their own, whatever their width. Nothing is written when the renumbering was not raised.
 pub const DEM_GATHER_POSITIONS: KernelDecl = kernel(
     "dem_gather_positions",
@@ -846,7 +878,7 @@ pub const DEM_GATHER_POSITIONS: KernelDecl = kernel(
         param("reorder", Reads(Uint)),
         POS_RADIUS,
         param("reference", Writes(Pos3Packed)),
-        param("radius_spare", Writes(Real4)),
+        param("radius_spare", Writes(Real3Packed)),
         REBUILD,
     ],
 );
@@ -858,13 +890,13 @@ pub const DEM_JOIN_POSITIONS: KernelDecl = kernel(
     &[
         N,
         param("reference", Reads(Pos3Packed)),
-        param("radius_spare", Reads(Real4)),
+        param("radius_spare", Reads(Real3Packed)),
         param("pos_radius", Writes(Pos4)),
         REBUILD,
     ],
 );
 
-/// Solver, renumbering: as [`DEM_GATHER_REAL4`] for a `uint` array.
+/// Solver, renumbering: as [`DEM_GATHER_REAL3`] for a `uint` array.
 pub const DEM_GATHER_UINT: KernelDecl = kernel(
     "dem_gather_uint",
     &[
@@ -886,9 +918,9 @@ pub const DEM_SELECT_STATES: KernelDecl = kernel(
         SET_SLOTS,
         POS_RADIUS,
         param("vel_inv_mass", Reads(Real4)),
-        param("force_prev", Reads(Real4)),
+        param("force_prev", Reads(Real3Packed)),
         param_if("omega_inv_inertia", Reads(Real4), Needs::Has(Rotation)),
-        param_if("torque_prev", Reads(Real4), Needs::Has(Rotation)),
+        param_if("torque_prev", Reads(Real3Packed), Needs::Has(Rotation)),
         param("set_pos", Writes(Pos4)),
         param("set_vel", Writes(Real4)),
         param("set_force", Writes(Real4)),
@@ -912,9 +944,9 @@ pub const DEM_SCATTER_STATES: KernelDecl = kernel(
         param_if("set_torque", Reads(Real4), Needs::Has(Rotation)),
         param("pos_radius", Writes(Pos4)),
         param("vel_inv_mass", Writes(Real4)),
-        param("force_prev", Writes(Real4)),
+        param("force_prev", Writes(Real3Packed)),
         param_if("omega_inv_inertia", Writes(Real4), Needs::Has(Rotation)),
-        param_if("torque_prev", Writes(Real4), Needs::Has(Rotation)),
+        param_if("torque_prev", Writes(Real3Packed), Needs::Has(Rotation)),
     ],
 );
 
@@ -1021,7 +1053,9 @@ pub const SOLVER_KERNELS: &[&KernelDecl] = &[
     &DEM_REORDER_BOUNDS,
     &DEM_REORDER_KEYS,
     &DEM_REORDER_BITONIC,
-    &DEM_GATHER_REAL4,
+    &DEM_GATHER_REAL3,
+    &DEM_SPLIT_REAL4,
+    &DEM_JOIN_REAL4,
     &DEM_GATHER_POSITIONS,
     &DEM_JOIN_POSITIONS,
     &DEM_GATHER_UINT,
@@ -1039,7 +1073,7 @@ mod tests {
             sig,
             "__kernel __attribute__((reqd_work_group_size(DEM_WG, 1, 1)))\n\
              void dem_kick(__global real4* vel_inv_mass,\n              \
-             __global const real4* force,\n              const uint n,\n              \
+             __global const real* force,\n              const uint n,\n              \
              const real dt,\n              __global const uint* rebuild)"
         );
         let rotating = Features {

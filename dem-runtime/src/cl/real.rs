@@ -158,3 +158,42 @@ where
         }
     }
 }
+
+impl Real3Buffer {
+    /// The raw bytes as `real4` elements, the fourth lane zero (the checkpoint format keeps
+    /// forces and torques so).
+    pub fn read_bytes_as_real4(&self, device: &Device) -> Result<Vec<u8>> {
+        let real = self.precision().bytes() as usize;
+        let packed = self.read_bytes(device)?;
+        let mut out = Vec::with_capacity(packed.len() / 3 * 4);
+        for element in packed.chunks_exact(3 * real) {
+            out.extend_from_slice(element);
+            out.extend(std::iter::repeat_n(0u8, real));
+        }
+        Ok(out)
+    }
+
+    /// Overwrites the buffer with raw `real4` bytes of its precision (exactly `len` elements,
+    /// each fourth lane dropped).
+    pub fn write_bytes_from_real4(
+        &mut self,
+        device: &Device,
+        name: &str,
+        bytes: &[u8],
+    ) -> Result<()> {
+        let real = self.precision().bytes() as usize;
+        let expected = self.len() * 4 * real;
+        if bytes.len() != expected {
+            return Err(DemError::InvalidInput {
+                field: name.to_string(),
+                value: format!("{} bytes", bytes.len()),
+                limit: format!("must be {expected} bytes (four reals per particle)").into(),
+            });
+        }
+        let packed: Vec<u8> = bytes
+            .chunks_exact(4 * real)
+            .flat_map(|element| element[..3 * real].iter().copied())
+            .collect();
+        self.write_bytes(device, name, &packed)
+    }
+}

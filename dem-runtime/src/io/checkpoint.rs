@@ -22,6 +22,7 @@ use std::path::Path;
 use dem_codegen::{Features, Precision};
 
 use crate::error::{DemError, Result};
+use crate::io::codec::{Reader, Writer, corrupt};
 use crate::model::materials::Material;
 use crate::model::particles::Particle;
 use crate::model::scene::Scene;
@@ -94,129 +95,6 @@ pub struct Checkpoint {
     /// The particle materials as saved: the device state holds masses from their densities.
     pub(crate) saved_materials: Vec<Material>,
     pub(crate) raw: RawState,
-}
-
-fn corrupt(path: &Path, problem: impl Into<String>) -> DemError {
-    DemError::Checkpoint {
-        path: path.display().to_string(),
-        problem: problem.into(),
-    }
-}
-
-struct Writer(Vec<u8>);
-
-impl Writer {
-    fn u8(&mut self, v: u8) {
-        self.0.push(v);
-    }
-    fn u32(&mut self, v: u32) {
-        self.0.extend_from_slice(&v.to_le_bytes());
-    }
-    fn u64(&mut self, v: u64) {
-        self.0.extend_from_slice(&v.to_le_bytes());
-    }
-    fn f64(&mut self, v: f64) {
-        self.0.extend_from_slice(&v.to_le_bytes());
-    }
-    fn f64s(&mut self, v: &[f64]) {
-        v.iter().for_each(|&x| self.f64(x));
-    }
-    fn bytes(&mut self, v: &[u8]) {
-        self.u64(v.len() as u64);
-        self.0.extend_from_slice(v);
-    }
-    fn u32s(&mut self, v: &[u32]) {
-        self.u64(v.len() as u64);
-        v.iter().for_each(|&x| self.u32(x));
-    }
-    fn material(&mut self, m: &Material) {
-        self.f64s(&[
-            m.youngs_modulus,
-            m.poisson_ratio,
-            m.density,
-            m.friction,
-            m.restitution,
-            m.rolling_friction,
-        ]);
-    }
-}
-
-struct Reader<'a> {
-    data: &'a [u8],
-    at: usize,
-    path: &'a Path,
-}
-
-impl Reader<'_> {
-    fn take(&mut self, n: usize) -> Result<&[u8]> {
-        let end = self.at.checked_add(n).filter(|&e| e <= self.data.len());
-        let Some(end) = end else {
-            return Err(corrupt(
-                self.path,
-                format!("truncated: needs {n} more bytes at byte {}", self.at),
-            ));
-        };
-        let s = &self.data[self.at..end];
-        self.at = end;
-        Ok(s)
-    }
-    fn u8(&mut self) -> Result<u8> {
-        Ok(self.take(1)?[0])
-    }
-    fn u32(&mut self) -> Result<u32> {
-        let b = self.take(4)?;
-        Ok(u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-    }
-    fn u64(&mut self) -> Result<u64> {
-        let mut a = [0u8; 8];
-        a.copy_from_slice(self.take(8)?);
-        Ok(u64::from_le_bytes(a))
-    }
-    fn f64(&mut self) -> Result<f64> {
-        Ok(f64::from_bits(self.u64()?))
-    }
-    fn f64x3(&mut self) -> Result<[f64; 3]> {
-        Ok([self.f64()?, self.f64()?, self.f64()?])
-    }
-    fn len(&mut self, element: usize, what: &str) -> Result<usize> {
-        let n = self.u64()?;
-        let remaining = (self.data.len() - self.at) as u64;
-        if n.saturating_mul(element as u64) > remaining {
-            return Err(corrupt(
-                self.path,
-                format!("{what}: {n} elements do not fit the file"),
-            ));
-        }
-        Ok(n as usize)
-    }
-    fn bytes(&mut self, what: &str) -> Result<Vec<u8>> {
-        let n = self.len(1, what)?;
-        Ok(self.take(n)?.to_vec())
-    }
-    fn u32s(&mut self, what: &str) -> Result<Vec<u32>> {
-        let n = self.len(4, what)?;
-        (0..n).map(|_| self.u32()).collect()
-    }
-    fn material(&mut self) -> Result<Material> {
-        Ok(Material {
-            youngs_modulus: self.f64()?,
-            poisson_ratio: self.f64()?,
-            density: self.f64()?,
-            friction: self.f64()?,
-            restitution: self.f64()?,
-            rolling_friction: self.f64()?,
-        })
-    }
-    fn count(&mut self, limit: u64, what: &str) -> Result<usize> {
-        let n = u64::from(self.u32()?);
-        if n > limit {
-            return Err(corrupt(
-                self.path,
-                format!("{what}: {n} is more than the file can hold"),
-            ));
-        }
-        Ok(n as usize)
-    }
 }
 
 /// A file of `version` around `body`: magic, version, length, body and CRC-32.

@@ -57,12 +57,13 @@ pub(crate) struct SolverBuffers {
     pub(crate) positions: Positions,
     pub(crate) velocities: Real4Buffer,
     pub(crate) omegas: Option<Real4Buffer>,
-    /// Forces (and torques) at the current positions; the `_next` buffers receive the next
-    /// ones, whose kernel reads these to estimate full-step velocities for the dampers.
-    pub(crate) forces: Real4Buffer,
-    pub(crate) forces_next: Real4Buffer,
-    pub(crate) torques: Option<Real4Buffer>,
-    pub(crate) torques_next: Option<Real4Buffer>,
+    /// Forces (and torques) at the current positions, three packed reals each; the `_next`
+    /// buffers receive the next ones, whose kernel reads these to estimate full-step velocities
+    /// for the dampers.
+    pub(crate) forces: Real3Buffer,
+    pub(crate) forces_next: Real3Buffer,
+    pub(crate) torques: Option<Real3Buffer>,
+    pub(crate) torques_next: Option<Real3Buffer>,
     pub(crate) material: DeviceBuffer<u32>,
     pub(crate) pair_table: RealBuffer<1>,
     /// The tangential springs, each pair's once (with friction).

@@ -32,10 +32,7 @@ impl Simulation {
             return Ok(vec![[0.0; 3]; self.n as usize]);
         };
         let torques = torques.read(&self.device)?;
-        Ok(by_id(torques, &self.particle_ids()?)
-            .into_iter()
-            .map(|t| [t[0], t[1], t[2]])
-            .collect())
+        Ok(by_id(torques, &self.particle_ids()?))
     }
 
     /// The states [`Simulation::overwrite_particles`] writes, of particles `ids`, read back:
@@ -50,20 +47,20 @@ impl Simulation {
         let slots = self.particle_ids()?;
         let d = &self.device;
         let s = &self.state;
-        let zeros = || vec![[0.0; 4]; self.n as usize];
         let in_id_order = |values: Vec<[f64; 4]>| by_id(values, &slots);
         let positions = in_id_order(s.positions.read(d)?);
         let velocities = in_id_order(s.velocities.read(d)?);
-        let forces = in_id_order(s.forces.read(d)?);
+        let forces = by_id(s.forces.read(d)?, &slots);
         let omegas = in_id_order(
             s.omegas
                 .as_ref()
-                .map_or_else(|| Ok(zeros()), |b| b.read(d))?,
+                .map_or_else(|| Ok(vec![[0.0; 4]; self.n as usize]), |b| b.read(d))?,
         );
-        let torques = in_id_order(
+        let torques = by_id(
             s.torques
                 .as_ref()
-                .map_or_else(|| Ok(zeros()), |b| b.read(d))?,
+                .map_or_else(|| Ok(vec![[0.0; 3]; self.n as usize]), |b| b.read(d))?,
+            &slots,
         );
         let xyz = |a: &[f64; 4]| [a[0], a[1], a[2]];
         Ok(ids
@@ -72,8 +69,8 @@ impl Simulation {
                 position: xyz(&positions[i]),
                 velocity: xyz(&velocities[i]),
                 angular_velocity: xyz(&omegas[i]),
-                force: xyz(&forces[i]),
-                torque: xyz(&torques[i]),
+                force: forces[i],
+                torque: torques[i],
             })
             .collect())
     }
@@ -114,12 +111,12 @@ impl Simulation {
             let slot = slot_of[id] as usize;
             set(&mut positions[slot], o.position);
             set(&mut velocities[slot], o.velocity);
-            set(&mut forces[slot], o.force);
+            forces[slot] = o.force;
             if let Some(w) = &mut omegas {
                 set(&mut w[slot], o.angular_velocity);
             }
             if let Some(t) = &mut torques {
-                set(&mut t[slot], o.torque);
+                t[slot] = o.torque;
             }
         }
         let centres: Vec<[f64; 3]> = positions.iter().map(|p| [p[0], p[1], p[2]]).collect();

@@ -223,7 +223,7 @@ impl SimulationPlan {
         };
         spec.validate()?;
         let real4 = 4 * spec.precision.bytes();
-        // Tangential springs: three packed reals.
+        // Tangential springs, forces and torques: three packed reals.
         let real3 = 3 * spec.precision.bytes();
         let real = spec.precision.bytes();
         // Positions and wall geometry: f64 in mixed mode.
@@ -238,11 +238,12 @@ impl SimulationPlan {
         if features.rotation {
             memory.add("omega_inv_inertia", ps, n, real4);
         }
-        memory.add("force", ps, n, real4);
-        memory.add("force_next", ps, n, real4);
+        // Forces and torques: three packed reals (no padding lane).
+        memory.add("force", ps, n, real3);
+        memory.add("force_next", ps, n, real3);
         if features.rotation {
-            memory.add("torque", ps, n, real4);
-            memory.add("torque_next", ps, n, real4);
+            memory.add("torque", ps, n, real3);
+            memory.add("torque_next", ps, n, real3);
         }
         memory.add("material", ps, n, 4);
         memory.add("particle_id", ps, n, 4);

@@ -234,10 +234,7 @@ impl Simulation {
     pub fn forces(&self) -> Result<Vec<[f64; 3]>> {
         self.require_settled()?;
         let forces = self.state.forces.read(&self.device)?;
-        Ok(by_id(forces, &self.particle_ids()?)
-            .into_iter()
-            .map(|f| [f[0], f[1], f[2]])
-            .collect())
+        Ok(by_id(forces, &self.particle_ids()?))
     }
 
     /// Translational plus rotational kinetic energy in J.

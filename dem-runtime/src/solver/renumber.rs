@@ -6,7 +6,7 @@ use std::mem::swap;
 
 use crate::cl::buffer::DeviceBuffer;
 use crate::cl::launch::{Arg, DeclaredKernel};
-use crate::cl::real::Real4Buffer;
+use crate::cl::real::{Real3Buffer, Real4Buffer};
 use crate::error::{DemError, Result};
 use crate::solver::Simulation;
 #[cfg(doc)]
@@ -110,9 +110,10 @@ impl Simulation {
             }
             block *= 2;
         }
-        // The positions in two passes (through the reference positions and `force_next`, which
-        // the renumbering's rebuild and the forces rewrite), back in place; then the other
-        // gathers, each into the spare buffer of its kind, exchanged on the host.
+        // The positions, velocities and angular velocities in two passes (through the reference
+        // positions and `force_next`, which the renumbering's rebuild and the forces rewrite),
+        // back in place; then the other gathers, each into the spare buffer of its kind,
+        // exchanged on the host.
         let s = &mut self.state;
         let Some(ReorderBuffers { order, spare, .. }) = &mut s.reorder else {
             return Ok(());
@@ -136,19 +137,28 @@ impl Simulation {
         ];
         gather(&k.gather_positions, &positions)?;
         gather(&k.join_positions, &positions)?;
-        let real4 = |src: &Real4Buffer, dst: &Real4Buffer| {
-            gather(&k.gather_real4, &[("src", src.arg()), ("dst", dst.arg())])
+        let (xyz_spare, w_spare) = (&s.forces_next, &s.reference);
+        let real4 = |values: &Real4Buffer| {
+            let named = [
+                ("src", values.arg()),
+                ("dst", values.arg()),
+                ("xyz_spare", xyz_spare.arg()),
+                ("w_spare", w_spare.arg()),
+            ];
+            gather(&k.split_real4, &named)?;
+            gather(&k.join_real4, &named)
         };
-        real4(&s.velocities, &s.forces_next)?;
-        swap(&mut s.velocities, &mut s.forces_next);
-        if let Some(o) = &mut s.omegas {
-            real4(o, &s.forces_next)?;
-            swap(o, &mut s.forces_next);
+        real4(&s.velocities)?;
+        if let Some(o) = &s.omegas {
+            real4(o)?;
         }
-        real4(&s.forces, &s.forces_next)?;
+        let real3 = |src: &Real3Buffer, dst: &Real3Buffer| {
+            gather(&k.gather_real3, &[("src", src.arg()), ("dst", dst.arg())])
+        };
+        real3(&s.forces, &s.forces_next)?;
         swap(&mut s.forces, &mut s.forces_next);
         if let (Some(t), Some(next)) = (&mut s.torques, &mut s.torques_next) {
-            real4(t, next)?;
+            real3(t, next)?;
             swap(t, next);
         }
         let uint = |src: &DeviceBuffer<u32>, dst: &DeviceBuffer<u32>| {

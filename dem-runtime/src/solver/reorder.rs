@@ -7,13 +7,14 @@
 //! particles' lowest cell, ties by slot: a bitonic sort of the (code, slot) pairs, the same in
 //! every run and as fast for particles spread over a huge box as for a compact bed (a counting
 //! sort into ranges of the curve, tried first, put a whole cluster into one bucket there). Every per-particle array is gathered
-//! through it into a spare buffer of its kind, and the host exchanges the two: velocities,
-//! angular velocities and the last forces and torques into `force_next` and `torque_next`
-//! (which the forces rewrite before anything reads them), the materials and the particle ids
-//! into a spare `uint` buffer. The positions, which are wider than the reals in mixed mode, are
-//! gathered in two passes through buffers the renumbering's rebuild rewrites (the centres into
-//! the reference positions, the radii into `force_next`) and joined back in place, so they need
-//! no spare of their own in any precision. The saved lists (the
+//! through it into a spare buffer of its kind, and the host exchanges the two: the last forces
+//! and torques (three packed reals) into `force_next` and `torque_next` (which the forces
+//! rewrite before anything reads them), the materials and the particle ids into a spare `uint`
+//! buffer. The positions, which are wider than the reals in mixed mode, and the velocities and
+//! angular velocities (four reals, wider than a force) are gathered in two passes through
+//! buffers the renumbering's rebuild and the forces rewrite (the centres or xyz into the
+//! reference positions or `force_next`, the radii or w lanes into the other) and joined back in
+//! place, so they need no spare of their own in any precision. The saved lists (the
 //! springs' and the wall contacts', kept in the old numbering) are read through the order by the
 //! remaps. `particle_id` holds each slot's particle: everything the host reads back
 //! ([`crate::solver::Simulation::state`], forces, pairs, guards, checkpoints) comes in id order, so users never
@@ -24,8 +25,8 @@
 //! the same steps and stay bit for bit the same.
 
 use dem_codegen::kernels::{
-    DEM_GATHER_POSITIONS, DEM_GATHER_REAL4, DEM_GATHER_UINT, DEM_JOIN_POSITIONS, DEM_REORDER_BEGIN,
-    DEM_REORDER_BITONIC, DEM_REORDER_BOUNDS, DEM_REORDER_KEYS,
+    DEM_GATHER_POSITIONS, DEM_GATHER_REAL3, DEM_GATHER_UINT, DEM_JOIN_POSITIONS, DEM_JOIN_REAL4,
+    DEM_REORDER_BEGIN, DEM_REORDER_BITONIC, DEM_REORDER_BOUNDS, DEM_REORDER_KEYS, DEM_SPLIT_REAL4,
 };
 use dem_codegen::{Features, Precision};
 use opencl3::program::Program;
@@ -101,7 +102,9 @@ pub(crate) struct ReorderKernels {
     pub(crate) bounds: DeclaredKernel,
     pub(crate) keys: DeclaredKernel,
     pub(crate) bitonic: DeclaredKernel,
-    pub(crate) gather_real4: DeclaredKernel,
+    pub(crate) gather_real3: DeclaredKernel,
+    pub(crate) split_real4: DeclaredKernel,
+    pub(crate) join_real4: DeclaredKernel,
     pub(crate) gather_positions: DeclaredKernel,
     pub(crate) join_positions: DeclaredKernel,
     pub(crate) gather_uint: DeclaredKernel,
@@ -120,7 +123,9 @@ impl ReorderKernels {
             bounds: k(&DEM_REORDER_BOUNDS)?,
             keys: k(&DEM_REORDER_KEYS)?,
             bitonic: k(&DEM_REORDER_BITONIC)?,
-            gather_real4: k(&DEM_GATHER_REAL4)?,
+            gather_real3: k(&DEM_GATHER_REAL3)?,
+            split_real4: k(&DEM_SPLIT_REAL4)?,
+            join_real4: k(&DEM_JOIN_REAL4)?,
             gather_positions: k(&DEM_GATHER_POSITIONS)?,
             join_positions: k(&DEM_JOIN_POSITIONS)?,
             gather_uint: k(&DEM_GATHER_UINT)?,

@@ -220,8 +220,11 @@ impl Simulation {
                 pos_radius: self.state.positions.read_bytes(d)?,
                 velocities: self.state.velocities.read_bytes(d)?,
                 omegas: bytes(&self.state.omegas)?,
-                forces: self.state.forces.read_bytes(d)?,
-                torques: bytes(&self.state.torques)?,
+                forces: self.state.forces.read_bytes_as_real4(d)?,
+                torques: match &self.state.torques {
+                    Some(t) => t.read_bytes_as_real4(d)?,
+                    None => Vec::new(),
+                },
                 contact_counts,
                 contact_ids,
                 history,
@@ -382,11 +385,12 @@ impl Simulation {
         if let Some(o) = &mut self.state.omegas {
             o.write_bytes(&d, "checkpoint angular velocities", &raw.omegas)?;
         }
+        // Forces and torques: `real4` in the file, three packed reals on the device.
         self.state
             .forces
-            .write_bytes(&d, "checkpoint forces", &raw.forces)?;
+            .write_bytes_from_real4(&d, "checkpoint forces", &raw.forces)?;
         if let Some(t) = &mut self.state.torques {
-            t.write_bytes(&d, "checkpoint torques", &raw.torques)?;
+            t.write_bytes_from_real4(&d, "checkpoint torques", &raw.torques)?;
         }
         let real4 = 4 * self.spec.precision.bytes() as usize;
         let real = real4 / 4;
