@@ -3,23 +3,27 @@
 // each block from its offset (scan_blocks), so that every work group of the device takes part.
 // The block kernels loop over the blocks by work group (the runtime may launch fewer groups
 // than blocks: they return at once between rebuilds, where every work item launched costs).
+// Every sum saturates (add_sat; saturating addition of non-negative words is associative): a
+// prefix past 2^32 - 1 reads 0xffffffff, so lists whose entries outgrow 32-bit indices read as
+// needing more than any storage (which holds at most 2^32 - 2) instead of wrapping to a small
+// total. Below that every prefix is exact.
 #define SCAN_ITEMS {{ scan_items }}u
 #define SCAN_BLOCK (DEM_WG * SCAN_ITEMS)
 #define DEM_FOR_EACH_GROUP(block, count) \
     for (uint block = get_group_id(0); block < (count); block += get_num_groups(0))
 
 // Sum of `own` over the work items before this one (a Hillis-Steele scan in `sums`, one entry
-// per work item); every work item of the group must call it.
+// per work item, saturating); every work item of the group must call it.
 inline uint dem_exclusive_scan_in_group(__local uint* sums, const uint lid, const uint own) {
     sums[lid] = own;
     barrier(CLK_LOCAL_MEM_FENCE);
     for (uint offset = 1; offset < DEM_WG; offset <<= 1) {
         const uint left = lid >= offset ? sums[lid - offset] : 0u;
         barrier(CLK_LOCAL_MEM_FENCE);
-        sums[lid] += left;
+        sums[lid] = add_sat(sums[lid], left);
         barrier(CLK_LOCAL_MEM_FENCE);
     }
-    return sums[lid] - own;
+    return lid > 0u ? sums[lid - 1u] : 0u;
 }
 
 // Sum of each block of SCAN_BLOCK consecutive entries of values[0 .. total).
@@ -32,12 +36,12 @@ inline uint dem_exclusive_scan_in_group(__local uint* sums, const uint lid, cons
         uint own = 0;
         for (uint k = 0; k < SCAN_ITEMS; ++k) {
             const uint idx = base + k * DEM_WG + lid;
-            if (idx < total) own += values[idx];
+            if (idx < total) own = add_sat(own, values[idx]);
         }
         sums[lid] = own;
         barrier(CLK_LOCAL_MEM_FENCE);
         for (uint width = DEM_WG / 2u; width > 0u; width >>= 1) {
-            if (lid < width) sums[lid] += sums[lid + width];
+            if (lid < width) sums[lid] = add_sat(sums[lid], sums[lid + width]);
             barrier(CLK_LOCAL_MEM_FENCE);
         }
         if (lid == 0u) block_sums[block] = sums[0];
@@ -68,12 +72,12 @@ inline uint dem_exclusive_scan_in_group(__local uint* sums, const uint lid, cons
         barrier(CLK_LOCAL_MEM_FENCE);
         const uint first = lid * SCAN_ITEMS;
         uint own = 0;
-        for (uint k = 0; k < SCAN_ITEMS; ++k) own += tile[SCAN_PADDED(first + k)];
-        uint running = block_offsets[block] + dem_exclusive_scan_in_group(sums, lid, own);
+        for (uint k = 0; k < SCAN_ITEMS; ++k) own = add_sat(own, tile[SCAN_PADDED(first + k)]);
+        uint running = add_sat(block_offsets[block], dem_exclusive_scan_in_group(sums, lid, own));
         for (uint k = 0; k < SCAN_ITEMS; ++k) {
             const uint count = tile[SCAN_PADDED(first + k)];
             tile[SCAN_PADDED(first + k)] = running;
-            running += count;
+            running = add_sat(running, count);
         }
         barrier(CLK_LOCAL_MEM_FENCE);
         for (uint k = 0; k < SCAN_ITEMS; ++k) {
@@ -96,11 +100,11 @@ inline uint dem_exclusive_scan_in_group(__local uint* sums, const uint lid, cons
     const uint begin = min(lid * chunk, total);
     const uint end = min(begin + chunk, total);
     uint own = 0;
-    for (uint i = begin; i < end; ++i) own += values[i];
+    for (uint i = begin; i < end; ++i) own = add_sat(own, values[i]);
     uint running = dem_exclusive_scan_in_group(sums, lid, own);
     for (uint i = begin; i < end; ++i) {
         const uint count = values[i];
         values[i] = running;
-        running += count;
+        running = add_sat(running, count);
     }
 }

@@ -200,11 +200,15 @@ fn simulation_plan_lists_every_buffer_the_simulation_allocates() {
     }
 }
 
-/// The compact lists are indexed with 32-bit words: a plan whose particles × contact capacity
-/// (the most entries the lists can reach) exceed them is refused, naming both; a smaller
-/// capacity admits the same particles.
+/// The compact lists are indexed with 32-bit words. A search of its own holds every particle's
+/// capacity: a plan whose particles × contact capacity exceed them is refused, naming both, and
+/// a smaller capacity admits the same particles. A simulation sizes its lists from the contacts
+/// (growing them up to the same bound, where the run stops with an error naming the lists), so
+/// the same 200 M particles at the default capacity of 32 plan, and only lists planned past the
+/// bound are refused.
 #[test]
 fn list_entries_stay_within_32_bit_indices() {
+    use dem::runtime::{MAX_LIST_ENTRIES, SimulationPlan};
     let mut options = SearchOptions::igm(HashFunction::Morton, TableSize::S1);
     let err = SearchPlan::new(&options, 200_000_000, 0.001).unwrap_err();
     assert!(
@@ -214,4 +218,28 @@ fn list_entries_stay_within_32_bit_indices() {
     );
     options.contact_capacity = 16;
     SearchPlan::new(&options, 200_000_000, 0.001).expect("16 entries each fit");
+
+    let (scene, mut sim_options) = small_fill();
+    assert_eq!(sim_options.search.contact_capacity, 32);
+    let plan = SimulationPlan::for_particle_count(&scene, 200_000_000, &sim_options)
+        .expect("a simulation plans its lists from the contacts");
+    let listed = plan
+        .memory
+        .buffers
+        .iter()
+        .find(|b| b.name == "contact_ids")
+        .map(|b| b.bytes)
+        .unwrap();
+    assert_eq!(listed, 4 * 1_600_000_000, "8 entries per particle planned");
+    sim_options.list_entries_per_particle = 22.0;
+    let err = SimulationPlan::for_particle_count(&scene, 200_000_000, &sim_options).unwrap_err();
+    assert!(
+        matches!(&err, dem::runtime::DemError::InvalidInput { field, value, .. }
+            if field == "particles × list_entries_per_particle" && value == "4400000000"),
+        "{err}"
+    );
+    assert!(
+        err.to_string().contains(&MAX_LIST_ENTRIES.to_string()),
+        "{err}"
+    );
 }

@@ -78,7 +78,7 @@ pub use search::options::{
     DEFAULT_BUCKET_CAPACITY, DEFAULT_CONTACT_CAPACITY, DEFAULT_WORK_GROUP_SIZE, Method,
     SearchOptions, uniform_wrap_for_box,
 };
-pub use search::plan::SearchPlan;
+pub use search::plan::{MAX_LIST_ENTRIES, SearchPlan};
 pub use search::positions::Positions;
 pub use solver::Simulation;
 pub use solver::options::{

@@ -417,10 +417,9 @@ mod tests {
     use crate::search::scan::SINGLE_LAUNCH_BLOCKS;
     use dem_codegen::{HashFunction, Precision, TableSize};
 
-    /// The prefix sum is exact on both paths: one launch for few blocks, three for more (the
-    /// block sums sized by an IGM S5 search of 20 000 particles: 100 001 buckets).
-    #[test]
-    fn both_paths_of_the_prefix_sum_are_exact() {
+    /// An IGM S5 search of 20 000 particles (its block sums hold 100 001 buckets' scan) and a
+    /// rebuild word that runs the scan.
+    fn scan_fixture() -> (Device, ContactSearch, DeviceBuffer<u32>, u64) {
         let device = Device::from_env().expect("an OpenCL device (PoCL in CI)");
         let n = 20_000;
         let centres: Vec<[f64; 3]> = (0..n).map(|i| [i as f64 * 0.1, 0.0, 0.0]).collect();
@@ -433,13 +432,43 @@ mod tests {
             .unwrap();
         device.write(&mut rebuild, &REBUILD_START).unwrap();
         let block = u64::from(options.work_group_size * dem_codegen::SCAN_ITEMS);
+        (device, search, rebuild, block)
+    }
+
+    /// `counts` scanned on the device, and the saturating exclusive prefix sum on the host.
+    fn scanned(
+        device: &Device,
+        search: &ContactSearch,
+        rebuild: &DeviceBuffer<u32>,
+        counts: &[u32],
+    ) -> (Vec<u32>, Vec<u32>) {
+        let values = device.upload("values", Category::Other, counts).unwrap();
+        search
+            .scan_gated(&values, counts.len() as u64, rebuild)
+            .unwrap();
+        let mut running = 0u32;
+        let expected = counts
+            .iter()
+            .map(|&c| {
+                let start = running;
+                running = running.saturating_add(c);
+                start
+            })
+            .collect();
+        (device.read(&values).unwrap(), expected)
+    }
+
+    /// The prefix sum is exact on both paths: one launch for few blocks, three for more.
+    #[test]
+    fn both_paths_of_the_prefix_sum_are_exact() {
+        let (device, search, rebuild, block) = scan_fixture();
         let mut seed = 0x5CA9_u64;
         for total in [
             1,
             777,
             SINGLE_LAUNCH_BLOCKS * block,
             SINGLE_LAUNCH_BLOCKS * block + 1,
-            5 * n as u64 + 1,
+            100_001,
         ] {
             let counts: Vec<u32> = (0..total)
                 .map(|_| {
@@ -447,18 +476,41 @@ mod tests {
                     (seed >> 59) as u32
                 })
                 .collect();
-            let values = device.upload("values", Category::Other, &counts).unwrap();
-            search.scan_gated(&values, total, &rebuild).unwrap();
-            let got = device.read(&values).unwrap();
-            let mut running = 0u32;
-            let expected: Vec<u32> = counts
-                .iter()
-                .map(|&c| {
-                    let start = running;
-                    running += c;
-                    start
+            let (got, expected) = scanned(&device, &search, &rebuild, &counts);
+            assert!(expected.last() < Some(&u32::MAX));
+            assert_eq!(got, expected, "{total} values");
+        }
+    }
+
+    /// Past 2³² − 1 every prefix reads 0xffffffff (lists that outgrow 32-bit indices read as
+    /// needing more than any storage, instead of wrapping to a small total), on both paths,
+    /// where the crossing falls inside a work item's run, a work group's scan or the block
+    /// sums' scan; the prefixes before it stay exact.
+    #[test]
+    fn the_prefix_sum_saturates_past_32_bits() {
+        let (device, search, rebuild, block) = scan_fixture();
+        let mut seed = 0x5A7_u64;
+        let mut random = |total: u64, mean: u64| -> Vec<u32> {
+            (0..total)
+                .map(|_| {
+                    seed = seed.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1);
+                    (mean / 2 + (seed >> 33) % mean) as u32
                 })
-                .collect();
+                .collect()
+        };
+        for counts in [
+            vec![3_000_000_000, 2_000_000_000, 7],
+            random(777, 8_000_000),
+            random(SINGLE_LAUNCH_BLOCKS * block + 1, 300_000),
+            random(100_001, 60_000),
+        ] {
+            let total = counts.len();
+            let (got, expected) = scanned(&device, &search, &rebuild, &counts);
+            let saturated = expected.iter().filter(|&&s| s == u32::MAX).count();
+            assert!(
+                saturated > 0 && saturated < counts.len() - 1,
+                "{total} values: {saturated} saturated"
+            );
             assert_eq!(got, expected, "{total} values");
         }
     }

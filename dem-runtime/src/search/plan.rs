@@ -63,13 +63,49 @@ pub(crate) const REBUILD_START: [u32; REBUILD_WORDS as usize] = {
     word
 };
 
+/// The most entries a compact list's storage holds: its entries are indexed with 32-bit words,
+/// and the prefix sum that places them saturates at 2³² − 1 (templates/prefix_sum.cl), which
+/// therefore means "more than any storage".
+pub const MAX_LIST_ENTRIES: u64 = u32::MAX as u64 - 1;
+
+/// [`DemError::InvalidInput`] naming `field` unless `entries` fit [`MAX_LIST_ENTRIES`].
+pub(crate) fn check_list_entries(field: &str, entries: u64) -> Result<()> {
+    if entries > MAX_LIST_ENTRIES {
+        return Err(DemError::InvalidInput {
+            field: field.into(),
+            value: entries.to_string(),
+            limit: Limit::AtMost(MAX_LIST_ENTRIES as f64),
+        });
+    }
+    Ok(())
+}
+
 impl SearchPlan {
-    /// Plans a search of `particles` particles whose largest radius is `max_radius`.
+    /// Plans a search of `particles` particles whose largest radius is `max_radius`. Its lists
+    /// hold the most the guard allows, `contact_capacity` entries per particle.
     ///
     /// # Errors
-    /// Invalid options (capacity, work-group size, table size, cell size, domain) or a UGM grid
-    /// whose size cannot even be addressed ([`DemError::GridTooLarge`]).
+    /// Invalid options (capacity, work-group size, table size, cell size, domain), more
+    /// particles × `contact_capacity` than [`MAX_LIST_ENTRIES`], or a UGM grid whose size
+    /// cannot even be addressed ([`DemError::GridTooLarge`]).
     pub fn new(options: &SearchOptions, particles: usize, max_radius: f64) -> Result<SearchPlan> {
+        let plan = SearchPlan::with_lists_unchecked(options, particles, max_radius)?;
+        // A search of its own holds every particle's capacity: a smaller capacity admits more
+        // particles. (A simulation sizes its lists from the contacts and checks those.)
+        check_list_entries(
+            "particles × contact_capacity",
+            (particles as u64).saturating_mul(u64::from(plan.spec.contact_capacity)),
+        )?;
+        Ok(plan)
+    }
+
+    /// [`SearchPlan::new`] without the check of its lists' entries against
+    /// [`MAX_LIST_ENTRIES`] (a simulation resizes them and checks its own).
+    pub(crate) fn with_lists_unchecked(
+        options: &SearchOptions,
+        particles: usize,
+        max_radius: f64,
+    ) -> Result<SearchPlan> {
         let n = particles as u64;
         let skin = options.skin.unwrap_or(0.0);
         if !(skin >= 0.0 && skin.is_finite()) {
@@ -127,17 +163,6 @@ impl SearchPlan {
         };
         spec.validate()?;
 
-        // The lists' entries are indexed with 32-bit words (their prefix sum included), and no
-        // particle lists more than the capacity: their product bounds the entries. (A smaller
-        // capacity admits more particles.)
-        let most_entries = n.saturating_mul(u64::from(spec.contact_capacity));
-        if most_entries > u64::from(u32::MAX) {
-            return Err(DemError::InvalidInput {
-                field: "particles × contact_capacity".into(),
-                value: most_entries.to_string(),
-                limit: Limit::AtMost(f64::from(u32::MAX)),
-            });
-        }
         let mut memory = MemoryPlan::default();
         memory.add(
             POSITIONS_BUFFER,
@@ -188,7 +213,7 @@ impl SearchPlan {
         memory.add(
             "contact_ids",
             Category::Contacts,
-            n * u64::from(spec.contact_capacity),
+            n.saturating_mul(u64::from(spec.contact_capacity)),
             4,
         );
         memory.add("potential_n", Category::Other, n, 4);

@@ -18,7 +18,7 @@ use crate::model::particles::{MAX_PARTICLES, Particle};
 use crate::model::scene::Scene;
 use crate::model::walls::WallElements;
 use crate::search::options::SearchOptions;
-use crate::search::plan::{REBUILD_WORDS, SearchPlan};
+use crate::search::plan::{REBUILD_WORDS, SearchPlan, check_list_entries};
 use crate::search::positions::POSITIONS_BUFFER;
 use crate::solver::options::SimulationOptions;
 use crate::solver::reorder::plan_reorder;
@@ -216,7 +216,8 @@ impl SimulationPlan {
             skin: Some(max_skin),
             ..options.search
         };
-        let mut search = SearchPlan::new(&search_options, particles, scene.max_radius())?;
+        let mut search =
+            SearchPlan::with_lists_unchecked(&search_options, particles, scene.max_radius())?;
         let spec = Spec {
             features,
             ..search.spec
@@ -231,6 +232,9 @@ impl SimulationPlan {
         let pos3 = 3 * spec.precision.position().bytes();
         // The compact lists' storage: planned for a settled bed, grown when the lists need more.
         let entries = planned_entries(n, spec.contact_capacity, options.list_entries_per_particle);
+        // The storage grows to what the lists need, up to MAX_LIST_ENTRIES (the run then stops
+        // with an error naming them); the plan starts within it.
+        check_list_entries("particles × list_entries_per_particle", entries)?;
         search.memory.resize("contact_ids", entries, 4);
         let mut memory = search.memory.clone();
         let ps = Category::ParticleState;
@@ -267,6 +271,7 @@ impl SimulationPlan {
                 spec.contact_capacity.min(spec.wall_contact_capacity),
                 options.wall_entries_per_particle,
             );
+            check_list_entries("particles × wall_entries_per_particle", wall_entries)?;
             if features.friction {
                 memory.add("wall_contact_prev_start", Category::Contacts, n + 1, 4);
                 memory.add("wall_contact_prev_ids", Category::Contacts, wall_entries, 4);

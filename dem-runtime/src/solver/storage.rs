@@ -14,6 +14,7 @@ use crate::cl::device::Device;
 use crate::cl::memory::Category;
 use crate::cl::real::Real3Buffer;
 use crate::error::{DemError, Result};
+use crate::search::plan::MAX_LIST_ENTRIES;
 use crate::search::plan::rebuild_word::{CONTACTS_NEEDED, DUE, FROZEN, STEPS, WALLS_NEEDED};
 use crate::solver::Simulation;
 
@@ -83,11 +84,29 @@ impl GrowingWalls<'_> {
 }
 
 /// The new storage for `needed` entries: a quarter more, never less than `now`, never more
-/// than `most` (the per-particle guard's bound, which the plan keeps within 32-bit indices).
+/// than `most` (the per-particle guard's bound) nor [`MAX_LIST_ENTRIES`] (32-bit indices).
 fn grown_size(needed: u32, now: usize, most: usize) -> usize {
     (needed as usize + needed as usize / 4 + 64)
         .max(now)
         .min(most)
+        .min(MAX_LIST_ENTRIES as usize)
+}
+
+/// [`DemError::InvalidInput`] when lists need more entries than 32-bit indices reach (`needed`
+/// saturates there: the prefix sums do): `what` names the lists.
+fn check_indexable(what: &str, needed: u32) -> Result<()> {
+    if u64::from(needed) > MAX_LIST_ENTRIES {
+        return Err(DemError::InvalidInput {
+            field: format!("{what} entries"),
+            value: format!("at least {needed}"),
+            limit: format!(
+                "at most {MAX_LIST_ENTRIES} (32-bit indices): fewer particles on this device, or \
+                 a smaller skin"
+            )
+            .into(),
+        });
+    }
+    Ok(())
 }
 
 impl Simulation {
@@ -145,6 +164,8 @@ impl Simulation {
         let n = self.n as usize;
         // Nothing queued may still use the buffers replaced below.
         d.finish()?;
+        check_indexable("contact list", needed[0])?;
+        check_indexable("wall contact list", needed[1])?;
         if needed[0] as usize > self.list_storage() {
             let most = n * self.spec.contact_capacity as usize;
             let entries = grown_size(needed[0], self.list_storage(), most);
@@ -213,5 +234,27 @@ impl Simulation {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Growth stays within 32-bit indices, and a need the prefix sums saturated (lists past
+    /// them) is an error naming the lists and the bound.
+    #[test]
+    fn lists_grow_within_32_bit_indices() {
+        let most = MAX_LIST_ENTRIES as usize;
+        assert_eq!(grown_size(1000, 10, usize::MAX), 1314);
+        assert_eq!(grown_size(4_000_000_000, 10, usize::MAX), most);
+        assert_eq!(grown_size(4_000_000_000, 10, 4_100_000_000), 4_100_000_000);
+        check_indexable("contact list", MAX_LIST_ENTRIES as u32).unwrap();
+        let err = check_indexable("contact list", u32::MAX).unwrap_err();
+        assert!(
+            matches!(&err, DemError::InvalidInput { field, .. } if field == "contact list entries"),
+            "{err}"
+        );
+        assert!(err.to_string().contains("4294967294"), "{err}");
     }
 }
