@@ -14,7 +14,10 @@
 # Prepare as for gpu-fill.sh (.device/bin/bench, bench-main, bench-prev); call the device tool
 # with carry [".device"] and command `bash examples/bench/gpu-flows.sh [STATE_SECONDS]`.
 # PROBLEMS, RUNS and RUN_SECONDS (per timed run, default 60) override the defaults; `prev` times
-# bench-prev (gpu-last.sh is this script with a short selection).
+# bench-prev (gpu-last.sh is this script with a short selection), `prev-renumbered` and
+# `prev-mixed-renumbered` as `main-renumbered` and `main-mixed-renumbered` do: the A/B of one
+# change, e.g. session 18's packed forces (bench-prev built at 30a05a1, bench-main after b8ca90d):
+#   RUNS="prev-renumbered main-renumbered prev-mixed-renumbered main-mixed-renumbered build"
 # Results come back as $OUT/results.tgz (packed after every step; the checkpoints stay behind).
 . .device/opencl-env.sh
 export DEM_DEVICE=nvidia
@@ -50,6 +53,8 @@ for run in ${RUNS:-old main main-renumbered regs128 regs96 regs64 main-f32-renum
   case $run in
     old) X=bench; A="";;
     prev) X=bench-prev; A="";;
+    prev-renumbered) X=bench-prev; A="--renumber";;
+    prev-mixed-renumbered) X=bench-prev; A="--precision mixed --renumber";;
     main) X=bench-main; A="";;
     main-renumbered) X=bench-main; A="--renumber";;
     regs128) X=bench-main; A="--renumber"; O="-cl-nv-maxrregcount=128";;
