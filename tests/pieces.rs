@@ -568,3 +568,30 @@ fn a_particle_set_moves_forces_alone() {
         }
     }
 }
+
+/// A value that is not finite is refused before anything is written, naming it.
+#[test]
+fn non_finite_writes_are_refused_naming_the_value() {
+    let device = Device::from_env().unwrap();
+    let ids: Vec<usize> = vec![5, 9, 40];
+    let mut sim = Simulation::new(&device, &scene(), &options(Precision::F64)).unwrap();
+    sim.run(10).unwrap();
+    let mut set = sim.particle_set(&ids).unwrap();
+    let before = sim.read_set(&set).unwrap();
+    let refused = |r: Result<(), DemError>, name: &str| {
+        assert!(
+            matches!(&r, Err(DemError::InvalidInput { field, .. }) if field == name),
+            "{r:?}"
+        );
+    };
+    let mut states = before.clone();
+    states[1].velocity[2] = f64::NAN;
+    refused(sim.write_set(&mut set, &states), "states[1].velocity");
+    states[1] = before[1];
+    states[2].force[0] = f64::INFINITY;
+    refused(sim.overwrite_particles(&ids, &states), "states[2].force");
+    let mut forces = sim.read_set_forces(&set).unwrap();
+    forces[0].torque[1] = f64::NEG_INFINITY;
+    refused(sim.write_set_forces(&mut set, &forces), "forces[0].torque");
+    assert_eq!(sim.read_set(&set).unwrap(), before, "nothing written");
+}

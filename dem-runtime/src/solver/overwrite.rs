@@ -2,7 +2,7 @@
 //! to its ghosts after every step (`dem::distributed`), so that their next kick and drift repeat
 //! their owners' arithmetic.
 
-use crate::error::{DemError, Result};
+use crate::error::{DemError, Limit, Result};
 use crate::solver::Simulation;
 use crate::solver::reorder::by_id;
 
@@ -19,6 +19,40 @@ pub struct ParticleOverwrite {
     pub force: [f64; 3],
     /// Torque of the last step in N·m (ignored without rotation).
     pub torque: [f64; 3],
+}
+
+/// [`DemError::InvalidInput`] naming `field[k].name` (say `states[3].velocity`) for the first
+/// vector of the items (each item's named vectors) with a component that is not finite.
+pub(crate) fn check_finite<T, const N: usize>(
+    field: &str,
+    items: &[T],
+    vectors: impl Fn(&T) -> [(&'static str, [f64; 3]); N],
+) -> Result<()> {
+    for (k, item) in items.iter().enumerate() {
+        for (name, v) in vectors(item) {
+            if !v.iter().all(|c| c.is_finite()) {
+                return Err(DemError::InvalidInput {
+                    field: format!("{field}[{k}].{name}"),
+                    value: format!("{v:?}"),
+                    limit: Limit::Finite,
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
+/// [`check_finite`] of every vector of `states`.
+pub(crate) fn check_finite_states(field: &str, states: &[ParticleOverwrite]) -> Result<()> {
+    check_finite(field, states, |s| {
+        [
+            ("position", s.position),
+            ("velocity", s.velocity),
+            ("angular_velocity", s.angular_velocity),
+            ("force", s.force),
+            ("torque", s.torque),
+        ]
+    })
 }
 
 impl Simulation {
@@ -82,8 +116,9 @@ impl Simulation {
     /// exactly. Reads and writes every particle's arrays (host staging).
     ///
     /// # Errors
-    /// An id past the particles or as many ids as states ([`DemError::InvalidInput`]), a
-    /// position the precision cannot hold, a transfer failure.
+    /// An id past the particles, not as many ids as states or a value that is not finite
+    /// ([`DemError::InvalidInput`], naming it: `states[k].velocity`), a position the precision
+    /// cannot hold, a transfer failure; nothing is written then.
     pub fn overwrite_particles(
         &mut self,
         ids: &[usize],
@@ -97,6 +132,7 @@ impl Simulation {
                 limit: format!("one state for each of the {} ids", ids.len()).into(),
             });
         }
+        check_finite_states("states", states)?;
         self.require_settled()?;
         let slot_of = self.slots_by_id()?;
         let d = &self.device;

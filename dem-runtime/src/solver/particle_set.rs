@@ -12,7 +12,7 @@ use crate::cl::memory::Category;
 use crate::cl::real::Real4Buffer;
 use crate::error::{DemError, Result};
 use crate::solver::Simulation;
-use crate::solver::overwrite::ParticleOverwrite;
+use crate::solver::overwrite::{ParticleOverwrite, check_finite, check_finite_states};
 
 /// A particle's force and torque (zero without rotation), as a set's rows move them:
 /// [`Simulation::read_set_forces`], [`Simulation::write_set_forces`].
@@ -338,12 +338,15 @@ impl Simulation {
     /// read from a simulation of the same precision are written exactly.
     ///
     /// # Errors
-    /// [`DemError::InvalidInput`] for another number of states or a set of another simulation;
-    /// a transfer failure.
+    /// [`DemError::InvalidInput`] for another number of states, a value that is not finite
+    /// (naming it: `states[k].velocity`) or a set of another simulation (nothing is written
+    /// then); a transfer failure. Positions are not checked against the precision's reach as
+    /// [`Simulation::overwrite_particles`] checks them (the set's radii are on the device).
     pub fn write_set(&mut self, set: &mut ParticleSet, states: &[ParticleOverwrite]) -> Result<()> {
         if !self.check_write(set, "states", "one state", states.len())? {
             return Ok(());
         }
+        check_finite_states("states", states)?;
         self.write_xyz(Some(&mut set.positions), states, |s| s.position)?;
         self.write_xyz(Some(&mut set.velocities), states, |s| s.velocity)?;
         self.write_xyz(Some(&mut set.forces), states, |s| s.force)?;
@@ -375,7 +378,8 @@ impl Simulation {
     /// stays as it is, bit for bit (gathered into the set's rows on the device first).
     ///
     /// # Errors
-    /// [`DemError::InvalidInput`] for another number of forces or a set of another simulation;
+    /// [`DemError::InvalidInput`] for another number of forces, a value that is not finite
+    /// (naming it: `forces[k].torque`) or a set of another simulation (nothing is written then);
     /// a transfer failure.
     pub fn write_set_forces(
         &mut self,
@@ -385,6 +389,9 @@ impl Simulation {
         if !self.check_write(set, "forces", "one", forces.len())? {
             return Ok(());
         }
+        check_finite("forces", forces, |f| {
+            [("force", f.force), ("torque", f.torque)]
+        })?;
         self.select(set)?;
         self.write_xyz(Some(&mut set.forces), forces, |f| f.force)?;
         self.write_xyz(set.torques.as_mut(), forces, |f| f.torque)?;
