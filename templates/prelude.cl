@@ -120,7 +120,9 @@ inline void dem_note_most_listed(const uint most, __local int* group_most, __glo
 // because they are launched every step and return at once between rebuilds: the runtime launches
 // at most DEM_GATED_ITEMS work items (default 2^18) instead of one per particle, and each of those
 // costs even when it returns at once.
-#define DEM_FOR_EACH(i, count) for (uint i = get_global_id(0); i < (count); i += get_global_size(0))
+// (The step saturates: a count near 2^32 ends the loop instead of wrapping the index.)
+#define DEM_FOR_EACH(i, count) \
+    for (uint i = get_global_id(0); i < (count); i = add_sat(i, (uint)get_global_size(0)))
 
 inline bool dem_rebuilding(__global const uint* rebuild) {
     return rebuild[REBUILD_DUE] != 0u && rebuild[REBUILD_FROZEN] == 0u;

@@ -255,7 +255,7 @@ fn a_run_continued_with_another_time_step_keeps_its_time() {
     let file = temp("dt-change.ckpt");
     faster.checkpoint().unwrap().write(&file).unwrap();
     let saved = Checkpoint::read(&file).unwrap();
-    assert_eq!((saved.steps, saved.time), (20, faster.time()));
+    assert_eq!((saved.steps, saved.time()), (20, faster.time()));
     for o in [&o2, &o1] {
         let mut again = Simulation::from_checkpoint(&device, &saved, o).unwrap();
         assert_eq!(again.time(), faster.time());
@@ -268,6 +268,31 @@ fn a_run_continued_with_another_time_step_keeps_its_time() {
         );
     }
     std::fs::remove_file(&file).unwrap();
+    // Restored again and again with its time step (as a run over ranks is at every migration),
+    // the continued run keeps the uninterrupted run's times and states bit for bit: each
+    // restore counts from the saved origin. (Counting from each restored time instead drifts
+    // by rounding, which this many restores show on the host.)
+    let mut hopping = Simulation::from_checkpoint(&device, &saved, &o2).unwrap();
+    let (hops, each) = (30, 2u64);
+    for _ in 0..hops {
+        hopping.run(each).unwrap();
+        hopping =
+            Simulation::from_checkpoint(&device, &hopping.checkpoint().unwrap(), &o2).unwrap();
+    }
+    faster.run(hops * each).unwrap();
+    let drifting = (0..hops).fold(saved.time(), |t, _| t + each as f64 * o2.dt);
+    assert_ne!(
+        drifting,
+        faster.time(),
+        "the restores would not show a drift"
+    );
+    assert_eq!(hopping.time(), faster.time());
+    // The particles' states and forces; the wall candidates listed may differ (they are
+    // rebuilt at every restore and found within the skin).
+    let (h, f) = (hopping.checkpoint().unwrap(), faster.checkpoint().unwrap());
+    assert!(h.scene == f.scene, "the states differ");
+    assert_eq!(hopping.forces().unwrap(), faster.forces().unwrap());
+    assert_eq!(hopping.torques().unwrap(), faster.torques().unwrap());
 }
 
 #[test]
@@ -439,13 +464,13 @@ fn bad_particle_ids_are_typed_errors() {
     let good = std::fs::read(&path).unwrap();
     std::fs::remove_file(&path).unwrap();
     let n = sim.particle_count();
-    // The body ends with the ids, their count (u64) then n u32s, and the time (f64); the CRC
-    // follows the body.
+    // The body ends with the ids, their count (u64) then n u32s, and the time origin (f64,
+    // u64); the CRC follows the body.
     let body_end = good.len() - 4;
-    let ids_at = body_end - 8 - 4 * n;
+    let ids_at = body_end - 16 - 4 * n;
     let count = u64::from_le_bytes(good[ids_at - 8..ids_at].try_into().unwrap());
     assert_eq!(count as usize, n, "the renumbered slots' ids are recorded");
-    let ids: Vec<u32> = good[ids_at..body_end - 8]
+    let ids: Vec<u32> = good[ids_at..body_end - 16]
         .chunks_exact(4)
         .map(|c| u32::from_le_bytes(c.try_into().unwrap()))
         .collect();

@@ -82,7 +82,7 @@ pub fn state_path(dir: &Path, problem: Problem, particles: usize) -> PathBuf {
 /// What a restored state is, for the timing rows: the state (with its time and the particles'
 /// root-mean-square speed) and the particle order.
 pub fn describe(problem: Problem, checkpoint: &Checkpoint) -> (String, &'static str) {
-    let time = checkpoint.time;
+    let time = checkpoint.time();
     let (_, rms) = speeds(checkpoint.scene.particles.iter().map(|p| p.velocity));
     let what = match problem {
         Problem::Fill => "fill settled",

@@ -12,8 +12,10 @@
 //! packed ([`RawState`]: each particle's count, then only the entries); versions 1 to 3 kept
 //! them in fixed slots of the capacities (zeros past each count) and are still read, converted
 //! to packed lists (versions 1 and 2 with their slots in id order). From version 5 on the body
-//! ends with the simulated time (`f64`): a run continued with another time step is no longer at
-//! `steps · dt`; older files are read at that time. Files are
+//! ends with the origin the simulated time counts from (`f64` time, `u64` step: time = t0 +
+//! (steps − s0) · dt): a run continued with another time step is no longer at `steps · dt`, and
+//! restored again with its time step it counts on from the same origin, bit for bit; older files
+//! count from (0, 0). Files are
 //! written to a temporary name and renamed, so a crash never leaves a half-written checkpoint
 //! under the final name.
 
@@ -82,10 +84,10 @@ pub struct Checkpoint {
     pub dt: f64,
     /// Steps taken.
     pub steps: u64,
-    /// Simulated time, s: `steps · dt` for a run at one time step, and what the steps at each
-    /// time step add up to for a run continued with another (files before version 5: `steps ·
-    /// dt`).
-    pub time: f64,
+    /// Where the simulated time counts from, (s, step): (0, 0) for a run at one time step, and
+    /// the time and step at which a continued run took another time step ([`Checkpoint::time`];
+    /// files before version 5: (0, 0)).
+    pub time_origin: (f64, u64),
     /// Wall displacements since time 0.
     pub wall_offsets: Vec<[f64; 3]>,
     /// The run's contact search (`None` in version 1 files, which did not record it).
@@ -110,6 +112,13 @@ pub(crate) fn framed(version: u32, body: &[u8]) -> Vec<u8> {
 }
 
 impl Checkpoint {
+    /// The simulated time in s: t0 + (steps − s0) · dt from [`Checkpoint::time_origin`], as the
+    /// run computed it.
+    pub fn time(&self) -> f64 {
+        let (t0, s0) = self.time_origin;
+        t0 + (self.steps as f64 - s0 as f64) * self.dt
+    }
+
     /// The body of the file (the lists as [`RawState`] holds them).
     #[cfg(test)]
     pub(crate) fn encode(&self) -> Vec<u8> {
@@ -229,7 +238,8 @@ impl Checkpoint {
             }
         }
         w.u32s(&r.particle_ids);
-        w.f64(self.time);
+        w.f64(self.time_origin.0);
+        w.u64(self.time_origin.1);
     }
 
     /// Writes the checkpoint atomically (temporary file, then rename).
@@ -413,13 +423,17 @@ impl Checkpoint {
         if version >= 3 {
             raw.particle_ids = r.u32s("particle ids")?;
         }
-        let time = if version >= 5 {
-            r.f64()?
+        let time_origin = if version >= 5 {
+            (r.f64()?, r.u64()?)
         } else {
-            steps as f64 * dt
+            (0.0, 0)
         };
-        if !(time.is_finite() && time >= 0.0) {
-            return Err(corrupt(path, format!("time {time} s is not a time")));
+        let (t0, s0) = time_origin;
+        if !(t0.is_finite() && t0 >= 0.0 && s0 <= steps) {
+            return Err(corrupt(
+                path,
+                format!("time origin ({t0} s, step {s0}) is not a time before step {steps}"),
+            ));
         }
         let capacities = [contact_capacity, wall_contact_capacity].map(|c| c as usize);
         // Versions 1 to 3: the lists in slots of the capacities, packed now.
@@ -501,7 +515,7 @@ impl Checkpoint {
             wall_contact_capacity,
             dt,
             steps,
-            time,
+            time_origin,
             wall_offsets,
             search,
             saved_walls: walls_copy,

@@ -83,8 +83,8 @@ fn slot_file(checkpoint: &Checkpoint, version: u32) -> Vec<u8> {
         "slots in id order"
     );
     let mut body = old.encode();
-    // The time, which version 5 added at the end.
-    body.truncate(body.len() - 8);
+    // The time origin (f64, u64), which version 5 added at the end.
+    body.truncate(body.len() - 16);
     if version < 3 {
         // The empty list of particle ids: its length.
         body.truncate(body.len() - 8);
@@ -178,10 +178,10 @@ fn version_3_files_decode_to_the_state_of_their_version_4_encoding() {
     let v5 = decode(&v5_file);
     assert!(v5 == v3, "the version 5 file holds another state");
     let v4 = v5;
-    // Only the lists changed, and the time came: the file is smaller by the slots past the
-    // counts, larger by the time's 8 bytes.
+    // Only the lists changed, and the time origin came: the file is smaller by the slots past
+    // the counts, larger by the origin's 16 bytes.
     let (packed, slots) = (list_bytes(&v4, false), list_bytes(&v4, true));
-    assert_eq!(FIXTURE.len() + 8 - v5_file.len(), slots - packed);
+    assert_eq!(FIXTURE.len() + 16 - v5_file.len(), slots - packed);
     assert!(
         4 * packed < slots,
         "{packed} bytes of packed lists, {slots} in slots"
@@ -249,7 +249,7 @@ fn slot_files_restore_and_continue_bit_for_bit() {
     let (packed, slots) = (list_bytes(&expected, false), list_bytes(&expected, true));
     assert!(total(&expected.raw.contact_counts) > 2 * 27);
     assert_eq!(
-        slot_file(&expected, 3).len() + 8 - expected.to_bytes().len(),
+        slot_file(&expected, 3).len() + 16 - expected.to_bytes().len(),
         slots - packed
     );
     assert!(
@@ -258,28 +258,35 @@ fn slot_files_restore_and_continue_bit_for_bit() {
     );
 }
 
-/// A version 4 file (the packed lists, no time) reads at `steps · dt`, the rest as written; a
-/// version 5 file keeps a time that is not the step count's (a run continued with another time
-/// step); a time that is not a time is a typed error.
+/// A version 4 file (the packed lists, no time origin) counts its time from (0, 0), the rest as
+/// written; a version 5 file keeps the origin of a run continued with another time step; an
+/// origin that is not a time before the step count is a typed error.
 #[test]
-fn version_4_files_read_at_the_step_count_and_version_5_keeps_its_time() {
+fn version_4_files_count_from_zero_and_version_5_keeps_its_time_origin() {
     let mut v3 = decode(FIXTURE);
-    let at_steps = v3.steps as f64 * v3.dt;
-    assert_eq!(v3.time, at_steps);
+    assert_eq!(v3.time_origin, (0.0, 0));
+    assert_eq!(v3.time(), v3.steps as f64 * v3.dt);
     let mut body = v3.encode();
-    body.truncate(body.len() - 8);
+    body.truncate(body.len() - 16);
     let v4 = decode(&framed(4, &body));
     assert!(v4 == v3, "the version 4 file holds another state");
-    v3.time = 0.75 * at_steps;
+    let origin = (0.125 * v3.dt, v3.steps / 2);
+    v3.time_origin = origin;
     let v5 = decode(&v3.to_bytes());
-    assert_eq!(v5.time, 0.75 * at_steps);
-    for bad in [f64::NAN, -1.0, f64::INFINITY] {
-        v3.time = bad;
+    assert_eq!(v5.time_origin, origin);
+    assert_eq!(v5.time(), origin.0 + (v3.steps - origin.1) as f64 * v3.dt);
+    for bad in [
+        (f64::NAN, 0),
+        (-1.0, 0),
+        (f64::INFINITY, 0),
+        (0.0, v3.steps + 1),
+    ] {
+        v3.time_origin = bad;
         match Checkpoint::decode(&v3.to_bytes(), std::path::Path::new("t.ckpt")) {
             Err(crate::error::DemError::Checkpoint { problem, .. }) => {
-                assert!(problem.contains("not a time"), "{problem}")
+                assert!(problem.contains("is not a time"), "{problem}")
             }
-            other => panic!("time {bad}: {other:?}"),
+            other => panic!("time origin {bad:?}: {other:?}"),
         }
     }
 }

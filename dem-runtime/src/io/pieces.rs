@@ -427,7 +427,7 @@ impl Checkpoint {
             wall_contact_capacity: self.wall_contact_capacity,
             dt: self.dt,
             steps: self.steps,
-            time: self.time,
+            time_origin: self.time_origin,
             wall_offsets: self.wall_offsets.clone(),
             search: self.search.clone(),
             saved_walls: self.saved_walls.clone(),

@@ -89,7 +89,7 @@ impl SearchPlan {
     /// particles × `contact_capacity` than [`MAX_LIST_ENTRIES`], or a UGM grid whose size
     /// cannot even be addressed ([`DemError::GridTooLarge`]).
     pub fn new(options: &SearchOptions, particles: usize, max_radius: f64) -> Result<SearchPlan> {
-        let plan = SearchPlan::with_lists_unchecked(options, particles, max_radius)?;
+        let plan = SearchPlan::for_simulation(options, particles, max_radius)?;
         // A search of its own holds every particle's capacity: a smaller capacity admits more
         // particles. (A simulation sizes its lists from the contacts and checks those.)
         check_list_entries(
@@ -99,9 +99,13 @@ impl SearchPlan {
         Ok(plan)
     }
 
-    /// [`SearchPlan::new`] without the check of its lists' entries against
-    /// [`MAX_LIST_ENTRIES`] (a simulation resizes them and checks its own).
-    pub(crate) fn with_lists_unchecked(
+    /// The search of a simulation: [`SearchPlan::new`] without the check of particles ×
+    /// `contact_capacity` against [`MAX_LIST_ENTRIES`] (a simulation sizes its lists from the
+    /// contacts and checks that storage: [`crate::SimulationPlan`]).
+    ///
+    /// # Errors
+    /// Those of [`SearchPlan::new`] but the lists' bound.
+    pub fn for_simulation(
         options: &SearchOptions,
         particles: usize,
         max_radius: f64,

@@ -172,11 +172,16 @@ impl SimulationPlan {
             0
         };
         // The particle state read back stays in the checkpoint, with the packed lists: the
-        // checkpoint and its file. The list buffers read back and the springs made of them are
-        // dropped once the lists are packed; counted once.
-        let raw = read_back(&STATE_BUFFERS).saturating_add(packed);
+        // checkpoint and its file. The forces and torques (three reals on the device) are kept
+        // widened to four: their read-back copies are dropped, as are the list buffers read back
+        // and the springs made of them once the lists are packed; counted once.
+        let forces = read_back(&["force", "torque"]);
+        let raw = read_back(&STATE_BUFFERS)
+            .saturating_add(forces / 3)
+            .saturating_add(packed);
         let checkpoint = raw
             .saturating_mul(2)
+            .saturating_add(forces)
             .saturating_add(read_back(&LIST_BUFFERS))
             .saturating_add(entry_springs)
             .saturating_add(n.saturating_mul(CHECKPOINT_BYTES_PER_PARTICLE));
@@ -217,7 +222,7 @@ impl SimulationPlan {
             ..options.search
         };
         let mut search =
-            SearchPlan::with_lists_unchecked(&search_options, particles, scene.max_radius())?;
+            SearchPlan::for_simulation(&search_options, particles, scene.max_radius())?;
         let spec = Spec {
             features,
             ..search.spec

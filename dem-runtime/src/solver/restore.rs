@@ -9,7 +9,7 @@ use crate::error::{DemError, Result};
 use crate::io::checkpoint::{Checkpoint, RawState, SearchRecord};
 use crate::io::lists::{check_packed, offsets};
 use crate::model::particles::Particle;
-use crate::search::plan::{REBUILD_START, rebuild_word};
+use crate::search::plan::{REBUILD_START, check_list_entries, rebuild_word};
 use crate::solver::Simulation;
 use crate::solver::options::{SimulationOptions, default_speed_bound};
 use crate::solver::reorder::{by_id, by_slot};
@@ -215,7 +215,7 @@ impl Simulation {
             wall_contact_capacity: self.spec.wall_contact_capacity,
             dt: self.dt,
             steps: self.steps,
-            time: self.time,
+            time_origin: self.time_origin,
             raw: RawState {
                 pos_radius: self.state.positions.read_bytes(d)?,
                 velocities: self.state.velocities.read_bytes(d)?,
@@ -313,6 +313,13 @@ impl Simulation {
             n,
         )?;
         check_symmetric(&raw.contact_counts, &raw.contact_ids)?;
+        // The device indexes the lists with 32-bit words (a checkpoint gathered from ranks may
+        // hold more entries than one device can).
+        check_list_entries(
+            "checkpoint contact list entries",
+            raw.contact_ids.len() as u64,
+        )?;
+        check_list_entries("checkpoint wall list entries", raw.wall_ids.len() as u64)?;
         let mut sim = Simulation::build(
             device,
             &checkpoint.scene,
@@ -323,7 +330,7 @@ impl Simulation {
             && o.wall_contact_capacity == checkpoint.wall_contact_capacity;
         sim.upload_state(checkpoint, same_walls)?;
         // The time of the restored state, for the DSL functions of the evaluations below.
-        sim.time = checkpoint.time;
+        sim.time = checkpoint.time();
         sim.prescribe_wall_velocities()?;
         // The speed bound takes the restored overlaps, measured as Simulation::new measures a
         // scene's: one force evaluation with the overlap guard at 0. It moves the lists,
@@ -343,12 +350,11 @@ impl Simulation {
             // restore's).
             a.begin_window(checkpoint.steps);
         }
-        // With the checkpoint's step, and its time the step count's, the time stays the step
-        // count's (`steps · dt`, as in the run that wrote it, to the last bit: a run restored at
-        // every migration keeps its times); otherwise it counts on from the restored time.
-        let at_steps = checkpoint.time == checkpoint.steps as f64 * checkpoint.dt;
-        sim.time_origin = if options.dt == checkpoint.dt && at_steps {
-            (0.0, 0)
+        // With the checkpoint's step the time counts on from the checkpoint's origin (as in the
+        // run that wrote it, to the last bit: a run restored at every migration keeps its
+        // times); with another, from the restored time.
+        sim.time_origin = if options.dt == checkpoint.dt {
+            checkpoint.time_origin
         } else {
             (sim.time, sim.steps)
         };

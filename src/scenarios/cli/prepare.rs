@@ -459,7 +459,7 @@ pub(crate) fn plan(host: &HostMemory, req: Request<'_>) -> Result<Prepared> {
         notes.push(format!(
             "{what} {} at t = {} s (step {}): its {} particles of radius {} m",
             path.display(),
-            sig(c.time),
+            sig(c.time()),
             c.steps,
             c.scene.particles.len(),
             sig(c.scene.max_radius())
@@ -500,7 +500,7 @@ pub(crate) fn plan(host: &HostMemory, req: Request<'_>) -> Result<Prepared> {
     super::skin::set_adaptive_skin(r, scene, &mut options, &mut notes);
     super::skin::check_contact_capacity(r, checkpoint)?;
     super::skin::set_contact_capacity(r, checkpoint, &mut options);
-    let start = checkpoint.map_or(0.0, |c| c.time);
+    let start = checkpoint.map_or(0.0, |c| c.time());
     let dt_text = match (checkpoint, r.dt_fraction) {
         (Some(_), None) => format!("dt = {dt:.3e} s (the checkpoint's)"),
         (_, Some(f)) => format!("dt = {dt:.3e} s from --dt-fraction {}", num(f)),

@@ -296,7 +296,7 @@ pub(crate) fn discharge(a: &DischargeArgs, host: &HostMemory) -> Result<Prepared
         scenario,
         continues.then_some(("--from", a.from.as_path())),
     )?;
-    let start = c.time;
+    let start = c.time();
     let request = Request {
         scenario,
         run: r,

@@ -148,7 +148,7 @@ pub(crate) fn search_options(
         }
     };
     options.precision = precision;
-    let plan = SearchPlan::new(&options, particles, 0.5 * cell)
+    let plan = SearchPlan::for_simulation(&options, particles, 0.5 * cell)
         .map_err(|e| refused(format!("{} with {sized_by}", search_text(r, &options)), e))?;
     let mine = SearchRecord::of(&plan.spec.method);
     if let Some(c) = continued.filter(|c| c.keeps_search) {
