@@ -173,8 +173,10 @@ impl Simulation {
     /// diagnostic). The wall contacts themselves: [`Simulation::contact_counts`].
     ///
     /// # Errors
-    /// A transfer failure.
+    /// [`DemError::ListsOutgrown`] while a rebuild waits for its storage to grow (the total
+    /// may then be a saturated 2³² − 1), a transfer failure.
     pub fn wall_contact_entries(&self) -> Result<u64> {
+        self.require_settled()?;
         match &self.state.walls {
             Some(w) => Ok(self
                 .device
