@@ -256,10 +256,11 @@ pub fn run<R: Runnable>(
     // `checkpoint_every`, written at the first output there or after (an interval that is not a
     // multiple of the outputs' still writes one per interval).
     let every = config.checkpoint_every;
-    let mut checkpoint_due = match every {
+    let next_due = |steps: u64| match every {
         0 => u64::MAX,
-        _ => (sim.steps() / every + 1).saturating_mul(every),
+        _ => (steps / every + 1).saturating_mul(every),
     };
+    let mut checkpoint_due = next_due(sim.steps());
     let mut stepped = 0;
     let result = (|| -> std::result::Result<(), R::Error> {
         sim.check()?;
@@ -292,7 +293,7 @@ pub fn run<R: Runnable>(
                 summary.stopped_by = first_met(&config.until, &summary.rows, total_mass);
                 let scheduled = every > 0 && absolute >= checkpoint_due;
                 if scheduled {
-                    checkpoint_due = (absolute / every + 1).saturating_mul(every);
+                    checkpoint_due = next_due(absolute);
                 }
                 let at_checkpoint =
                     scheduled || step == total || stop || summary.stopped_by.is_some();

@@ -159,18 +159,33 @@ where
     }
 }
 
+/// Packed triples (three reals of `real` bytes each: springs, forces, torques) as the
+/// checkpoint's `real4` elements, the fourth lane zero.
+pub(crate) fn widen(packed: &[u8], real: usize) -> Vec<u8> {
+    let mut out = Vec::with_capacity(packed.len() / 3 * 4);
+    for triple in packed.chunks_exact(3 * real) {
+        out.extend_from_slice(triple);
+        out.extend(std::iter::repeat_n(0u8, real));
+    }
+    out
+}
+
+/// The checkpoint's `real4` elements as packed triples (the fourth lane dropped).
+pub(crate) fn narrow(slots: &[u8], real: usize) -> Vec<u8> {
+    slots
+        .chunks_exact(4 * real)
+        .flat_map(|slot| slot[..3 * real].iter().copied())
+        .collect()
+}
+
 impl Real3Buffer {
     /// The raw bytes as `real4` elements, the fourth lane zero (the checkpoint format keeps
     /// forces and torques so).
     pub fn read_bytes_as_real4(&self, device: &Device) -> Result<Vec<u8>> {
-        let real = self.precision().bytes() as usize;
-        let packed = self.read_bytes(device)?;
-        let mut out = Vec::with_capacity(packed.len() / 3 * 4);
-        for element in packed.chunks_exact(3 * real) {
-            out.extend_from_slice(element);
-            out.extend(std::iter::repeat_n(0u8, real));
-        }
-        Ok(out)
+        Ok(widen(
+            &self.read_bytes(device)?,
+            self.precision().bytes() as usize,
+        ))
     }
 
     /// Overwrites the buffer with raw `real4` bytes of its precision (exactly `len` elements,
@@ -190,10 +205,6 @@ impl Real3Buffer {
                 limit: format!("must be {expected} bytes (four reals per particle)").into(),
             });
         }
-        let packed: Vec<u8> = bytes
-            .chunks_exact(4 * real)
-            .flat_map(|element| element[..3 * real].iter().copied())
-            .collect();
-        self.write_bytes(device, name, &packed)
+        self.write_bytes(device, name, &narrow(bytes, real))
     }
 }

@@ -5,6 +5,7 @@ use dem_codegen::Features;
 
 use crate::cl::device::Device;
 use crate::cl::real::Real4Buffer;
+use crate::cl::real::{narrow, widen};
 use crate::error::{DemError, Result};
 use crate::io::checkpoint::{Checkpoint, RawState, SearchRecord};
 use crate::io::lists::{check_packed, offsets};
@@ -14,25 +15,6 @@ use crate::solver::Simulation;
 use crate::solver::options::{SimulationOptions, default_speed_bound};
 use crate::solver::reorder::{by_id, by_slot};
 use crate::solver::springs::{entry_springs, owned_springs};
-
-/// Packed springs (three reals of `real` bytes each) as the checkpoint's `real4` slots (the
-/// fourth lane zero).
-fn widen(packed: &[u8], real: usize) -> Vec<u8> {
-    let mut out = Vec::with_capacity(packed.len() / 3 * 4);
-    for spring in packed.chunks_exact(3 * real) {
-        out.extend_from_slice(spring);
-        out.extend(std::iter::repeat_n(0u8, real));
-    }
-    out
-}
-
-/// The checkpoint's `real4` slots as packed springs (the fourth lane dropped).
-fn narrow(slots: &[u8], real: usize) -> Vec<u8> {
-    slots
-        .chunks_exact(4 * real)
-        .flat_map(|slot| slot[..3 * real].iter().copied())
-        .collect()
-}
 
 /// The device's compact lists (`starts`: n + 1 entries, `ids` and `history` bytes of
 /// `slot_bytes` per entry, or none; both as long as their storage) as a checkpoint's packed
