@@ -19,6 +19,8 @@
 # Prepare: .device/bin/{hopper,avalanche,bench-main} (`cargo build --release --example hopper
 # --example avalanche --example bench`; bench as bench-main), the files of ../shared/device in
 # .device; call the device tool with carry [".device"] and `bash examples/bench/gpu-paper-runs.sh`.
+# ONLY="avalanche" (phase names, space-separated: fill, timing-fill-f64, ..., discharge-start,
+# discharge, avalanche) runs those phases alone and skips the others.
 # Results: $OUT/results.tgz (CSV series, logs, pictures, wall times, file sizes; no checkpoints)
 # and $OUT/summary.txt.
 . .device/opencl-env.sh
@@ -39,6 +41,7 @@ echo "call at $(date -u +%FT%TZ) on $(head -1 "$W/gpu.txt" | cut -d, -f1), preci
 phase() {
   local name=$1; shift
   [ -e "$W/$name.done" ] && return 0
+  case " ${ONLY:-$name} " in *" $name "*) ;; *) return 0;; esac
   local t=$(( $(left) - 30 ))
   if [ "$t" -lt 30 ]; then echo "$name: no time left in this call" >> "$W/wall.txt"; return 1; fi
   local s=$(date +%s)
@@ -75,7 +78,8 @@ timing fill fill || { pack; exit 0; }
 # The discharge: its first 0.1 s (the state the timings take), then on from its checkpoint.
 phase discharge-start $B/hopper discharge --from "$W/fill/fill.ckpt" --duration 0.1 \
   $OUTS 0.01 --checkpoint-interval 0.1 --out "$W/discharge" --overwrite || { pack; exit 0; }
-[ -e "$W/bench/states/dis-3723875.ckpt" ] || cp "$W/discharge/discharge.ckpt" "$W/bench/states/dis-3723875.ckpt"
+[ -e "$W/bench/states/dis-3723875.ckpt" ] || [ ! -e "$W/discharge/discharge.ckpt" ] \
+  || cp "$W/discharge/discharge.ckpt" "$W/bench/states/dis-3723875.ckpt"
 timing discharge discharge || { pack; exit 0; }
 phase discharge $B/hopper discharge --from "$W/discharge/discharge.ckpt" --until-discharged 0.999 \
   --duration 5 $OUTS 0.01 --checkpoint-interval 0.1 --out "$W/discharge" || { pack; exit 0; }
@@ -83,4 +87,4 @@ phase discharge $B/hopper discharge --from "$W/discharge/discharge.ckpt" --until
 phase avalanche $B/avalanche ${AVALANCHE_SIZE:---size 6} --precision $P --until-rest 0.05 --end-time 12 \
   $OUTS 0.1 --checkpoint-interval 0.5 --out "$W/avalanche" $(resume "$W/avalanche/avalanche.ckpt") \
   || { pack; exit 0; }
-echo "all done" >> "$W/wall.txt"; pack
+echo "${ONLY:+only $ONLY: }all done" >> "$W/wall.txt"; pack
