@@ -584,8 +584,8 @@ inline uint dem_wall_accept(const pos3 x, const pos r, const ulong wbase, const 
 {% for (decl, of_set) in self.forces_kernels() %}{% if of_set %}
 // The same on the particles of a set (a run over ranks evaluates its boundary first): one body
 // of source for both kernels, so that they compute alike.
-{% else %}// Force{% if rotation %} and torque{% endif %} on every particle: gravity plus its contacts (each particle sums its own
-// list: no atomics, deterministic).
+{% else %}// Force{% if rotation %} and torque{% endif %} on every particle: gravity plus its contacts with other particles (each particle
+// sums its own list: no atomics, deterministic){% if walls %}; dem_wall_forces adds the wall contacts after it{% endif %}.
 {% endif %}{{ self.signature(*decl) }} {
 {% if of_set %}    const uint row = get_global_id(0);
     if (row >= count) return;
@@ -615,8 +615,7 @@ inline uint dem_wall_accept(const pos3 x, const pos r, const ulong wbase, const 
 {% if let Some(force) = body_force %}    // The DSL body force at the full-step velocity estimate and the time of these positions.
     f += {{ force }}(dem_to_real3(x), v_full, m, r, time);
 {% endif %}    // Largest overlap of this particle as a fraction of the smaller radius of each contact.
-    real worst_overlap = (real)0;{% if walls %}
-    real worst_wall_overlap = (real)0;{% endif %}
+    real worst_overlap = (real)0;
 {% if rotation %}    real3 t = (real3)(0, 0, 0);
 {% endif %}    const uint first = contact_start[i];
     const uint end = contact_start[i + 1u];
@@ -684,8 +683,67 @@ inline uint dem_wall_accept(const pos3 x, const pos r, const ulong wbase, const 
 {% endif %}        f += c.force;
 {% if rotation %}        t += c.torque;
 {% endif %}    }
-{% if walls %}    const ulong wbase = wall_start[i];
+    // Stability guards: a non-finite state, an overlap beyond max_overlap or a speed beyond
+    // max_speed (kinetic energy the scene cannot supply) stops the run at the next check, naming
+    // the particle, the step and the quantity (kind bits UNSTABLE_*).
+    const bool finite = isfinite(x.x) && isfinite(x.y) && isfinite(x.z) && isfinite(v.x)
+        && isfinite(v.y) && isfinite(v.z) && isfinite(f.x) && isfinite(f.y) && isfinite(f.z){% if rotation %}
+        && isfinite(w.x) && isfinite(w.y) && isfinite(w.z) && isfinite(t.x) && isfinite(t.y)
+        && isfinite(t.z){% endif %};
+    const real speed2 = dot(v, v);
+    const int kind = (finite ? 0 : UNSTABLE_NON_FINITE)
+        | (worst_overlap > max_overlap ? UNSTABLE_PARTICLE_OVERLAP : 0)
+        | (speed2 > max_speed * max_speed ? UNSTABLE_SPEED : 0);
+    if (kind != 0) {
+        const int at = (int)min(step, (uint)INT_MAX);
+        atomic_min(&guards[GUARD_UNSTABLE_PARTICLE], (int)i);
+        atomic_min(&guards[GUARD_UNSTABLE_STEP], at);
+        atomic_or(&guards[GUARD_UNSTABLE_KIND], kind);
+        if (kind & UNSTABLE_NON_FINITE) atomic_min(&guards[GUARD_UNSTABLE_NON_FINITE_STEP], at);
+        if (kind & UNSTABLE_PARTICLE_OVERLAP) atomic_min(&guards[GUARD_UNSTABLE_OVERLAP_STEP], at);
+        if (kind & UNSTABLE_SPEED) atomic_min(&guards[GUARD_UNSTABLE_SPEED_STEP], at);
+        if (finite) {
+            atomic_max(&guards[GUARD_UNSTABLE_OVERLAP_PERMILLE],
+                       convert_int_sat(worst_overlap * (real)1000)); // saturating: (real)INT_MAX rounds up in f32
+            if (kind & UNSTABLE_SPEED) atomic_max(&guards[GUARD_UNSTABLE_SPEED_BITS], as_int((float)sqrt(speed2)));
+        }
+    }
+    vstore3(f, i, force);
+{% if rotation %}    vstore3(t, i, torque);
+{% endif %}{% if friction %}    touched[i] = marks;
+{% endif %}}
+{% endfor %}
+{% if walls %}{% for (decl, of_set) in self.wall_forces_kernels() %}{% if of_set %}
+// The same on the particles of a set, after dem_forces_of_set on it.
+{% else %}// Wall forces{% if rotation %} and torques{% endif %}, after dem_forces: each particle's wall contacts added to the forces of its
+// pairs in the order of its wall list, so that the sums are those of one loop (gravity, the pairs
+// in list order, the walls), with the wall guards. Returns at once for a particle without wall
+// candidates, and while the run is frozen (dem_forces kept the last forces).
+{% endif %}{{ self.signature(*decl) }} {
+{% if of_set %}    const uint row = get_global_id(0);
+    if (row >= count) return;
+    const uint i = slots[row];
+{% else %}    const uint i = get_global_id(0);
+    if (i >= n) return;
+{% endif %}    if (dem_frozen(rebuild)) return;
+    const ulong wbase = wall_start[i];
     const uint nw = wall_start[i + 1u] - wall_start[i];
+    if (nw == 0u) return;
+    const pos4 pr = pos_radius[i];
+    const real4 vm = vel_inv_mass[i];
+    const pos3 x = pr.xyz;
+    const real r = (real)pr.w;
+    const real3 v = vm.xyz;
+    const real m = (real)1 / vm.w;
+    const real half_dt = (real)0.5 * dt;
+    const real3 v_full = v + (half_dt * vm.w) * vload3(i, force_prev);
+{% if rotation %}    const real4 wi = omega_inv_inertia[i];
+    const real3 w = wi.xyz;
+    const real3 w_full = w + (half_dt * wi.w) * vload3(i, torque_prev);
+{% endif %}    const uint mat = material[i];
+    real3 f = vload3(i, force);
+{% if rotation %}    real3 t = vload3(i, torque);
+{% endif %}    real worst_wall_overlap = (real)0;
     uint accepted[DEM_WALL_CAPACITY];
     real deltas[DEM_WALL_CAPACITY];
     real3 normals[DEM_WALL_CAPACITY];
@@ -712,41 +770,27 @@ inline uint dem_wall_accept(const pos3 x, const pos r, const ulong wbase, const 
 {% endif %}        f += c.force;
 {% if rotation %}        t += c.torque;
 {% endif %}    }
-{% endif %}    // Stability guards: a non-finite state, an overlap beyond max_overlap or a speed beyond
-    // max_speed (kinetic energy the scene cannot supply) stops the run at the next check, naming
-    // the particle, the step and the quantity (kind bits UNSTABLE_*).
-    const bool finite = isfinite(x.x) && isfinite(x.y) && isfinite(x.z) && isfinite(v.x)
-        && isfinite(v.y) && isfinite(v.z) && isfinite(f.x) && isfinite(f.y) && isfinite(f.z){% if rotation %}
-        && isfinite(w.x) && isfinite(w.y) && isfinite(w.z) && isfinite(t.x) && isfinite(t.y)
-        && isfinite(t.z){% endif %};
-    const real speed2 = dot(v, v);
-{% if walls %}    const real worst_any = fmax(worst_overlap, worst_wall_overlap);
-{% else %}    const real worst_any = worst_overlap;
-{% endif %}    const int kind = (finite ? 0 : UNSTABLE_NON_FINITE)
-        | (worst_overlap > max_overlap ? UNSTABLE_PARTICLE_OVERLAP : 0){% if walls %}
-        | (worst_wall_overlap > max_overlap ? UNSTABLE_WALL_OVERLAP : 0){% endif %}
-        | (speed2 > max_speed * max_speed ? UNSTABLE_SPEED : 0);
+    // The wall guards (dem_forces has checked the particle's state, its pairs and its speed).
+    const bool finite = isfinite(f.x) && isfinite(f.y) && isfinite(f.z){% if rotation %}
+        && isfinite(t.x) && isfinite(t.y) && isfinite(t.z){% endif %};
+    const int kind = (finite ? 0 : UNSTABLE_NON_FINITE)
+        | (worst_wall_overlap > max_overlap ? UNSTABLE_WALL_OVERLAP : 0);
     if (kind != 0) {
         const int at = (int)min(step, (uint)INT_MAX);
         atomic_min(&guards[GUARD_UNSTABLE_PARTICLE], (int)i);
         atomic_min(&guards[GUARD_UNSTABLE_STEP], at);
         atomic_or(&guards[GUARD_UNSTABLE_KIND], kind);
         if (kind & UNSTABLE_NON_FINITE) atomic_min(&guards[GUARD_UNSTABLE_NON_FINITE_STEP], at);
-        if (kind & (UNSTABLE_PARTICLE_OVERLAP | UNSTABLE_WALL_OVERLAP))
-            atomic_min(&guards[GUARD_UNSTABLE_OVERLAP_STEP], at);
-        if (kind & UNSTABLE_SPEED) atomic_min(&guards[GUARD_UNSTABLE_SPEED_STEP], at);
+        if (kind & UNSTABLE_WALL_OVERLAP) atomic_min(&guards[GUARD_UNSTABLE_OVERLAP_STEP], at);
         if (finite) {
             atomic_max(&guards[GUARD_UNSTABLE_OVERLAP_PERMILLE],
-                       convert_int_sat(worst_any * (real)1000)); // saturating: (real)INT_MAX rounds up in f32
-            if (kind & UNSTABLE_SPEED) atomic_max(&guards[GUARD_UNSTABLE_SPEED_BITS], as_int((float)sqrt(speed2)));
+                       convert_int_sat(worst_wall_overlap * (real)1000)); // saturating: (real)INT_MAX rounds up in f32
         }
     }
     vstore3(f, i, force);
 {% if rotation %}    vstore3(t, i, torque);
-{% endif %}{% if friction %}    touched[i] = marks;
 {% endif %}}
-{% endfor %}
-// Velocity Verlet's half kick of particle i: v += dt/2 a{% if rotation %}, w += dt/2 T/I{% endif %}, with the forces at its positions.
+{% endfor %}{% endif %}// Velocity Verlet's half kick of particle i: v += dt/2 a{% if rotation %}, w += dt/2 T/I{% endif %}, with the forces at its positions.
 inline void dem_half_kick(const uint i, const real dt, __global real4* vel_inv_mass,
                           __global const real* force{% if rotation %},
                           __global real4* omega_inv_inertia, __global const real* torque{% endif %}) {

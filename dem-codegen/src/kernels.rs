@@ -612,7 +612,7 @@ pub const DEM_MOVE_WALLS: KernelDecl = KernelDecl {
 };
 
 /// The parameters of the forces kernels ([`DEM_FORCES`], [`DEM_FORCES_OF_SET`]).
-const FORCES_PARAMS: [Param; 38] = [
+const FORCES_PARAMS: [Param; 29] = [
     param("pos_radius", Reads(Pos4)),
     param("vel_inv_mass", Reads(Real4)),
     param_if("omega_inv_inertia", Reads(Real4), Needs::Has(Rotation)),
@@ -640,32 +640,67 @@ const FORCES_PARAMS: [Param; 38] = [
     param_if("springs_a", Writes(Real3Packed), Needs::Has(Friction)),
     param_if("springs_b", Writes(Real3Packed), Needs::Has(Friction)),
     TOUCHED,
-    param_if("wall_geom", Reads(Pos4), Needs::Has(Walls)),
-    param_if("wall_info", Reads(Uint4), Needs::Has(Walls)),
-    param_if("body_offset", Reads(Pos4), Needs::Has(Walls)),
-    param_if("body_velocity", Reads(Real4), Needs::Has(Walls)),
-    param_if("n_wall_materials", Scalar(Uint), Needs::Has(Walls)),
-    param_if("wall_pair_table", Reads(Real), Needs::Has(Walls)),
-    param_if("wall_start", Reads(Uint), Needs::Has(Walls)),
-    param_if("wall_ids", Reads(Uint), Needs::Has(Walls)),
-    param_if(
-        "wall_history",
-        Writes(Real3Packed),
-        Needs::Both(Walls, Friction),
-    ),
     param_if("time", Scalar(Real), Needs::Has(BodyForce)),
     REBUILD,
 ];
 
-/// Solver: gravity, body force and contact forces (and torques) on every particle, with the
-/// stability guards.
+/// Solver: gravity, body force and the contact forces (and torques) of the particles' pairs
+/// on every particle, with the stability guards. The wall contacts are added after it
+/// ([`DEM_WALL_FORCES`]).
 pub const DEM_FORCES: KernelDecl = kernel("dem_forces", &FORCES_PARAMS);
 
 /// Solver (a run over ranks' split step): [`DEM_FORCES`] on particles `slots[k]`, `k < count`,
 /// with the same arithmetic, so that a step may evaluate the forces of some particles (a rank's
 /// boundary) before the others'.
 pub const DEM_FORCES_OF_SET: KernelDecl =
-    kernel("dem_forces_of_set", &with_set::<38, 40>(FORCES_PARAMS));
+    kernel("dem_forces_of_set", &with_set::<29, 31>(FORCES_PARAMS));
+
+/// The parameters of the wall forces kernels ([`DEM_WALL_FORCES`], [`DEM_WALL_FORCES_OF_SET`]).
+const WALL_FORCES_PARAMS: [Param; 24] = [
+    param("pos_radius", Reads(Pos4)),
+    param("vel_inv_mass", Reads(Real4)),
+    param_if("omega_inv_inertia", Reads(Real4), Needs::Has(Rotation)),
+    param_if("torque_prev", Reads(Real3Packed), Needs::Has(Rotation)),
+    param_if("torque", Writes(Real3Packed), Needs::Has(Rotation)),
+    param("force_prev", Reads(Real3Packed)),
+    param("force", Writes(Real3Packed)),
+    param("material", Reads(Uint)),
+    param("n", Scalar(Uint)),
+    param("dt", Scalar(Real)),
+    param("spring_dt", Scalar(Real)),
+    param("step", Scalar(Uint)),
+    param("max_overlap", Scalar(Real)),
+    GUARDS,
+    param("wall_geom", Reads(Pos4)),
+    param("wall_info", Reads(Uint4)),
+    param("body_offset", Reads(Pos4)),
+    param("body_velocity", Reads(Real4)),
+    param("n_wall_materials", Scalar(Uint)),
+    param("wall_pair_table", Reads(Real)),
+    param("wall_start", Reads(Uint)),
+    param("wall_ids", Reads(Uint)),
+    param_if("wall_history", Writes(Real3Packed), Needs::Has(Friction)),
+    REBUILD,
+];
+
+/// Solver, after [`DEM_FORCES`] (walls): each particle's wall contacts added to the forces (and
+/// torques) of its pairs, in the order of its wall list, with the wall guards. A kernel of its
+/// own, so that the pair forces' kernel carries neither the wall code's registers nor its
+/// arrays, and returns at once for a particle without wall candidates.
+pub const DEM_WALL_FORCES: KernelDecl = KernelDecl {
+    needs: Needs::Has(Walls),
+    ..kernel("dem_wall_forces", &WALL_FORCES_PARAMS)
+};
+
+/// Solver (a split step, walls): [`DEM_WALL_FORCES`] on particles `slots[k]`, `k < count`,
+/// after [`DEM_FORCES_OF_SET`] on the same set.
+pub const DEM_WALL_FORCES_OF_SET: KernelDecl = KernelDecl {
+    needs: Needs::Has(Walls),
+    ..kernel(
+        "dem_wall_forces_of_set",
+        &with_set::<24, 26>(WALL_FORCES_PARAMS),
+    )
+};
 
 /// `params` followed by the set's count and slots (`T` = `N` + 2, checked when the constant is
 /// evaluated).
@@ -1046,6 +1081,8 @@ pub const SOLVER_KERNELS: &[&KernelDecl] = &[
     &DEM_MOVE_WALLS,
     &DEM_FORCES,
     &DEM_FORCES_OF_SET,
+    &DEM_WALL_FORCES,
+    &DEM_WALL_FORCES_OF_SET,
     &DEM_KICK_DRIFT,
     &DEM_KICK_KICK_DRIFT,
     &DEM_KICK,

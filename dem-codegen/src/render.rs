@@ -176,6 +176,14 @@ impl SolverSource {
             (kernels::DEM_FORCES_OF_SET, true),
         ]
     }
+
+    /// The wall forces kernels, for all particles and for a set (the second `true`).
+    fn wall_forces_kernels(&self) -> [(KernelDecl, bool); 2] {
+        [
+            (kernels::DEM_WALL_FORCES, false),
+            (kernels::DEM_WALL_FORCES_OF_SET, true),
+        ]
+    }
 }
 
 /// The source of `roots` (functions without spec parameters) and all their callees, each once,

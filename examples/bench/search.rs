@@ -97,7 +97,14 @@ fn stage(kernel: &str) -> &'static str {
             "narrow",
         ),
         (&[&k::DEM_RESET_GUARDS], "guards"),
-        (&[&k::DEM_FORCES], "forces"),
+        (
+            &[
+                &k::DEM_FORCES,
+                &k::DEM_WALL_FORCES,
+                &k::DEM_WALL_FORCES_OF_SET,
+            ],
+            "forces",
+        ),
         (
             &[&k::DEM_COUNT_WALL_CONTACTS, &k::DEM_FILL_WALL_CONTACTS],
             "walls",

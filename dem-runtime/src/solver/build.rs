@@ -6,7 +6,7 @@ use dem_codegen::kernels::{
     DEM_FILL_WALL_CONTACTS, DEM_FORCES, DEM_FORCES_OF_SET, DEM_KICK, DEM_KICK_DRIFT,
     DEM_KICK_KICK_DRIFT, DEM_MARK_BUILT, DEM_MOVE_WALLS, DEM_REMAP_HISTORY, DEM_REMAP_SPRINGS,
     DEM_SAVE_CONTACTS, DEM_SAVE_LIST, DEM_SCATTER_STATES, DEM_SELECT_STATES, DEM_SET_MOTION,
-    KernelDecl,
+    DEM_WALL_FORCES, DEM_WALL_FORCES_OF_SET, KernelDecl,
 };
 use dem_codegen::{Guard, UnstableKind, render_solver};
 
@@ -174,6 +174,8 @@ impl Simulation {
         let kernels = Kernels {
             forces: required(&DEM_FORCES)?,
             forces_of_set: required(&DEM_FORCES_OF_SET)?,
+            wall_forces: kernel(&DEM_WALL_FORCES)?,
+            wall_forces_of_set: kernel(&DEM_WALL_FORCES_OF_SET)?,
             kick_drift: required(&DEM_KICK_DRIFT)?,
             kick_kick_drift: required(&DEM_KICK_KICK_DRIFT)?,
             kick: required(&DEM_KICK)?,

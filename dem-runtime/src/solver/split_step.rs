@@ -222,15 +222,20 @@ impl Simulation {
             return Ok(());
         }
         let s = &self.state;
-        let kernel = &self.kernels.forces_of_set;
-        let args = kernel.args(|name| match (name, swapped) {
+        let arg = |name: &str| match (name, swapped) {
             ("count" | "slots", _) => slots.arg(name),
             ("force", true) => Some(s.forces.arg()),
             ("force_prev", true) => Some(s.forces_next.arg()),
             ("torque", true) => s.torques.as_ref().map(|b| b.arg()),
             ("torque_prev", true) => s.torques_next.as_ref().map(|b| b.arg()),
             _ => self.forces_arg(name, true),
-        })?;
-        self.launch(kernel, &args, slots.len())
+        };
+        let kernel = &self.kernels.forces_of_set;
+        self.launch(kernel, &kernel.args(arg)?, slots.len())?;
+        // The set's wall contacts after its pairs, as a whole step adds them.
+        match &self.kernels.wall_forces_of_set {
+            Some(walls) => self.launch(walls, &walls.args(arg)?, slots.len()),
+            None => Ok(()),
+        }
     }
 }

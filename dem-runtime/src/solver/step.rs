@@ -161,6 +161,10 @@ impl Simulation {
         let forces = &self.kernels.forces;
         let args = forces.args(|name| self.forces_arg(name, spring))?;
         self.launch(forces, &args, self.n as usize)?;
+        if let Some(walls) = &self.kernels.wall_forces {
+            let args = walls.args(|name| self.forces_arg(name, spring))?;
+            self.launch(walls, &args, self.n as usize)?;
+        }
         self.end_evaluation(spring)?;
         let s = &mut self.state;
         swap(&mut s.forces, &mut s.forces_next);
