@@ -16,6 +16,7 @@
 #   <run>-mixed, <run>-f32   the same in mixed precision or f32
 # NVIDIA's build logs came back cut at about 8 KB after the first program, so build-<run>.txt
 # may lack the forces kernel's report.
+# STATES=DIR times the states in DIR instead of making them (with SIZE naming their size).
 # Prepare .device/bin/{bench-prev,bench-main[,bench-diag]} and ../shared/device/* in .device;
 # call the device tool with carry [".device"] and `bash examples/bench/gpu-forces-diag.sh`.
 # Results: $OUT/diag.tgz (logs, CSV, build-<run>.txt with each run's report for dem_forces),
@@ -25,8 +26,14 @@ export DEM_DEVICE=${DEM_DEVICE:-nvidia}
 R=$OUT/diag; mkdir -p "$R"; B=.device/bin; T0=$(date +%s); W=/tmp/diag; mkdir -p "$W"
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader | tee "$R/gpu.txt"
 SIZE=${SIZE:-"--scale paper --min-particles 900000 --max-particles 1000000"}
-timeout ${STATE_SECONDS:-150} $B/bench-main --out "$W" $SIZE states --problems fill --max-relax 0.3 \
-  > "$R/states.log" 2>&1; echo "states: rc $? at $(( $(date +%s) - T0 )) s"
+if [ -n "$STATES" ]; then
+  # States of an earlier run on this machine (e.g. /tmp/paper-runs/bench/states, the fill that
+  # gpu-paper-runs.sh ran to rest, as fil-3723875.ckpt).
+  ln -sfn "$STATES" "$W/states"; echo "states: $STATES"
+else
+  timeout ${STATE_SECONDS:-150} $B/bench-main --out "$W" $SIZE states --problems fill --max-relax 0.3 \
+    > "$R/states.log" 2>&1; echo "states: rc $? at $(( $(date +%s) - T0 )) s"
+fi
 cp "$W"/states/*.csv "$R/" 2>/dev/null
 TIMING="scaling --states --problems fill --methods morton-s5 --warmup 20 --steps 100 --profiled 10 --renumber"
 pack() { tar czf "$OUT/diag.tgz" -C "$OUT" --exclude=diag.tgz diag; }
