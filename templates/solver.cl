@@ -702,10 +702,12 @@ inline uint dem_wall_accept(const pos3 x, const pos r, const ulong wbase, const 
         if (kind & UNSTABLE_NON_FINITE) atomic_min(&guards[GUARD_UNSTABLE_NON_FINITE_STEP], at);
         if (kind & UNSTABLE_PARTICLE_OVERLAP) atomic_min(&guards[GUARD_UNSTABLE_OVERLAP_STEP], at);
         if (kind & UNSTABLE_SPEED) atomic_min(&guards[GUARD_UNSTABLE_SPEED_STEP], at);
-        if (finite) {
+        if (finite && (kind & UNSTABLE_PARTICLE_OVERLAP)) {
             atomic_max(&guards[GUARD_UNSTABLE_OVERLAP_PERMILLE],
                        convert_int_sat(worst_overlap * (real)1000)); // saturating: (real)INT_MAX rounds up in f32
-            if (kind & UNSTABLE_SPEED) atomic_max(&guards[GUARD_UNSTABLE_SPEED_BITS], as_int((float)sqrt(speed2)));
+        }
+        if (finite && (kind & UNSTABLE_SPEED)) {
+            atomic_max(&guards[GUARD_UNSTABLE_SPEED_BITS], as_int((float)sqrt(speed2)));
         }
     }
     vstore3(f, i, force);
@@ -750,6 +752,7 @@ inline uint dem_wall_accept(const pos3 x, const pos r, const ulong wbase, const 
     const uint n_accepted = dem_wall_accept(x, pr.w, wbase, nw, wall_ids, wall_geom, wall_info,
                                             body_offset{% if friction %}, wall_history{% endif %}, accepted,
                                             deltas, normals);
+    if (n_accepted == 0u) return;
     for (uint a = 0; a < n_accepted; ++a) {
         const uint k = accepted[a];
         const uint4 info = wall_info[wall_ids[wbase + k]];
@@ -782,7 +785,7 @@ inline uint dem_wall_accept(const pos3 x, const pos r, const ulong wbase, const 
         atomic_or(&guards[GUARD_UNSTABLE_KIND], kind);
         if (kind & UNSTABLE_NON_FINITE) atomic_min(&guards[GUARD_UNSTABLE_NON_FINITE_STEP], at);
         if (kind & UNSTABLE_WALL_OVERLAP) atomic_min(&guards[GUARD_UNSTABLE_OVERLAP_STEP], at);
-        if (finite) {
+        if (finite && (kind & UNSTABLE_WALL_OVERLAP)) {
             atomic_max(&guards[GUARD_UNSTABLE_OVERLAP_PERMILLE],
                        convert_int_sat(worst_wall_overlap * (real)1000)); // saturating: (real)INT_MAX rounds up in f32
         }

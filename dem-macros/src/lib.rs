@@ -23,7 +23,7 @@
 //! | attribute | signature | where it runs |
 //! |---|---|---|
 //! | `#[dem::hash]` | `fn(x: i64, y: i64, z: i64) -> u64` | the IGM cell hash; the table-size reduction (`& mask` or `% size`) is the template's. Use it with `HashFunction::Custom(FOO_DEVICE)` |
-//! | `#[dem::body_force]` | `fn(position: Real3, velocity: Real3, mass: Real, radius: Real, time: Real) -> Real3` | added to every particle's force (gravity and contacts) in `dem_forces`; set `SimulationOptions::body_force` |
+//! | `#[dem::body_force]` | `fn(position: Real3, velocity: Real3, mass: Real, radius: Real, time: Real) -> Real3` | added to every particle's force (gravity and pair contacts) in `dem_forces`, before `dem_wall_forces` adds its wall contacts; set `SimulationOptions::body_force` |
 //! | `#[dem::wall_motion]` | `fn(body: u32, time: Real) -> Real3` | the velocity of wall body `body` (a wall's index in the scene); set `SimulationOptions::wall_motion` |
 //! | `#[dem::kernel]` | any DSL types, any (or no) return type | a helper the others call |
 //!

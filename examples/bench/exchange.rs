@@ -181,18 +181,22 @@ pub fn run(ctx: &Bench, args: &Args) -> Result<()> {
             eprintln!("exchange: {n} particles: the split step differs from the step");
             differ.push(n);
         }
-        // The forces kernels' device time per step: one launch against the split's two.
-        let forces_ms = |sim: &mut Simulation, kernel: &str| -> Result<f64> {
+        // The forces kernels' device time per step (pairs and walls): one launch of each
+        // against the split's two.
+        let forces_ms = |sim: &mut Simulation, kernels: [&str; 2]| -> Result<f64> {
             let times = sim.kernel_times()?;
-            let ns = times.get(kernel).map_or(0, |t| t.nanoseconds);
+            let ns: u64 = kernels
+                .iter()
+                .map(|k| times.get(*k).map_or(0, |t| t.nanoseconds))
+                .sum();
             Ok(ns as f64 * 1e-6 / args.steps as f64)
         };
         let (one, two) = (
-            forces_ms(&mut whole, "dem_forces")?,
-            forces_ms(&mut parted, "dem_forces_of_set")?,
+            forces_ms(&mut whole, ["dem_forces", "dem_wall_forces"])?,
+            forces_ms(&mut parted, ["dem_forces_of_set", "dem_wall_forces_of_set"])?,
         );
         forces_lines.push(format!(
-            "- {n} particles: `dem_forces` {one:.3} ms per step; the split's two `dem_forces_of_set` {two:.3} ms\n"
+            "- {n} particles: `dem_forces` and `dem_wall_forces` {one:.3} ms per step; the split's two of each (`_of_set`) {two:.3} ms\n"
         ));
         let [step, arrays, sets, split] = best;
         let ratio = (arrays - step) / (sets - step).max(1e-9);

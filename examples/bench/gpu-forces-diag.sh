@@ -53,7 +53,7 @@ for run in ${RUNS:-prev main prev-mixed main-mixed main-f32}; do
   DEM_BUILD_LOG=1 DEM_BUILD_OPTIONS="${VERBOSE--cl-nv-verbose} $O" timeout ${RUN_SECONDS:-60} $B/$X --out "$W/$run" \
     $SIZE $TIMING --precision $P > "$W/$run.log" 2>&1; rc=$?
   grep -v "ptxas\|^ \|Compile time" "$W/$run.log" > "$R/$run.log"
-  grep -A3 "entry function 'dem_forces'" "$W/$run.log" | grep -v "Compile time" | sort -u > "$R/build-$run.txt"
+  grep -E -A3 "entry function 'dem_(wall_)?forces'" "$W/$run.log" | grep -v "Compile time" | sort -u > "$R/build-$run.txt"
   mkdir -p "$R/$run"; cp "$W/$run"/*.csv "$W/$run"/*.md "$R/$run/" 2>/dev/null
   echo "$run: rc $rc at $(( $(date +%s) - T0 )) s; $(grep -m1 'registers' "$R/build-$run.txt")"
   pack

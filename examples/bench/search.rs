@@ -100,6 +100,7 @@ fn stage(kernel: &str) -> &'static str {
         (
             &[
                 &k::DEM_FORCES,
+                &k::DEM_FORCES_OF_SET,
                 &k::DEM_WALL_FORCES,
                 &k::DEM_WALL_FORCES_OF_SET,
             ],

@@ -43,8 +43,9 @@ struct Kernels {
     forces: DeclaredKernel,
     /// The forces of a set's particles (a split step: solver::split_step).
     forces_of_set: DeclaredKernel,
-    /// The wall contacts added to the forces, for all particles and for a set (walls).
+    /// The wall contacts added to the forces (walls).
     wall_forces: Option<DeclaredKernel>,
+    /// The same for a set's particles (a split step).
     wall_forces_of_set: Option<DeclaredKernel>,
     kick_drift: DeclaredKernel,
     /// The last half kick of a step and the first half kick and drift of the next, fused.

@@ -53,7 +53,8 @@ impl Simulation {
             "pos_radius" => Some(s.positions.arg()),
             "vel_inv_mass" => Some(s.velocities.arg()),
             "omega_inv_inertia" => s.omegas.as_ref().map(|b| b.arg()),
-            // The forces kernel reads the last forces and writes the next ones.
+            // The forces kernels read the last forces and write the next ones (the wall kernel
+            // adds its contacts to what the pair kernel wrote there).
             "force_prev" => Some(s.forces.arg()),
             "force" => Some(s.forces_next.arg()),
             "torque_prev" => s.torques.as_ref().map(|b| b.arg()),
