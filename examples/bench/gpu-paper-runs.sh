@@ -19,6 +19,8 @@
 # Prepare: .device/bin/{hopper,avalanche,bench-main} (`cargo build --release --example hopper
 # --example avalanche --example bench`; bench as bench-main), the files of ../shared/device in
 # .device; call the device tool with carry [".device"] and `bash examples/bench/gpu-paper-runs.sh`.
+# The discharge's continuation checkpoints every DISCHARGE_CHECKPOINT_INTERVAL s (default
+# 0.25; each checkpoint of the 3.72 M hopper is about 1 GB, and a call's end writes one anyway).
 # ONLY="avalanche" (phase names, space-separated: fill, timing-fill-f64, ..., discharge-start,
 # discharge, avalanche) runs those phases alone and skips the others.
 # Results: $OUT/results.tgz (CSV series, logs, pictures, wall times, file sizes; no checkpoints)
@@ -82,7 +84,7 @@ phase discharge-start $B/hopper discharge --from "$W/fill/fill.ckpt" --duration 
   || cp "$W/discharge/discharge.ckpt" "$W/bench/states/dis-3723875.ckpt"
 timing discharge discharge || { pack; exit 0; }
 phase discharge $B/hopper discharge --from "$W/discharge/discharge.ckpt" --until-discharged 0.999 \
-  --duration 5 $OUTS 0.01 --checkpoint-interval 0.1 --out "$W/discharge" || { pack; exit 0; }
+  --duration 5 $OUTS 0.01 --checkpoint-interval ${DISCHARGE_CHECKPOINT_INTERVAL:-0.25} --out "$W/discharge" || { pack; exit 0; }
 
 phase avalanche $B/avalanche ${AVALANCHE_SIZE:---size 6} --precision $P --until-rest 0.05 --end-time 12 \
   $OUTS 0.1 --checkpoint-interval 0.5 --out "$W/avalanche" $(resume "$W/avalanche/avalanche.ckpt") \
