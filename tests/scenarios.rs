@@ -156,6 +156,7 @@ fn avalanche_front_advances_and_stops() {
     o.search = SearchOptions::ugm(lo, hi);
     let mut sim = Simulation::new(&device, &scene, &o).unwrap();
     let every = (0.5 / sim.dt()).round() as u64;
+    let rebuilds_before = sim.rebuilds().unwrap();
     let summary = run(
         &mut sim,
         &scene.walls,
@@ -166,6 +167,23 @@ fn avalanche_front_advances_and_stops() {
         },
     )
     .unwrap();
+    // The summary counts the run's rebuilds of the skin lists (a flow rebuilds, at most once a
+    // step) and says them per 1000 steps.
+    assert_eq!(summary.rebuilds, sim.rebuilds().unwrap() - rebuilds_before);
+    assert!(
+        summary.rebuilds > 0 && summary.rebuilds <= summary.steps,
+        "{} rebuilds in {} steps",
+        summary.rebuilds,
+        summary.steps
+    );
+    let per_1000 = 1000.0 * summary.rebuilds as f64 / summary.steps as f64;
+    assert!(
+        summary
+            .throughput(1000)
+            .ends_with(&format!(", {per_1000:.0} rebuilds per 1000 steps")),
+        "{}",
+        summary.throughput(1000)
+    );
     let fronts: Vec<(f64, f64)> = summary
         .rows
         .iter()

@@ -80,6 +80,8 @@ pub struct RunSummary {
     pub seconds: f64,
     /// Steps taken.
     pub steps: u64,
+    /// Rebuilds of the skin lists during these steps (over ranks: the most of any rank).
+    pub rebuilds: u64,
     /// The CSV file.
     pub csv: PathBuf,
     /// The ParaView index, when written.
@@ -98,14 +100,16 @@ pub struct RunSummary {
 }
 
 impl RunSummary {
-    /// "N steps in T s: R steps/s, Cundall number C particle-steps/s" for `particles` particles.
+    /// "N steps in T s: R steps/s, Cundall number C particle-steps/s, B rebuilds per 1000
+    /// steps" for `particles` particles.
     pub fn throughput(&self, particles: usize) -> String {
         let rate = self.steps as f64 / self.seconds.max(1e-9);
         format!(
-            "{} steps in {:.1} s: {rate:.0} steps/s, Cundall number {:.3e} particle-steps/s",
+            "{} steps in {:.1} s: {rate:.0} steps/s, Cundall number {:.3e} particle-steps/s, {:.0} rebuilds per 1000 steps",
             self.steps,
             self.seconds,
-            rate * particles as f64
+            rate * particles as f64,
+            1000.0 * self.rebuilds as f64 / self.steps.max(1) as f64
         )
     }
 
@@ -215,6 +219,7 @@ pub fn run<R: Runnable>(
         rows: parse_csv(&String::from_utf8_lossy(&earlier), before),
         seconds: 0.0,
         steps: 0,
+        rebuilds: 0,
         csv: csv.clone(),
         pvd: series.as_ref().map(VtkSeries::index_path),
         checkpoint: checkpoint.clone(),
@@ -262,6 +267,7 @@ pub fn run<R: Runnable>(
     };
     let mut checkpoint_due = next_due(sim.steps());
     let mut stepped = 0;
+    let mut rebuilt = 0;
     let result = (|| -> std::result::Result<(), R::Error> {
         sim.check()?;
         let total_mass = output(sim, &mut summary)?;
@@ -339,6 +345,7 @@ pub fn run<R: Runnable>(
         if stepped == 0 {
             sim.write_checkpoint(&checkpoint)?;
         }
+        rebuilt = sim.rebuilds()?.saturating_sub(rebuilds_before);
         sim.finish()
     })();
     bar.finish_and_clear();
@@ -351,6 +358,7 @@ pub fn run<R: Runnable>(
     }
     summary.seconds = start.elapsed().as_secs_f64();
     summary.steps = stepped;
+    summary.rebuilds = rebuilt;
     Ok(summary)
 }
 
