@@ -581,25 +581,40 @@ inline uint dem_wall_accept(const pos3 x, const pos r, const ulong wbase, const 
                                        (__global real*)0{% endif %}, accepted, deltas, normals);
 {% endif %}}
 
-{% for (decl, of_set) in self.forces_kernels() %}{% if of_set %}
-// The same on the particles of a set (a run over ranks evaluates its boundary first): one body
-// of source for both kernels, so that they compute alike.
-{% else %}// Force{% if rotation %} and torque{% endif %} on every particle: gravity plus its contacts with other particles (each particle
-// sums its own list: no atomics, deterministic){% if walls %}; dem_wall_forces adds the wall contacts after it{% endif %}.
-{% endif %}{{ self.signature(*decl) }} {
-{% if of_set %}    const uint row = get_global_id(0);
+// Raises the stability guards of particle i at `step` for the kinds in `kind` (UNSTABLE_*, none:
+// nothing): the particle, the step, the kinds and each kind's first step, and, where the forces
+// are finite, the overlap (a fraction of the radius) and the speed (from its square) that raised
+// them. Shared by the pair and the wall forces kernels.
+inline void dem_raise_unstable(__global int* guards, const uint i, const uint step, const int kind,
+                               const bool finite, const real overlap, const real speed2) {
+    if (kind == 0) return;
+    const int at = (int)min(step, (uint)INT_MAX);
+    const int overlaps = UNSTABLE_PARTICLE_OVERLAP | UNSTABLE_WALL_OVERLAP;
+    atomic_min(&guards[GUARD_UNSTABLE_PARTICLE], (int)i);
+    atomic_min(&guards[GUARD_UNSTABLE_STEP], at);
+    atomic_or(&guards[GUARD_UNSTABLE_KIND], kind);
+    if (kind & UNSTABLE_NON_FINITE) atomic_min(&guards[GUARD_UNSTABLE_NON_FINITE_STEP], at);
+    if (kind & overlaps) atomic_min(&guards[GUARD_UNSTABLE_OVERLAP_STEP], at);
+    if (kind & UNSTABLE_SPEED) atomic_min(&guards[GUARD_UNSTABLE_SPEED_STEP], at);
+    if (finite && (kind & overlaps)) {
+        atomic_max(&guards[GUARD_UNSTABLE_OVERLAP_PERMILLE],
+                   convert_int_sat(overlap * (real)1000)); // saturating: (real)INT_MAX rounds up in f32
+    }
+    if (finite && (kind & UNSTABLE_SPEED)) {
+        atomic_max(&guards[GUARD_UNSTABLE_SPEED_BITS], as_int((float)sqrt(speed2)));
+    }
+}
+
+{# The pieces the forces kernels share, so that the pair and the wall kernels compute alike: the
+    particle of a work item (every particle, or a set's slots), and its state with the dampers'
+    full-step velocity estimates. -#}
+{% macro work_item(of_set) %}{% if of_set %}    const uint row = get_global_id(0);
     if (row >= count) return;
     const uint i = slots[row];
 {% else %}    const uint i = get_global_id(0);
     if (i >= n) return;
-{% endif %}    if (dem_frozen(rebuild)) {
-        // The host exchanges the force buffers after every evaluation: while the run is frozen
-        // both keep the last forces.
-        vstore3(vload3(i, force_prev), i, force);
-{% if rotation %}        vstore3(vload3(i, torque_prev), i, torque);
-{% endif %}        return;
-    }
-    const pos4 pr = pos_radius[i];
+{% endif %}{% endmacro -%}
+{% macro particle_state() %}    const pos4 pr = pos_radius[i];
     const real4 vm = vel_inv_mass[i];
     const pos3 x = pr.xyz;
     const real r = (real)pr.w;
@@ -611,7 +626,21 @@ inline uint dem_wall_accept(const pos3 x, const pos r, const ulong wbase, const 
     const real3 w = wi.xyz;
     const real3 w_full = w + (half_dt * wi.w) * vload3(i, torque_prev);
 {% endif %}    const uint mat = material[i];
-    real3 f = m * (real3)(gx, gy, gz);
+{% endmacro -%}
+{% for (decl, of_set) in self.forces_kernels() %}{% if of_set %}
+// The same on the particles of a set (a run over ranks evaluates its boundary first): one body
+// of source for both kernels, so that they compute alike.
+{% else %}// Force{% if rotation %} and torque{% endif %} on every particle: gravity plus its contacts with other particles (each particle
+// sums its own list: no atomics, deterministic){% if walls %}; dem_wall_forces adds the wall contacts after it{% endif %}.
+{% endif %}{{ self.signature(*decl) }} {
+{% call work_item(of_set) %}{% endcall %}    if (dem_frozen(rebuild)) {
+        // The host exchanges the force buffers after every evaluation: while the run is frozen
+        // both keep the last forces.
+        vstore3(vload3(i, force_prev), i, force);
+{% if rotation %}        vstore3(vload3(i, torque_prev), i, torque);
+{% endif %}        return;
+    }
+{% call particle_state() %}{% endcall %}    real3 f = m * (real3)(gx, gy, gz);
 {% if let Some(force) = body_force %}    // The DSL body force at the full-step velocity estimate and the time of these positions.
     f += {{ force }}(dem_to_real3(x), v_full, m, r, time);
 {% endif %}    // Largest overlap of this particle as a fraction of the smaller radius of each contact.
@@ -694,22 +723,7 @@ inline uint dem_wall_accept(const pos3 x, const pos r, const ulong wbase, const 
     const int kind = (finite ? 0 : UNSTABLE_NON_FINITE)
         | (worst_overlap > max_overlap ? UNSTABLE_PARTICLE_OVERLAP : 0)
         | (speed2 > max_speed * max_speed ? UNSTABLE_SPEED : 0);
-    if (kind != 0) {
-        const int at = (int)min(step, (uint)INT_MAX);
-        atomic_min(&guards[GUARD_UNSTABLE_PARTICLE], (int)i);
-        atomic_min(&guards[GUARD_UNSTABLE_STEP], at);
-        atomic_or(&guards[GUARD_UNSTABLE_KIND], kind);
-        if (kind & UNSTABLE_NON_FINITE) atomic_min(&guards[GUARD_UNSTABLE_NON_FINITE_STEP], at);
-        if (kind & UNSTABLE_PARTICLE_OVERLAP) atomic_min(&guards[GUARD_UNSTABLE_OVERLAP_STEP], at);
-        if (kind & UNSTABLE_SPEED) atomic_min(&guards[GUARD_UNSTABLE_SPEED_STEP], at);
-        if (finite && (kind & UNSTABLE_PARTICLE_OVERLAP)) {
-            atomic_max(&guards[GUARD_UNSTABLE_OVERLAP_PERMILLE],
-                       convert_int_sat(worst_overlap * (real)1000)); // saturating: (real)INT_MAX rounds up in f32
-        }
-        if (finite && (kind & UNSTABLE_SPEED)) {
-            atomic_max(&guards[GUARD_UNSTABLE_SPEED_BITS], as_int((float)sqrt(speed2)));
-        }
-    }
+    dem_raise_unstable(guards, i, step, kind, finite, worst_overlap, speed2);
     vstore3(f, i, force);
 {% if rotation %}    vstore3(t, i, torque);
 {% endif %}{% if friction %}    touched[i] = marks;
@@ -722,28 +736,11 @@ inline uint dem_wall_accept(const pos3 x, const pos r, const ulong wbase, const 
 // in list order, the walls), with the wall guards. Returns at once for a particle without wall
 // candidates, and while the run is frozen (dem_forces kept the last forces).
 {% endif %}{{ self.signature(*decl) }} {
-{% if of_set %}    const uint row = get_global_id(0);
-    if (row >= count) return;
-    const uint i = slots[row];
-{% else %}    const uint i = get_global_id(0);
-    if (i >= n) return;
-{% endif %}    if (dem_frozen(rebuild)) return;
+{% call work_item(of_set) %}{% endcall %}    if (dem_frozen(rebuild)) return;
     const ulong wbase = wall_start[i];
     const uint nw = wall_start[i + 1u] - wall_start[i];
     if (nw == 0u) return;
-    const pos4 pr = pos_radius[i];
-    const real4 vm = vel_inv_mass[i];
-    const pos3 x = pr.xyz;
-    const real r = (real)pr.w;
-    const real3 v = vm.xyz;
-    const real m = (real)1 / vm.w;
-    const real half_dt = (real)0.5 * dt;
-    const real3 v_full = v + (half_dt * vm.w) * vload3(i, force_prev);
-{% if rotation %}    const real4 wi = omega_inv_inertia[i];
-    const real3 w = wi.xyz;
-    const real3 w_full = w + (half_dt * wi.w) * vload3(i, torque_prev);
-{% endif %}    const uint mat = material[i];
-    real3 f = vload3(i, force);
+{% call particle_state() %}{% endcall %}    real3 f = vload3(i, force);
 {% if rotation %}    real3 t = vload3(i, torque);
 {% endif %}    real worst_wall_overlap = (real)0;
     uint accepted[DEM_WALL_CAPACITY];
@@ -778,18 +775,7 @@ inline uint dem_wall_accept(const pos3 x, const pos r, const ulong wbase, const 
         && isfinite(t.x) && isfinite(t.y) && isfinite(t.z){% endif %};
     const int kind = (finite ? 0 : UNSTABLE_NON_FINITE)
         | (worst_wall_overlap > max_overlap ? UNSTABLE_WALL_OVERLAP : 0);
-    if (kind != 0) {
-        const int at = (int)min(step, (uint)INT_MAX);
-        atomic_min(&guards[GUARD_UNSTABLE_PARTICLE], (int)i);
-        atomic_min(&guards[GUARD_UNSTABLE_STEP], at);
-        atomic_or(&guards[GUARD_UNSTABLE_KIND], kind);
-        if (kind & UNSTABLE_NON_FINITE) atomic_min(&guards[GUARD_UNSTABLE_NON_FINITE_STEP], at);
-        if (kind & UNSTABLE_WALL_OVERLAP) atomic_min(&guards[GUARD_UNSTABLE_OVERLAP_STEP], at);
-        if (finite && (kind & UNSTABLE_WALL_OVERLAP)) {
-            atomic_max(&guards[GUARD_UNSTABLE_OVERLAP_PERMILLE],
-                       convert_int_sat(worst_wall_overlap * (real)1000)); // saturating: (real)INT_MAX rounds up in f32
-        }
-    }
+    dem_raise_unstable(guards, i, step, kind, finite, worst_wall_overlap, (real)0);
     vstore3(f, i, force);
 {% if rotation %}    vstore3(t, i, torque);
 {% endif %}}

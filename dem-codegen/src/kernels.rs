@@ -552,15 +552,19 @@ const WALL_SEARCH: [Param; 12] = [
 
 /// [`WALL_SEARCH`] followed by `rest` (`T` = 12 + `N`, checked when the constant is evaluated).
 const fn with_wall_search<const N: usize, const T: usize>(rest: [Param; N]) -> [Param; T] {
-    assert!(T == WALL_SEARCH.len() + N);
-    let mut all = [WALL_SEARCH[0]; T];
+    joined(WALL_SEARCH, rest)
+}
+
+/// `first` followed by `then` (`T` = `A` + `B`, checked when the constant is evaluated).
+const fn joined<const A: usize, const B: usize, const T: usize>(
+    first: [Param; A],
+    then: [Param; B],
+) -> [Param; T] {
+    assert!(T == A + B);
+    let mut all = [REBUILD; T];
     let mut k = 0;
     while k < T {
-        all[k] = if k < WALL_SEARCH.len() {
-            WALL_SEARCH[k]
-        } else {
-            rest[k - WALL_SEARCH.len()]
-        };
+        all[k] = if k < A { first[k] } else { then[k - A] };
         k += 1;
     }
     all
@@ -611,8 +615,9 @@ pub const DEM_MOVE_WALLS: KernelDecl = KernelDecl {
     )
 };
 
-/// The parameters of the forces kernels ([`DEM_FORCES`], [`DEM_FORCES_OF_SET`]).
-const FORCES_PARAMS: [Param; 29] = [
+/// The particle state both kinds of forces kernel read (pairs, walls): the dampers' velocity
+/// estimates need the last forces, and both write the next ones.
+const FORCES_STATE: [Param; 9] = [
     param("pos_radius", Reads(Pos4)),
     param("vel_inv_mass", Reads(Real4)),
     param_if("omega_inv_inertia", Reads(Real4), Needs::Has(Rotation)),
@@ -622,27 +627,34 @@ const FORCES_PARAMS: [Param; 29] = [
     param("force", Writes(Real3Packed)),
     param("material", Reads(Uint)),
     param("n", Scalar(Uint)),
-    param("n_materials", Scalar(Uint)),
-    param("pair_table", Reads(Real)),
-    param("gx", Scalar(Real)),
-    param("gy", Scalar(Real)),
-    param("gz", Scalar(Real)),
-    param("dt", Scalar(Real)),
-    param("spring_dt", Scalar(Real)),
-    param("step", Scalar(Uint)),
-    param("max_overlap", Scalar(Real)),
-    param("max_speed", Scalar(Real)),
-    GUARDS,
-    param("contact_start", Reads(Uint)),
-    param("contact_ids", Reads(Uint)),
-    param_if("spring_start", Reads(Uint), Needs::Has(Friction)),
-    param_if("partner_slot", Reads(Uint), Needs::Has(Friction)),
-    param_if("springs_a", Writes(Real3Packed), Needs::Has(Friction)),
-    param_if("springs_b", Writes(Real3Packed), Needs::Has(Friction)),
-    TOUCHED,
-    param_if("time", Scalar(Real), Needs::Has(BodyForce)),
-    REBUILD,
 ];
+
+/// The parameters of the forces kernels ([`DEM_FORCES`], [`DEM_FORCES_OF_SET`]).
+const FORCES_PARAMS: [Param; 29] = joined::<9, 20, 29>(
+    FORCES_STATE,
+    [
+        param("n_materials", Scalar(Uint)),
+        param("pair_table", Reads(Real)),
+        param("gx", Scalar(Real)),
+        param("gy", Scalar(Real)),
+        param("gz", Scalar(Real)),
+        param("dt", Scalar(Real)),
+        param("spring_dt", Scalar(Real)),
+        param("step", Scalar(Uint)),
+        param("max_overlap", Scalar(Real)),
+        param("max_speed", Scalar(Real)),
+        GUARDS,
+        param("contact_start", Reads(Uint)),
+        param("contact_ids", Reads(Uint)),
+        param_if("spring_start", Reads(Uint), Needs::Has(Friction)),
+        param_if("partner_slot", Reads(Uint), Needs::Has(Friction)),
+        param_if("springs_a", Writes(Real3Packed), Needs::Has(Friction)),
+        param_if("springs_b", Writes(Real3Packed), Needs::Has(Friction)),
+        TOUCHED,
+        param_if("time", Scalar(Real), Needs::Has(BodyForce)),
+        REBUILD,
+    ],
+);
 
 /// Solver: gravity, body force and the contact forces (and torques) of the particles' pairs
 /// on every particle, with the stability guards. The wall contacts are added after it
@@ -656,32 +668,26 @@ pub const DEM_FORCES_OF_SET: KernelDecl =
     kernel("dem_forces_of_set", &with_set::<29, 31>(FORCES_PARAMS));
 
 /// The parameters of the wall forces kernels ([`DEM_WALL_FORCES`], [`DEM_WALL_FORCES_OF_SET`]).
-const WALL_FORCES_PARAMS: [Param; 24] = [
-    param("pos_radius", Reads(Pos4)),
-    param("vel_inv_mass", Reads(Real4)),
-    param_if("omega_inv_inertia", Reads(Real4), Needs::Has(Rotation)),
-    param_if("torque_prev", Reads(Real3Packed), Needs::Has(Rotation)),
-    param_if("torque", Writes(Real3Packed), Needs::Has(Rotation)),
-    param("force_prev", Reads(Real3Packed)),
-    param("force", Writes(Real3Packed)),
-    param("material", Reads(Uint)),
-    param("n", Scalar(Uint)),
-    param("dt", Scalar(Real)),
-    param("spring_dt", Scalar(Real)),
-    param("step", Scalar(Uint)),
-    param("max_overlap", Scalar(Real)),
-    GUARDS,
-    param("wall_geom", Reads(Pos4)),
-    param("wall_info", Reads(Uint4)),
-    param("body_offset", Reads(Pos4)),
-    param("body_velocity", Reads(Real4)),
-    param("n_wall_materials", Scalar(Uint)),
-    param("wall_pair_table", Reads(Real)),
-    param("wall_start", Reads(Uint)),
-    param("wall_ids", Reads(Uint)),
-    param_if("wall_history", Writes(Real3Packed), Needs::Has(Friction)),
-    REBUILD,
-];
+const WALL_FORCES_PARAMS: [Param; 24] = joined::<9, 15, 24>(
+    FORCES_STATE,
+    [
+        param("dt", Scalar(Real)),
+        param("spring_dt", Scalar(Real)),
+        param("step", Scalar(Uint)),
+        param("max_overlap", Scalar(Real)),
+        GUARDS,
+        param("wall_geom", Reads(Pos4)),
+        param("wall_info", Reads(Uint4)),
+        param("body_offset", Reads(Pos4)),
+        param("body_velocity", Reads(Real4)),
+        param("n_wall_materials", Scalar(Uint)),
+        param("wall_pair_table", Reads(Real)),
+        param("wall_start", Reads(Uint)),
+        param("wall_ids", Reads(Uint)),
+        param_if("wall_history", Writes(Real3Packed), Needs::Has(Friction)),
+        REBUILD,
+    ],
+);
 
 /// Solver, after [`DEM_FORCES`] (walls): each particle's wall contacts added to the forces (and
 /// torques) of its pairs, in the order of its wall list, with the wall guards. A kernel of its
@@ -705,15 +711,7 @@ pub const DEM_WALL_FORCES_OF_SET: KernelDecl = KernelDecl {
 /// `params` followed by the set's count and slots (`T` = `N` + 2, checked when the constant is
 /// evaluated).
 const fn with_set<const N: usize, const T: usize>(params: [Param; N]) -> [Param; T] {
-    assert!(T == N + 2);
-    let mut all = [SET_COUNT; T];
-    let mut k = 0;
-    while k < N {
-        all[k] = params[k];
-        k += 1;
-    }
-    all[N + 1] = SET_SLOTS;
-    all
+    joined(params, [SET_COUNT, SET_SLOTS])
 }
 
 /// The parameters of the kernels that end with a drift: the same buffers, because the host
