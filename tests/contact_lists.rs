@@ -68,6 +68,11 @@ fn check_at(search: SearchOptions, precision: Precision, steps: u64, offset: f64
             got, expected,
             "step {step}: the forces' contacts are not brute force's"
         );
+        // What a run's outputs count: the same pairs, counted without collecting them, all of
+        // them or those whose lower id is even.
+        assert_eq!(sim.contact_count().unwrap(), expected.len() as u64);
+        let even = expected.iter().filter(|p| p.0 % 2 == 0).count() as u64;
+        assert_eq!(sim.contact_count_where(|id| id % 2 == 0).unwrap(), even);
         seen += got.len();
         if got != last {
             changes += 1;

@@ -177,10 +177,18 @@ fn avalanche_front_advances_and_stops() {
         summary.steps
     );
     let per_1000 = 1000.0 * summary.rebuilds as f64 / summary.steps as f64;
+    // The outputs (29: t = 0, 0.5, ..., 14 s) and the checkpoint (at the end only) are timed
+    // as parts of the run's seconds.
+    assert!(summary.output_seconds > 0.0 && summary.checkpoint_seconds > 0.0);
     assert!(
-        summary
-            .throughput(1000)
-            .ends_with(&format!(", {per_1000:.0} rebuilds per 1000 steps")),
+        summary.output_seconds + summary.checkpoint_seconds < summary.seconds,
+        "{summary:?}"
+    );
+    assert!(
+        summary.throughput(1000).ends_with(&format!(
+            ", {per_1000:.0} rebuilds per 1000 steps; outputs {:.1} s, checkpoints {:.1} s",
+            summary.output_seconds, summary.checkpoint_seconds
+        )),
         "{}",
         summary.throughput(1000)
     );

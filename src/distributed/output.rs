@@ -58,18 +58,15 @@ impl RankSimulation {
     /// A rank's guard or transfer failure, or another rank's.
     pub fn contact_count(&self, comm: &impl Collective) -> Result<u64, DistributedError> {
         let step = self.sim.steps();
-        let pairs = self.sim.contact_pairs().map(|pairs| {
-            let mut owned = vec![false; self.ids.len()];
-            for &i in &self.owned {
-                owned[i] = true;
-            }
-            // Local ids follow the global order: a pair's lower local id is its lower global id.
-            pairs
-                .iter()
-                .filter(|&&(i, j)| owned[i.min(j) as usize])
-                .count() as u64
-        });
-        let mut count = [agree(comm, step, pairs)?];
+        let mut owned = vec![false; self.ids.len()];
+        for &i in &self.owned {
+            owned[i] = true;
+        }
+        // Local ids follow the global order: a pair's lower local id is its lower global id.
+        let counted = self
+            .sim
+            .contact_count_where(|id| owned.get(id as usize).copied().unwrap_or(false));
+        let mut count = [agree(comm, step, counted)?];
         comm.sum_u64(&mut count);
         Ok(count[0])
     }

@@ -76,8 +76,14 @@ pub struct RunSummary {
     /// Rows of the CSV time series: time, kinetic energy, contacts, potential contacts, sample,
     /// largest speed.
     pub rows: Vec<(f64, f64, u64, u64, Sample, f64)>,
-    /// Wall-clock seconds of the stepping.
+    /// Wall-clock seconds of the stepping, the outputs and checkpoints written on the way
+    /// included.
     pub seconds: f64,
+    /// Of [`RunSummary::seconds`], those of the outputs (the measurements, the CSV row and the
+    /// frame), the run's first included.
+    pub output_seconds: f64,
+    /// Of [`RunSummary::seconds`], those of writing checkpoints.
+    pub checkpoint_seconds: f64,
     /// Steps taken.
     pub steps: u64,
     /// Rebuilds of the skin lists during these steps (over ranks: the most of any rank).
@@ -101,15 +107,18 @@ pub struct RunSummary {
 
 impl RunSummary {
     /// "N steps in T s: R steps/s, Cundall number C particle-steps/s, B rebuilds per 1000
-    /// steps" for `particles` particles.
+    /// steps; outputs O s, checkpoints K s" for `particles` particles (the outputs and
+    /// checkpoints are part of T).
     pub fn throughput(&self, particles: usize) -> String {
         let rate = self.steps as f64 / self.seconds.max(1e-9);
         format!(
-            "{} steps in {:.1} s: {rate:.0} steps/s, Cundall number {:.3e} particle-steps/s, {:.0} rebuilds per 1000 steps",
+            "{} steps in {:.1} s: {rate:.0} steps/s, Cundall number {:.3e} particle-steps/s, {:.0} rebuilds per 1000 steps; outputs {:.1} s, checkpoints {:.1} s",
             self.steps,
             self.seconds,
             rate * particles as f64,
-            1000.0 * self.rebuilds as f64 / self.steps.max(1) as f64
+            1000.0 * self.rebuilds as f64 / self.steps.max(1) as f64,
+            self.output_seconds,
+            self.checkpoint_seconds
         )
     }
 
@@ -218,6 +227,8 @@ pub fn run<R: Runnable>(
     let mut summary = RunSummary {
         rows: parse_csv(&String::from_utf8_lossy(&earlier), before),
         seconds: 0.0,
+        output_seconds: 0.0,
+        checkpoint_seconds: 0.0,
         steps: 0,
         rebuilds: 0,
         csv: csv.clone(),
@@ -231,6 +242,7 @@ pub fn run<R: Runnable>(
     // mass.
     let mut output =
         |sim: &mut R, summary: &mut RunSummary| -> std::result::Result<f64, R::Error> {
+            let began = Instant::now();
             let measured = sim.measure(&mut sample)?;
             summary.rows.push((
                 sim.time(),
@@ -248,7 +260,16 @@ pub fn run<R: Runnable>(
                 false => Ok(()),
             };
             sim.agree(written)?;
+            summary.output_seconds += began.elapsed().as_secs_f64();
             Ok(measured.total_mass)
+        };
+    // The checkpoint, its seconds counted.
+    let checkpoint_to =
+        |sim: &mut R, summary: &mut RunSummary| -> std::result::Result<(), R::Error> {
+            let began = Instant::now();
+            sim.write_checkpoint(&checkpoint)?;
+            summary.checkpoint_seconds += began.elapsed().as_secs_f64();
+            Ok(())
         };
     let signals = if config.handle_signals {
         Some(sim.agree(Signals::register())?)
@@ -304,7 +325,7 @@ pub fn run<R: Runnable>(
                 let at_checkpoint =
                     scheduled || step == total || stop || summary.stopped_by.is_some();
                 if at_checkpoint {
-                    sim.write_checkpoint(&checkpoint)?;
+                    checkpoint_to(sim, &mut summary)?;
                 }
             }
             let met = summary.stopped_by.is_some();
@@ -343,7 +364,7 @@ pub fn run<R: Runnable>(
             }
         }
         if stepped == 0 {
-            sim.write_checkpoint(&checkpoint)?;
+            checkpoint_to(sim, &mut summary)?;
         }
         rebuilt = sim.rebuilds()?.saturating_sub(rebuilds_before);
         sim.finish()

@@ -154,7 +154,7 @@ impl Runnable for Simulation {
         let (kinetic_energy, max_speed) = kinetic_and_fastest(&particles);
         Ok(Measured {
             kinetic_energy,
-            contacts: self.contact_pairs()?.len() as u64,
+            contacts: self.contact_count()?,
             potential_contacts: stats.potential_contacts,
             sample: sample(&particles),
             max_speed,

@@ -82,15 +82,54 @@ impl Simulation {
     /// # Errors
     /// A raised guard or a transfer failure.
     pub fn contact_pairs(&self) -> Result<Vec<(u32, u32)>> {
+        let mut pairs = Vec::new();
+        self.for_each_contact(|i, j| pairs.push((i, j)))?;
+        self.pairs_by_id(pairs)
+    }
+
+    /// The number of pairs [`Simulation::contact_pairs`] returns, counted without collecting,
+    /// renaming or sorting them (what a run's outputs report). Checks the guards first.
+    ///
+    /// # Errors
+    /// A raised guard or a transfer failure.
+    pub fn contact_count(&self) -> Result<u64> {
+        let mut count = 0;
+        self.for_each_contact(|_, _| count += 1)?;
+        Ok(count)
+    }
+
+    /// The number of those pairs whose lower particle id `counted` accepts (a rank's own pairs,
+    /// say), as [`Simulation::contact_count`] counts them.
+    ///
+    /// # Errors
+    /// A raised guard or a transfer failure.
+    pub fn contact_count_where(&self, counted: impl Fn(u32) -> bool) -> Result<u64> {
+        let ids = self.particle_ids()?;
+        let mut count = 0;
+        self.for_each_contact(|i, j| {
+            let (a, b) = (ids[i as usize], ids[j as usize]);
+            if counted(a.min(b)) {
+                count += 1;
+            }
+        })?;
+        Ok(count)
+    }
+
+    /// Calls `f(i, j)` for every pair of slots `i < j` in contact, as
+    /// [`Simulation::contact_pairs`] selects them, in list order.
+    fn for_each_contact(&self, mut f: impl FnMut(u32, u32)) -> Result<()> {
         self.require_settled()?;
-        let listed = self.search.contacts()?.pairs();
+        let lists = self.search.contacts()?;
         let p = self.state.positions.read(&self.device)?;
         let precision = self.precision();
-        let touching = listed
-            .into_iter()
-            .filter(|&(i, j)| touching(p[i as usize], p[j as usize], precision))
-            .collect();
-        self.pairs_by_id(touching)
+        for i in 0..lists.len() {
+            for &j in lists.of(i) {
+                if (i as u32) < j && touching(p[i], p[j as usize], precision) {
+                    f(i as u32, j);
+                }
+            }
+        }
+        Ok(())
     }
 
     /// Pairs of slots as pairs of particle ids, `(i, j)` with `i < j`, sorted.
