@@ -1,5 +1,6 @@
 //! SIGINT and SIGTERM during a scenario run (the run loop of `examples/hopper.rs` and
-//! `examples/avalanche.rs`): the run stops after the current step with a last frame, CSV row and
+//! `examples/avalanche.rs`): the run stops at the end of its current stride of steps (at the next
+//! output or check of the guards, at most `CHECK_EVERY` steps on) with a last frame, CSV row and
 //! checkpoint, the ParaView series is whole, and the run resumes from the checkpoint, continuing
 //! the series and the CSV (the row at the stop keeps its contact counts).
 //!
@@ -58,40 +59,43 @@ fn config(out: PathBuf, end_time: f64, resume: bool) -> RunConfig {
     }
 }
 
-/// The run stops after the step in which the signal came, with a checkpoint of exactly that
-/// state, and the resumed run ends bit for bit where the uninterrupted run ends.
+/// The run stops at the end of the stride in which the signal came (here a check of the guards
+/// between two outputs), with a checkpoint of exactly that state, and the resumed run ends bit
+/// for bit where the uninterrupted run ends.
 #[test]
 fn a_signal_stops_the_run_with_a_checkpoint_and_the_run_resumes() {
     let _serial = serial();
     let device = Device::from_env().unwrap();
     let (scene, options) = fill();
     let dt = options.dt;
-    let end = 30.0 * dt;
+    let end = 130.0 * dt;
+    // Outputs at steps 0, 60, 120 and 130; checks at 50, 100 and at the outputs.
+    let config = |out: PathBuf, resume: bool| RunConfig {
+        output_every: 60,
+        ..config(out, end, resume)
+    };
+    assert_eq!(dem::scenarios::CHECK_EVERY, 50);
     // The uninterrupted run, at the step the interrupted one stops and at the end.
     let mut straight = Simulation::new(&device, &scene, &options).unwrap();
-    straight.run(11).unwrap();
+    straight.run(100).unwrap();
     let at_stop = straight.checkpoint().unwrap();
-    straight.run(19).unwrap();
+    straight.run(30).unwrap();
     let at_end = straight.checkpoint().unwrap();
     drop(straight);
     for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         let out = temp(&signal.to_string());
         let mut sim = Simulation::new(&device, &scene, &options).unwrap();
         let mut outputs = 0;
-        let summary = run(
-            &mut sim,
-            &scene.walls,
-            &config(out.clone(), end, false),
-            |_| {
-                outputs += 1;
-                if outputs == 2 {
-                    // The output at step 10: the loop stops after step 11. The handler runs on
-                    // its own thread: wait for it (no timing assumptions).
-                    raise_and_wait(signal);
-                }
-                Sample::default()
-            },
-        )
+        let summary = run(&mut sim, &scene.walls, &config(out.clone(), false), |_| {
+            outputs += 1;
+            if outputs == 2 {
+                // The output at step 60: the loop stops at the end of the next stride, at
+                // the check at step 100. The handler runs on its own thread: wait for it
+                // (no timing assumptions).
+                raise_and_wait(signal);
+            }
+            Sample::default()
+        })
         .unwrap();
         assert!(summary.interrupted);
         assert_eq!(summary.signal, Some(signal));
@@ -102,23 +106,23 @@ fn a_signal_stops_the_run_with_a_checkpoint_and_the_run_resumes() {
             130
         };
         assert_eq!(summary.exit_status(), Some(expected));
-        assert_eq!((summary.steps, sim.steps()), (11, 11));
+        assert_eq!((summary.steps, sim.steps()), (100, 100));
         let stopped = *summary.rows.last().unwrap();
         assert!(stopped.3 > 0, "potential contacts at the stop: {stopped:?}");
         let checkpoint = Checkpoint::read(&summary.checkpoint).unwrap();
-        assert_eq!(checkpoint.steps, 11);
+        assert_eq!(checkpoint.steps, 100);
         // The file holds exactly the state the run stopped in, the uninterrupted run's.
         assert!(checkpoint == sim.checkpoint().unwrap());
         assert!(
             checkpoint == at_stop,
-            "signal {signal}: the stopped state differs from the uninterrupted run's at step 11"
+            "signal {signal}: the stopped state differs from the uninterrupted run's at step 100"
         );
         let pvd = std::fs::read_to_string(summary.pvd.as_ref().unwrap()).unwrap();
         assert!(pvd.trim_end().ends_with("</VTKFile>"), "{pvd}");
         assert_eq!(
             pvd.matches("<DataSet").count(),
             2 * 3,
-            "frames at steps 0, 10, 11"
+            "frames at steps 0, 60, 100"
         );
         for line in pvd.lines().filter(|l| l.contains("file=")) {
             let file = line
@@ -137,13 +141,13 @@ fn a_signal_stops_the_run_with_a_checkpoint_and_the_run_resumes() {
         let summary = run(
             &mut resumed,
             &scene.walls,
-            &config(out.clone(), end, true),
+            &config(out.clone(), true),
             |_| Sample::default(),
         )
         .unwrap();
         assert!(!summary.interrupted);
         assert_eq!((summary.signal, summary.exit_status()), (None, None));
-        assert_eq!(resumed.steps(), 30);
+        assert_eq!(resumed.steps(), 130);
         // Every buffer of the state (positions, velocities, spins, forces, contact lists,
         // tangential histories, wall contacts) equals the uninterrupted run's, bit for bit.
         assert!(
@@ -166,7 +170,7 @@ fn a_signal_stops_the_run_with_a_checkpoint_and_the_run_resumes() {
             })
             .collect();
         let steps: Vec<u64> = times.iter().map(|t| (t / dt).round() as u64).collect();
-        assert_eq!(steps, [0, 10, 11, 20, 30]);
+        assert_eq!(steps, [0, 60, 100, 120, 130]);
         let csv = std::fs::read_to_string(&summary.csv).unwrap();
         assert_eq!(csv.lines().count(), 1 + 5, "{csv}");
         // The row at the stop, written again by the resumed run from the restored state: its
@@ -177,7 +181,7 @@ fn a_signal_stops_the_run_with_a_checkpoint_and_the_run_resumes() {
             (stopped.2, stopped.3),
             "contacts and potential contacts at the restart"
         );
-        assert_eq!(Checkpoint::read(&summary.checkpoint).unwrap().steps, 30);
+        assert_eq!(Checkpoint::read(&summary.checkpoint).unwrap().steps, 130);
         std::fs::remove_dir_all(&out).unwrap();
     }
 }
@@ -202,7 +206,8 @@ fn a_stop_reaches_every_armed_run() {
         |_| {
             outputs += 1;
             if outputs == 2 {
-                // Step 10 of the outer run: the inner run is raised a signal at its step 10.
+                // Step 10 of the outer run: the inner run is raised a signal at its step 10,
+                // and both stop at the end of that stride, at their next output (step 20).
                 let mut inner = Simulation::new(&device, &scene, &options).unwrap();
                 let mut inner_outputs = 0;
                 let s = run(
@@ -225,12 +230,12 @@ fn a_stop_reaches_every_armed_run() {
     )
     .unwrap();
     let inner = inner_summary.unwrap();
-    assert!(inner.interrupted && inner.steps == 11, "inner: {inner:?}");
+    assert!(inner.interrupted && inner.steps == 20, "inner: {inner:?}");
     assert!(
         summary.interrupted,
         "the outer run did not stop: the inner run's end swallowed the signal"
     );
-    assert_eq!(summary.steps, 11);
+    assert_eq!(summary.steps, 20);
     assert!(!dem::scenarios::stop_requested());
     std::fs::remove_dir_all(&outer_out).unwrap();
     std::fs::remove_dir_all(&inner_out).unwrap();
@@ -276,7 +281,7 @@ fn a_run_that_starts_keeps_a_stop_pending() {
         summary.interrupted,
         "the outer run did not stop: the inner run's start cleared the signal"
     );
-    assert_eq!(summary.steps, 11);
+    assert_eq!(summary.steps, 20);
     std::fs::remove_dir_all(&outer_out).unwrap();
     std::fs::remove_dir_all(&inner_out).unwrap();
 }
@@ -320,7 +325,7 @@ fn a_signal_delivered_twice_still_stops_with_a_checkpoint() {
         .unwrap();
         assert!(summary.interrupted);
         assert_eq!(summary.exit_status(), Some(143), "together: {together}");
-        assert_eq!(Checkpoint::read(&summary.checkpoint).unwrap().steps, 11);
+        assert_eq!(Checkpoint::read(&summary.checkpoint).unwrap().steps, 20);
         std::fs::remove_dir_all(&out).unwrap();
     }
 }

@@ -17,6 +17,6 @@ mod stop;
 pub use output::{check_output, is_run_file, prepare_output, run_files};
 pub use particles::SampledParticles;
 pub use ranked::RankedRun;
-pub use run::{RunConfig, RunSummary, Sample, exit_status, run, stop_requested};
+pub use run::{CHECK_EVERY, RunConfig, RunSummary, Sample, exit_status, run, stop_requested};
 pub use runnable::{Measured, Runnable};
 pub use stop::{Stopped, Until};

@@ -35,8 +35,9 @@ pub struct RunConfig {
     /// after each multiple of it in the absolute step count (0: only at the end). It is written
     /// only after the guards passed, so the file on disk is always the last good state.
     pub checkpoint_every: u64,
-    /// Catch SIGINT, SIGTERM and SIGHUP during the run: the run stops after the current step,
-    /// writes a last frame, CSV row and checkpoint, and returns with [`RunSummary::interrupted`]
+    /// Catch SIGINT, SIGTERM and SIGHUP during the run: the run stops at the end of its current
+    /// stride of steps (within [`CHECK_EVERY`] steps: the loop advances to the next output or
+    /// check at a time), writes a last frame, CSV row and checkpoint, and returns with [`RunSummary::interrupted`]
     /// and [`RunSummary::signal`] set. A second signal (a second or more after the first: one
     /// sooner repeats it, as `timeout` and batch systems deliver one request twice) ends the
     /// process at once, with the
@@ -157,8 +158,8 @@ pub fn exit_status(signal: i32) -> i32 {
 /// index is rewritten whole with every frame, so the series on disk is always complete. On an
 /// error the last good checkpoint stays (when the state is still a good one, e.g. after an I/O
 /// error, a checkpoint of it is written first; a step that failed part-way is never saved).
-/// With `handle_signals`, SIGINT or SIGTERM stops the run after the current step with a last
-/// frame and a checkpoint, from which
+/// With `handle_signals`, SIGINT or SIGTERM stops the run within [`CHECK_EVERY`] steps with a
+/// last frame and a checkpoint, from which
 /// [`Simulation::from_checkpoint`](dem_runtime::Simulation::from_checkpoint) and `resume`
 /// continue; [`RunSummary::exit_status`] is then the status to end the program with.
 ///
@@ -299,8 +300,22 @@ pub fn run<R: Runnable>(
         } else {
             total
         };
-        for step in 1..=total {
-            sim.step()?;
+        // The loop advances in strides to the next check (every CHECK_EVERY steps of this run),
+        // output (the absolute step count's multiples of `output_every`) or the end, each
+        // stride one `run` (its guards checked at its end), so that the checks, outputs and
+        // the adaptive skin's decisions fall on the steps they would with single steps.
+        let mut step = 0;
+        while step < total {
+            let absolute = sim.steps();
+            let to_output = match config.output_every {
+                0 => u64::MAX,
+                every => every - absolute % every,
+            };
+            let stride = (CHECK_EVERY - step % CHECK_EVERY)
+                .min(to_output)
+                .min(total - step);
+            sim.run(stride)?;
+            step += stride;
             stepped = step;
             let signalled = signals.as_ref().is_some_and(Signals::received);
             // Every rank stops at the same step, whichever ranks the signal reached.
@@ -315,7 +330,6 @@ pub fn run<R: Runnable>(
                 || step == total
                 || stop;
             if at_output {
-                sim.check()?;
                 let total_mass = output(sim, &mut summary)?;
                 summary.stopped_by = first_met(&config.until, &summary.rows, total_mass);
                 let scheduled = every > 0 && absolute >= checkpoint_due;
@@ -329,12 +343,7 @@ pub fn run<R: Runnable>(
                 }
             }
             let met = summary.stopped_by.is_some();
-            if step % 50 == 0 || step == total || met {
-                // Checked between outputs too: a raised guard stops the run within 50 steps,
-                // and an adaptive skin, reconsidered at checks, follows the flow.
-                if !at_output {
-                    sim.check()?;
-                }
+            if step.is_multiple_of(CHECK_EVERY) || step == total || met {
                 // Measure what the device has done, not what was enqueued.
                 sim.finish()?;
                 let rate = step as f64 / start.elapsed().as_secs_f64().max(1e-9);
@@ -382,6 +391,11 @@ pub fn run<R: Runnable>(
     summary.rebuilds = rebuilt;
     Ok(summary)
 }
+
+/// The most steps between two checks of the guards (and the adaptive skin's chances to
+/// follow the flow), two looks for a signal and two updates of the progress bar: a raised guard
+/// stops the run within this many steps, and so does a signal.
+pub const CHECK_EVERY: u64 = 50;
 
 /// What the process-wide SIGINT/SIGTERM/SIGHUP handler (ctrlc; installed once) does: with no
 /// run armed, end the process with [`exit_status`] of the signal, as the default action would
@@ -436,7 +450,7 @@ fn armed() -> MutexGuard<'static, Armed> {
     ARMED.lock().unwrap_or_else(PoisonError::into_inner)
 }
 
-/// Whether a signal has asked an armed run to stop (it stops after the current step).
+/// Whether a signal has asked an armed run to stop (it stops within [`CHECK_EVERY`] steps).
 pub fn stop_requested() -> bool {
     armed().pending()
 }

@@ -52,6 +52,19 @@ pub trait Runnable {
     /// # Errors
     /// The step's, every rank's.
     fn step(&mut self) -> std::result::Result<(), Self::Error>;
+    /// `count` steps, then the guards: the run loop's stride between outputs and checks. As
+    /// [`Runnable::step`] `count` times and [`Runnable::check`], bit for bit; a
+    /// [`Simulation`] fuses each step's closing half kick with the next one's kick and drift
+    /// ([`Simulation::run`]), one pass over the particles fewer per step.
+    ///
+    /// # Errors
+    /// A step's or the guards', every rank's.
+    fn run(&mut self, count: u64) -> std::result::Result<(), Self::Error> {
+        for _ in 0..count {
+            self.step()?;
+        }
+        self.check()
+    }
     /// The guards ([`Simulation::check`]).
     ///
     /// # Errors
@@ -136,6 +149,10 @@ impl Runnable for Simulation {
 
     fn step(&mut self) -> Result<()> {
         Simulation::step(self)
+    }
+
+    fn run(&mut self, count: u64) -> Result<()> {
+        Simulation::run(self, count)
     }
 
     fn check(&mut self) -> Result<()> {
