@@ -42,3 +42,5 @@ done
 # The builds must agree: the same rows (the contacts counted both ways included).
 cmp "$R/hopper-1.csv" "$R/hopper-next-1.csv" && echo "CSV equal" | tee -a "$R/summary.txt"
 cp "$R/summary.txt" "$OUT/summary.txt"; pack
+# Only the packed results come back (the tool returns a few files): drop the loose ones.
+rm -rf "$R"
