@@ -486,7 +486,12 @@ impl Signals {
                             .is_some_and(|t| woke.duration_since(t) < REPEATED_WITHIN)
                 };
                 if repeat {
-                    seen.swap(0, Ordering::SeqCst);
+                    // Take the repeat's own number: the chained ctrlc handler runs before
+                    // signal-hook's flag is set, so this thread may wake before the number is
+                    // there, and clearing the flag at once left it for the next signal to be
+                    // named by (a SIGINT reported as SIGTERM). Two signals that came together
+                    // left one number, already taken: the wait then ends empty.
+                    take_signal(&seen);
                     return;
                 }
                 let signal = take_signal(&seen);
@@ -540,7 +545,8 @@ impl Signals {
 
 /// The number of the signal that woke ctrlc's thread, taken from `last` (reset to 0 for the
 /// next one). signal-hook's flag is set in the same signal handler as ctrlc is woken, just after
-/// it, so it is waited for (briefly); SIGINT if it never shows.
+/// it (signal-hook calls the handler it chains to first), so it is waited for (at most a
+/// second); SIGINT if it never shows.
 fn take_signal(last: &AtomicUsize) -> i32 {
     let start = Instant::now();
     loop {
