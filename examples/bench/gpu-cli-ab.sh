@@ -11,7 +11,8 @@
 # First the fill of SIZE (default 2: 970 299 particles) runs to rest with hopper-next (the two
 # builds' fills are equal bit for bit), then each build runs the discharge from it for DURATION
 # s (default 0.2) with a CSV row every 0.01 s and no checkpoint but the last, REPEATS times
-# (default 2) alternating. PRECISION: default mixed; FILL_ARGS replaces `--size SIZE` (e.g.
+# (default 2) alternating; RUNS (default "hopper hopper-next hopper-next+malloc") names the
+# runs, +malloc setting GLIBC_TUNABLES as below. PRECISION: default mixed; FILL_ARGS replaces `--size SIZE` (e.g.
 # `--radius 0.0175`, the demo's, to try the script on PoCL with DEM_DEVICE=0:0).
 # Prepare .device/bin/{hopper,hopper-next} and ../shared/device/* in .device; call the device
 # tool with carry [".device"] and `bash examples/bench/gpu-cli-ab.sh`.
@@ -29,13 +30,17 @@ if [ ! -e "$W/fill/fill.ckpt" ]; then
     --out "$W/fill" --overwrite > "$R/fill.log" 2>&1
   echo "fill: rc $? at $(( $(date +%s) - T0 )) s; $(grep 'steps in' "$R/fill.log")" | tee -a "$R/summary.txt"
 fi
+# hopper-next+malloc: hopper-next with glibc's malloc keeping freed memory (the outputs' page
+# faults, see the README's run options).
+MALLOC="glibc.malloc.mmap_threshold=1073741824:glibc.malloc.trim_threshold=4294967296"
 for k in $(seq "${REPEATS:-2}"); do
-  for x in hopper hopper-next; do
-    $B/$x discharge --from "$W/fill/fill.ckpt" --duration "$DURATION" --max-skin-over-radius 1 \
-      --output-interval 0.01 --checkpoint-interval 0 --no-vtk --quiet --out "$W/$x-$k" \
-      --overwrite > "$R/$x-$k.log" 2>&1; rc=$?
-    cp "$W/$x-$k/discharge.csv" "$R/$x-$k.csv" 2>/dev/null
-    echo "$x run $k: rc $rc at $(( $(date +%s) - T0 )) s; $(grep 'steps in' "$R/$x-$k.log")" | tee -a "$R/summary.txt"
+  for run in ${RUNS:-hopper hopper-next hopper-next+malloc}; do
+    x=${run%+malloc}; tunables=""; [ "$run" != "$x" ] && tunables=$MALLOC
+    GLIBC_TUNABLES=$tunables $B/$x discharge --from "$W/fill/fill.ckpt" --duration "$DURATION" --max-skin-over-radius 1 \
+      --output-interval 0.01 --checkpoint-interval 0 --no-vtk --quiet --out "$W/$run-$k" \
+      --overwrite > "$R/$run-$k.log" 2>&1; rc=$?
+    cp "$W/$run-$k/discharge.csv" "$R/$run-$k.csv" 2>/dev/null
+    echo "$run run $k: rc $rc at $(( $(date +%s) - T0 )) s; $(grep 'steps in' "$R/$run-$k.log")" | tee -a "$R/summary.txt"
     pack
   done
 done
