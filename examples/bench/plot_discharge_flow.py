@@ -1,9 +1,10 @@
 #!/usr/bin/env python3
 """Mass flow rate of the hopper discharge against time since the gate opened.
 
-Reads the discharge series (default: call6/discharge/discharge.csv, the latest call's cumulative
-copy), writes discharge_flow.csv and discharge_flow.svg next to this script (the SVG by hand,
-no matplotlib) and prints the mean flow rate over the steady part.
+Reads a discharge series (the CSV a `hopper discharge` run writes), writes discharge_flow.csv and
+discharge_flow.svg into OUTDIR (the SVG by hand, no matplotlib) and prints the mean flow rate over
+the steady part. Used for the paper's discharge on the H100: docs/bench/gpu-session17-paper-runs/
+(to 92.4 %) and docs/bench/gpu-session20-paper-runs/ (until the hopper was empty).
 
 Flow rate: difference of the discharged mass over consecutive 0.05 s windows of time since the
 gate opened (the discharged mass linearly interpolated between the CSV rows at the window ends).
@@ -11,18 +12,20 @@ The gate opened at the discharge series' first time (the fill's end state).
 
 Steady part: from 0.2 s after opening until 80 % of the total mass is out. The total mass is not
 written to any output; it is derived from the fill log's last line, rms speed = sqrt(2 KE / M):
-M = 2 * 2.8847e-2 J / (9.354e-3 m/s)^2.
-Usage: python3 plot_flow.py [discharge.csv]
+M = 2 * 2.8847e-2 J / (9.354e-3 m/s)^2 (the 3.72 M fill of sessions 17 and 20; TOTAL_MASS_KG
+overrides it).
+Usage: python3 examples/bench/plot_discharge_flow.py DISCHARGE.csv OUTDIR
 """
 import csv
 import os
 import sys
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-SRC = sys.argv[1] if len(sys.argv) > 1 else os.path.join(HERE, "call6", "discharge", "discharge.csv")
+if len(sys.argv) != 3:
+    sys.exit("usage: plot_discharge_flow.py DISCHARGE.csv OUTDIR")
+SRC, OUTDIR = sys.argv[1], sys.argv[2]
 WINDOW = 0.05
 STEADY_FROM = 0.2
-TOTAL_MASS = 2 * 2.8847e-2 / 9.354e-3 ** 2  # kg, from fill.log (see above)
+TOTAL_MASS = float(os.environ.get("TOTAL_MASS_KG", 2 * 2.8847e-2 / 9.354e-3 ** 2))  # kg (see above)
 
 rows = list(csv.DictReader(open(SRC)))
 t0 = float(rows[0]["time_s"])
@@ -58,7 +61,7 @@ while k * WINDOW <= ts[-1] + 1e-12:
     out.append((a, b, 0.5 * (a + b), mb, (mb - ma) / WINDOW))
     k += 1
 
-with open(os.path.join(HERE, "discharge_flow.csv"), "w", newline="") as f:
+with open(os.path.join(OUTDIR, "discharge_flow.csv"), "w", newline="") as f:
     w = csv.writer(f)
     w.writerow(["window_start_s_since_open", "window_end_s_since_open", "window_mid_s_since_open",
                 "discharged_mass_kg_at_end", "flow_rate_kg_s"])
@@ -107,6 +110,6 @@ s.append(f'<text x="{(L + W - R) / 2:.1f}" y="{H - 15}" text-anchor="middle">tim
 s.append(f'<text x="18" y="{(T + H - B) / 2:.1f}" text-anchor="middle" '
          f'transform="rotate(-90 18 {(T + H - B) / 2:.1f})">mass flow rate (kg/s), 0.05 s windows</text>')
 s.append(f'<text x="{(L + W - R) / 2:.1f}" y="24" text-anchor="middle" font-size="14">Hopper discharge, '
-         f'3 723 875 particles, mixed precision, H100 (run stopped {ts[-1]:.3f} s after opening)</text>')
+         f'3 723 875 particles, mixed precision, H100 (the run stopped {ts[-1]:.3f} s after opening, {100 * ms[-1] / TOTAL_MASS:.1f} % out)</text>')
 s.append("</svg>")
-open(os.path.join(HERE, "discharge_flow.svg"), "w").write("\n".join(s) + "\n")
+open(os.path.join(OUTDIR, "discharge_flow.svg"), "w").write("\n".join(s) + "\n")
