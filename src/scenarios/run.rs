@@ -37,8 +37,8 @@ pub struct RunConfig {
     pub checkpoint_every: u64,
     /// Catch SIGINT, SIGTERM and SIGHUP during the run: the run stops at the end of its current
     /// stride of steps (within [`CHECK_EVERY`] steps: the loop advances to the next output or
-    /// check at a time), writes a last frame, CSV row and checkpoint, and returns with [`RunSummary::interrupted`]
-    /// and [`RunSummary::signal`] set. A second signal (a second or more after the first: one
+    /// check at a time), writes a last frame, CSV row and checkpoint, and returns with
+    /// [`RunSummary::interrupted`] and [`RunSummary::signal`] set. A second signal (a second or more after the first: one
     /// sooner repeats it, as `timeout` and batch systems deliver one request twice) ends the
     /// process at once, with the
     /// conventional status 128 + the signal's number ([`exit_status`]: 130 for SIGINT, 143 for
